@@ -1,0 +1,117 @@
+"""`mav bench`: kernel throughput in agent-steps per second, and the cost outside the kernel.
+
+One agent-step is one MAV advancing one step. Each case runs generation-shaped batches (the GA's
+population x the experiment's epochs, new epochs every generation, as evolution does) through
+``simulate`` and divides the agent-steps by the time spent in the kernel call.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from collections.abc import Callable
+from importlib import resources
+
+import numba
+import numpy as np
+
+from mav.evolver.run import evolve
+from mav.shared import seeding
+from mav.shared.config import Experiment
+from mav.shared.individual import Individual, parse_individual
+from mav.shared.simulate import sample_starts, simulate
+
+# Evolved controllers shipped for benchmarking (evolved by mav itself; see saved_individuals/README.md).
+EVOLVED = {"static": "evolved_static_arch5.json", "evasive": "evolved_evasive_arch5.json",
+           "team": "evolved_team_arch1.json"}
+
+
+def packaged_individual(kind: str) -> Individual:
+    """The evolved controller shipped for the ``kind`` scenario."""
+    name = EVOLVED[kind]
+    text = resources.files("mav.shared").joinpath("data", name).read_text()
+    return parse_individual(text, f"mav/shared/data/{name}")
+
+
+def _throughput(exp: Experiment, genomes_for: Callable[[int], np.ndarray], generations: int) -> dict:
+    steps = 0
+    kernel_s = 0.0
+    sc, arch = exp.scenario, exp.architecture
+    simulate(genomes_for(0), sc, arch, sample_starts(sc, arch, exp.epochs, seeding.stream(99, 0)))  # compile
+    for g in range(generations):
+        starts = sample_starts(sc, arch, exp.epochs, seeding.stream(12345, seeding.EPOCHS, g))
+        pop = genomes_for(g)
+        t = time.perf_counter()
+        res, _ = simulate(pop, sc, arch, starts)
+        kernel_s += time.perf_counter() - t
+        steps += res.agent_steps
+    return {"agent_steps": steps, "kernel_s": kernel_s, "agent_steps_per_s": steps / kernel_s,
+            "kernel_ms_per_generation": 1e3 * kernel_s / generations}
+
+
+def run_bench(*, generations: int = 200, scenarios: list[str] | None = None,
+              log: Callable[[str], None] | None = None) -> dict:
+    """Measure every case at 1 thread and at all cores; returns a JSON-ready report."""
+    say = log or (lambda _s: None)
+    scenarios = scenarios or ["static", "evasive", "team"]
+    all_threads = numba.config.NUMBA_NUM_THREADS
+    thread_counts = sorted({1, all_threads})
+    report: dict = {"threads": thread_counts, "generations": generations, "cases": {}}
+    before = numba.get_num_threads()
+    try:
+        for kind in scenarios:
+            ind = packaged_individual(kind)
+            exp = ind.experiment
+            P = exp.ga.population
+            evolved = np.tile(ind.genome_array, (P, 1))
+            G = exp.genome_length
+
+            def random_pop(g: int, _G=G, _exp=exp) -> np.ndarray:
+                rng = seeding.stream(777, seeding.INIT, g)
+                return rng.uniform(-_exp.ga.init_range, _exp.ga.init_range, size=(_exp.ga.population, _G))
+
+            for label, genomes_for in (("random", random_pop), ("evolved", lambda g, e=evolved: e)):
+                case = f"{kind}/{label}"
+                entry = {"scenario": kind, "controller": label, "architecture": exp.architecture.number,
+                         "population": P, "epochs": exp.epochs, "agent_steps_per_s": {}}
+                for th in thread_counts:
+                    numba.set_num_threads(th)
+                    m = _throughput(exp, genomes_for, generations)
+                    entry["agent_steps_per_s"][str(th)] = m["agent_steps_per_s"]
+                    entry.setdefault("kernel_ms_per_generation", {})[str(th)] = m["kernel_ms_per_generation"]
+                    say(f"{case:18s} {th} thread{'s' if th > 1 else ' '}: "
+                        f"{m['agent_steps_per_s'] / 1e6:6.2f} M agent-steps/s "
+                        f"({m['kernel_ms_per_generation']:.2f} ms of kernel per generation)")
+                if len(thread_counts) > 1:
+                    sps = entry["agent_steps_per_s"]
+                    entry["speedup"] = sps[str(all_threads)] / sps["1"]
+                    say(f"{case:18s} speed-up with {all_threads} threads: {entry['speedup']:.2f}x")
+                report["cases"][case] = entry
+        numba.set_num_threads(all_threads)
+        report["outside_kernel"] = _outside_kernel(generations, report, say)
+    finally:
+        numba.set_num_threads(before)
+    return report
+
+
+def _outside_kernel(generations: int, report: dict, say: Callable[[str], None]) -> dict:
+    """Wall time per generation that a real evolution (paper settings) spends outside the kernel."""
+    exp = Experiment(generations=generations, validate_every=25)
+    with tempfile.TemporaryDirectory() as tmp:
+        evolve(exp.model_copy(update={"generations": 2}), f"{tmp}/warm")  # compile everything once
+        t = time.perf_counter()
+        res = evolve(exp, f"{tmp}/run")
+        wall = time.perf_counter() - t
+    outside_ms = 1e3 * (wall - res.kernel_s) / generations
+    kernel_ms = 1e3 * res.kernel_s / generations
+    out = {"generations": generations, "outside_ms_per_generation": outside_ms,
+           "kernel_ms_per_generation": kernel_ms, "outside_share": outside_ms / (outside_ms + kernel_ms)}
+    evolved = report["cases"].get("static/evolved")
+    if evolved:
+        k = evolved["kernel_ms_per_generation"][str(max(report["threads"]))]
+        out["outside_share_vs_evolved_generation"] = outside_ms / (outside_ms + k)
+    say(f"outside the kernel: {outside_ms:.3f} ms per generation "
+        f"({100 * out['outside_share']:.1f}% of a from-scratch arch-5 run's {generations} generations"
+        + (f"; {100 * out['outside_share_vs_evolved_generation']:.1f}% next to an evolved population's kernel time"
+           if evolved else "") + ")")
+    return out

@@ -1,0 +1,257 @@
+"""Experiment configuration: frozen pydantic models, one field per default of SPEC 1-8.
+
+Every number the spec calls a "default" is a field here. Scenario-dependent defaults (SPEC 6.3:
+scenario C flies slower, longer and turns wider) are filled in by a validator when the field is not
+given, so a resolved configuration always states every value explicitly.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+ScenarioKind = Literal["static", "evasive", "team"]
+MemoryKind = Literal["none", "jordan", "elman"]
+InputEncoding = Literal["discrete", "continuous"]
+
+
+class Frozen(BaseModel):
+    """Base: immutable, no unknown fields (a typo in a config file is an error)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class World(Frozen):
+    """The flight box (SPEC 1). Y is up."""
+
+    size_x_gu: float = Field(1000.0, gt=0)
+    """Extent of the box along X, from 0."""
+    size_y_gu: float = Field(600.0, gt=0)
+    """Extent of the box along Y (altitude), from 0."""
+    size_z_gu: float = Field(1500.0, gt=0)
+    """Extent of the box along Z, from 0."""
+
+    @property
+    def diagonal_gu(self) -> float:
+        """Length of the box diagonal: the scale of the continuous distance input (SPEC 3)."""
+        return math.sqrt(self.size_x_gu**2 + self.size_y_gu**2 + self.size_z_gu**2)
+
+
+# SPEC 2 and 6.3: defaults that depend on the scenario kind.
+_SCENARIO_DEFAULTS: dict[str, dict[str, Any]] = {
+    "static": {"speed_gu_per_step": 2.0, "energy_steps": 5000, "max_rotation_deg": 1.0, "team_size": 1},
+    "evasive": {"speed_gu_per_step": 2.0, "energy_steps": 5000, "max_rotation_deg": 1.0, "team_size": 1},
+    "team": {"speed_gu_per_step": 1.0, "energy_steps": 15000, "max_rotation_deg": 3.0, "team_size": 4},
+}
+
+
+class Scenario(Frozen):
+    """Task, aircraft and sensing parameters (SPEC 2, 3, 5, 6).
+
+    Fields left out take the defaults of the chosen ``kind`` (SPEC 6.3 changes speed, energy,
+    rotation limit and team size for the team scenario).
+    """
+
+    kind: ScenarioKind = "static"
+    """static (SPEC 6.1), evasive (SPEC 6.2) or team (SPEC 6.3)."""
+    world: World = World()
+    """The flight box."""
+    target_radius_gu: float = Field(15.0, gt=0)
+    """Radius of the target sphere; firing within it is a hit (SPEC 1, 5)."""
+    speed_gu_per_step: float = Field(None, gt=0)  # type: ignore[assignment]
+    """MAV speed; default 2 (team: 1) GU per step (SPEC 2)."""
+    energy_steps: int = Field(None, gt=0)  # type: ignore[assignment]
+    """Starting energy, one unit spent per step; default 5,000 (team: 15,000) (SPEC 2)."""
+    max_rotation_deg: float = Field(None, gt=0, le=180)  # type: ignore[assignment]
+    """Largest yaw, pitch or roll per step; default 1 (team: 3) degrees (SPEC 2, 6.3)."""
+    yaw_roll_coupling: float = 1.0
+    """Automatic roll added per degree of yaw, for architectures with roll (SPEC 2)."""
+    deadband_deg: float = Field(1.0, ge=0, lt=90)
+    """Discrete angle inputs are 0 within this dead band (SPEC 3)."""
+    start_margin_gu: float = Field(100.0, ge=0)
+    """MAV start positions keep this distance from every face of the box (SPEC 5)."""
+    target_margin_gu: float = Field(50.0, ge=0)
+    """Target centres keep target radius + this from every face (SPEC 5)."""
+    min_start_distance_gu: float = Field(100.0, ge=0)
+    """A start closer than this to the target is redrawn (SPEC 5)."""
+    target_speed_fraction: float = Field(0.2, ge=0)
+    """Evasive target speed as a fraction of the MAV speed (SPEC 6.2)."""
+    detection_radius_gu: float = Field(35.0, ge=0)
+    """The evasive target can detect a MAV within this distance (SPEC 6.2)."""
+    detection_probability: float = Field(0.5, ge=0, le=1)
+    """Chance per step that an undetected MAV within the radius is detected (SPEC 6.2)."""
+    team_size: int = Field(None, ge=1, le=64)  # type: ignore[assignment]
+    """MAVs flying one shared genome per epoch; 1, or 4 in the team scenario (SPEC 6.3)."""
+    damage_duration_steps: int = Field(200, ge=1)
+    """A damaged target is sane again after this many steps (SPEC 6.3)."""
+    teammate_radius_gu: float = Field(60.0, ge=0)
+    """The teammate input is 1 when a flying teammate is this close (SPEC 6.3)."""
+    half_success_bonus: float = 50.0
+    """Fitness per half-successful epoch, equation 2 (SPEC 6.3)."""
+    success_bonus: float = 100.0
+    """Fitness per successful epoch, equations 1 and 2 (SPEC 6.1, 6.3)."""
+
+    @model_validator(mode="before")
+    @classmethod
+    def _fill_kind_defaults(cls, data: Any) -> Any:
+        if isinstance(data, dict):
+            kind = data.get("kind", "static")
+            defaults = _SCENARIO_DEFAULTS.get(kind)
+            if defaults is not None:
+                data = {**{k: v for k, v in defaults.items()}, **{k: v for k, v in data.items() if v is not None}}
+        return data
+
+    @model_validator(mode="after")
+    def _check_geometry(self) -> Scenario:
+        w = self.world
+        for name, size in (("x", w.size_x_gu), ("y", w.size_y_gu), ("z", w.size_z_gu)):
+            if 2 * self.start_margin_gu >= size:
+                raise ValueError(f"start_margin_gu {self.start_margin_gu} leaves no room along {name} (box {size})")
+            if 2 * (self.target_radius_gu + self.target_margin_gu) >= size:
+                raise ValueError(f"target margin leaves no room along {name} (box {size})")
+        if self.kind != "team" and self.team_size != 1:
+            raise ValueError(f"team_size must be 1 for the {self.kind} scenario")
+        return self
+
+    @property
+    def n_inputs(self) -> int:
+        """Sensor inputs per MAV: 4, plus damaged and teammate in the team scenario (SPEC 3)."""
+        return 6 if self.kind == "team" else 4
+
+    @property
+    def target_speed_gu_per_step(self) -> float:
+        """Evasive target speed in GU per step (SPEC 6.2); 0 for a static target."""
+        return self.target_speed_fraction * self.speed_gu_per_step if self.kind == "evasive" else 0.0
+
+
+# SPEC 4.1: factors of architectures 1..24, in table order (odd discrete, even continuous).
+_ROTATIONS = [(False, False), (True, False), (True, True)]
+
+
+class Architecture(Frozen):
+    """A controller architecture by its factors (SPEC 4.1); ``number`` maps to Table I."""
+
+    pitch: bool = True
+    """The network has a pitch output."""
+    roll: bool = True
+    """The network has a roll output (needs pitch; SPEC 4.1 has no roll-without-pitch row)."""
+    hidden: bool = False
+    """A hidden layer of ``hidden_units`` tanh units."""
+    memory: bool = False
+    """Jordan memory without a hidden layer, Elman memory with one (SPEC 4.3)."""
+    input: InputEncoding = "discrete"
+    """Sensor encoding (SPEC 3)."""
+    hidden_units: int = Field(10, ge=1, le=256)
+    """Size of the hidden layer (SPEC 4.1: 10)."""
+
+    @model_validator(mode="after")
+    def _check(self) -> Architecture:
+        if self.roll and not self.pitch:
+            raise ValueError("an architecture with roll must also have pitch (SPEC 4.1)")
+        return self
+
+    @classmethod
+    def from_number(cls, number: int) -> Architecture:
+        """Architecture ``number`` (1-24) of SPEC 4.1."""
+        if not isinstance(number, int) or not 1 <= number <= 24:
+            raise ValueError(f"unknown architecture {number!r}: choose 1-24 (SPEC 4.1)")
+        i = number - 1
+        pitch, roll = _ROTATIONS[(i // 2) % 3]
+        hidden = (i // 6) % 2 == 1
+        memory = i >= 12
+        return cls(pitch=pitch, roll=roll, hidden=hidden, memory=memory,
+                   input="discrete" if i % 2 == 0 else "continuous")
+
+    @property
+    def number(self) -> int | None:
+        """Table I number, or None for a hidden size other than 10."""
+        if self.hidden_units != 10 and self.hidden:
+            return None
+        rot = _ROTATIONS.index((self.pitch, self.roll))
+        return 1 + (12 if self.memory else 0) + (6 if self.hidden else 0) + 2 * rot + (self.input == "continuous")
+
+    @property
+    def memory_kind(self) -> MemoryKind:
+        """none, jordan (no hidden layer) or elman (hidden layer) (SPEC 4.3)."""
+        if not self.memory:
+            return "none"
+        return "elman" if self.hidden else "jordan"
+
+    @property
+    def n_rotations(self) -> int:
+        """Rotation outputs: yaw, then pitch, then roll when present."""
+        return 1 + int(self.pitch) + int(self.roll)
+
+    def describe(self) -> str:
+        """A one-line human description."""
+        dof = "yaw" + ("+pitch" if self.pitch else "") + ("+roll" if self.roll else "")
+        layer = f"hidden {self.hidden_units}" if self.hidden else "no hidden"
+        num = self.number
+        head = f"arch {num}: " if num is not None else ""
+        return f"{head}{dof}, {layer}, memory {self.memory_kind}, {self.input} input"
+
+
+class GA(Frozen):
+    """The genetic algorithm's hyperparameters (SPEC 7)."""
+
+    population: int = Field(30, ge=2)
+    """Individuals per generation."""
+    parents: int = Field(5, ge=1)
+    """The best individuals that reproduce."""
+    offspring_per_parent: int = Field(5, ge=1)
+    """Copies of each parent in the next generation."""
+    immigrants: int = Field(5, ge=0)
+    """New random individuals per generation."""
+    init_range: float = Field(10.0, gt=0)
+    """Initial and immigrant genes are uniform in [-init_range, init_range]."""
+    mutation_probability: float = Field(0.1, ge=0, le=1)
+    """Chance that a gene of a mutated offspring is perturbed."""
+    mutation_range: float = Field(0.05, ge=0)
+    """Perturbations are uniform in [-mutation_range, mutation_range]."""
+    elitism: bool = True
+    """Exactly one unmutated copy of the best parent."""
+
+    @model_validator(mode="after")
+    def _check(self) -> GA:
+        total = self.parents * self.offspring_per_parent + self.immigrants
+        if total != self.population:
+            raise ValueError(
+                f"parents x offspring_per_parent + immigrants = {total}, but population is {self.population}"
+            )
+        if self.parents > self.population:
+            raise ValueError("more parents than individuals")
+        return self
+
+
+class Experiment(Frozen):
+    """One evolutionary run: scenario, architecture, GA and budget (SPEC 5, 7, 8)."""
+
+    scenario: Scenario = Scenario()
+    """What is flown and how it is scored."""
+    architecture: Architecture = Architecture.from_number(5)
+    """The controller (default: architecture 5)."""
+    ga: GA = GA()
+    """The genetic algorithm."""
+    generations: int = Field(300, ge=1)
+    """Generations to run."""
+    seed: int = Field(0, ge=0)
+    """The evolutionary seed: determines the whole run (SPEC 7)."""
+    epochs: int = Field(4, ge=1)
+    """Epochs per individual per generation (SPEC 5)."""
+    validation_epochs: int = Field(200, ge=1)
+    """Size of the fixed validation set (SPEC 8)."""
+    validate_every: int = Field(25, ge=1)
+    """Validate the generation-best every this many generations, and at the last (SPEC 8)."""
+    checkpoint_every_generations: int = Field(50, ge=1)
+    """Write a checkpoint at least this often (generations)."""
+    checkpoint_every_seconds: float = Field(60.0, gt=0)
+    """... and at least this often (seconds of wall time)."""
+
+    @property
+    def genome_length(self) -> int:
+        """Genes per individual for this architecture and scenario (SPEC 4.4)."""
+        from mav.shared.network import genome_length
+
+        return genome_length(self.architecture, self.scenario.n_inputs)

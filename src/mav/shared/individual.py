@@ -1,0 +1,152 @@
+"""The individual file: one self-describing, versioned JSON document (SPEC 9).
+
+It is the only thing that passes between the evolver and the viewer: the full resolved experiment
+(scenario, architecture, GA, seed), the genome, where it came from and how it measured. It alone is
+enough to replay the individual exactly. Writes are atomic (temporary name, then rename).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import Field, ValidationError, model_validator
+
+from mav import __version__
+from mav.shared.config import Experiment, Frozen
+from mav.shared.errors import MavError
+
+FORMAT = "mav-individual"
+VERSION = 1
+
+
+class Measurement(Frozen):
+    """An individual measured on a set of epochs (SPEC 8)."""
+
+    epochs: int = Field(ge=0)
+    """How many epochs."""
+    seed: int | None = None
+    """Seed of the epoch set (None: the run's validation set)."""
+    successes: int = Field(ge=0)
+    """Successful epochs."""
+    half_successes: int = Field(0, ge=0)
+    """Half-successful epochs (team scenario)."""
+    success_rate: float = Field(ge=0, le=1)
+    """successes / epochs."""
+    ci95: tuple[float, float]
+    """95% Wilson interval of the success rate."""
+    fitness: float
+    """Expected fitness at the run's epochs per generation (see ``mav.shared.evaluate``)."""
+
+
+class Individual(Frozen):
+    """A saved controller with everything needed to replay it."""
+
+    format: Literal["mav-individual"] = FORMAT
+    version: Literal[1] = VERSION
+    mav_version: str = __version__
+    experiment: Experiment
+    """The resolved experiment the individual was evolved in."""
+    architecture_number: int | None = None
+    """Table I number, for humans (the factors in ``experiment`` are authoritative)."""
+    genome: list[float]
+    """SPEC 4.4 layout."""
+    generation: int = Field(0, ge=0)
+    """The generation it was the best of."""
+    fitness: float | None = None
+    """Its fitness in that generation (on that generation's epochs)."""
+    successes: int | None = None
+    """Its successful epochs in that generation."""
+    validation: Measurement | None = None
+    """Its figures on the run's validation set."""
+
+    @model_validator(mode="after")
+    def _check_genome(self) -> Individual:
+        need = self.experiment.genome_length
+        if len(self.genome) != need:
+            raise ValueError(
+                f"genome has {len(self.genome)} genes, {self.experiment.architecture.describe()} needs {need}"
+            )
+        bad = [i for i, v in enumerate(self.genome) if not math.isfinite(v)]
+        if bad:
+            raise ValueError(f"genome has non-finite genes (first at index {bad[0]})")
+        return self
+
+    @property
+    def genome_array(self) -> np.ndarray:
+        """The genome as a float64 array (G,)."""
+        return np.asarray(self.genome, dtype=np.float64)
+
+
+def make_individual(experiment: Experiment, genome: np.ndarray, **fields: Any) -> Individual:
+    """Build an individual of ``experiment`` from a genome (G,)."""
+    return Individual(
+        experiment=experiment,
+        architecture_number=experiment.architecture.number,
+        genome=[float(v) for v in np.asarray(genome, dtype=np.float64)],
+        **fields,
+    )
+
+
+def atomic_write_text(path: Path | str, text: str) -> None:
+    """Write ``text`` to ``path`` atomically: a temporary file in the same folder, then rename."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def save_individual(individual: Individual, path: Path | str) -> Path:
+    """Write an individual file atomically; returns the path."""
+    path = Path(path)
+    atomic_write_text(path, individual.model_dump_json(indent=1) + "\n")
+    return path
+
+
+def _one_line(err: ValidationError) -> str:
+    e = err.errors()[0]
+    where = ".".join(str(p) for p in e["loc"]) or "document"
+    msg = e["msg"].removeprefix("Value error, ")
+    more = f" (and {err.error_count() - 1} more problems)" if err.error_count() > 1 else ""
+    return f"{where}: {msg}{more}"
+
+
+def parse_individual(text: str, source: str = "<string>") -> Individual:
+    """Parse an individual document; any problem is a MavError with one line naming ``source``."""
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise MavError(f"{source}: not valid JSON ({e.msg} at line {e.lineno} column {e.colno})") from None
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise MavError(f"{source}: not a mav individual file (no \"format\": \"{FORMAT}\")")
+    if data.get("version") != VERSION:
+        raise MavError(f"{source}: individual file version {data.get('version')!r} is not supported "
+                       f"(this mav reads version {VERSION})")
+    try:
+        return Individual.model_validate(data)
+    except ValidationError as e:
+        raise MavError(f"{source}: {_one_line(e)}") from None
+
+
+def load_individual(path: Path | str) -> Individual:
+    """Read an individual file (SPEC 9)."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise MavError(f"{path}: no such file") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise MavError(f"{path}: cannot read ({e})") from None
+    return parse_individual(text, str(path))

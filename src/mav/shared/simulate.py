@@ -1,0 +1,226 @@
+"""From configuration to kernel call: start conditions, parameters, results, fitness (SPEC 5, 6).
+
+The data flow: ``sample_starts`` draws the epochs once per generation (common random numbers for
+the whole population), ``simulate`` makes one batch-kernel call over (P individuals x E epochs x M
+MAVs), ``fitness`` applies equations 1 and 2.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from mav.shared import kernel as K
+from mav.shared.config import Architecture, Scenario
+from mav.shared.errors import MavError
+from mav.shared.network import layout
+
+
+@dataclass(frozen=True)
+class Starts:
+    """Start conditions of E epochs (SPEC 5): the same for every individual of a generation.
+
+    mav_pos (E, M, 3) GU; mav_azimuth_rad (E, M), heading f = (sin a, 0, cos a);
+    target_pos (E, 3) GU; target_seed (E,) uint64, the seed of each epoch's own target stream.
+    """
+
+    mav_pos: np.ndarray
+    mav_azimuth_rad: np.ndarray
+    target_pos: np.ndarray
+    target_seed: np.ndarray
+
+    @property
+    def n_epochs(self) -> int:
+        return self.mav_pos.shape[0]
+
+    def subset(self, idx) -> Starts:
+        """The epochs at ``idx`` (an index array or slice)."""
+        return Starts(self.mav_pos[idx], self.mav_azimuth_rad[idx], self.target_pos[idx], self.target_seed[idx])
+
+
+def sample_starts(scenario: Scenario, arch: Architecture, n_epochs: int, rng: np.random.Generator) -> Starts:
+    """Draw ``n_epochs`` start conditions (SPEC 5; SPEC 6.3 for teams)."""
+    w = scenario.world
+    size = np.array([w.size_x_gu, w.size_y_gu, w.size_z_gu])
+    m_lo, m_hi = scenario.start_margin_gu, size - scenario.start_margin_gu
+    t_pad = scenario.target_radius_gu + scenario.target_margin_gu
+    t_lo, t_hi = t_pad, size - t_pad
+    M = scenario.team_size
+    E = n_epochs
+    mav = np.empty((E, M, 3))
+    az = np.empty((E, M))
+    tgt = np.empty((E, 3))
+    todo = np.arange(E)
+    for _ in range(10_000):
+        n = todo.size
+        tgt[todo] = rng.uniform(t_lo, t_hi, size=(n, 3))
+        mav[todo] = rng.uniform(m_lo, m_hi, size=(n, M, 3))
+        az[todo] = rng.uniform(0.0, 2.0 * math.pi, size=(n, M))
+        if not arch.pitch:
+            # planar task: target and every MAV share one altitude (SPEC 5, 6.3)
+            y = mav[todo, 0, 1]
+            mav[todo, :, 1] = y[:, None]
+            tgt[todo, 1] = y
+        d = np.linalg.norm(mav[todo] - tgt[todo, None, :], axis=2)
+        todo = todo[(d < scenario.min_start_distance_gu).any(axis=1)]
+        if todo.size == 0:
+            break
+    else:
+        raise MavError(f"min_start_distance_gu {scenario.min_start_distance_gu} cannot be met in this box")
+    seeds = rng.integers(0, 2**63, size=E, dtype=np.int64).astype(np.uint64)
+    return Starts(mav, az, tgt, seeds)
+
+
+def flee_directions(planar: bool) -> np.ndarray:
+    """The 26 flee candidates of SPEC 6.2 as unit vectors (K, 3); the 8 horizontal ones if planar.
+
+    Order: straight up, straight down, then for elevations -45, 0, +45 degrees the azimuths
+    0, 45, ..., 315 degrees (x = cos(el) sin(az), y = sin(el), z = cos(el) cos(az)).
+    """
+    dirs = []
+    if not planar:
+        dirs += [(0.0, 1.0, 0.0), (0.0, -1.0, 0.0)]
+    for el_deg in ((0,) if planar else (-45, 0, 45)):
+        el = math.radians(el_deg)
+        for k in range(8):
+            a = math.radians(45 * k)
+            dirs.append((math.cos(el) * math.sin(a), math.sin(el), math.cos(el) * math.cos(a)))
+    return np.array(dirs, dtype=np.float64)
+
+
+@lru_cache(maxsize=64)
+def kernel_params(scenario: Scenario, arch: Architecture) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(iparams, fparams, flee_dirs) for the kernel, from the configuration."""
+    lay = layout(arch, scenario.n_inputs)
+    ip = np.zeros(K.N_IPARAMS, dtype=np.int64)
+    ip[K.I_KIND] = {"static": K.KIND_STATIC, "evasive": K.KIND_EVASIVE, "team": K.KIND_TEAM}[scenario.kind]
+    ip[K.I_TEAM] = scenario.team_size
+    ip[K.I_NIN] = lay.n_in
+    ip[K.I_NROT] = lay.n_rot
+    ip[K.I_NHID] = lay.n_hidden
+    ip[K.I_MEM] = lay.memory
+    ip[K.I_DISCRETE] = int(lay.discrete)
+    ip[K.I_PITCH] = int(arch.pitch)
+    ip[K.I_ROLL] = int(arch.roll)
+    ip[K.I_MAX_STEPS] = scenario.energy_steps
+    ip[K.I_DAMAGE_STEPS] = scenario.damage_duration_steps
+    fp = np.zeros(K.N_FPARAMS, dtype=np.float64)
+    w = scenario.world
+    fp[K.F_SX], fp[K.F_SY], fp[K.F_SZ] = w.size_x_gu, w.size_y_gu, w.size_z_gu
+    fp[K.F_DIAG] = w.diagonal_gu
+    fp[K.F_RADIUS] = scenario.target_radius_gu
+    fp[K.F_SPEED] = scenario.speed_gu_per_step
+    fp[K.F_MAXROT_RAD] = math.radians(scenario.max_rotation_deg)
+    fp[K.F_COUPLING] = scenario.yaw_roll_coupling
+    fp[K.F_DEADBAND_RAD] = math.radians(scenario.deadband_deg)
+    fp[K.F_TAN_DEADBAND] = math.tan(math.radians(scenario.deadband_deg))
+    fp[K.F_TARGET_SPEED] = scenario.target_speed_gu_per_step
+    fp[K.F_DETECT_RADIUS] = scenario.detection_radius_gu
+    fp[K.F_DETECT_PROB] = scenario.detection_probability
+    fp[K.F_TEAM_RADIUS] = scenario.teammate_radius_gu
+    for arr in (ip, fp):
+        arr.setflags(write=False)
+    dirs = flee_directions(planar=not arch.pitch)
+    dirs.setflags(write=False)
+    return ip, fp, dirs
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """What one kernel call measured.
+
+    ending, d_start, d_end, steps: (P, E, M); outcome (FAIL / HALF_SUCCESS / SUCCESS), length
+    (steps the episode ran) and hits: (P, E).
+    """
+
+    ending: np.ndarray
+    d_start: np.ndarray
+    d_end: np.ndarray
+    steps: np.ndarray
+    outcome: np.ndarray
+    length: np.ndarray
+    hits: np.ndarray
+
+    @property
+    def agent_steps(self) -> int:
+        """MAV-steps simulated: one MAV advancing one step is one agent-step."""
+        return int(self.steps.sum())
+
+
+@dataclass(frozen=True)
+class Recording:
+    """Per-step state of recorded episodes (P*E of them, episode k = p * E + e).
+
+    mav (P*E, M, T+1, N_REC_MAV): position, forward, up, energy, flying, distance (kernel.R_*);
+    net (P*E, M, T+1, n_in + n_out): inputs, rotation outputs, end unit;
+    target (P*E, T+1, N_REC_TARGET): centre and state. Rows past ``length`` are unused.
+    """
+
+    mav: np.ndarray
+    net: np.ndarray
+    target: np.ndarray
+
+
+def _check_genomes(genomes: np.ndarray, scenario: Scenario, arch: Architecture) -> np.ndarray:
+    g = np.ascontiguousarray(genomes, dtype=np.float64)
+    if g.ndim == 1:
+        g = g[None, :]
+    need = layout(arch, scenario.n_inputs).genome_length
+    if g.ndim != 2 or g.shape[1] != need:
+        raise MavError(f"genome has {g.shape[-1]} genes, {arch.describe()} needs {need}")
+    return g
+
+
+def simulate(genomes: np.ndarray, scenario: Scenario, arch: Architecture, starts: Starts, *,
+             record: bool = False) -> tuple[BatchResult, Recording | None]:
+    """One batch-kernel call: every genome (P, G) on every epoch of ``starts``."""
+    g = _check_genomes(genomes, scenario, arch)
+    ip, fp, dirs = kernel_params(scenario, arch)
+    P, E, M = g.shape[0], starts.n_epochs, scenario.team_size
+    ip = ip.copy()
+    ip[K.I_NCHUNKS] = P * E  # one episode per parallel iteration: measured the best balance
+    if starts.mav_pos.shape[1] != M:
+        raise MavError(f"start conditions are for {starts.mav_pos.shape[1]} MAVs, the scenario has {M}")
+    ending = np.zeros((P, E, M), dtype=np.int8)
+    d_start = np.zeros((P, E, M))
+    d_end = np.zeros((P, E, M))
+    steps = np.zeros((P, E, M), dtype=np.int32)
+    outcome = np.zeros((P, E), dtype=np.int8)
+    length = np.zeros((P, E), dtype=np.int32)
+    hits = np.zeros((P, E), dtype=np.int32)
+    n_net = ip[K.I_NIN] + ip[K.I_NROT] + 1
+    if record:
+        T1 = scenario.energy_steps + 1
+        rec_mav = np.zeros((P * E, M, T1, K.N_REC_MAV))
+        rec_net = np.zeros((P * E, M, T1, n_net))
+        rec_target = np.zeros((P * E, T1, K.N_REC_TARGET))
+    else:
+        rec_mav = np.zeros((1, M, 1, K.N_REC_MAV))
+        rec_net = np.zeros((1, M, 1, n_net))
+        rec_target = np.zeros((1, 1, K.N_REC_TARGET))
+    K.run_batch(g, ip, fp, dirs, starts.mav_pos, starts.mav_azimuth_rad, starts.target_pos,
+                starts.target_seed, ending, d_start, d_end, steps, outcome, length, hits,
+                record, rec_mav, rec_net, rec_target)
+    result = BatchResult(ending, d_start, d_end, steps, outcome, length, hits)
+    return result, (Recording(rec_mav, rec_net, rec_target) if record else None)
+
+
+def alpha(result: BatchResult) -> np.ndarray:
+    """d_start - d_end per MAV (P, E, M); 0 for a MAV that left the box or ran out of energy."""
+    lost = (result.ending == K.LEFT_BOX) | (result.ending == K.OUT_OF_ENERGY)
+    return np.where(lost, 0.0, result.d_start - result.d_end)
+
+
+def fitness(result: BatchResult, scenario: Scenario) -> np.ndarray:
+    """Equation 1 (SPEC 6.1, 6.2) or equation 2 (SPEC 6.3) per individual (P,).
+
+    <alpha> is the mean over epochs (and team members); beta and gamma are counts of successful
+    and half-successful epochs (gamma is always 0 outside the team scenario).
+    """
+    a = alpha(result).mean(axis=(1, 2))
+    beta = (result.outcome == K.SUCCESS).sum(axis=1)
+    gamma = (result.outcome == K.HALF_SUCCESS).sum(axis=1)
+    return a + scenario.success_bonus * beta + scenario.half_success_bonus * gamma
