@@ -1,0 +1,328 @@
+"""Replay: re-simulate a saved individual with the batch kernel in recording mode (SPEC 9).
+
+The viewer never re-implements the model: ``Replay.build`` calls ``mav.shared.simulate.simulate``
+with ``record=True``, the very kernel evolution used, and cuts its recording into one
+``EpochReplay`` per epoch. The viser app, the HTML export and the Rerun export all read these
+arrays, so the three outputs show the same flights.
+
+Shapes use the shared alphabet: E epochs, M MAVs in a team, T steps of one epoch (rows 0..T).
+Row t is the state at the start of step t; the last row is the state after the epoch ended.
+Frames: world Y up; forward f, up u, right r = f x u (SPEC 2). The aircraft's body frame, for
+drawing, is x = forward, y = up, z = right, so ``world_from_body`` has columns (f, u, r).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+
+from mav.shared import kernel as K
+from mav.shared.config import Experiment
+from mav.shared.errors import MavError
+from mav.shared.evaluate import evaluation_starts, validation_starts
+from mav.shared.individual import Individual, load_individual
+from mav.shared.simulate import BatchResult, Starts, simulate
+
+DEFAULT_EPOCHS = 4
+"""Epochs replayed when the user asks for no number."""
+MAX_EPOCHS = 64
+"""More epochs than this are refused: a team recording is about 11 MB per epoch."""
+_BATCH = 8
+"""Epochs per recording kernel call (bounds the memory of the full-length recording buffers)."""
+
+OUTCOME_NAMES = ("fail", "half_success", "success")
+"""Names of kernel.FAIL, HALF_SUCCESS, SUCCESS."""
+
+
+def input_names(exp: Experiment) -> list[str]:
+    """Names of the network's sensor inputs (SPEC 3, 6.3)."""
+    names = ["psi", "theta", "phi", "distance"]
+    if exp.scenario.kind == "team":
+        names += ["damaged", "teammate"]
+    return names
+
+
+def output_names(exp: Experiment) -> list[str]:
+    """Names of the network's outputs: rotations (tanh), then the end unit (SPEC 4.1)."""
+    arch = exp.architecture
+    return ["yaw"] + (["pitch"] if arch.pitch else []) + (["roll"] if arch.roll else []) + ["end"]
+
+
+def world_from_body(fwd: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) with columns f, u, r = f x u: body (x fwd, y up, z right) to world."""
+    f = np.asarray(fwd, dtype=np.float64)
+    u = np.asarray(up, dtype=np.float64)
+    return np.stack([f, u, np.cross(f, u)], axis=-1)
+
+
+def quat_wxyz_from_frame(fwd: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """Unit quaternions (..., 4), w first, of ``world_from_body(fwd, up)``: the one frame conversion.
+
+    Shepperd's method, vectorised; the sign is chosen with w >= 0.
+    """
+    R = world_from_body(fwd, up)
+    m00, m11, m22 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
+    trace = m00 + m11 + m22
+    cands = np.stack([trace, m00, m11, m22], axis=-1)
+    k = np.argmax(cands, axis=-1)
+    q = np.empty(R.shape[:-2] + (4,))
+    # case w largest
+    s = np.sqrt(np.maximum(1.0 + trace, 1e-300)) * 2.0
+    qw = np.stack([0.25 * s, (R[..., 2, 1] - R[..., 1, 2]) / s, (R[..., 0, 2] - R[..., 2, 0]) / s,
+                   (R[..., 1, 0] - R[..., 0, 1]) / s], axis=-1)
+    s = np.sqrt(np.maximum(1.0 + m00 - m11 - m22, 1e-300)) * 2.0
+    qx = np.stack([(R[..., 2, 1] - R[..., 1, 2]) / s, 0.25 * s, (R[..., 0, 1] + R[..., 1, 0]) / s,
+                   (R[..., 0, 2] + R[..., 2, 0]) / s], axis=-1)
+    s = np.sqrt(np.maximum(1.0 - m00 + m11 - m22, 1e-300)) * 2.0
+    qy = np.stack([(R[..., 0, 2] - R[..., 2, 0]) / s, (R[..., 0, 1] + R[..., 1, 0]) / s, 0.25 * s,
+                   (R[..., 1, 2] + R[..., 2, 1]) / s], axis=-1)
+    s = np.sqrt(np.maximum(1.0 - m00 - m11 + m22, 1e-300)) * 2.0
+    qz = np.stack([(R[..., 1, 0] - R[..., 0, 1]) / s, (R[..., 0, 2] + R[..., 2, 0]) / s,
+                   (R[..., 1, 2] + R[..., 2, 1]) / s, 0.25 * s], axis=-1)
+    for i, cand in enumerate((qw, qx, qy, qz)):
+        sel = k == i
+        q[sel] = cand[sel]
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    return np.where(q[..., :1] < 0.0, -q, q)
+
+
+@dataclass(frozen=True)
+class EpochReplay:
+    """One recorded epoch, cut to its length T (rows 0..T).
+
+    pos_world, fwd_world, up_world (M, T+1, 3); energy, dist_gu (M, T+1); flying (M, T+1) bool;
+    net (M, T+1, n_in + n_out): inputs, tanh rotation outputs, end unit (0/1), zero once ended;
+    target_pos_world (T+1, 3); target_state (T+1,) bool (evasive: detected, team: damaged).
+    ending, end_step, d_start_gu, d_end_gu (M,); outcome (kernel.FAIL/HALF_SUCCESS/SUCCESS).
+    A MAV that ended before the epoch did keeps its final state in the rows after its end.
+    """
+
+    index: int
+    length: int
+    pos_world: np.ndarray
+    fwd_world: np.ndarray
+    up_world: np.ndarray
+    energy: np.ndarray
+    flying: np.ndarray
+    dist_gu: np.ndarray
+    net: np.ndarray
+    target_pos_world: np.ndarray
+    target_state: np.ndarray
+    ending: np.ndarray
+    end_step: np.ndarray
+    d_start_gu: np.ndarray
+    d_end_gu: np.ndarray
+    outcome: int
+
+    @property
+    def n_mavs(self) -> int:
+        return self.pos_world.shape[0]
+
+    @property
+    def n_steps(self) -> int:
+        """Rows of the epoch: length + 1."""
+        return self.length + 1
+
+    @cached_property
+    def quat_wxyz(self) -> np.ndarray:
+        """Attitude of every MAV at every row as world_from_body quaternions (M, T+1, 4), w first."""
+        return quat_wxyz_from_frame(self.fwd_world, self.up_world)
+
+    @property
+    def outcome_name(self) -> str:
+        return OUTCOME_NAMES[self.outcome]
+
+    def ending_name(self, m: int) -> str:
+        """How MAV m's epoch ended (kernel.ENDING_NAMES)."""
+        return K.ENDING_NAMES[int(self.ending[m])]
+
+    def status(self, m: int, t: int) -> str:
+        """MAV m at row t: 'flying', or how it ended once it has."""
+        return "flying" if t < self.end_step[m] or (
+            self.ending[m] == K.FLYING) else self.ending_name(m)
+
+    def target_moves(self) -> bool:
+        """The target's centre changes during the epoch (evasive scenario)."""
+        return bool(np.any(np.abs(self.target_pos_world - self.target_pos_world[0]) > 1e-9))
+
+
+def _cut_epoch(index: int, result: BatchResult, rec, k: int, e: int) -> EpochReplay:
+    """Epoch e (row k of the recording) of a kernel result, with ended MAVs' rows filled."""
+    T = int(result.length[0, e])
+    mav = rec.mav[k, :, : T + 1].copy()  # (M, T+1, 12)
+    net = rec.net[k, :, : T + 1].copy()
+    tgt = rec.target[k, : T + 1].copy()
+    flying = mav[:, :, K.R_FLYING] > 0.5
+    M = mav.shape[0]
+    for m in range(M):
+        # the kernel records a MAV only while it flies, and every MAV once more in the last row;
+        # rows in between (after it ended) hold its final state
+        rows = np.flatnonzero(flying[m, :T])
+        last = int(rows[-1]) if rows.size else -1
+        if last + 1 < T:
+            mav[m, last + 1 : T] = mav[m, T]
+            net[m, last + 1 : T] = 0.0
+    steps = result.steps[0, e].astype(np.int64)
+    return EpochReplay(
+        index=index,
+        length=T,
+        pos_world=np.ascontiguousarray(mav[:, :, K.R_POS : K.R_POS + 3]),
+        fwd_world=np.ascontiguousarray(mav[:, :, K.R_FWD : K.R_FWD + 3]),
+        up_world=np.ascontiguousarray(mav[:, :, K.R_UP : K.R_UP + 3]),
+        energy=mav[:, :, K.R_ENERGY].copy(),
+        flying=mav[:, :, K.R_FLYING] > 0.5,
+        dist_gu=mav[:, :, K.R_DIST].copy(),
+        net=net,
+        target_pos_world=np.ascontiguousarray(tgt[:, :3]),
+        target_state=tgt[:, 3] > 0.5,
+        ending=result.ending[0, e].copy(),
+        end_step=steps,
+        d_start_gu=result.d_start[0, e].copy(),
+        d_end_gu=result.d_end[0, e].copy(),
+        outcome=int(result.outcome[0, e]),
+    )
+
+
+def _concat(results: list[BatchResult]) -> BatchResult:
+    return BatchResult(*(np.concatenate([getattr(r, f) for r in results], axis=1)
+                         for f in ("ending", "d_start", "d_end", "steps", "outcome", "length", "hits")))
+
+
+@dataclass(frozen=True)
+class Replay:
+    """An individual re-flown on E epochs: the kernel's result (P = 1) and one EpochReplay per epoch."""
+
+    individual: Individual
+    starts: Starts
+    result: BatchResult
+    epochs: list[EpochReplay]
+    label: str = ""
+
+    @property
+    def experiment(self) -> Experiment:
+        return self.individual.experiment
+
+    @property
+    def input_names(self) -> list[str]:
+        return input_names(self.experiment)
+
+    @property
+    def output_names(self) -> list[str]:
+        return output_names(self.experiment)
+
+    @property
+    def successes(self) -> int:
+        return int((self.result.outcome[0] == K.SUCCESS).sum())
+
+    @property
+    def half_successes(self) -> int:
+        return int((self.result.outcome[0] == K.HALF_SUCCESS).sum())
+
+    def ending_counts(self) -> dict[str, int]:
+        """MAV endings over all epochs, by kernel.ENDING_NAMES."""
+        counts = np.bincount(self.result.ending[0].ravel(), minlength=len(K.ENDING_NAMES))
+        return {name: int(c) for name, c in zip(K.ENDING_NAMES, counts, strict=True)}
+
+    def summary(self) -> str:
+        """One line: what was replayed and how it went."""
+        exp = self.experiment
+        n = len(self.epochs)
+        half = f", {self.half_successes} half" if exp.scenario.kind == "team" else ""
+        return (f"{exp.scenario.kind} scenario, {exp.architecture.describe()}, generation "
+                f"{self.individual.generation}: {self.successes}/{n} epochs successful{half}")
+
+    @classmethod
+    def build(cls, individual: Individual, starts: Starts, *, label: str = "") -> Replay:
+        """Fly ``individual`` on every epoch of ``starts`` with the recording kernel."""
+        exp = individual.experiment
+        E = starts.n_epochs
+        if E < 1:
+            raise MavError("no epochs to replay")
+        if E > MAX_EPOCHS:
+            raise MavError(f"{E} epochs asked, a replay holds at most {MAX_EPOCHS}")
+        genome = individual.genome_array
+        results, epochs = [], []
+        for lo in range(0, E, _BATCH):
+            sub = starts.subset(slice(lo, min(E, lo + _BATCH)))
+            res, rec = simulate(genome, exp.scenario, exp.architecture, sub, record=True)
+            results.append(res)
+            for e in range(sub.n_epochs):
+                epochs.append(_cut_epoch(lo + e, res, rec, e, e))
+            del rec
+        return cls(individual=individual, starts=starts, result=_concat(results), epochs=epochs,
+                   label=label)
+
+
+def choose_starts(exp: Experiment, *, epochs: int | None = None, seed: int | None = None) -> Starts:
+    """The epochs to replay: the first ``epochs`` of the run's validation set, or, with ``seed``,
+    ``epochs`` fresh ones (``evaluation_starts``). Default: DEFAULT_EPOCHS."""
+    n = DEFAULT_EPOCHS if epochs is None else epochs
+    if n < 1:
+        raise MavError(f"--epochs must be at least 1 (got {n})")
+    if n > MAX_EPOCHS:
+        raise MavError(f"--epochs {n}: a replay holds at most {MAX_EPOCHS} epochs")
+    if seed is not None:
+        if seed < 0:
+            raise MavError(f"--seed must be non-negative (got {seed})")
+        return evaluation_starts(exp, epochs=n, seed=seed)
+    if n > exp.validation_epochs:
+        raise MavError(f"--epochs {n}: the run's validation set has only {exp.validation_epochs} epochs "
+                       "(give --seed for fresh ones)")
+    return validation_starts(exp).subset(slice(0, n))
+
+
+@dataclass(frozen=True)
+class Source:
+    """What the user pointed at: one individual file, or a run directory with its generation-bests.
+
+    ``choices`` maps a label ("champion", "generation 25", ...) to an individual file, in display
+    order; ``default`` is the label shown first.
+    """
+
+    path: Path
+    choices: dict[str, Path]
+    default: str
+
+    @property
+    def is_run(self) -> bool:
+        return self.path.is_dir()
+
+    def load(self, label: str | None = None) -> Individual:
+        """The individual behind ``label`` (default: ``default``)."""
+        label = self.default if label is None else label
+        if label not in self.choices:
+            raise MavError(f"{self.path}: no individual {label!r}")
+        return load_individual(self.choices[label])
+
+
+def generation_label(generation: int) -> str:
+    return f"generation {generation}"
+
+
+def open_source(path: Path | str) -> Source:
+    """An individual file, or a run directory (champion.json and bests/gen_NNNNNN.json)."""
+    path = Path(path)
+    if not path.exists():
+        raise MavError(f"{path}: no such file or directory")
+    if path.is_file():
+        return Source(path=path, choices={path.stem: path}, default=path.stem)
+    choices: dict[str, Path] = {}
+    champion = path / "champion.json"
+    bests = sorted((path / "bests").glob("gen_*.json")) if (path / "bests").is_dir() else []
+    for b in bests:
+        try:
+            gen = int(b.stem.removeprefix("gen_"))
+        except ValueError:
+            continue
+        choices[generation_label(gen)] = b
+    if champion.is_file():
+        choices = {"champion": champion, **choices}
+        default = "champion"
+    elif choices:
+        default = list(choices)[-1]
+    else:
+        raise MavError(f"{path}: not a run directory (no champion.json and no bests/gen_*.json)")
+    return Source(path=path, choices=choices, default=default)

@@ -1,0 +1,52 @@
+"""Shared test helpers: hand-built controllers and start conditions."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from mav.shared.config import Architecture
+from mav.shared.network import layout
+from mav.shared.simulate import Starts
+
+
+def pursuit_genome(arch: Architecture, n_inputs: int = 4, gain: float = 5.0, fire: bool = True) -> np.ndarray:
+    """A hand-designed controller (no hidden layer, no memory): steer towards the target, level the
+    wings, fire when within the target radius (discrete distance input)."""
+    lay = layout(arch, n_inputs)
+    assert lay.n_hidden == 0 and lay.n_mem == 0
+    W = np.zeros((lay.n_out, lay.n_in))
+    b = np.zeros(lay.n_out)
+    W[0, 0] = gain
+    if arch.pitch:
+        W[1, 1] = gain
+    if arch.roll:
+        W[2, 2] = -gain
+    if fire:
+        W[lay.n_rot, 3] = 10.0
+        b[lay.n_rot] = -5.0
+    else:
+        b[lay.n_rot] = -1.0
+    return np.concatenate([W.ravel(), b])
+
+
+def constant_genome(arch: Architecture, n_inputs: int, rotations: tuple[float, ...], fire: bool) -> np.ndarray:
+    """A controller whose activations are constant biases: rotation outputs tanh(bias)."""
+    lay = layout(arch, n_inputs)
+    assert lay.n_hidden == 0 and lay.n_mem == 0
+    W = np.zeros((lay.n_out, lay.n_in))
+    b = np.zeros(lay.n_out)
+    for i, v in enumerate(rotations):
+        b[i] = math.atanh(v)
+    b[lay.n_rot] = 1.0 if fire else -1.0
+    return np.concatenate([W.ravel(), b])
+
+
+def starts(mav_pos, azimuth_deg, target_pos, seed: int = 0) -> Starts:
+    """Hand-built start conditions: mav_pos (E, M, 3), azimuth_deg (E, M), target_pos (E, 3)."""
+    mp = np.asarray(mav_pos, dtype=np.float64)
+    az = np.radians(np.asarray(azimuth_deg, dtype=np.float64))
+    tp = np.asarray(target_pos, dtype=np.float64)
+    E = mp.shape[0]
+    return Starts(mp, az, tp, (np.arange(E, dtype=np.uint64) + np.uint64(seed)) * np.uint64(7919))

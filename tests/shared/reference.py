@@ -1,0 +1,93 @@
+"""A small, readable, slow reference of one single-MAV epoch (SPEC 2-6.2), for tests only.
+
+Independent of the kernel's implementation choices: rotations by Rodrigues matrices, angles by
+atan2 with explicit wrapping, the network by ``ReferenceNetwork``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from mav.shared.config import Architecture, Scenario
+from mav.shared.kernel import epoch_uniform
+from mav.shared.network import ReferenceNetwork, layout
+from mav.shared.simulate import flee_directions
+
+
+def _rot(axis, angle):
+    axis = axis / np.linalg.norm(axis)
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * (k @ k)
+
+
+def _wrap_deg(a):
+    a = (a + 180.0) % 360.0 - 180.0
+    return 180.0 if a == -180.0 else a
+
+
+def _inputs(p, f, u, r, target, sc: Scenario, discrete: bool):
+    t = target - p
+    d = float(np.linalg.norm(t))
+    fh, th = np.array([f[0], 0, f[2]]), np.array([t[0], 0, t[2]])
+    if np.linalg.norm(fh) < 1e-12 or np.linalg.norm(th) < 1e-12:
+        psi = 0.0
+    else:
+        # angle from fh to th, positive towards the right wing (clockwise seen from above)
+        psi = _wrap_deg(math.degrees(math.atan2(fh[0] * th[2] - fh[2] * th[0], fh @ th)))
+    elev = lambda v: math.degrees(math.atan2(v[1], math.hypot(v[0], v[2])))  # noqa: E731
+    theta = _wrap_deg(elev(t) - elev(f))
+    phi = _wrap_deg(math.degrees(math.atan2(-r[1], u[1])))
+    if discrete:
+        enc = lambda a: 0.0 if abs(a) <= sc.deadband_deg else math.copysign(1.0, a)  # noqa: E731
+        return np.array([enc(psi), enc(theta), enc(phi), 1.0 if d <= sc.target_radius_gu else 0.0]), d
+    return np.array([psi / 180, theta / 180, phi / 180, d / sc.world.diagonal_gu]), d
+
+
+def reference_epoch(genome, sc: Scenario, arch: Architecture, mav_pos, azimuth_rad, target_pos, seed, steps):
+    """Positions (T+1, 3) of the first ``steps`` steps (or until the epoch ends), and the ending."""
+    net = ReferenceNetwork(genome, layout(arch, sc.n_inputs))
+    p = np.array(mav_pos, dtype=float)
+    f = np.array([math.sin(azimuth_rad), 0.0, math.cos(azimuth_rad)])
+    u = np.array([0.0, 1.0, 0.0])
+    r = np.cross(f, u)
+    target = np.array(target_pos, dtype=float)
+    box = np.array([sc.world.size_x_gu, sc.world.size_y_gu, sc.world.size_z_gu])
+    dirs = flee_directions(planar=not arch.pitch)
+    detected = False
+    maxrot = math.radians(sc.max_rotation_deg)
+    out = [p.copy()]
+    targets = []  # row t: the target the MAV senses in step t (after the target's own move)
+    for t in range(min(steps, sc.energy_steps)):
+        if sc.kind == "evasive":
+            if detected:
+                cands = [target + sc.target_speed_gu_per_step * d for d in dirs]
+                cands = [c for c in cands if np.all(c >= 0) and np.all(c <= box)]
+                if cands:
+                    target = max(cands, key=lambda c: float(np.sum((c - p) ** 2)))
+            if np.linalg.norm(p - target) > sc.detection_radius_gu:
+                detected = False
+            elif not detected:
+                detected = epoch_uniform(np.uint64(seed), t) < sc.detection_probability
+        targets.append(target.copy())
+        x, d = _inputs(p, f, u, r, target, sc, arch.input == "discrete")
+        rot, end = net.step(x)
+        if end:
+            return np.array(out), np.array(targets), ("success" if d <= sc.target_radius_gu else "fired_away")
+        yaw = rot[0] * maxrot
+        pitch = rot[1] * maxrot if arch.pitch else 0.0
+        roll = (rot[2] * maxrot + sc.yaw_roll_coupling * yaw) if arch.roll else 0.0
+        R = _rot(u, -yaw)  # positive yaw turns towards r = f x u, i.e. clockwise about u
+        f, r = R @ f, R @ r
+        R = _rot(r, pitch)  # positive pitch raises the nose: f towards u, about r
+        f, u = R @ f, R @ u
+        R = _rot(f, roll)  # positive roll lowers the right wing: r towards -u, about f
+        r, u = R @ r, R @ u
+        p = p + sc.speed_gu_per_step * f
+        out.append(p.copy())
+        if np.any(p < 0) or np.any(p > box):
+            return np.array(out), np.array(targets), "left_box"
+        if t + 1 >= sc.energy_steps:
+            return np.array(out), np.array(targets), "out_of_energy"
+    return np.array(out), np.array(targets), "still_flying"

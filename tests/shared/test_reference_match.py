@@ -1,0 +1,53 @@
+"""The kernel against the readable reference (tests/shared/reference.py), step by step."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mav.shared import kernel as K
+from mav.shared.config import Architecture, Scenario
+from mav.shared.network import genome_length
+from mav.shared.seeding import stream
+from mav.shared.simulate import sample_starts, simulate
+from tests.helpers import pursuit_genome
+from tests.shared.reference import reference_epoch
+
+# Long enough for real flights; short enough that rounding differences (1e-13) have not been
+# amplified by a discontinuous input (a target crossing +-180 degrees behind the MAV).
+STEPS = 200
+
+
+def _compare(sc, arch, genomes, n_epochs=6):
+    st = sample_starts(sc, arch, n_epochs, stream(11, 2))
+    res, rec = simulate(genomes, sc, arch, st, record=True)
+    E = st.n_epochs
+    for p in range(genomes.shape[0]):
+        for e in range(E):
+            ref_pos, ref_tgt, ref_end = reference_epoch(genomes[p], sc, arch, st.mav_pos[e, 0], st.mav_azimuth_rad[e, 0],
+                                                        st.target_pos[e], st.target_seed[e], STEPS)
+            n = len(ref_pos)
+            k = rec.mav[p * E + e, 0, :n, K.R_POS : K.R_POS + 3]
+            assert np.allclose(k, ref_pos, atol=1e-6), (p, e)
+            if ref_end != "still_flying":
+                assert K.ENDING_NAMES[res.ending[p, e, 0]] == ref_end
+            if sc.kind == "evasive":
+                assert np.allclose(rec.target[p * E + e, : len(ref_tgt), :3], ref_tgt, atol=1e-6)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 5, 6, 11, 14, 17, 23])
+def test_kernel_matches_reference_on_random_genomes(n):
+    arch = Architecture.from_number(n)
+    sc = Scenario()
+    rng = np.random.default_rng(n)
+    g = rng.uniform(-3, 3, (4, genome_length(arch, 4)))
+    g[:, -1] = -30.0  # keep the end unit quiet so the epochs are long enough to compare
+    _compare(sc, arch, g)
+
+
+@pytest.mark.parametrize("kind", ["static", "evasive"])
+@pytest.mark.parametrize("n", [1, 3, 5])
+def test_kernel_matches_reference_on_pursuit(kind, n):
+    arch = Architecture.from_number(n)
+    sc = Scenario(kind=kind, target_speed_fraction=0.5)
+    _compare(sc, arch, pursuit_genome(arch)[None, :])
