@@ -8,7 +8,7 @@ import typer
 
 from mav.evolver import cli as evolver_cli
 from mav.evolver import study_cli
-from mav.shared.errors import MavError
+from mav.shared.errors import MavError, one_line_errors
 from mav.viewer import cli as viewer_cli
 
 
@@ -33,6 +33,8 @@ app = _App(
 evolver_cli.register(app)
 viewer_cli.register(app)
 study_cli.register(app)
+for _info in app.registered_commands:  # every command reports user errors as one line
+    _info.callback = one_line_errors(_info.callback)
 
 
 def main() -> None:

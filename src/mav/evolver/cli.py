@@ -14,7 +14,8 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
 from mav.evolver.experiment_options import build_experiment, read_config_file
-from mav.evolver.run import CHAMPION, Progress as GenProgress, evolve, load_run_config
+from mav.evolver.run import CHAMPION, default_run_dir, evolve, load_run_config, prepare_run_dir
+from mav.evolver.run import Progress as GenProgress
 from mav.shared.errors import MavError
 
 console = Console(stderr=True)
@@ -104,7 +105,8 @@ def evolve_command(
     else:
         base = read_config_file(config) if config is not None else None
         exp = build_experiment(base, arch=arch, **overrides)
-        run_dir = out
+        run_dir = out if out is not None else default_run_dir(exp)
+        prepare_run_dir(run_dir)
     flag = _StopFlag()
     flag.install()
     rr_log = None

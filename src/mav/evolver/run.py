@@ -75,7 +75,8 @@ class RunResult:
         return self.run_dir / CHAMPION
 
 
-def _make_run_dir(out: Path) -> None:
+def prepare_run_dir(out: Path) -> None:
+    """Create a new run directory; refuse one that holds a run or cannot be written."""
     if (out / CONFIG).exists():
         raise MavError(f"{out} already holds a run: use --resume {out} or choose another --out")
     try:
@@ -175,7 +176,7 @@ def evolve(exp: Experiment, out: Path | str | None = None, *, resume: bool = Fal
         wall0, kernel_s, agent_steps = float(ck["wall_s"]), float(ck["kernel_s"]), int(ck["agent_steps"])
         atomic_write_text(run_dir / CONFIG, exp.model_dump_json(indent=1) + "\n")
     else:
-        _make_run_dir(run_dir)
+        prepare_run_dir(run_dir)
         atomic_write_text(run_dir / CONFIG, exp.model_dump_json(indent=1) + "\n")
         state = GA.initial(exp.ga, exp.genome_length, exp.seed)
         history = []

@@ -1,0 +1,143 @@
+"""The command line: bad input gives one clear line and a non-zero exit; nothing is overwritten."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from mav.cli import app
+from mav.evolver.run import evolve
+from mav.shared.config import Architecture, Experiment
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def champion(tmp_path_factory) -> Path:
+    d = tmp_path_factory.mktemp("run") / "run"
+    evolve(Experiment(architecture=Architecture.from_number(1), generations=30, validation_epochs=40), d)
+    return d / "champion.json"
+
+
+def _fails(args, *needles):
+    r = runner.invoke(app, args)
+    assert r.exit_code != 0, r.output
+    assert r.exception is None or isinstance(r.exception, SystemExit), repr(r.exception)
+    text = r.output
+    assert "Traceback" not in text
+    lines = [ln for ln in text.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1, text
+    for n in needles:
+        assert n in text, text
+    return text
+
+
+def _doc(champion: Path) -> dict:
+    return json.loads(champion.read_text())
+
+
+def test_evaluate_reports_rates_intervals_and_endings(champion):
+    r = runner.invoke(app, ["evaluate", str(champion), "--epochs", "300", "--seed", "5", "--json"])
+    assert r.exit_code == 0, r.output
+    d = json.loads(r.stdout)
+    assert d["epochs"] == 300 and d["seed"] == 5
+    lo, hi = d["ci95"]
+    assert lo <= d["success_rate"] <= hi
+    assert sum(d["endings"].values()) == 300
+    assert d["endings"]["success"] == d["successes"]
+    r2 = runner.invoke(app, ["evaluate", str(champion)])
+    assert r2.exit_code == 0 and "validation set" in r2.stdout
+    v = _doc(champion)["validation"]
+    assert f"{100 * v['success_rate']:.1f}%" in r2.stdout
+
+
+def test_malformed_json(tmp_path, champion):
+    bad = tmp_path / "bad.json"
+    bad.write_text(champion.read_text()[:200])
+    _fails(["evaluate", str(bad)], "not valid JSON")
+
+
+def test_not_an_individual_and_wrong_version(tmp_path, champion):
+    p = tmp_path / "x.json"
+    p.write_text("[1, 2]")
+    _fails(["evaluate", str(p)], "not a mav individual file")
+    d = _doc(champion)
+    d["version"] = 99
+    p.write_text(json.dumps(d))
+    _fails(["evaluate", str(p)], "version 99 is not supported")
+
+
+def test_wrong_genome_length(tmp_path, champion):
+    d = _doc(champion)
+    d["genome"] = d["genome"][:-1]
+    p = tmp_path / "short.json"
+    p.write_text(json.dumps(d))
+    _fails(["evaluate", str(p)], "genome has 9 genes", "needs 10")
+
+
+def test_nan_genes(tmp_path, champion):
+    text = champion.read_text()
+    d = _doc(champion)
+    first = repr(d["genome"][0])
+    p = tmp_path / "nan.json"
+    p.write_text(text.replace(first, "NaN", 1))
+    _fails(["evaluate", str(p)], "non-finite")
+
+
+def test_missing_file(tmp_path):
+    _fails(["evaluate", str(tmp_path / "nope.json")], "no such file")
+
+
+def test_unknown_architecture_and_impossible_parameters(tmp_path):
+    _fails(["evolve", "--arch", "25", "--out", str(tmp_path / "a")], "unknown architecture 25")
+    _fails(["evolve", "--generations", "-3", "--out", str(tmp_path / "b")], "generations")
+    _fails(["evolve", "--population", "31", "--out", str(tmp_path / "c")], "population")
+    _fails(["evolve", "--scenario", "orbit", "--out", str(tmp_path / "d")], "scenario.kind")
+    _fails(["evolve", "--no-pitch", "--roll", "--out", str(tmp_path / "e")], "roll must also have pitch")
+    assert not any((tmp_path / n).exists() for n in "abcde")
+
+
+def test_unwritable_out(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("keep me")
+    _fails(["evolve", "--generations", "2", "--out", str(blocker / "run")], "cannot write the run directory")
+    assert blocker.read_text() == "keep me"
+
+
+def test_existing_run_is_not_overwritten(champion):
+    run_dir = champion.parent
+    before = champion.read_text()
+    _fails(["evolve", "--generations", "2", "--out", str(run_dir)], "already holds a run", "--resume")
+    assert champion.read_text() == before
+
+
+def test_config_file_errors(tmp_path):
+    p = tmp_path / "exp.toml"
+    p.write_text("generations = 5\n[ga]\npopulaton = 30\n")
+    _fails(["evolve", "--config", str(p), "--out", str(tmp_path / "r")], "ga.populaton")
+    p.write_text("generations = = 5\n")
+    _fails(["evolve", "--config", str(p), "--out", str(tmp_path / "r")], "cannot parse")
+
+
+def test_config_file_sets_every_field(tmp_path):
+    p = tmp_path / "exp.toml"
+    p.write_text('generations = 3\nseed = 9\nvalidation_epochs = 10\n[architecture]\npitch = false\nroll = false\n'
+                 '[scenario]\nkind = "evasive"\ntarget_speed_fraction = 0.25\ndetection_radius_gu = 40\n')
+    r = runner.invoke(app, ["evolve", "--config", str(p), "--out", str(tmp_path / "r"), "--quiet"])
+    assert r.exit_code == 0, r.output
+    cfg = json.loads((tmp_path / "r" / "config.json").read_text())
+    assert cfg["seed"] == 9 and cfg["scenario"]["kind"] == "evasive"
+    assert cfg["scenario"]["detection_radius_gu"] == 40 and cfg["architecture"]["pitch"] is False
+    assert cfg["scenario"]["speed_gu_per_step"] == 2.0 and cfg["ga"]["population"] == 30
+
+
+def test_resume_of_a_finished_run_can_extend_it(tmp_path):
+    out = tmp_path / "r"
+    assert runner.invoke(app, ["evolve", "--generations", "5", "--out", str(out), "--quiet"]).exit_code == 0
+    r = runner.invoke(app, ["evolve", "--resume", str(out), "--generations", "8", "--quiet"])
+    assert r.exit_code == 0, r.output
+    assert len((out / "history.csv").read_text().strip().splitlines()) == 1 + 8
+    _fails(["evolve", "--resume", str(out), "--seed", "3"], "changes nothing but --generations")
