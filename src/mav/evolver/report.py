@@ -1,0 +1,389 @@
+"""`mav report`: the paper's tables and figures rebuilt from a study directory (section III).
+
+Writes ``DIR/report/`` atomically (built in a temporary folder beside it, then renamed in place):
+
+- ``table2.md`` and ``table2.csv``: Table II, one row per group (scenario and grid parameters such
+  as the target speed) and architecture, over the finished seeds: average and max fitness, average
+  and max champion validation success, its standard deviation and both standard errors.
+  Fitness is the best generation fitness of each run's history (max of ``best_fitness``, measured
+  on that generation's ``epochs`` epochs); the champion's own generation fitness is a column too.
+- ``fig4_success_<group>.png``: validation success per architecture, mean over seeds with the
+  paper's standard-error bars (std / number of seeds, paper Fig. 4), and the max over seeds.
+- ``fig5_6_success_vs_speed_archNN.png``: evasive scenario, success against target speed, per
+  architecture (paper Figs. 5 and 6).
+- ``fig8_team_archNN.png``: team scenario, best and mean success and half-success per generation,
+  from the history (counts divided by the epochs per generation), averaged over seeds (paper Fig. 8).
+- ``fitness/<group>-archNN.png``: fitness curves, one line per run.
+- ``report.md``: all of the above, with the notes and the runs that did not finish.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+import shutil
+import uuid
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mav.evolver.run import CHAMPION, CONFIG, HISTORY, load_run_config
+from mav.evolver.study import MANIFEST, axis_token, load_manifest
+from mav.shared.config import Architecture, Experiment
+from mav.shared.errors import MavError
+from mav.shared.individual import atomic_write_text, load_individual
+
+REPORT = "report"
+TABLE_COLUMNS = [
+    "group", "scenario", "params", "architecture", "description", "seeds",
+    "fitness_avg", "fitness_max", "champion_fitness_avg", "success_avg", "success_max",
+    "success_sd", "success_se_paper", "success_se", "validation_epochs",
+]
+_NOT_AXES = ("grid", "group", "scenario", "architecture", "seed")
+_HIST_FLOATS = ["best_fitness", "mean_fitness", "best_successes", "mean_successes",
+                "best_half_successes", "mean_half_successes"]
+
+
+@dataclass
+class RunData:
+    """One finished run, as the report needs it."""
+
+    name: str
+    group: str
+    params: dict[str, Any]
+    exp: Experiment
+    success: float
+    champion_fitness: float
+    best_fitness: float
+    history: dict[str, np.ndarray]  # column -> (T,) over generations
+
+    @property
+    def arch(self) -> int:
+        return int(self.params["architecture"])
+
+
+@dataclass
+class Report:
+    """What ``build_report`` wrote."""
+
+    out_dir: Path
+    files: list[str]
+    runs_used: int
+    runs_missing: list[tuple[str, str]]
+
+
+def _read_history(path: Path) -> dict[str, np.ndarray]:
+    with path.open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        raise MavError(f"{path}: empty history")
+    out = {"generation": np.array([int(r["generation"]) for r in rows])}
+    for c in _HIST_FLOATS:
+        out[c] = np.array([float(r[c]) if r[c] != "" else math.nan for r in rows])
+    return out
+
+
+def _group_of(params: dict[str, Any]) -> str:
+    """Scenario plus the grid parameters other than architecture and seed, e.g. evasive-ts0.5."""
+    extra = [axis_token(k, v) for k, v in params.items() if k not in _NOT_AXES]
+    return "-".join([str(params.get("group") or params.get("scenario", "run")), *extra])
+
+
+def _runs_in(study_dir: Path) -> list[tuple[str, dict[str, Any], str, str | None]]:
+    """(name, params, status, error) of every run: from the manifest, or any run dirs found."""
+    if (study_dir / MANIFEST).exists():
+        doc = load_manifest(study_dir)
+        return [(r["name"], r["params"], r["status"], r.get("error")) for r in doc["runs"]]
+    found = []
+    for d in sorted(p for p in study_dir.iterdir() if (p / CONFIG).exists()):
+        exp = load_run_config(d)
+        params = {"scenario": exp.scenario.kind, "architecture": exp.architecture.number, "seed": exp.seed}
+        if exp.scenario.kind == "evasive":
+            params["target_speed_fraction"] = exp.scenario.target_speed_fraction
+        status = "finished" if (d / CHAMPION).exists() else "unfinished"
+        found.append((d.name, params, status, None))
+    if not found:
+        raise MavError(f"{study_dir} is not a study directory (no {MANIFEST} and no run directories)")
+    return found
+
+
+def load_runs(study_dir: Path | str) -> tuple[list[RunData], list[tuple[str, str]]]:
+    """The finished runs of a study directory, and (name, why) of those left out."""
+    study_dir = Path(study_dir)
+    if not study_dir.is_dir():
+        raise MavError(f"{study_dir}: no such directory")
+    data, missing = [], []
+    for name, params, status, error in _runs_in(study_dir):
+        run_dir = study_dir / name
+        if status != "finished" or params.get("architecture") is None:
+            missing.append((name, f"{status}" + (f": {error}" if error else "")))
+            continue
+        try:
+            exp = load_run_config(run_dir)
+            champ = load_individual(run_dir / CHAMPION)
+            hist = _read_history(run_dir / HISTORY)
+        except (MavError, OSError, KeyError, ValueError) as e:
+            missing.append((name, f"unreadable: {e}"))
+            continue
+        if champ.validation is None:
+            missing.append((name, "champion has no validation figures"))
+            continue
+        data.append(RunData(name, _group_of(params), params, exp, champ.validation.success_rate,
+                            float(champ.fitness if champ.fitness is not None else math.nan),
+                            float(np.nanmax(hist["best_fitness"])), hist))
+    return data, missing
+
+
+def _stats(values: list[float]) -> dict[str, float]:
+    a = np.asarray(values, dtype=float)
+    n = a.size
+    sd = float(a.std(ddof=1)) if n > 1 else 0.0
+    return {"avg": float(a.mean()), "max": float(a.max()), "sd": sd,
+            "se_paper": sd / n, "se": sd / math.sqrt(n)}
+
+
+def table_rows(runs: list[RunData]) -> list[dict[str, Any]]:
+    """Table II rows: one per (group, architecture), in group then architecture order."""
+    by: dict[tuple[str, int], list[RunData]] = {}
+    for r in runs:
+        by.setdefault((r.group, r.arch), []).append(r)
+    rows = []
+    for (group, arch), rs in sorted(by.items(), key=lambda kv: (_group_sort(kv[0][0], kv[1]), kv[0][1])):
+        fit = _stats([r.best_fitness for r in rs])
+        succ = _stats([r.success for r in rs])
+        extra = {k: v for k, v in rs[0].params.items() if k not in _NOT_AXES}
+        rows.append({
+            "group": group, "scenario": rs[0].exp.scenario.kind,
+            "params": " ".join(f"{k}={v}" for k, v in extra.items()),
+            "architecture": arch, "description": Architecture.from_number(arch).describe().split(": ", 1)[-1],
+            "seeds": len(rs), "fitness_avg": fit["avg"], "fitness_max": fit["max"],
+            "champion_fitness_avg": float(np.nanmean([r.champion_fitness for r in rs])),
+            "success_avg": succ["avg"], "success_max": succ["max"], "success_sd": succ["sd"],
+            "success_se_paper": succ["se_paper"], "success_se": succ["se"],
+            "validation_epochs": rs[0].exp.validation_epochs,
+        })
+    return rows
+
+
+def _group_sort(group: str, rs: list[RunData]) -> tuple:
+    p = rs[0].params
+    return (p.get("scenario", ""), tuple(str(v) if not isinstance(v, (int, float)) else f"{float(v):020.6f}"
+                                         for k, v in p.items() if k not in _NOT_AXES))
+
+
+def _table_csv(rows: list[dict[str, Any]]) -> str:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, TABLE_COLUMNS, lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in r.items()})
+    return buf.getvalue()
+
+
+def _table_md(rows: list[dict[str, Any]]) -> str:
+    head = ("| group | arch | description | seeds | avg fitness | max fitness | avg success | "
+            "max success | SE (std/n) |")
+    lines = [head, "|" + "---|" * 9]
+    for r in rows:
+        lines.append(f"| {r['group']} | {r['architecture']} | {r['description']} | {r['seeds']} | "
+                     f"{r['fitness_avg']:.1f} | {r['fitness_max']:.1f} | {100 * r['success_avg']:.1f}% | "
+                     f"{100 * r['success_max']:.1f}% | {100 * r['success_se_paper']:.2f} |")
+    return "\n".join(lines) + "\n"
+
+
+# ----------------------------------------------------------------------------- figures
+
+
+def _figure(w: float = 7.0, h: float = 4.0):
+    from matplotlib.figure import Figure  # Agg canvas, no pyplot state
+
+    fig = Figure(figsize=(w, h), dpi=110)
+    return fig, fig.add_subplot(1, 1, 1)
+
+
+def _fig4(path: Path, group: str, rows: list[dict[str, Any]]) -> None:
+    fig, ax = _figure(max(5.0, 0.45 * len(rows) + 2), 4.0)
+    x = np.arange(len(rows))
+    avg = np.array([100 * r["success_avg"] for r in rows])
+    se = np.array([100 * r["success_se_paper"] for r in rows])
+    mx = np.array([100 * r["success_max"] for r in rows])
+    ax.bar(x, avg, yerr=se, capsize=3, color="#4c78a8", label="mean over seeds ± SE (std / seeds)")
+    ax.plot(x, mx, "o", color="#e45756", label="max over seeds")
+    ax.set_xticks(x, [str(r["architecture"]) for r in rows])
+    ax.set_xlabel("architecture")
+    ax.set_ylabel("champion validation success (%)")
+    ax.set_ylim(0, 105)
+    n = sorted({r["seeds"] for r in rows})
+    ax.set_title(f"{group}: success per architecture (seeds: {', '.join(map(str, n))})", fontsize=10)
+    ax.legend(fontsize=8, loc="upper right")
+    fig.tight_layout()
+    fig.savefig(path)
+
+
+def _fig5_6(path: Path, arch: int, runs: list[RunData]) -> None:
+    by: dict[float, list[float]] = {}
+    for r in runs:
+        by.setdefault(float(r.exp.scenario.target_speed_fraction), []).append(r.success)
+    speeds = sorted(by)
+    st = [_stats(by[s]) for s in speeds]
+    fig, ax = _figure(6.0, 4.0)
+    ax.errorbar(speeds, [100 * s["avg"] for s in st], yerr=[100 * s["se_paper"] for s in st], marker="o",
+                capsize=3, label="mean over seeds ± SE (std / seeds)")
+    ax.plot(speeds, [100 * s["max"] for s in st], "s--", label="max over seeds")
+    ax.set_xticks(speeds, [_speed_label(s) for s in speeds])
+    ax.set_xlabel("target speed Ts / Ms")
+    ax.set_ylabel("champion validation success (%)")
+    ax.set_ylim(0, 105)
+    ax.set_title(f"evasive target, architecture {arch} ({len(runs)} runs)", fontsize=10)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+
+
+def _speed_label(s: float) -> str:
+    for d in range(1, 11):
+        if abs(s * d - round(s * d)) < 1e-3 and round(s * d) >= 1:
+            n = round(s * d)
+            return "1" if n == d else f"{n}/{d}"
+    return f"{s:.3g}"
+
+
+def _smooth(y: np.ndarray, w: int) -> np.ndarray:
+    if w <= 1 or y.size < w:
+        return y
+    k = np.ones(w) / w
+    return np.convolve(np.nan_to_num(y), k, mode="valid")
+
+
+def _mean_curves(runs: list[RunData], col: str) -> np.ndarray:
+    T = min(r.history[col].size for r in runs)
+    return np.nanmean(np.stack([r.history[col][:T] for r in runs]), axis=0)
+
+
+def _fig8(path: Path, arch: int, runs: list[RunData]) -> None:
+    epochs = runs[0].exp.epochs
+    T = min(r.history["generation"].size for r in runs)
+    w = max(1, T // 100)
+    fig, ax = _figure(7.0, 4.0)
+    for col, label, style in (("best_successes", "success, best team", "-"),
+                              ("mean_successes", "success, average team", "--"),
+                              ("best_half_successes", "half-success, best team", "-"),
+                              ("mean_half_successes", "half-success, average team", "--")):
+        y = 100 * _smooth(_mean_curves(runs, col), w) / epochs
+        x = np.arange(y.size) + (w - 1) / 2
+        ax.plot(x, y, style, label=label)
+    ax.set_xlabel("generation")
+    ax.set_ylabel(f"% of the {epochs} epochs per generation")
+    ax.set_ylim(0, 105)
+    ax.set_title(f"team scenario, architecture {arch}: mean over {len(runs)} seeds"
+                 + (f", moving average of {w} generations" if w > 1 else ""), fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+
+
+def _fitness_fig(path: Path, group: str, arch: int, runs: list[RunData]) -> None:
+    fig, ax = _figure(7.0, 4.0)
+    for r in sorted(runs, key=lambda r: r.params["seed"]):
+        ax.plot(r.history["generation"], r.history["best_fitness"], lw=0.8, alpha=0.8,
+                label=f"seed {r.params['seed']} best")
+    T = min(r.history["generation"].size for r in runs)
+    ax.plot(np.arange(T), _mean_curves(runs, "mean_fitness"), "k--", lw=1.2, label="population mean (avg of seeds)")
+    ax.set_xlabel("generation")
+    ax.set_ylabel("fitness (equation 1 or 2)")
+    ax.set_title(f"{group}, architecture {arch}: fitness per run", fontsize=10)
+    if len(runs) <= 12:
+        ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(path)
+
+
+# ----------------------------------------------------------------------------- the report
+
+
+def _markdown(study_dir: Path, rows, figures: list[str], runs: list[RunData], missing) -> str:
+    title = study_dir.name
+    if (study_dir / MANIFEST).exists():
+        title = load_manifest(study_dir).get("study", title)
+    val = sorted({r.exp.validation_epochs for r in runs})
+    parts = [f"# Study {title}: report\n",
+             f"{len(runs)} finished runs used" + (f", {len(missing)} left out (listed below)" if missing else "") + ".\n",
+             "## Table II\n",
+             "Per group and architecture, over the finished seeds. **Fitness** is each run's best generation "
+             "fitness in its history (max of `best_fitness`, equation 1 or 2 on that generation's epochs), "
+             "then averaged or maxed over seeds. **Success** is the champion's success rate on the run's fixed "
+             f"validation set ({', '.join(map(str, val))} epochs; SPEC 8). **SE (std/n)** is the paper's standard "
+             "error: the sample standard deviation over seeds divided by the number of seeds (Fig. 4); "
+             "`table2.csv` also has the usual std/sqrt(n) as `success_se`.\n",
+             _table_md(rows), "\n## Figures\n"]
+    parts += [f"![{f}]({f})\n" for f in figures]
+    if missing:
+        parts.append("\n## Runs left out\n")
+        parts += [f"- `{n}`: {why}" for n, why in missing]
+        parts.append("")
+    return "\n".join(parts)
+
+
+def build_report(study_dir: Path | str) -> Report:
+    """Write ``study_dir/report/`` (tables, figures, report.md) from the finished runs."""
+    study_dir = Path(study_dir)
+    runs, missing = load_runs(study_dir)
+    if not runs:
+        why = f" ({missing[0][0]}: {missing[0][1]})" if missing else ""
+        raise MavError(f"{study_dir}: no finished runs to report on{why}")
+    tmp = study_dir / f".{REPORT}-{uuid.uuid4().hex[:8]}.tmp"
+    tmp.mkdir()
+    try:
+        files = _write_all(tmp, study_dir, runs, missing)
+        final = study_dir / REPORT
+        old = None
+        if final.exists():
+            old = study_dir / f".{REPORT}-{uuid.uuid4().hex[:8]}.old"
+            os.replace(final, old)
+        os.replace(tmp, final)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return Report(study_dir / REPORT, files, len(runs), missing)
+
+
+def _write_all(tmp: Path, study_dir: Path, runs: list[RunData], missing) -> list[str]:
+    rows = table_rows(runs)
+    atomic_write_text(tmp / "table2.csv", _table_csv(rows))
+    atomic_write_text(tmp / "table2.md", _table_md(rows))
+    figures: list[str] = []
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault(r["group"], []).append(r)
+    for group, grows in groups.items():
+        name = f"fig4_success_{group}.png"
+        _fig4(tmp / name, group, grows)
+        figures.append(name)
+    by_arch: dict[tuple[str, int], list[RunData]] = {}
+    for r in runs:
+        by_arch.setdefault((r.exp.scenario.kind, r.arch), []).append(r)
+    for (kind, arch), rs in sorted(by_arch.items()):
+        if kind == "evasive":
+            name = f"fig5_6_success_vs_speed_arch{arch:02d}.png"
+            _fig5_6(tmp / name, arch, rs)
+            figures.append(name)
+        if kind == "team":
+            name = f"fig8_team_arch{arch:02d}.png"
+            _fig8(tmp / name, arch, rs)
+            figures.append(name)
+    (tmp / "fitness").mkdir()
+    by_group_arch: dict[tuple[str, int], list[RunData]] = {}
+    for r in runs:
+        by_group_arch.setdefault((r.group, r.arch), []).append(r)
+    for (group, arch), rs in sorted(by_group_arch.items()):
+        name = f"fitness/{group}-arch{arch:02d}.png"
+        _fitness_fig(tmp / name, group, arch, rs)
+        figures.append(name)
+    atomic_write_text(tmp / "report.md", _markdown(study_dir, rows, figures, runs, missing))
+    return ["table2.csv", "table2.md", *figures, "report.md"]

@@ -1,0 +1,733 @@
+"""Studies: grids of runs on Dask (issue 5; the paper's simulations A, B and C, section III).
+
+A study file (TOML) names a base experiment and one or more grids; every combination of a grid's
+architectures, seeds and listed parameter values is one run with its own run directory
+``OUT/<run name>/`` (``mav.evolver.run``). ``run_study`` takes a Dask client, whatever cluster is
+behind it (a LocalCluster, an existing scheduler, SGE or SLURM jobs), and is resumable:
+
+- finished runs (checkpoint at the last generation, champion written) are skipped;
+- interrupted runs resume from their checkpoints (``evolve(..., resume=True)``);
+- a run that fails (a bad value in the grid, an error while running) is recorded with its error in
+  the manifest and does not stop the others; the next sweep tries it again.
+
+Tasks run ``run_task`` in-process on a worker with numba at 1 thread and return plain dicts; the
+study manifest ``OUT/study.json`` is JSON, written atomically after every change. Nothing is pickled
+to disk.
+
+Study file format::
+
+    name = "evasive-quick"            # letters, digits, . _ -
+    description = "..."               # optional
+    [experiment]                      # base fields of every run (any Experiment field)
+    generations = 100
+    validation_epochs = 100
+    scenario = { kind = "evasive" }
+    [[grid]]                          # one or more grids
+    architectures = [5, 11]           # Table I numbers (SPEC 4.1)
+    seeds = 3                         # 3 means seeds 0, 1, 2; or a list [0, 4, 7]
+    scenario = { target_speed_fraction = [0.2, 0.25, 0.5] }   # a list is an axis of the grid
+    # ga = { ... }, generations = ..., epochs = ..., name = "prefix": also allowed; lists are axes
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import os
+import re
+import socket
+import time
+import tomllib
+import traceback
+import uuid
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from mav.evolver.experiment_options import build_experiment
+from mav.evolver.run import BESTS, CHAMPION, CHECKPOINT, CONFIG, HISTORY, evolve, load_run_config
+from mav.shared.config import GA, Experiment, Scenario
+from mav.shared.errors import MavError
+from mav.shared.individual import atomic_write_text, load_individual
+
+MANIFEST = "study.json"
+STUDY_COPY = "study.toml"
+MANIFEST_FORMAT = "mav-study-manifest"
+LOCK = ".mav-run.lock"
+
+_NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
+_STUDY_KEYS = {"name", "description", "experiment", "grid"}
+_GRID_OWN_KEYS = {"name", "architectures", "seeds", "scenario", "ga"}
+# Experiment fields a grid may set directly (scalars or lists = axes); the rest are grid keys.
+_GRID_TOP_KEYS = set(Experiment.model_fields) - {"scenario", "architecture", "ga", "seed"}
+# Short names of axes in run names; other fields use their own name.
+_AXIS_SHORT = {"target_speed_fraction": "ts", "generations": "gens", "epochs": "ep",
+               "population": "pop", "mutation_probability": "pm", "mutation_range": "mr"}
+
+
+# ----------------------------------------------------------------------------- the study file
+
+
+@dataclass(frozen=True)
+class RunPlan:
+    """One run of a study: its name, directory, resolved experiment (or the error that stops it)."""
+
+    name: str
+    run_dir: Path
+    params: dict[str, Any]
+    experiment: Experiment | None
+    error: str | None = None
+
+
+@dataclass(frozen=True)
+class Study:
+    """A parsed study file: its name, base experiment and grids (plain dicts, already checked)."""
+
+    name: str
+    description: str
+    base: dict[str, Any]
+    grids: list[dict[str, Any]]
+    source_text: str = ""
+
+    def plan(self, out_dir: Path | str) -> list[RunPlan]:
+        """Every run of the study, in grid order (axes, then architecture, then seed)."""
+        out = Path(out_dir).absolute()
+        runs: list[RunPlan] = []
+        seen: dict[str, int] = {}
+        for gi, grid in enumerate(self.grids):
+            for run in _expand_grid(self.base, grid, gi, out):
+                if run.name in seen:
+                    raise MavError(f"study {self.name}: two runs would be named {run.name!r} "
+                                   f"(grids {seen[run.name] + 1} and {gi + 1}); give the grids a name")
+                seen[run.name] = gi
+                runs.append(run)
+        return runs
+
+
+def parse_study(text: str, source: str = "<study>") -> Study:
+    """Parse and check a study document; a problem is a MavError of one line naming ``source``."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise MavError(f"{source}: cannot parse TOML ({e})") from None
+    unknown = sorted(set(data) - _STUDY_KEYS)
+    if unknown:
+        raise MavError(f"{source}: unknown field {unknown[0]!r} (a study has {', '.join(sorted(_STUDY_KEYS))})")
+    name = data.get("name")
+    if not isinstance(name, str) or not _NAME_RE.match(name):
+        raise MavError(f"{source}: 'name' must be a string of letters, digits, '.', '_' or '-'")
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise MavError(f"{source}: 'description' must be a string")
+    base = data.get("experiment", {})
+    if not isinstance(base, dict):
+        raise MavError(f"{source}: [experiment] must be a table of experiment fields")
+    try:
+        build_experiment(base)
+    except MavError as e:
+        raise MavError(f"{source}: [experiment] {e}") from None
+    grids = data.get("grid")
+    if isinstance(grids, dict):
+        grids = [grids]
+    if not isinstance(grids, list) or not grids or not all(isinstance(g, dict) for g in grids):
+        raise MavError(f"{source}: a study needs at least one [[grid]] table")
+    for i, g in enumerate(grids):
+        _check_grid(g, f"{source}: grid {i + 1}")
+    return Study(name, description, base, grids, text)
+
+
+def load_study(path: Path | str) -> Study:
+    """Read a study file (TOML)."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise MavError(f"{path}: no such file") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise MavError(f"{path}: cannot read ({e})") from None
+    return parse_study(text, str(path))
+
+
+def _check_grid(g: dict[str, Any], where: str) -> None:
+    for key in g:
+        if key not in _GRID_OWN_KEYS and key not in _GRID_TOP_KEYS:
+            raise MavError(f"{where}: unknown field {key!r} (a grid has architectures, seeds, scenario, "
+                           f"ga, name and the experiment fields {', '.join(sorted(_GRID_TOP_KEYS))})")
+    archs = g.get("architectures")
+    if not isinstance(archs, list) or not archs or not all(isinstance(a, int) and not isinstance(a, bool) for a in archs):
+        raise MavError(f"{where}: 'architectures' must be a non-empty list of architecture numbers")
+    seeds = g.get("seeds", 1)
+    ok = (isinstance(seeds, int) and not isinstance(seeds, bool) and seeds >= 1) or (
+        isinstance(seeds, list) and seeds and all(isinstance(s, int) and s >= 0 for s in seeds)
+        and len(set(seeds)) == len(seeds))
+    if not ok:
+        raise MavError(f"{where}: 'seeds' must be a count (>= 1) or a list of distinct seeds >= 0")
+    for key, model in (("scenario", Scenario), ("ga", GA)):
+        sub = g.get(key, {})
+        if not isinstance(sub, dict):
+            raise MavError(f"{where}: '{key}' must be a table")
+        for k, v in sub.items():
+            if k not in model.model_fields:
+                raise MavError(f"{where}: unknown {key} field {k!r}")
+            if isinstance(v, list) and not v:
+                raise MavError(f"{where}: {key}.{k} is an empty list")
+    for k in _GRID_TOP_KEYS & set(g):
+        if isinstance(g[k], list) and not g[k]:
+            raise MavError(f"{where}: {k} is an empty list")
+    name = g.get("name")
+    if name is not None and (not isinstance(name, str) or not _NAME_RE.match(name)):
+        raise MavError(f"{where}: 'name' must be a string of letters, digits, '.', '_' or '-'")
+
+
+def axis_token(key: str, value: Any) -> str:
+    """How a grid parameter appears in run and group names: target_speed_fraction 0.5 -> ts0.5."""
+    s = f"{value:.4g}" if isinstance(value, float) else str(value)
+    return _AXIS_SHORT.get(key, key) + re.sub(r"[^A-Za-z0-9.]+", "_", s)
+
+
+def _expand_grid(base: dict[str, Any], g: dict[str, Any], gi: int, out: Path) -> list[RunPlan]:
+    """The runs of one grid: the cartesian product of its list-valued fields, archs and seeds."""
+    seeds = list(range(g.get("seeds", 1))) if isinstance(g.get("seeds", 1), int) else list(g["seeds"])
+    axes: list[tuple[str, str, list[Any]]] = []  # (section, field, values)
+    fixed: dict[str, dict[str, Any]] = {"scenario": {}, "ga": {}, "top": {}}
+    for section in ("scenario", "ga"):
+        for k, v in g.get(section, {}).items():
+            (axes.append((section, k, v)) if isinstance(v, list) else fixed[section].__setitem__(k, v))
+    for k in sorted(_GRID_TOP_KEYS & set(g)):
+        v = g[k]
+        (axes.append(("top", k, v)) if isinstance(v, list) else fixed["top"].__setitem__(k, v))
+    kind = {**base.get("scenario", {}), **fixed["scenario"]}.get("kind", "static")
+    prefix = g.get("name") or (kind if isinstance(kind, str) else f"grid{gi + 1}")
+    runs = []
+    for combo in itertools.product(*(vals for _, _, vals in axes)):
+        over = {"scenario": dict(fixed["scenario"]), "ga": dict(fixed["ga"]), "top": dict(fixed["top"])}
+        params: dict[str, Any] = {"grid": gi + 1, "group": prefix, "scenario": kind}
+        tokens = []
+        for (section, k, _), v in zip(axes, combo, strict=True):
+            over[section][k] = v
+            params[k] = v
+            tokens.append(axis_token(k, v))
+        for arch in g["architectures"]:
+            for seed in seeds:
+                name = "-".join([prefix, *tokens, f"arch{arch:02d}", f"seed{seed:03d}"])
+                p = {**params, "architecture": arch, "seed": seed}
+                try:
+                    exp = build_experiment(base, arch=arch, scenario=over["scenario"], ga=over["ga"],
+                                           seed=seed, **over["top"])
+                    runs.append(RunPlan(name, out / name, p, exp))
+                except MavError as e:
+                    runs.append(RunPlan(name, out / name, p, None, f"invalid configuration: {e}"))
+    return runs
+
+
+# ----------------------------------------------------------------------------- run directories
+
+
+def run_state(run_dir: Path, exp: Experiment) -> tuple[str, int, str | None]:
+    """What is on disk for a planned run: (state, generations done, problem).
+
+    state: "new" (nothing yet), "finished", "resume" (a checkpoint before the last generation),
+    "restart" (a run was started but never checkpointed: nothing to resume), or "conflict" (the
+    directory holds a run of another configuration; only ``generations`` may differ).
+    """
+    run_dir = Path(run_dir)
+    if not (run_dir / CONFIG).exists():
+        return "new", 0, None
+    try:
+        old = load_run_config(run_dir)
+    except MavError as e:
+        return "conflict", 0, str(e)
+    if old.model_dump(exclude={"generations"}) != exp.model_dump(exclude={"generations"}):
+        return "conflict", 0, (f"{run_dir} holds a run of another configuration: move it away or "
+                               f"rename the study's run")
+    try:
+        ck = json.loads((run_dir / CHECKPOINT).read_text())
+        done = int(ck["generation"])
+    except (FileNotFoundError, ValueError, KeyError, TypeError):
+        return "restart", 0, None
+    if done >= exp.generations and (run_dir / CHAMPION).exists():
+        return "finished", done, None
+    return "resume", done, None
+
+
+def _clear_unresumable(run_dir: Path) -> None:
+    """Remove the files of a run that was never checkpointed (only the files a run writes)."""
+    for name in (CONFIG, HISTORY, CHAMPION, CHECKPOINT):
+        (run_dir / name).unlink(missing_ok=True)
+    bests = run_dir / BESTS
+    if bests.is_dir():
+        for f in bests.glob("gen_*.json"):
+            f.unlink()
+
+
+class RunLock:
+    """A lock file in a run directory, so two workers never write one run.
+
+    Holds host and pid; the owner refreshes its mtime (``beat``). A lock is stale when its process
+    is gone (same host) or it has not been refreshed for ``stale_s`` (another host).
+    """
+
+    def __init__(self, run_dir: Path, *, wait_s: float = 30.0, stale_s: float = 120.0) -> None:
+        self.path = Path(run_dir) / LOCK
+        self.wait_s, self.stale_s = wait_s, stale_s
+        self.me = {"host": socket.gethostname(), "pid": os.getpid()}
+
+    def _live(self) -> dict | None:
+        try:
+            doc = json.loads(self.path.read_text())
+            age = time.time() - self.path.stat().st_mtime
+        except (FileNotFoundError, ValueError):
+            return None
+        if doc.get("host") == self.me["host"]:
+            pid = int(doc.get("pid", -1))
+            if pid == self.me["pid"]:
+                return None  # left by an earlier task of this very process
+            try:
+                os.kill(pid, 0)
+            except ProcessLookupError:
+                return None
+            except PermissionError:
+                return doc
+            return doc
+        return doc if age < self.stale_s else None
+
+    def __enter__(self) -> RunLock:
+        deadline = time.monotonic() + self.wait_s
+        while True:
+            holder = self._live()
+            if holder is None:
+                break
+            if time.monotonic() > deadline:
+                raise MavError(f"{self.path.parent} is in use by pid {holder.get('pid')} on {holder.get('host')}")
+            time.sleep(0.5)
+        atomic_write_text(self.path, json.dumps({**self.me, "since": time.time()}))
+        return self
+
+    def beat(self) -> None:
+        try:
+            os.utime(self.path)
+        except OSError:
+            pass
+
+    def __exit__(self, *exc: object) -> None:
+        self.path.unlink(missing_ok=True)
+
+
+class _StopPoll:
+    """``should_stop`` for evolve on a worker: polls the study's Dask Event at most once a second.
+
+    If the scheduler cannot be reached (the sweep was killed), the run stops and checkpoints.
+    """
+
+    def __init__(self, event_name: str | None, lock: RunLock) -> None:
+        self.event_name, self.lock = event_name, lock
+        self.last = time.monotonic()
+        self.last_beat = self.last
+        self.event = None
+
+    def __call__(self) -> bool:
+        now = time.monotonic()
+        if now - self.last_beat >= 10.0:
+            self.lock.beat()
+            self.last_beat = now
+        if self.event_name is None or now - self.last < 1.0:
+            return False
+        self.last = now
+        try:
+            if self.event is None:
+                from distributed import Event
+
+                self.event = Event(self.event_name)
+            return bool(self.event.is_set())
+        except Exception:
+            return True
+
+
+def _champion_summary(run_dir: Path) -> dict[str, Any]:
+    try:
+        champ = load_individual(run_dir / CHAMPION)
+    except MavError:
+        return {}
+    v = champ.validation
+    out: dict[str, Any] = {"champion_generation": champ.generation, "champion_fitness": champ.fitness}
+    if v is not None:
+        out.update(champion_success_rate=v.success_rate, champion_ci95=list(v.ci95),
+                   champion_validation_fitness=v.fitness)
+    return out
+
+
+def run_task(spec: dict[str, Any]) -> dict[str, Any]:
+    """One run, in-process on a Dask worker (numba at 1 thread); returns a plain dict.
+
+    spec: {"name", "run_dir", "experiment" (a resolved Experiment as JSON-mode dict),
+    "stop_event" (the Dask Event name, or None)}. Never raises: errors come back as
+    ``status="failed"`` with ``error``.
+    """
+    t0 = time.perf_counter()
+    out: dict[str, Any] = {"name": spec.get("name"), "status": "failed", "error": None,
+                           "host": socket.gethostname(), "pid": os.getpid()}
+    try:
+        import numba
+
+        numba.set_num_threads(1)
+        exp = Experiment.model_validate(spec["experiment"])
+        run_dir = Path(spec["run_dir"])
+        run_dir.mkdir(parents=True, exist_ok=True)
+        with RunLock(run_dir) as lock:
+            state, done, problem = run_state(run_dir, exp)
+            out.update(start_state=state, start_generation=done)
+            if state == "conflict":
+                raise MavError(problem)
+            if state != "finished":
+                if state == "restart":
+                    _clear_unresumable(run_dir)
+                t_ev = time.perf_counter()
+                res = evolve(exp, run_dir, resume=state == "resume",
+                             should_stop=_StopPoll(spec.get("stop_event"), lock))
+                out.update(status=res.status, generations_done=res.generations_done, run_wall_s=res.wall_s,
+                           kernel_s=res.kernel_s, agent_steps=res.agent_steps,
+                           evolve_s=time.perf_counter() - t_ev)
+            else:
+                out.update(status="finished", generations_done=done, evolve_s=0.0)
+        out.update(_champion_summary(run_dir))
+    except MavError as e:
+        out["error"] = str(e)
+    except Exception as e:  # isolate the run: report, do not crash the worker or the study
+        out["error"] = f"{type(e).__name__}: {e}"
+        out["traceback"] = traceback.format_exc(limit=8)
+    out["task_s"] = time.perf_counter() - t0
+    return out
+
+
+# ----------------------------------------------------------------------------- the sweep
+
+
+@dataclass
+class RunRecord:
+    """A run's line in the manifest."""
+
+    name: str
+    params: dict[str, Any]
+    generations: int | None
+    status: str = "pending"  # pending, running, finished, interrupted, failed
+    generations_done: int = 0
+    error: str | None = None
+    attempts: int = 0
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "status": self.status, "params": self.params,
+                "generations": self.generations, "generations_done": self.generations_done,
+                "error": self.error, "attempts": self.attempts, **self.info}
+
+
+@dataclass
+class SweepStatus:
+    """A snapshot for the live display."""
+
+    records: list[RunRecord]
+    running: dict[str, int]  # name -> generations done so far
+    started: float
+    generations_this_session: int
+    generations_left: int
+
+    def count(self, status: str) -> int:
+        return sum(r.status == status for r in self.records)
+
+    @property
+    def seconds_left(self) -> float | None:
+        """Remaining generations at this session's overall rate (None before any progress)."""
+        el = time.time() - self.started
+        if self.generations_this_session <= 0 or el <= 0:
+            return None
+        return self.generations_left / (self.generations_this_session / el)
+
+
+@dataclass
+class StudyResult:
+    """How a sweep ended."""
+
+    out_dir: Path
+    records: list[RunRecord]
+    interrupted: bool
+    wall_s: float
+    session: dict[str, Any]
+
+    def count(self, status: str) -> int:
+        return sum(r.status == status for r in self.records)
+
+
+def _read_manifest(out: Path) -> dict[str, Any] | None:
+    path = out / MANIFEST
+    try:
+        doc = json.loads(path.read_text())
+    except FileNotFoundError:
+        return None
+    except ValueError as e:
+        raise MavError(f"{path}: not valid JSON ({e})") from None
+    if not isinstance(doc, dict) or doc.get("format") != MANIFEST_FORMAT:
+        raise MavError(f"{path}: not a mav study manifest")
+    return doc
+
+
+def load_manifest(out_dir: Path | str) -> dict[str, Any]:
+    """The manifest of a study directory."""
+    doc = _read_manifest(Path(out_dir))
+    if doc is None:
+        raise MavError(f"{out_dir} is not a study directory (no {MANIFEST})")
+    return doc
+
+
+def _history_rows(run_dir: Path) -> int:
+    try:
+        return max(0, (run_dir / HISTORY).read_bytes().count(b"\n") - 1)
+    except OSError:
+        return 0
+
+
+class _Manifest:
+    def __init__(self, study: Study, out: Path, old: dict[str, Any] | None) -> None:
+        self.study, self.out = study, out
+        self.created = (old or {}).get("created", time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
+        self.sessions: list[dict[str, Any]] = list((old or {}).get("sessions", []))
+        self.old_runs = {r["name"]: r for r in (old or {}).get("runs", [])}
+
+    def write(self, records: list[RunRecord], session: dict[str, Any] | None = None) -> None:
+        counts = {s: sum(r.status == s for r in records)
+                  for s in ("pending", "running", "finished", "interrupted", "failed")}
+        doc = {"format": MANIFEST_FORMAT, "version": 1, "study": self.study.name,
+               "description": self.study.description, "created": self.created,
+               "updated": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "counts": counts,
+               "sessions": self.sessions + ([session] if session else []),
+               "runs": [r.to_dict() for r in records]}
+        atomic_write_text(self.out / MANIFEST, json.dumps(doc, indent=1) + "\n")
+
+
+def run_study(study: Study, out_dir: Path | str, client: Any, *,
+              on_update: Callable[[SweepStatus], None] | None = None,
+              should_stop: Callable[[], bool] | None = None, poll_s: float = 0.5,
+              cluster_info: str = "") -> StudyResult:
+    """Run every unfinished run of ``study`` under ``out_dir`` on the Dask ``client``."""
+    from distributed import Event, wait
+
+    out = Path(out_dir).absolute()
+    plan = study.plan(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise MavError(f"cannot create the study directory {out}: {e.strerror or e}") from None
+    old = _read_manifest(out)
+    if old is not None and old.get("study") != study.name:
+        raise MavError(f"{out} holds the study {old.get('study')!r}, not {study.name!r}: choose another --out")
+    manifest = _Manifest(study, out, old)
+    if study.source_text:
+        atomic_write_text(out / STUDY_COPY, study.source_text)
+    t0 = time.time()
+    records: list[RunRecord] = []
+    todo: list[tuple[RunPlan, RunRecord]] = []
+    for p in plan:
+        rec = RunRecord(p.name, p.params, p.experiment.generations if p.experiment else None,
+                        attempts=int(manifest.old_runs.get(p.name, {}).get("attempts", 0)))
+        records.append(rec)
+        if p.experiment is None:
+            rec.status, rec.error = "failed", p.error
+            continue
+        state, done, problem = run_state(p.run_dir, p.experiment)
+        rec.generations_done = done
+        if state == "finished":
+            rec.status = "finished"
+            rec.info = {k: v for k, v in manifest.old_runs.get(p.name, {}).items()
+                        if k not in RunRecord.__dataclass_fields__ and k not in ("status",)}
+            rec.info.update(_champion_summary(p.run_dir))
+        elif state == "conflict":
+            rec.status, rec.error = "failed", problem
+        else:
+            rec.status = "interrupted" if state == "resume" else "pending"
+            todo.append((p, rec))
+    session: dict[str, Any] = {"started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(t0)),
+                               "cluster": cluster_info, "submitted": len(todo)}
+    manifest.write(records, session)
+
+    event_name = f"mav-stop-{study.name}-{uuid.uuid4().hex[:10]}"
+    if todo and client is None:
+        raise MavError("run_study needs a Dask client when runs are left to do")
+    stop_event = Event(event_name, client=client) if todo else None
+    futures = {}
+    submitted_at = {}
+    by_name = {r.name: r for r in records}
+    for i, (p, _rec) in enumerate(todo):
+        spec = {"name": p.name, "run_dir": str(p.run_dir), "experiment": p.experiment.model_dump(mode="json"),
+                "stop_event": event_name}
+        f = client.submit(run_task, spec, key=f"mav-run-{p.name}-{uuid.uuid4().hex[:8]}", pure=False,
+                          priority=len(todo) - i)
+        futures[f] = p
+        submitted_at[f.key] = time.time()
+    gens_left_start = sum(max(0, (p.experiment.generations - rec.generations_done)) for p, rec in todo)
+    start_done = {p.name: rec.generations_done for p, rec in todo}
+    finished_gens = 0
+    dispatch: list[float] = []  # submit-to-result minus task time (includes queueing)
+    setup: list[float] = []  # task time outside evolve (state check, lock, champion)
+    interrupted = False
+    pending = set(futures)
+    running: dict[str, int] = {}
+
+    def status_snapshot() -> SweepStatus:
+        nonlocal running
+        try:
+            keys = {k for ks in client.processing().values() for k in ks}
+        except Exception:
+            keys = set()
+        running = {}
+        for f in pending:
+            if f.key in keys:
+                p = futures[f]
+                running[p.name] = _history_rows(p.run_dir)
+                by_name[p.name].status = "running"
+        progress = finished_gens + sum(max(0, g - start_done[n]) for n, g in running.items())
+        return SweepStatus(records, dict(running), t0, progress, max(0, gens_left_start - progress))
+
+    last_manifest = 0.0
+    try:
+        while pending:
+            if should_stop is not None and should_stop() and not interrupted:
+                interrupted = True
+                stop_event.set()
+                # runs not started yet are not started; running ones checkpoint and return
+                keys = {k for ks in client.processing().values() for k in ks}
+                not_started = [f for f in pending if f.key not in keys]
+                client.cancel(not_started)
+                for f in not_started:
+                    pending.discard(f)
+                    rec = by_name[futures[f].name]
+                    if rec.status == "running":
+                        rec.status = "interrupted"
+            done = set()
+            if pending:
+                try:
+                    done, _ = wait(list(pending), timeout=poll_s, return_when="FIRST_COMPLETED")
+                except TimeoutError:
+                    pass
+            for f in done:
+                pending.discard(f)
+                p = futures[f]
+                rec = by_name[p.name]
+                rec.attempts += 1
+                try:
+                    res = f.result()
+                except Exception as e:  # the task itself always returns; this is a lost worker
+                    res = {"status": "failed", "error": f"{type(e).__name__}: {e}"}
+                rec.status = res.get("status", "failed")
+                rec.error = res.get("error")
+                rec.generations_done = int(res.get("generations_done", rec.generations_done))
+                finished_gens += max(0, rec.generations_done - start_done[p.name])
+                start_done[p.name] = rec.generations_done
+                rec.info = {k: v for k, v in res.items()
+                            if k not in ("name", "status", "error", "generations_done")}
+                if "task_s" in res:
+                    dispatch.append(time.time() - submitted_at[f.key] - float(res["task_s"]))
+                    if "evolve_s" in res:
+                        setup.append(float(res["task_s"]) - float(res["evolve_s"]))
+            if done or time.time() - last_manifest > 5.0:
+                snap = status_snapshot()
+                manifest.write(records, {**session, "wall_s": time.time() - t0})
+                last_manifest = time.time()
+            else:
+                snap = status_snapshot()
+            if on_update is not None:
+                on_update(snap)
+    finally:
+        if pending and stop_event is not None:  # an exception or a second interrupt left tasks behind
+            try:
+                stop_event.set()
+            except Exception:
+                pass
+        for r in records:
+            if r.status == "running":
+                r.status = "interrupted"
+        wall = time.time() - t0
+        session.update(wall_s=wall, generations=finished_gens,
+                       finished=sum(1 for f in futures if by_name[futures[f].name].status == "finished"),
+                       failed=sum(1 for f in futures if by_name[futures[f].name].status == "failed"),
+                       interrupted=interrupted)
+        if dispatch:
+            session["min_dispatch_s"] = min(dispatch)
+        if setup:
+            session["mean_task_setup_s"] = sum(setup) / len(setup)
+        manifest.write(records, session)
+    if on_update is not None:
+        on_update(SweepStatus(records, {}, t0, finished_gens, 0))
+    return StudyResult(out, records, interrupted, wall, session)
+
+
+# ----------------------------------------------------------------------------- clusters
+
+
+def local_cluster(workers: int | None = None) -> Any:
+    """One single-threaded worker process per core, bound to 127.0.0.1, no dashboard."""
+    from distributed import LocalCluster
+
+    n = workers or os.cpu_count() or 1
+    if n < 1:
+        raise MavError("--workers must be at least 1")
+    return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                        dashboard_address=None)
+
+
+def jobqueue_cluster(kind: str, *, queue: str | None = None, cores: int = 1, memory: str = "2GB",
+                     walltime: str | None = None, project: str | None = None, pe: str | None = None,
+                     resource_spec: str | None = None, prologue: list[str] | None = None,
+                     numba_cache_dir: str | None = None, interface: str | None = None) -> Any:
+    """An SGECluster or SLURMCluster whose jobs run ``cores`` single-threaded workers each.
+
+    Nothing is submitted until ``.scale(jobs=N)``; ``.job_script()`` shows what would be.
+    """
+    from dask_jobqueue import SGECluster, SLURMCluster
+
+    if cores < 1:
+        raise MavError("--cores must be at least 1")
+    lines = list(prologue or [])
+    if numba_cache_dir:
+        lines.append(f"export NUMBA_CACHE_DIR={numba_cache_dir}")
+    lines.append("export NUMBA_NUM_THREADS=1")
+    common: dict[str, Any] = dict(cores=cores, processes=cores, memory=memory, job_name="mav-sweep",
+                                  job_script_prologue=lines, scheduler_options={"dashboard_address": None},
+                                  interface=interface)
+    if queue:
+        common["queue"] = queue
+    if walltime:
+        common["walltime"] = walltime
+    if project:
+        common["account" if kind == "slurm" else "project"] = project
+    try:
+        if kind == "sge":
+            extra = [f"-pe {pe} {cores}"] if pe else []
+            return SGECluster(resource_spec=resource_spec or f"h_vmem={memory}",
+                              job_extra_directives=extra, **common)
+        if kind == "slurm":
+            return SLURMCluster(**common)
+    except ValueError as e:
+        raise MavError(f"--cluster {kind}: {e}") from None
+    raise MavError(f"unknown --cluster {kind!r}: choose sge or slurm")
+
+
+def wall_time_estimate(out_dir: Path | str) -> dict[str, Any]:
+    """Measured generations/s per (scenario, architecture) of a finished study, from the histories."""
+    out = Path(out_dir)
+    doc = load_manifest(out)
+    per: dict[tuple[str, int], list[float]] = {}
+    for r in doc["runs"]:
+        if r["status"] != "finished":
+            continue
+        hist = out / r["name"] / HISTORY
+        try:
+            lines = hist.read_text().strip().splitlines()
+            last = lines[-1].split(",")
+            gens, wall = int(last[0]) + 1, float(last[-1])
+        except (OSError, IndexError, ValueError):
+            continue
+        if wall > 0:
+            per.setdefault((r["params"]["scenario"], r["params"]["architecture"]), []).append(gens / wall)
+    return {f"{k[0]}-arch{k[1]:02d}": sum(v) / len(v) for k, v in sorted(per.items())
+            if v and all(math.isfinite(x) for x in v)}
