@@ -17,10 +17,12 @@ import math
 
 import numpy as np
 from numba import njit, prange
+from numba.core import cgutils, types
+from numba.extending import intrinsic
 
 # --- integer parameters (iparams) ---
 I_KIND, I_TEAM, I_NIN, I_NROT, I_NHID, I_MEM, I_DISCRETE, I_PITCH, I_ROLL = 0, 1, 2, 3, 4, 5, 6, 7, 8
-I_MAX_STEPS, I_DAMAGE_STEPS, I_NCHUNKS = 9, 10, 11
+I_MAX_STEPS, I_DAMAGE_STEPS, I_NCHUNKS = 9, 10, 11  # I_NCHUNKS: parallel workers
 N_IPARAMS = 12
 # --- float parameters (fparams) ---
 F_SX, F_SY, F_SZ, F_DIAG, F_RADIUS, F_SPEED, F_MAXROT_RAD, F_COUPLING, F_DEADBAND_RAD = range(9)
@@ -45,6 +47,21 @@ N_REC_TARGET = 4
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _MIX1 = np.uint64(0xBF58476D1CE4E5B9)
 _MIX2 = np.uint64(0x94D049BB133111EB)
+
+
+@intrinsic
+def _atomic_fetch_add(typingctx, counter, index, value):
+    """Atomically add ``value`` to counter[index] (an int64 array); return the old value."""
+    sig = types.int64(counter, index, value)
+
+    def codegen(context, builder, signature, args):
+        arr, idx, val = args
+        aryty = signature.args[0]
+        ary = context.make_array(aryty)(context, builder, arr)
+        ptr = cgutils.get_item_pointer(context, builder, aryty, ary, [idx])
+        return builder.atomic_rmw("add", ptr, val, "seq_cst")
+
+    return sig, codegen
 
 
 @njit(cache=True, inline="always")
@@ -446,9 +463,10 @@ def run_batch(genomes, iparams, fparams, flee_dirs, mav_pos0, mav_azimuth0, targ
     out_outcome, out_length, out_hits (P, E). With ``record``: rec_mav (P*E, M, T+1, N_REC_MAV),
     rec_net (P*E, M, T+1, n_in + n_out), rec_target (P*E, T+1, N_REC_TARGET), else empty.
 
-    Episodes are spread over iparams[I_NCHUNKS] interleaved chunks so that long and short episodes
-    mix on every thread; each episode writes only its own slots, so results do not depend on the
-    thread count.
+    Scheduling is dynamic: iparams[I_NCHUNKS] workers take the next episode from a shared atomic
+    counter, so long and short episodes (evolved controllers fly thousands of steps, half of random
+    ones fire at once) balance across threads. Each episode writes only its own slots, so the
+    results do not depend on the thread count.
     """
     P = genomes.shape[0]
     E = mav_pos0.shape[0]
@@ -458,8 +476,9 @@ def run_batch(genomes, iparams, fparams, flee_dirs, mav_pos0, mav_azimuth0, targ
     H = max(iparams[I_NHID], 1)
     n_mem = max(iparams[I_NHID], iparams[I_NROT])
     n_ep = P * E
-    n_chunks = min(iparams[I_NCHUNKS], n_ep)
-    for c in prange(n_chunks):
+    n_workers = min(iparams[I_NCHUNKS], n_ep)
+    counter = np.zeros(1, dtype=np.int64)
+    for _w in prange(n_workers):
         pos = np.empty((M, 3))
         fwd = np.empty((M, 3))
         up = np.empty((M, 3))
@@ -471,7 +490,10 @@ def run_batch(genomes, iparams, fparams, flee_dirs, mav_pos0, mav_azimuth0, targ
         h = np.zeros((M, H))
         a = np.zeros((M, n_out))
         target = np.empty(3)
-        for k in range(c, n_ep, n_chunks):
+        while True:
+            k = _atomic_fetch_add(counter, 0, 1)
+            if k >= n_ep:
+                break
             p = k // E
             e = k % E
             r = k if record else 0

@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 from functools import lru_cache
 
+import numba
 import numpy as np
 
 from mav.shared import kernel as K
@@ -181,7 +182,7 @@ def simulate(genomes: np.ndarray, scenario: Scenario, arch: Architecture, starts
     ip, fp, dirs = kernel_params(scenario, arch)
     P, E, M = g.shape[0], starts.n_epochs, scenario.team_size
     ip = ip.copy()
-    ip[K.I_NCHUNKS] = P * E  # one episode per parallel iteration: measured the best balance
+    ip[K.I_NCHUNKS] = numba.get_num_threads()  # workers; episodes are handed out dynamically
     if starts.mav_pos.shape[1] != M:
         raise MavError(f"start conditions are for {starts.mav_pos.shape[1]} MAVs, the scenario has {M}")
     ending = np.zeros((P, E, M), dtype=np.int8)

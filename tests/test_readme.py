@@ -1,0 +1,98 @@
+"""The README's promise: its set-up and command examples run as written, on a tiny budget."""
+
+from __future__ import annotations
+
+import re
+import shlex
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+README = (ROOT / "README.md").read_text()
+
+
+def blocks(lang: str) -> list[str]:
+    return re.findall(rf"```{lang}\n(.*?)```", README, flags=re.S)
+
+
+def commands() -> list[str]:
+    out = []
+    for block in blocks("bash"):
+        for line in block.splitlines():
+            line = line.split("  #")[0].strip()
+            if line.startswith("mav "):
+                out.append(line)
+    return out
+
+
+def tiny(cmd: str) -> str:
+    """The same command on a tiny budget."""
+    def shrink(m):
+        return f"--generations {max(3, int(m.group(1)) // 50)}"
+
+    if " --generations " in cmd:
+        cmd = re.sub(r"--generations (\d+)", shrink, cmd)
+    if cmd.startswith("mav evolve"):
+        if " --generations " not in cmd:
+            cmd += " --generations 3"
+        if "--resume" not in cmd:
+            cmd += " --validation-epochs 10"
+        cmd += " --quiet"
+    if cmd.startswith("mav bench"):
+        cmd += " --generations 2 --scenarios static"
+    if cmd.startswith("mav view") and "--html" not in cmd:
+        cmd += " --html replay.html"
+    return cmd
+
+
+def test_the_two_set_up_commands_and_ci():
+    setup = [b.strip() for b in blocks("bash")[:2]]
+    assert setup[0] == "python3 -m pip install -e . && mav evolve"
+    assert setup[1] == 'python3 -m pip install -e ".[test]" && python3 -m pytest -q'
+    assert setup[1] in (ROOT / ".ci" / "run").read_text()
+
+
+def test_main_job_on_a_tiny_budget(tmp_path):
+    mav = shutil.which("mav")
+    assert mav, "the mav console script is not installed"
+    r = subprocess.run([mav, "evolve", "--generations", "3", "--validation-epochs", "10"], cwd=tmp_path,
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    champ = tmp_path / "runs" / "static-arch5-seed0" / "champion.json"
+    assert champ.exists()
+    assert str(Path("runs") / "static-arch5-seed0" / "champion.json") in r.stdout
+    assert "mav view" in r.stdout
+
+
+def test_every_readme_command_runs(tmp_path):
+    mav = shutil.which("mav")
+    assert mav
+    (tmp_path / "experiment.toml").write_text(blocks("toml")[0])
+    cmds = commands()
+    assert len(cmds) >= 8
+    for cmd in cmds:
+        t = tiny(cmd)
+        r = subprocess.run([mav, *shlex.split(t)[1:]], cwd=tmp_path, capture_output=True, text=True, timeout=600)
+        assert r.returncode == 0, f"{t}\n{r.stdout}\n{r.stderr}"
+
+
+def test_python_api_example(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code = [b for b in blocks("python")][0].replace("generations=100", "generations=4, validation_epochs=10")
+    exec(compile(code, "README.md", "exec"), {})
+    assert (tmp_path / "runs" / "api-demo" / "champion.json").exists()
+
+
+@pytest.mark.parametrize("path", ["src/mav/viewer", "src/mav/shared"])
+def test_viewer_and_shared_never_import_the_evolver(path):
+    for f in (ROOT / path).rglob("*.py"):
+        text = f.read_text()
+        assert not re.search(r"^\s*(from|import) mav\.evolver", text, flags=re.M), f
+
+
+def test_evolver_never_imports_the_viewer():
+    for f in (ROOT / "src/mav/evolver").rglob("*.py"):
+        assert not re.search(r"^\s*(from|import) mav\.viewer", f.read_text(), flags=re.M), f
