@@ -171,7 +171,7 @@ def table_rows(runs: list[RunData]) -> list[dict[str, Any]]:
 
 def _group_sort(group: str, rs: list[RunData]) -> tuple:
     p = rs[0].params
-    return (p.get("scenario", ""), tuple(str(v) if not isinstance(v, (int, float)) else f"{float(v):020.6f}"
+    return (p.get("scenario", ""), str(p.get("group", "")), tuple(str(v) if not isinstance(v, (int, float)) else f"{float(v):020.6f}"
                                          for k, v in p.items() if k not in _NOT_AXES))
 
 

@@ -1,0 +1,112 @@
+"""A tiny study end to end on a LocalCluster, then `mav report` on it (issue 5)."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import pytest
+from distributed import Client
+from typer.testing import CliRunner
+
+from mav.cli import app
+from mav.evolver.report import TABLE_COLUMNS, build_report
+from mav.evolver.study import load_manifest, local_cluster, parse_study, run_study
+
+TINY = """
+name = "tiny"
+[experiment]
+generations = 20
+validation_epochs = 20
+validate_every = 10
+[[grid]]
+architectures = [1, 5]
+seeds = 2
+[[grid]]
+name = "evasive"
+architectures = [5]
+generations = 10
+scenario = { kind = "evasive", target_speed_fraction = [0.2, 0.5] }
+[[grid]]
+name = "team"
+architectures = [5]
+generations = 10
+scenario = { kind = "team" }
+[[grid]]
+name = "broken"
+architectures = [5]
+generations = 10
+ga = { population = [30, 31] }
+"""
+
+
+@pytest.fixture(scope="module")
+def study_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("study")
+    updates = []
+    with local_cluster(2) as cl, Client(cl) as client:
+        result = run_study(parse_study(TINY), out, client, on_update=updates.append)
+    assert updates, "the live display got no updates"
+    return out, result
+
+
+def test_tiny_study_runs_every_combination_and_isolates_the_bad_one(study_dir):
+    out, result = study_dir
+    status = {r.name: r.status for r in result.records}
+    assert len(status) == 4 + 2 + 1 + 2
+    assert status.pop("broken-pop31-arch05-seed000") == "failed"
+    assert set(status.values()) == {"finished"}
+    doc = load_manifest(out)
+    assert doc["counts"] == {"pending": 0, "running": 0, "finished": 8, "interrupted": 0, "failed": 1}
+    bad = next(r for r in doc["runs"] if r["status"] == "failed")
+    assert "population is 31" in bad["error"]
+    for r in doc["runs"]:
+        if r["status"] == "finished":
+            assert (out / r["name"] / "champion.json").exists()
+            assert 0 <= r["champion_success_rate"] <= 1
+    assert (out / "study.toml").read_text() == TINY
+    json.loads((out / "study.json").read_text())  # valid JSON, nothing else written
+
+
+def test_mav_report_writes_table_and_figures(study_dir):
+    out, _ = study_dir
+    r = CliRunner().invoke(app, ["report", str(out)])
+    assert r.exit_code == 0, r.output
+    rep = out / "report"
+    with (rep / "table2.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert list(rows[0]) == TABLE_COLUMNS
+    keys = [(row["group"], int(row["architecture"]), int(row["seeds"])) for row in rows]
+    # scenario, then group, then grid parameters, then architecture
+    assert keys == [("evasive-ts0.2", 5, 1), ("evasive-ts0.5", 5, 1), ("broken-pop30", 5, 1),
+                    ("static", 1, 2), ("static", 5, 2), ("team", 5, 1)]
+    for row in rows:
+        assert float(row["fitness_max"]) >= float(row["fitness_avg"])
+        assert 0 <= float(row["success_avg"]) <= float(row["success_max"]) <= 1
+    md = (rep / "table2.md").read_text().splitlines()
+    assert md[0].startswith("| group | arch |") and len(md) == 2 + len(rows)
+    for name in ("fig4_success_static.png", "fig5_6_success_vs_speed_arch05.png", "fig8_team_arch05.png",
+                 "fitness/static-arch01.png", "fitness/team-arch05.png", "report.md"):
+        data = (rep / name).read_bytes()
+        assert name.endswith(".md") or data[:8] == b"\x89PNG\r\n\x1a\n", name
+    text = (rep / "report.md").read_text()
+    assert "broken-pop31-arch05-seed000" in text and "std" in text
+    assert not list(out.glob(".report-*")), "temporary report folders left behind"
+
+
+def test_report_is_rebuilt_in_place(study_dir):
+    out, _ = study_dir
+    (out / "report").mkdir(exist_ok=True)
+    (out / "report" / "stale.txt").write_text("old")
+    rep = build_report(out)
+    assert not (out / "report" / "stale.txt").exists()
+    assert (out / "report" / "table2.csv").exists() and rep.runs_used == 8
+    assert [n for n, _ in rep.runs_missing] == ["broken-pop31-arch05-seed000"]
+
+
+def test_sweeping_a_finished_study_runs_nothing(study_dir):
+    out, _ = study_dir
+    mtimes = {p: p.stat().st_mtime_ns for p in out.glob("*/history.csv")}
+    result = run_study(parse_study(TINY), out, None)  # nothing to do: no client needed
+    assert result.count("finished") == 8 and result.session["submitted"] == 0
+    assert {p: p.stat().st_mtime_ns for p in out.glob("*/history.csv")} == mtimes
