@@ -1,9 +1,112 @@
-"""`mav view` and `mav record` (issue 4): not built yet."""
+"""`mav view` and `mav record` (issue 4): thin typer commands over ``mav.viewer``.
+
+Both replay an individual file or a run directory by re-simulating it with the shared kernel
+(``mav.viewer.replay``); ``view`` serves it in the browser (``app``) or writes one HTML file
+(``html``), ``record`` writes a Rerun .rrd file (``rrd``).
+"""
 
 from __future__ import annotations
 
+import time
+from pathlib import Path
+from typing import Annotated
+
 import typer
+
+from mav.shared.errors import MavError
+from mav.viewer.replay import Replay, Source, choose_starts, generation_label, open_source
+
+FileArg = Annotated[Path, typer.Argument(
+    help="An individual file (champion.json) or a run directory (its champion and bests/).")]
+EpochsOpt = Annotated[int | None, typer.Option(
+    help="Epochs to replay: the first N of the run's validation set, or N fresh ones with --seed (default 4).")]
+SeedOpt = Annotated[int | None, typer.Option(help="Replay fresh epochs drawn from this seed instead.")]
+GenerationOpt = Annotated[int | None, typer.Option(
+    help="For a run directory: start with the best individual of this saved generation (default: the champion).")]
+ScaleOpt = Annotated[float, typer.Option(
+    "--scale", help="Drawing scale of the 3.5 GU aircraft (it would be invisible in the box at 1).")]
+
+
+def _source(file: Path, generation: int | None) -> Source:
+    src = open_source(file)
+    if generation is None:
+        return src
+    label = generation_label(generation)
+    if label not in src.choices:
+        saved = ", ".join(str(k.split()[-1]) for k in src.choices if k.startswith("generation")) or "none"
+        raise MavError(f"{file}: no saved generation {generation} (saved: {saved})")
+    return Source(path=src.path, choices=src.choices, default=label)
+
+
+def _replay(src: Source, epochs: int | None, seed: int | None) -> Replay:
+    ind = src.load()
+    return Replay.build(ind, choose_starts(ind.experiment, epochs=epochs, seed=seed), label=src.default)
+
+
+def _check_scale(scale: float) -> None:
+    if not 0 < scale <= 100:
+        raise MavError(f"--scale must be in (0, 100] (got {scale})")
+
+
+def view_command(
+    file: FileArg,
+    html: Annotated[Path | None, typer.Option(
+        help="Write one self-contained HTML replay to this file instead of serving.")] = None,
+    epochs: EpochsOpt = None,
+    seed: SeedOpt = None,
+    generation: GenerationOpt = None,
+    host: Annotated[str, typer.Option(help="Address to bind; 0.0.0.0 exposes the viewer to the network.")] = "127.0.0.1",
+    port: Annotated[int, typer.Option(help="Port; when busy, the next free one is used and printed.")] = 8080,
+    browser: Annotated[bool, typer.Option("--browser/--no-browser", help="Open the page in a browser.")] = True,
+    speed: Annotated[int, typer.Option(help="Playback speed, steps per second.")] = 200,
+    scale: ScaleOpt = 12.0,
+) -> None:
+    """Replay an individual in a browser 3D view (or write it as one HTML file)."""
+    _check_scale(scale)
+    if speed < 1:
+        raise MavError(f"--speed must be at least 1 (got {speed})")
+    if not 0 <= port <= 65535:
+        raise MavError(f"--port must be in 0-65535 (got {port})")
+    src = _source(file, generation)
+    if html is not None:
+        from mav.viewer.html import write_html
+
+        replay = _replay(src, epochs, seed)
+        t0 = time.perf_counter()
+        path = write_html(replay, html, speed=float(speed), mav_scale=scale)
+        typer.echo(f"{path}: {path.stat().st_size / 1e6:.2f} MB, {len(replay.epochs)} epochs "
+                   f"({replay.summary()}), written in {time.perf_counter() - t0:.1f} s")
+        return
+    from mav.viewer.app import serve
+
+    serve(src, host=host, port=port, open_browser=browser, epochs=epochs, seed=seed, speed=speed,
+          mav_scale=scale, echo=typer.echo)
+
+
+def record_command(
+    file: FileArg,
+    out: Annotated[Path, typer.Option("--out", "-o", help="The .rrd file to write.")],
+    epochs: EpochsOpt = None,
+    seed: SeedOpt = None,
+    generation: GenerationOpt = None,
+    spawn: Annotated[bool, typer.Option("--spawn", help="Open the recording in the Rerun viewer.")] = False,
+    scale: ScaleOpt = 8.0,
+) -> None:
+    """Replay an individual into a Rerun recording (.rrd)."""
+    from mav.viewer.rrd import spawn_viewer, write_rrd
+
+    _check_scale(scale)
+    src = _source(file, generation)
+    replay = _replay(src, epochs, seed)
+    t0 = time.perf_counter()
+    path = write_rrd(replay, out, mav_scale=scale)
+    typer.echo(f"{path}: {path.stat().st_size / 1e6:.2f} MB, {len(replay.epochs)} epochs "
+               f"({replay.summary()}), written in {time.perf_counter() - t0:.2f} s")
+    if spawn:
+        spawn_viewer(path)
 
 
 def register(app: typer.Typer) -> None:
-    """Add the viewer's commands to the root app (none yet)."""
+    """Add `mav view` and `mav record` to the root app."""
+    app.command("view")(view_command)
+    app.command("record")(record_command)

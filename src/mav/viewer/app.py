@@ -1,0 +1,327 @@
+"""`mav view FILE`: the live browser viewer (viser), built on ``Replay`` and ``ReplayScene``.
+
+Controls: which individual (for a run directory: the champion and the best of every saved
+generation), which epoch, play/pause, speed, a step slider, the camera (free, overview, or following
+a MAV), the aircraft's drawing scale. A panel shows the step, each MAV's distance, energy, status and
+its network's inputs and outputs, and how the epoch ended; two uPlot charts show distance and
+outputs over the epoch.
+
+Threading: viser runs GUI callbacks on its thread pool while ``ViewerApp.run`` plays on the
+calling thread; every change of what is shown goes through ``_lock``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import signal
+import threading
+import time
+import webbrowser
+from collections.abc import Callable
+
+import numpy as np
+import viser
+import viser.uplot as uplot
+
+from mav.shared import kernel as K
+from mav.viewer.replay import Replay, Source, choose_starts
+from mav.viewer.scene import AIRCRAFT_LENGTH_GU, MAV_COLORS, SCENE_PER_GU, ReplayScene, to_scene
+
+FPS = 30.0
+"""Playback updates per second."""
+SPEEDS = (10, 25, 50, 100, 200, 400, 800, 1600)
+"""Offered playback speeds, steps per second."""
+_FREE, _OVERVIEW = "free", "overview"
+
+
+def _rgb_css(rgb: tuple[int, int, int]) -> str:
+    return f"rgb({rgb[0]}, {rgb[1]}, {rgb[2]})"
+
+
+def overview_camera(scenario) -> tuple[np.ndarray, np.ndarray]:
+    """(position, look_at) in scene units of a camera that sees the whole box from above a corner."""
+    w = scenario.world
+    centre = np.array([w.size_x_gu / 2, 0.3 * w.size_y_gu, w.size_z_gu / 2])
+    pos = centre + np.array([-1.0 * w.size_x_gu, 1.3 * w.size_y_gu + 300.0, -0.6 * w.size_z_gu])
+    return pos * SCENE_PER_GU, centre * SCENE_PER_GU
+
+
+def build_replay(source: Source, label: str | None = None, *, epochs: int | None = None,
+                 seed: int | None = None) -> Replay:
+    """The replay of one of ``source``'s individuals (default: its default one)."""
+    label = source.default if label is None else label
+    ind = source.load(label)
+    return Replay.build(ind, choose_starts(ind.experiment, epochs=epochs, seed=seed), label=label)
+
+
+class ViewerApp:
+    """The GUI and playback of one viser server showing a Source's replays."""
+
+    def __init__(self, server: viser.ViserServer, source: Source, *, epochs: int | None = None,
+                 seed: int | None = None, speed: int = 200, mav_scale: float = 8.0,
+                 replay: Replay | None = None) -> None:
+        self.server = server
+        self.source = source
+        self._epochs_arg, self._seed_arg = epochs, seed
+        self._lock = threading.RLock()
+        self._replays: dict[str, Replay] = {}
+        self.playing = False
+        self._acc = 0.0
+        self.stop_event = threading.Event()
+        if replay is not None:
+            self._replays[source.default] = replay
+        self.replay = self._replay_for(source.default)
+        exp = self.replay.experiment
+        self.scene = ReplayScene(server.scene, exp.scenario, mav_scale=mav_scale)
+        cam_pos, cam_look = overview_camera(exp.scenario)
+        ic = server.initial_camera
+        ic.position, ic.look_at = tuple(cam_pos), tuple(cam_look)
+        self._build_gui(speed, mav_scale)
+        self._select_epoch(0)
+
+    # --- data ---
+    def _replay_for(self, label: str) -> Replay:
+        if label not in self._replays:
+            self._replays[label] = build_replay(self.source, label, epochs=self._epochs_arg,
+                                                seed=self._seed_arg)
+        return self._replays[label]
+
+    @property
+    def epoch(self):
+        return self.scene.epoch
+
+    # --- GUI ---
+    def _build_gui(self, speed: int, mav_scale: float) -> None:
+        gui = self.server.gui
+        gui.configure_theme(control_width="large")
+        self.title = gui.add_markdown("")
+        labels = list(self.source.choices)
+        self.individual_dd = gui.add_dropdown("Individual", labels, initial_value=self.source.default,
+                                              visible=len(labels) > 1)
+        self.epoch_dd = gui.add_dropdown("Epoch", self._epoch_options())
+        self.play_btn = gui.add_button("Play", icon=viser.Icon.PLAYER_PLAY)
+        self.step_slider = gui.add_slider("Step", min=0, max=max(1, self.replay.epochs[0].length), step=1,
+                                          initial_value=0)
+        speed = min(SPEEDS, key=lambda s: abs(s - speed))
+        self.speed_dd = gui.add_dropdown("Steps/s", [str(s) for s in SPEEDS], initial_value=str(speed))
+        self.camera_dd = gui.add_dropdown("Camera", self._camera_options())
+        self.scale_slider = gui.add_slider("Aircraft scale", min=1.0, max=30.0, step=1.0,
+                                           initial_value=float(mav_scale))
+        self.panel = gui.add_markdown("")
+        self.dist_plot = gui.add_uplot(*self._dist_plot_data(), title="distance to target (GU)",
+                                       aspect=1.6)
+        self.out_plot = gui.add_uplot(*self._out_plot_data(0), title="MAV 1: outputs",
+                                      aspect=1.6, scales={"y": {"auto": False, "range": (-1.05, 1.05)}})
+
+        self.individual_dd.on_update(lambda _: self._select_individual(self.individual_dd.value))
+        self.epoch_dd.on_update(lambda _: self._select_epoch(self._epoch_options().index(self.epoch_dd.value)))
+        self.play_btn.on_click(lambda _: self.toggle_play())
+        self.step_slider.on_update(lambda _: self.show_step(int(self.step_slider.value)))
+        self.camera_dd.on_update(lambda _: self._on_camera())
+        self.scale_slider.on_update(lambda _: self._on_scale())
+
+    def _epoch_options(self) -> list[str]:
+        out = []
+        for ep in self.replay.epochs:
+            ends = ", ".join(sorted({ep.ending_name(m) for m in range(ep.n_mavs)}))
+            out.append(f"{ep.index + 1}: {ep.outcome_name} in {ep.length} steps ({ends})")
+        return out
+
+    def _camera_options(self) -> list[str]:
+        M = self.replay.experiment.scenario.team_size
+        return [_FREE, _OVERVIEW] + [f"follow MAV {m + 1}" for m in range(M)]
+
+    def _dist_plot_data(self):
+        ep = self.scene.epoch if self.scene.epoch is not None else self.replay.epochs[0]
+        x = np.arange(ep.n_steps, dtype=np.float64)
+        data = (x, *[ep.dist_gu[m] for m in range(ep.n_mavs)])
+        series = (uplot.Series(label="step"),) + tuple(
+            uplot.Series(label=f"MAV {m + 1}", stroke=_rgb_css(MAV_COLORS[m % len(MAV_COLORS)]), width=1.5)
+            for m in range(ep.n_mavs))
+        return data, series
+
+    def _out_plot_data(self, m: int):
+        ep = self.scene.epoch if self.scene.epoch is not None else self.replay.epochs[0]
+        n_in = len(self.replay.input_names)
+        x = np.arange(ep.n_steps, dtype=np.float64)
+        names = self.replay.output_names
+        colors = ((40, 110, 230), (230, 120, 20), (30, 160, 70), (200, 40, 60))
+        data = (x, *[ep.net[m, :, n_in + k] for k in range(len(names))])
+        series = (uplot.Series(label="step"),) + tuple(
+            uplot.Series(label=n, stroke=_rgb_css(colors[k % len(colors)]), width=1.2)
+            for k, n in enumerate(names))
+        return data, series
+
+    def _followed(self) -> int | None:
+        v = self.camera_dd.value
+        return int(v.rsplit(" ", 1)[1]) - 1 if v.startswith("follow") else None
+
+    # --- actions ---
+    def _select_individual(self, label: str) -> None:
+        with self._lock:
+            self.playing = False
+            self.replay = self._replay_for(label)
+            self.epoch_dd.options = self._epoch_options()
+            self.epoch_dd.value = self._epoch_options()[0]
+            self._select_epoch(0)
+
+    def _select_epoch(self, e: int) -> None:
+        with self._lock:
+            self.playing = False
+            self._set_play_label()
+            ep = self.replay.epochs[e]
+            self.scene.set_epoch(ep)
+            self.step_slider.max = max(1, ep.length)
+            self.dist_plot.data, self.dist_plot.series = self._dist_plot_data()
+            self._update_out_plot()
+            self.title.content = (f"**{self.source.path.name}**: {self.replay.label}  \n"
+                                  f"{self.replay.summary()}")
+            if int(self.step_slider.value) != 0:
+                self.step_slider.value = 0  # runs show_step(0)
+            else:
+                self.show_step(0)
+
+    def _update_out_plot(self) -> None:
+        m = self._followed() or 0
+        self.out_plot.data, self.out_plot.series = self._out_plot_data(m)
+        self.out_plot.title = f"MAV {m + 1}: outputs"
+
+    def toggle_play(self) -> None:
+        with self._lock:
+            if not self.playing and self.scene.step >= self.scene.epoch.length:
+                self.step_slider.value = 0
+            self.playing = not self.playing
+            self._set_play_label()
+
+    def _set_play_label(self) -> None:
+        self.play_btn.label = "Pause" if self.playing else "Play"
+        self.play_btn.icon = viser.Icon.PLAYER_PAUSE if self.playing else viser.Icon.PLAYER_PLAY
+
+    def _on_scale(self) -> None:
+        with self._lock:
+            self.scene.mav_scale = float(self.scale_slider.value)
+            t = self.scene.step
+            self.scene.set_epoch(self.scene.epoch)  # redraws the aircraft at the new scale
+            self.show_step(t)
+
+    def _on_camera(self) -> None:
+        with self._lock:
+            self._update_out_plot()
+            if self.camera_dd.value == _OVERVIEW:
+                pos, look = overview_camera(self.replay.experiment.scenario)
+                for client in self.server.get_clients().values():
+                    with client.atomic():
+                        client.camera.position = tuple(pos)
+                        client.camera.look_at = tuple(look)
+            self._follow()
+
+    def _follow(self) -> None:
+        m = self._followed()
+        ep = self.scene.epoch
+        if m is None or ep is None:
+            return
+        t = self.scene.step
+        p, f, u = to_scene(ep.pos_world[m, t]), ep.fwd_world[m, t], ep.up_world[m, t]
+        back = 6.0 * AIRCRAFT_LENGTH_GU * self.scene.mav_scale * SCENE_PER_GU
+        # behind and above, with the world's up: a chase view that does not roll with the aircraft
+        cam = p - back * f + 0.4 * back * np.array([0.0, 1.0, 0.0]) + 0.1 * back * u
+        for client in self.server.get_clients().values():
+            with client.atomic():
+                client.camera.position = tuple(cam)
+                client.camera.look_at = tuple(p)
+
+    def show_step(self, t: int) -> None:
+        """Show row ``t`` of the current epoch: scene, panel, followed camera."""
+        with self._lock:
+            self.scene.set_step(t)
+            self.panel.content = self.panel_text()
+            self._follow()
+
+    def panel_text(self) -> str:
+        """Markdown: step, and per MAV distance, energy, status, inputs and outputs; the epoch's end."""
+        ep, t = self.scene.epoch, self.scene.step
+        M = ep.n_mavs
+        n_in = len(self.replay.input_names)
+        head = "| | " + " | ".join(f"MAV {m + 1}" for m in range(M)) + " |\n|---|" + "---|" * M + "\n"
+        rows = [("distance (GU)", [f"{ep.dist_gu[m, t]:.1f}" for m in range(M)]),
+                ("energy", [f"{ep.energy[m, t]:.0f}" for m in range(M)]),
+                ("status", [ep.status(m, t) for m in range(M)])]
+        for i, name in enumerate(self.replay.input_names):
+            rows.append((f"in: {name}", [f"{ep.net[m, t, i]:+.3f}" for m in range(M)]))
+        for k, name in enumerate(self.replay.output_names):
+            rows.append((f"out: {name}", [f"{ep.net[m, t, n_in + k]:+.3f}" for m in range(M)]))
+        table = head + "".join(f"| {a} | " + " | ".join(v) + " |\n" for a, v in rows)
+        state = {"evasive": "detected", "team": "damaged"}.get(self.replay.experiment.scenario.kind)
+        tgt = f", target {state}: {'yes' if ep.target_state[t] else 'no'}" if state else ""
+        endings = ", ".join(f"MAV {m + 1} {ep.ending_name(m)} at step {ep.end_step[m]}"
+                            if ep.ending[m] != K.FLYING else f"MAV {m + 1} still flying" for m in range(M))
+        return (f"**Step {t} / {ep.length}**{tgt}\n\n{table}\n"
+                f"Epoch {ep.index + 1} ended: **{ep.outcome_name}** ({endings})")
+
+    # --- playback ---
+    def tick(self, dt: float) -> None:
+        """Advance playback by ``dt`` seconds of wall time."""
+        with self._lock:
+            if not self.playing:
+                return
+            self._acc += dt * float(self.speed_dd.value)
+            n = int(self._acc)
+            if n < 1:
+                return
+            self._acc -= n
+            t = min(self.scene.epoch.length, self.scene.step + n)
+            self.step_slider.value = t  # runs show_step(t)
+            if t >= self.scene.epoch.length:
+                self.playing = False
+                self._set_play_label()
+
+    def run(self) -> None:
+        """Play until ``stop_event`` is set."""
+        last = time.monotonic()
+        while not self.stop_event.wait(1.0 / FPS):
+            now = time.monotonic()
+            self.tick(now - last)
+            last = now
+
+
+def serve(source: Source, *, host: str = "127.0.0.1", port: int = 8080, open_browser: bool = True,
+          epochs: int | None = None, seed: int | None = None, speed: int = 200, mav_scale: float = 8.0,
+          echo: Callable[[str], None] = print) -> None:
+    """Run the viewer until Ctrl-C or SIGTERM; prints the address (the next free port if busy)."""
+    stop_event = threading.Event()
+    old = signal.signal(signal.SIGTERM, lambda signum, frame: stop_event.set())
+    try:
+        _serve(source, stop_event, host=host, port=port, open_browser=open_browser, epochs=epochs,
+               seed=seed, speed=speed, mav_scale=mav_scale, echo=echo)
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+def _serve(source: Source, stop_event: threading.Event, *, host: str, port: int, open_browser: bool,
+           epochs: int | None, seed: int | None, speed: int, mav_scale: float,
+           echo: Callable[[str], None]) -> None:
+    replay = build_replay(source, epochs=epochs, seed=seed)  # user errors surface before the server starts
+    with contextlib.redirect_stdout(io.StringIO()):  # viser prints its own banner even when not verbose
+        server = viser.ViserServer(host=host, port=port, verbose=False)
+    try:
+        app = ViewerApp(server, source, epochs=epochs, seed=seed, speed=speed, mav_scale=mav_scale,
+                        replay=replay)
+        real_port = server.get_port()
+        shown = "127.0.0.1" if host in ("0.0.0.0", "") else host
+        url = f"http://{shown}:{real_port}"
+        if real_port != port:
+            echo(f"port {port} is busy, using {real_port}")
+        echo(f"mav viewer: {url}  ({app.replay.summary()})")
+        echo("press Ctrl-C to stop")
+        if open_browser:
+            webbrowser.open(url)
+        app.stop_event = stop_event
+        try:
+            app.run()
+        except KeyboardInterrupt:
+            pass
+        echo("mav viewer stopped")
+    finally:
+        with contextlib.redirect_stdout(io.StringIO()):
+            server.stop()
