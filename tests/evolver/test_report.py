@@ -110,3 +110,20 @@ def test_sweeping_a_finished_study_runs_nothing(study_dir):
     result = run_study(parse_study(TINY), out, None)  # nothing to do: no client needed
     assert result.count("finished") == 8 and result.session["submitted"] == 0
     assert {p: p.stat().st_mtime_ns for p in out.glob("*/history.csv")} == mtimes
+
+
+def test_wall_time_estimate_extrapolates_measured_speed(study_dir):
+    """generations / measured generations-per-second, summed, divided by the workers."""
+    from mav.evolver.report import estimate_wall_time, load_runs, throughput_rows
+
+    out, _ = study_dir
+    runs, _ = load_runs(out)
+    rates = {(t["scenario"], t["architecture"]): t["late_generations_per_s"] for t in throughput_rows(runs)}
+    assert rates[("static", 1)] > 0
+    big = parse_study('name = "big"\n[experiment]\ngenerations = 1000\n[[grid]]\narchitectures = [1, 5, 7]\nseeds = 4\n')
+    e1 = estimate_wall_time(big, rates, workers=1)
+    e4 = estimate_wall_time(big, rates, workers=4)
+    want = 4 * 1000 * (1 / rates[("static", 1)] + 1 / rates[("static", 5)]) / 3600
+    assert e1["missing_rates"] == [("static", 7)] and e1["generations"] == 8000
+    assert abs(e1["worker_hours"] - want) < 1e-9 and abs(e1["wall_hours"] - want) < 1e-9
+    assert abs(e4["wall_hours"] - max(want / 4, e4["longest_run_hours"])) < 1e-9

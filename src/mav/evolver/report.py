@@ -45,7 +45,9 @@ TABLE_COLUMNS = [
 ]
 _NOT_AXES = ("grid", "group", "scenario", "architecture", "seed")
 _HIST_FLOATS = ["best_fitness", "mean_fitness", "best_successes", "mean_successes",
-                "best_half_successes", "mean_half_successes"]
+                "best_half_successes", "mean_half_successes", "agent_steps", "wall_time_s"]
+THROUGHPUT_COLUMNS = ["scenario", "architecture", "runs", "generations_per_run", "generations_per_s",
+                      "late_generations_per_s", "wall_s_per_run", "agent_steps_per_s"]
 
 
 @dataclass
@@ -195,6 +197,55 @@ def _table_md(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _late_rate(r: RunData) -> float:
+    """Generations per second over the second half of the run (its cumulative wall time)."""
+    w = r.history["wall_time_s"]
+    n = w.size
+    if n >= 4 and w[-1] > w[n // 2 - 1]:
+        return (n - n // 2) / (w[-1] - w[n // 2 - 1])
+    return n / w[-1] if w[-1] > 0 else math.nan
+
+
+def throughput_rows(runs: list[RunData]) -> list[dict[str, Any]]:
+    """Measured speed per (scenario, architecture): what full-study estimates extrapolate from."""
+    by: dict[tuple[str, int], list[RunData]] = {}
+    for r in runs:
+        by.setdefault((r.exp.scenario.kind, r.arch), []).append(r)
+    rows = []
+    for (kind, arch), rs in sorted(by.items()):
+        gens = sum(r.history["generation"].size for r in rs)
+        wall = sum(float(r.history["wall_time_s"][-1]) for r in rs)
+        steps = sum(float(np.nansum(r.history["agent_steps"])) for r in rs)
+        rows.append({"scenario": kind, "architecture": arch, "runs": len(rs),
+                     "generations_per_run": gens / len(rs), "generations_per_s": gens / wall if wall else math.nan,
+                     "late_generations_per_s": float(np.nanmean([_late_rate(r) for r in rs])),
+                     "wall_s_per_run": wall / len(rs), "agent_steps_per_s": steps / wall if wall else math.nan})
+    return rows
+
+
+def estimate_wall_time(study: Any, rates: dict[tuple[str, int], float], *, workers: int) -> dict[str, Any]:
+    """Wall time of ``study`` on ``workers`` single-threaded workers, from measured generations/s.
+
+    Each run costs generations / rate(scenario, architecture) worker-seconds; the study takes the
+    total divided by the workers, or its longest run if that is longer (runs are not split).
+    """
+    total, longest, missing, gens = 0.0, 0.0, set(), 0
+    plan = [p for p in study.plan(Path(".")) if p.experiment is not None]
+    for p in plan:
+        key = (p.experiment.scenario.kind, p.experiment.architecture.number)
+        rate = rates.get(key)
+        if rate is None or not math.isfinite(rate) or rate <= 0:
+            missing.add(key)
+            continue
+        t = p.experiment.generations / rate
+        total += t
+        longest = max(longest, t)
+        gens += p.experiment.generations
+    return {"runs": len(plan), "generations": gens, "worker_hours": total / 3600,
+            "wall_hours": max(total / workers, longest) / 3600, "workers": workers,
+            "longest_run_hours": longest / 3600, "missing_rates": sorted(missing)}
+
+
 # ----------------------------------------------------------------------------- figures
 
 
@@ -321,6 +372,17 @@ def _markdown(study_dir: Path, rows, figures: list[str], runs: list[RunData], mi
              "`table2.csv` also has the usual std/sqrt(n) as `success_se`.\n",
              _table_md(rows), "\n## Figures\n"]
     parts += [f"![{f}]({f})\n" for f in figures]
+    parts.append("\n## Throughput\n")
+    parts.append("Measured on this study's runs (wall time per run from its history, one single-threaded "
+                 "worker per run; `late` = the second half of each run). `mav report DIR --estimate STUDY.toml "
+                 "--workers N` extrapolates another study's wall time from these rates.\n")
+    parts.append("| scenario | arch | runs | gens/run | gens/s | late gens/s | s/run | Magent-steps/s |")
+    parts.append("|---|---|---|---|---|---|---|---|")
+    for t in throughput_rows(runs):
+        parts.append(f"| {t['scenario']} | {t['architecture']} | {t['runs']} | {t['generations_per_run']:.0f} | "
+                     f"{t['generations_per_s']:.1f} | {t['late_generations_per_s']:.1f} | {t['wall_s_per_run']:.1f} | "
+                     f"{t['agent_steps_per_s'] / 1e6:.2f} |")
+    parts.append("")
     if missing:
         parts.append("\n## Runs left out\n")
         parts += [f"- `{n}`: {why}" for n, why in missing]
@@ -357,6 +419,11 @@ def _write_all(tmp: Path, study_dir: Path, runs: list[RunData], missing) -> list
     rows = table_rows(runs)
     atomic_write_text(tmp / "table2.csv", _table_csv(rows))
     atomic_write_text(tmp / "table2.md", _table_md(rows))
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, THROUGHPUT_COLUMNS, lineterminator="\n")
+    w.writeheader()
+    w.writerows(throughput_rows(runs))
+    atomic_write_text(tmp / "throughput.csv", buf.getvalue())
     figures: list[str] = []
     groups: dict[str, list[dict[str, Any]]] = {}
     for r in rows:
@@ -386,4 +453,4 @@ def _write_all(tmp: Path, study_dir: Path, runs: list[RunData], missing) -> list
         _fitness_fig(tmp / name, group, arch, rs)
         figures.append(name)
     atomic_write_text(tmp / "report.md", _markdown(study_dir, rows, figures, runs, missing))
-    return ["table2.csv", "table2.md", *figures, "report.md"]
+    return ["table2.csv", "table2.md", "throughput.csv", *figures, "report.md"]

@@ -664,6 +664,22 @@ def run_study(study: Study, out_dir: Path | str, client: Any, *,
 # ----------------------------------------------------------------------------- clusters
 
 
+def warm_numba_cache() -> float:
+    """Compile (or load) the kernel once in this process, so local workers load numba's cache.
+
+    Without it, after a change of the kernel every worker compiles it cold at the same time.
+    Returns the seconds it took.
+    """
+    import tempfile
+
+    t = time.perf_counter()
+    exp = build_experiment({"generations": 1, "validation_epochs": 1, "epochs": 1})
+    with tempfile.TemporaryDirectory(prefix="mav-warm-") as tmp:
+        evolve(exp, Path(tmp) / "run")
+    return time.perf_counter() - t
+
+
+
 def local_cluster(workers: int | None = None) -> Any:
     """One single-threaded worker process per core, bound to 127.0.0.1, no dashboard."""
     from distributed import LocalCluster

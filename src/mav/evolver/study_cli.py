@@ -22,6 +22,7 @@ from mav.evolver.study import (
     local_cluster,
     run_state,
     run_study,
+    warm_numba_cache,
 )
 from mav.shared.errors import MavError
 
@@ -94,6 +95,7 @@ def _client_for(scheduler: str | None, cluster: str | None, workers: int | None,
             raise typer.Exit(0)
         cl.scale(jobs=jobs)
         return Client(cl), cl, f"{cluster} x {jobs} jobs of {jq['cores']} workers"
+    warm_numba_cache()  # workers then load the cache instead of all compiling cold
     cl = local_cluster(workers)
     return Client(cl), cl, f"local, {len(cl.workers)} single-threaded workers"
 
@@ -202,16 +204,33 @@ def _summary(result, out_dir: Path, secs: float, flag: _StopFlag) -> None:
 
 def report_command(
     study_dir: Annotated[Path, typer.Argument(metavar="DIR", help="A study directory written by mav sweep.")],
+    estimate: Annotated[list[Path] | None, typer.Option(
+        help="Also estimate the wall time of this study file from DIR's measured speed (repeatable).")] = None,
+    workers: Annotated[int, typer.Option(help="Single-threaded workers for --estimate.")] = 2,
 ) -> None:
     """Table II, Figs. 4, 5/6 and 8 and fitness curves into DIR/report/ (written atomically)."""
-    from mav.evolver.report import build_report
+    from mav.evolver.report import build_report, estimate_wall_time, load_runs, throughput_rows
 
+    if workers < 1:
+        raise MavError("--workers must be at least 1")
+    studies = [load_study(p) for p in (estimate or [])]
     rep = build_report(study_dir)
     out_console.print(f"report of {rep.runs_used} runs: {rep.out_dir / 'report.md'}")
     for f in rep.files:
         out_console.print(f"  {rep.out_dir / f}")
     if rep.runs_missing:
         console.print(f"{len(rep.runs_missing)} runs left out (not finished or failed): see report.md")
+    if studies:
+        runs, _ = load_runs(study_dir)
+        rates = {(t["scenario"], t["architecture"]): t["late_generations_per_s"] for t in throughput_rows(runs)}
+        for st in studies:
+            e = estimate_wall_time(st, rates, workers=workers)
+            line = (f"estimate {st.name}: {e['runs']} runs, {e['generations']:,} generations, "
+                    f"{e['worker_hours']:.1f} worker-hours, {e['wall_hours']:.1f} h on {workers} workers "
+                    f"(longest run {e['longest_run_hours']:.1f} h)")
+            if e["missing_rates"]:
+                line += f"; no measured speed for {', '.join(f'{k}-arch{a}' for k, a in e['missing_rates'])}"
+            out_console.print(line, soft_wrap=True)
 
 
 def register(app: typer.Typer) -> None:
