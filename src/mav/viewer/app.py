@@ -15,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import io
 import signal
+import sys
 import threading
 import time
 import webbrowser
@@ -59,7 +60,7 @@ class ViewerApp:
     """The GUI and playback of one viser server showing a Source's replays."""
 
     def __init__(self, server: viser.ViserServer, source: Source, *, epochs: int | None = None,
-                 seed: int | None = None, speed: int = 200, mav_scale: float = 8.0,
+                 seed: int | None = None, speed: int = 200, mav_scale: float = 12.0,
                  replay: Replay | None = None) -> None:
         self.server = server
         self.source = source
@@ -223,7 +224,7 @@ class ViewerApp:
             return
         t = self.scene.step
         p, f, u = to_scene(ep.pos_world[m, t]), ep.fwd_world[m, t], ep.up_world[m, t]
-        back = 6.0 * AIRCRAFT_LENGTH_GU * self.scene.mav_scale * SCENE_PER_GU
+        back = 4.0 * AIRCRAFT_LENGTH_GU * self.scene.mav_scale * SCENE_PER_GU
         # behind and above, with the world's up: a chase view that does not roll with the aircraft
         cam = p - back * f + 0.4 * back * np.array([0.0, 1.0, 0.0]) + 0.1 * back * u
         for client in self.server.get_clients().values():
@@ -286,7 +287,7 @@ class ViewerApp:
 
 
 def serve(source: Source, *, host: str = "127.0.0.1", port: int = 8080, open_browser: bool = True,
-          epochs: int | None = None, seed: int | None = None, speed: int = 200, mav_scale: float = 8.0,
+          epochs: int | None = None, seed: int | None = None, speed: int = 200, mav_scale: float = 12.0,
           echo: Callable[[str], None] = print) -> None:
     """Run the viewer until Ctrl-C or SIGTERM; prints the address (the next free port if busy)."""
     stop_event = threading.Event()
@@ -312,8 +313,10 @@ def _serve(source: Source, stop_event: threading.Event, *, host: str, port: int,
         url = f"http://{shown}:{real_port}"
         if real_port != port:
             echo(f"port {port} is busy, using {real_port}")
-        echo(f"mav viewer: {url}  ({app.replay.summary()})")
+        where = f" (listening on {host})" if shown != host else ""
+        echo(f"mav viewer: {url}{where}  ({app.replay.summary()})")
         echo("press Ctrl-C to stop")
+        sys.stdout.flush()  # the address must reach a log or a pipe now, not at exit
         if open_browser:
             webbrowser.open(url)
         app.stop_event = stop_event

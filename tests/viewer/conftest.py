@@ -1,0 +1,94 @@
+"""Fixtures for the viewer tests: the shipped champions, a small run directory, a headless browser."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import socket
+import subprocess
+import tempfile
+from pathlib import Path
+
+import pytest
+
+from mav.shared.individual import load_individual, save_individual
+
+SAVED = Path(__file__).resolve().parents[2] / "saved_individuals"
+
+
+@pytest.fixture(scope="session")
+def static_file() -> Path:
+    return SAVED / "static_arch5.json"
+
+
+@pytest.fixture(scope="session")
+def team_file() -> Path:
+    return SAVED / "team_arch1.json"
+
+
+@pytest.fixture(scope="session")
+def evasive_file() -> Path:
+    return SAVED / "evasive_third_arch5.json"
+
+
+@pytest.fixture()
+def run_dir(tmp_path: Path, static_file: Path) -> Path:
+    """A run directory as `mav evolve` leaves it (champion.json, bests/gen_NNNNNN.json): the shipped
+    champion as generation 40 and champion, a perturbed copy as generation 0."""
+    ind = load_individual(static_file)
+    run = tmp_path / "run"
+    (run / "bests").mkdir(parents=True)
+    save_individual(ind.model_copy(update={"generation": 40}), run / "champion.json")
+    save_individual(ind.model_copy(update={"generation": 40}), run / "bests" / "gen_000040.json")
+    early = ind.model_copy(update={"generation": 0, "genome": [g * 0.5 for g in ind.genome]})
+    save_individual(early, run / "bests" / "gen_000000.json")
+    return run
+
+
+@pytest.fixture()
+def bad_files(tmp_path: Path, static_file: Path) -> dict[str, Path]:
+    """Broken individual files, by what is wrong with them."""
+    doc = json.loads(static_file.read_text())
+    out = {}
+    out["malformed"] = tmp_path / "malformed.json"
+    out["malformed"].write_text('{"format": "mav-individual", "version": 1, "genome": [1, 2,')
+    wrong_version = dict(doc, version=7)
+    out["version"] = tmp_path / "version.json"
+    out["version"].write_text(json.dumps(wrong_version))
+    short = dict(doc, genome=doc["genome"][:-3])
+    out["genome"] = tmp_path / "genome.json"
+    out["genome"].write_text(json.dumps(short))
+    return out
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--enable-unsafe-swiftshader", "--disable-background-networking",
+                  "--disable-component-update", "--disable-sync", "--no-first-run", "--window-size=800,600"]
+
+
+@pytest.fixture()
+def chromium():
+    """Start headless Chromium on a URL: ``open(url)``; killed at teardown. Fails without chromium."""
+    exe = shutil.which("chromium") or shutil.which("chromium-browser")
+    assert exe is not None, "chromium is not installed (apt-get install -y chromium); the browser test needs it"
+    procs, dirs = [], []
+
+    def open_url(url: str) -> subprocess.Popen:
+        d = tempfile.mkdtemp(prefix="mav-chromium-")
+        dirs.append(d)
+        p = subprocess.Popen([exe, *CHROMIUM_FLAGS, f"--user-data-dir={d}", url],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        procs.append(p)
+        return p
+
+    yield open_url
+    for p in procs:
+        p.kill()
+        p.wait(timeout=10)
+    for d in dirs:
+        shutil.rmtree(d, ignore_errors=True)

@@ -1,0 +1,71 @@
+"""The live viewer's logic without a browser: GUI controls drive the scene (ECOSYSTEM: setting a
+slider's value runs its callbacks)."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+
+import pytest
+import viser
+
+from mav.viewer.app import ViewerApp
+from mav.viewer.replay import open_source
+from tests.viewer.conftest import free_port
+
+
+@pytest.fixture()
+def server():
+    with contextlib.redirect_stdout(io.StringIO()):
+        s = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    try:
+        yield s
+    finally:
+        with contextlib.redirect_stdout(io.StringIO()):
+            s.stop()
+
+
+def test_step_slider_poses_the_scene_and_fills_the_panel(server, static_file):
+    app = ViewerApp(server, open_source(static_file), epochs=2)
+    ep = app.epoch
+    t = ep.length // 2
+    app.step_slider.value = t
+    assert app.scene.step == t
+    mav = app.scene._mavs[0]
+    assert tuple(round(v, 4) for v in mav.position) == tuple(round(float(v) * 0.01, 4) for v in ep.pos_world[0, t])
+    text = app.panel_text()
+    assert f"Step {t} / {ep.length}" in text
+    assert f"{ep.dist_gu[0, t]:.1f}" in text
+    for name in ("psi", "theta", "phi", "distance", "yaw", "pitch", "roll", "end"):
+        assert name in text
+    assert f"ended: **{ep.outcome_name}**" in text
+
+
+def test_epoch_choice_play_and_camera(server, team_file):
+    app = ViewerApp(server, open_source(team_file), epochs=3)
+    app.epoch_dd.value = app.epoch_dd.options[2]
+    assert app.epoch.index == 2 and app.scene.step == 0
+    assert app.step_slider.max == app.epoch.length
+    n_nodes = len(server.scene._handle_from_node_name)
+    app.epoch_dd.value = app.epoch_dd.options[1]
+    app.epoch_dd.value = app.epoch_dd.options[2]
+    assert len(server.scene._handle_from_node_name) == n_nodes  # switching epochs leaks no nodes
+    app.toggle_play()
+    app.tick(0.5)  # 0.5 s at the default 200 steps/s
+    assert app.scene.step == min(100, app.epoch.length)
+    app.toggle_play()
+    app.tick(1.0)
+    assert app.scene.step == min(100, app.epoch.length)  # paused
+    app.camera_dd.value = "follow MAV 2"
+    assert app._followed() == 1
+    assert "MAV 2" in app.out_plot.title
+    app.step_slider.value = app.epoch.length
+    assert "Epoch 3 ended" in app.panel_text()
+
+
+def test_run_directory_generation_choice(server, run_dir):
+    app = ViewerApp(server, open_source(run_dir), epochs=2)
+    assert app.individual_dd.options == ("champion", "generation 0", "generation 40")
+    app.individual_dd.value = "generation 0"
+    assert app.replay.individual.generation == 0
+    assert "generation 0" in app.title.content

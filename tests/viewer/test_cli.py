@@ -1,0 +1,79 @@
+"""`mav view` and `mav record` on the command line: outputs written, user errors as one line."""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+import rerun as rr
+from typer.testing import CliRunner
+
+from mav.cli import app
+
+runner = CliRunner()
+
+MESSAGES = {
+    "malformed": "not valid JSON",
+    "version": "version 7 is not supported",
+    "genome": "genome has",
+}
+
+
+@pytest.mark.parametrize("problem", sorted(MESSAGES))
+@pytest.mark.parametrize("command", ["view", "record"])
+def test_bad_files_give_one_line_and_non_zero_exit(command, problem, bad_files, tmp_path):
+    path = bad_files[problem]
+    args = [command, str(path), "--no-browser"] if command == "view" else [command, str(path), "-o",
+                                                                          str(tmp_path / "x.rrd")]
+    result = runner.invoke(app, args)
+    assert result.exit_code != 0
+    out = result.output
+    assert "Traceback" not in out
+    lines = [line for line in out.splitlines() if line.strip()]
+    assert len(lines) == 1, out
+    assert MESSAGES[problem] in lines[0] and str(path.name) in lines[0]
+    assert not (tmp_path / "x.rrd").exists()
+
+
+def test_wrong_genome_length_names_both_lengths(bad_files):
+    result = runner.invoke(app, ["view", str(bad_files["genome"]), "--html", "out.html"])
+    assert result.exit_code != 0
+    assert re.search(r"genome has \d+ genes, .* needs \d+", result.output), result.output
+
+
+def test_missing_file_and_unknown_generation(tmp_path, run_dir):
+    result = runner.invoke(app, ["record", str(tmp_path / "nope.json"), "-o", str(tmp_path / "x.rrd")])
+    assert result.exit_code != 0 and "no such file" in result.output and "Traceback" not in result.output
+    result = runner.invoke(app, ["view", str(run_dir), "--generation", "7", "--html", str(tmp_path / "x.html")])
+    assert result.exit_code != 0 and "no saved generation 7 (saved: 0, 40)" in result.output
+
+
+def test_record_writes_a_readable_rrd(static_file, tmp_path):
+    out = tmp_path / "flight.rrd"
+    result = runner.invoke(app, ["record", str(static_file), "-o", str(out), "--epochs", "2"])
+    assert result.exit_code == 0, result.output
+    assert "2 epochs" in result.output
+    entities = {c.entity_path for c in rr.chunk.RrdReader(out).stream()}
+    assert {"/epoch_1/mav_1", "/epoch_2/mav_1", "/epoch_1/target"} <= entities
+    assert "/epoch_3/mav_1" not in entities
+
+
+def test_view_html_writes_one_self_contained_file(run_dir, tmp_path):
+    out = tmp_path / "replay.html"
+    result = runner.invoke(app, ["view", str(run_dir), "--generation", "0", "--html", str(out), "--epochs", "1"])
+    assert result.exit_code == 0, result.output
+    text = out.read_text()
+    assert text.startswith("<!") or text.lstrip().lower().startswith("<!doctype")
+    assert "__VISER_EMBED_DATA__" in text
+    # no server needed: nothing is fetched from the network or from relative paths
+    assert not re.search(r"""(src|href)=["']https?://""", text)
+    assert [p.name for p in tmp_path.iterdir()] == ["replay.html", "run"]
+
+
+def test_record_spawn_without_a_viewer_is_a_clear_error(static_file, tmp_path, monkeypatch):
+    monkeypatch.setenv("PATH", str(tmp_path))  # no `rerun` on PATH
+    out = tmp_path / "f.rrd"
+    result = runner.invoke(app, ["record", str(static_file), "-o", str(out), "--epochs", "1", "--spawn"])
+    assert result.exit_code != 0
+    assert "no Rerun viewer found" in result.output and "Traceback" not in result.output
+    assert out.exists()  # the recording itself was written

@@ -1,0 +1,155 @@
+"""The replay library: same outcomes as evaluation, consistent arrays, one frame convention."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import mav.viewer
+from mav.shared import kernel as K
+from mav.shared.errors import MavError
+from mav.shared.evaluate import evaluate, evaluation_starts, validation_starts
+from mav.shared.individual import load_individual
+from mav.viewer.replay import (
+    Replay,
+    choose_starts,
+    open_source,
+    quat_wxyz_from_frame,
+    world_from_body,
+)
+
+
+@pytest.mark.parametrize("name", ["static_file", "team_file", "evasive_file"])
+def test_replay_reproduces_evaluate_outcomes(name, request):
+    """Replaying on the same epochs gives evaluate's endings, successes and half-successes."""
+    ind = load_individual(request.getfixturevalue(name))
+    starts = validation_starts(ind.experiment).subset(slice(0, 12))
+    replay = Replay.build(ind, starts)
+    ev = evaluate(ind.genome_array, ind.experiment, starts)
+    assert replay.successes == ev.successes
+    assert replay.half_successes == ev.half_successes
+    counts = replay.ending_counts()
+    for ending, n in ev.endings.items():
+        assert counts[ending] == n, ending
+    assert [ep.outcome for ep in replay.epochs] == ev.per_epoch_outcome
+    assert replay.successes > 0  # the shipped champions do succeed: the test is not vacuous
+
+
+def test_replay_on_fresh_epochs_matches_evaluate(static_file):
+    """--epochs N --seed S replays the epochs `evaluation_starts` draws, with the same outcomes."""
+    ind = load_individual(static_file)
+    starts = choose_starts(ind.experiment, epochs=10, seed=3)
+    np.testing.assert_array_equal(starts.mav_pos, evaluation_starts(ind.experiment, epochs=10, seed=3).mav_pos)
+    replay = Replay.build(ind, starts)
+    ev = evaluate(ind.genome_array, ind.experiment, starts)
+    assert replay.successes == ev.successes
+    assert [ep.outcome for ep in replay.epochs] == ev.per_epoch_outcome
+
+
+def test_epoch_arrays_are_consistent_with_the_kernel_result(team_file):
+    """Rows 0..length per epoch; starts and d_start agree; ended MAVs keep their final state."""
+    ind = load_individual(team_file)
+    starts = choose_starts(ind.experiment, epochs=5)
+    replay = Replay.build(ind, starts)
+    sc = ind.experiment.scenario
+    for e, ep in enumerate(replay.epochs):
+        T = int(replay.result.length[0, e])
+        assert ep.length == T and ep.pos_world.shape == (sc.team_size, T + 1, 3)
+        np.testing.assert_allclose(ep.pos_world[:, 0], starts.mav_pos[e])
+        np.testing.assert_allclose(ep.dist_gu[:, 0], replay.result.d_start[0, e])
+        np.testing.assert_allclose(ep.target_pos_world[0], starts.target_pos[e])
+        # the body frame stays orthonormal in every row, including the filled ones
+        np.testing.assert_allclose(np.linalg.norm(ep.fwd_world, axis=-1), 1.0, atol=1e-9)
+        np.testing.assert_allclose(np.einsum("mti,mti->mt", ep.fwd_world, ep.up_world), 0.0, atol=1e-9)
+        for m in range(ep.n_mavs):
+            s = int(ep.end_step[m])
+            # after its end a MAV does not move, and the last row is where it ended
+            assert np.ptp(ep.pos_world[m, s:], axis=0).max() < 1e-9
+            assert ep.status(m, T) == ("flying" if ep.ending[m] == K.FLYING else ep.ending_name(m))
+            if s > 0:
+                assert ep.status(m, s - 1) == "flying"
+            # flying MAVs move by exactly the speed per step
+            if s > 1:
+                steps = np.linalg.norm(np.diff(ep.pos_world[m, :s], axis=0), axis=1)
+                np.testing.assert_allclose(steps, sc.speed_gu_per_step, rtol=1e-9)
+            if ep.ending[m] == K.HIT:
+                assert ep.dist_gu[m, s] <= sc.target_radius_gu
+                assert ep.net[m, s, -1] == 1.0  # the end unit fired in that row
+
+
+def test_static_epochs_end_where_the_result_says(static_file):
+    """Single MAV: the end unit fires in row length-1 for a hit, and the final distance is d_end."""
+    ind = load_individual(static_file)
+    replay = Replay.build(ind, choose_starts(ind.experiment, epochs=6))
+    for e, ep in enumerate(replay.epochs):
+        np.testing.assert_allclose(ep.dist_gu[0, -1], replay.result.d_end[0, e])
+        if ep.ending[0] == K.HIT:
+            assert ep.net[0, ep.length - 1, -1] == 1.0
+
+
+def test_quaternion_maps_body_axes_to_forward_up_right():
+    """quat_wxyz_from_frame: body x -> f, y -> u, z -> r = f x u, for arbitrary attitudes."""
+    import viser.transforms as vtf
+
+    rng = np.random.default_rng(0)
+    f = rng.normal(size=(200, 3))
+    f /= np.linalg.norm(f, axis=1, keepdims=True)
+    u = rng.normal(size=(200, 3))
+    u -= np.einsum("ij,ij->i", u, f)[:, None] * f
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    # include the level frames of the kernel's starts and the 180-degree turns Shepperd must handle
+    f = np.vstack([f, [[0, 0, 1], [0, 0, -1], [1, 0, 0], [-1, 0, 0]]])
+    u = np.vstack([u, [[0, 1, 0], [0, 1, 0], [0, 1, 0], [0, -1, 0]]])
+    q = quat_wxyz_from_frame(f, u)
+    np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0)
+    R = vtf.SO3(q).as_matrix()  # viser's own reading of wxyz
+    np.testing.assert_allclose(R[:, :, 0], f, atol=1e-9)
+    np.testing.assert_allclose(R[:, :, 1], u, atol=1e-9)
+    np.testing.assert_allclose(R[:, :, 2], np.cross(f, u), atol=1e-9)
+    np.testing.assert_allclose(world_from_body(f, u), R, atol=1e-9)
+
+
+def test_a_level_aircraft_heading_x_has_right_wing_towards_plus_z():
+    """SPEC 2 frames: heading +X level, up +Y, so right = f x u = +Z (the mesh's right wing)."""
+    R = world_from_body(np.array([1.0, 0, 0]), np.array([0, 1.0, 0]))
+    np.testing.assert_allclose(R[:, 2], [0, 0, 1])
+
+
+def test_run_directory_offers_champion_and_every_saved_generation(run_dir):
+    src = open_source(run_dir)
+    assert list(src.choices) == ["champion", "generation 0", "generation 40"]
+    assert src.default == "champion"
+    assert src.load("generation 0").generation == 0
+
+
+def test_epoch_choices_are_checked(static_file):
+    exp = load_individual(static_file).experiment
+    with pytest.raises(MavError, match="at least 1"):
+        choose_starts(exp, epochs=0)
+    with pytest.raises(MavError, match="at most"):
+        choose_starts(exp, epochs=10_000, seed=1)
+    with pytest.raises(MavError, match="no such file"):
+        open_source("/nonexistent/champion.json")
+
+
+def test_viewer_never_imports_the_evolver():
+    """STYLE: imports flow shared <- viewer; the viewer modules import no mav.evolver (nor mav.cli)."""
+    root = Path(mav.viewer.__file__).parent
+    files = sorted(root.rglob("*.py"))
+    assert len(files) >= 5
+    for path in files:
+        tree = ast.parse(path.read_text(), str(path))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                names = [node.module or ""]
+            else:
+                continue
+            for name in names:
+                assert not name.startswith(("mav.evolver", "mav.cli")), f"{path.name} imports {name}"
+                if name.startswith("mav."):
+                    assert name.startswith(("mav.shared", "mav.viewer")), f"{path.name} imports {name}"
