@@ -73,15 +73,16 @@ CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--enable-unsafe-swiftshader", "
 
 @pytest.fixture()
 def chromium():
-    """Start headless Chromium on a URL: ``open(url)``; killed at teardown. Fails without chromium."""
+    """Start headless Chromium on a URL: ``open(url, *extra_flags)``; killed at teardown. Fails
+    without chromium."""
     exe = shutil.which("chromium") or shutil.which("chromium-browser")
     assert exe is not None, "chromium is not installed (apt-get install -y chromium); the browser test needs it"
     procs, dirs = [], []
 
-    def open_url(url: str) -> subprocess.Popen:
+    def open_url(url: str, *extra_flags: str) -> subprocess.Popen:
         d = tempfile.mkdtemp(prefix="mav-chromium-")
         dirs.append(d)
-        p = subprocess.Popen([exe, *CHROMIUM_FLAGS, f"--user-data-dir={d}", url],
+        p = subprocess.Popen([exe, *CHROMIUM_FLAGS, *extra_flags, f"--user-data-dir={d}", url],
                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         procs.append(p)
         return p

@@ -69,3 +69,28 @@ def test_run_directory_generation_choice(server, run_dir):
     app.individual_dd.value = "generation 0"
     assert app.replay.individual.generation == 0
     assert "generation 0" in app.title.content
+
+
+def test_drawn_path_is_the_flight_up_to_the_step_forwards_and_backwards(server, static_file):
+    """Visible path chunks plus the tail draw exactly rows 0..t of the flight, whatever the order
+    in which steps are shown."""
+    import numpy as np
+
+    from mav.viewer.scene import to_scene
+
+    app = ViewerApp(server, open_source(static_file), epochs=1)
+    ep, sc = app.epoch, app.scene
+    for t in (0, 7, ep.length, 45, 44, 40, 1, 60, ep.length // 2):
+        app.step_slider.value = t
+        segs = [h.points for h in sc._chunks[0] if h.visible] + [sc._tails[0].points]
+        pts = np.concatenate([s.reshape(-1, 2, 3) for s in segs])
+        if t > 0:  # a tail that starts at t is one zero-length segment: nothing drawn
+            pts = pts[np.linalg.norm(pts[:, 1] - pts[:, 0], axis=1) > 0]
+        expected = to_scene(ep.pos_world[0, : t + 1])
+        if t == 0:
+            assert len(pts) == 1 and np.allclose(pts[0], expected[0])
+            continue
+        want = np.stack([expected[:-1], expected[1:]], axis=1)
+        want = want[np.linalg.norm(want[:, 1] - want[:, 0], axis=1) > 0]  # the end unit's step: no move
+        assert len(pts) == len(want) >= t - 1  # one segment per step flown
+        np.testing.assert_allclose(pts, want, atol=1e-5)

@@ -103,6 +103,7 @@ class ReplayScene:
         self.label = label
         self.epoch: EpochReplay | None = None
         self.step = 0
+        self._chunk = chunk_steps
         self._mavs: list = []
         self._chunks: list[list] = []
         self._tails: list = []
@@ -145,7 +146,8 @@ class ReplayScene:
                                           point_size=12.0 * SCENE_PER_GU, point_shape="circle")
         verts, faces = aircraft_mesh()
         self._mavs, self._chunks, self._tails = [], [], []
-        C = self.chunk_steps
+        # at most about 100 path nodes per MAV, however long the epoch
+        C = self._chunk = max(self.chunk_steps, epoch.length // 100)
         for m in range(epoch.n_mavs):
             color = MAV_COLORS[m % len(MAV_COLORS)]
             frame = sc.add_frame(f"/epoch/mav_{m}", show_axes=False, position=tuple(starts[m]),
@@ -193,7 +195,7 @@ class ReplayScene:
             return
         t = int(np.clip(t, 0, ep.length))
         prev, self.step = self.step, t
-        C = self.chunk_steps
+        C = self._chunk
         sc = self.scene
         for m in range(ep.n_mavs):
             self._mavs[m].position = tuple(to_scene(ep.pos_world[m, t]))
@@ -222,7 +224,7 @@ class ReplayScene:
 
     def _show_chunks(self, chunks: list, prev: int, t: int) -> None:
         """Chunk i is visible iff the aircraft has passed its end, (i + 1) * C <= t."""
-        C = self.chunk_steps
+        C = self._chunk
         n_prev = 0 if prev < 0 else min(len(chunks), prev // C)
         n_now = min(len(chunks), t // C)
         if prev < 0:
