@@ -242,3 +242,62 @@ def test_a_run_dir_with_another_config_is_not_overwritten(tmp_path):
     before = (a.run_dir / CONFIG).read_text()
     run_task({"name": a.name, "run_dir": str(a.run_dir), "experiment": a.experiment.model_dump(mode="json")})
     assert (a.run_dir / CONFIG).read_text() == before
+
+
+def test_live_display_shows_done_running_failed_and_time_left():
+    import io
+
+    from rich.console import Console
+
+    from mav.evolver.study import RunRecord, SweepStatus
+    from mav.evolver.study_cli import _render
+
+    recs = [RunRecord("a", {}, 10, status="finished"), RunRecord("b", {}, 10, status="running"),
+            RunRecord("c", {}, 10, status="failed", error="x"), RunRecord("d", {}, 10)]
+    st = SweepStatus(recs, {"b": 4}, time.time() - 10, generations_this_session=14, generations_left=16)
+    buf = io.StringIO()
+    Console(file=buf, width=120).print(_render(st, "s", {"b": 10}))
+    text = buf.getvalue()
+    for part in ("1/4 done", "1 running", "1 failed", "1 waiting", "time left ~0m1", "b", "gen 4/10"):
+        assert part in text, (part, text)
+
+
+STOP_STUDY = """
+name = "stopme"
+[experiment]
+generations = 120
+validation_epochs = 20
+validate_every = 50
+checkpoint_every_generations = 5
+[[grid]]
+architectures = [5]
+seeds = 2
+"""
+
+
+def test_sigterm_stops_running_runs_at_a_checkpoint_and_the_rerun_resumes_them(tmp_path):
+    """SIGTERM to the sweep: the workers' runs checkpoint and return 'interrupted'; exit code 130."""
+    study = tmp_path / "stop.toml"
+    study.write_text(STOP_STUDY)
+    out = tmp_path / "out"
+    proc = subprocess.Popen(_sweep_cmd(study, out), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 90
+    while not list(out.glob("*/checkpoint.json")) and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    doc = load_manifest(out)
+    if doc["counts"]["finished"] == 2:
+        pytest.skip("both runs finished before the signal (machine too fast for this budget)")
+    assert proc.returncode == 130, err
+    stopped = [r for r in doc["runs"] if r["status"] == "interrupted"]
+    assert stopped and all(0 < r["generations_done"] < 120 for r in stopped)
+    for r in stopped:
+        ck = json.loads((out / r["name"] / "checkpoint.json").read_text())
+        assert ck["generation"] == r["generations_done"]
+        assert not (out / r["name"] / ".mav-run.lock").exists()
+    rerun = subprocess.run(_sweep_cmd(study, out), capture_output=True, text=True, timeout=120)
+    assert rerun.returncode == 0, rerun.stderr
+    runs = {r["name"]: r for r in load_manifest(out)["runs"]}
+    assert all(r["status"] == "finished" for r in runs.values())
+    assert all(runs[r["name"]]["start_state"] == "resume" for r in stopped)

@@ -223,13 +223,23 @@ def throughput_rows(runs: list[RunData]) -> list[dict[str, Any]]:
     return rows
 
 
-def estimate_wall_time(study: Any, rates: dict[tuple[str, int], float], *, workers: int) -> dict[str, Any]:
+def worst_case_agent_steps_per_generation(exp: Experiment) -> float:
+    """Agent-steps of a generation in which every MAV flies until its energy is gone (SPEC 2, 8)."""
+    sc = exp.scenario
+    per_epoch = sc.team_size * sc.energy_steps
+    return exp.ga.population * exp.epochs * per_epoch + exp.validation_epochs * per_epoch / exp.validate_every
+
+
+def estimate_wall_time(study: Any, rates: dict[tuple[str, int], float], *, workers: int,
+                       step_rates: dict[tuple[str, int], float] | None = None) -> dict[str, Any]:
     """Wall time of ``study`` on ``workers`` single-threaded workers, from measured generations/s.
 
     Each run costs generations / rate(scenario, architecture) worker-seconds; the study takes the
     total divided by the workers, or its longest run if that is longer (runs are not split).
+    With ``step_rates`` (measured agent-steps/s), also an upper bound: every MAV of every epoch
+    flying its whole energy, at that speed.
     """
-    total, longest, missing, gens = 0.0, 0.0, set(), 0
+    total, longest, upper, missing, gens = 0.0, 0.0, 0.0, set(), 0
     plan = [p for p in study.plan(Path(".")) if p.experiment is not None]
     for p in plan:
         key = (p.experiment.scenario.kind, p.experiment.architecture.number)
@@ -241,9 +251,16 @@ def estimate_wall_time(study: Any, rates: dict[tuple[str, int], float], *, worke
         total += t
         longest = max(longest, t)
         gens += p.experiment.generations
-    return {"runs": len(plan), "generations": gens, "worker_hours": total / 3600,
-            "wall_hours": max(total / workers, longest) / 3600, "workers": workers,
-            "longest_run_hours": longest / 3600, "missing_rates": sorted(missing)}
+        sr = (step_rates or {}).get(key)
+        if sr and math.isfinite(sr) and sr > 0:
+            upper += p.experiment.generations * worst_case_agent_steps_per_generation(p.experiment) / sr
+    out = {"runs": len(plan), "generations": gens, "worker_hours": total / 3600,
+           "wall_hours": max(total / workers, longest) / 3600, "workers": workers,
+           "longest_run_hours": longest / 3600, "missing_rates": sorted(missing)}
+    if step_rates is not None:
+        out["upper_worker_hours"] = upper / 3600
+        out["upper_wall_hours"] = upper / workers / 3600
+    return out
 
 
 # ----------------------------------------------------------------------------- figures

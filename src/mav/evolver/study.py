@@ -708,7 +708,10 @@ def jobqueue_cluster(kind: str, *, queue: str | None = None, cores: int = 1, mem
         lines.append(f"export NUMBA_CACHE_DIR={numba_cache_dir}")
     lines.append("export NUMBA_NUM_THREADS=1")
     common: dict[str, Any] = dict(cores=cores, processes=cores, memory=memory, job_name="mav-sweep",
-                                  job_script_prologue=lines, scheduler_options={"dashboard_address": None},
+                                  job_script_prologue=lines,
+                                  # the scheduler must be reachable from the nodes; its HTTP server
+                                  # (dashboard, health) stays on localhost, on a free port
+                                  scheduler_options={"dashboard_address": "127.0.0.1:0"},
                                   interface=interface)
     if queue:
         common["queue"] = queue

@@ -222,12 +222,15 @@ def report_command(
         console.print(f"{len(rep.runs_missing)} runs left out (not finished or failed): see report.md")
     if studies:
         runs, _ = load_runs(study_dir)
-        rates = {(t["scenario"], t["architecture"]): t["late_generations_per_s"] for t in throughput_rows(runs)}
+        tp = throughput_rows(runs)
+        rates = {(t["scenario"], t["architecture"]): t["late_generations_per_s"] for t in tp}
+        step_rates = {(t["scenario"], t["architecture"]): t["agent_steps_per_s"] for t in tp}
         for st in studies:
-            e = estimate_wall_time(st, rates, workers=workers)
+            e = estimate_wall_time(st, rates, workers=workers, step_rates=step_rates)
             line = (f"estimate {st.name}: {e['runs']} runs, {e['generations']:,} generations, "
                     f"{e['worker_hours']:.1f} worker-hours, {e['wall_hours']:.1f} h on {workers} workers "
-                    f"(longest run {e['longest_run_hours']:.1f} h)")
+                    f"(longest run {e['longest_run_hours']:.1f} h); upper bound (every MAV flies its whole "
+                    f"energy) {e['upper_worker_hours']:.0f} worker-hours, {e['upper_wall_hours']:.1f} h")
             if e["missing_rates"]:
                 line += f"; no measured speed for {', '.join(f'{k}-arch{a}' for k, a in e['missing_rates'])}"
             out_console.print(line, soft_wrap=True)
