@@ -8,7 +8,7 @@ import pytest
 from mav.shared import kernel as K
 from mav.shared.config import Architecture, Experiment, Scenario
 from mav.shared.network import ReferenceNetwork, genome_length, layout, unpack
-from mav.shared.simulate import kernel_params, simulate
+from mav.shared.simulate import simulate
 from tests.helpers import starts
 
 # SPEC 4.1 Table I (19-20 yaw-only) and the SPEC 4.4 lengths, written out by hand.
@@ -76,20 +76,19 @@ def test_wrong_genome_length_names_both_lengths():
 def test_kernel_network_matches_the_reference(n):
     """SPEC 4.2-4.3 over 30 steps of memory, kernel against the numpy reference."""
     arch = Architecture.from_number(n)
-    ip, _, _ = kernel_params(Scenario(), arch)
     lay = layout(arch, 4)
     rng = np.random.default_rng(n)
     g = rng.uniform(-2, 2, lay.genome_length)
     ref = ReferenceNetwork(g, lay)
-    mem = np.zeros((1, max(lay.n_hidden, lay.n_rot)))
-    h = np.zeros((1, max(lay.n_hidden, 1)))
-    a = np.zeros((1, lay.n_out))
+    mem = np.zeros(max(lay.n_hidden, lay.n_rot))
+    h = np.zeros(max(lay.n_hidden, 1))
+    a = np.zeros(lay.n_out)
     for _ in range(30):
-        x = rng.uniform(-1, 1, (1, 4))
-        K.network(g, x, mem, h, a, 0, ip)
-        rot, end = ref.step(x[0])
-        assert np.allclose(np.tanh(a[0, : lay.n_rot]), rot, atol=1e-12)
-        assert (a[0, lay.n_rot] > 0) == end
+        x = rng.uniform(-1, 1, 4)
+        K.network(g, x, 0, mem, 0, h, 0, a, 0, 4, lay.n_rot, lay.n_hidden, lay.memory)
+        rot, end = ref.step(x)
+        assert np.allclose(np.tanh(a[: lay.n_rot]), rot, atol=1e-12)
+        assert (a[lay.n_rot] > 0) == end
 
 
 @pytest.mark.parametrize("n", [13, 19, 23])

@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 from numba import njit, prange
+from llvmlite import ir
 from numba.core import cgutils, types
 from numba.extending import intrinsic
 
@@ -64,6 +65,23 @@ def _atomic_fetch_add(typingctx, counter, index, value):
     return sig, codegen
 
 
+@intrinsic
+def _sincos(typingctx, x):
+    """(sin x, cos x) in one call of libm's sincos, as gcc -O3 emits for C code."""
+    sig = types.UniTuple(types.float64, 2)(types.float64)
+
+    def codegen(context, builder, signature, args):
+        dbl = ir.DoubleType()
+        fnty = ir.FunctionType(ir.VoidType(), [dbl, dbl.as_pointer(), dbl.as_pointer()])
+        fn = cgutils.get_or_insert_function(builder.module, fnty, "sincos")
+        s = cgutils.alloca_once(builder, dbl)
+        c = cgutils.alloca_once(builder, dbl)
+        builder.call(fn, [args[0], s, c])
+        return context.make_tuple(builder, signature.return_type, [builder.load(s), builder.load(c)])
+
+    return sig, codegen
+
+
 @njit(cache=True, inline="always")
 def epoch_uniform(seed, step):
     """Uniform [0, 1) for ``step`` of an epoch's own target stream (splitmix64 of seed and step)."""
@@ -74,21 +92,18 @@ def epoch_uniform(seed, step):
     return float(z >> np.uint64(11)) * (1.0 / 9007199254740992.0)
 
 
-@njit(cache=True)
-def sense(pos, fwd, up, right, m, target, x, iparams, fparams):
-    """Write the four sensor inputs of SPEC 3 for MAV m into x[m, :4]; return its distance.
+@njit(cache=True, inline="always")
+def sense_scalar(px, py, pz, f0, f1, f2, r1, u1, tx, ty, tz, discrete, tan_db, radius, diag):
+    """The four sensor inputs of SPEC 3 and the distance: (x0, x1, x2, x3, d).
 
     Discrete encodings are decided from the same vectors without trigonometry (a sign and a
     dead-band test against tan(deadband)); continuous ones use atan2.
     """
-    dx = target[0] - pos[m, 0]
-    dy = target[1] - pos[m, 1]
-    dz = target[2] - pos[m, 2]
+    dx = tx - px
+    dy = ty - py
+    dz = tz - pz
     th2 = dx * dx + dz * dz
     d = math.sqrt(th2 + dy * dy)
-    f0 = fwd[m, 0]
-    f1 = fwd[m, 1]
-    f2 = fwd[m, 2]
     fh2 = f0 * f0 + f2 * f2
     th = math.sqrt(th2)
     fh = math.sqrt(fh2)
@@ -103,19 +118,26 @@ def sense(pos, fwd, up, right, m, target, x, iparams, fparams):
     ts = dy * fh - th * f1
     tc = th * fh + dy * f1
     # Phi: bank angle, positive = right wing down
-    rs = -right[m, 1]
-    rc = up[m, 1]
-    if iparams[I_DISCRETE] != 0:
-        tdb = fparams[F_TAN_DEADBAND]
-        x[m, 0] = _sign_deadband(ps, pc, tdb)
-        x[m, 1] = _sign_deadband(ts, tc, tdb)
-        x[m, 2] = _sign_deadband(rs, rc, tdb)
-        x[m, 3] = 1.0 if d <= fparams[F_RADIUS] else 0.0
-    else:
-        x[m, 0] = _atan2_wrapped(ps, pc) / math.pi
-        x[m, 1] = _atan2_wrapped(ts, tc) / math.pi
-        x[m, 2] = _atan2_wrapped(rs, rc) / math.pi
-        x[m, 3] = d / fparams[F_DIAG]
+    rs = -r1
+    rc = u1
+    if discrete:
+        return (_sign_deadband(ps, pc, tan_db), _sign_deadband(ts, tc, tan_db), _sign_deadband(rs, rc, tan_db),
+                1.0 if d <= radius else 0.0, d)
+    return (_atan2_wrapped(ps, pc) / math.pi, _atan2_wrapped(ts, tc) / math.pi, _atan2_wrapped(rs, rc) / math.pi,
+            d / diag, d)
+
+
+@njit(cache=True)
+def sense(pos, fwd, up, right, m, target, x, iparams, fparams):
+    """Array form of ``sense_scalar`` for MAV m: inputs into x[m, :4]; returns the distance."""
+    x0, x1, x2, x3, d = sense_scalar(pos[m, 0], pos[m, 1], pos[m, 2], fwd[m, 0], fwd[m, 1], fwd[m, 2],
+                                     right[m, 1], up[m, 1], target[0], target[1], target[2],
+                                     iparams[I_DISCRETE] != 0, fparams[F_TAN_DEADBAND], fparams[F_RADIUS],
+                                     fparams[F_DIAG])
+    x[m, 0] = x0
+    x[m, 1] = x1
+    x[m, 2] = x2
+    x[m, 3] = x3
     return d
 
 
@@ -139,18 +161,15 @@ def _atan2_wrapped(s, c):
     return math.pi if a <= -math.pi else a
 
 
-@njit(cache=True)
-def network(g, x, mem, h, a, m, iparams):
-    """SPEC 4.2-4.3 for MAV m: fill a[m] (n_out,) with activations, update mem[m] in place.
+@njit(cache=True, inline="always")
+def network(g, x, xo, mem, mo, h, ho, a, ao, n_in, n_rot, H, kind):
+    """SPEC 4.2-4.3 for one MAV: fill a[ao:ao + n_out] with activations, update memory in place.
 
-    g (G,) genome; x (M, n_in) inputs; mem (M, n_mem) memory; h (M, H) hidden scratch.
-    Rotation outputs are tanh(a[:n_rot]); the end unit fires when a[n_rot] > 0.
+    g (G,) genome; x, mem, h, a are flat scratch arrays, this MAV's slots starting at xo, mo, ho,
+    ao (n_in inputs, n_mem memory values, H hidden units, n_out activations). Rotation outputs are
+    tanh(a[:n_rot]); the end unit fires when a[n_rot] > 0. ``kind``: MEM_NONE/JORDAN/ELMAN.
     """
-    n_in = iparams[I_NIN]
-    n_rot = iparams[I_NROT]
     n_out = n_rot + 1
-    H = iparams[I_NHID]
-    kind = iparams[I_MEM]
     if H > 0:
         n_mem = H if kind == MEM_ELMAN else 0
         cols = n_in + n_mem
@@ -161,19 +180,19 @@ def network(g, x, mem, h, a, m, iparams):
             s = g[b1 + j]
             row = j * cols
             for i in range(n_in):
-                s += g[row + i] * x[m, i]
+                s += g[row + i] * x[xo + i]
             for i in range(n_mem):
-                s += g[row + n_in + i] * mem[m, i]
-            h[m, j] = math.tanh(s)
+                s += g[row + n_in + i] * mem[mo + i]
+            h[ho + j] = math.tanh(s)
         if kind == MEM_ELMAN:
             for j in range(H):
-                mem[m, j] = h[m, j]
+                mem[mo + j] = h[ho + j]
         for k in range(n_out):
             s = g[b2 + k]
             row = w2 + k * H
             for j in range(H):
-                s += g[row + j] * h[m, j]
-            a[m, k] = s
+                s += g[row + j] * h[ho + j]
+            a[ao + k] = s
     else:
         n_mem = n_rot if kind == MEM_JORDAN else 0
         cols = n_in + n_mem
@@ -182,64 +201,53 @@ def network(g, x, mem, h, a, m, iparams):
             s = g[b + k]
             row = k * cols
             for i in range(n_in):
-                s += g[row + i] * x[m, i]
+                s += g[row + i] * x[xo + i]
             for i in range(n_mem):
-                s += g[row + n_in + i] * mem[m, i]
-            a[m, k] = s
+                s += g[row + n_in + i] * mem[mo + i]
+            a[ao + k] = s
         if kind == MEM_JORDAN:
             for k in range(n_rot):
-                mem[m, k] = math.tanh(a[m, k])
+                mem[mo + k] = math.tanh(a[ao + k])
+
+
+@njit(cache=True, inline="always")
+def rotate_scalar(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll):
+    """Yaw about u, then pitch about the new r, then roll about the new f (SPEC 2); re-orthonormalise.
+
+    Positive yaw turns the nose right, positive pitch raises it, positive roll lowers the right
+    wing. Returns the new (f, u, r) as nine scalars.
+    """
+    if yaw != 0.0:
+        s, c = _sincos(yaw)
+        f0, f1, f2, r0, r1, r2 = c * f0 + s * r0, c * f1 + s * r1, c * f2 + s * r2, c * r0 - s * f0, c * r1 - s * f1, c * r2 - s * f2
+    if pitch != 0.0:
+        s, c = _sincos(pitch)
+        f0, f1, f2, u0, u1, u2 = c * f0 + s * u0, c * f1 + s * u1, c * f2 + s * u2, c * u0 - s * f0, c * u1 - s * f1, c * u2 - s * f2
+    if roll != 0.0:
+        s, c = _sincos(roll)
+        r0, r1, r2, u0, u1, u2 = c * r0 - s * u0, c * r1 - s * u1, c * r2 - s * u2, c * u0 + s * r0, c * u1 + s * r1, c * u2 + s * r2
+    # Gram-Schmidt keeps 15,000 steps free of drift (SPEC 2)
+    n = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
+    f0 /= n
+    f1 /= n
+    f2 /= n
+    dot = u0 * f0 + u1 * f1 + u2 * f2
+    u0 -= dot * f0
+    u1 -= dot * f1
+    u2 -= dot * f2
+    n = math.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+    u0 /= n
+    u1 /= n
+    u2 /= n
+    return f0, f1, f2, u0, u1, u2, f1 * u2 - f2 * u1, f2 * u0 - f0 * u2, f0 * u1 - f1 * u0
 
 
 @njit(cache=True)
 def rotate(fwd, up, right, m, yaw, pitch, roll):
-    """MAV m: yaw about u, then pitch about the new r, then roll about the new f (SPEC 2); re-orthonormalise.
-
-    Positive yaw turns the nose right, positive pitch raises it, positive roll lowers the right wing.
-    """
-    if yaw != 0.0:
-        c = math.cos(yaw)
-        s = math.sin(yaw)
-        for i in range(3):
-            f = fwd[m, i]
-            r = right[m, i]
-            fwd[m, i] = c * f + s * r
-            right[m, i] = c * r - s * f
-    if pitch != 0.0:
-        c = math.cos(pitch)
-        s = math.sin(pitch)
-        for i in range(3):
-            f = fwd[m, i]
-            u = up[m, i]
-            fwd[m, i] = c * f + s * u
-            up[m, i] = c * u - s * f
-    if roll != 0.0:
-        c = math.cos(roll)
-        s = math.sin(roll)
-        for i in range(3):
-            r = right[m, i]
-            u = up[m, i]
-            right[m, i] = c * r - s * u
-            up[m, i] = c * u + s * r
-    # Gram-Schmidt keeps 15,000 steps free of drift (SPEC 2)
-    n = math.sqrt(fwd[m, 0] * fwd[m, 0] + fwd[m, 1] * fwd[m, 1] + fwd[m, 2] * fwd[m, 2])
-    for i in range(3):
-        fwd[m, i] /= n
-    dot = up[m, 0] * fwd[m, 0] + up[m, 1] * fwd[m, 1] + up[m, 2] * fwd[m, 2]
-    for i in range(3):
-        up[m, i] -= dot * fwd[m, i]
-    n = math.sqrt(up[m, 0] * up[m, 0] + up[m, 1] * up[m, 1] + up[m, 2] * up[m, 2])
-    for i in range(3):
-        up[m, i] /= n
-    right[m, 0] = fwd[m, 1] * up[m, 2] - fwd[m, 2] * up[m, 1]
-    right[m, 1] = fwd[m, 2] * up[m, 0] - fwd[m, 0] * up[m, 2]
-    right[m, 2] = fwd[m, 0] * up[m, 1] - fwd[m, 1] * up[m, 0]
-
-
-@njit(cache=True, inline="always")
-def _outside(p, m, fparams):
-    return (p[m, 0] < 0.0 or p[m, 0] > fparams[F_SX] or p[m, 1] < 0.0 or p[m, 1] > fparams[F_SY]
-            or p[m, 2] < 0.0 or p[m, 2] > fparams[F_SZ])
+    """Array form of ``rotate_scalar`` for MAV m (rows of (M, 3) arrays), in place."""
+    (fwd[m, 0], fwd[m, 1], fwd[m, 2], up[m, 0], up[m, 1], up[m, 2], right[m, 0], right[m, 1],
+     right[m, 2]) = rotate_scalar(fwd[m, 0], fwd[m, 1], fwd[m, 2], up[m, 0], up[m, 1], up[m, 2],
+                                  right[m, 0], right[m, 1], right[m, 2], yaw, pitch, roll)
 
 
 @njit(cache=True, inline="always")
@@ -251,7 +259,7 @@ def _dist(p, m, b):
     return math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def flee(target, pos, m, flee_dirs, fparams):
     """Move the target by its speed to the candidate farthest from MAV m (SPEC 6.2, step 1).
 
@@ -285,48 +293,65 @@ def flee(target, pos, m, flee_dirs, fparams):
 @njit(cache=True)
 def run_episode(g, iparams, fparams, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, target_seed,
                 ending, d_start, d_end, steps, record, rec_mav, rec_net, rec_target,
-                pos, fwd, up, right, energy, flying, mem, x, h, a, target):
+                state, energy, flying, mem, x, h, a, target):
     """Run one episode (one genome, one epoch, M MAVs) to its end; return (outcome, length, hits).
 
     Per-MAV results go to ending, d_start, d_end, steps (M,). With ``record``, rec_mav
     (M, T+1, N_REC_MAV), rec_net (M, T+1, n_in + n_out) and rec_target (T+1, N_REC_TARGET) receive
     the state at the start of each step (row t; the network's inputs and outputs of that step)
-    and after the last one. pos ... target are scratch arrays (M, .) reused across episodes.
+    and after the last one. Scratch, reused across episodes: state (M, 12) = position, forward,
+    up, right; energy, flying (M,); flat network arrays mem, x, h, a (M x their sizes); target (3,).
+    Each MAV's update works on local scalars, read from ``state`` and written back once.
     """
     kind = iparams[I_KIND]
     M = iparams[I_TEAM]
     n_in = iparams[I_NIN]
     n_rot = iparams[I_NROT]
+    n_out = n_rot + 1
+    H = iparams[I_NHID]
+    mem_kind = iparams[I_MEM]
+    n_mem = mem.shape[0] // M
+    n_h = h.shape[0] // M
+    feedforward = H == 0 and mem_kind == MEM_NONE
+    b_out = n_out * n_in  # where the biases start, for the feedforward case (SPEC 4.4)
     has_pitch = iparams[I_PITCH] != 0
     has_roll = iparams[I_ROLL] != 0
+    discrete = iparams[I_DISCRETE] != 0
     max_steps = iparams[I_MAX_STEPS]
+    damage_steps = iparams[I_DAMAGE_STEPS]
     maxrot = fparams[F_MAXROT_RAD]
     coupling = fparams[F_COUPLING]
     speed = fparams[F_SPEED]
     radius = fparams[F_RADIUS]
+    diag = fparams[F_DIAG]
+    tan_db = fparams[F_TAN_DEADBAND]
+    sx = fparams[F_SX]
+    sy = fparams[F_SY]
+    sz = fparams[F_SZ]
+    team_r = fparams[F_TEAM_RADIUS]
     for i in range(3):
         target[i] = target_pos0[i]
     for m in range(M):
         az = mav_azimuth0[m]
         for i in range(3):
-            pos[m, i] = mav_pos0[m, i]
-        fwd[m, 0] = math.sin(az)
-        fwd[m, 1] = 0.0
-        fwd[m, 2] = math.cos(az)
-        up[m, 0] = 0.0
-        up[m, 1] = 1.0
-        up[m, 2] = 0.0
-        right[m, 0] = -fwd[m, 2]
-        right[m, 1] = 0.0
-        right[m, 2] = fwd[m, 0]
+            state[m, i] = mav_pos0[m, i]
+        state[m, 3] = math.sin(az)
+        state[m, 4] = 0.0
+        state[m, 5] = math.cos(az)
+        state[m, 6] = 0.0
+        state[m, 7] = 1.0
+        state[m, 8] = 0.0
+        state[m, 9] = -state[m, 5]  # right = f x up
+        state[m, 10] = 0.0
+        state[m, 11] = state[m, 3]
         energy[m] = max_steps
         flying[m] = True
-        for i in range(mem.shape[1]):
-            mem[m, i] = 0.0  # memory starts at 0 every epoch (SPEC 4.3)
         ending[m] = FLYING
-        d_start[m] = _dist(pos, m, target)
+        d_start[m] = _dist(state, m, target)
         d_end[m] = d_start[m]
         steps[m] = 0
+    for i in range(mem.shape[0]):
+        mem[i] = 0.0  # memory starts at 0 every epoch (SPEC 4.3)
     detected = False
     damaged = False
     damaged_at = 0
@@ -338,42 +363,61 @@ def run_episode(g, iparams, fparams, flee_dirs, mav_pos0, mav_azimuth0, target_p
         # --- the target's turn (SPEC 6.2 / 6.3), before the MAVs ---
         if kind == KIND_EVASIVE:
             if detected:
-                flee(target, pos, 0, flee_dirs, fparams)
-            if _dist(pos, 0, target) > fparams[F_DETECT_RADIUS]:
+                flee(target, state, 0, flee_dirs, fparams)
+            if _dist(state, 0, target) > fparams[F_DETECT_RADIUS]:
                 detected = False
             elif not detected:
                 detected = epoch_uniform(target_seed, t) < fparams[F_DETECT_PROB]
         elif kind == KIND_TEAM:
-            if damaged and t - damaged_at >= iparams[I_DAMAGE_STEPS]:
+            if damaged and t - damaged_at >= damage_steps:
                 damaged = False
         if record:
             _record_target(rec_target, t, target, detected or damaged)
+        tx = target[0]
+        ty = target[1]
+        tz = target[2]
         # --- 1. sense and 2. think, all MAVs on the state at the start of the step ---
         for m in range(M):
             if not flying[m]:
                 continue
-            d = sense(pos, fwd, up, right, m, target, x, iparams, fparams)
+            xo = m * n_in
+            x0, x1, x2, x3, d = sense_scalar(state[m, 0], state[m, 1], state[m, 2], state[m, 3], state[m, 4],
+                                             state[m, 5], state[m, 10], state[m, 7], tx, ty, tz,
+                                             discrete, tan_db, radius, diag)
+            x[xo] = x0
+            x[xo + 1] = x1
+            x[xo + 2] = x2
+            x[xo + 3] = x3
             if kind == KIND_TEAM:
-                x[m, 4] = 1.0 if damaged else 0.0
+                x[xo + 4] = 1.0 if damaged else 0.0
                 near = 0.0
                 for q in range(M):
                     if q != m and flying[q]:
-                        ddx = pos[m, 0] - pos[q, 0]
-                        ddy = pos[m, 1] - pos[q, 1]
-                        ddz = pos[m, 2] - pos[q, 2]
-                        if math.sqrt(ddx * ddx + ddy * ddy + ddz * ddz) <= fparams[F_TEAM_RADIUS]:
+                        ddx = state[m, 0] - state[q, 0]
+                        ddy = state[m, 1] - state[q, 1]
+                        ddz = state[m, 2] - state[q, 2]
+                        if math.sqrt(ddx * ddx + ddy * ddy + ddz * ddz) <= team_r:
                             near = 1.0
                             break
-                x[m, 5] = near
-            network(g, x, mem, h, a, m, iparams)
+                x[xo + 5] = near
+            if feedforward:  # inline: a call with array arguments costs reference counting per step
+                ao = m * n_out
+                for k in range(n_out):
+                    acc = g[b_out + k]
+                    for i in range(n_in):
+                        acc += g[k * n_in + i] * x[xo + i]
+                    a[ao + k] = acc
+            else:
+                network(g, x, xo, mem, m * n_mem, h, m * n_h, a, m * n_out, n_in, n_rot, H, mem_kind)
             if record:
-                _record_mav(rec_mav, rec_net, m, t, pos, fwd, up, energy[m], True, d, x, a, n_in, n_rot)
+                _record_mav(rec_mav, rec_net, m, t, state, energy[m], True, d, x, xo, a, m * n_out, n_in, n_rot)
         # --- the end unit, in MAV order; then 3. rotate, 4. move, 5. energy, 6. checks (SPEC 2, 5) ---
         for m in range(M):
             if not flying[m]:
                 continue
-            if a[m, n_rot] > 0.0:
-                d = _dist(pos, m, target)
+            ao = m * n_out
+            if a[ao + n_rot] > 0.0:
+                d = _dist(state, m, target)
                 d_end[m] = d
                 flying[m] = False
                 n_flying -= 1
@@ -393,19 +437,34 @@ def run_episode(g, iparams, fparams, flee_dirs, mav_pos0, mav_azimuth0, target_p
                 else:
                     ending[m] = FIRED_AWAY
                 continue
-            yaw = math.tanh(a[m, 0]) * maxrot
+            yaw = math.tanh(a[ao]) * maxrot
             pitch = 0.0
             roll = 0.0
             if has_pitch:
-                pitch = math.tanh(a[m, 1]) * maxrot
+                pitch = math.tanh(a[ao + 1]) * maxrot
             if has_roll:
-                roll = math.tanh(a[m, 2]) * maxrot + coupling * yaw
-            rotate(fwd, up, right, m, yaw, pitch, roll)
-            for i in range(3):
-                pos[m, i] += speed * fwd[m, i]
+                roll = math.tanh(a[ao + 2]) * maxrot + coupling * yaw
+            f0, f1, f2, u0, u1, u2, r0, r1, r2 = rotate_scalar(
+                state[m, 3], state[m, 4], state[m, 5], state[m, 6], state[m, 7], state[m, 8],
+                state[m, 9], state[m, 10], state[m, 11], yaw, pitch, roll)
+            px = state[m, 0] + speed * f0
+            py = state[m, 1] + speed * f1
+            pz = state[m, 2] + speed * f2
+            state[m, 0] = px
+            state[m, 1] = py
+            state[m, 2] = pz
+            state[m, 3] = f0
+            state[m, 4] = f1
+            state[m, 5] = f2
+            state[m, 6] = u0
+            state[m, 7] = u1
+            state[m, 8] = u2
+            state[m, 9] = r0
+            state[m, 10] = r1
+            state[m, 11] = r2
             energy[m] -= 1
             steps[m] = t + 1
-            if _outside(pos, m, fparams):
+            if px < 0.0 or px > sx or py < 0.0 or py > sy or pz < 0.0 or pz > sz:
                 ending[m] = LEFT_BOX
             elif energy[m] <= 0:
                 ending[m] = OUT_OF_ENERGY
@@ -413,43 +472,192 @@ def run_episode(g, iparams, fparams, flee_dirs, mav_pos0, mav_azimuth0, target_p
                 continue
             flying[m] = False
             n_flying -= 1
-            d_end[m] = _dist(pos, m, target)
+            d_end[m] = _dist(state, m, target)
         t += 1
     # MAVs still flying when a team epoch ended: their current distance counts (SPEC 6.3)
     for m in range(M):
         if flying[m]:
-            d_end[m] = _dist(pos, m, target)
+            d_end[m] = _dist(state, m, target)
     if record:
         _record_target(rec_target, t, target, detected or damaged)
         for m in range(M):
-            _record_mav(rec_mav, rec_net, m, t, pos, fwd, up, energy[m], flying[m],
-                        _dist(pos, m, target), x, a, n_in, n_rot)
+            _record_mav(rec_mav, rec_net, m, t, state, energy[m], flying[m], _dist(state, m, target),
+                        x, m * n_in, a, m * n_out, n_in, n_rot)
             if not flying[m]:
                 rec_net[m, t, :] = 0.0
     return outcome, t, hits
 
 
 @njit(cache=True)
+def run_single_episode(g, iparams, fparams, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, target_seed,
+                       ending, d_start, d_end, steps, record, rec_mav, rec_net, rec_target,
+                       state, mem, x, h, a, target):
+    """``run_episode`` for one MAV (static and evasive scenarios), with the MAV's state in locals.
+
+    The same steps in the same order as ``run_episode`` (which the team scenario uses), without
+    the bookkeeping a team needs; tests hold both to the readable reference.
+    """
+    kind = iparams[I_KIND]
+    n_in = iparams[I_NIN]
+    n_rot = iparams[I_NROT]
+    n_out = n_rot + 1
+    H = iparams[I_NHID]
+    mem_kind = iparams[I_MEM]
+    feedforward = H == 0 and mem_kind == MEM_NONE
+    b_out = n_out * n_in  # where the biases start, for the feedforward case (SPEC 4.4)
+    has_pitch = iparams[I_PITCH] != 0
+    has_roll = iparams[I_ROLL] != 0
+    discrete = iparams[I_DISCRETE] != 0
+    max_steps = iparams[I_MAX_STEPS]
+    maxrot = fparams[F_MAXROT_RAD]
+    coupling = fparams[F_COUPLING]
+    speed = fparams[F_SPEED]
+    radius = fparams[F_RADIUS]
+    diag = fparams[F_DIAG]
+    tan_db = fparams[F_TAN_DEADBAND]
+    sx = fparams[F_SX]
+    sy = fparams[F_SY]
+    sz = fparams[F_SZ]
+    tx = target_pos0[0]
+    ty = target_pos0[1]
+    tz = target_pos0[2]
+    px = mav_pos0[0, 0]
+    py = mav_pos0[0, 1]
+    pz = mav_pos0[0, 2]
+    az = mav_azimuth0[0]
+    f0 = math.sin(az)
+    f1 = 0.0
+    f2 = math.cos(az)
+    u0 = 0.0
+    u1 = 1.0
+    u2 = 0.0
+    r0 = -f2  # right = f x up
+    r1 = 0.0
+    r2 = f0
+    for i in range(mem.shape[0]):
+        mem[i] = 0.0  # memory starts at 0 every epoch (SPEC 4.3)
+    d0 = math.sqrt((px - tx) ** 2 + (py - ty) ** 2 + (pz - tz) ** 2)
+    d_start[0] = d0
+    end = FLYING
+    outcome = FAIL
+    detected = False
+    t = 0
+    n_moves = 0
+    d = d0
+    while t < max_steps:
+        if kind == KIND_EVASIVE:  # the target's turn, before the MAV (SPEC 6.2)
+            if detected:
+                state[0, 0] = px
+                state[0, 1] = py
+                state[0, 2] = pz
+                target[0] = tx
+                target[1] = ty
+                target[2] = tz
+                flee(target, state, 0, flee_dirs, fparams)
+                tx = target[0]
+                ty = target[1]
+                tz = target[2]
+            if math.sqrt((px - tx) ** 2 + (py - ty) ** 2 + (pz - tz) ** 2) > fparams[F_DETECT_RADIUS]:
+                detected = False
+            elif not detected:
+                detected = epoch_uniform(target_seed, t) < fparams[F_DETECT_PROB]
+        x0, x1, x2, x3, d = sense_scalar(px, py, pz, f0, f1, f2, r1, u1, tx, ty, tz, discrete, tan_db, radius, diag)
+        x[0] = x0
+        x[1] = x1
+        x[2] = x2
+        x[3] = x3
+        if feedforward:  # inline: a call with array arguments costs reference counting per step
+            for k in range(n_out):
+                acc = g[b_out + k]
+                for i in range(n_in):
+                    acc += g[k * n_in + i] * x[i]
+                a[k] = acc
+        else:
+            network(g, x, 0, mem, 0, h, 0, a, 0, n_in, n_rot, H, mem_kind)
+        if record:
+            _record_single(rec_mav, rec_net, rec_target, t, px, py, pz, f0, f1, f2, u0, u1, u2,
+                           max_steps - t, True, d, x, a, n_in, n_rot, tx, ty, tz, detected)
+        if a[n_rot] > 0.0:  # the end unit: the epoch ends here, without moving (SPEC 2)
+            end = HIT if d <= radius else FIRED_AWAY
+            if end == HIT:
+                outcome = SUCCESS
+            n_moves = t
+            t += 1
+            break
+        yaw = math.tanh(a[0]) * maxrot
+        pitch = 0.0
+        roll = 0.0
+        if has_pitch:
+            pitch = math.tanh(a[1]) * maxrot
+        if has_roll:
+            roll = math.tanh(a[2]) * maxrot + coupling * yaw
+        f0, f1, f2, u0, u1, u2, r0, r1, r2 = rotate_scalar(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll)
+        px += speed * f0
+        py += speed * f1
+        pz += speed * f2
+        t += 1
+        n_moves = t
+        if px < 0.0 or px > sx or py < 0.0 or py > sy or pz < 0.0 or pz > sz:
+            end = LEFT_BOX
+            break
+        if t >= max_steps:  # energy spent: one unit per step
+            end = OUT_OF_ENERGY
+            break
+    d_end[0] = math.sqrt((px - tx) ** 2 + (py - ty) ** 2 + (pz - tz) ** 2)
+    ending[0] = end
+    steps[0] = n_moves
+    if record:
+        _record_single(rec_mav, rec_net, rec_target, t, px, py, pz, f0, f1, f2, u0, u1, u2,
+                       max_steps - n_moves, False, d_end[0], x, a, n_in, n_rot, tx, ty, tz, detected)
+        rec_net[0, t, :] = 0.0
+    return outcome, t, 0
+
+
+@njit(cache=True)
+def _record_single(rec_mav, rec_net, rec_target, t, px, py, pz, f0, f1, f2, u0, u1, u2, e, alive, d,
+                   x, a, n_in, n_rot, tx, ty, tz, detected):
+    rec_mav[0, t, R_POS] = px
+    rec_mav[0, t, R_POS + 1] = py
+    rec_mav[0, t, R_POS + 2] = pz
+    rec_mav[0, t, R_FWD] = f0
+    rec_mav[0, t, R_FWD + 1] = f1
+    rec_mav[0, t, R_FWD + 2] = f2
+    rec_mav[0, t, R_UP] = u0
+    rec_mav[0, t, R_UP + 1] = u1
+    rec_mav[0, t, R_UP + 2] = u2
+    rec_mav[0, t, R_ENERGY] = e
+    rec_mav[0, t, R_FLYING] = 1.0 if alive else 0.0
+    rec_mav[0, t, R_DIST] = d
+    for i in range(n_in):
+        rec_net[0, t, i] = x[i]
+    for k in range(n_rot):
+        rec_net[0, t, n_in + k] = math.tanh(a[k])
+    rec_net[0, t, n_in + n_rot] = 1.0 if a[n_rot] > 0.0 else 0.0
+    rec_target[t, 0] = tx
+    rec_target[t, 1] = ty
+    rec_target[t, 2] = tz
+    rec_target[t, 3] = 1.0 if detected else 0.0
+
+
+@njit(cache=True, inline="always")
 def _record_target(rec_target, t, target, state):
     for i in range(3):
         rec_target[t, i] = target[i]
     rec_target[t, 3] = 1.0 if state else 0.0
 
 
-@njit(cache=True)
-def _record_mav(rec_mav, rec_net, m, t, pos, fwd, up, e, alive, d, x, a, n_in, n_rot):
-    for i in range(3):
-        rec_mav[m, t, R_POS + i] = pos[m, i]
-        rec_mav[m, t, R_FWD + i] = fwd[m, i]
-        rec_mav[m, t, R_UP + i] = up[m, i]
+@njit(cache=True, inline="always")
+def _record_mav(rec_mav, rec_net, m, t, state, e, alive, d, x, xo, a, ao, n_in, n_rot):
+    for i in range(9):  # position, forward, up
+        rec_mav[m, t, R_POS + i] = state[m, i]
     rec_mav[m, t, R_ENERGY] = e
     rec_mav[m, t, R_FLYING] = 1.0 if alive else 0.0
     rec_mav[m, t, R_DIST] = d
     for i in range(n_in):
-        rec_net[m, t, i] = x[m, i]
+        rec_net[m, t, i] = x[xo + i]
     for k in range(n_rot):
-        rec_net[m, t, n_in + k] = math.tanh(a[m, k])
-    rec_net[m, t, n_in + n_rot] = 1.0 if a[m, n_rot] > 0.0 else 0.0
+        rec_net[m, t, n_in + k] = math.tanh(a[ao + k])
+    rec_net[m, t, n_in + n_rot] = 1.0 if a[ao + n_rot] > 0.0 else 0.0
 
 
 @njit(cache=True, parallel=True)
@@ -473,22 +681,19 @@ def run_batch(genomes, iparams, fparams, flee_dirs, mav_pos0, mav_azimuth0, targ
     M = iparams[I_TEAM]
     n_in = iparams[I_NIN]
     n_out = iparams[I_NROT] + 1
-    H = max(iparams[I_NHID], 1)
+    n_h = max(iparams[I_NHID], 1)
     n_mem = max(iparams[I_NHID], iparams[I_NROT])
     n_ep = P * E
     n_workers = min(iparams[I_NCHUNKS], n_ep)
     counter = np.zeros(1, dtype=np.int64)
     for _w in prange(n_workers):
-        pos = np.empty((M, 3))
-        fwd = np.empty((M, 3))
-        up = np.empty((M, 3))
-        right = np.empty((M, 3))
+        state = np.empty((M, 12))
         energy = np.empty(M, dtype=np.int64)
         flying = np.empty(M, dtype=np.bool_)
-        mem = np.zeros((M, n_mem))
-        x = np.zeros((M, n_in))
-        h = np.zeros((M, H))
-        a = np.zeros((M, n_out))
+        mem = np.zeros(M * n_mem)
+        x = np.zeros(M * n_in)
+        h = np.zeros(M * n_h)
+        a = np.zeros(M * n_out)
         target = np.empty(3)
         while True:
             k = _atomic_fetch_add(counter, 0, 1)
@@ -497,11 +702,20 @@ def run_batch(genomes, iparams, fparams, flee_dirs, mav_pos0, mav_azimuth0, targ
             p = k // E
             e = k % E
             r = k if record else 0
+            if iparams[I_KIND] != KIND_TEAM:
+                outcome, length, hits = run_single_episode(
+                    genomes[p], iparams, fparams, flee_dirs, mav_pos0[e], mav_azimuth0[e], target_pos0[e],
+                    target_seed[e], out_ending[p, e], out_d_start[p, e], out_d_end[p, e], out_steps[p, e],
+                    record, rec_mav[r], rec_net[r], rec_target[r], state, mem, x, h, a, target)
+                out_outcome[p, e] = outcome
+                out_length[p, e] = length
+                out_hits[p, e] = hits
+                continue
             outcome, length, hits = run_episode(
                 genomes[p], iparams, fparams, flee_dirs, mav_pos0[e], mav_azimuth0[e], target_pos0[e],
                 target_seed[e], out_ending[p, e], out_d_start[p, e], out_d_end[p, e], out_steps[p, e],
                 record, rec_mav[r], rec_net[r], rec_target[r],
-                pos, fwd, up, right, energy, flying, mem, x, h, a, target)
+                state, energy, flying, mem, x, h, a, target)
             out_outcome[p, e] = outcome
             out_length[p, e] = length
             out_hits[p, e] = hits
