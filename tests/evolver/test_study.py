@@ -100,8 +100,13 @@ def test_run_state_tells_new_resumable_and_finished_apart(tmp_path):
     assert run_state(d, exp)[:2] == ("resume", 10)
     run_task({"name": "r", "run_dir": str(d), "experiment": exp.model_dump(mode="json")})
     assert run_state(d, exp)[:2] == ("finished", 20)
+    more = exp.model_copy(update={"generations": 25})  # a longer study extends a finished run
+    assert run_state(d, more)[:2] == ("resume", 20)
+    out = run_task({"name": "r", "run_dir": str(d), "experiment": more.model_dump(mode="json")})
+    assert out["status"] == "finished" and out["start_state"] == "resume" and out["generations_done"] == 25
+    assert len((d / HISTORY).read_text().splitlines()) == 26
     (d / "checkpoint.json").unlink()
-    assert run_state(d, exp)[0] == "restart"
+    assert run_state(d, more)[0] == "restart"
 
 
 KILL_STUDY = """
