@@ -87,11 +87,29 @@ def run_bench(*, generations: int = 200, scenarios: list[str] | None = None,
                     entry["speedup"] = sps[str(all_threads)] / sps["1"]
                     say(f"{case:18s} speed-up with {all_threads} threads: {entry['speedup']:.2f}x")
                 report["cases"][case] = entry
+        report["cost_per_agent_step_vs_static"] = _relative_costs(report, say)
         numba.set_num_threads(all_threads)
         report["outside_kernel"] = _outside_kernel(generations, report, say)
     finally:
         numba.set_num_threads(before)
     return report
+
+
+def _relative_costs(report: dict, say: Callable[[str], None]) -> dict:
+    """Time per agent-step of the evasive and team cases relative to the static case (1 thread)."""
+    out = {}
+    cases = report["cases"]
+    for label in ("random", "evolved"):
+        base = cases.get(f"static/{label}")
+        if base is None:
+            continue
+        for kind in ("evasive", "team"):
+            other = cases.get(f"{kind}/{label}")
+            if other is not None:
+                ratio = base["agent_steps_per_s"]["1"] / other["agent_steps_per_s"]["1"]
+                out[f"{kind}/{label}"] = ratio
+                say(f"{kind}/{label}: {ratio:.2f}x the static cost per agent-step (1 thread)")
+    return out
 
 
 def _outside_kernel(generations: int, report: dict, say: Callable[[str], None]) -> dict:

@@ -16,8 +16,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
 from llvmlite import ir
+from numba import njit, prange
 from numba.core import cgutils, types
 from numba.extending import intrinsic
 
