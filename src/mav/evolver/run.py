@@ -30,7 +30,13 @@ from mav.shared import kernel as K
 from mav.shared.config import Experiment
 from mav.shared.errors import MavError
 from mav.shared.evaluate import generation_starts, summarise, validation_starts
-from mav.shared.individual import Individual, atomic_write_text, load_individual, make_individual, save_individual
+from mav.shared.individual import (
+    Individual,
+    atomic_write_text,
+    load_individual,
+    make_individual,
+    save_individual,
+)
 from mav.shared.simulate import fitness, simulate
 
 CONFIG, HISTORY, CHAMPION, CHECKPOINT, BESTS = "config.json", "history.csv", "champion.json", "checkpoint.json", "bests"
