@@ -79,13 +79,12 @@ def run_bench(*, generations: int = 200, scenarios: list[str] | None = None,
                     m = _throughput(exp, genomes_for, generations)
                     entry["agent_steps_per_s"][str(th)] = m["agent_steps_per_s"]
                     entry.setdefault("kernel_ms_per_generation", {})[str(th)] = m["kernel_ms_per_generation"]
-                    say(f"{case:18s} {th} thread{'s' if th > 1 else ' '}: "
-                        f"{m['agent_steps_per_s'] / 1e6:6.2f} M agent-steps/s "
-                        f"({m['kernel_ms_per_generation']:.2f} ms of kernel per generation)")
+                    say(f"{case:16s} {th} thr {m['agent_steps_per_s'] / 1e6:6.2f} M agent-steps/s "
+                        f"({m['kernel_ms_per_generation']:.1f} ms/generation)")
                 if len(thread_counts) > 1:
                     sps = entry["agent_steps_per_s"]
                     entry["speedup"] = sps[str(all_threads)] / sps["1"]
-                    say(f"{case:18s} speed-up with {all_threads} threads: {entry['speedup']:.2f}x")
+                    say(f"{case:16s} {all_threads} threads / 1 thread: {entry['speedup']:.2f}x")
                 report["cases"][case] = entry
         report["cost_per_agent_step_vs_static"] = _relative_costs(report, say)
         numba.set_num_threads(all_threads)
@@ -108,7 +107,7 @@ def _relative_costs(report: dict, say: Callable[[str], None]) -> dict:
             if other is not None:
                 ratio = base["agent_steps_per_s"]["1"] / other["agent_steps_per_s"]["1"]
                 out[f"{kind}/{label}"] = ratio
-                say(f"{kind}/{label}: {ratio:.2f}x the static cost per agent-step (1 thread)")
+                say(f"{kind}/{label}: {ratio:.2f}x static's time per agent-step")
     return out
 
 
@@ -128,8 +127,8 @@ def _outside_kernel(generations: int, report: dict, say: Callable[[str], None]) 
     if evolved:
         k = evolved["kernel_ms_per_generation"][str(max(report["threads"]))]
         out["outside_share_vs_evolved_generation"] = outside_ms / (outside_ms + k)
-    say(f"outside the kernel: {outside_ms:.3f} ms per generation "
-        f"({100 * out['outside_share']:.1f}% of a from-scratch arch-5 run's {generations} generations"
-        + (f"; {100 * out['outside_share_vs_evolved_generation']:.1f}% next to an evolved population's kernel time"
-           if evolved else "") + ")")
+    say(f"outside the kernel: {outside_ms:.2f} ms/generation, {100 * out['outside_share']:.1f}% of "
+        f"a {generations}-generation arch-5 run")
+    if evolved:
+        say(f"  {100 * out['outside_share_vs_evolved_generation']:.1f}% next to an evolved population's kernel time")
     return out

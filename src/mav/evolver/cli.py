@@ -166,8 +166,8 @@ def _progress_bar(total: int, quiet: bool) -> Progress:
 def _report(result, exp, secs: float, flag: _StopFlag) -> None:
     champ = result.champion
     if result.status == "interrupted":
-        console.print(f"[yellow]stopped by {flag.signal_name or 'request'}[/] after generation "
-                      f"{result.generations_done}; checkpoint written.")
+        console.print(f"[yellow]stopped by {flag.signal_name or 'request'}[/] after "
+                      f"{result.generations_done} generations; checkpoint written.")
         console.print(f"continue with: mav evolve --resume {result.run_dir}")
     else:
         console.print(f"finished {result.generations_done} generations in {secs:.1f} s")
