@@ -332,9 +332,15 @@ class _StopPoll:
         if now - self.last_beat >= 10.0:
             self.lock.beat()
             self.last_beat = now
-        if self.event_name is None or now - self.last < 1.0:
+        if now - self.last < 1.0:
             return False
-        self.last = now
+        return self.poll_now()
+
+    def poll_now(self) -> bool:
+        """Ask the scheduler now."""
+        self.last = time.monotonic()
+        if self.event_name is None:
+            return False
         try:
             if self.event is None:
                 from distributed import Event
@@ -380,12 +386,15 @@ def run_task(spec: dict[str, Any]) -> dict[str, Any]:
             out.update(start_state=state, start_generation=done)
             if state == "conflict":
                 raise MavError(problem)
-            if state != "finished":
+            stop = _StopPoll(spec.get("stop_event"), lock)
+            if state != "finished" and stop.poll_now():
+                out.update(status="interrupted" if state == "resume" else "pending",
+                           generations_done=done, evolve_s=0.0)
+            elif state != "finished":
                 if state == "restart":
                     _clear_unresumable(run_dir)
                 t_ev = time.perf_counter()
-                res = evolve(exp, run_dir, resume=state == "resume",
-                             should_stop=_StopPoll(spec.get("stop_event"), lock))
+                res = evolve(exp, run_dir, resume=state == "resume", should_stop=stop)
                 out.update(status=res.status, generations_done=res.generations_done, run_wall_s=res.wall_s,
                            kernel_s=res.kernel_s, agent_steps=res.agent_steps,
                            evolve_s=time.perf_counter() - t_ev)
@@ -480,6 +489,13 @@ def load_manifest(out_dir: Path | str) -> dict[str, Any]:
     return doc
 
 
+def _lock_since(run_dir: Path) -> float:
+    try:
+        return (run_dir / LOCK).stat().st_mtime
+    except OSError:
+        return -math.inf
+
+
 def _history_rows(run_dir: Path) -> int:
     try:
         return max(0, (run_dir / HISTORY).read_bytes().count(b"\n") - 1)
@@ -509,156 +525,182 @@ def run_study(study: Study, out_dir: Path | str, client: Any, *,
               on_update: Callable[[SweepStatus], None] | None = None,
               should_stop: Callable[[], bool] | None = None, poll_s: float = 0.5,
               cluster_info: str = "") -> StudyResult:
-    """Run every unfinished run of ``study`` under ``out_dir`` on the Dask ``client``."""
-    from distributed import Event, wait
+    """Run every unfinished run of ``study`` under ``out_dir`` on the Dask ``client``.
 
-    out = Path(out_dir).absolute()
-    plan = study.plan(out)
+    ``client`` may be None when nothing is left to run. ``should_stop`` is polled every ``poll_s``:
+    once true, runs not started are cancelled and running ones checkpoint and return.
+    """
+    sweep = _Sweep(study, Path(out_dir).absolute(), client, cluster_info)
+    sweep.submit()
     try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise MavError(f"cannot create the study directory {out}: {e.strerror or e}") from None
-    old = _read_manifest(out)
-    if old is not None and old.get("study") != study.name:
-        raise MavError(f"{out} holds the study {old.get('study')!r}, not {study.name!r}: choose another --out")
-    manifest = _Manifest(study, out, old)
-    if study.source_text:
-        atomic_write_text(out / STUDY_COPY, study.source_text)
-    t0 = time.time()
-    records: list[RunRecord] = []
-    todo: list[tuple[RunPlan, RunRecord]] = []
-    for p in plan:
+        while sweep.pending:
+            if should_stop is not None and not sweep.interrupted and should_stop():
+                sweep.stop()
+            sweep.collect(poll_s)
+            if on_update is not None:
+                on_update(sweep.snapshot())
+    finally:
+        sweep.close()
+    if on_update is not None:
+        on_update(SweepStatus(sweep.records, {}, sweep.t0, sweep.finished_gens, 0))
+    return StudyResult(sweep.out, sweep.records, sweep.interrupted, time.time() - sweep.t0, sweep.session)
+
+
+class _Sweep:
+    """The state of one ``run_study`` call: records, futures, the manifest, the stop event."""
+
+    def __init__(self, study: Study, out: Path, client: Any, cluster_info: str) -> None:
+        self.study, self.out, self.client = study, out, client
+        plan = study.plan(out)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise MavError(f"cannot create the study directory {out}: {e.strerror or e}") from None
+        old = _read_manifest(out)
+        if old is not None and old.get("study") != study.name:
+            raise MavError(f"{out} holds the study {old.get('study')!r}, not {study.name!r}: choose another --out")
+        self.manifest = _Manifest(study, out, old)
+        if study.source_text:
+            atomic_write_text(out / STUDY_COPY, study.source_text)
+        self.t0 = time.time()
+        self.records: list[RunRecord] = []
+        self.todo: list[RunPlan] = []
+        for p in plan:
+            self.records.append(self._record(p))
+        self.by_name = {r.name: r for r in self.records}
+        self.session: dict[str, Any] = {"started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(self.t0)),
+                                        "cluster": cluster_info, "submitted": len(self.todo)}
+        self.manifest.write(self.records, self.session)
+        self.futures: dict[Any, RunPlan] = {}
+        self.pending: set[Any] = set()
+        self.submitted_at: dict[str, float] = {}
+        self.start_done = {p.name: self.by_name[p.name].generations_done for p in self.todo}
+        self.gens_left_start = sum(max(0, p.experiment.generations - self.start_done[p.name]) for p in self.todo)
+        self.finished_gens = 0
+        self.dispatch: list[float] = []  # submit-to-result minus task time (includes queueing)
+        self.setup: list[float] = []  # task time outside evolve (state check, lock, champion)
+        self.interrupted = False
+        self.stop_event = None
+        self.last_manifest = 0.0
+
+    def _record(self, p: RunPlan) -> RunRecord:
+        """The run's line, from what is on disk; runs left to do go to ``self.todo``."""
+        old = self.manifest.old_runs.get(p.name, {})
         rec = RunRecord(p.name, p.params, p.experiment.generations if p.experiment else None,
-                        attempts=int(manifest.old_runs.get(p.name, {}).get("attempts", 0)))
-        records.append(rec)
+                        attempts=int(old.get("attempts", 0)))
         if p.experiment is None:
             rec.status, rec.error = "failed", p.error
-            continue
-        state, done, problem = run_state(p.run_dir, p.experiment)
-        rec.generations_done = done
+            return rec
+        state, rec.generations_done, problem = run_state(p.run_dir, p.experiment)
         if state == "finished":
             rec.status = "finished"
-            rec.info = {k: v for k, v in manifest.old_runs.get(p.name, {}).items()
-                        if k not in RunRecord.__dataclass_fields__ and k not in ("status",)}
+            rec.info = {k: v for k, v in old.items() if k not in RunRecord.__dataclass_fields__ and k != "status"}
             rec.info.update(_champion_summary(p.run_dir))
         elif state == "conflict":
             rec.status, rec.error = "failed", problem
         else:
             rec.status = "interrupted" if state == "resume" else "pending"
-            todo.append((p, rec))
-    session: dict[str, Any] = {"started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(t0)),
-                               "cluster": cluster_info, "submitted": len(todo)}
-    manifest.write(records, session)
+            self.todo.append(p)
+        return rec
 
-    event_name = f"mav-stop-{study.name}-{uuid.uuid4().hex[:10]}"
-    if todo and client is None:
-        raise MavError("run_study needs a Dask client when runs are left to do")
-    stop_event = Event(event_name, client=client) if todo else None
-    futures = {}
-    submitted_at = {}
-    by_name = {r.name: r for r in records}
-    for i, (p, _rec) in enumerate(todo):
-        spec = {"name": p.name, "run_dir": str(p.run_dir), "experiment": p.experiment.model_dump(mode="json"),
-                "stop_event": event_name}
-        f = client.submit(run_task, spec, key=f"mav-run-{p.name}-{uuid.uuid4().hex[:8]}", pure=False,
-                          priority=len(todo) - i)
-        futures[f] = p
-        submitted_at[f.key] = time.time()
-    gens_left_start = sum(max(0, (p.experiment.generations - rec.generations_done)) for p, rec in todo)
-    start_done = {p.name: rec.generations_done for p, rec in todo}
-    finished_gens = 0
-    dispatch: list[float] = []  # submit-to-result minus task time (includes queueing)
-    setup: list[float] = []  # task time outside evolve (state check, lock, champion)
-    interrupted = False
-    pending = set(futures)
-    running: dict[str, int] = {}
+    def submit(self) -> None:
+        if not self.todo:
+            return
+        if self.client is None:
+            raise MavError("run_study needs a Dask client when runs are left to do")
+        from distributed import Event
 
-    def status_snapshot() -> SweepStatus:
-        nonlocal running
+        event_name = f"mav-stop-{self.study.name}-{uuid.uuid4().hex[:10]}"
+        self.stop_event = Event(event_name, client=self.client)
+        for i, p in enumerate(self.todo):
+            spec = {"name": p.name, "run_dir": str(p.run_dir), "experiment": p.experiment.model_dump(mode="json"),
+                    "stop_event": event_name}
+            f = self.client.submit(run_task, spec, key=f"mav-run-{p.name}-{uuid.uuid4().hex[:8]}", pure=False,
+                                   priority=len(self.todo) - i)
+            self.futures[f] = p
+            self.submitted_at[f.key] = time.time()
+        self.pending = set(self.futures)
+
+    def _processing(self) -> set[str]:
         try:
-            keys = {k for ks in client.processing().values() for k in ks}
+            return {k for ks in self.client.processing().values() for k in ks}
         except Exception:
-            keys = set()
-        running = {}
-        for f in pending:
-            if f.key in keys:
-                p = futures[f]
-                running[p.name] = _history_rows(p.run_dir)
-                by_name[p.name].status = "running"
-        progress = finished_gens + sum(max(0, g - start_done[n]) for n, g in running.items())
-        return SweepStatus(records, dict(running), t0, progress, max(0, gens_left_start - progress))
+            return set()
 
-    last_manifest = 0.0
-    try:
-        while pending:
-            if should_stop is not None and should_stop() and not interrupted:
-                interrupted = True
-                stop_event.set()
-                # runs not started yet are not started; running ones checkpoint and return
-                keys = {k for ks in client.processing().values() for k in ks}
-                not_started = [f for f in pending if f.key not in keys]
-                client.cancel(not_started)
-                for f in not_started:
-                    pending.discard(f)
-                    rec = by_name[futures[f].name]
-                    if rec.status == "running":
-                        rec.status = "interrupted"
+    def stop(self) -> None:
+        """Cancel what has not reached a worker; the rest sees the event, checkpoints and returns."""
+        self.interrupted = True
+        self.stop_event.set()
+        keys = self._processing()
+        not_sent = [f for f in self.pending if f.key not in keys]
+        self.client.cancel(not_sent)
+        self.pending.difference_update(not_sent)
+
+    def collect(self, timeout: float) -> None:
+        """Wait up to ``timeout`` for runs to end and record them."""
+        from distributed import wait
+
+        try:
+            done, _ = wait(list(self.pending), timeout=timeout, return_when="FIRST_COMPLETED")
+        except TimeoutError:
             done = set()
-            if pending:
-                try:
-                    done, _ = wait(list(pending), timeout=poll_s, return_when="FIRST_COMPLETED")
-                except TimeoutError:
-                    pass
-            for f in done:
-                pending.discard(f)
-                p = futures[f]
-                rec = by_name[p.name]
-                rec.attempts += 1
-                try:
-                    res = f.result()
-                except Exception as e:  # the task itself always returns; this is a lost worker
-                    res = {"status": "failed", "error": f"{type(e).__name__}: {e}"}
-                rec.status = res.get("status", "failed")
-                rec.error = res.get("error")
-                rec.generations_done = int(res.get("generations_done", rec.generations_done))
-                finished_gens += max(0, rec.generations_done - start_done[p.name])
-                start_done[p.name] = rec.generations_done
-                rec.info = {k: v for k, v in res.items()
-                            if k not in ("name", "status", "error", "generations_done")}
-                if "task_s" in res:
-                    dispatch.append(time.time() - submitted_at[f.key] - float(res["task_s"]))
-                    if "evolve_s" in res:
-                        setup.append(float(res["task_s"]) - float(res["evolve_s"]))
-            if done or time.time() - last_manifest > 5.0:
-                snap = status_snapshot()
-                manifest.write(records, {**session, "wall_s": time.time() - t0})
-                last_manifest = time.time()
-            else:
-                snap = status_snapshot()
-            if on_update is not None:
-                on_update(snap)
-    finally:
-        if pending and stop_event is not None:  # an exception or a second interrupt left tasks behind
+        for f in done:
+            self.pending.discard(f)
+            self._record_result(f)
+        if done or time.time() - self.last_manifest > 5.0:
+            self.manifest.write(self.records, {**self.session, "wall_s": time.time() - self.t0})
+            self.last_manifest = time.time()
+
+    def _record_result(self, f: Any) -> None:
+        p = self.futures[f]
+        rec = self.by_name[p.name]
+        rec.attempts += 1
+        try:
+            res = f.result()
+        except Exception as e:  # run_task itself never raises: this is a lost worker or a cancel
+            res = {"status": "failed", "error": f"{type(e).__name__}: {e}"}
+        rec.status = res.get("status", "failed")
+        rec.error = res.get("error")
+        rec.generations_done = int(res.get("generations_done", rec.generations_done))
+        self.finished_gens += max(0, rec.generations_done - self.start_done[p.name])
+        self.start_done[p.name] = rec.generations_done
+        rec.info = {k: v for k, v in res.items() if k not in ("name", "status", "error", "generations_done")}
+        if "task_s" in res:
+            self.dispatch.append(time.time() - self.submitted_at[f.key] - float(res["task_s"]))
+            if "evolve_s" in res:
+                self.setup.append(float(res["task_s"]) - float(res["evolve_s"]))
+
+    def snapshot(self) -> SweepStatus:
+        keys = self._processing()
+        running = {}
+        for f in self.pending:
+            p = self.futures[f]
+            # processing = sent to a worker (maybe queued there); a fresh lock says it has started
+            if f.key in keys and _lock_since(p.run_dir) >= self.t0 - 1.0:
+                running[p.name] = _history_rows(p.run_dir)
+                self.by_name[p.name].status = "running"
+        progress = self.finished_gens + sum(max(0, g - self.start_done[n]) for n, g in running.items())
+        return SweepStatus(self.records, running, self.t0, progress, max(0, self.gens_left_start - progress))
+
+    def close(self) -> None:
+        """Final manifest; if tasks are left (an exception, a second interrupt), ask them to stop."""
+        if self.pending and self.stop_event is not None:
             try:
-                stop_event.set()
+                self.stop_event.set()
             except Exception:
                 pass
-        for r in records:
+        for r in self.records:
             if r.status == "running":
                 r.status = "interrupted"
-        wall = time.time() - t0
-        session.update(wall_s=wall, generations=finished_gens,
-                       finished=sum(1 for f in futures if by_name[futures[f].name].status == "finished"),
-                       failed=sum(1 for f in futures if by_name[futures[f].name].status == "failed"),
-                       interrupted=interrupted)
-        if dispatch:
-            session["min_dispatch_s"] = min(dispatch)
-        if setup:
-            session["mean_task_setup_s"] = sum(setup) / len(setup)
-        manifest.write(records, session)
-    if on_update is not None:
-        on_update(SweepStatus(records, {}, t0, finished_gens, 0))
-    return StudyResult(out, records, interrupted, wall, session)
+        ran = [self.by_name[p.name] for p in self.futures.values()]
+        self.session.update(wall_s=time.time() - self.t0, generations=self.finished_gens,
+                            finished=sum(r.status == "finished" for r in ran),
+                            failed=sum(r.status == "failed" for r in ran), interrupted=self.interrupted)
+        if self.dispatch:
+            self.session["min_dispatch_s"] = min(self.dispatch)
+        if self.setup:
+            self.session["mean_task_setup_s"] = sum(self.setup) / len(self.setup)
+        self.manifest.write(self.records, self.session)
 
 
 # ----------------------------------------------------------------------------- clusters
