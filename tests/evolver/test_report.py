@@ -87,9 +87,10 @@ def test_mav_report_writes_table_and_figures(study_dir):
     md = (rep / "table2.md").read_text().splitlines()
     assert md[0].startswith("| group | arch |") and len(md) == 2 + len(rows)
     for name in ("fig4_success_static.png", "fig5_6_success_vs_speed_arch05.png", "fig8_team_arch05.png",
+                 "fig5_6_success_over_generations_arch05.png", "throughput.csv",
                  "fitness/static-arch01.png", "fitness/team-arch05.png", "report.md"):
         data = (rep / name).read_bytes()
-        assert name.endswith(".md") or data[:8] == b"\x89PNG\r\n\x1a\n", name
+        assert name.endswith((".md", ".csv")) or data[:8] == b"\x89PNG\r\n\x1a\n", name
     text = (rep / "report.md").read_text()
     assert "broken-pop31-arch05-seed000" in text and "std" in text
     assert not list(out.glob(".report-*")), "temporary report folders left behind"

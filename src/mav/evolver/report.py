@@ -8,9 +8,11 @@ Writes ``DIR/report/`` atomically (built in a temporary folder beside it, then r
   Fitness is the best generation fitness of each run's history (max of ``best_fitness``, measured
   on that generation's ``epochs`` epochs); the champion's own generation fitness is a column too.
 - ``fig4_success_<group>.png``: validation success per architecture, mean over seeds with the
-  paper's standard-error bars (std / number of seeds, paper Fig. 4), and the max over seeds.
-- ``fig5_6_success_vs_speed_archNN.png``: evasive scenario, success against target speed, per
-  architecture (paper Figs. 5 and 6).
+  paper's standard-error bars (std / number of seeds, paper Fig. 4), and the max over seeds; with
+  ``_memoryless`` the architectures without memory only, as the paper's figure.
+- ``fig5_6_success_vs_speed_archNN.png``: evasive scenario, champion success against target speed,
+  per architecture (paper Figs. 5 and 6); ``fig5_6_success_over_generations_archNN.png``: the best
+  individual's successes per generation, one line per speed (the other reading of those figures).
 - ``fig8_team_archNN.png``: team scenario, best and mean success and half-success per generation,
   from the history (counts divided by the epochs per generation), averaged over seeds (paper Fig. 8).
 - ``fitness/<group>-archNN.png``: fitness curves, one line per run.
@@ -312,6 +314,28 @@ def _fig5_6(path: Path, arch: int, runs: list[RunData]) -> None:
     fig.savefig(path)
 
 
+def _fig5_6_generations(path: Path, arch: int, runs: list[RunData]) -> None:
+    """Best individual's successes per generation (of the epochs per generation), one line per speed."""
+    by: dict[float, list[RunData]] = {}
+    for r in runs:
+        by.setdefault(float(r.exp.scenario.target_speed_fraction), []).append(r)
+    epochs = runs[0].exp.epochs
+    T = min(r.history["generation"].size for r in runs)
+    w = max(1, T // 100)
+    fig, ax = _figure(7.0, 4.0)
+    for speed in sorted(by):
+        y = 100 * _smooth(_mean_curves(by[speed], "best_successes"), w) / epochs
+        ax.plot(np.arange(y.size) + (w - 1) / 2, y, label=f"Ts = {_speed_label(speed)} Ms ({len(by[speed])} seeds)")
+    ax.set_xlabel("generation")
+    ax.set_ylabel(f"best individual: % of the {epochs} epochs")
+    ax.set_ylim(0, 105)
+    ax.set_title(f"evasive target, architecture {arch}: mean over seeds"
+                 + (f", moving average of {w} generations" if w > 1 else ""), fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+
+
 def _speed_label(s: float) -> str:
     for d in range(1, 11):
         if abs(s * d - round(s * d)) < 1e-3 and round(s * d) >= 1:
@@ -449,6 +473,11 @@ def _write_all(tmp: Path, study_dir: Path, runs: list[RunData], missing) -> list
         name = f"fig4_success_{group}.png"
         _fig4(tmp / name, group, grows)
         figures.append(name)
+        plain = [r for r in grows if not Architecture.from_number(r["architecture"]).memory]
+        if plain and len(plain) < len(grows):  # the paper's Fig. 4 shows the memoryless ones
+            name = f"fig4_success_{group}_memoryless.png"
+            _fig4(tmp / name, f"{group}, without memory", plain)
+            figures.append(name)
     by_arch: dict[tuple[str, int], list[RunData]] = {}
     for r in runs:
         by_arch.setdefault((r.exp.scenario.kind, r.arch), []).append(r)
@@ -456,6 +485,9 @@ def _write_all(tmp: Path, study_dir: Path, runs: list[RunData], missing) -> list
         if kind == "evasive":
             name = f"fig5_6_success_vs_speed_arch{arch:02d}.png"
             _fig5_6(tmp / name, arch, rs)
+            figures.append(name)
+            name = f"fig5_6_success_over_generations_arch{arch:02d}.png"
+            _fig5_6_generations(tmp / name, arch, rs)
             figures.append(name)
         if kind == "team":
             name = f"fig8_team_arch{arch:02d}.png"
