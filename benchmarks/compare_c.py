@@ -22,6 +22,7 @@ import numpy as np
 from mav.evolver.bench import packaged_individual
 from mav.shared import kernel as K
 from mav.shared import seeding
+from mav.shared.individual import load_individual
 from mav.shared.simulate import kernel_params, sample_starts, simulate
 
 HERE = Path(__file__).resolve().parent
@@ -43,12 +44,15 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--epochs", type=int, default=2000)
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--individual", help="a static-scenario individual file (default: the shipped arch-5 one)")
     args = ap.parse_args()
     cc = shutil.which("gcc") or shutil.which("cc")
     if cc is None:
         raise SystemExit("no C compiler found")
-    ind = packaged_individual("static")
+    ind = load_individual(args.individual) if args.individual else packaged_individual("static")
     exp = ind.experiment
+    if exp.scenario.kind != "static":
+        raise SystemExit("the C port covers the static scenario only")
     starts = sample_starts(exp.scenario, exp.architecture, args.epochs, seeding.stream(2024, seeding.EVALUATION))
     rng = np.random.default_rng(0)
     cases = {"evolved": ind.genome_array[None, :],

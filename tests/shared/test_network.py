@@ -85,7 +85,9 @@ def test_kernel_network_matches_the_reference(n):
     a = np.zeros(lay.n_out)
     for _ in range(30):
         x = rng.uniform(-1, 1, 4)
-        K.network(g, x, 0, mem, 0, h, 0, a, 0, 4, lay.n_rot, lay.n_hidden, lay.memory)
+        w = np.concatenate([x, mem, h, a])
+        K.network(g, w, 0, 4, 4 + mem.size, 4 + mem.size + h.size, 4, lay.n_rot, lay.n_hidden, lay.memory)
+        mem, a = w[4 : 4 + mem.size], w[4 + mem.size + h.size :]
         rot, end = ref.step(x)
         assert np.allclose(np.tanh(a[: lay.n_rot]), rot, atol=1e-12)
         assert (a[lay.n_rot] > 0) == end

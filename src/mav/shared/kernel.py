@@ -162,11 +162,11 @@ def _atan2_wrapped(s, c):
 
 
 @njit(cache=True, inline="always")
-def network(g, x, xo, mem, mo, h, ho, a, ao, n_in, n_rot, H, kind):
+def network(g, w, xo, mo, ho, ao, n_in, n_rot, H, kind):
     """SPEC 4.2-4.3 for one MAV: fill a[ao:ao + n_out] with activations, update memory in place.
 
-    g (G,) genome; x, mem, h, a are flat scratch arrays, this MAV's slots starting at xo, mo, ho,
-    ao (n_in inputs, n_mem memory values, H hidden units, n_out activations). Rotation outputs are
+    g (G,) genome; w one flat scratch array holding this MAV's inputs, memory, hidden units and
+    activations at offsets xo, mo, ho, ao (one array: fewer reference counts per call). Rotation outputs are
     tanh(a[:n_rot]); the end unit fires when a[n_rot] > 0. ``kind``: MEM_NONE/JORDAN/ELMAN.
     """
     n_out = n_rot + 1
@@ -180,19 +180,19 @@ def network(g, x, xo, mem, mo, h, ho, a, ao, n_in, n_rot, H, kind):
             s = g[b1 + j]
             row = j * cols
             for i in range(n_in):
-                s += g[row + i] * x[xo + i]
+                s += g[row + i] * w[xo + i]
             for i in range(n_mem):
-                s += g[row + n_in + i] * mem[mo + i]
-            h[ho + j] = math.tanh(s)
+                s += g[row + n_in + i] * w[mo + i]
+            w[ho + j] = math.tanh(s)
         if kind == MEM_ELMAN:
             for j in range(H):
-                mem[mo + j] = h[ho + j]
+                w[mo + j] = w[ho + j]
         for k in range(n_out):
             s = g[b2 + k]
             row = w2 + k * H
             for j in range(H):
-                s += g[row + j] * h[ho + j]
-            a[ao + k] = s
+                s += g[row + j] * w[ho + j]
+            w[ao + k] = s
     else:
         n_mem = n_rot if kind == MEM_JORDAN else 0
         cols = n_in + n_mem
@@ -201,13 +201,13 @@ def network(g, x, xo, mem, mo, h, ho, a, ao, n_in, n_rot, H, kind):
             s = g[b + k]
             row = k * cols
             for i in range(n_in):
-                s += g[row + i] * x[xo + i]
+                s += g[row + i] * w[xo + i]
             for i in range(n_mem):
-                s += g[row + n_in + i] * mem[mo + i]
-            a[ao + k] = s
+                s += g[row + n_in + i] * w[mo + i]
+            w[ao + k] = s
         if kind == MEM_JORDAN:
             for k in range(n_rot):
-                mem[mo + k] = math.tanh(a[ao + k])
+                w[mo + k] = math.tanh(w[ao + k])
 
 
 @njit(cache=True, inline="always")
@@ -293,14 +293,15 @@ def flee(target, pos, m, flee_dirs, fparams):
 @njit(cache=True)
 def run_episode(g, iparams, fparams, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, target_seed,
                 ending, d_start, d_end, steps, record, rec_mav, rec_net, rec_target,
-                state, energy, flying, mem, x, h, a, target):
+                state, energy, flying, w, target):
     """Run one episode (one genome, one epoch, M MAVs) to its end; return (outcome, length, hits).
 
     Per-MAV results go to ending, d_start, d_end, steps (M,). With ``record``, rec_mav
     (M, T+1, N_REC_MAV), rec_net (M, T+1, n_in + n_out) and rec_target (T+1, N_REC_TARGET) receive
     the state at the start of each step (row t; the network's inputs and outputs of that step)
     and after the last one. Scratch, reused across episodes: state (M, 12) = position, forward,
-    up, right; energy, flying (M,); flat network arrays mem, x, h, a (M x their sizes); target (3,).
+    up, right; energy, flying (M,); w (M * W) the networks' inputs, memory, hidden units and
+    activations (W values per MAV, see ``run_batch``); target (3,).
     Each MAV's update works on local scalars, read from ``state`` and written back once.
     """
     kind = iparams[I_KIND]
@@ -310,8 +311,9 @@ def run_episode(g, iparams, fparams, flee_dirs, mav_pos0, mav_azimuth0, target_p
     n_out = n_rot + 1
     H = iparams[I_NHID]
     mem_kind = iparams[I_MEM]
-    n_mem = mem.shape[0] // M
-    n_h = h.shape[0] // M
+    n_mem = max(H, n_rot)
+    n_h = max(H, 1)
+    W = n_in + n_mem + n_h + n_out
     feedforward = H == 0 and mem_kind == MEM_NONE
     b_out = n_out * n_in  # where the biases start, for the feedforward case (SPEC 4.4)
     has_pitch = iparams[I_PITCH] != 0
@@ -350,8 +352,8 @@ def run_episode(g, iparams, fparams, flee_dirs, mav_pos0, mav_azimuth0, target_p
         d_start[m] = _dist(state, m, target)
         d_end[m] = d_start[m]
         steps[m] = 0
-    for i in range(mem.shape[0]):
-        mem[i] = 0.0  # memory starts at 0 every epoch (SPEC 4.3)
+    for i in range(w.shape[0]):
+        w[i] = 0.0  # memory starts at 0 every epoch (SPEC 4.3)
     detected = False
     damaged = False
     damaged_at = 0
@@ -380,16 +382,17 @@ def run_episode(g, iparams, fparams, flee_dirs, mav_pos0, mav_azimuth0, target_p
         for m in range(M):
             if not flying[m]:
                 continue
-            xo = m * n_in
+            xo = m * W
+            ao = xo + n_in + n_mem + n_h
             x0, x1, x2, x3, d = sense_scalar(state[m, 0], state[m, 1], state[m, 2], state[m, 3], state[m, 4],
                                              state[m, 5], state[m, 10], state[m, 7], tx, ty, tz,
                                              discrete, tan_db, radius, diag)
-            x[xo] = x0
-            x[xo + 1] = x1
-            x[xo + 2] = x2
-            x[xo + 3] = x3
+            w[xo] = x0
+            w[xo + 1] = x1
+            w[xo + 2] = x2
+            w[xo + 3] = x3
             if kind == KIND_TEAM:
-                x[xo + 4] = 1.0 if damaged else 0.0
+                w[xo + 4] = 1.0 if damaged else 0.0
                 near = 0.0
                 for q in range(M):
                     if q != m and flying[q]:
@@ -399,24 +402,23 @@ def run_episode(g, iparams, fparams, flee_dirs, mav_pos0, mav_azimuth0, target_p
                         if math.sqrt(ddx * ddx + ddy * ddy + ddz * ddz) <= team_r:
                             near = 1.0
                             break
-                x[xo + 5] = near
+                w[xo + 5] = near
             if feedforward:  # inline: a call with array arguments costs reference counting per step
-                ao = m * n_out
                 for k in range(n_out):
                     acc = g[b_out + k]
                     for i in range(n_in):
-                        acc += g[k * n_in + i] * x[xo + i]
-                    a[ao + k] = acc
+                        acc += g[k * n_in + i] * w[xo + i]
+                    w[ao + k] = acc
             else:
-                network(g, x, xo, mem, m * n_mem, h, m * n_h, a, m * n_out, n_in, n_rot, H, mem_kind)
+                network(g, w, xo, xo + n_in, xo + n_in + n_mem, ao, n_in, n_rot, H, mem_kind)
             if record:
-                _record_mav(rec_mav, rec_net, m, t, state, energy[m], True, d, x, xo, a, m * n_out, n_in, n_rot)
+                _record_mav(rec_mav, rec_net, m, t, state, energy[m], True, d, w, xo, ao, n_in, n_rot)
         # --- the end unit, in MAV order; then 3. rotate, 4. move, 5. energy, 6. checks (SPEC 2, 5) ---
         for m in range(M):
             if not flying[m]:
                 continue
-            ao = m * n_out
-            if a[ao + n_rot] > 0.0:
+            ao = m * W + n_in + n_mem + n_h
+            if w[ao + n_rot] > 0.0:
                 d = _dist(state, m, target)
                 d_end[m] = d
                 flying[m] = False
@@ -437,13 +439,13 @@ def run_episode(g, iparams, fparams, flee_dirs, mav_pos0, mav_azimuth0, target_p
                 else:
                     ending[m] = FIRED_AWAY
                 continue
-            yaw = math.tanh(a[ao]) * maxrot
+            yaw = math.tanh(w[ao]) * maxrot
             pitch = 0.0
             roll = 0.0
             if has_pitch:
-                pitch = math.tanh(a[ao + 1]) * maxrot
+                pitch = math.tanh(w[ao + 1]) * maxrot
             if has_roll:
-                roll = math.tanh(a[ao + 2]) * maxrot + coupling * yaw
+                roll = math.tanh(w[ao + 2]) * maxrot + coupling * yaw
             f0, f1, f2, u0, u1, u2, r0, r1, r2 = rotate_scalar(
                 state[m, 3], state[m, 4], state[m, 5], state[m, 6], state[m, 7], state[m, 8],
                 state[m, 9], state[m, 10], state[m, 11], yaw, pitch, roll)
@@ -482,7 +484,7 @@ def run_episode(g, iparams, fparams, flee_dirs, mav_pos0, mav_azimuth0, target_p
         _record_target(rec_target, t, target, detected or damaged)
         for m in range(M):
             _record_mav(rec_mav, rec_net, m, t, state, energy[m], flying[m], _dist(state, m, target),
-                        x, m * n_in, a, m * n_out, n_in, n_rot)
+                        w, m * W, m * W + n_in + n_mem + n_h, n_in, n_rot)
             if not flying[m]:
                 rec_net[m, t, :] = 0.0
     return outcome, t, hits
@@ -491,7 +493,7 @@ def run_episode(g, iparams, fparams, flee_dirs, mav_pos0, mav_azimuth0, target_p
 @njit(cache=True)
 def run_single_episode(g, iparams, fparams, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, target_seed,
                        ending, d_start, d_end, steps, record, rec_mav, rec_net, rec_target,
-                       state, mem, x, h, a, target):
+                       state, w, target):
     """``run_episode`` for one MAV (static and evasive scenarios), with the MAV's state in locals.
 
     The same steps in the same order as ``run_episode`` (which the team scenario uses), without
@@ -505,6 +507,10 @@ def run_single_episode(g, iparams, fparams, flee_dirs, mav_pos0, mav_azimuth0, t
     mem_kind = iparams[I_MEM]
     feedforward = H == 0 and mem_kind == MEM_NONE
     b_out = n_out * n_in  # where the biases start, for the feedforward case (SPEC 4.4)
+    n_mem = max(H, n_rot)
+    mo = n_in  # offsets in w: inputs, memory, hidden units, activations
+    ho = mo + n_mem
+    ao = ho + max(H, 1)
     has_pitch = iparams[I_PITCH] != 0
     has_roll = iparams[I_ROLL] != 0
     discrete = iparams[I_DISCRETE] != 0
@@ -534,8 +540,8 @@ def run_single_episode(g, iparams, fparams, flee_dirs, mav_pos0, mav_azimuth0, t
     r0 = -f2  # right = f x up
     r1 = 0.0
     r2 = f0
-    for i in range(mem.shape[0]):
-        mem[i] = 0.0  # memory starts at 0 every epoch (SPEC 4.3)
+    for i in range(w.shape[0]):
+        w[i] = 0.0  # memory starts at 0 every epoch (SPEC 4.3)
     d0 = math.sqrt((px - tx) ** 2 + (py - ty) ** 2 + (pz - tz) ** 2)
     d_start[0] = d0
     end = FLYING
@@ -562,35 +568,35 @@ def run_single_episode(g, iparams, fparams, flee_dirs, mav_pos0, mav_azimuth0, t
             elif not detected:
                 detected = epoch_uniform(target_seed, t) < fparams[F_DETECT_PROB]
         x0, x1, x2, x3, d = sense_scalar(px, py, pz, f0, f1, f2, r1, u1, tx, ty, tz, discrete, tan_db, radius, diag)
-        x[0] = x0
-        x[1] = x1
-        x[2] = x2
-        x[3] = x3
+        w[0] = x0
+        w[1] = x1
+        w[2] = x2
+        w[3] = x3
         if feedforward:  # inline: a call with array arguments costs reference counting per step
             for k in range(n_out):
                 acc = g[b_out + k]
                 for i in range(n_in):
-                    acc += g[k * n_in + i] * x[i]
-                a[k] = acc
+                    acc += g[k * n_in + i] * w[i]
+                w[ao + k] = acc
         else:
-            network(g, x, 0, mem, 0, h, 0, a, 0, n_in, n_rot, H, mem_kind)
+            network(g, w, 0, mo, ho, ao, n_in, n_rot, H, mem_kind)
         if record:
             _record_single(rec_mav, rec_net, rec_target, t, px, py, pz, f0, f1, f2, u0, u1, u2,
-                           max_steps - t, True, d, x, a, n_in, n_rot, tx, ty, tz, detected)
-        if a[n_rot] > 0.0:  # the end unit: the epoch ends here, without moving (SPEC 2)
+                           max_steps - t, True, d, w, ao, n_in, n_rot, tx, ty, tz, detected)
+        if w[ao + n_rot] > 0.0:  # the end unit: the epoch ends here, without moving (SPEC 2)
             end = HIT if d <= radius else FIRED_AWAY
             if end == HIT:
                 outcome = SUCCESS
             n_moves = t
             t += 1
             break
-        yaw = math.tanh(a[0]) * maxrot
+        yaw = math.tanh(w[ao]) * maxrot
         pitch = 0.0
         roll = 0.0
         if has_pitch:
-            pitch = math.tanh(a[1]) * maxrot
+            pitch = math.tanh(w[ao + 1]) * maxrot
         if has_roll:
-            roll = math.tanh(a[2]) * maxrot + coupling * yaw
+            roll = math.tanh(w[ao + 2]) * maxrot + coupling * yaw
         f0, f1, f2, u0, u1, u2, r0, r1, r2 = rotate_scalar(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll)
         px += speed * f0
         py += speed * f1
@@ -608,14 +614,14 @@ def run_single_episode(g, iparams, fparams, flee_dirs, mav_pos0, mav_azimuth0, t
     steps[0] = n_moves
     if record:
         _record_single(rec_mav, rec_net, rec_target, t, px, py, pz, f0, f1, f2, u0, u1, u2,
-                       max_steps - n_moves, False, d_end[0], x, a, n_in, n_rot, tx, ty, tz, detected)
+                       max_steps - n_moves, False, d_end[0], w, ao, n_in, n_rot, tx, ty, tz, detected)
         rec_net[0, t, :] = 0.0
     return outcome, t, 0
 
 
 @njit(cache=True)
 def _record_single(rec_mav, rec_net, rec_target, t, px, py, pz, f0, f1, f2, u0, u1, u2, e, alive, d,
-                   x, a, n_in, n_rot, tx, ty, tz, detected):
+                   w, ao, n_in, n_rot, tx, ty, tz, detected):
     rec_mav[0, t, R_POS] = px
     rec_mav[0, t, R_POS + 1] = py
     rec_mav[0, t, R_POS + 2] = pz
@@ -629,10 +635,10 @@ def _record_single(rec_mav, rec_net, rec_target, t, px, py, pz, f0, f1, f2, u0, 
     rec_mav[0, t, R_FLYING] = 1.0 if alive else 0.0
     rec_mav[0, t, R_DIST] = d
     for i in range(n_in):
-        rec_net[0, t, i] = x[i]
+        rec_net[0, t, i] = w[i]
     for k in range(n_rot):
-        rec_net[0, t, n_in + k] = math.tanh(a[k])
-    rec_net[0, t, n_in + n_rot] = 1.0 if a[n_rot] > 0.0 else 0.0
+        rec_net[0, t, n_in + k] = math.tanh(w[ao + k])
+    rec_net[0, t, n_in + n_rot] = 1.0 if w[ao + n_rot] > 0.0 else 0.0
     rec_target[t, 0] = tx
     rec_target[t, 1] = ty
     rec_target[t, 2] = tz
@@ -647,17 +653,17 @@ def _record_target(rec_target, t, target, state):
 
 
 @njit(cache=True, inline="always")
-def _record_mav(rec_mav, rec_net, m, t, state, e, alive, d, x, xo, a, ao, n_in, n_rot):
+def _record_mav(rec_mav, rec_net, m, t, state, e, alive, d, w, xo, ao, n_in, n_rot):
     for i in range(9):  # position, forward, up
         rec_mav[m, t, R_POS + i] = state[m, i]
     rec_mav[m, t, R_ENERGY] = e
     rec_mav[m, t, R_FLYING] = 1.0 if alive else 0.0
     rec_mav[m, t, R_DIST] = d
     for i in range(n_in):
-        rec_net[m, t, i] = x[xo + i]
+        rec_net[m, t, i] = w[xo + i]
     for k in range(n_rot):
-        rec_net[m, t, n_in + k] = math.tanh(a[ao + k])
-    rec_net[m, t, n_in + n_rot] = 1.0 if a[ao + n_rot] > 0.0 else 0.0
+        rec_net[m, t, n_in + k] = math.tanh(w[ao + k])
+    rec_net[m, t, n_in + n_rot] = 1.0 if w[ao + n_rot] > 0.0 else 0.0
 
 
 @njit(cache=True, parallel=True)
@@ -690,10 +696,7 @@ def run_batch(genomes, iparams, fparams, flee_dirs, mav_pos0, mav_azimuth0, targ
         state = np.empty((M, 12))
         energy = np.empty(M, dtype=np.int64)
         flying = np.empty(M, dtype=np.bool_)
-        mem = np.zeros(M * n_mem)
-        x = np.zeros(M * n_in)
-        h = np.zeros(M * n_h)
-        a = np.zeros(M * n_out)
+        w = np.zeros(M * (n_in + n_mem + n_h + n_out))  # per MAV: inputs, memory, hidden, activations
         target = np.empty(3)
         while True:
             k = _atomic_fetch_add(counter, 0, 1)
@@ -706,7 +709,7 @@ def run_batch(genomes, iparams, fparams, flee_dirs, mav_pos0, mav_azimuth0, targ
                 outcome, length, hits = run_single_episode(
                     genomes[p], iparams, fparams, flee_dirs, mav_pos0[e], mav_azimuth0[e], target_pos0[e],
                     target_seed[e], out_ending[p, e], out_d_start[p, e], out_d_end[p, e], out_steps[p, e],
-                    record, rec_mav[r], rec_net[r], rec_target[r], state, mem, x, h, a, target)
+                    record, rec_mav[r], rec_net[r], rec_target[r], state, w, target)
                 out_outcome[p, e] = outcome
                 out_length[p, e] = length
                 out_hits[p, e] = hits
@@ -715,7 +718,7 @@ def run_batch(genomes, iparams, fparams, flee_dirs, mav_pos0, mav_azimuth0, targ
                 genomes[p], iparams, fparams, flee_dirs, mav_pos0[e], mav_azimuth0[e], target_pos0[e],
                 target_seed[e], out_ending[p, e], out_d_start[p, e], out_d_end[p, e], out_steps[p, e],
                 record, rec_mav[r], rec_net[r], rec_target[r],
-                state, energy, flying, mem, x, h, a, target)
+                state, energy, flying, w, target)
             out_outcome[p, e] = outcome
             out_length[p, e] = length
             out_hits[p, e] = hits
