@@ -65,7 +65,9 @@ def test_rrd_has_one_entity_per_mav_with_every_step(team_recording):
             np.testing.assert_allclose(np.concatenate(dist).astype(float), ep.dist_gu[m], rtol=1e-6)
         _, steps = _column(chunks, f"{root}/target", "Points3D:positions")
         assert len(steps) == ep.n_steps
-    assert "/world/box" in entities and "/world" in entities
+    assert "/world/box" in entities and "/" in entities
+    # a blueprint with one tab per epoch comes with the recording
+    assert len(reader.blueprints()) == 1
 
 
 def test_rerun_quaternions_are_xyzw():

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import logging
 import signal
 import sys
 import threading
@@ -125,8 +126,8 @@ class ViewerApp:
     def _epoch_options(self) -> list[str]:
         out = []
         for ep in self.replay.epochs:
-            ends = ", ".join(sorted({ep.ending_name(m) for m in range(ep.n_mavs)}))
-            out.append(f"{ep.index + 1}: {ep.outcome_name} in {ep.length} steps ({ends})")
+            how = f" ({ep.ending_name(0)})" if ep.n_mavs == 1 and ep.outcome != K.SUCCESS else ""
+            out.append(f"{ep.index + 1}: {ep.outcome_name}{how} after {ep.length} steps")
         return out
 
     def _camera_options(self) -> list[str]:
@@ -286,10 +287,19 @@ class ViewerApp:
             last = now
 
 
+class _NoHandshakeNoise(logging.Filter):
+    """Drop websockets' "opening handshake failed" tracebacks: browsers open spare sockets (preconnect)
+    and close them without a request, which is not an error of the viewer."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "opening handshake failed" not in record.getMessage()
+
+
 def serve(source: Source, *, host: str = "127.0.0.1", port: int = 8080, open_browser: bool = True,
           epochs: int | None = None, seed: int | None = None, speed: int = 200, mav_scale: float = 12.0,
           echo: Callable[[str], None] = print) -> None:
     """Run the viewer until Ctrl-C or SIGTERM; prints the address (the next free port if busy)."""
+    logging.getLogger("websockets.server").addFilter(_NoHandshakeNoise())
     stop_event = threading.Event()
     old = signal.signal(signal.SIGTERM, lambda signum, frame: stop_event.set())
     try:

@@ -3,7 +3,8 @@
 Entity tree (world frame Y up, GU), one subtree per replayed epoch ``epoch_N`` (N from 1), all on
 one ``step`` sequence timeline that starts at 0 in every epoch:
 
-    world                       ViewCoordinates RIGHT_HAND_Y_UP, the box's 12 edges (static)
+    /                           ViewCoordinates RIGHT_HAND_Y_UP (static)
+    world/box                   the box's 12 edges (static)
     epoch_N/mav_M               Transform3D per step (translation, quaternion xyzw) + aircraft Mesh3D
     epoch_N/path_M              the MAV's whole flight path (LineStrips3D, static)
     epoch_N/starts              start positions (Points3D, static)
@@ -27,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 import rerun as rr
+import rerun.blueprint as rrb
 
 from mav.shared.errors import MavError
 from mav.viewer.replay import Replay
@@ -57,7 +59,7 @@ def log_replay(rec: rr.RecordingStream, replay: Replay, *, mav_scale: float = 8.
     """Send every epoch of ``replay`` to ``rec`` (columnar: one send per entity and component)."""
     exp = replay.experiment
     sc = exp.scenario
-    rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Y_UP, static=True)
+    rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Y_UP, static=True)  # the whole recording is Y up
     rec.log("world/box", rr.LineStrips3D(box_edges(sc), colors=[BOX_COLOR], radii=[1.0]), static=True)
     verts, faces = aircraft_mesh()
     verts = verts * mav_scale
@@ -98,6 +100,26 @@ def log_replay(rec: rr.RecordingStream, replay: Replay, *, mav_scale: float = 8.
             f"epoch {ep.index + 1}: {ep.outcome_name} after {ep.length} steps\n{endings}"), static=True)
 
 
+def blueprint(replay: Replay) -> rrb.Blueprint:
+    """One tab per epoch: the 3D scene (world and that epoch only), its distance, inputs and outputs
+    over the steps, and how it ended."""
+    tabs = []
+    for ep in replay.epochs:
+        root = epoch_path(ep.index)
+        tabs.append(rrb.Horizontal(
+            rrb.Spatial3DView(origin="/", contents=["/world/**", f"/{root}/**",
+                                                    f"- /{root}/distance/**", f"- /{root}/inputs/**",
+                                                    f"- /{root}/outputs/**"], name="flight"),
+            rrb.Vertical(
+                rrb.TimeSeriesView(origin=f"/{root}/distance", name="distance (GU)"),
+                rrb.TimeSeriesView(origin=f"/{root}/outputs", name="outputs"),
+                rrb.TimeSeriesView(origin=f"/{root}/inputs", name="inputs"),
+                rrb.TextDocumentView(origin=f"/{root}/summary", name="ending"),
+                row_shares=[3, 3, 3, 1]),
+            column_shares=[3, 2], name=f"epoch {ep.index + 1}"))
+    return rrb.Blueprint(rrb.Tabs(*tabs), collapse_panels=False)
+
+
 def write_rrd(replay: Replay, path: Path | str, *, mav_scale: float = 8.0) -> Path:
     """Write the recording to ``path`` atomically (a temporary file in the same folder, then rename)."""
     path = Path(path)
@@ -109,7 +131,7 @@ def write_rrd(replay: Replay, path: Path | str, *, mav_scale: float = 8.0) -> Pa
     try:
         ind = replay.individual
         rec = rr.RecordingStream("mav_replay", recording_id=f"replay-seed{ind.experiment.seed}-gen{ind.generation}")
-        rec.save(tmp)
+        rec.save(tmp, default_blueprint=blueprint(replay))
         log_replay(rec, replay, mav_scale=mav_scale)
         rec.flush()
         rec.disconnect()
