@@ -11,7 +11,7 @@ from typer.testing import CliRunner
 
 from mav.cli import app
 from mav.evolver.report import TABLE_COLUMNS, build_report
-from mav.evolver.study import load_manifest, local_cluster, parse_study, run_study, warm_numba_cache
+from mav.evolver.study import load_manifest, local_cluster, parse_study, run_study
 
 TINY = """
 name = "tiny"
@@ -43,11 +43,11 @@ ga = { population = [30, 31] }
 @pytest.fixture(scope="module")
 def study_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("study")
-    warm_numba_cache()  # compile once here; the two workers then load numba's cache
     updates = []
     with local_cluster(2) as cl, Client(cl) as client:
         result = run_study(parse_study(TINY), out, client, on_update=updates.append)
     assert updates, "the live display got no updates"
+    assert result.session["warm_up_s"] > 0  # one worker loaded the kernel before the runs
     return out, result
 
 

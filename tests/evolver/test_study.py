@@ -306,3 +306,27 @@ def test_sigterm_stops_running_runs_at_a_checkpoint_and_the_rerun_resumes_them(t
     runs = {r["name"]: r for r in load_manifest(out)["runs"]}
     assert all(r["status"] == "finished" for r in runs.values())
     assert all(runs[r["name"]]["start_state"] == "resume" for r in stopped)
+
+
+def test_studies_do_not_import_the_viewer():
+    code = ("import sys, mav.evolver.study, mav.evolver.report; "
+            "sys.exit(any(m.startswith('mav.viewer') for m in sys.modules))")
+    assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+
+
+@pytest.mark.parametrize("name", ["static", "evasive", "team", "static-quick", "evasive-quick", "team-quick",
+                                  "throughput"])
+def test_shipped_studies_parse_and_have_the_paper_grids(name, tmp_path):
+    from mav.evolver.study import load_study
+
+    plan = load_study(Path(__file__).parents[2] / "studies" / f"{name}.toml").plan(tmp_path)
+    assert plan and all(p.experiment is not None for p in plan)
+    want = {"static": 240, "evasive": 200, "team": 50}
+    if name in want:
+        assert len(plan) == want[name]
+    if name == "evasive":
+        assert {p.experiment.generations for p in plan} == {20000}
+        assert sorted({round(p.experiment.scenario.target_speed_fraction, 4) for p in plan}) == [0.2, 0.25, 0.3333, 0.5, 1.0]
+        assert {p.experiment.architecture.number for p in plan} == {5, 11}
+    if name == "team":
+        assert {p.experiment.architecture.number for p in plan} == {1, 2, 5, 7, 8}

@@ -524,13 +524,14 @@ class _Manifest:
 def run_study(study: Study, out_dir: Path | str, client: Any, *,
               on_update: Callable[[SweepStatus], None] | None = None,
               should_stop: Callable[[], bool] | None = None, poll_s: float = 0.5,
-              cluster_info: str = "") -> StudyResult:
+              cluster_info: str = "", warm_up: bool = True) -> StudyResult:
     """Run every unfinished run of ``study`` under ``out_dir`` on the Dask ``client``.
 
     ``client`` may be None when nothing is left to run. ``should_stop`` is polled every ``poll_s``:
-    once true, runs not started are cancelled and running ones checkpoint and return.
+    once true, runs not started are cancelled and running ones checkpoint and return. With
+    ``warm_up``, one worker loads (or compiles) the kernel before the runs are submitted.
     """
-    sweep = _Sweep(study, Path(out_dir).absolute(), client, cluster_info)
+    sweep = _Sweep(study, Path(out_dir).absolute(), client, cluster_info, warm_up)
     sweep.submit()
     try:
         while sweep.pending:
@@ -549,8 +550,8 @@ def run_study(study: Study, out_dir: Path | str, client: Any, *,
 class _Sweep:
     """The state of one ``run_study`` call: records, futures, the manifest, the stop event."""
 
-    def __init__(self, study: Study, out: Path, client: Any, cluster_info: str) -> None:
-        self.study, self.out, self.client = study, out, client
+    def __init__(self, study: Study, out: Path, client: Any, cluster_info: str, warm_up: bool = True) -> None:
+        self.study, self.out, self.client, self.warm_up = study, out, client, warm_up
         plan = study.plan(out)
         try:
             out.mkdir(parents=True, exist_ok=True)
@@ -612,6 +613,13 @@ class _Sweep:
 
         event_name = f"mav-stop-{self.study.name}-{uuid.uuid4().hex[:10]}"
         self.stop_event = Event(event_name, client=self.client)
+        if self.warm_up:
+            # one worker compiles (or loads) the kernel first; the others then load numba's cache
+            # instead of all compiling it cold at once (they share NUMBA_CACHE_DIR or the source tree)
+            try:
+                self.session["warm_up_s"] = self.client.submit(warm_task, pure=False).result()["seconds"]
+            except Exception as e:
+                self.session["warm_up_error"] = f"{type(e).__name__}: {e}"
         for i, p in enumerate(self.todo):
             spec = {"name": p.name, "run_dir": str(p.run_dir), "experiment": p.experiment.model_dump(mode="json"),
                     "stop_event": event_name}
@@ -707,10 +715,10 @@ class _Sweep:
 
 
 def warm_numba_cache() -> float:
-    """Compile (or load) the kernel once in this process, so local workers load numba's cache.
+    """Compile (or load from numba's cache) the kernel in this process; returns the seconds taken.
 
-    Without it, after a change of the kernel every worker compiles it cold at the same time.
-    Returns the seconds it took.
+    Run on one worker before the others start (``run_study``): after a change of the kernel, or
+    with a fresh NUMBA_CACHE_DIR, the others then load the cache instead of all compiling cold.
     """
     import tempfile
 
@@ -719,6 +727,14 @@ def warm_numba_cache() -> float:
     with tempfile.TemporaryDirectory(prefix="mav-warm-") as tmp:
         evolve(exp, Path(tmp) / "run")
     return time.perf_counter() - t
+
+
+def warm_task() -> dict[str, Any]:
+    """``warm_numba_cache`` as a Dask task (a plain dict back)."""
+    import numba
+
+    numba.set_num_threads(1)
+    return {"seconds": warm_numba_cache(), "pid": os.getpid()}
 
 
 

@@ -22,7 +22,6 @@ from mav.evolver.study import (
     local_cluster,
     run_state,
     run_study,
-    warm_numba_cache,
 )
 from mav.shared.errors import MavError
 
@@ -95,7 +94,6 @@ def _client_for(scheduler: str | None, cluster: str | None, workers: int | None,
             raise typer.Exit(0)
         cl.scale(jobs=jobs)
         return Client(cl), cl, f"{cluster} x {jobs} jobs of {jq['cores']} workers"
-    warm_numba_cache()  # workers then load the cache instead of all compiling cold
     cl = local_cluster(workers)
     return Client(cl), cl, f"local, {len(cl.workers)} single-threaded workers"
 
