@@ -330,3 +330,20 @@ def test_shipped_studies_parse_and_have_the_paper_grids(name, tmp_path):
         assert {p.experiment.architecture.number for p in plan} == {5, 11}
     if name == "team":
         assert {p.experiment.architecture.number for p in plan} == {1, 2, 5, 7, 8}
+
+
+def test_a_live_lock_keeps_a_second_writer_out_and_a_stale_one_does_not(tmp_path):
+    from mav.evolver.study import LOCK, RunLock
+
+    holder = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+    try:
+        (tmp_path / LOCK).write_text(json.dumps({"host": __import__("socket").gethostname(), "pid": holder.pid}))
+        with pytest.raises(MavError, match="in use by pid"):
+            with RunLock(tmp_path, wait_s=0.2):
+                pass
+    finally:
+        holder.kill()
+        holder.wait()
+    with RunLock(tmp_path, wait_s=0.2):  # its process is gone: stale
+        assert json.loads((tmp_path / LOCK).read_text())["pid"] == os.getpid()
+    assert not (tmp_path / LOCK).exists()

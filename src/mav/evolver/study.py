@@ -293,16 +293,25 @@ class RunLock:
             return doc
         return doc if age < self.stale_s else None
 
+    def _create(self) -> bool:
+        try:
+            fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            return False
+        with os.fdopen(fd, "w") as f:
+            f.write(json.dumps({**self.me, "since": time.time()}))
+        return True
+
     def __enter__(self) -> RunLock:
         deadline = time.monotonic() + self.wait_s
-        while True:
+        while not self._create():
             holder = self._live()
-            if holder is None:
-                break
+            if holder is None:  # stale: remove it, then race for it again
+                self.path.unlink(missing_ok=True)
+                continue
             if time.monotonic() > deadline:
                 raise MavError(f"{self.path.parent} is in use by pid {holder.get('pid')} on {holder.get('host')}")
             time.sleep(0.5)
-        atomic_write_text(self.path, json.dumps({**self.me, "since": time.time()}))
         return self
 
     def beat(self) -> None:
