@@ -796,24 +796,3 @@ def jobqueue_cluster(kind: str, *, queue: str | None = None, cores: int = 1, mem
     except ValueError as e:
         raise MavError(f"--cluster {kind}: {e}") from None
     raise MavError(f"unknown --cluster {kind!r}: choose sge or slurm")
-
-
-def wall_time_estimate(out_dir: Path | str) -> dict[str, Any]:
-    """Measured generations/s per (scenario, architecture) of a finished study, from the histories."""
-    out = Path(out_dir)
-    doc = load_manifest(out)
-    per: dict[tuple[str, int], list[float]] = {}
-    for r in doc["runs"]:
-        if r["status"] != "finished":
-            continue
-        hist = out / r["name"] / HISTORY
-        try:
-            lines = hist.read_text().strip().splitlines()
-            last = lines[-1].split(",")
-            gens, wall = int(last[0]) + 1, float(last[-1])
-        except (OSError, IndexError, ValueError):
-            continue
-        if wall > 0:
-            per.setdefault((r["params"]["scenario"], r["params"]["architecture"]), []).append(gens / wall)
-    return {f"{k[0]}-arch{k[1]:02d}": sum(v) / len(v) for k, v in sorted(per.items())
-            if v and all(math.isfinite(x) for x in v)}
