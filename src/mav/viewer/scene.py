@@ -118,6 +118,11 @@ class ReplayScene:
     def _add_world(self) -> None:
         sc = self.scene
         sc.set_up_direction("+y")
+        # No HDRI environment map: in a software-rendered browser (SwiftShader, as in CI) processing
+        # it stalls the page for about 10 s. A hemisphere light keeps the meshes readable instead.
+        sc.configure_environment_map(hdri=None)
+        sc.add_light_hemisphere("/world/sky_light", sky_color=(255, 255, 255), ground_color=(120, 120, 130),
+                                intensity=2.0)
         w = self.scenario.world
         sc.add_line_segments("/world/box", to_scene(box_edges(self.scenario)), BOX_COLOR, thickness=2.0,
                              thickness_units="screen")
