@@ -347,3 +347,13 @@ def test_a_live_lock_keeps_a_second_writer_out_and_a_stale_one_does_not(tmp_path
     with RunLock(tmp_path, wait_s=0.2):  # its process is gone: stale
         assert json.loads((tmp_path / LOCK).read_text())["pid"] == os.getpid()
     assert not (tmp_path / LOCK).exists()
+
+
+def test_cli_batch_cluster_without_its_submit_command_is_an_error(tmp_path, monkeypatch):
+    import mav.evolver.study_cli as study_cli
+
+    monkeypatch.setattr(study_cli.shutil, "which", lambda _name: None)
+    study = tmp_path / "s.toml"
+    study.write_text('name = "s"\n[experiment]\ngenerations = 1\n[[grid]]\narchitectures = [1]\n')
+    r = CliRunner().invoke(app, ["sweep", str(study), "--out", str(tmp_path / "o"), "--cluster", "sge"])
+    assert r.exit_code == 2 and "no qsub on this machine" in r.output

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import time
 from pathlib import Path
@@ -92,6 +93,10 @@ def _client_for(scheduler: str | None, cluster: str | None, workers: int | None,
             out_console.print(cl.job_script(), markup=False, highlight=False)
             cl.close()
             raise typer.Exit(0)
+        submit = {"sge": "qsub", "slurm": "sbatch"}[cluster]
+        if shutil.which(submit) is None:
+            cl.close()
+            raise MavError(f"--cluster {cluster}: no {submit} on this machine (run the sweep on a login node)")
         cl.scale(jobs=jobs)
         return Client(cl), cl, f"{cluster} x {jobs} jobs of {jq['cores']} workers"
     cl = local_cluster(workers)
