@@ -105,8 +105,11 @@ def test_run_state_tells_new_resumable_and_finished_apart(tmp_path):
     out = run_task({"name": "r", "run_dir": str(d), "experiment": more.model_dump(mode="json")})
     assert out["status"] == "finished" and out["start_state"] == "resume" and out["generations_done"] == 25
     assert len((d / HISTORY).read_text().splitlines()) == 26
-    (d / "checkpoint.json").unlink()
+    (d / "checkpoint.json").unlink()  # as if killed before its first checkpoint
     assert run_state(d, more)[0] == "restart"
+    out = run_task({"name": "r", "run_dir": str(d), "experiment": more.model_dump(mode="json")})
+    assert out["status"] == "finished" and out["start_state"] == "restart"
+    assert len((d / HISTORY).read_text().splitlines()) == 26
 
 
 KILL_STUDY = """
