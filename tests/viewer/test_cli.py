@@ -77,3 +77,13 @@ def test_record_spawn_without_a_viewer_is_a_clear_error(static_file, tmp_path, m
     assert result.exit_code != 0
     assert "no Rerun viewer found" in result.output and "Traceback" not in result.output
     assert out.exists()  # the recording itself was written
+
+
+@pytest.mark.parametrize("command", ["view", "record"])
+def test_unwritable_outputs_are_one_line_errors(command, static_file, tmp_path):
+    for target, message in ((tmp_path / "missing" / "out.x", "does not exist"), (tmp_path, "is a directory")):
+        opt = ["--html", str(target)] if command == "view" else ["-o", str(target)]
+        result = runner.invoke(app, [command, str(static_file), "--epochs", "1", *opt])
+        assert result.exit_code != 0
+        assert message in result.output and "Traceback" not in result.output
+    assert not list(tmp_path.glob(".*.tmp"))  # no temporary left behind

@@ -16,8 +16,8 @@ from pathlib import Path
 
 import viser
 
-from mav.shared.individual import atomic_write_text
 from mav.viewer.app import overview_camera
+from mav.viewer.files import write_text_atomic
 from mav.viewer.replay import Replay
 from mav.viewer.scene import ReplayScene
 
@@ -63,6 +63,4 @@ def replay_html(replay: Replay, *, speed: float = 200.0, mav_scale: float = 12.0
 
 def write_html(replay: Replay, path: Path | str, **kwargs) -> Path:
     """Write ``replay_html`` to ``path`` atomically; returns the path."""
-    path = Path(path)
-    atomic_write_text(path, replay_html(replay, **kwargs))
-    return path
+    return write_text_atomic(path, replay_html(replay, **kwargs))

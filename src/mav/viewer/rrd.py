@@ -20,10 +20,8 @@ Rerun quaternions are xyzw: ``quat_xyzw`` is the one conversion from the replay'
 
 from __future__ import annotations
 
-import os
 import shutil
 import subprocess
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +29,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from mav.shared.errors import MavError
+from mav.viewer.files import atomic_output
 from mav.viewer.replay import Replay
 from mav.viewer.scene import (
     BOX_COLOR,
@@ -123,22 +122,13 @@ def blueprint(replay: Replay) -> rrb.Blueprint:
 def write_rrd(replay: Replay, path: Path | str, *, mav_scale: float = 8.0) -> Path:
     """Write the recording to ``path`` atomically (a temporary file in the same folder, then rename)."""
     path = Path(path)
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise MavError(f"{path}: folder {folder} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-    os.close(fd)
-    try:
-        ind = replay.individual
+    ind = replay.individual
+    with atomic_output(path) as tmp:
         rec = rr.RecordingStream("mav_replay", recording_id=f"replay-seed{ind.experiment.seed}-gen{ind.generation}")
-        rec.save(tmp, default_blueprint=blueprint(replay))
+        rec.save(str(tmp), default_blueprint=blueprint(replay))
         log_replay(rec, replay, mav_scale=mav_scale)
         rec.flush()
         rec.disconnect()
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     return path
 
 
