@@ -87,3 +87,10 @@ def test_unwritable_outputs_are_one_line_errors(command, static_file, tmp_path):
         assert result.exit_code != 0
         assert message in result.output and "Traceback" not in result.output
     assert not list(tmp_path.glob(".*.tmp"))  # no temporary left behind
+
+
+def test_an_address_that_cannot_be_bound_is_an_error_not_a_hang(static_file):
+    """viser retries ports forever on any bind error; `mav view` checks the address first."""
+    result = runner.invoke(app, ["view", str(static_file), "--no-browser", "--epochs", "1", "--host", "999.1.1.1"])
+    assert result.exit_code != 0
+    assert "--host 999.1.1.1" in result.output and "Traceback" not in result.output

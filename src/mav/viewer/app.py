@@ -13,9 +13,11 @@ calling thread; every change of what is shown goes through ``_lock``.
 from __future__ import annotations
 
 import contextlib
+import errno
 import io
 import logging
 import signal
+import socket
 import sys
 import threading
 import time
@@ -27,6 +29,7 @@ import viser
 import viser.uplot as uplot
 
 from mav.shared import kernel as K
+from mav.shared.errors import MavError
 from mav.viewer.replay import Replay, Source, choose_starts
 from mav.viewer.scene import AIRCRAFT_LENGTH_GU, MAV_COLORS, SCENE_PER_GU, ReplayScene, to_scene
 
@@ -295,6 +298,32 @@ class _NoHandshakeNoise(logging.Filter):
         return "opening handshake failed" not in record.getMessage()
 
 
+def find_port(host: str, port: int, *, tries: int = 100) -> int:
+    """The first port from ``port`` on that ``host`` can bind (0: let the OS choose).
+
+    viser does this search itself, but it retries forever on any OSError, so an address that can
+    never be bound (a typo in --host) would hang it; here it is a MavError.
+    """
+    if port == 0:
+        return 0
+    last = None
+    for p in range(port, min(port + tries, 65536)):
+        try:
+            infos = socket.getaddrinfo(host, p, type=socket.SOCK_STREAM)
+        except socket.gaierror as e:
+            raise MavError(f"--host {host}: not an address of this machine ({e.strerror})") from None
+        family, _, _, _, addr = infos[0]
+        with socket.socket(family, socket.SOCK_STREAM) as s:
+            try:
+                s.bind(addr)
+                return p
+            except OSError as e:
+                if e.errno != errno.EADDRINUSE:
+                    raise MavError(f"--host {host} --port {p}: cannot listen there ({e.strerror})") from None
+                last = e
+    raise MavError(f"no free port in {port}-{port + tries - 1} on {host} ({last.strerror if last else ''})")
+
+
 def serve(source: Source, *, host: str = "127.0.0.1", port: int = 8080, open_browser: bool = True,
           epochs: int | None = None, seed: int | None = None, speed: int = 200, mav_scale: float = 12.0,
           echo: Callable[[str], None] = print) -> None:
@@ -313,15 +342,16 @@ def _serve(source: Source, stop_event: threading.Event, *, host: str, port: int,
            epochs: int | None, seed: int | None, speed: int, mav_scale: float,
            echo: Callable[[str], None]) -> None:
     replay = build_replay(source, epochs=epochs, seed=seed)  # user errors surface before the server starts
+    free = find_port(host, port)
     with contextlib.redirect_stdout(io.StringIO()):  # viser prints its own banner even when not verbose
-        server = viser.ViserServer(host=host, port=port, verbose=False)
+        server = viser.ViserServer(host=host, port=free, verbose=False)
     try:
         app = ViewerApp(server, source, epochs=epochs, seed=seed, speed=speed, mav_scale=mav_scale,
                         replay=replay)
         real_port = server.get_port()
         shown = "127.0.0.1" if host in ("0.0.0.0", "") else host
         url = f"http://{shown}:{real_port}"
-        if real_port != port:
+        if port != 0 and real_port != port:
             echo(f"port {port} is busy, using {real_port}")
         where = f" (listening on {host})" if shown != host else ""
         echo(f"mav viewer: {url}{where}  ({app.replay.summary()})")
