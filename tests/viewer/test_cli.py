@@ -94,3 +94,35 @@ def test_an_address_that_cannot_be_bound_is_an_error_not_a_hang(static_file):
     result = runner.invoke(app, ["view", str(static_file), "--no-browser", "--epochs", "1", "--host", "999.1.1.1"])
     assert result.exit_code != 0
     assert "--host 999.1.1.1" in result.output and "Traceback" not in result.output
+
+
+def test_html_embeds_every_epoch_as_a_timed_recording(team_file, tmp_path):
+    """The page carries viser's serialized scene: every epoch in turn, at the asked speed."""
+    import base64
+    import math
+
+    import msgspec
+    import zstandard
+
+    from mav.shared.individual import load_individual
+    from mav.viewer.html import FPS, MAX_FRAMES_PER_EPOCH, PAUSE_S, write_html
+    from mav.viewer.replay import Replay, choose_starts
+
+    ind = load_individual(team_file)
+    replay = Replay.build(ind, choose_starts(ind.experiment, epochs=2))
+    speed = 300.0
+    text = write_html(replay, tmp_path / "r.html", speed=speed).read_text()
+    data = base64.b64decode(re.search(r'__VISER_EMBED_DATA__="([^"]+)"', text).group(1))
+    size = int.from_bytes(data[:8], "little")
+    inner = zstandard.ZstdDecompressor().decompress(data[8:], max_output_size=size)
+    n = int.from_bytes(inner[:8], "little")
+    doc = msgspec.msgpack.decode(inner[8 : 8 + n])
+    expected = 0.0
+    for ep in replay.epochs:
+        stride = max(1, math.ceil(speed / FPS), math.ceil(ep.length / MAX_FRAMES_PER_EPOCH))
+        frames = len(range(0, ep.length, stride)) + 1
+        expected += frames * stride / speed + PAUSE_S
+    assert doc["durationSeconds"] == pytest.approx(expected)
+    blob = str(doc["messages"])  # the status label's texts are in there, one per frame
+    for ep in replay.epochs:
+        assert f"epoch {ep.index + 1}  step {ep.length}/{ep.length}" in blob
