@@ -75,11 +75,12 @@ CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--enable-unsafe-swiftshader", "
 def chromium():
     """Start headless Chromium on a URL: ``open(url, *extra_flags)``; killed at teardown. Fails
     without chromium."""
-    exe = shutil.which("chromium") or shutil.which("chromium-browser")
-    assert exe is not None, "chromium is not installed (apt-get install -y chromium); the browser test needs it"
     procs, dirs = [], []
 
     def open_url(url: str, *extra_flags: str) -> subprocess.Popen:
+        # checked in the test's body, so a missing browser is a test failure (CI installs it)
+        exe = shutil.which("chromium") or shutil.which("chromium-browser")
+        assert exe is not None, "chromium is not installed (apt-get install -y chromium); this test needs it"
         d = tempfile.mkdtemp(prefix="mav-chromium-")
         dirs.append(d)
         p = subprocess.Popen([exe, *CHROMIUM_FLAGS, *extra_flags, f"--user-data-dir={d}", url],
