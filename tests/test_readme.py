@@ -28,6 +28,16 @@ def commands() -> list[str]:
     return out
 
 
+def tiny_study(src: Path, dst: Path) -> None:
+    """A copy of a study file with a tiny budget: one seed, 3 generations, 10 validation epochs."""
+    text = (ROOT / src).read_text()
+    text = re.sub(r"^generations = \d+", "generations = 3", text, flags=re.M)
+    text = re.sub(r"^validation_epochs = \d+", "validation_epochs = 10", text, flags=re.M)
+    text = re.sub(r"^seeds = .*$", "seeds = 1", text, flags=re.M)
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    dst.write_text(text)
+
+
 def tiny(cmd: str) -> str:
     """The same command on a tiny budget."""
     def shrink(m):
@@ -75,6 +85,9 @@ def test_every_readme_command_runs(tmp_path):
     assert len(cmds) >= 8
     for cmd in cmds:
         t = tiny(cmd)
+        if t.startswith("mav sweep"):
+            study = shlex.split(t)[2]
+            tiny_study(Path(study), tmp_path / study)
         r = subprocess.run([mav, *shlex.split(t)[1:]], cwd=tmp_path, capture_output=True, text=True, timeout=600)
         assert r.returncode == 0, f"{t}\n{r.stdout}\n{r.stderr}"
 
