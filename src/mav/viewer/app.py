@@ -252,10 +252,14 @@ class ViewerApp:
         rows = [("distance (GU)", [f"{ep.dist_gu[m, t]:.1f}" for m in range(M)]),
                 ("energy", [f"{ep.energy[m, t]:.0f}" for m in range(M)]),
                 ("status", [ep.status(m, t) for m in range(M)])]
+        # the network runs while a MAV flies (and in the step its end unit fires); after that: a dash
+        thinks = [t < ep.end_step[m] or (t == ep.end_step[m] and ep.ending[m] in (K.HIT, K.FIRED_AWAY))
+                  or ep.ending[m] == K.FLYING for m in range(M)]
         for i, name in enumerate(self.replay.input_names):
-            rows.append((f"in: {name}", [f"{ep.net[m, t, i]:+.3f}" for m in range(M)]))
+            rows.append((f"in: {name}", [f"{ep.net[m, t, i]:+.3f}" if thinks[m] else "–" for m in range(M)]))
         for k, name in enumerate(self.replay.output_names):
-            rows.append((f"out: {name}", [f"{ep.net[m, t, n_in + k]:+.3f}" for m in range(M)]))
+            rows.append((f"out: {name}", [f"{ep.net[m, t, n_in + k]:+.3f}" if thinks[m] else "–"
+                                          for m in range(M)]))
         table = head + "".join(f"| {a} | " + " | ".join(v) + " |\n" for a, v in rows)
         state = {"evasive": "detected", "team": "damaged"}.get(self.replay.experiment.scenario.kind)
         tgt = f", target {state}: {'yes' if ep.target_state[t] else 'no'}" if state else ""
