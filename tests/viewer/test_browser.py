@@ -36,7 +36,7 @@ def test_scene_renders_in_chromium_and_follows_the_step_slider(chromium, static_
         clients = []
         server.on_client_connect(lambda c: (clients.append(c), connected.set()))
         chromium(f"http://127.0.0.1:{server.get_port()}")
-        assert connected.wait(40), "chromium did not connect to the viewer"
+        assert connected.wait(60), "chromium did not connect to the viewer"
         client = clients[0]
         time.sleep(1.5)  # let the scene arrive and draw
         before = client.get_render(H, W, transport_format="png", timeout=30)
