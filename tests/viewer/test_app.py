@@ -94,3 +94,16 @@ def test_drawn_path_is_the_flight_up_to_the_step_forwards_and_backwards(server, 
         want = want[np.linalg.norm(want[:, 1] - want[:, 0], axis=1) > 0]  # the end unit's step: no move
         assert len(pts) == len(want) >= t - 1  # one segment per step flown
         np.testing.assert_allclose(pts, want, atol=1e-5)
+
+
+def test_reload_finds_generations_saved_since_the_start(server, run_dir):
+    """A run that is still evolving: the reload button offers the generation-bests saved since."""
+    import shutil
+
+    app = ViewerApp(server, open_source(run_dir), epochs=1)
+    assert app.reload_btn.visible
+    shutil.copy(run_dir / "bests" / "gen_000040.json", run_dir / "bests" / "gen_000050.json")
+    app.reload_source()
+    assert "generation 50" in app.individual_dd.options
+    app.individual_dd.value = "generation 50"
+    assert app.replay.label == "generation 50"

@@ -30,7 +30,7 @@ import viser.uplot as uplot
 
 from mav.shared import kernel as K
 from mav.shared.errors import MavError
-from mav.viewer.replay import Replay, Source, choose_starts
+from mav.viewer.replay import Replay, Source, choose_starts, open_source
 from mav.viewer.scene import AIRCRAFT_LENGTH_GU, MAV_COLORS, SCENE_PER_GU, ReplayScene, to_scene
 
 FPS = 30.0
@@ -104,6 +104,8 @@ class ViewerApp:
         labels = list(self.source.choices)
         self.individual_dd = gui.add_dropdown("Individual", labels, initial_value=self.source.default,
                                               visible=len(labels) > 1)
+        self.reload_btn = gui.add_button("Look for new generations", icon=viser.Icon.REFRESH,
+                                         visible=self.source.is_run)
         self.epoch_dd = gui.add_dropdown("Epoch", self._epoch_options())
         self.play_btn = gui.add_button("Play", icon=viser.Icon.PLAYER_PLAY)
         self.step_slider = gui.add_slider("Step", min=0, max=max(1, self.replay.epochs[0].length), step=1,
@@ -121,6 +123,7 @@ class ViewerApp:
 
         self.individual_dd.on_update(lambda _: self._select_individual(self.individual_dd.value))
         self.epoch_dd.on_update(lambda _: self._select_epoch(self._epoch_options().index(self.epoch_dd.value)))
+        self.reload_btn.on_click(lambda _: self.reload_source())
         self.play_btn.on_click(lambda _: self.toggle_play())
         self.step_slider.on_update(lambda _: self.show_step(int(self.step_slider.value)))
         self.camera_dd.on_update(lambda _: self._on_camera())
@@ -170,6 +173,17 @@ class ViewerApp:
             self.epoch_dd.options = self._epoch_options()
             self.epoch_dd.value = self._epoch_options()[0]
             self._select_epoch(0)
+
+    def reload_source(self) -> None:
+        """Re-read the run directory's saved generations (a run that is still evolving adds more)."""
+        with self._lock:
+            fresh = open_source(self.source.path)
+            self.source = Source(path=fresh.path, choices=fresh.choices, default=self.source.default)
+            self._replays.pop("champion", None)  # the champion file may have been replaced
+            current = self.individual_dd.value
+            self.individual_dd.options = list(fresh.choices)
+            if current == "champion":
+                self._select_individual("champion")
 
     def _select_epoch(self, e: int) -> None:
         with self._lock:
