@@ -24,7 +24,7 @@ from mav.shared.config import Experiment
 from mav.shared.errors import MavError
 from mav.shared.evaluate import evaluation_starts, validation_starts
 from mav.shared.individual import Individual, load_individual
-from mav.shared.simulate import BatchResult, Starts, simulate
+from mav.shared.simulate import BatchResult, Recording, Starts, simulate
 
 DEFAULT_EPOCHS = 4
 """Epochs replayed when the user asks for no number."""
@@ -149,12 +149,12 @@ class EpochReplay:
         return bool(np.any(np.abs(self.target_pos_world - self.target_pos_world[0]) > 1e-9))
 
 
-def _cut_epoch(index: int, result: BatchResult, rec, k: int, e: int) -> EpochReplay:
-    """Epoch e (row k of the recording) of a kernel result, with ended MAVs' rows filled."""
+def _cut_epoch(index: int, result: BatchResult, rec: Recording, e: int) -> EpochReplay:
+    """Epoch e of a one-genome kernel result (recording row p * E + e = e), ended MAVs' rows filled."""
     T = int(result.length[0, e])
-    mav = rec.mav[k, :, : T + 1].copy()  # (M, T+1, 12)
-    net = rec.net[k, :, : T + 1].copy()
-    tgt = rec.target[k, : T + 1].copy()
+    mav = rec.mav[e, :, : T + 1].copy()  # (M, T+1, N_REC_MAV)
+    net = rec.net[e, :, : T + 1].copy()
+    tgt = rec.target[e, : T + 1].copy()
     flying = mav[:, :, K.R_FLYING] > 0.5
     M = mav.shape[0]
     for m in range(M):
@@ -250,7 +250,7 @@ class Replay:
             res, rec = simulate(genome, exp.scenario, exp.architecture, sub, record=True)
             results.append(res)
             for e in range(sub.n_epochs):
-                epochs.append(_cut_epoch(lo + e, res, rec, e, e))
+                epochs.append(_cut_epoch(lo + e, res, rec, e))
             del rec
         return cls(individual=individual, starts=starts, result=_concat(results), epochs=epochs,
                    label=label)
