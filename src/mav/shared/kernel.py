@@ -31,6 +31,7 @@ F_TARGET_SPEED, F_DETECT_RADIUS, F_DETECT_PROB, F_TEAM_RADIUS, F_TAN_DEADBAND = 
 N_FPARAMS = 14
 
 KIND_STATIC, KIND_EVASIVE, KIND_TEAM = 0, 1, 2
+_PAD = 32  # float64 slots between per-thread scratch arrays (256 bytes)
 MEM_NONE, MEM_JORDAN, MEM_ELMAN = 0, 1, 2
 
 # How a MAV's epoch ended (SPEC 5).
@@ -693,11 +694,20 @@ def run_batch(genomes, iparams, fparams, flee_dirs, mav_pos0, mav_azimuth0, targ
     n_workers = min(iparams[I_NCHUNKS], n_ep)
     counter = np.zeros(1, dtype=np.int64)
     for _w in prange(n_workers):
-        state = np.empty((M, 12))
-        energy = np.empty(M, dtype=np.int64)
-        flying = np.empty(M, dtype=np.bool_)
-        w = np.zeros(M * (n_in + n_mem + n_h + n_out))  # per MAV: inputs, memory, hidden, activations
-        target = np.empty(3)
+        # Per-worker scratch, written every step, in one buffer padded by 256 bytes on each side so
+        # that two threads' scratch never shares a cache line (false sharing halved the 2-thread
+        # speed-up).
+        n_w = M * (n_in + n_mem + n_h + n_out)  # per MAV: inputs, memory, hidden, activations
+        buf = np.zeros(_PAD + M * 12 + _PAD + n_w + _PAD + 3 + _PAD + 2 * M + _PAD)
+        o = _PAD
+        state = buf[o : o + M * 12].reshape((M, 12))
+        o += M * 12 + _PAD
+        w = buf[o : o + n_w]
+        o += n_w + _PAD
+        target = buf[o : o + 3]
+        o += 3 + _PAD
+        energy = buf[o : o + M]  # whole numbers of steps, kept as floats
+        flying = np.zeros(M + 16 * _PAD, dtype=np.bool_)[8 * _PAD : 8 * _PAD + M]
         while True:
             k = _atomic_fetch_add(counter, 0, 1)
             if k >= n_ep:
