@@ -73,3 +73,12 @@ def test_same_seed_same_next_generation_and_different_seeds_differ():
     _, _, c = _tell(np.arange(30.0), seed=4)
     assert np.array_equal(a.population, b.population)
     assert not np.array_equal(a.population, c.population)
+
+
+def test_compiled_rank_equals_a_stable_numpy_sort():
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        f = rng.integers(0, 6, 30).astype(float)  # many ties
+        f[rng.random(30) < 0.1] = np.nan
+        ref = np.argsort(-np.where(np.isnan(f), -np.inf, f), kind="stable")
+        assert np.array_equal(GA.rank(f), ref)

@@ -74,7 +74,8 @@ def test_champion_file_reproduces_its_stored_fitness_and_validation(tmp_path):
     from mav.shared.simulate import fitness, simulate
 
     r, _ = simulate(champ.genome_array, exp.scenario, exp.architecture, generation_starts(exp, champ.generation))
-    assert fitness(r, exp.scenario)[0] == champ.fitness
+    assert r.fitness[0] == champ.fitness
+    assert fitness(r, exp.scenario)[0] == pytest.approx(champ.fitness, rel=1e-12)  # the numpy reference
     v = evaluate(champ.genome_array, exp, validation_starts(exp))
     assert v.success_rate == champ.validation.success_rate
     assert v.mean_fitness == champ.validation.fitness

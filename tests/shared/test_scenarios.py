@@ -178,10 +178,27 @@ def test_team_fitness_follows_equation_2():
     assert np.all(res.d_end[0, 0, 2:] != res.d_start[0, 0, 2:])
     expected = a.mean() + 50 * 0 + 100 * 1
     assert fitness(res, TEAM)[0] == pytest.approx(expected, abs=1e-9)
+    assert res.fitness[0] == pytest.approx(expected, abs=1e-9)  # the kernel's own scoring
+    assert res.successes[0] == 1 and res.half_successes[0] == 0
     res_h, _ = _team_case(600.0)
     lost = np.isin(res_h.ending[0, 0], [K.LEFT_BOX, K.OUT_OF_ENERGY])
     a_h = np.where(lost, 0.0, res_h.d_start[0, 0] - res_h.d_end[0, 0])
     assert fitness(res_h, TEAM)[0] == pytest.approx(a_h.mean() + 50 * 1, abs=1e-9)
+    assert res_h.fitness[0] == pytest.approx(a_h.mean() + 50 * 1, abs=1e-9)
+    assert res_h.half_successes[0] == 1
+
+
+@pytest.mark.parametrize("kind", ["static", "evasive", "team"])
+def test_kernel_scoring_equals_the_numpy_reference(kind):
+    sc = Scenario(kind=kind)
+    exp = Experiment(scenario=sc, architecture=ARCH1)
+    g = np.random.default_rng(5).uniform(-4, 4, (12, exp.genome_length))
+    g[:6, -1] = -20.0  # half of them never fire
+    res, _ = simulate(g, sc, ARCH1, evaluation_starts(exp, epochs=6, seed=2))
+    assert np.allclose(res.fitness, fitness(res, sc), rtol=1e-12, atol=1e-9)
+    assert res.best == int(np.argmax(res.fitness))
+    assert np.array_equal(res.successes, (res.outcome == K.SUCCESS).sum(axis=1))
+    assert np.array_equal(res.half_successes, (res.outcome == K.HALF_SUCCESS).sum(axis=1))
 
 
 @pytest.mark.parametrize("kind", ["static", "evasive", "team"])

@@ -2,8 +2,8 @@
 
 ``GAState`` holds what evolves (population and generation); ``GA`` (mav.shared.config) holds the
 hyperparameters. ``initial`` makes generation 0, ``tell`` turns a tested generation into the next.
-Every draw comes from a stream that is a pure function of (seed, purpose, generation), so a resumed
-run continues exactly.
+Every draw is a pure function of (seed, generation) (``reproduction_draws``), so a resumed run
+continues exactly.
 """
 
 from __future__ import annotations
@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from mav.shared import seeding
 from mav.shared.config import GA
@@ -32,26 +33,64 @@ def initial(ga: GA, n_genes: int, seed: int) -> GAState:
 
 def rank(fitness: np.ndarray) -> np.ndarray:
     """Indices from best to worst; NaN counts as the worst; ties keep the lower index first."""
-    f = np.where(np.isnan(fitness), -np.inf, fitness)
-    return np.argsort(-f, kind="stable")
+    return _rank(np.ascontiguousarray(fitness, dtype=np.float64))
 
 
-def tell(state: GAState, fitness: np.ndarray, ga: GA, seed: int) -> GAState:
+@njit(cache=True)
+def _rank(fitness):
+    """Stable insertion sort, best first (populations are small); NaN sorts last."""
+    n = fitness.shape[0]
+    order = np.arange(n)
+    key = np.empty(n)
+    for i in range(n):
+        key[i] = -np.inf if np.isnan(fitness[i]) else fitness[i]
+    for i in range(1, n):
+        j = i
+        while j > 0 and key[order[j - 1]] < key[order[j]]:
+            order[j - 1], order[j] = order[j], order[j - 1]
+            j -= 1
+    return order
+
+
+@njit(cache=True)
+def _reproduce(pop, order, u, parents, per_parent, immigrants, p_mut, r_mut, r_init, elitism):
+    """Offspring of the ranked parents, mutated from the uniforms u, then immigrants (SPEC 7)."""
+    G = pop.shape[1]
+    n_off = parents * per_parent
+    out = np.empty((n_off + immigrants, G))
+    n = n_off * G
+    for i in range(n_off):
+        src = order[i // per_parent]
+        for j in range(G):
+            v = pop[src, j]
+            k = i * G + j
+            if u[k] < p_mut and not (elitism and i == 0):
+                v += (2.0 * u[n + k] - 1.0) * r_mut
+            out[i, j] = v
+    for i in range(immigrants):
+        for j in range(G):
+            out[n_off + i, j] = (2.0 * u[2 * n + i * G + j] - 1.0) * r_init
+    return out
+
+
+def reproduction_draws(ga: GA, n_genes: int, seed: int) -> seeding.BlockUniforms:
+    """The uniforms ``tell`` consumes, per generation: mutation coins, mutation sizes, immigrants."""
+    n_off = ga.parents * ga.offspring_per_parent
+    return seeding.BlockUniforms(seed, seeding.REPRODUCTION, (2 * n_off + ga.immigrants) * n_genes)
+
+
+def tell(state: GAState, fitness: np.ndarray, ga: GA, seed: int,
+         draws: seeding.BlockUniforms | None = None) -> GAState:
     """The next generation: offspring of the top ``parents``, then immigrants (SPEC 7).
 
     Layout of the result: parent 0's offspring first (the first of them the unmutated elite when
-    ``elitism``), then parent 1's, ..., then the immigrants.
+    ``elitism``), then parent 1's, ..., then the immigrants. ``draws`` (from
+    ``reproduction_draws``) may be kept across generations; the result is the same without it.
     """
     pop = state.population
-    order = rank(fitness)
-    parents = pop[order[: ga.parents]]
-    offspring = np.repeat(parents, ga.offspring_per_parent, axis=0)
-    rng = seeding.stream(seed, seeding.MUTATION, state.generation)
-    mutate = rng.random(offspring.shape) < ga.mutation_probability
-    delta = rng.uniform(-ga.mutation_range, ga.mutation_range, size=offspring.shape)
-    if ga.elitism:
-        mutate[0] = False
-    offspring = offspring + np.where(mutate, delta, 0.0)
-    rng_imm = seeding.stream(seed, seeding.IMMIGRANTS, state.generation)
-    immigrants = rng_imm.uniform(-ga.init_range, ga.init_range, size=(ga.immigrants, pop.shape[1]))
-    return GAState(np.concatenate([offspring, immigrants]), state.generation + 1)
+    if draws is None:
+        draws = reproduction_draws(ga, pop.shape[1], seed)
+    u = draws.row(state.generation)
+    new = _reproduce(pop, rank(fitness), u, ga.parents, ga.offspring_per_parent, ga.immigrants,
+                     ga.mutation_probability, ga.mutation_range, ga.init_range, ga.elitism)
+    return GAState(new, state.generation + 1)

@@ -26,10 +26,9 @@ from pathlib import Path
 import numpy as np
 
 from mav.evolver import ga as GA
-from mav.shared import kernel as K
 from mav.shared.config import Experiment
 from mav.shared.errors import MavError
-from mav.shared.evaluate import generation_starts, summarise, validation_starts
+from mav.shared.evaluate import GenerationStarts, summarise, validation_starts
 from mav.shared.individual import (
     Individual,
     atomic_write_text,
@@ -37,7 +36,7 @@ from mav.shared.individual import (
     make_individual,
     save_individual,
 )
-from mav.shared.simulate import fitness, simulate
+from mav.shared.simulate import simulate
 
 CONFIG, HISTORY, CHAMPION, CHECKPOINT, BESTS = "config.json", "history.csv", "champion.json", "checkpoint.json", "bests"
 HISTORY_COLUMNS = [
@@ -195,6 +194,8 @@ def evolve(exp: Experiment, out: Path | str | None = None, *, resume: bool = Fal
     atomic_write_text(run_dir / HISTORY, buf.getvalue())
     sc, arch = exp.scenario, exp.architecture
     val_starts = validation_starts(exp)
+    epochs_of = GenerationStarts(exp)  # blocks of generations' epochs and GA draws, kept across
+    draws = GA.reproduction_draws(exp.ga, exp.genome_length, exp.seed)  # generations
     t_start = time.perf_counter()
     last_ckpt = t_start
     status = "finished"
@@ -204,14 +205,12 @@ def evolve(exp: Experiment, out: Path | str | None = None, *, resume: bool = Fal
         while state.generation < exp.generations:
             g = state.generation
             t_gen = time.perf_counter()
-            starts = generation_starts(exp, g)
+            starts = epochs_of.get(g)
             t_k = time.perf_counter()
             result, _ = simulate(state.population, sc, arch, starts)
             k_s = time.perf_counter() - t_k
-            fit = fitness(result, sc)
-            succ = (result.outcome == K.SUCCESS).sum(axis=1)
-            half = (result.outcome == K.HALF_SUCCESS).sum(axis=1)
-            best = int(GA.rank(fit)[0])
+            fit, succ, half = result.fitness, result.successes, result.half_successes
+            best = result.best
             steps = result.agent_steps
             val_rate = None
             validated = g % exp.validate_every == 0 or g == exp.generations - 1
@@ -231,13 +230,16 @@ def evolve(exp: Experiment, out: Path | str | None = None, *, resume: bool = Fal
             kernel_s += k_s
             agent_steps += steps
             wall = wall0 + time.perf_counter() - t_start
-            row = [g, _fmt(fit[best]), _fmt(np.nanmean(fit)), _fmt(np.nanmin(fit)), int(succ[best]),
+            mean_fit, worst_fit = fit.mean(), fit.min()
+            if not np.isfinite(mean_fit):  # only NaN-safe reductions when needed (they cost 10x)
+                mean_fit, worst_fit = np.nanmean(fit), np.nanmin(fit)
+            row = [g, _fmt(fit[best]), _fmt(mean_fit), _fmt(worst_fit), int(succ[best]),
                    _fmt(succ.mean()), int(half[best]), _fmt(half.mean()), _fmt(val_rate),
                    _fmt(champion.validation.success_rate if champion else None), steps, f"{wall:.3f}"]
             writer.writerow(row)
             hist_file.flush()
             history.append(dict(zip(HISTORY_COLUMNS, (str(v) for v in row), strict=True)))
-            state = GA.tell(state, fit, exp.ga, exp.seed)
+            state = GA.tell(state, fit, exp.ga, exp.seed, draws)
             stop = should_stop() if should_stop else False
             now = time.perf_counter()
             if (stop or state.generation % exp.checkpoint_every_generations == 0

@@ -23,10 +23,34 @@ from mav.shared.simulate import BatchResult, Starts, alpha, sample_starts, simul
 from mav.shared.stats import wilson_interval
 
 
+class GenerationStarts:
+    """The epochs of each generation of a run, drawn a block of generations at a time.
+
+    The epochs of generation g are a pure function of (seed, g): the block g // B is drawn from its
+    own stream (B = ``seeding.block_size``), and g takes its slice of it.
+    """
+
+    def __init__(self, exp: Experiment) -> None:
+        self.exp = exp
+        self.block = seeding.block_size(exp.epochs * exp.scenario.team_size, budget=4096)
+        self._index = -1
+        self._starts: Starts | None = None
+
+    def get(self, generation: int) -> Starts:
+        """The epochs every individual of ``generation`` is tested on (common random numbers, SPEC 5)."""
+        b, k = divmod(generation, self.block)
+        if b != self._index:
+            exp = self.exp
+            rng = seeding.stream(exp.seed, seeding.EPOCHS, b)
+            self._starts = sample_starts(exp.scenario, exp.architecture, exp.epochs * self.block, rng)
+            self._index = b
+        E = self.exp.epochs
+        return self._starts.subset(slice(k * E, (k + 1) * E))
+
+
 def generation_starts(exp: Experiment, generation: int) -> Starts:
     """The epochs every individual of ``generation`` is tested on (common random numbers, SPEC 5)."""
-    rng = seeding.stream(exp.seed, seeding.EPOCHS, generation)
-    return sample_starts(exp.scenario, exp.architecture, exp.epochs, rng)
+    return GenerationStarts(exp).get(generation)
 
 
 def validation_starts(exp: Experiment) -> Starts:

@@ -94,14 +94,17 @@ def make_individual(experiment: Experiment, genome: np.ndarray, **fields: Any) -
 
 
 def atomic_write_text(path: Path | str, text: str) -> None:
-    """Write ``text`` to ``path`` atomically: a temporary file in the same folder, then rename."""
+    """Write ``text`` to ``path`` atomically: a temporary file in the same folder, then rename.
+
+    A reader (or a resumed run) sees the old file or the new one, never a torn one, whatever
+    happens to the writing process. There is no fsync: it cost 8 ms a file, most of a
+    generation, and guards only against the machine itself losing power.
+    """
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -28,7 +28,8 @@ N_IPARAMS = 12
 # --- float parameters (fparams) ---
 F_SX, F_SY, F_SZ, F_DIAG, F_RADIUS, F_SPEED, F_MAXROT_RAD, F_COUPLING, F_DEADBAND_RAD = range(9)
 F_TARGET_SPEED, F_DETECT_RADIUS, F_DETECT_PROB, F_TEAM_RADIUS, F_TAN_DEADBAND = 9, 10, 11, 12, 13
-N_FPARAMS = 14
+F_SUCCESS_BONUS, F_HALF_BONUS = 14, 15
+N_FPARAMS = 16
 
 KIND_STATIC, KIND_EVASIVE, KIND_TEAM = 0, 1, 2
 _PAD = 32  # float64 slots between per-thread scratch arrays (256 bytes)
@@ -670,12 +671,14 @@ def _record_mav(rec_mav, rec_net, m, t, state, e, alive, d, w, xo, ao, n_in, n_r
 @njit(cache=True, parallel=True)
 def run_batch(genomes, iparams, fparams, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, target_seed,
               out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits,
-              record, rec_mav, rec_net, rec_target):
-    """Run every (individual, epoch) episode to its end.
+              out_fitness, out_successes, out_half, out_best, record, rec_mav, rec_net, rec_target):
+    """Run every (individual, epoch) episode to its end, then score every individual.
 
     genomes (P, G); mav_pos0 (E, M, 3); mav_azimuth0 (E, M) radians; target_pos0 (E, 3);
     target_seed (E,) uint64. Outputs: out_ending, out_d_start, out_d_end, out_steps (P, E, M);
-    out_outcome, out_length, out_hits (P, E). With ``record``: rec_mav (P*E, M, T+1, N_REC_MAV),
+    out_outcome, out_length, out_hits (P, E); out_fitness (equation 1 or 2), out_successes and
+    out_half (successful and half-successful epochs) (P,); out_best (1,) the index of the best
+    individual (NaN the worst, ties the lower index). With ``record``: rec_mav (P*E, M, T+1, N_REC_MAV),
     rec_net (P*E, M, T+1, n_in + n_out), rec_target (P*E, T+1, N_REC_TARGET), else empty.
 
     Scheduling is dynamic: iparams[I_NCHUNKS] workers take the next episode from a shared atomic
@@ -732,3 +735,35 @@ def run_batch(genomes, iparams, fparams, flee_dirs, mav_pos0, mav_azimuth0, targ
             out_outcome[p, e] = outcome
             out_length[p, e] = length
             out_hits[p, e] = hits
+    score(out_ending, out_d_start, out_d_end, out_outcome, fparams, out_fitness, out_successes, out_half)
+    best = 0
+    for p in range(1, P):  # the first maximum; a NaN never wins
+        if out_fitness[p] > out_fitness[best] or (np.isnan(out_fitness[best]) and not np.isnan(out_fitness[p])):
+            best = p
+    out_best[0] = best
+
+
+@njit(cache=True)
+def score(ending, d_start, d_end, outcome, fparams, out_fitness, out_successes, out_half):
+    """Equation 1 (SPEC 6.1, 6.2) or 2 (SPEC 6.3) per individual: <alpha> + 50 gamma + 100 beta.
+
+    alpha is d_start - d_end per MAV, 0 for a MAV that left the box or ran out of energy, averaged
+    over epochs and team members; beta and gamma count successful and half-successful epochs.
+    """
+    P, E, M = ending.shape
+    for p in range(P):
+        acc = 0.0
+        succ = 0
+        half = 0
+        for e in range(E):
+            for m in range(M):
+                en = ending[p, e, m]
+                if en != LEFT_BOX and en != OUT_OF_ENERGY:
+                    acc += d_start[p, e, m] - d_end[p, e, m]
+            if outcome[p, e] == SUCCESS:
+                succ += 1
+            elif outcome[p, e] == HALF_SUCCESS:
+                half += 1
+        out_successes[p] = succ
+        out_half[p] = half
+        out_fitness[p] = acc / (E * M) + fparams[F_SUCCESS_BONUS] * succ + fparams[F_HALF_BONUS] * half

@@ -43,30 +43,38 @@ class Starts:
 
 
 def sample_starts(scenario: Scenario, arch: Architecture, n_epochs: int, rng: np.random.Generator) -> Starts:
-    """Draw ``n_epochs`` start conditions (SPEC 5; SPEC 6.3 for teams)."""
+    """Draw ``n_epochs`` start conditions (SPEC 5; SPEC 6.3 for teams).
+
+    Per epoch, one row of uniforms: the target centre (3), every MAV's position (3 M) and heading
+    azimuth (M); an epoch whose MAVs start too close to the target is drawn again.
+    """
     w = scenario.world
     size = np.array([w.size_x_gu, w.size_y_gu, w.size_z_gu])
-    m_lo, m_hi = scenario.start_margin_gu, size - scenario.start_margin_gu
+    m_lo = np.full(3, scenario.start_margin_gu)
+    m_span = size - 2 * scenario.start_margin_gu
     t_pad = scenario.target_radius_gu + scenario.target_margin_gu
-    t_lo, t_hi = t_pad, size - t_pad
+    t_span = size - 2 * t_pad
     M = scenario.team_size
     E = n_epochs
-    mav = np.empty((E, M, 3))
-    az = np.empty((E, M))
-    tgt = np.empty((E, 3))
-    todo = np.arange(E)
+    min_d2 = scenario.min_start_distance_gu**2
+    todo = None  # None: every epoch (the first draw); then the indices of epochs drawn again
     for _ in range(10_000):
-        n = todo.size
-        tgt[todo] = rng.uniform(t_lo, t_hi, size=(n, 3))
-        mav[todo] = rng.uniform(m_lo, m_hi, size=(n, M, 3))
-        az[todo] = rng.uniform(0.0, 2.0 * math.pi, size=(n, M))
+        n = E if todo is None else todo.size
+        u = rng.random((n, 3 + 4 * M))
+        t = t_pad + u[:, :3] * t_span
+        p = m_lo + u[:, 3 : 3 + 3 * M].reshape(n, M, 3) * m_span
         if not arch.pitch:
-            # planar task: target and every MAV share one altitude (SPEC 5, 6.3)
-            y = mav[todo, 0, 1]
-            mav[todo, :, 1] = y[:, None]
-            tgt[todo, 1] = y
-        d = np.linalg.norm(mav[todo] - tgt[todo, None, :], axis=2)
-        todo = todo[(d < scenario.min_start_distance_gu).any(axis=1)]
+            # planar task: the target and every MAV share one altitude (SPEC 5, 6.3)
+            p[:, :, 1] = p[:, :1, 1]
+            t[:, 1] = p[:, 0, 1]
+        a = (2.0 * math.pi) * u[:, 3 + 3 * M :]
+        bad = (((p - t[:, None, :]) ** 2).sum(axis=2) < min_d2).any(axis=1)
+        if todo is None:
+            tgt, mav, az = t, p, a
+            todo = np.flatnonzero(bad)
+        else:
+            tgt[todo], mav[todo], az[todo] = t, p, a
+            todo = todo[bad]
         if todo.size == 0:
             break
     else:
@@ -122,6 +130,8 @@ def kernel_params(scenario: Scenario, arch: Architecture) -> tuple[np.ndarray, n
     fp[K.F_DETECT_RADIUS] = scenario.detection_radius_gu
     fp[K.F_DETECT_PROB] = scenario.detection_probability
     fp[K.F_TEAM_RADIUS] = scenario.teammate_radius_gu
+    fp[K.F_SUCCESS_BONUS] = scenario.success_bonus
+    fp[K.F_HALF_BONUS] = scenario.half_success_bonus
     for arr in (ip, fp):
         arr.setflags(write=False)
     dirs = flee_directions(planar=not arch.pitch)
@@ -134,7 +144,8 @@ class BatchResult:
     """What one kernel call measured.
 
     ending, d_start, d_end, steps: (P, E, M); outcome (FAIL / HALF_SUCCESS / SUCCESS), length
-    (steps the episode ran) and hits: (P, E).
+    (steps the episode ran) and hits: (P, E); fitness (equation 1 or 2), successes and
+    half_successes: (P,).
     """
 
     ending: np.ndarray
@@ -144,6 +155,11 @@ class BatchResult:
     outcome: np.ndarray
     length: np.ndarray
     hits: np.ndarray
+    fitness: np.ndarray
+    successes: np.ndarray
+    half_successes: np.ndarray
+    best: int = 0
+    # index of the best individual (highest fitness, NaN the worst, ties the lower index)
 
     @property
     def agent_steps(self) -> int:
@@ -192,6 +208,10 @@ def simulate(genomes: np.ndarray, scenario: Scenario, arch: Architecture, starts
     outcome = np.zeros((P, E), dtype=np.int8)
     length = np.zeros((P, E), dtype=np.int32)
     hits = np.zeros((P, E), dtype=np.int32)
+    fit = np.zeros(P)
+    succ = np.zeros(P, dtype=np.int32)
+    half = np.zeros(P, dtype=np.int32)
+    best = np.zeros(1, dtype=np.int64)
     n_net = ip[K.I_NIN] + ip[K.I_NROT] + 1
     if record:
         T1 = scenario.energy_steps + 1
@@ -204,8 +224,8 @@ def simulate(genomes: np.ndarray, scenario: Scenario, arch: Architecture, starts
         rec_target = np.zeros((1, 1, K.N_REC_TARGET))
     K.run_batch(g, ip, fp, dirs, starts.mav_pos, starts.mav_azimuth_rad, starts.target_pos,
                 starts.target_seed, ending, d_start, d_end, steps, outcome, length, hits,
-                record, rec_mav, rec_net, rec_target)
-    result = BatchResult(ending, d_start, d_end, steps, outcome, length, hits)
+                fit, succ, half, best, record, rec_mav, rec_net, rec_target)
+    result = BatchResult(ending, d_start, d_end, steps, outcome, length, hits, fit, succ, half, int(best[0]))
     return result, (Recording(rec_mav, rec_net, rec_target) if record else None)
 
 
@@ -216,10 +236,12 @@ def alpha(result: BatchResult) -> np.ndarray:
 
 
 def fitness(result: BatchResult, scenario: Scenario) -> np.ndarray:
-    """Equation 1 (SPEC 6.1, 6.2) or equation 2 (SPEC 6.3) per individual (P,).
+    """Equation 1 (SPEC 6.1, 6.2) or equation 2 (SPEC 6.3) per individual (P,), as numpy code.
 
-    <alpha> is the mean over epochs (and team members); beta and gamma are counts of successful
-    and half-successful epochs (gamma is always 0 outside the team scenario).
+    The kernel scores every batch itself (``BatchResult.fitness``, the figure evolution uses);
+    this readable version is the reference tests hold it to. <alpha> is the mean over epochs (and
+    team members); beta and gamma are counts of successful and half-successful epochs (gamma is
+    always 0 outside the team scenario).
     """
     a = alpha(result).mean(axis=(1, 2))
     beta = (result.outcome == K.SUCCESS).sum(axis=1)

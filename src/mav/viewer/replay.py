@@ -24,7 +24,7 @@ from mav.shared.config import Experiment
 from mav.shared.errors import MavError
 from mav.shared.evaluate import evaluation_starts, validation_starts
 from mav.shared.individual import Individual, load_individual
-from mav.shared.simulate import BatchResult, Recording, Starts, simulate
+from mav.shared.simulate import BatchResult, Recording, Starts, fitness, simulate
 
 DEFAULT_EPOCHS = 4
 """Epochs replayed when the user asks for no number."""
@@ -186,9 +186,16 @@ def _cut_epoch(index: int, result: BatchResult, rec: Recording, e: int) -> Epoch
     )
 
 
-def _concat(results: list[BatchResult]) -> BatchResult:
-    return BatchResult(*(np.concatenate([getattr(r, f) for r in results], axis=1)
-                         for f in ("ending", "d_start", "d_end", "steps", "outcome", "length", "hits")))
+def _concat(results: list[BatchResult], scenario) -> BatchResult:
+    """The results of consecutive epoch batches as one result over all their epochs."""
+    parts = [np.concatenate([getattr(r, f) for r in results], axis=1)
+             for f in ("ending", "d_start", "d_end", "steps", "outcome", "length", "hits")]
+    ending, d_start, d_end, steps, outcome, length, hits = parts
+    part = BatchResult(ending, d_start, d_end, steps, outcome, length, hits,
+                       np.zeros(1), np.zeros(1, np.int32), np.zeros(1, np.int32))
+    succ = (outcome == K.SUCCESS).sum(axis=1).astype(np.int32)
+    half = (outcome == K.HALF_SUCCESS).sum(axis=1).astype(np.int32)
+    return BatchResult(*parts, fitness(part, scenario), succ, half)
 
 
 @dataclass(frozen=True)
@@ -252,7 +259,7 @@ class Replay:
             for e in range(sub.n_epochs):
                 epochs.append(_cut_epoch(lo + e, res, rec, e))
             del rec
-        return cls(individual=individual, starts=starts, result=_concat(results), epochs=epochs,
+        return cls(individual=individual, starts=starts, result=_concat(results, individual.experiment.scenario), epochs=epochs,
                    label=label)
 
 
