@@ -109,3 +109,19 @@ def test_viewer_and_shared_never_import_the_evolver(path):
 def test_evolver_never_imports_the_viewer():
     for f in (ROOT / "src/mav/evolver").rglob("*.py"):
         assert not re.search(r"^\s*(from|import) mav\.viewer", f.read_text(), flags=re.M), f
+
+
+def test_saved_individuals_are_listed_and_load():
+    from mav.shared.evaluate import evaluate_individual
+    from mav.shared.individual import load_individual
+
+    readme = (ROOT / "saved_individuals" / "README.md").read_text()
+    files = sorted((ROOT / "saved_individuals").glob("*.json"))
+    assert {f.name for f in files} >= {"static_arch1.json", "static_arch5.json", "static_arch11.json",
+                                       "evasive_third_arch5.json", "team_arch1.json"}
+    for f in files:
+        ind = load_individual(f)
+        assert f"`{f.name}`" in readme
+        v = ind.validation
+        assert f"{100 * v.success_rate:.1f}%" in readme  # the README states the stored figure
+        assert evaluate_individual(ind).success_rate == v.success_rate  # which re-evaluates exactly

@@ -19,21 +19,22 @@ def _run(tmp_path, kind, generations, seed=0):
 
 
 def test_yaw_only_discrete_learns_the_static_task(tmp_path):
-    """Arch 1, 60 generations: measured 0.92, 0.45, 0.93, 0.93 validation success for seeds 0-3."""
+    """Arch 1, 60 generations: measured 0.94, 0.94, 0.92, 0.96 validation success for seeds 0-3."""
     res, rows = _run(tmp_path, "static", 60)
     assert res.champion.validation.success_rate >= 0.8
     assert float(rows[-1]["best_fitness"]) > float(rows[0]["best_fitness"])
 
 
 def test_evasive_target_at_one_fifth_speed_is_caught(tmp_path):
-    """Arch 1, 60 generations: measured 0.89, 0.87, 0.93, 0.93 for seeds 0-3."""
+    """Arch 1, 60 generations: measured 0.94, 0.77, 0.92, 0.94 for seeds 0-3."""
     res, _ = _run(tmp_path, "evasive", 60)
     assert res.champion.validation.successes > 0
     assert res.champion.validation.success_rate >= 0.6
 
 
 def test_team_with_architecture_1_reaches_half_successes(tmp_path):
-    """Arch 1, 60 generations: seed 0 shows half-successes in its history and 0.98 validation success."""
+    """Arch 1, 60 generations: every seed 0-3 shows half-successes in its history (at most 2-4 of 4
+    epochs); validation success 0.98, 0.72, 0.00 (but 96% half-successes), 0.68."""
     res, rows = _run(tmp_path, "team", 60)
     assert max(int(r["best_half_successes"]) for r in rows) >= 1
     v = res.champion.validation
