@@ -2,7 +2,9 @@
 
 One agent-step is one MAV advancing one step. Each case runs generation-shaped batches (the GA's
 population x the experiment's epochs, new epochs every generation, as evolution does) through
-``simulate`` and divides the agent-steps by the time spent in the kernel call.
+``simulate`` and divides the agent-steps by the time spent in the kernel call; the generations are
+split into rounds, thread counts alternate round by round, and the best round counts (the usual
+guard against a machine whose load changes while it measures).
 """
 
 from __future__ import annotations
@@ -33,20 +35,29 @@ def packaged_individual(kind: str) -> Individual:
     return parse_individual(text, f"mav/shared/data/{name}")
 
 
-def _throughput(exp: Experiment, genomes_for: Callable[[int], np.ndarray], generations: int) -> dict:
-    steps = 0
-    kernel_s = 0.0
+def _throughput(exp: Experiment, genomes_for: Callable[[int], np.ndarray], generations: int,
+                thread_counts: list[int], rounds: int = 5) -> dict[int, dict]:
+    """Agent-steps/s per thread count: the best of ``rounds`` rounds, the thread counts interleaved
+    round by round so that a change in the machine's load touches them alike."""
     sc, arch = exp.scenario, exp.architecture
     simulate(genomes_for(0), sc, arch, sample_starts(sc, arch, exp.epochs, seeding.stream(99, 0)))  # compile
-    for g in range(generations):
-        starts = sample_starts(sc, arch, exp.epochs, seeding.stream(12345, seeding.EPOCHS, g))
-        pop = genomes_for(g)
-        t = time.perf_counter()
-        res, _ = simulate(pop, sc, arch, starts)
-        kernel_s += time.perf_counter() - t
-        steps += res.agent_steps
-    return {"agent_steps": steps, "kernel_s": kernel_s, "agent_steps_per_s": steps / kernel_s,
-            "kernel_ms_per_generation": 1e3 * kernel_s / generations}
+    per_round = max(1, generations // rounds)
+    best: dict[int, dict] = {}
+    for r in range(rounds):
+        for th in thread_counts:
+            numba.set_num_threads(th)
+            steps, kernel_s = 0, 0.0
+            for g in range(r * per_round, (r + 1) * per_round):
+                starts = sample_starts(sc, arch, exp.epochs, seeding.stream(12345, seeding.EPOCHS, g))
+                pop = genomes_for(g)
+                t = time.perf_counter()
+                res, _ = simulate(pop, sc, arch, starts)
+                kernel_s += time.perf_counter() - t
+                steps += res.agent_steps
+            rate = steps / kernel_s
+            if th not in best or rate > best[th]["agent_steps_per_s"]:
+                best[th] = {"agent_steps_per_s": rate, "kernel_ms_per_generation": 1e3 * kernel_s / per_round}
+    return best
 
 
 def run_bench(*, generations: int = 200, scenarios: list[str] | None = None,
@@ -74,9 +85,9 @@ def run_bench(*, generations: int = 200, scenarios: list[str] | None = None,
                 case = f"{kind}/{label}"
                 entry = {"scenario": kind, "controller": label, "architecture": exp.architecture.number,
                          "population": P, "epochs": exp.epochs, "agent_steps_per_s": {}}
+                measured = _throughput(exp, genomes_for, generations, thread_counts)
                 for th in thread_counts:
-                    numba.set_num_threads(th)
-                    m = _throughput(exp, genomes_for, generations)
+                    m = measured[th]
                     entry["agent_steps_per_s"][str(th)] = m["agent_steps_per_s"]
                     entry.setdefault("kernel_ms_per_generation", {})[str(th)] = m["kernel_ms_per_generation"]
                     say(f"{case:16s} {th} thr {m['agent_steps_per_s'] / 1e6:6.2f} M agent-steps/s "
