@@ -10,7 +10,7 @@ from typing import Any
 from pydantic import ValidationError
 
 from mav.shared.config import _SCENARIO_DEFAULTS, Architecture, Experiment
-from mav.shared.errors import MavError
+from mav.shared.errors import MavError, read_user_file
 
 
 def validation_message(err: ValidationError) -> str:
@@ -23,12 +23,7 @@ def validation_message(err: ValidationError) -> str:
 
 def read_config_file(path: Path) -> dict[str, Any]:
     """A TOML (or JSON) experiment file as a dict."""
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise MavError(f"{path}: no such file") from None
-    except OSError as e:
-        raise MavError(f"{path}: cannot read ({e.strerror})") from None
+    text = read_user_file(path)
     try:
         data = json.loads(text) if path.suffix == ".json" else tomllib.loads(text)
     except (tomllib.TOMLDecodeError, json.JSONDecodeError) as e:

@@ -49,7 +49,7 @@ from typing import Any
 from mav.evolver.experiment_options import build_experiment
 from mav.evolver.run import BESTS, CHAMPION, CHECKPOINT, CONFIG, HISTORY, evolve, load_run_config
 from mav.shared.config import GA, Experiment, Scenario
-from mav.shared.errors import MavError
+from mav.shared.errors import MavError, read_user_file
 from mav.shared.individual import atomic_write_text, load_individual
 
 MANIFEST = "study.json"
@@ -140,14 +140,7 @@ def parse_study(text: str, source: str = "<study>") -> Study:
 
 def load_study(path: Path | str) -> Study:
     """Read a study file (TOML)."""
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise MavError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise MavError(f"{path}: cannot read ({e})") from None
-    return parse_study(text, str(path))
+    return parse_study(read_user_file(path), str(path))
 
 
 def _check_grid(g: dict[str, Any], where: str) -> None:

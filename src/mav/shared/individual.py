@@ -19,7 +19,7 @@ from pydantic import Field, ValidationError, model_validator
 
 from mav import __version__
 from mav.shared.config import Experiment, Frozen
-from mav.shared.errors import MavError
+from mav.shared.errors import MavError, read_user_file
 
 FORMAT = "mav-individual"
 VERSION = 1
@@ -145,11 +145,4 @@ def parse_individual(text: str, source: str = "<string>") -> Individual:
 
 def load_individual(path: Path | str) -> Individual:
     """Read an individual file (SPEC 9)."""
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise MavError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise MavError(f"{path}: cannot read ({e})") from None
-    return parse_individual(text, str(path))
+    return parse_individual(read_user_file(path), str(path))
