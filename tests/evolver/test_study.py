@@ -273,7 +273,7 @@ def test_live_display_shows_done_running_failed_and_time_left():
 STOP_STUDY = """
 name = "stopme"
 [experiment]
-generations = 120
+generations = 400
 validation_epochs = 20
 validate_every = 50
 checkpoint_every_generations = 5
@@ -295,11 +295,11 @@ def test_sigterm_stops_running_runs_at_a_checkpoint_and_the_rerun_resumes_them(t
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
     doc = load_manifest(out)
-    if doc["counts"]["finished"] == 2:
-        pytest.skip("both runs finished before the signal (machine too fast for this budget)")
+    # the signal comes at the first checkpoint (generation 5 of 400): no run can have finished
+    assert doc["counts"]["finished"] < 2, doc["counts"]
     assert proc.returncode == 130, err
     stopped = [r for r in doc["runs"] if r["status"] == "interrupted"]
-    assert stopped and all(0 < r["generations_done"] < 120 for r in stopped)
+    assert stopped and all(0 < r["generations_done"] < 400 for r in stopped)
     for r in stopped:
         ck = json.loads((out / r["name"] / "checkpoint.json").read_text())
         assert ck["generation"] == r["generations_done"]
