@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import signal
 import sys
 import time
 from pathlib import Path
@@ -16,6 +15,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from mav.evolver.experiment_options import build_experiment, read_config_file
 from mav.evolver.run import CHAMPION, default_run_dir, evolve, load_run_config, prepare_run_dir
 from mav.evolver.run import Progress as GenProgress
+from mav.evolver.stop import StopFlag
 from mav.shared.errors import MavError
 
 console = Console(stderr=True)
@@ -31,25 +31,6 @@ def set_threads(threads: int | None) -> None:
     if not 1 <= threads <= numba.config.NUMBA_NUM_THREADS:
         raise MavError(f"--threads must be between 1 and {numba.config.NUMBA_NUM_THREADS}")
     numba.set_num_threads(threads)
-
-
-class _StopFlag:
-    """Set by SIGINT/SIGTERM: the loop finishes the generation, checkpoints and returns."""
-
-    def __init__(self) -> None:
-        self.stop = False
-        self.signal_name = ""
-
-    def __call__(self) -> bool:
-        return self.stop
-
-    def install(self) -> None:
-        def handler(signum, _frame):
-            self.stop = True
-            self.signal_name = signal.Signals(signum).name
-
-        signal.signal(signal.SIGINT, handler)
-        signal.signal(signal.SIGTERM, handler)
 
 
 def evolve_command(
@@ -107,7 +88,7 @@ def evolve_command(
         exp = build_experiment(base, arch=arch, **overrides)
         run_dir = out if out is not None else default_run_dir(exp)
         prepare_run_dir(run_dir)
-    flag = _StopFlag()
+    flag = StopFlag()
     flag.install()
     rr_log = None
     if rrd is not None:
@@ -163,7 +144,7 @@ def _progress_bar(total: int, quiet: bool) -> Progress:
     )
 
 
-def _report(result, exp, secs: float, flag: _StopFlag) -> None:
+def _report(result, exp, secs: float, flag: StopFlag) -> None:
     champ = result.champion
     if result.status == "interrupted":
         console.print(f"[yellow]stopped by {flag.signal_name or 'request'}[/] after "

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 import shutil
-import signal
 import time
 from pathlib import Path
 from typing import Annotated, Any
@@ -15,6 +14,7 @@ from rich.live import Live
 from rich.table import Table
 from rich.text import Text
 
+from mav.evolver.stop import StopFlag
 from mav.evolver.study import (
     Study,
     SweepStatus,
@@ -28,28 +28,6 @@ from mav.shared.errors import MavError
 
 console = Console(stderr=True)
 out_console = Console()
-
-
-class _StopFlag:
-    """First SIGINT/SIGTERM: stop the sweep cleanly (runs checkpoint); second: stop at once."""
-
-    def __init__(self) -> None:
-        self.stop = False
-        self.signal_name = ""
-
-    def __call__(self) -> bool:
-        return self.stop
-
-    def install(self) -> None:
-        def handler(signum, _frame):
-            if self.stop:
-                signal.signal(signal.SIGINT, signal.SIG_DFL)
-                raise KeyboardInterrupt
-            self.stop = True
-            self.signal_name = signal.Signals(signum).name
-
-        signal.signal(signal.SIGINT, handler)
-        signal.signal(signal.SIGTERM, handler)
 
 
 def _fmt_s(s: float | None) -> str:
@@ -149,7 +127,7 @@ def sweep_command(
     if cluster is not None and print_job_script:
         _client_for(None, cluster, None, jq, jobs, True)
     todo = [p for p in plan if p.experiment is not None and run_state(p.run_dir, p.experiment)[0] != "finished"]
-    flag = _StopFlag()
+    flag = StopFlag(second_aborts=True)
     flag.install()
     gens = {p.name: (p.experiment.generations if p.experiment else None) for p in plan}
     client = cl = None
@@ -189,7 +167,7 @@ def _print_plan(study: Study, plan) -> None:
     out_console.print(table)
 
 
-def _summary(result, out_dir: Path, secs: float, flag: _StopFlag) -> None:
+def _summary(result, out_dir: Path, secs: float, flag: StopFlag) -> None:
     failed = [r for r in result.records if r.status == "failed"]
     n = len(result.records)
     console.print(f"{result.count('finished')}/{n} runs finished, {len(failed)} failed, "
