@@ -320,17 +320,27 @@ def _fig5_6_generations(path: Path, arch: int, runs: list[RunData]) -> None:
     for r in runs:
         by.setdefault(float(r.exp.scenario.target_speed_fraction), []).append(r)
     epochs = runs[0].exp.epochs
-    T = min(r.history["generation"].size for r in runs)
+    curves = [(by[speed], "best_successes", "-", f"Ts = {_speed_label(speed)} Ms ({len(by[speed])} seeds)")
+              for speed in sorted(by)]
+    _success_curves(path, curves, epochs, f"best individual: % of the {epochs} epochs",
+                    f"evasive target, architecture {arch}: mean over seeds")
+
+
+def _success_curves(path: Path, curves, epochs: int, ylabel: str, title: str) -> None:
+    """Mean-over-seeds curves of history columns, as % of the epochs, smoothed to ~100 points.
+
+    curves: (runs, history column, line style, label) per line.
+    """
+    T = min(r.history["generation"].size for runs, *_ in curves for r in runs)
     w = max(1, T // 100)
     fig, ax = _figure(7.0, 4.0)
-    for speed in sorted(by):
-        y = 100 * _smooth(_mean_curves(by[speed], "best_successes"), w) / epochs
-        ax.plot(np.arange(y.size) + (w - 1) / 2, y, label=f"Ts = {_speed_label(speed)} Ms ({len(by[speed])} seeds)")
+    for runs, col, style, label in curves:
+        y = 100 * _smooth(_mean_curves(runs, col), w) / epochs
+        ax.plot(np.arange(y.size) + (w - 1) / 2, y, style, label=label)
     ax.set_xlabel("generation")
-    ax.set_ylabel(f"best individual: % of the {epochs} epochs")
+    ax.set_ylabel(ylabel)
     ax.set_ylim(0, 105)
-    ax.set_title(f"evasive target, architecture {arch}: mean over seeds"
-                 + (f", moving average of {w} generations" if w > 1 else ""), fontsize=9)
+    ax.set_title(title + (f", moving average of {w} generations" if w > 1 else ""), fontsize=9)
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path)
@@ -358,24 +368,13 @@ def _mean_curves(runs: list[RunData], col: str) -> np.ndarray:
 
 def _fig8(path: Path, arch: int, runs: list[RunData]) -> None:
     epochs = runs[0].exp.epochs
-    T = min(r.history["generation"].size for r in runs)
-    w = max(1, T // 100)
-    fig, ax = _figure(7.0, 4.0)
-    for col, label, style in (("best_successes", "success, best team", "-"),
-                              ("mean_successes", "success, average team", "--"),
-                              ("best_half_successes", "half-success, best team", "-"),
-                              ("mean_half_successes", "half-success, average team", "--")):
-        y = 100 * _smooth(_mean_curves(runs, col), w) / epochs
-        x = np.arange(y.size) + (w - 1) / 2
-        ax.plot(x, y, style, label=label)
-    ax.set_xlabel("generation")
-    ax.set_ylabel(f"% of the {epochs} epochs per generation")
-    ax.set_ylim(0, 105)
-    ax.set_title(f"team scenario, architecture {arch}: mean over {len(runs)} seeds"
-                 + (f", moving average of {w} generations" if w > 1 else ""), fontsize=9)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path)
+    curves = [(runs, col, style, label) for col, label, style in (
+        ("best_successes", "success, best team", "-"),
+        ("mean_successes", "success, average team", "--"),
+        ("best_half_successes", "half-success, best team", "-"),
+        ("mean_half_successes", "half-success, average team", "--"))]
+    _success_curves(path, curves, epochs, f"% of the {epochs} epochs per generation",
+                    f"team scenario, architecture {arch}: mean over {len(runs)} seeds")
 
 
 def _fitness_fig(path: Path, group: str, arch: int, runs: list[RunData]) -> None:
