@@ -22,15 +22,7 @@ def one_line_errors(func):
 
 
 def read_user_file(path) -> str:
-    """The text of a file the user named; a missing or unreadable one is a one-line MavError."""
-    from pathlib import Path
+    """The text of a file the user named (see :func:`mav.shared.files.read_user_file`)."""
+    from mav.shared.files import read_user_file as _read
 
-    path = Path(path)
-    try:
-        return path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise MavError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise MavError(f"{path}: is a directory, not a file") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise MavError(f"{path}: cannot read ({e})") from None
+    return _read(path)

@@ -9,8 +9,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 from typing import Any, Literal
 
@@ -18,6 +16,7 @@ import numpy as np
 from pydantic import Field, ValidationError, model_validator
 
 from mav import __version__
+from mav.shared.files import atomic_write_text  # noqa: F401  (re-exported for callers)
 from mav.shared.config import Experiment, Frozen
 from mav.shared.errors import MavError, read_user_file
 
@@ -91,24 +90,6 @@ def make_individual(experiment: Experiment, genome: np.ndarray, **fields: Any) -
         genome=[float(v) for v in np.asarray(genome, dtype=np.float64)],
         **fields,
     )
-
-
-def atomic_write_text(path: Path | str, text: str) -> None:
-    """Write ``text`` to ``path`` atomically: a temporary file in the same folder, then rename.
-
-    A reader (or a resumed run) sees the old file or the new one, never a torn one, whatever
-    happens to the writing process. There is no fsync: it cost 8 ms a file, most of a
-    generation, and guards only against the machine itself losing power.
-    """
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def save_individual(individual: Individual, path: Path | str) -> Path:
