@@ -1,0 +1,335 @@
+"""Optimisers behind one protocol: init / ask / tell / state_dict / load_state (docs/model.md §7).
+
+The evolution loop knows only :class:`Optimizer`. Each optimiser is a small object holding its
+hyperparameters (a frozen pydantic model, so it is a field of the experiment and of every
+champion file) and a separate *state* (what evolves). ``state_dict`` turns the state into plain
+JSON values and ``load_state`` back, bit for bit: a checkpoint stores
+``{"optimizer": name, "state": state_dict}`` and nothing is pickled.
+
+- ``ga``: the paper's simple genetic algorithm (mav.evolver.ga).
+- ``cma-es``: the reference CMA-ES, pycma's ``CMAEvolutionStrategy`` through ask/tell. pycma's
+  object cannot be written to JSON (its state is a graph of Python objects, normally pickled), so
+  the state is what determines it: the told fitness of every generation so far. ``load_state``
+  replays ask/tell from the seed with the same normal draws, which rebuilds the identical search
+  distribution (a few milliseconds a generation).
+- ``openai-es``: OpenAI-ES (Salimans et al. 2017) as evorobotpy2 runs it: antithetic pairs,
+  centred-rank fitness shaping, Adam, weight decay. Each generation also evaluates the centre.
+
+Fitness is maximised; NaN fitness counts as the worst. Every draw is a pure function of (seed,
+purpose, generation), so results do not depend on threads, interruptions or resumes.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import Annotated, Any, ClassVar, Literal, Protocol
+
+import numpy as np
+from pydantic import Field, FiniteFloat
+
+from mav.evolver import ga as GA
+from mav.shared import seeding
+from mav.shared.config import GA as GAConfig
+from mav.shared.config import Frozen
+from mav.shared.errors import MavError
+
+OPTIMIZER_NOISE = 5
+"""Seeding purpose of the normal draws of CMA-ES and OpenAI-ES (the GA uses INIT/REPRODUCTION)."""
+
+
+class Optimizer(Protocol):
+    """What the evolution loop needs of an optimiser. ``P`` individuals a generation, ``G`` genes."""
+
+    name: ClassVar[str]
+
+    def init(self, n_genes: int, seed: int) -> Any:
+        """The state before generation 0."""
+
+    def ask(self, state: Any) -> np.ndarray:
+        """The genomes (P, G) of the state's generation, to be tested."""
+
+    def tell(self, state: Any, fitness: np.ndarray) -> Any:
+        """The state of the next generation, from the fitness (P,) of the asked genomes."""
+
+    def generation(self, state: Any) -> int:
+        """The generation the state will ask next."""
+
+    def state_dict(self, state: Any) -> dict:
+        """The state as plain JSON values (lists, floats, ints)."""
+
+    def load_state(self, doc: dict, n_genes: int, seed: int) -> Any:
+        """The state back from ``state_dict``'s output; a damaged one is a MavError."""
+
+
+def _worst_for_nan(fitness: np.ndarray) -> np.ndarray:
+    """Fitness with NaN (and -inf) replaced by one below the lowest finite value."""
+    f = np.asarray(fitness, dtype=np.float64).copy()
+    bad = ~np.isfinite(f)
+    if bad.any():
+        finite = f[~bad]
+        low = finite.min() if finite.size else 0.0
+        f[bad & ~(f == np.inf)] = low - 1.0
+        f[f == np.inf] = (finite.max() if finite.size else 0.0) + 1.0
+    return f
+
+
+def _float_matrix(value: Any, what: str, shape: tuple[int, ...]) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise MavError(f"checkpoint: {what} is not an array of numbers") from None
+    if arr.shape != shape:
+        raise MavError(f"checkpoint: {what} has shape {arr.shape}, expected {shape}")
+    if not np.isfinite(arr).all():
+        raise MavError(f"checkpoint: {what} holds non-finite numbers")
+    return arr
+
+
+def _int_field(doc: dict, key: str) -> int:
+    v = doc.get(key)
+    if not isinstance(v, int) or isinstance(v, bool) or v < 0:
+        raise MavError(f"checkpoint: {key!r} must be a non-negative integer")
+    return v
+
+
+# --- the paper's GA -------------------------------------------------------------------------
+
+
+class GAOptimizer(Frozen):
+    """The paper's GA as an optimiser (docs/model.md §7); hyperparameters as in ``GA``."""
+
+    name: Literal["ga"] = "ga"
+    """The paper's simple genetic algorithm."""
+    ga: GAConfig = GAConfig()
+    """Its hyperparameters."""
+
+    def init(self, n_genes: int, seed: int) -> _GAState:
+        st = GA.initial(self.ga, n_genes, seed)
+        return _GAState(st.population, st.generation, seed)
+
+    def ask(self, state: _GAState) -> np.ndarray:
+        return state.population
+
+    def tell(self, state: _GAState, fitness: np.ndarray) -> _GAState:
+        draws = _ga_draws(self.ga, state.population.shape[1], state.seed)
+        st = GA.tell(GA.GAState(state.population, state.generation), fitness, self.ga, state.seed, draws)
+        return _GAState(st.population, st.generation, state.seed)
+
+    def generation(self, state: _GAState) -> int:
+        return state.generation
+
+    def state_dict(self, state: _GAState) -> dict:
+        return {"generation": state.generation, "population": state.population.tolist()}
+
+    def load_state(self, doc: dict, n_genes: int, seed: int) -> _GAState:
+        pop = _float_matrix(doc.get("population"), "population", (self.ga.population, n_genes))
+        return _GAState(pop, _int_field(doc, "generation"), seed)
+
+
+@dataclass(frozen=True)
+class _GAState:
+    population: np.ndarray
+    generation: int
+    seed: int
+
+
+@lru_cache(maxsize=4)
+def _ga_draws(ga: GAConfig, n_genes: int, seed: int) -> seeding.BlockUniforms:
+    """The GA's reproduction uniforms, kept across generations (a pure function of its key)."""
+    return GA.reproduction_draws(ga, n_genes, seed)
+
+
+# --- CMA-ES (pycma) -------------------------------------------------------------------------
+
+
+class CMAESOptimizer(Frozen):
+    """CMA-ES, the reference implementation (pycma), through ask/tell."""
+
+    name: Literal["cma-es"] = "cma-es"
+    """Covariance matrix adaptation evolution strategy (Hansen)."""
+    population: int = Field(30, ge=2, le=10_000)
+    """Samples a generation (pycma's ``popsize``, lambda)."""
+    sigma0: Annotated[float, Field(gt=0, le=1e6)] = 3.0
+    """Initial step size, in gene units."""
+    mean0: FiniteFloat = 0.0
+    """Every gene of the initial mean."""
+    diagonal: bool = False
+    """Diagonal covariance only (sep-CMA-ES): cheaper for long genomes."""
+
+    def init(self, n_genes: int, seed: int) -> _CMAState:
+        return _CMAState(self._strategy(n_genes, seed), generation=0, told=[], pending=None)
+
+    def _strategy(self, n_genes: int, seed: int):
+        try:
+            import cma
+        except ImportError:  # pragma: no cover - cma is a dependency
+            raise MavError("the cma-es optimiser needs the 'cma' package (pip install cma)") from None
+        rng = seeding.stream(seed, OPTIMIZER_NOISE)
+
+        def randn(*shape):
+            return rng.standard_normal(shape)
+
+        opts = {"popsize": self.population, "randn": randn, "verbose": -9, "verb_disp": 0,
+                "verb_log": 0, "verb_filenameprefix": "", "tolfun": 0, "tolfunhist": 0,
+                "tolx": 0, "tolstagnation": 10**9, "tolflatfitness": 10**9, "maxiter": math.inf,
+                "CMA_diagonal": self.diagonal}
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            es = cma.CMAEvolutionStrategy(np.full(n_genes, self.mean0), self.sigma0, opts)
+        return es
+
+    def ask(self, state: _CMAState) -> np.ndarray:
+        if state.pending is None:
+            state.pending = np.asarray(state.es.ask(), dtype=np.float64)
+        return state.pending
+
+    def tell(self, state: _CMAState, fitness: np.ndarray) -> _CMAState:
+        x = self.ask(state)
+        f = np.asarray(fitness, dtype=np.float64)
+        _tell_cma(state.es, x, f)
+        return _CMAState(state.es, state.generation + 1, [*state.told, f.tolist()], None)
+
+    def generation(self, state: _CMAState) -> int:
+        return state.generation
+
+    def state_dict(self, state: _CMAState) -> dict:
+        return {"generation": state.generation, "told_fitness": state.told}
+
+    def load_state(self, doc: dict, n_genes: int, seed: int) -> _CMAState:
+        g = _int_field(doc, "generation")
+        told = doc.get("told_fitness")
+        if not isinstance(told, list) or len(told) != g:
+            raise MavError(f"checkpoint: told_fitness must list the fitness of {g} generations")
+        state = self.init(n_genes, seed)
+        for i, row in enumerate(told):
+            try:
+                f = np.asarray(row, dtype=np.float64)
+            except (TypeError, ValueError):
+                raise MavError(f"checkpoint: told_fitness[{i}] is not a list of numbers") from None
+            if f.shape != (self.population,):
+                raise MavError(f"checkpoint: told_fitness[{i}] has {f.size} values, expected {self.population}")
+            state = self.tell(state, f)
+        return state
+
+
+@dataclass
+class _CMAState:
+    es: Any
+    generation: int
+    told: list = field(default_factory=list)
+    pending: np.ndarray | None = None
+
+
+def _tell_cma(es, x: np.ndarray, fitness: np.ndarray) -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        es.tell(list(x), (-_worst_for_nan(fitness)).tolist())  # pycma minimises
+
+
+# --- OpenAI-ES ------------------------------------------------------------------------------
+
+
+class OpenAIESOptimizer(Frozen):
+    """OpenAI-ES (Salimans et al. 2017) as evorobotpy2 runs it."""
+
+    name: Literal["openai-es"] = "openai-es"
+    """Natural-evolution-strategy gradient with antithetic sampling, ranks and Adam."""
+    pairs: int = Field(15, ge=1, le=5_000)
+    """Antithetic pairs a generation; the population is 2 pairs + 1 (the centre is tested too)."""
+    sigma: Annotated[float, Field(gt=0, le=1e3)] = 0.5
+    """Standard deviation of the perturbations, in gene units."""
+    learning_rate: Annotated[float, Field(gt=0, le=1e3)] = 0.1
+    """Adam's step size."""
+    weight_decay: Annotated[float, Field(ge=0, le=1)] = 0.005
+    """L2 coefficient added to the gradient (evorobotpy2's ``wdecay``)."""
+    beta1: Annotated[float, Field(ge=0, lt=1)] = 0.9
+    """Adam's first-moment decay."""
+    beta2: Annotated[float, Field(ge=0, lt=1)] = 0.999
+    """Adam's second-moment decay."""
+    epsilon: Annotated[float, Field(gt=0, le=1)] = 1e-8
+    """Adam's denominator guard."""
+    init_range: Annotated[float, Field(ge=0, le=1e3)] = 0.0
+    """Initial centre: genes uniform in [-init_range, init_range] (0: the origin)."""
+
+    @property
+    def population(self) -> int:
+        return 2 * self.pairs + 1
+
+    def init(self, n_genes: int, seed: int) -> _ESState:
+        rng = seeding.stream(seed, seeding.INIT)
+        centre = rng.uniform(-self.init_range, self.init_range, n_genes) if self.init_range else np.zeros(n_genes)
+        return _ESState(centre, np.zeros(n_genes), np.zeros(n_genes), 0, seed)
+
+    def _noise(self, state: _ESState) -> np.ndarray:
+        return seeding.stream(state.seed, OPTIMIZER_NOISE, state.generation).standard_normal(
+            (self.pairs, state.centre.size))
+
+    def ask(self, state: _ESState) -> np.ndarray:
+        eps = self._noise(state)
+        out = np.empty((self.population, state.centre.size))
+        out[0] = state.centre
+        out[1::2] = state.centre + self.sigma * eps
+        out[2::2] = state.centre - self.sigma * eps
+        return out
+
+    def tell(self, state: _ESState, fitness: np.ndarray) -> _ESState:
+        f = _worst_for_nan(fitness)[1:]
+        util = _centred_ranks(f)
+        w = util[0::2] - util[1::2]
+        eps = self._noise(state)
+        grad = (w @ eps) / (2 * self.pairs * self.sigma)
+        step_dir = -grad + self.weight_decay * state.centre  # Adam minimises
+        t = state.generation + 1
+        m = self.beta1 * state.m + (1 - self.beta1) * step_dir
+        v = self.beta2 * state.v + (1 - self.beta2) * step_dir * step_dir
+        a = self.learning_rate * math.sqrt(1 - self.beta2**t) / (1 - self.beta1**t)
+        centre = state.centre - a * m / (np.sqrt(v) + self.epsilon)
+        return _ESState(centre, m, v, t, state.seed)
+
+    def generation(self, state: _ESState) -> int:
+        return state.generation
+
+    def state_dict(self, state: _ESState) -> dict:
+        return {"generation": state.generation, "centre": state.centre.tolist(),
+                "adam_m": state.m.tolist(), "adam_v": state.v.tolist()}
+
+    def load_state(self, doc: dict, n_genes: int, seed: int) -> _ESState:
+        g = _int_field(doc, "generation")
+        c = _float_matrix(doc.get("centre"), "centre", (n_genes,))
+        m = _float_matrix(doc.get("adam_m"), "adam_m", (n_genes,))
+        v = _float_matrix(doc.get("adam_v"), "adam_v", (n_genes,))
+        if (v < 0).any():
+            raise MavError("checkpoint: adam_v holds negative numbers")
+        return _ESState(c, m, v, g, seed)
+
+
+@dataclass
+class _ESState:
+    centre: np.ndarray
+    m: np.ndarray
+    v: np.ndarray
+    generation: int
+    seed: int
+
+
+def _centred_ranks(f: np.ndarray) -> np.ndarray:
+    """Ranks scaled to [-0.5, 0.5], highest fitness highest (ties broken by position)."""
+    n = f.size
+    ranks = np.empty(n)
+    ranks[np.argsort(f, kind="stable")] = np.arange(n)
+    return ranks / (n - 1) - 0.5 if n > 1 else np.zeros(n)
+
+
+OptimizerConfig = Annotated[GAOptimizer | CMAESOptimizer | OpenAIESOptimizer, Field(discriminator="name")]
+"""The optimiser field of an experiment: one of the registered kinds, by ``name``."""
+
+REGISTRY: dict[str, type] = {"ga": GAOptimizer, "cma-es": CMAESOptimizer, "openai-es": OpenAIESOptimizer}
+"""Optimiser name -> its config class (which is also the optimiser)."""
+
+
+def population_size(opt) -> int:
+    """Individuals tested a generation."""
+    return opt.ga.population if isinstance(opt, GAOptimizer) else opt.population

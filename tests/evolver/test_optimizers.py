@@ -1,0 +1,107 @@
+"""The optimiser protocol: every optimiser learns, and its JSON state resumes bit-identically."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from mav.evolver.optimizers import (
+    REGISTRY,
+    CMAESOptimizer,
+    GAOptimizer,
+    OpenAIESOptimizer,
+    population_size,
+)
+from mav.shared.config import Architecture, Experiment
+from mav.shared.errors import MavError
+from mav.shared.evaluate import GenerationStarts, summarise, validation_starts
+from mav.shared.simulate import simulate
+
+ALL = [GAOptimizer(), CMAESOptimizer(), OpenAIESOptimizer()]
+
+
+def _fitness_of(pop: np.ndarray) -> np.ndarray:
+    """A smooth toy fitness (maximum at genes = 1), with one NaN to count as the worst."""
+    f = -((pop - 1.0) ** 2).sum(axis=1)
+    f[-1] = np.nan
+    return f
+
+
+@pytest.mark.parametrize("opt", ALL, ids=lambda o: o.name)
+def test_state_through_json_gives_the_same_next_generations(opt):
+    """ask/tell, then a JSON round trip of the state: the next generations are bit-identical."""
+    G, seed = 7, 3
+    a = opt.init(G, seed)
+    for _ in range(5):
+        a = opt.tell(a, _fitness_of(opt.ask(a)))
+    doc = json.loads(json.dumps({"optimizer": opt.name, "state": opt.state_dict(a)}))
+    b = opt.load_state(doc["state"], G, seed)
+    assert opt.generation(b) == opt.generation(a) == 5
+    for _ in range(3):
+        pa, pb = opt.ask(a), opt.ask(b)
+        assert pa.shape == (population_size(opt), G)
+        np.testing.assert_array_equal(pa, pb)
+        a, b = opt.tell(a, _fitness_of(pa)), opt.tell(b, _fitness_of(pb))
+
+
+@pytest.mark.parametrize("opt", ALL, ids=lambda o: o.name)
+def test_same_seed_same_populations_other_seed_other(opt):
+    a, b, c = opt.init(5, 1), opt.init(5, 1), opt.init(5, 2)
+    for _ in range(3):
+        pa, pb, pc = opt.ask(a), opt.ask(b), opt.ask(c)
+        np.testing.assert_array_equal(pa, pb)
+        a, b, c = (opt.tell(s, _fitness_of(p)) for s, p in ((a, pa), (b, pb), (c, pc)))
+    assert not np.array_equal(opt.ask(a), opt.ask(c))
+
+
+@pytest.mark.parametrize("opt", [CMAESOptimizer(), OpenAIESOptimizer()], ids=lambda o: o.name)
+def test_strategies_climb_a_smooth_toy_fitness(opt):
+    """From the origin (fitness -6), 60 generations bring a generation's best near the optimum."""
+    s = opt.init(6, 0)
+    for _ in range(60):
+        s = opt.tell(s, _fitness_of(opt.ask(s)))
+    assert np.nanmax(_fitness_of(opt.ask(s))) > -0.5
+
+
+@pytest.mark.parametrize(("opt", "gens", "threshold"), [
+    (CMAESOptimizer(), 60, 0.8),     # measured 0.955 at 50 generations, seed 0
+    (OpenAIESOptimizer(), 150, 0.8),  # measured 0.92 at 125, 0.93 / 0.905 at 200, seeds 0, 1
+], ids=["cma-es", "openai-es"])
+def test_strategies_learn_the_static_task_with_roll(opt, gens, threshold):
+    """Static target, architecture 5 (pitch and roll): validation success above the threshold."""
+    exp = Experiment(architecture=Architecture.from_number(5), generations=gens, seed=0)
+    starts, val = GenerationStarts(exp), validation_starts(exp)
+    s, best = opt.init(exp.genome_length, exp.seed), 0.0
+    for g in range(gens):
+        pop = opt.ask(s)
+        res, _ = simulate(pop, exp.scenario, exp.architecture, starts.get(g))
+        if g % 10 == 9:
+            v = summarise(simulate(pop[res.best], exp.scenario, exp.architecture, val)[0], exp)
+            best = max(best, v.success_rate)
+        s = opt.tell(s, res.fitness)
+    assert best >= threshold
+
+
+def test_damaged_states_are_one_line_errors():
+    G = 4
+    ga, cma_, es = GAOptimizer(), CMAESOptimizer(population=4), OpenAIESOptimizer(pairs=2)
+    bad = [
+        (ga, {"generation": 1, "population": [[1.0] * G]}),
+        (ga, {"generation": -1, "population": [[0.0] * G] * 30}),
+        (ga, {"generation": 1, "population": [[float("nan")] * G] * 30}),
+        (ga, {"generation": 1, "population": "x"}),
+        (cma_, {"generation": 2, "told_fitness": [[0.0] * 4]}),
+        (cma_, {"generation": 1, "told_fitness": [[0.0] * 3]}),
+        (es, {"generation": 1, "centre": [0.0] * G, "adam_m": [0.0] * G}),
+        (es, {"generation": 1, "centre": [0.0] * G, "adam_m": [0.0] * G, "adam_v": [-1.0] * G}),
+    ]
+    for opt, doc in bad:
+        with pytest.raises(MavError) as e:
+            opt.load_state(doc, G, 0)
+        assert "\n" not in str(e.value) and str(e.value).startswith("checkpoint:")
+
+
+def test_registry_names_match_the_classes():
+    assert {k: v().name for k, v in REGISTRY.items()} == {k: k for k in REGISTRY}
