@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import sys
 import time
+from enum import Enum
 from pathlib import Path
 from typing import Annotated
 
@@ -13,9 +14,17 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
 from mav.evolver.experiment_options import build_experiment, read_config_file
-from mav.evolver.run import CHAMPION, default_run_dir, evolve, load_run_config, prepare_run_dir
+from mav.evolver.run import (
+    CHAMPION,
+    default_run_dir,
+    evolve,
+    load_run_config,
+    prepare_run_dir,
+    resume_point,
+)
 from mav.evolver.run import Progress as GenProgress
 from mav.evolver.stop import StopFlag
+from mav.shared.config import MAX_VALIDATION_EPOCHS, check_memory, check_work
 from mav.shared.errors import MavError
 
 console = Console(stderr=True)
@@ -33,47 +42,80 @@ def set_threads(threads: int | None) -> None:
     numba.set_num_threads(threads)
 
 
+class ScenarioChoice(str, Enum):
+    """The scenarios of SPEC 6."""
+
+    static = "static"
+    evasive = "evasive"
+    team = "team"
+
+
+class InputChoice(str, Enum):
+    """Sensor encodings of SPEC 3."""
+
+    discrete = "discrete"
+    continuous = "continuous"
+
+
+ARCH, SCEN, GA_PANEL, RUN, OUTPUT = "Architecture", "Scenario", "GA", "Run", "Output"
+
+
+def _seconds(text: str | None) -> float | str | None:
+    """``--checkpoint-seconds``: a positive number of seconds or ``never``."""
+    if text is None or text == "never":
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise MavError(f"--checkpoint-seconds: expected a number of seconds or never, not {text!r}") from None
+
+
+def _value(choice: Enum | None) -> str | None:
+    return None if choice is None else choice.value
+
+
 def evolve_command(
-    arch: Annotated[int | None, typer.Option(help="Architecture number 1-24 (SPEC 4.1); default 5.")] = None,
-    pitch: Annotated[bool | None, typer.Option("--pitch/--no-pitch", help="Factor: pitch output.")] = None,
-    roll: Annotated[bool | None, typer.Option("--roll/--no-roll", help="Factor: roll output.")] = None,
-    hidden: Annotated[bool | None, typer.Option("--hidden/--no-hidden", help="Factor: hidden layer of 10.")] = None,
-    memory: Annotated[bool | None, typer.Option("--memory/--no-memory", help="Factor: Jordan/Elman memory.")] = None,
-    input: Annotated[str | None, typer.Option("--input", help="Factor: discrete or continuous inputs.")] = None,
-    scenario: Annotated[str | None, typer.Option(help="static (default), evasive or team (SPEC 6).")] = None,
-    target_speed: Annotated[float | None, typer.Option(help="Evasive target speed as a fraction of the MAV's.")] = None,
-    generations: Annotated[int | None, typer.Option(help="Generations to run (default 300).")] = None,
-    seed: Annotated[int | None, typer.Option(help="Evolutionary seed (default 0).")] = None,
-    epochs: Annotated[int | None, typer.Option(help="Epochs per individual per generation (default 4).")] = None,
-    population: Annotated[int | None, typer.Option(help="GA population (default 30).")] = None,
-    parents: Annotated[int | None, typer.Option(help="GA parents (default 5).")] = None,
-    offspring: Annotated[int | None, typer.Option(help="Offspring per parent (default 5).")] = None,
-    immigrants: Annotated[int | None, typer.Option(help="Random immigrants per generation (default 5).")] = None,
-    mutation_probability: Annotated[float | None, typer.Option(help="Per-gene mutation chance (0.1).")] = None,
-    mutation_range: Annotated[float | None, typer.Option(help="Mutation half-width (0.05).")] = None,
-    init_range: Annotated[float | None, typer.Option(help="Initial gene half-width (10).")] = None,
-    validation_epochs: Annotated[int | None, typer.Option(help="Validation set size (200).")] = None,
-    validate_every: Annotated[int | None, typer.Option(help="Validate every N generations (25).")] = None,
-    checkpoint_every: Annotated[int | None, typer.Option(help="Checkpoint every N generations (50).")] = None,
-    checkpoint_seconds: Annotated[float | None, typer.Option(help="... or every S seconds (60).")] = None,
-    config: Annotated[Path | None, typer.Option(help="TOML file with a whole experiment.")] = None,
-    out: Annotated[Path | None, typer.Option(help="Run directory (default runs/<scenario>-arch<N>-seed<S>).")] = None,
-    resume: Annotated[Path | None, typer.Option(help="Continue the run in this directory.")] = None,
-    threads: Annotated[int | None, typer.Option(help="Kernel threads (default: all cores).")] = None,
-    rrd: Annotated[Path | None, typer.Option(help="Also log fitness curves to this Rerun .rrd file.")] = None,
-    quiet: Annotated[bool, typer.Option(help="No progress bar.")] = False,
+    arch: Annotated[int | None, typer.Option(metavar="N", help="Architecture number 1-24 (SPEC 4.1); default 5.", rich_help_panel=ARCH)] = None,
+    pitch: Annotated[bool | None, typer.Option("--pitch/--no-pitch", help="Factor: pitch output.", rich_help_panel=ARCH)] = None,
+    roll: Annotated[bool | None, typer.Option("--roll/--no-roll", help="Factor: roll output.", rich_help_panel=ARCH)] = None,
+    hidden: Annotated[bool | None, typer.Option("--hidden/--no-hidden", help="Factor: hidden layer of 10.", rich_help_panel=ARCH)] = None,
+    memory: Annotated[bool | None, typer.Option("--memory/--no-memory", help="Factor: Jordan/Elman memory.", rich_help_panel=ARCH)] = None,
+    input: Annotated[InputChoice | None, typer.Option("--input", help="Factor: sensor encoding (SPEC 3).", rich_help_panel=ARCH)] = None,
+    scenario: Annotated[ScenarioChoice | None, typer.Option(help="The task (SPEC 6); default static.", rich_help_panel=SCEN)] = None,
+    target_speed: Annotated[float | None, typer.Option(metavar="FRACTION", help="Evasive only: target speed as a fraction of the MAV's (0.2).", rich_help_panel=SCEN)] = None,
+    generations: Annotated[int | None, typer.Option(metavar="N", help="Generations to run (default 300).", rich_help_panel=RUN)] = None,
+    seed: Annotated[int | None, typer.Option(metavar="S", help="Evolutionary seed (default 0).", rich_help_panel=RUN)] = None,
+    epochs: Annotated[int | None, typer.Option(metavar="N", help="Epochs per individual per generation (default 4).", rich_help_panel=RUN)] = None,
+    population: Annotated[int | None, typer.Option(metavar="N", help="GA population (default 30).", rich_help_panel=GA_PANEL)] = None,
+    parents: Annotated[int | None, typer.Option(metavar="N", help="GA parents (default 5).", rich_help_panel=GA_PANEL)] = None,
+    offspring: Annotated[int | None, typer.Option(metavar="N", help="Offspring per parent (default 5).", rich_help_panel=GA_PANEL)] = None,
+    immigrants: Annotated[int | None, typer.Option(metavar="N", help="Random immigrants per generation (default 5).", rich_help_panel=GA_PANEL)] = None,
+    mutation_probability: Annotated[float | None, typer.Option(metavar="P", help="Per-gene mutation chance (0.1).", rich_help_panel=GA_PANEL)] = None,
+    mutation_range: Annotated[float | None, typer.Option(metavar="X", help="Mutation half-width (0.05).", rich_help_panel=GA_PANEL)] = None,
+    init_range: Annotated[float | None, typer.Option(metavar="X", help="Initial gene half-width (10).", rich_help_panel=GA_PANEL)] = None,
+    validation_epochs: Annotated[int | None, typer.Option(metavar="N", help="Validation set size (200).", rich_help_panel=RUN)] = None,
+    validate_every: Annotated[int | None, typer.Option(metavar="N", help="Validate every N generations (25).", rich_help_panel=RUN)] = None,
+    checkpoint_every: Annotated[int | None, typer.Option(metavar="N", help="Checkpoint every N generations (50).", rich_help_panel=RUN)] = None,
+    checkpoint_seconds: Annotated[str | None, typer.Option(metavar="S|never", help="... or every S seconds (60); never: by generations only.", rich_help_panel=RUN)] = None,
+    config: Annotated[Path | None, typer.Option(metavar="FILE.toml", help="TOML file with a whole experiment.", rich_help_panel=RUN)] = None,
+    out: Annotated[Path | None, typer.Option(metavar="DIR", help="Run directory (default runs/<scenario>-arch<N>-seed<S>; -2, -3, ... appended when it is used).", rich_help_panel=OUTPUT)] = None,
+    resume: Annotated[Path | None, typer.Option(metavar="DIR", help="Continue the run in this directory.", rich_help_panel=RUN)] = None,
+    threads: Annotated[int | None, typer.Option(metavar="N", help="Kernel threads (default: all cores).", rich_help_panel=RUN)] = None,
+    rrd: Annotated[Path | None, typer.Option(metavar="FILE.rrd", help="Also log fitness curves to this Rerun .rrd file.", rich_help_panel=OUTPUT)] = None,
+    quiet: Annotated[bool, typer.Option(help="No progress bar or progress lines.", rich_help_panel=OUTPUT)] = False,
 ) -> None:
     """Evolve controllers (SPEC 7) and save the champion as a self-describing JSON file."""
     set_threads(threads)
     overrides = dict(
-        arch_factors={"pitch": pitch, "roll": roll, "hidden": hidden, "memory": memory, "input": input},
-        scenario={"kind": scenario, "target_speed_fraction": target_speed},
+        arch_factors={"pitch": pitch, "roll": roll, "hidden": hidden, "memory": memory, "input": _value(input)},
+        scenario={"kind": _value(scenario), "target_speed_fraction": target_speed},
         ga={"population": population, "parents": parents, "offspring_per_parent": offspring,
             "immigrants": immigrants, "mutation_probability": mutation_probability,
             "mutation_range": mutation_range, "init_range": init_range},
         generations=generations, seed=seed, epochs=epochs, validation_epochs=validation_epochs,
         validate_every=validate_every, checkpoint_every_generations=checkpoint_every,
-        checkpoint_every_seconds=checkpoint_seconds,
+        checkpoint_every_seconds=_seconds(checkpoint_seconds),
+        given={"target_speed_fraction": "--target-speed"} if target_speed is not None else None,
     )
     if resume is not None:
         if config is not None or out is not None or arch is not None:
@@ -83,9 +125,18 @@ def evolve_command(
         if exp.model_dump(exclude={"generations"}) != build_experiment(base, **overrides).model_dump(exclude={"generations"}):
             raise MavError("--resume changes nothing but --generations (the run's configuration is fixed)")
         run_dir = resume
+        done = resume_point(run_dir, exp)  # damaged files, a shrinking --generations, a held lock
+        if done >= exp.generations:
+            console.print(f"{run_dir} is finished ({done} generations). To extend it: "
+                          f"mav evolve --resume {run_dir} --generations N, with N above {done}")
+            return
+        if done == 0:
+            console.print(f"{run_dir} has no checkpoint yet: the run starts again from generation 0")
     else:
         base = read_config_file(config) if config is not None else None
         exp = build_experiment(base, arch=arch, **overrides)
+        check_memory(exp)
+        _check_rrd(rrd)
         run_dir = out if out is not None else default_run_dir(exp)
         prepare_run_dir(run_dir)
     flag = StopFlag()
@@ -98,15 +149,26 @@ def evolve_command(
     console.print(f"[bold]mav evolve[/]: {exp.scenario.kind} scenario, {exp.architecture.describe()}, "
                   f"seed {exp.seed}, {exp.generations} generations")
     t0 = time.perf_counter()
-    with _progress_bar(exp.generations, quiet) as bar:
+    plain = not quiet and not console.is_terminal  # a log file, nohup, CI: plain lines instead of a bar
+    with _progress_bar(exp.generations, quiet or plain) as bar:
         task = bar.add_task("evolve", total=exp.generations, best="-", succ="-", champ="-", rate="-")
         rates = _Rates()
+        last_line = [time.perf_counter()]
 
         def on_progress(p: GenProgress) -> None:
             rates.add(p)
             champ = "-" if p.champion_success_rate is None else f"{100 * p.champion_success_rate:.1f}%"
-            bar.update(task, completed=p.generation + 1, best=f"{p.best_fitness:.1f}",
-                       succ=f"{p.best_successes}/{exp.epochs}", champ=champ, rate=rates.text())
+            fields = dict(best=f"{p.best_fitness:.1f}", succ=f"{p.best_successes}/{exp.epochs}", champ=champ,
+                          rate=rates.text())
+            bar.update(task, completed=p.generation + 1, **fields)
+            now = time.perf_counter()
+            last = p.generation + 1 >= exp.generations
+            if plain and (now - last_line[0] >= PLAIN_PROGRESS_SECONDS or last):
+                last_line[0] = now
+                left = rates.seconds_left(exp.generations - p.generation - 1)
+                console.print(f"gen {p.generation + 1}/{exp.generations}  best {fields['best']} "
+                              f"({fields['succ']} hits)  champion {champ}  {fields['rate']}  {left} left",
+                              soft_wrap=True, highlight=False)
             if rr_log is not None:
                 rr_log.log(p)
 
@@ -131,17 +193,38 @@ class _Rates:
         steps = sum(n for _, n in self.samples)
         return f"{len(self.samples) / secs:.1f} gen/s, {steps / secs / 1e6:.2f}M steps/s"
 
+    def seconds_left(self, generations: int) -> str:
+        """The time ``generations`` more generations take at the recent rate, as H:MM:SS."""
+        secs = sum(s for s, _ in self.samples)
+        left = round(generations * secs / max(1, len(self.samples)))
+        return f"{left // 3600}:{left // 60 % 60:02d}:{left % 60:02d}"
 
-def _progress_bar(total: int, quiet: bool) -> Progress:
+
+PLAIN_PROGRESS_SECONDS = 5.0
+"""Without a terminal, a plain progress line at most this often (and after the last generation)."""
+
+
+def _progress_bar(total: int, quiet: bool, bar_console: Console | None = None) -> Progress:
+    # the time left comes right after the bar, so that it survives a narrow (80-column) terminal
     return Progress(
         TextColumn("gen {task.completed}/{task.total}"),
-        BarColumn(bar_width=24),
+        BarColumn(bar_width=16),
+        TimeRemainingColumn(),
         TextColumn("best {task.fields[best]} ({task.fields[succ]} hits)"),
         TextColumn("champion {task.fields[champ]}"),
         TextColumn("{task.fields[rate]}"),
-        TimeRemainingColumn(),
-        console=console, disable=quiet, refresh_per_second=4,
+        console=bar_console or console, disable=quiet, refresh_per_second=4,
     )
+
+
+def _check_rrd(rrd: Path | None) -> None:
+    """``--rrd``: a file in an existing folder, checked before the run directory is made."""
+    if rrd is None:
+        return
+    if rrd.is_dir():
+        raise MavError(f"--rrd {rrd}: is a directory, not a file")
+    if not rrd.parent.is_dir():
+        raise MavError(f"--rrd {rrd}: folder {rrd.parent} does not exist")
 
 
 def _report(result, exp, secs: float, flag: StopFlag) -> None:

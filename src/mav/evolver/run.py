@@ -10,41 +10,53 @@ per generation and cut back to the checkpoint on resume:
     history.csv      one row per generation
     champion.json    the best validated individual so far
     bests/gen_NNNNNN.json   the generation-best of every validated generation (for the viewer)
-    checkpoint.json  everything needed to resume bit-identically
+    checkpoint.json  everything the rest of the run depends on: population, generation, the
+                     champion as of that generation, history length, a digest of the configuration
+    .mav-run.lock    held (pid, host) while a process writes the run
+
+A resume trusts nothing after the checkpoint: it rewrites ``champion.json`` from the checkpoint's
+champion, drops generation-bests and history rows written after it, and continues; so a run killed
+at any moment resumes to exactly the history and champion of an uninterrupted run.
 """
 
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import json
+import math
+import os
+import socket
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from pydantic import ValidationError
 
 from mav.evolver import ga as GA
 from mav.shared.config import Experiment
 from mav.shared.errors import MavError
 from mav.shared.evaluate import GenerationStarts, summarise, validation_starts
-from mav.shared.individual import (
-    Individual,
-    atomic_write_text,
-    load_individual,
-    make_individual,
-    save_individual,
-)
+from mav.shared.files import atomic_write_text, file_mode, make_dirs, write_error
+from mav.shared.individual import Individual, load_individual, make_individual, save_individual
 from mav.shared.simulate import simulate
 
 CONFIG, HISTORY, CHAMPION, CHECKPOINT, BESTS = "config.json", "history.csv", "champion.json", "checkpoint.json", "bests"
+LOCK = ".mav-run.lock"  # the same file the sweep's RunLock uses
 HISTORY_COLUMNS = [
     "generation", "best_fitness", "mean_fitness", "worst_fitness", "best_successes", "mean_successes",
     "best_half_successes", "mean_half_successes", "validation_success_rate", "champion_success_rate",
     "agent_steps", "wall_time_s",
 ]
+INT_COLUMNS = frozenset({"generation", "best_successes", "best_half_successes", "agent_steps"})
 CHECKPOINT_FORMAT = "mav-checkpoint"
+CHECKPOINT_VERSION = 2
+HistoryRow = dict[str, int | float | None]
+"""One generation of the history: ints for counts, floats, None where the value is empty."""
 
 
 @dataclass
@@ -64,7 +76,12 @@ class Progress:
 
 @dataclass
 class RunResult:
-    """How a call of ``evolve`` ended."""
+    """How a call of ``evolve`` ended.
+
+    ``history`` holds every generation of the run so far (resumed rows included), one dict per
+    generation keyed by ``HISTORY_COLUMNS``, numeric (``pandas.DataFrame(result.history)`` works).
+    ``start_generation`` is where this call began (0 for a fresh run or a restart).
+    """
 
     run_dir: Path
     status: str  # "finished" or "interrupted"
@@ -73,25 +90,132 @@ class RunResult:
     wall_s: float
     kernel_s: float
     agent_steps: int
-    history: list[dict] = field(default_factory=list, repr=False)
+    history: list[HistoryRow] = field(default_factory=list, repr=False)
+    start_generation: int = 0
 
     @property
     def champion_path(self) -> Path:
         return self.run_dir / CHAMPION
 
 
+# ----------------------------------------------------------------------------- the lock
+
+
+class RunDirLock:
+    """An O_EXCL lock file with host and pid, so two processes never write one run.
+
+    A lock left by a dead process on this host (a SIGKILL) is taken over; one held by this very
+    process (a sweep worker that already holds the run) is shared, not taken again. On another host
+    a lock not refreshed for ``stale_s`` counts as stale.
+    """
+
+    def __init__(self, run_dir: Path, *, stale_s: float = 120.0) -> None:
+        self.run_dir = Path(run_dir)
+        self.path = self.run_dir / LOCK
+        self.stale_s = stale_s
+        self.me = {"host": socket.gethostname(), "pid": os.getpid()}
+        self.owned = False
+
+    def holder(self) -> dict | None:
+        """The live holder of the lock (None: free, stale, or this process)."""
+        try:
+            text = self.path.read_text(encoding="utf-8")
+            age = time.time() - self.path.stat().st_mtime
+        except FileNotFoundError:
+            return None
+        except (OSError, UnicodeDecodeError):
+            return {"pid": "?", "host": "?"}
+        try:
+            doc = json.loads(text)
+            pid = int(doc["pid"])
+        except (ValueError, KeyError, TypeError):
+            return {"pid": "?", "host": "?"} if age < 5 else None  # being written, or torn by a kill
+        if doc.get("host") == self.me["host"]:
+            if pid == self.me["pid"]:
+                return None
+            try:
+                os.kill(pid, 0)
+            except ProcessLookupError:
+                return None
+            except PermissionError:
+                pass
+            return doc
+        return doc if age < self.stale_s else None
+
+    def acquire(self) -> RunDirLock:
+        for _ in range(5):
+            try:
+                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, file_mode())
+            except FileExistsError:
+                if self._held_by_me():
+                    return self
+                holder = self.holder()
+                if holder is not None:
+                    raise MavError(f"{self.run_dir} is in use by another mav process (pid {holder.get('pid')} "
+                                   f"on {holder.get('host')}): wait for it to end or stop it") from None
+                try:
+                    self.path.unlink(missing_ok=True)  # stale: take it over
+                except OSError as e:
+                    raise write_error(self.path, e) from None
+                continue
+            except OSError as e:
+                raise MavError(f"cannot write the run directory {self.run_dir}: "
+                               f"{(e.strerror or str(e)).lower()}") from None
+            try:
+                with os.fdopen(fd, "w") as f:
+                    f.write(json.dumps({**self.me, "since": time.time()}))
+            except OSError as e:
+                self.path.unlink(missing_ok=True)
+                raise write_error(self.path, e) from None
+            self.owned = True
+            return self
+        raise MavError(f"{self.run_dir}: cannot take the run lock {LOCK}")
+
+    def _held_by_me(self) -> bool:
+        try:
+            doc = json.loads(self.path.read_text(encoding="utf-8"))
+            return doc.get("host") == self.me["host"] and int(doc.get("pid")) == self.me["pid"]
+        except (OSError, ValueError, TypeError):
+            return False
+
+    def beat(self) -> None:
+        if self.owned:
+            try:
+                os.utime(self.path)
+            except OSError:
+                pass
+
+    def release(self) -> None:
+        if self.owned:
+            self.owned = False
+            try:
+                self.path.unlink(missing_ok=True)
+            except OSError:
+                pass
+
+
+# ----------------------------------------------------------------------------- run directories
+
+
 def prepare_run_dir(out: Path) -> None:
     """Create a new run directory; refuse one that holds a run or cannot be written."""
+    out = Path(out)
     if (out / CONFIG).exists():
         raise MavError(f"{out} already holds a run: use --resume {out} or choose another --out")
+    if out.exists() and not out.is_dir():
+        raise MavError(f"cannot write the run directory {out}: it is a file")
+    make_dirs(out)
+    make_dirs(out / BESTS)
+    if not os.access(out, os.W_OK):
+        reason = "read-only file system" if _read_only(out) else "permission denied"
+        raise MavError(f"cannot write the run directory {out}: {reason}")
+
+
+def _read_only(path: Path) -> bool:
     try:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / BESTS).mkdir(exist_ok=True)
-        probe = out / ".write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as e:
-        raise MavError(f"cannot write the run directory {out}: {e.strerror or e}") from None
+        return bool(os.statvfs(path).f_flag & os.ST_RDONLY)
+    except OSError:
+        return False
 
 
 def default_run_dir(exp: Experiment, root: Path = Path("runs")) -> Path:
@@ -106,26 +230,87 @@ def default_run_dir(exp: Experiment, root: Path = Path("runs")) -> Path:
     return path
 
 
-def load_run_config(run_dir: Path) -> Experiment:
-    """The resolved experiment of a run directory."""
-    path = Path(run_dir) / CONFIG
+def _read_own(path: Path, what: str) -> str:
+    """The text of a file of the run; damage is a one-line MavError naming it."""
     try:
-        return Experiment.model_validate_json(path.read_text())
+        return path.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise MavError(f"{run_dir} is not a run directory (no {CONFIG})") from None
+        raise MavError(f"{path}: missing ({what})") from None
+    except IsADirectoryError:
+        raise MavError(f"{path}: is a directory, not {what}") from None
+    except UnicodeDecodeError:
+        raise MavError(f"{path}: damaged (not UTF-8 text)") from None
+    except OSError as e:
+        raise MavError(f"{path}: cannot read ({(e.strerror or str(e)).lower()})") from None
+
+
+def load_run_config(run_dir: Path | str) -> Experiment:
+    """The resolved experiment of a run directory."""
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        what = "no such directory" if not run_dir.exists() else "a file, not a run directory"
+        raise MavError(f"{run_dir}: {what}")
+    path = run_dir / CONFIG
+    if not path.exists():
+        raise MavError(f"{run_dir} is not a run directory (no {CONFIG})")
+    text = _read_own(path, "the run's configuration")
+    try:
+        return Experiment.model_validate_json(text)
+    except ValidationError as e:
+        first = e.errors()[0]
+        where = ".".join(str(p) for p in first["loc"]) or "document"
+        raise MavError(f"{path}: invalid configuration ({where}: {first['msg']})") from None
     except ValueError as e:
         raise MavError(f"{path}: invalid configuration ({str(e).splitlines()[0]})") from None
 
 
-def _write_checkpoint(run_dir: Path, state: GA.GAState, champion: Individual | None, history_rows: int,
-                      wall_s: float, kernel_s: float, agent_steps: int) -> None:
+def config_digest(exp: Experiment) -> str:
+    """SHA-256 of the experiment without ``generations`` (the one field a resume may change)."""
+    return hashlib.sha256(exp.model_dump_json(exclude={"generations"}).encode()).hexdigest()
+
+
+def _clear_run(run_dir: Path) -> None:
+    """Remove the files a run writes (never anything else in the directory)."""
+    try:
+        for name in (CHECKPOINT, CHAMPION, HISTORY, CONFIG):
+            p = run_dir / name
+            if p.is_dir():
+                raise MavError(f"{p}: is a directory, not a file of the run")
+            p.unlink(missing_ok=True)
+        bests = run_dir / BESTS
+        if bests.is_dir():
+            for f in bests.glob("gen_*.json"):
+                f.unlink()
+    except OSError as e:
+        raise MavError(f"cannot clear the run directory {run_dir}: {(e.strerror or str(e)).lower()}") from None
+
+
+# ----------------------------------------------------------------------------- checkpoint
+
+
+@dataclass
+class _Resume:
+    """A validated checkpoint with the history it fixes."""
+
+    state: GA.GAState
+    champion: Individual
+    history_text: str  # header and the checkpoint's rows, byte for byte
+    history: list[HistoryRow]
+    wall_s: float
+    kernel_s: float
+    agent_steps: int
+
+
+def _write_checkpoint(run_dir: Path, exp: Experiment, state: GA.GAState, champion_doc: dict | None,
+                      history_rows: int, wall_s: float, kernel_s: float, agent_steps: int) -> None:
     doc = {
         "format": CHECKPOINT_FORMAT,
-        "version": 1,
+        "version": CHECKPOINT_VERSION,
         "generation": state.generation,
         "population": state.population.tolist(),
         "history_rows": history_rows,
-        "champion_generation": None if champion is None else champion.generation,
+        "config_sha256": config_digest(exp),
+        "champion": champion_doc,
         "wall_s": wall_s,
         "kernel_s": kernel_s,
         "agent_steps": agent_steps,
@@ -134,73 +319,239 @@ def _write_checkpoint(run_dir: Path, state: GA.GAState, champion: Individual | N
     atomic_write_text(run_dir / CHECKPOINT, json.dumps(doc))
 
 
-def _read_checkpoint(run_dir: Path, exp: Experiment) -> dict:
+def _number(doc: dict, key: str, path: Path, *, integer: bool = False) -> float:
+    v = doc.get(key)
+    ok = isinstance(v, int) if integer else isinstance(v, (int, float))
+    if isinstance(v, bool) or not ok or not math.isfinite(v) or v < 0:
+        kind = "a non-negative integer" if integer else "a non-negative number"
+        raise MavError(f"{path}: damaged ({key!r} is {json.dumps(v)[:40]}, not {kind})")
+    return v
+
+
+def _read_checkpoint(run_dir: Path, exp: Experiment, stored: Experiment) -> _Resume:
+    """Validate checkpoint, configuration and history together; any problem is one line."""
     path = run_dir / CHECKPOINT
+    text = _read_own(path, "a checkpoint")
     try:
-        doc = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise MavError(f"{run_dir} has no {CHECKPOINT} to resume from") from None
+        doc = json.loads(text)
     except json.JSONDecodeError as e:
-        raise MavError(f"{path}: not valid JSON ({e.msg})") from None
+        raise MavError(f"{path}: damaged (not valid JSON: {e.msg})") from None
     if not isinstance(doc, dict) or doc.get("format") != CHECKPOINT_FORMAT:
         raise MavError(f"{path}: not a mav checkpoint")
-    pop = np.asarray(doc["population"], dtype=np.float64)
-    if pop.shape != (exp.ga.population, exp.genome_length):
-        raise MavError(f"{path}: population shape {pop.shape} does not match the configuration")
-    doc["population"] = pop
-    return doc
+    version = doc.get("version")
+    if version not in (1, CHECKPOINT_VERSION):
+        raise MavError(f"{path}: checkpoint version {version!r} is not supported")
+    g = int(_number(doc, "generation", path, integer=True))
+    if g < 1 or g > stored.generations:
+        raise MavError(f"{path}: damaged (generation {g} outside 1-{stored.generations}, the run's generations)")
+    rows = int(_number(doc, "history_rows", path, integer=True))
+    if rows != g:
+        raise MavError(f"{path}: damaged ({rows} history rows for generation {g})")
+    wall_s, kernel_s = _number(doc, "wall_s", path), _number(doc, "kernel_s", path)
+    agent_steps = int(_number(doc, "agent_steps", path, integer=True))
+    if version == CHECKPOINT_VERSION and doc.get("config_sha256") != config_digest(stored):
+        raise MavError(f"{run_dir / CONFIG} was changed after the checkpoint was written "
+                       f"(only --generations may change when resuming)")
+    state = GA.GAState(_population(doc.get("population"), path, exp), g)
+    champion = _checkpoint_champion(doc, version, run_dir, path, exp)
+    history_text, history = _read_history(run_dir, rows)
+    return _Resume(state, champion, history_text, history, float(wall_s), float(kernel_s), agent_steps)
 
 
-def _read_history(run_dir: Path, rows: int) -> list[dict]:
+def _population(raw: Any, path: Path, exp: Experiment) -> np.ndarray:
+    P, G = exp.ga.population, exp.genome_length
+    if raw is None:
+        raise MavError(f"{path}: damaged (no population)")
+    if (not isinstance(raw, list) or len(raw) != P
+            or not all(isinstance(r, list) and len(r) == G for r in raw)):
+        raise MavError(f"{path}: damaged (the population is not {P} genomes of {G} genes)")
+    if not all(type(v) in (int, float) for r in raw for v in r):
+        raise MavError(f"{path}: damaged (the population holds values that are not numbers)")
+    pop = np.asarray(raw, dtype=np.float64)
+    if not np.isfinite(pop).all():
+        raise MavError(f"{path}: damaged (the population holds non-finite genes)")
+    return pop
+
+
+def _checkpoint_champion(doc: dict, version: int, run_dir: Path, path: Path, exp: Experiment) -> Individual:
+    if version == 1:  # the champion was the generation-best of champion_generation
+        cg = doc.get("champion_generation")
+        if not isinstance(cg, int) or isinstance(cg, bool) or not 0 <= cg < doc["generation"]:
+            raise MavError(f"{path}: damaged (champion_generation {cg!r})")
+        champ = load_individual(run_dir / BESTS / f"gen_{cg:06d}.json")
+    else:
+        raw = doc.get("champion")
+        if not isinstance(raw, dict):
+            raise MavError(f"{path}: damaged (no champion)")
+        try:
+            champ = Individual.model_validate(raw)
+        except ValidationError as e:
+            first = e.errors()[0]
+            raise MavError(f"{path}: damaged champion ({'.'.join(map(str, first['loc']))}: {first['msg']})") from None
+    if champ.validation is None or champ.generation >= doc["generation"]:
+        raise MavError(f"{path}: damaged (its champion is not a validated individual of an earlier generation)")
+    if config_digest(champ.experiment) != config_digest(exp):
+        raise MavError(f"{path}: its champion belongs to another configuration")
+    return champ
+
+
+def _read_history(run_dir: Path, rows: int) -> tuple[str, list[HistoryRow]]:
+    """The header and first ``rows`` rows of the history (text, numeric); later rows are dropped."""
     path = run_dir / HISTORY
     if not path.exists():
-        return []
-    with path.open(newline="") as f:
-        out = [r for r in csv.DictReader(f)]
-    if len(out) < rows:
-        raise MavError(f"{path} has {len(out)} rows, the checkpoint expects {rows}")
-    return out[:rows]
+        raise MavError(f"{path}: missing (the checkpoint expects {rows} rows)")
+    text = _read_own(path, "the run's history")
+    lines = text.splitlines(keepends=True)
+    if not lines or lines[0].rstrip("\r\n") != ",".join(HISTORY_COLUMNS):
+        raise MavError(f"{path}: damaged (the header is not mav's history columns)")
+    if len(lines) - 1 < rows or (len(lines) - 1 == rows and not lines[-1].endswith("\n")):
+        n = len(lines) - 1 - (0 if lines[-1].endswith("\n") else 1)
+        raise MavError(f"{path}: has {max(n, 0)} complete rows, the checkpoint expects {rows}")
+    kept = lines[: rows + 1]
+    out = []
+    for i, fields in enumerate(csv.reader(io.StringIO("".join(kept[1:])))):
+        out.append(_parse_row(fields, i, path))
+    if len(out) != rows:
+        raise MavError(f"{path}: damaged (rows are not one per line)")
+    return "".join(kept), out
+
+
+def _parse_row(fields: list[str], i: int, path: Path) -> HistoryRow:
+    if len(fields) != len(HISTORY_COLUMNS):
+        raise MavError(f"{path}: damaged (row {i + 1} has {len(fields)} fields, not {len(HISTORY_COLUMNS)})")
+    row: HistoryRow = {}
+    for name, v in zip(HISTORY_COLUMNS, fields, strict=True):
+        try:
+            row[name] = None if v == "" else (int(v) if name in INT_COLUMNS else float(v))
+        except ValueError:
+            raise MavError(f"{path}: damaged (row {i + 1}: {name} is {v[:20]!r}, not a number)") from None
+    if row["generation"] != i:
+        raise MavError(f"{path}: damaged (row {i + 1} is generation {row['generation']}, expected {i})")
+    return row
+
+
+def _history_text(rows: list[list]) -> str:
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerows(rows)
+    return buf.getvalue()
+
+
+def _load_resume(run_dir: Path, exp: Experiment) -> _Resume | None:
+    """The run to continue in ``run_dir`` (None: nothing checkpointed yet), checked against ``exp``."""
+    stored = load_run_config(run_dir)
+    if config_digest(stored) != config_digest(exp):
+        raise MavError(f"{run_dir} holds a run of another configuration (only generations may differ)")
+    if not (run_dir / CHECKPOINT).exists():
+        return None
+    ck = _read_checkpoint(run_dir, exp, stored)
+    if exp.generations < ck.state.generation:
+        raise MavError(f"{run_dir} has done {ck.state.generation} generations: --generations must be "
+                       f"at least {ck.state.generation}")
+    return ck
+
+
+def resume_point(run_dir: Path | str, exp: Experiment) -> int:
+    """Check a run directory for resuming ``exp``; the generations done (0: nothing checkpointed).
+
+    Raises a one-line MavError for damaged files, another configuration, a ``generations`` below
+    what is done, or a run that another process holds.
+    """
+    run_dir = Path(run_dir)
+    holder = RunDirLock(run_dir).holder() if run_dir.is_dir() else None
+    if holder is not None:
+        raise MavError(f"{run_dir} is in use by another mav process (pid {holder.get('pid')} "
+                       f"on {holder.get('host')}): wait for it to end or stop it")
+    ck = _load_resume(run_dir, exp)
+    return 0 if ck is None else ck.state.generation
 
 
 def _fmt(v: float | None) -> str:
     return "" if v is None else repr(float(v))
 
 
-def evolve(exp: Experiment, out: Path | str | None = None, *, resume: bool = False,
+# ----------------------------------------------------------------------------- the loop
+
+
+def evolve(exp: Experiment, out: Path | str | None = None, *, resume: bool = False, overwrite: bool = False,
            on_progress: Callable[[Progress], None] | None = None,
            should_stop: Callable[[], bool] | None = None) -> RunResult:
-    """Run (or with ``resume``, continue) the evolution of ``exp`` in the run directory ``out``."""
+    """Run the evolution of ``exp`` in the run directory ``out`` (default ``runs/<scenario>-arch<N>-seed<S>``).
+
+    - ``resume=True`` continues the run in ``out`` from its checkpoint (exactly the history an
+      uninterrupted run gives), extends it if ``exp.generations`` is larger, returns at once if it
+      is finished, and starts it if ``out`` holds no run or no checkpoint yet. Re-running a notebook
+      cell with ``resume=True`` is therefore safe.
+    - ``overwrite=True`` deletes the run in ``out`` (only the files a run writes) and starts again.
+    - Otherwise ``out`` must not hold a run yet.
+    - ``on_progress(Progress)`` is called after every generation; ``should_stop()`` after every
+      generation too: True writes a checkpoint and returns with status "interrupted".
+
+    A process holds the run directory's lock while it runs; user errors are one-line MavErrors.
+    """
+    if resume and overwrite:
+        raise MavError("resume and overwrite exclude each other")
     run_dir = Path(out) if out is not None else default_run_dir(exp)
-    champion: Individual | None = None
-    if resume:
-        ck = _read_checkpoint(run_dir, exp)
-        state = GA.GAState(ck["population"], int(ck["generation"]))
-        history = _read_history(run_dir, int(ck["history_rows"]))
-        if ck.get("champion_generation") is not None:
-            champion = load_individual(run_dir / CHAMPION)
-        wall0, kernel_s, agent_steps = float(ck["wall_s"]), float(ck["kernel_s"]), int(ck["agent_steps"])
-        atomic_write_text(run_dir / CONFIG, exp.model_dump_json(indent=1) + "\n")
-    else:
-        prepare_run_dir(run_dir)
-        atomic_write_text(run_dir / CONFIG, exp.model_dump_json(indent=1) + "\n")
-        state = GA.initial(exp.ga, exp.genome_length, exp.seed)
-        history = []
-        wall0, kernel_s, agent_steps = 0.0, 0.0, 0
-    # rewrite the history up to the checkpoint (drops rows a killed run wrote after it)
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, HISTORY_COLUMNS, lineterminator="\n")
-    w.writeheader()
-    w.writerows(history)
-    atomic_write_text(run_dir / HISTORY, buf.getvalue())
-    sc, arch = exp.scenario, exp.architecture
+    # everything that can fail on the experiment itself, before anything is written
+    state0 = GA.initial(exp.ga, exp.genome_length, exp.seed)
     val_starts = validation_starts(exp)
     epochs_of = GenerationStarts(exp)  # blocks of generations' epochs and GA draws, kept across
+    epochs_of.get(0)
     draws = GA.reproduction_draws(exp.ga, exp.genome_length, exp.seed)  # generations
+    if run_dir.exists() and not run_dir.is_dir():
+        raise MavError(f"{run_dir}: a file, not a run directory")
+    make_dirs(run_dir)
+    lock = RunDirLock(run_dir).acquire()
+    try:
+        ck = None
+        if overwrite:
+            _clear_run(run_dir)
+        elif resume and (run_dir / CONFIG).exists():
+            ck = _load_resume(run_dir, exp)
+            if ck is None:  # a run killed before its first checkpoint: start it again
+                _clear_run(run_dir)
+            elif ck.state.generation >= exp.generations:
+                return RunResult(run_dir, "finished", ck.state.generation, ck.champion, ck.wall_s,
+                                 ck.kernel_s, ck.agent_steps, ck.history, ck.state.generation)
+        if ck is None:
+            prepare_run_dir(run_dir)
+        return _run(exp, run_dir, ck, state0, val_starts, epochs_of, draws, lock, on_progress, should_stop)
+    finally:
+        lock.release()
+
+
+def _run(exp: Experiment, run_dir: Path, ck: _Resume | None, state0: GA.GAState, val_starts: Any,
+         epochs_of: GenerationStarts, draws: Any, lock: RunDirLock,
+         on_progress: Callable[[Progress], None] | None,
+         should_stop: Callable[[], bool] | None) -> RunResult:
+    make_dirs(run_dir / BESTS)
+    atomic_write_text(run_dir / CONFIG, exp.model_dump_json(indent=1) + "\n")
+    header = ",".join(HISTORY_COLUMNS) + "\n"
+    if ck is None:
+        state, champion, history = state0, None, []
+        wall0, kernel_s, agent_steps = 0.0, 0.0, 0
+        atomic_write_text(run_dir / HISTORY, header)
+    else:
+        state, champion, history = ck.state, ck.champion, list(ck.history)
+        wall0, kernel_s, agent_steps = ck.wall_s, ck.kernel_s, ck.agent_steps
+        save_individual(champion, run_dir / CHAMPION)  # the champion as of the checkpoint
+        try:
+            for f in (run_dir / BESTS).glob("gen_*.json"):  # bests written after the checkpoint
+                if not f.stem[4:].isdigit() or int(f.stem[4:]) >= state.generation:
+                    f.unlink()
+        except OSError as e:
+            raise MavError(f"cannot clear {run_dir / BESTS}: {(e.strerror or str(e)).lower()}") from None
+        atomic_write_text(run_dir / HISTORY, ck.history_text)  # drops rows written after it
+    champion_doc = None if champion is None else json.loads(champion.model_dump_json())
+    start_generation = state.generation
+    sc, arch = exp.scenario, exp.architecture
     t_start = time.perf_counter()
-    last_ckpt = t_start
+    last_ckpt = last_beat = t_start
     status = "finished"
-    hist_file = (run_dir / HISTORY).open("a", newline="")
-    writer = csv.writer(hist_file, lineterminator="\n")
+    hist_path = run_dir / HISTORY
+    try:
+        hist_file = hist_path.open("a", encoding="utf-8", newline="")
+    except OSError as e:
+        raise write_error(hist_path, e) from None
     try:
         while state.generation < exp.generations:
             g = state.generation
@@ -226,6 +577,7 @@ def evolve(exp: Experiment, out: Path | str | None = None, *, resume: bool = Fal
                 save_individual(ind, run_dir / BESTS / f"gen_{g:06d}.json")
                 if champion is None or _better(ind, champion):
                     champion = ind
+                    champion_doc = json.loads(ind.model_dump_json())
                     save_individual(ind, run_dir / CHAMPION)
             kernel_s += k_s
             agent_steps += steps
@@ -233,30 +585,41 @@ def evolve(exp: Experiment, out: Path | str | None = None, *, resume: bool = Fal
             mean_fit, worst_fit = fit.mean(), fit.min()
             if not np.isfinite(mean_fit):  # only NaN-safe reductions when needed (they cost 10x)
                 mean_fit, worst_fit = np.nanmean(fit), np.nanmin(fit)
-            row = [g, _fmt(fit[best]), _fmt(mean_fit), _fmt(worst_fit), int(succ[best]),
-                   _fmt(succ.mean()), int(half[best]), _fmt(half.mean()), _fmt(val_rate),
-                   _fmt(champion.validation.success_rate if champion else None), steps, f"{wall:.3f}"]
-            writer.writerow(row)
-            hist_file.flush()
-            history.append(dict(zip(HISTORY_COLUMNS, (str(v) for v in row), strict=True)))
+            champ_rate = champion.validation.success_rate if champion else None
+            values: list[int | float | None] = [
+                g, float(fit[best]), float(mean_fit), float(worst_fit), int(succ[best]), float(succ.mean()),
+                int(half[best]), float(half.mean()), val_rate, champ_rate, int(steps), float(f"{wall:.3f}")]
+            text = [v if isinstance(v, int) else _fmt(v) for v in values[:-1]] + [f"{wall:.3f}"]
+            try:
+                hist_file.write(_history_text([text]))
+                hist_file.flush()
+            except OSError as e:
+                raise write_error(hist_path, e) from None
+            history.append(dict(zip(HISTORY_COLUMNS, values, strict=True)))
             state = GA.tell(state, fit, exp.ga, exp.seed, draws)
             stop = should_stop() if should_stop else False
             now = time.perf_counter()
             if (stop or state.generation % exp.checkpoint_every_generations == 0
                     or now - last_ckpt >= exp.checkpoint_every_seconds or state.generation == exp.generations):
-                _write_checkpoint(run_dir, state, champion, len(history), wall, kernel_s, agent_steps)
+                _write_checkpoint(run_dir, exp, state, champion_doc, len(history), wall, kernel_s, agent_steps)
                 last_ckpt = now
+            if now - last_beat >= 30.0:
+                lock.beat()
+                last_beat = now
             if on_progress:
-                on_progress(Progress(g, exp.generations, float(fit[best]), int(succ[best]),
-                                     champion.validation.success_rate if champion else None,
+                on_progress(Progress(g, exp.generations, float(fit[best]), int(succ[best]), champ_rate,
                                      steps, k_s, now - t_gen, validated))
             if stop and state.generation < exp.generations:
                 status = "interrupted"
                 break
     finally:
-        hist_file.close()
+        try:
+            hist_file.close()
+        except OSError:
+            pass
     wall = wall0 + time.perf_counter() - t_start
-    return RunResult(run_dir, status, state.generation, champion, wall, kernel_s, agent_steps, history)
+    return RunResult(run_dir, status, state.generation, champion, wall, kernel_s, agent_steps, history,
+                     start_generation)
 
 
 def _better(a: Individual, b: Individual) -> bool:
