@@ -63,7 +63,7 @@ def test_rrd_has_one_entity_per_mav_with_every_step(team_recording):
             dist, steps = _column(chunks, f"{root}/distance/mav_{m + 1}", "Scalars:scalars")
             assert len(steps) == ep.n_steps
             np.testing.assert_allclose(np.concatenate(dist).astype(float), ep.dist_gu[m], rtol=1e-6)
-        _, steps = _column(chunks, f"{root}/target", "Points3D:positions")
+        _, steps = _column(chunks, f"{root}/target", "Transform3D:translation")
         assert len(steps) == ep.n_steps
     assert "/world/box" in entities and "/" in entities
     # a blueprint with one tab per epoch comes with the recording
@@ -103,3 +103,58 @@ def test_write_is_atomic_and_leaves_no_temporary(team_recording, tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["flight.rrd"]
 
 
+
+def _static(chunks, entity: str) -> dict:
+    for c in chunks:
+        if c.entity_path == entity and c.is_static:
+            rb = c.to_record_batch()
+            return {n: rb.column(n).to_pylist()[0] for n in rb.schema.names}
+    raise AssertionError(f"no static data for {entity}")
+
+
+def test_inputs_and_outputs_have_distinct_named_colours(team_recording):
+    """Yaw and end (and every other pair of series in one chart) come out in different colours."""
+    replay, path = team_recording
+    chunks = list(rr.chunk.RrdReader(path).stream())
+    for group, names in (("inputs", replay.input_names), ("outputs", replay.output_names)):
+        colors = []
+        for name in names:
+            props = _static(chunks, f"/epoch_1/{group}/mav_1/{name}")
+            assert props["SeriesLines:names"] == [name]
+            colors.append(props["SeriesLines:colors"][0])
+        assert len(set(colors)) == len(names), (group, colors)
+
+
+def test_paths_grow_with_the_step_instead_of_showing_the_future(team_recording):
+    """A path is one segment per step on the step timeline (the 3D view shows start..cursor), with
+    no static strip that would show the whole future path at step 0."""
+    replay, path = team_recording
+    chunks = list(rr.chunk.RrdReader(path).stream())
+    ep = replay.epochs[0]
+    strips, steps = _column(chunks, "/epoch_1/path_1", "LineStrips3D:strips")
+    last = int(min(ep.end_step[0], ep.length))
+    np.testing.assert_array_equal(steps, np.arange(last + 1))
+    seg = np.asarray(strips[10], dtype=object)
+    np.testing.assert_allclose(np.stack(seg).astype(float).reshape(2, 3), ep.pos_world[0, 9:11], rtol=1e-5)
+    static = [c for c in chunks if c.entity_path == "/epoch_1/path_1" and c.is_static]
+    assert all("LineStrips3D:strips" not in c.to_record_batch().schema.names for c in static)
+
+
+def test_run_metadata_are_recording_properties(team_recording):
+    replay, path = team_recording
+    props = _static(list(rr.chunk.RrdReader(path).stream()), "/__properties/run")
+    ind = replay.individual
+    assert props["seed"] == [ind.experiment.seed] and props["generation"] == [ind.generation]
+    assert props["architecture"] == [ind.experiment.architecture.describe()]
+    assert props["fitness"] == [pytest.approx(ind.fitness)]
+    assert props["scenario"] == ["team"]
+    import json
+
+    assert json.loads(props["config"][0])["scenario"]["team_size"] == 4
+
+
+def test_every_recording_gets_a_fresh_id(team_recording, tmp_path):
+    replay, path = team_recording
+    again = write_rrd(replay, tmp_path / "again.rrd")
+    ids = [r.recording_id for p in (path, again) for r in rr.chunk.RrdReader(p).recordings()]
+    assert len(ids) == 2 and ids[0] != ids[1]

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from mav.shared.files import atomic_output, atomic_write_text
+from mav.shared.files import atomic_output, atomic_write_bytes, atomic_write_text
 
 write_text_atomic = atomic_write_text
 
-__all__ = ["atomic_output", "write_text_atomic"]
+__all__ = ["atomic_output", "atomic_write_bytes", "atomic_write_text", "write_text_atomic"]

@@ -6,14 +6,21 @@ one ``step`` sequence timeline that starts at 0 in every epoch:
     /                           ViewCoordinates RIGHT_HAND_Y_UP (static)
     world/box                   the box's 12 edges (static)
     epoch_N/mav_M               Transform3D per step (translation, quaternion xyzw) + aircraft Mesh3D
-    epoch_N/path_M              the MAV's whole flight path (LineStrips3D, static)
+    epoch_N/path_M              the segment flown in each step (LineStrips3D per step)
     epoch_N/starts              start positions (Points3D, static)
-    epoch_N/target              target centre per step, coloured by state (Points3D, radius = target)
-    epoch_N/target_path         the target's path, when it moves (LineStrips3D, static)
+    epoch_N/target              Transform3D per step + the target sphere (Ellipsoids3D, static)
+    epoch_N/target/alert        a red sphere around it, scaled to 0 while not detected/damaged
+    epoch_N/target_path         the target's step segments, when it moves (LineStrips3D per step)
     epoch_N/summary             how the epoch ended (TextDocument, static)
     epoch_N/distance/mav_M      distance to the target per step (Scalars)
-    epoch_N/inputs/mav_M/NAME   each network input per step (Scalars)
-    epoch_N/outputs/mav_M/NAME  each network output per step (Scalars)
+    epoch_N/inputs/mav_M/NAME   each network input per step (Scalars, one colour per input)
+    epoch_N/outputs/mav_M/NAME  each network output per step (Scalars, one colour per output)
+
+Paths grow with time: each step's segment is logged at that step and the blueprint's 3D views show
+the time range from the start to the cursor, so at step t the path flown so far is drawn, not the
+future one. The run's metadata (architecture, seed, generation, fitness, validation, the whole
+configuration as JSON) are recording properties (``__properties/run``); every recording has a
+fresh id.
 
 Rerun quaternions are xyzw: ``quat_xyzw`` is the one conversion from the replay's wxyz.
 """
@@ -22,6 +29,7 @@ from __future__ import annotations
 
 import shutil
 import subprocess
+import uuid
 from pathlib import Path
 
 import numpy as np
@@ -29,7 +37,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from mav.shared.errors import MavError
-from mav.viewer.files import atomic_output
+from mav.viewer.files import atomic_write_bytes
 from mav.viewer.replay import Replay
 from mav.viewer.scene import (
     BOX_COLOR,
@@ -42,6 +50,42 @@ from mav.viewer.scene import (
 )
 
 TIMELINE = "step"
+SERIES_COLORS = ((40, 110, 230), (230, 120, 20), (30, 160, 70), (200, 40, 60), (150, 60, 200),
+                 (20, 160, 170), (140, 90, 40), (90, 90, 90))
+"""Colours of the network's inputs and of its outputs, by position in their list (distinct in each)."""
+
+
+def series_color(k: int) -> tuple[int, int, int]:
+    """Colour of the k-th input (or output) series."""
+    return SERIES_COLORS[k % len(SERIES_COLORS)]
+
+
+def run_properties(replay: Replay) -> rr.AnyValues:
+    """The replayed individual's metadata, as one set of recording properties."""
+    ind = replay.individual
+    exp = ind.experiment
+    val = ind.validation
+    values = {
+        "scenario": exp.scenario.kind,
+        "architecture": exp.architecture.describe(),
+        "architecture_number": exp.architecture.number or 0,
+        "seed": exp.seed,
+        "generation": ind.generation,
+        "label": replay.label or "",
+        "fitness": float("nan") if ind.fitness is None else float(ind.fitness),
+        "validation_success_rate": float("nan") if val is None else float(val.success_rate),
+        "replayed_epochs": len(replay.epochs),
+        "replayed_successes": replay.successes,
+        "mav_version": ind.mav_version,
+        "config": exp.model_dump_json(),
+    }
+    return rr.AnyValues(**values)
+
+
+def _segments(points: np.ndarray) -> np.ndarray:
+    """Points (N, 3) as the segment ending at each row (N, 2, 3); row 0 is a point (zero length)."""
+    p = np.asarray(points, dtype=np.float32)
+    return np.stack([np.concatenate([p[:1], p[:-1]]), p], axis=1)
 
 
 def quat_xyzw(quat_wxyz: np.ndarray) -> np.ndarray:
@@ -75,28 +119,49 @@ def log_replay(rec: rr.RecordingStream, replay: Replay, *, mav_scale: float = 8.
             rec.send_columns(f"{root}/mav_{m + 1}", indexes=[steps], columns=rr.Transform3D.columns(
                 translation=ep.pos_world[m], quaternion=quat_xyzw(ep.quat_wxyz[m])))
             last = int(min(ep.end_step[m], ep.length))
-            rec.log(f"{root}/path_{m + 1}", rr.LineStrips3D([ep.pos_world[m, : last + 1]], colors=[color],
-                                                           radii=[1.0]), static=True)
+            rec.log(f"{root}/path_{m + 1}", rr.LineStrips3D.from_fields(colors=[color], radii=[1.0]),
+                    static=True)
+            rec.send_columns(f"{root}/path_{m + 1}", indexes=[rr.TimeColumn(TIMELINE, sequence=np.arange(last + 1))],
+                             columns=rr.LineStrips3D.columns(strips=_segments(ep.pos_world[m, : last + 1])))
             rec.log(f"{root}/distance/mav_{m + 1}", rr.SeriesLines(colors=[color], names=[f"MAV {m + 1}"]),
                     static=True)
             rec.send_columns(f"{root}/distance/mav_{m + 1}", indexes=[steps],
                              columns=rr.Scalars.columns(scalars=ep.dist_gu[m]))
             for i, name in enumerate(replay.input_names):
+                rec.log(f"{root}/inputs/mav_{m + 1}/{name}", rr.SeriesLines(
+                    colors=[series_color(i)], names=[name]), static=True)
                 rec.send_columns(f"{root}/inputs/mav_{m + 1}/{name}", indexes=[steps],
                                  columns=rr.Scalars.columns(scalars=ep.net[m, :, i]))
             for k, name in enumerate(replay.output_names):
+                rec.log(f"{root}/outputs/mav_{m + 1}/{name}", rr.SeriesLines(
+                    colors=[series_color(k)], names=[name]), static=True)
                 rec.send_columns(f"{root}/outputs/mav_{m + 1}/{name}", indexes=[steps],
                                  columns=rr.Scalars.columns(scalars=ep.net[m, :, n_in + k]))
-        colors = np.where(ep.target_state[:, None], np.array(TARGET_ALERT_COLOR), np.array(TARGET_COLOR))
-        rec.send_columns(f"{root}/target", indexes=[steps], columns=rr.Points3D.columns(
-            positions=ep.target_pos_world, colors=colors.astype(np.uint8),
-            radii=np.full(ep.n_steps, sc.target_radius_gu, dtype=np.float32)))
+        r = sc.target_radius_gu
+        rec.log(f"{root}/target", rr.Ellipsoids3D(half_sizes=[[r, r, r]], colors=[TARGET_COLOR],
+                                                  fill_mode="solid"), static=True)
+        rec.send_columns(f"{root}/target", indexes=[steps], columns=rr.Transform3D.columns(
+            translation=ep.target_pos_world))
+        # the alert sphere is always there, scaled to nothing while the target is not detected/damaged
+        # (a transform is shown at the cursor, whatever the view's time range)
+        rec.log(f"{root}/target/alert", rr.Ellipsoids3D(half_sizes=[[1.05 * r] * 3], colors=[TARGET_ALERT_COLOR],
+                                                        fill_mode="solid"), static=True)
+        scale = np.where(ep.target_state, 1.0, 1e-6).astype(np.float32)
+        rec.send_columns(f"{root}/target/alert", indexes=[steps], columns=rr.Transform3D.columns(
+            scale=np.repeat(scale[:, None], 3, axis=1)))
         if ep.target_moves():
-            rec.log(f"{root}/target_path", rr.LineStrips3D([ep.target_pos_world], colors=[TARGET_ALERT_COLOR],
-                                                         radii=[1.0]), static=True)
+            rec.log(f"{root}/target_path", rr.LineStrips3D.from_fields(colors=[TARGET_ALERT_COLOR], radii=[1.0]),
+                    static=True)
+            rec.send_columns(f"{root}/target_path", indexes=[steps], columns=rr.LineStrips3D.columns(
+                strips=_segments(ep.target_pos_world)))
         endings = ", ".join(f"MAV {m + 1}: {ep.ending_name(m)} at step {ep.end_step[m]}" for m in range(ep.n_mavs))
         rec.log(f"{root}/summary", rr.TextDocument(
             f"epoch {ep.index + 1}: {ep.outcome_name} after {ep.length} steps\n{endings}"), static=True)
+
+
+SO_FAR = rrb.VisibleTimeRange(TIMELINE, start=rrb.TimeRangeBoundary.infinite(),
+                              end=rrb.TimeRangeBoundary.cursor_relative())
+"""The 3D views show everything logged from the start to the cursor: the paths flown so far."""
 
 
 def blueprint(replay: Replay) -> rrb.Blueprint:
@@ -108,7 +173,8 @@ def blueprint(replay: Replay) -> rrb.Blueprint:
         tabs.append(rrb.Horizontal(
             rrb.Spatial3DView(origin="/", contents=["/world/**", f"/{root}/**",
                                                     f"- /{root}/distance/**", f"- /{root}/inputs/**",
-                                                    f"- /{root}/outputs/**"], name="flight"),
+                                                    f"- /{root}/outputs/**"], name="flight",
+                              time_ranges=[SO_FAR]),
             rrb.Vertical(
                 rrb.TimeSeriesView(origin=f"/{root}/distance", name="distance (GU)"),
                 rrb.TimeSeriesView(origin=f"/{root}/outputs", name="outputs"),
@@ -119,17 +185,28 @@ def blueprint(replay: Replay) -> rrb.Blueprint:
     return rrb.Blueprint(rrb.Tabs(*tabs), collapse_panels=False)
 
 
-def write_rrd(replay: Replay, path: Path | str, *, mav_scale: float = 8.0) -> Path:
-    """Write the recording to ``path`` atomically (a temporary file in the same folder, then rename)."""
-    path = Path(path)
+def recording_bytes(replay: Replay, *, mav_scale: float = 8.0) -> bytes:
+    """The whole recording as .rrd bytes, built in memory with a fresh recording id.
+
+    In memory, not through Rerun's file sink: on a full disk that sink logs an error and then
+    blocks forever, ignoring Ctrl-C (issue 9.4); the bytes go through mav's own atomic writer."""
     ind = replay.individual
-    with atomic_output(path) as tmp:
-        rec = rr.RecordingStream("mav_replay", recording_id=f"replay-seed{ind.experiment.seed}-gen{ind.generation}")
-        rec.save(str(tmp), default_blueprint=blueprint(replay))
-        log_replay(rec, replay, mav_scale=mav_scale)
-        rec.flush()
-        rec.disconnect()
-    return path
+    rec = rr.RecordingStream("mav_replay", recording_id=str(uuid.uuid4()))
+    mem = rec.memory_recording()
+    rec.send_recording_name(f"{replay.label or 'individual'}: seed {ind.experiment.seed}, "
+                            f"generation {ind.generation}")
+    rec.send_property("run", run_properties(replay))
+    rec.send_blueprint(blueprint(replay), make_active=False, make_default=True)
+    log_replay(rec, replay, mav_scale=mav_scale)
+    rec.flush()
+    data = mem.drain_as_bytes()
+    rec.disconnect()
+    return data
+
+
+def write_rrd(replay: Replay, path: Path | str, *, mav_scale: float = 8.0) -> Path:
+    """Write the recording to ``path`` atomically; a failed write is one MavError line, no temporary."""
+    return atomic_write_bytes(path, recording_bytes(replay, mav_scale=mav_scale))
 
 
 def spawn_viewer(path: Path | str) -> None:
