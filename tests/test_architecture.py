@@ -1,0 +1,123 @@
+"""The import rules of the package, read from the source with ``ast`` (nothing is imported).
+
+Imports flow one way: ``mav.shared`` <- the evolver, the viewer and the studies <- ``mav.cli``.
+- the viewer never imports the evolver or the studies;
+- the studies never import the viewer;
+- ``mav.shared`` imports none of the evolver, the viewer and the studies;
+- nothing in ``mav.shared`` imports the package root ``mav`` (``mav/__init__.py`` re-exports from
+  every program, so importing it from the shared model would pull them all in).
+
+The studies are the sweeps and the reports built from many runs: ``mav.studies`` when it exists,
+and today ``mav.evolver.study*`` and ``mav.evolver.report`` inside the evolver.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parent.parent / "src" / "mav"
+
+
+def module_name(path: Path) -> str:
+    """``src/mav/shared/kernel.py`` -> ``mav.shared.kernel``; a package's ``__init__`` -> the package."""
+    parts = list(path.relative_to(PACKAGE.parent).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def is_studies(name: str) -> bool:
+    """A module of the studies program (sweeps and reports)."""
+    return (name == "mav.studies" or name.startswith("mav.studies.")
+            or name.startswith("mav.evolver.study") or name == "mav.evolver.report"
+            or name.startswith("mav.evolver.report."))
+
+
+def is_evolver(name: str) -> bool:
+    """A module of the evolver program proper (the studies that still live in it are not counted)."""
+    return (name == "mav.evolver" or name.startswith("mav.evolver.")) and not is_studies(name)
+
+
+def is_viewer(name: str) -> bool:
+    return name == "mav.viewer" or name.startswith("mav.viewer.")
+
+
+def is_shared(name: str) -> bool:
+    return name == "mav.shared" or name.startswith("mav.shared.")
+
+
+def imports(path: Path) -> list[tuple[int, str]]:
+    """(line, absolute module name) of every import in ``path``, at any depth (also inside functions).
+
+    ``from mav.shared import kernel`` yields both ``mav.shared`` and ``mav.shared.kernel``: the name may
+    be a module or an attribute, and either way the package is imported. ``from mav import x`` yields
+    ``mav`` (the package root) and ``mav.x``.
+    """
+    here = module_name(path)
+    package = here if path.name == "__init__.py" else here.rpartition(".")[0]
+    out: list[tuple[int, str]] = []
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), filename=str(path))):
+        if isinstance(node, ast.Import):
+            out += [(node.lineno, alias.name) for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")
+                base = base[: len(base) - (node.level - 1)]
+                mod = ".".join(base + ([node.module] if node.module else []))
+            else:
+                mod = node.module or ""
+            out.append((node.lineno, mod))
+            out += [(node.lineno, f"{mod}.{alias.name}") for alias in node.names if alias.name != "*"]
+    return out
+
+
+def modules() -> list[tuple[str, Path]]:
+    return sorted((module_name(p), p) for p in PACKAGE.rglob("*.py"))
+
+
+def violations(importer, forbidden) -> list[str]:
+    """``file:line: importer imports target`` for every import by a module ``importer`` accepts of a
+    module ``forbidden`` accepts."""
+    bad = []
+    for name, path in modules():
+        if not importer(name):
+            continue
+        for line, target in imports(path):
+            if forbidden(target):
+                bad.append(f"{path.relative_to(PACKAGE.parent)}:{line}: {name} imports {target}")
+    return sorted(set(bad))
+
+
+def test_the_scan_sees_every_program():
+    """Guard against a scan that finds nothing: each program exists and has imports to check."""
+    names = [n for n, _ in modules()]
+    for test in (is_shared, is_evolver, is_viewer, is_studies):
+        assert any(test(n) for n in names), test.__name__
+    assert ("mav.shared.config" in {t for _, t in imports(PACKAGE / "shared" / "network.py")})
+
+
+def test_viewer_never_imports_the_evolver_or_the_studies():
+    """The individual file is the only thing that passes from the evolver to the viewer."""
+    assert violations(is_viewer, lambda t: is_evolver(t) or is_studies(t)) == []
+
+
+def test_studies_never_import_the_viewer():
+    assert violations(is_studies, is_viewer) == []
+
+
+@pytest.mark.parametrize("other", [is_evolver, is_viewer, is_studies], ids=["evolver", "viewer", "studies"])
+def test_shared_imports_no_program(other):
+    """``mav.shared`` is the model every program uses, and depends on none of them."""
+    assert violations(is_shared, other) == []
+
+
+@pytest.mark.xfail(strict=True, reason="mav/shared/individual.py does `from mav import __version__`; "
+                   "the version belongs in mav.shared (remove this mark with that fix)")
+def test_shared_never_imports_the_package_root():
+    """No ``import mav`` or ``from mav import ...`` inside ``mav.shared``: the package root re-exports
+    from every program, so shared code that reads it depends on all of them (and on import order).
+    Importing a submodule (``import mav.shared.config``) is fine: that is the shared model itself."""
+    assert violations(is_shared, lambda t: t == "mav") == []
