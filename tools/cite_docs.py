@@ -3,7 +3,7 @@
     python3 tools/cite_docs.py --dry-run    # print every change, write nothing
     python3 tools/cite_docs.py              # rewrite the files in place
 
-Scope: the tracked files under src/ and tests/, and README.md, studies/README.md and
+Scope: the files under src/ and tests/ that git does not ignore, and README.md, studies/README.md and
 saved_individuals/README.md. Forms handled: "SPEC 6.2", "SPEC 6", lists ("SPEC 2, 3, 5, 6",
 "SPEC 2 and 6.3") and ranges ("SPEC 4.2-4.3"), which become "docs/model.md §6.2",
 "docs/model.md §2, §3, §5, §6", "docs/model.md §2 and §6.3", "docs/model.md §4.2-§4.3": every
@@ -68,9 +68,10 @@ def rewrite(text: str) -> tuple[str, int]:
 
 
 def scope_files(root: Path = ROOT) -> list[Path]:
-    """The files the tool rewrites: tracked files of the scope (all files when git is unavailable)."""
+    """The files the tool rewrites: the scope's files git does not ignore (all files without git)."""
     try:
-        out = subprocess.run(["git", "ls-files", "--", *SCOPE_DIRS, *SCOPE_FILES], cwd=root,
+        out = subprocess.run(["git", "ls-files", "--cached", "--others", "--exclude-standard", "--",
+                              *SCOPE_DIRS, *SCOPE_FILES], cwd=root,
                              capture_output=True, text=True, check=True).stdout.split()
         paths = [root / p for p in out]
     except (OSError, subprocess.CalledProcessError):
