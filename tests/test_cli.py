@@ -35,6 +35,16 @@ def _fails(args, *needles):
     return text
 
 
+def _usage_error(args, *needles):
+    """A usage error (typer's box: a wrong choice or a non-number): exit 2, no traceback."""
+    r = runner.invoke(app, args)
+    assert r.exit_code == 2, r.output
+    assert "Traceback" not in r.output
+    for n in needles:
+        assert n in r.output, r.output
+    return r.output
+
+
 def _doc(champion: Path) -> dict:
     return json.loads(champion.read_text())
 
@@ -84,7 +94,7 @@ def test_nan_genes(tmp_path, champion):
     first = repr(d["genome"][0])
     p = tmp_path / "nan.json"
     p.write_text(text.replace(first, "NaN", 1))
-    _fails(["evaluate", str(p)], "non-finite")
+    _fails(["evaluate", str(p)], "finite number")
 
 
 def test_missing_file(tmp_path):
@@ -95,7 +105,7 @@ def test_unknown_architecture_and_impossible_parameters(tmp_path):
     _fails(["evolve", "--arch", "25", "--out", str(tmp_path / "a")], "unknown architecture 25")
     _fails(["evolve", "--generations", "-3", "--out", str(tmp_path / "b")], "generations")
     _fails(["evolve", "--population", "31", "--out", str(tmp_path / "c")], "population")
-    _fails(["evolve", "--scenario", "orbit", "--out", str(tmp_path / "d")], "scenario.kind")
+    _usage_error(["evolve", "--scenario", "orbit", "--out", str(tmp_path / "d")], "orbit", "static")
     _fails(["evolve", "--no-pitch", "--roll", "--out", str(tmp_path / "e")], "roll must also have pitch")
     assert not any((tmp_path / n).exists() for n in "abcde")
 
@@ -103,7 +113,7 @@ def test_unknown_architecture_and_impossible_parameters(tmp_path):
 def test_unwritable_out(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("keep me")
-    _fails(["evolve", "--generations", "2", "--out", str(blocker / "run")], "cannot write the run directory")
+    _fails(["evolve", "--generations", "2", "--out", str(blocker / "run")], "cannot", str(blocker))
     assert blocker.read_text() == "keep me"
 
 

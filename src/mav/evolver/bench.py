@@ -68,6 +68,10 @@ def run_bench(*, generations: int = 200, scenarios: list[str] | None = None,
     all_threads = numba.config.NUMBA_NUM_THREADS
     thread_counts = sorted({1, all_threads})
     report: dict = {"threads": thread_counts, "generations": generations, "cases": {}}
+    n_cases = 2 * len(scenarios)
+    say(f"mav bench: {n_cases} cases (random and evolved controllers) x {len(thread_counts)} thread counts, "
+        f"{generations} generations each, then one {generations}-generation evolution: about "
+        f"{_duration(estimated_seconds(generations, len(scenarios)))} on a 2-core machine")
     before = numba.get_num_threads()
     try:
         for kind in scenarios:
@@ -85,6 +89,7 @@ def run_bench(*, generations: int = 200, scenarios: list[str] | None = None,
                 case = f"{kind}/{label}"
                 entry = {"scenario": kind, "controller": label, "architecture": exp.architecture.number,
                          "population": P, "epochs": exp.epochs, "agent_steps_per_s": {}}
+                say(f"{case:16s} measuring ...")
                 measured = _throughput(exp, genomes_for, generations, thread_counts)
                 for th in thread_counts:
                     m = measured[th]
@@ -103,6 +108,15 @@ def run_bench(*, generations: int = 200, scenarios: list[str] | None = None,
     finally:
         numba.set_num_threads(before)
     return report
+
+
+def estimated_seconds(generations: int, n_scenarios: int) -> float:
+    """Wall time of ``run_bench`` on a 2-core machine: about 3 minutes for the default (measured)."""
+    return 60.0 * n_scenarios * generations / 200 + 10.0
+
+
+def _duration(secs: float) -> str:
+    return f"{secs:.0f} s" if secs < 120 else f"{secs / 60:.0f} min"
 
 
 def _relative_costs(report: dict, say: Callable[[str], None]) -> dict:

@@ -9,7 +9,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from mav.shared.config import _SCENARIO_DEFAULTS, Architecture, Experiment
+from mav.shared.config import _SCENARIO_DEFAULTS, Architecture, Experiment, Scenario
 from mav.shared.errors import MavError, read_user_file
 
 
@@ -28,16 +28,51 @@ def read_config_file(path: Path) -> dict[str, Any]:
         data = json.loads(text) if path.suffix == ".json" else tomllib.loads(text)
     except (tomllib.TOMLDecodeError, json.JSONDecodeError) as e:
         raise MavError(f"{path}: cannot parse ({e})") from None
+    except RecursionError:
+        raise MavError(f"{path}: nested too deeply to be an experiment") from None
     if not isinstance(data, dict):
         raise MavError(f"{path}: expected a table of experiment fields")
     return data
 
 
+# Scenario fields that mean something in one scenario only (SPEC 6.2, 6.3).
+SCENARIO_ONLY: dict[str, str] = {
+    "target_speed_fraction": "evasive", "detection_radius_gu": "evasive", "detection_probability": "evasive",
+    "damage_duration_steps": "team", "teammate_radius_gu": "team", "half_success_bonus": "team",
+}
+
+
+def check_scenario_fields(exp: Experiment, given: dict[str, str] | None = None) -> None:
+    """A one-line error for a field (or an option in ``given``: field -> flag) that the scenario ignores.
+
+    An option given on the command line is an error whatever its value; a field of a file only when
+    it differs from its default (a resolved configuration states every field).
+    """
+    kind = exp.scenario.kind
+    for field, flag in (given or {}).items():
+        only = SCENARIO_ONLY.get(field)
+        if only is not None and only != kind:
+            raise MavError(f"{flag} applies only to the {only} scenario (this run is {kind}: add --scenario {only})")
+    defaults = Scenario(kind=kind)
+    for field, only in SCENARIO_ONLY.items():
+        if only != kind and getattr(exp.scenario, field) != getattr(defaults, field):
+            raise MavError(f"scenario.{field} applies only to the {only} scenario (this run is {kind})")
+
+
 def build_experiment(base: dict[str, Any] | None = None, *, arch: int | None = None,
                      arch_factors: dict[str, Any] | None = None, scenario: dict[str, Any] | None = None,
-                     ga: dict[str, Any] | None = None, **top: Any) -> Experiment:
-    """Merge ``base`` (a config file's fields) with overrides; None values are ignored."""
+                     ga: dict[str, Any] | None = None, given: dict[str, str] | None = None,
+                     **top: Any) -> Experiment:
+    """Merge ``base`` (a config file's fields) with overrides; None overrides are ignored.
+
+    Validation is strict (``generations = true`` or ``"1.5"`` for a number is an error); ``given``
+    maps the scenario fields set by command-line options to their flags, for the error that says an
+    option does not apply to the scenario.
+    """
     data: dict[str, Any] = dict(base or {})
+    for key in ("architecture", "scenario", "ga"):
+        if key in data and not isinstance(data[key], dict):
+            raise MavError(f"{key}: expected a table of fields, not {type(data[key]).__name__}")
     try:
         if arch is not None:
             data["architecture"] = Architecture.from_number(arch).model_dump()
@@ -50,13 +85,16 @@ def build_experiment(base: dict[str, Any] | None = None, *, arch: int | None = N
         over = {k: v for k, v in (over or {}).items() if v is not None}
         if over:
             old = dict(data.get(key, {}))
-            if key == "scenario" and "kind" in over and over["kind"] != old.get("kind", "static"):
+            old_kind = old.get("kind", "static")
+            if key == "scenario" and "kind" in over and over["kind"] != old_kind and isinstance(old_kind, str):
                 # values that were only the old kind's defaults give way to the new kind's
-                was = _SCENARIO_DEFAULTS.get(old.get("kind", "static"), {})
+                was = _SCENARIO_DEFAULTS.get(old_kind, {})
                 old = {k: v for k, v in old.items() if not (k in was and was[k] == v)}
             data[key] = {**old, **over}
     data.update({k: v for k, v in top.items() if v is not None})
     try:
-        return Experiment.model_validate(data)
+        exp = Experiment.model_validate(data, strict=True)
     except ValidationError as e:
         raise MavError(validation_message(e)) from None
+    check_scenario_fields(exp, given)
+    return exp

@@ -3,6 +3,12 @@
 Every number the spec calls a "default" is a field here. Scenario-dependent defaults (SPEC 6.3:
 scenario C flies slower, longer and turns wider) are filled in by a validator when the field is not
 given, so a resolved configuration always states every value explicitly.
+
+Every number is finite (``inf`` and ``nan`` are errors) except ``checkpoint_every_seconds``, whose
+"never" is written as the string ``"never"`` (``inf`` is read as "never" too). A ``null`` is never
+read as "use the default". Sizes have upper bounds (``MAX_*`` below) so that an impossible request
+is one clear error before anything is allocated; :func:`check_memory` compares what a run needs with
+what the machine has.
 """
 
 from __future__ import annotations
@@ -10,9 +16,17 @@ from __future__ import annotations
 import math
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    field_serializer,
+    field_validator,
+    model_validator,
+)
 
 ScenarioKind = Literal["static", "evasive", "team"]
+SCENARIO_KINDS: tuple[str, ...] = ("static", "evasive", "team")
 MemoryKind = Literal["none", "jordan", "elman"]
 InputEncoding = Literal["discrete", "continuous"]
 
@@ -20,17 +34,33 @@ InputEncoding = Literal["discrete", "continuous"]
 class Frozen(BaseModel):
     """Base: immutable, no unknown fields (a typo in a config file is an error)."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
+
+
+# Upper bounds: far above any use, low enough that a typo cannot ask for terabytes or years.
+MAX_SIZE_GU = 1e6
+"""Largest world extent, radius or margin, in GU."""
+MAX_ENERGY_STEPS = 1_000_000
+"""Longest episode (steps); the paper's longest is 15,000."""
+MAX_AGENT_STEPS_PER_GENERATION = 2_000_000_000
+"""population x epochs x team size x energy: about 10 minutes of kernel time per generation."""
+MAX_POPULATION = 100_000
+MAX_EPOCHS = 100_000
+MAX_VALIDATION_EPOCHS = 100_000
+MAX_GENERATIONS = 10_000_000
+MAX_SEED = 2**63 - 1
+MAX_GENE = 1e6
+"""Largest ``init_range`` and ``mutation_range``."""
 
 
 class World(Frozen):
     """The flight box (SPEC 1). Y is up."""
 
-    size_x_gu: float = Field(1000.0, gt=0)
+    size_x_gu: float = Field(1000.0, gt=0, le=MAX_SIZE_GU)
     """Extent of the box along X, from 0."""
-    size_y_gu: float = Field(600.0, gt=0)
+    size_y_gu: float = Field(600.0, gt=0, le=MAX_SIZE_GU)
     """Extent of the box along Y (altitude), from 0."""
-    size_z_gu: float = Field(1500.0, gt=0)
+    size_z_gu: float = Field(1500.0, gt=0, le=MAX_SIZE_GU)
     """Extent of the box along Z, from 0."""
 
     @property
@@ -58,39 +88,39 @@ class Scenario(Frozen):
     """static (SPEC 6.1), evasive (SPEC 6.2) or team (SPEC 6.3)."""
     world: World = World()
     """The flight box."""
-    target_radius_gu: float = Field(15.0, gt=0)
+    target_radius_gu: float = Field(15.0, gt=0, le=MAX_SIZE_GU)
     """Radius of the target sphere; firing within it is a hit (SPEC 1, 5)."""
-    speed_gu_per_step: float = Field(None, gt=0)  # type: ignore[assignment]
+    speed_gu_per_step: float = Field(None, gt=0, le=MAX_SIZE_GU)  # type: ignore[assignment]
     """MAV speed; default 2 (team: 1) GU per step (SPEC 2)."""
-    energy_steps: int = Field(None, gt=0)  # type: ignore[assignment]
+    energy_steps: int = Field(None, gt=0, le=MAX_ENERGY_STEPS)  # type: ignore[assignment]
     """Starting energy, one unit spent per step; default 5,000 (team: 15,000) (SPEC 2)."""
     max_rotation_deg: float = Field(None, gt=0, le=180)  # type: ignore[assignment]
     """Largest yaw, pitch or roll per step; default 1 (team: 3) degrees (SPEC 2, 6.3)."""
-    yaw_roll_coupling: float = 1.0
+    yaw_roll_coupling: float = Field(1.0, ge=-100, le=100)
     """Automatic roll added per degree of yaw, for architectures with roll (SPEC 2)."""
     deadband_deg: float = Field(1.0, ge=0, lt=90)
     """Discrete angle inputs are 0 within this dead band (SPEC 3)."""
-    start_margin_gu: float = Field(100.0, ge=0)
+    start_margin_gu: float = Field(100.0, ge=0, le=MAX_SIZE_GU)
     """MAV start positions keep this distance from every face of the box (SPEC 5)."""
-    target_margin_gu: float = Field(50.0, ge=0)
+    target_margin_gu: float = Field(50.0, ge=0, le=MAX_SIZE_GU)
     """Target centres keep target radius + this from every face (SPEC 5)."""
-    min_start_distance_gu: float = Field(100.0, ge=0)
+    min_start_distance_gu: float = Field(100.0, ge=0, le=MAX_SIZE_GU)
     """A start closer than this to the target is redrawn (SPEC 5)."""
-    target_speed_fraction: float = Field(0.2, ge=0)
+    target_speed_fraction: float = Field(0.2, ge=0, le=100)
     """Evasive target speed as a fraction of the MAV speed (SPEC 6.2)."""
-    detection_radius_gu: float = Field(35.0, ge=0)
+    detection_radius_gu: float = Field(35.0, ge=0, le=MAX_SIZE_GU)
     """The evasive target can detect a MAV within this distance (SPEC 6.2)."""
     detection_probability: float = Field(0.5, ge=0, le=1)
     """Chance per step that an undetected MAV within the radius is detected (SPEC 6.2)."""
     team_size: int = Field(None, ge=1, le=64)  # type: ignore[assignment]
     """MAVs flying one shared genome per epoch; 1, or 4 in the team scenario (SPEC 6.3)."""
-    damage_duration_steps: int = Field(200, ge=1)
+    damage_duration_steps: int = Field(200, ge=1, le=MAX_ENERGY_STEPS)
     """A damaged target is sane again after this many steps (SPEC 6.3)."""
-    teammate_radius_gu: float = Field(60.0, ge=0)
+    teammate_radius_gu: float = Field(60.0, ge=0, le=MAX_SIZE_GU)
     """The teammate input is 1 when a flying teammate is this close (SPEC 6.3)."""
-    half_success_bonus: float = 50.0
+    half_success_bonus: float = Field(50.0, ge=-1e9, le=1e9)
     """Fitness per half-successful epoch, equation 2 (SPEC 6.3)."""
-    success_bonus: float = 100.0
+    success_bonus: float = Field(100.0, ge=-1e9, le=1e9)
     """Fitness per successful epoch, equations 1 and 2 (SPEC 6.1, 6.3)."""
 
     @model_validator(mode="before")
@@ -98,9 +128,9 @@ class Scenario(Frozen):
     def _fill_kind_defaults(cls, data: Any) -> Any:
         if isinstance(data, dict):
             kind = data.get("kind", "static")
-            defaults = _SCENARIO_DEFAULTS.get(kind)
-            if defaults is not None:
-                data = {**{k: v for k, v in defaults.items()}, **{k: v for k, v in data.items() if v is not None}}
+            defaults = _SCENARIO_DEFAULTS.get(kind) if isinstance(kind, str) else None
+            if defaults is not None:  # only fields left out: a null stays a null (an error)
+                data = {**defaults, **data}
         return data
 
     @model_validator(mode="after")
@@ -196,7 +226,7 @@ class Architecture(Frozen):
 class GA(Frozen):
     """The genetic algorithm's hyperparameters (SPEC 7)."""
 
-    population: int = Field(30, ge=2)
+    population: int = Field(30, ge=2, le=MAX_POPULATION)
     """Individuals per generation."""
     parents: int = Field(5, ge=1)
     """The best individuals that reproduce."""
@@ -204,11 +234,11 @@ class GA(Frozen):
     """Copies of each parent in the next generation."""
     immigrants: int = Field(5, ge=0)
     """New random individuals per generation."""
-    init_range: float = Field(10.0, gt=0)
+    init_range: float = Field(10.0, gt=0, le=MAX_GENE)
     """Initial and immigrant genes are uniform in [-init_range, init_range]."""
     mutation_probability: float = Field(0.1, ge=0, le=1)
     """Chance that a gene of a mutated offspring is perturbed."""
-    mutation_range: float = Field(0.05, ge=0)
+    mutation_range: float = Field(0.05, ge=0, le=MAX_GENE)
     """Perturbations are uniform in [-mutation_range, mutation_range]."""
     elitism: bool = True
     """Exactly one unmutated copy of the best parent."""
@@ -234,20 +264,55 @@ class Experiment(Frozen):
     """The controller (default: architecture 5)."""
     ga: GA = GA()
     """The genetic algorithm."""
-    generations: int = Field(300, ge=1)
+    generations: int = Field(300, ge=1, le=MAX_GENERATIONS)
     """Generations to run."""
-    seed: int = Field(0, ge=0)
+    seed: int = Field(0, ge=0, le=MAX_SEED)
     """The evolutionary seed: determines the whole run (SPEC 7)."""
-    epochs: int = Field(4, ge=1)
+    epochs: int = Field(4, ge=1, le=MAX_EPOCHS)
     """Epochs per individual per generation (SPEC 5)."""
-    validation_epochs: int = Field(200, ge=1)
+    validation_epochs: int = Field(200, ge=1, le=MAX_VALIDATION_EPOCHS)
     """Size of the fixed validation set (SPEC 8)."""
-    validate_every: int = Field(25, ge=1)
+    validate_every: int = Field(25, ge=1, le=MAX_GENERATIONS)
     """Validate the generation-best every this many generations, and at the last (SPEC 8)."""
-    checkpoint_every_generations: int = Field(50, ge=1)
+    checkpoint_every_generations: int = Field(50, ge=1, le=MAX_GENERATIONS)
     """Write a checkpoint at least this often (generations)."""
-    checkpoint_every_seconds: float = Field(60.0, gt=0)
-    """... and at least this often (seconds of wall time)."""
+    checkpoint_every_seconds: float = Field(60.0, gt=0, allow_inf_nan=True)
+    """... and at least this often (seconds of wall time); ``"never"`` (or ``inf``): by generations only."""
+
+    @field_validator("checkpoint_every_seconds", mode="before")
+    @classmethod
+    def _never(cls, v: Any) -> Any:
+        if v == "never":
+            return math.inf
+        if isinstance(v, float) and math.isnan(v):
+            raise ValueError('a number of seconds or "never", not nan')
+        return v
+
+    @field_serializer("checkpoint_every_seconds", when_used="json")
+    def _write_never(self, v: float) -> float | str:
+        return "never" if math.isinf(v) else v
+
+    @model_validator(mode="after")
+    def _check_work(self) -> Experiment:
+        sc = self.scenario
+        work = self.ga.population * self.epochs * sc.team_size * sc.energy_steps
+        if work > MAX_AGENT_STEPS_PER_GENERATION:
+            raise ValueError(
+                f"a generation could take {work:.3g} agent-steps (population x epochs x team x energy_steps); "
+                f"the limit is {MAX_AGENT_STEPS_PER_GENERATION:.0e}"
+            )
+        check_work(sc, self.validation_epochs, "validation_epochs")
+        return self
+
+    def memory_bytes(self, *, evaluation_epochs: int = 0) -> int:
+        """An upper estimate of the memory an evolution (or an evaluation on that many epochs) needs."""
+        sc = self.scenario
+        M = sc.team_size
+        per_epoch = 8 * (3 + 4 * M) * 4 + 32 * M  # start draws and their copies, per-episode results
+        genomes = 4 * self.ga.population * self.genome_length * 8  # population, offspring, draws
+        generation = self.ga.population * self.epochs * 32 * M + 4096 * per_epoch
+        epochs = max(self.validation_epochs, evaluation_epochs)
+        return genomes + generation + epochs * per_epoch
 
     @property
     def genome_length(self) -> int:
@@ -255,3 +320,39 @@ class Experiment(Frozen):
         from mav.shared.network import genome_length
 
         return genome_length(self.architecture, self.scenario.n_inputs)
+
+
+def check_work(scenario: Scenario, epochs: int, what: str = "epochs") -> None:
+    """Raise ValueError when ``epochs`` epochs of ``scenario`` could take more agent-steps than the limit."""
+    work = epochs * scenario.team_size * scenario.energy_steps
+    if work > MAX_AGENT_STEPS_PER_GENERATION:
+        raise ValueError(f"{what} {epochs} could take {work:.3g} agent-steps (x team x energy_steps); "
+                         f"the limit is {MAX_AGENT_STEPS_PER_GENERATION:.0e}")
+
+
+def available_memory_bytes() -> int | None:
+    """Memory this machine can still give (``MemAvailable``), or None when unknown."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        import os
+
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def check_memory(experiment: Experiment, *, evaluation_epochs: int = 0) -> None:
+    """Raise a one-line MavError when the request needs more memory than the machine has."""
+    from mav.shared.errors import MavError
+
+    need = experiment.memory_bytes(evaluation_epochs=evaluation_epochs)
+    have = available_memory_bytes()
+    if have is not None and need > have:
+        raise MavError(f"this would need about {need / 2**30:.1f} GiB of memory; "
+                       f"{have / 2**30:.1f} GiB is available (fewer individuals, genes or epochs)")

@@ -16,9 +16,9 @@ import numpy as np
 from pydantic import Field, ValidationError, model_validator
 
 from mav import __version__
-from mav.shared.files import atomic_write_text  # noqa: F401  (re-exported for callers)
 from mav.shared.config import Experiment, Frozen
 from mav.shared.errors import MavError, read_user_file
+from mav.shared.files import atomic_write_text  # noqa: F401  (re-exported for callers)
 
 FORMAT = "mav-individual"
 VERSION = 1
@@ -66,6 +66,10 @@ class Individual(Frozen):
 
     @model_validator(mode="after")
     def _check_genome(self) -> Individual:
+        number = self.experiment.architecture.number
+        if self.architecture_number is not None and self.architecture_number != number:
+            raise ValueError(f"architecture_number {self.architecture_number} contradicts the experiment's "
+                             f"factors ({self.experiment.architecture.describe()})")
         need = self.experiment.genome_length
         if len(self.genome) != need:
             raise ValueError(
@@ -113,13 +117,15 @@ def parse_individual(text: str, source: str = "<string>") -> Individual:
         data = json.loads(text)
     except json.JSONDecodeError as e:
         raise MavError(f"{source}: not valid JSON ({e.msg} at line {e.lineno} column {e.colno})") from None
+    except RecursionError:
+        raise MavError(f"{source}: nested too deeply to be a mav individual file") from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise MavError(f"{source}: not a mav individual file (no \"format\": \"{FORMAT}\")")
     if data.get("version") != VERSION:
         raise MavError(f"{source}: individual file version {data.get('version')!r} is not supported "
                        f"(this mav reads version {VERSION})")
-    try:
-        return Individual.model_validate(data)
+    try:  # strict: "1.5" is not a gene, true is not a count; JSON's NaN/Infinity are errors
+        return Individual.model_validate_json(text, strict=True)
     except ValidationError as e:
         raise MavError(f"{source}: {_one_line(e)}") from None
 
