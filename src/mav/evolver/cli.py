@@ -5,13 +5,14 @@ from __future__ import annotations
 import json
 import sys
 import time
-from enum import Enum
+from enum import Enum, StrEnum
 from pathlib import Path
 from typing import Annotated
 
 import typer
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+from rich.table import Column
 
 from mav.evolver.experiment_options import build_experiment, read_config_file
 from mav.evolver.run import (
@@ -42,7 +43,7 @@ def set_threads(threads: int | None) -> None:
     numba.set_num_threads(threads)
 
 
-class ScenarioChoice(str, Enum):
+class ScenarioChoice(StrEnum):
     """The scenarios of SPEC 6."""
 
     static = "static"
@@ -50,7 +51,7 @@ class ScenarioChoice(str, Enum):
     team = "team"
 
 
-class InputChoice(str, Enum):
+class InputChoice(StrEnum):
     """Sensor encodings of SPEC 3."""
 
     discrete = "discrete"
@@ -83,9 +84,6 @@ def evolve_command(
     input: Annotated[InputChoice | None, typer.Option("--input", help="Factor: sensor encoding (SPEC 3).", rich_help_panel=ARCH)] = None,
     scenario: Annotated[ScenarioChoice | None, typer.Option(help="The task (SPEC 6); default static.", rich_help_panel=SCEN)] = None,
     target_speed: Annotated[float | None, typer.Option(metavar="FRACTION", help="Evasive only: target speed as a fraction of the MAV's (0.2).", rich_help_panel=SCEN)] = None,
-    generations: Annotated[int | None, typer.Option(metavar="N", help="Generations to run (default 300).", rich_help_panel=RUN)] = None,
-    seed: Annotated[int | None, typer.Option(metavar="S", help="Evolutionary seed (default 0).", rich_help_panel=RUN)] = None,
-    epochs: Annotated[int | None, typer.Option(metavar="N", help="Epochs per individual per generation (default 4).", rich_help_panel=RUN)] = None,
     population: Annotated[int | None, typer.Option(metavar="N", help="GA population (default 30).", rich_help_panel=GA_PANEL)] = None,
     parents: Annotated[int | None, typer.Option(metavar="N", help="GA parents (default 5).", rich_help_panel=GA_PANEL)] = None,
     offspring: Annotated[int | None, typer.Option(metavar="N", help="Offspring per parent (default 5).", rich_help_panel=GA_PANEL)] = None,
@@ -93,6 +91,9 @@ def evolve_command(
     mutation_probability: Annotated[float | None, typer.Option(metavar="P", help="Per-gene mutation chance (0.1).", rich_help_panel=GA_PANEL)] = None,
     mutation_range: Annotated[float | None, typer.Option(metavar="X", help="Mutation half-width (0.05).", rich_help_panel=GA_PANEL)] = None,
     init_range: Annotated[float | None, typer.Option(metavar="X", help="Initial gene half-width (10).", rich_help_panel=GA_PANEL)] = None,
+    generations: Annotated[int | None, typer.Option(metavar="N", help="Generations to run (default 300).", rich_help_panel=RUN)] = None,
+    seed: Annotated[int | None, typer.Option(metavar="S", help="Evolutionary seed (default 0).", rich_help_panel=RUN)] = None,
+    epochs: Annotated[int | None, typer.Option(metavar="N", help="Epochs per individual per generation (default 4).", rich_help_panel=RUN)] = None,
     validation_epochs: Annotated[int | None, typer.Option(metavar="N", help="Validation set size (200).", rich_help_panel=RUN)] = None,
     validate_every: Annotated[int | None, typer.Option(metavar="N", help="Validate every N generations (25).", rich_help_panel=RUN)] = None,
     checkpoint_every: Annotated[int | None, typer.Option(metavar="N", help="Checkpoint every N generations (50).", rich_help_panel=RUN)] = None,
@@ -102,7 +103,7 @@ def evolve_command(
     resume: Annotated[Path | None, typer.Option(metavar="DIR", help="Continue the run in this directory.", rich_help_panel=RUN)] = None,
     threads: Annotated[int | None, typer.Option(metavar="N", help="Kernel threads (default: all cores).", rich_help_panel=RUN)] = None,
     rrd: Annotated[Path | None, typer.Option(metavar="FILE.rrd", help="Also log fitness curves to this Rerun .rrd file.", rich_help_panel=OUTPUT)] = None,
-    quiet: Annotated[bool, typer.Option(help="No progress bar or progress lines.", rich_help_panel=OUTPUT)] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar or progress lines.", rich_help_panel=OUTPUT)] = False,
 ) -> None:
     """Evolve controllers (SPEC 7) and save the champion as a self-describing JSON file."""
     set_threads(threads)
@@ -209,10 +210,10 @@ def _progress_bar(total: int, quiet: bool, bar_console: Console | None = None) -
     return Progress(
         TextColumn("gen {task.completed}/{task.total}"),
         BarColumn(bar_width=16),
-        TimeRemainingColumn(),
+        TimeRemainingColumn(table_column=Column(min_width=7, no_wrap=True)),
         TextColumn("best {task.fields[best]} ({task.fields[succ]} hits)"),
-        TextColumn("champion {task.fields[champ]}"),
-        TextColumn("{task.fields[rate]}"),
+        TextColumn("champion {task.fields[champ]}", table_column=Column(no_wrap=True)),
+        TextColumn("{task.fields[rate]}", table_column=Column(no_wrap=True, overflow="ellipsis")),
         console=bar_console or console, disable=quiet, refresh_per_second=4,
     )
 
@@ -250,21 +251,31 @@ def _report(result, exp, secs: float, flag: StopFlag) -> None:
 
 
 def evaluate_command(
-    file: Annotated[Path, typer.Argument(help="An individual file (champion.json) or a run directory.")],
-    epochs: Annotated[int | None, typer.Option(help="Fresh epochs to test on (default: the run's validation set).")] = None,
-    seed: Annotated[int | None, typer.Option(help="Seed of the fresh epochs (default 0).")] = None,
+    file: Annotated[Path, typer.Argument(metavar="FILE", help="An individual file (champion.json) or a run directory.")],
+    epochs: Annotated[int | None, typer.Option(metavar="N", help="Fresh epochs to test on (default: the run's validation set).")] = None,
+    seed: Annotated[int | None, typer.Option(metavar="S", help="Seed of the fresh epochs (default 0).")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
-    threads: Annotated[int | None, typer.Option(help="Kernel threads (default: all cores).")] = None,
+    threads: Annotated[int | None, typer.Option(metavar="N", help="Kernel threads (default: all cores).")] = None,
 ) -> None:
     """Success rate with its 95% Wilson interval, mean fitness and how the epochs ended."""
     from mav.shared.evaluate import evaluate_individual
     from mav.shared.individual import load_individual
 
     set_threads(threads)
-    if epochs is not None and epochs < 1:
-        raise MavError("--epochs must be at least 1")
+    if epochs is not None and not 1 <= epochs <= MAX_VALIDATION_EPOCHS:
+        raise MavError(f"--epochs must be between 1 and {MAX_VALIDATION_EPOCHS:,}")
+    if seed is not None and seed < 0:
+        raise MavError("--seed must be 0 or more")
     path = file / CHAMPION if file.is_dir() else file
+    if file.is_dir() and not path.is_file():
+        raise MavError(f"{file}: neither an individual file nor a run directory (no {CHAMPION} in it)")
     ind = load_individual(path)
+    if epochs is not None:
+        try:
+            check_work(ind.experiment.scenario, epochs, "--epochs")
+        except ValueError as e:
+            raise MavError(str(e)) from None
+        check_memory(ind.experiment, evaluation_epochs=epochs)
     ev = evaluate_individual(ind, epochs=epochs, seed=seed)
     d = ev.to_dict()
     d["file"] = str(path)
@@ -285,18 +296,24 @@ def evaluate_command(
     out_console.print(f"mean fitness: {ev.mean_fitness:.2f}")
     unit = "MAV endings" if ev.scenario == "team" else "endings"
     out_console.print(f"{unit}: " + ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in ev.endings.items()))
+    if ev.scenario == "team":
+        out_console.print(f"  (one per MAV: {ind.experiment.scenario.team_size} x {ev.epochs} epochs; "
+                          "still flying = teammates still flying when the epoch ended)")
 
 
 def bench_command(
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
-    generations: Annotated[int, typer.Option(help="Generations per measurement.")] = 200,
-    scenarios: Annotated[str, typer.Option(help="Comma-separated scenarios to measure.")] = "static,evasive,team",
+    generations: Annotated[int, typer.Option(metavar="N", help="Generations per measurement (200: about 3 minutes in all).")] = 200,
+    scenarios: Annotated[str, typer.Option(metavar="LIST", help="Comma-separated scenarios to measure: static, evasive, team.")] = "static,evasive,team",
 ) -> None:
-    """Kernel agent-steps per second (random and evolved controllers, 1 thread and all cores)."""
+    """Kernel agent-steps per second (random and evolved controllers, 1 thread and all cores).
+
+    Prints a line per measurement as it goes; the default takes about 3 minutes on 2 cores.
+    """
     from mav.evolver.bench import run_bench
 
-    if generations < 1:
-        raise MavError("--generations must be at least 1")
+    if not 1 <= generations <= 100_000:
+        raise MavError("--generations must be between 1 and 100,000")
     kinds = [s.strip() for s in scenarios.split(",") if s.strip()]
     for k in kinds:
         if k not in ("static", "evasive", "team"):
