@@ -76,14 +76,16 @@ def test_drawn_path_is_the_flight_up_to_the_step_forwards_and_backwards(server, 
     in which steps are shown."""
     import numpy as np
 
-    from mav.viewer.scene import to_scene
+    from mav.viewer.scene import MAV_COLORS, to_scene
 
     app = ViewerApp(server, open_source(static_file), epochs=1)
     ep, sc = app.epoch, app.scene
     for t in (0, 7, ep.length, 45, 44, 40, 1, 60, ep.length // 2):
         app.step_slider.value = t
-        segs = [h.points for h in sc._chunks[0] if h.visible] + [sc._tails[0].points]
-        pts = np.concatenate([s.reshape(-1, 2, 3) for s in segs])
+        nodes = [h for h in sc._chunks[0] if h.visible] + [sc._tails[0]]
+        pts = np.concatenate([h.points.reshape(-1, 2, 3) for h in nodes])
+        cols = np.concatenate([np.broadcast_to(np.asarray(h.colors), h.points.shape) for h in nodes])
+        pts = pts[np.all(cols[:, 0] == MAV_COLORS[0], axis=1)]  # the path itself, not its altitude cues
         if t > 0:  # a tail that starts at t is one zero-length segment: nothing drawn
             pts = pts[np.linalg.norm(pts[:, 1] - pts[:, 0], axis=1) > 0]
         expected = to_scene(ep.pos_world[0, : t + 1])
@@ -107,3 +109,67 @@ def test_reload_finds_generations_saved_since_the_start(server, run_dir):
     assert "generation 50" in app.individual_dd.options
     app.individual_dd.value = "generation 50"
     assert app.replay.label == "generation 50"
+
+
+def test_path_pieces_carry_a_floor_shadow_and_drop_lines(server, static_file):
+    """The altitude cue: each drawn piece of path has its shadow at y = 0 and a vertical drop line
+    from the path to the floor; the aircraft's own drop line moves with it."""
+    import numpy as np
+
+    from mav.viewer.scene import SHADOW_COLOR, to_scene
+
+    app = ViewerApp(server, open_source(static_file), epochs=1)
+    t = app.epoch.length // 2
+    app.step_slider.value = t
+    tail = app.scene._tails[0]
+    pts, cols = tail.points, np.broadcast_to(np.asarray(tail.colors), tail.points.shape)
+    shadow = pts[np.all(cols[:, 0] == SHADOW_COLOR, axis=1)]
+    assert len(shadow) and np.allclose(shadow[..., 1], 0.0)
+    p = to_scene(app.epoch.pos_world[0, t])
+    drop = pts[-1]
+    np.testing.assert_allclose(drop[0], p, atol=1e-5)
+    np.testing.assert_allclose(drop[1], [p[0], 0.0, p[2]], atol=1e-5)
+
+
+def test_charts_have_steps_on_x_and_a_marker_at_the_current_step(server, static_file):
+    """uPlot's x is Unix time by default: the charts turn that off; a 'now' series marks the step."""
+    import numpy as np
+
+    app = ViewerApp(server, open_source(static_file), epochs=1)
+    for plot in (app.dist_plot, app.out_plot):
+        assert plot.scales["x"]["time"] is False
+        assert plot.axes[0]["label"] == "step"
+    t = app.epoch.length // 3
+    app.step_slider.value = t
+    for plot in (app.dist_plot, app.out_plot):
+        assert plot.series[-1]["label"] == "now"
+        marker = plot.data[-1]
+        assert np.flatnonzero(np.isfinite(marker)).tolist() == [t]
+        np.testing.assert_array_equal(plot.data[0], np.arange(app.epoch.n_steps))
+
+
+def test_overview_camera_frames_the_flights_not_the_whole_box(server, static_file):
+    """The overview looks at the centre of the epochs' paths, from a distance set by their extent."""
+    import numpy as np
+
+    from mav.viewer.app import flight_bounds, overview_camera
+    from mav.viewer.scene import SCENE_PER_GU
+
+    app = ViewerApp(server, open_source(static_file), epochs=2)
+    sc = app.replay.experiment.scenario
+    lo, hi = flight_bounds(sc, app.replay.epochs)
+    pos, look = overview_camera(sc, app.replay.epochs)
+    np.testing.assert_allclose(look, (lo + hi) / 2 * SCENE_PER_GU)
+    box_pos, _ = overview_camera(sc)
+    flight_extent = np.linalg.norm(hi - lo)
+    box_extent = np.linalg.norm(np.array([sc.world.size_x_gu, sc.world.size_y_gu, sc.world.size_z_gu]))
+    ratio = np.linalg.norm(pos - look) / np.linalg.norm(box_pos - overview_camera(sc)[1])
+    assert ratio == pytest.approx(max(flight_extent, 0) / box_extent, rel=0.05)
+    assert tuple(server.initial_camera.look_at) == pytest.approx(tuple(look))
+
+
+def test_legend_explains_the_markers(server, team_file):
+    app = ViewerApp(server, open_source(team_file), epochs=1)
+    text = app.legend.content
+    for words in ("start", "target", "damaged", "shadow", "drop lines", "one colour per MAV"):
+        assert words in text

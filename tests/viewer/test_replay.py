@@ -68,7 +68,7 @@ def test_epoch_arrays_are_consistent_with_the_kernel_result(team_file):
             s = int(ep.end_step[m])
             # after its end a MAV does not move, and the last row is where it ended
             assert np.ptp(ep.pos_world[m, s:], axis=0).max() < 1e-9
-            assert ep.status(m, T) == ("flying" if ep.ending[m] == K.FLYING else ep.ending_name(m))
+            assert ep.status(m, T) == ("flying" if ep.ending[m] == K.FLYING else ep.ending_words(m))
             if s > 0:
                 assert ep.status(m, s - 1) == "flying"
             # flying MAVs move by exactly the speed per step
@@ -153,3 +153,12 @@ def test_viewer_never_imports_the_evolver():
                 assert not name.startswith(("mav.evolver", "mav.cli")), f"{path.name} imports {name}"
                 if name.startswith("mav."):
                     assert name.startswith(("mav.shared", "mav.viewer")), f"{path.name} imports {name}"
+
+
+def test_status_values_are_words_a_reader_understands():
+    from mav.viewer.replay import ENDING_WORDS
+
+    assert ENDING_WORDS == {"still_flying": "flying", "success": "hit the target",
+                            "fired_away": "fired away from the target", "left_box": "left the box",
+                            "out_of_energy": "out of energy"}
+    assert set(ENDING_WORDS) == set(K.ENDING_NAMES)

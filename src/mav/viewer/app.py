@@ -14,8 +14,10 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import html
 import io
 import logging
+import re
 import signal
 import socket
 import sys
@@ -30,26 +32,86 @@ import viser.uplot as uplot
 
 from mav.shared import kernel as K
 from mav.shared.errors import MavError
-from mav.viewer.replay import Replay, Source, choose_starts, open_source
-from mav.viewer.scene import AIRCRAFT_LENGTH_GU, MAV_COLORS, SCENE_PER_GU, ReplayScene, to_scene
+from mav.viewer.replay import EpochReplay, Replay, Source, choose_starts, open_source
+from mav.viewer.scene import (
+    AIRCRAFT_LENGTH_GU,
+    BOX_COLOR,
+    DEFAULT_SCALE,
+    MAV_COLORS,
+    SCENE_PER_GU,
+    SHADOW_COLOR,
+    START_COLOR,
+    TARGET_ALERT_COLOR,
+    TARGET_COLOR,
+    ReplayScene,
+    to_scene,
+)
 
 FPS = 30.0
 """Playback updates per second."""
 SPEEDS = (10, 25, 50, 100, 200, 400, 800, 1600)
 """Offered playback speeds, steps per second."""
+PLOT_EVERY_S = 0.2
+"""While playing, the charts' current-step marker moves at most this often (each move resends the data)."""
+CAMERA_FOV_RAD = 75.0 * np.pi / 180.0
+"""viser's default vertical field of view."""
 _FREE, _OVERVIEW = "free", "overview"
+_MD_SPECIAL = re.compile(r"([\\`*_{}\[\]()#+\-.!|~>])")
+
+
+def md_text(text: str) -> str:
+    """``text`` safe to put in viser Markdown: HTML-escaped (viser renders raw HTML unsanitised)
+    and with Markdown's punctuation backslash-escaped, so a file name shows as itself."""
+    return _MD_SPECIAL.sub(r"\\\1", html.escape(str(text), quote=True))
 
 
 def _rgb_css(rgb: tuple[int, int, int]) -> str:
     return f"rgb({rgb[0]}, {rgb[1]}, {rgb[2]})"
 
 
-def overview_camera(scenario) -> tuple[np.ndarray, np.ndarray]:
-    """(position, look_at) in scene units of a camera that sees the whole box from above a corner."""
+def flight_bounds(scenario, epochs: list[EpochReplay] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) corners in GU of what an overview must show: every MAV's path, the target's and
+    the floor under them; the whole box when no epochs are given."""
     w = scenario.world
-    centre = np.array([w.size_x_gu / 2, 0.3 * w.size_y_gu, w.size_z_gu / 2])
-    pos = centre + np.array([-1.0 * w.size_x_gu, 1.3 * w.size_y_gu + 300.0, -0.6 * w.size_z_gu])
-    return pos * SCENE_PER_GU, centre * SCENE_PER_GU
+    if not epochs:
+        return np.zeros(3), np.array([w.size_x_gu, w.size_y_gu, w.size_z_gu])
+    pts = [ep.pos_world.reshape(-1, 3) for ep in epochs] + [ep.target_pos_world for ep in epochs]
+    pts = np.concatenate(pts)
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    if not len(pts):
+        return flight_bounds(scenario)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    lo[1] = min(lo[1], 0.0)  # the floor (and the drop lines to it) belong in the picture
+    r = scenario.target_radius_gu
+    return lo - r, hi + r
+
+
+def overview_camera(scenario, epochs: list[EpochReplay] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(position, look_at) in scene units of a camera above a corner that frames the flights of
+    ``epochs`` (their paths' bounds; the whole box without epochs), looking at their centre."""
+    lo, hi = flight_bounds(scenario, epochs)
+    centre = (lo + hi) / 2
+    radius = max(0.5 * float(np.linalg.norm(hi - lo)), 8.0 * AIRCRAFT_LENGTH_GU)
+    direction = np.array([-0.55, 0.6, -0.58])
+    direction /= np.linalg.norm(direction)
+    # the bounding sphere fits the vertical field of view; the GUI panel takes part of the width
+    distance = 1.15 * radius / np.sin(CAMERA_FOV_RAD / 2)
+    return (centre + distance * direction) * SCENE_PER_GU, centre * SCENE_PER_GU
+
+
+def legend_text(scenario) -> str:
+    """Markdown: what the colours and markers of the scene mean."""
+    def sw(rgb, mark="■"):
+        return f'<span style="color:{_rgb_css(rgb)}">{mark}</span>'
+
+    alert = {"evasive": "detected the MAV", "team": "damaged"}.get(scenario.kind)
+    lines = [f"{sw(MAV_COLORS[0], '✈')} aircraft (drawn larger than life) and its path so far"
+             + (", one colour per MAV" if scenario.team_size > 1 else ""),
+             f"{sw(START_COLOR, '●')} start", f"{sw(TARGET_COLOR, '●')} target"
+             + (f", {sw(TARGET_ALERT_COLOR, '●')} once it has {alert}" if alert else ""),
+             f"{sw(SHADOW_COLOR, '┆')} height: shadow on the floor, drop lines to it",
+             f"{sw(BOX_COLOR, '□')} the world box; grid cells 50 GU"]
+    return "**Legend**  \n" + "  \n".join(lines)
 
 
 def build_replay(source: Source, label: str | None = None, *, epochs: int | None = None,
@@ -64,7 +126,7 @@ class ViewerApp:
     """The GUI and playback of one viser server showing a Source's replays."""
 
     def __init__(self, server: viser.ViserServer, source: Source, *, epochs: int | None = None,
-                 seed: int | None = None, speed: int = 200, mav_scale: float = 12.0,
+                 seed: int | None = None, speed: int = 200, mav_scale: float = DEFAULT_SCALE,
                  replay: Replay | None = None) -> None:
         self.server = server
         self.source = source
@@ -79,7 +141,8 @@ class ViewerApp:
         self.replay = self._replay_for(source.default)
         exp = self.replay.experiment
         self.scene = ReplayScene(server.scene, exp.scenario, mav_scale=mav_scale)
-        cam_pos, cam_look = overview_camera(exp.scenario)
+        self._plot_time = 0.0
+        cam_pos, cam_look = overview_camera(exp.scenario, self.replay.epochs)
         ic = server.initial_camera
         ic.position, ic.look_at = tuple(cam_pos), tuple(cam_look)
         self._build_gui(speed, mav_scale)
@@ -116,10 +179,15 @@ class ViewerApp:
         self.scale_slider = gui.add_slider("Aircraft scale", min=1.0, max=30.0, step=1.0,
                                            initial_value=float(mav_scale))
         self.panel = gui.add_markdown("")
+        # x is the step, not Unix time (uPlot's default); a marker shows the current step
         self.dist_plot = gui.add_uplot(*self._dist_plot_data(), title="distance to target (GU)",
-                                       aspect=1.6)
-        self.out_plot = gui.add_uplot(*self._out_plot_data(0), title="MAV 1: outputs",
-                                      aspect=1.6, scales={"y": {"auto": False, "range": (-1.05, 1.05)}})
+                                       aspect=1.6, scales={"x": {"time": False}, "y": {"auto": True}},
+                                       axes=({"label": "step"}, {"label": "GU"}))
+        self.out_plot = gui.add_uplot(*self._out_plot_data(0), title="MAV 1: outputs", aspect=1.6,
+                                      scales={"x": {"time": False},
+                                              "y": {"auto": False, "range": (-1.05, 1.05)}},
+                                      axes=({"label": "step"}, {}))
+        self.legend = gui.add_markdown(legend_text(self.replay.experiment.scenario))
 
         self.individual_dd.on_update(lambda _: self._select_individual(self.individual_dd.value))
         self.epoch_dd.on_update(lambda _: self._select_epoch(self._epoch_options().index(self.epoch_dd.value)))
@@ -132,34 +200,56 @@ class ViewerApp:
     def _epoch_options(self) -> list[str]:
         out = []
         for ep in self.replay.epochs:
-            how = f" ({ep.ending_name(0)})" if ep.n_mavs == 1 and ep.outcome != K.SUCCESS else ""
-            out.append(f"{ep.index + 1}: {ep.outcome_name}{how} after {ep.length} steps")
+            how = f" ({ep.ending_words(0)})" if ep.n_mavs == 1 and ep.outcome != K.SUCCESS else ""
+            out.append(f"{ep.index + 1}: {ep.outcome_words}{how} after {ep.length} steps")
         return out
 
     def _camera_options(self) -> list[str]:
         M = self.replay.experiment.scenario.team_size
         return [_FREE, _OVERVIEW] + [f"follow MAV {m + 1}" for m in range(M)]
 
+    def _step_marker(self, values: np.ndarray) -> np.ndarray:
+        """A series that is NaN (not drawn) except at the current step, where it equals ``values``."""
+        marker = np.full(values.shape[0], np.nan)
+        t = min(max(self.scene.step, 0), values.shape[0] - 1)
+        marker[t] = values[t]
+        return marker
+
+    @staticmethod
+    def _marker_series() -> uplot.Series:
+        return uplot.Series(label="now", stroke="rgb(0, 0, 0)", width=0,
+                            points={"show": True, "size": 9, "stroke": "rgb(0, 0, 0)", "fill": "rgb(255, 255, 255)"})
+
     def _dist_plot_data(self):
         ep = self.scene.epoch if self.scene.epoch is not None else self.replay.epochs[0]
         x = np.arange(ep.n_steps, dtype=np.float64)
-        data = (x, *[ep.dist_gu[m] for m in range(ep.n_mavs)])
+        data = (x, *[ep.dist_gu[m] for m in range(ep.n_mavs)], self._step_marker(ep.dist_gu[0]))
         series = (uplot.Series(label="step"),) + tuple(
             uplot.Series(label=f"MAV {m + 1}", stroke=_rgb_css(MAV_COLORS[m % len(MAV_COLORS)]), width=1.5)
-            for m in range(ep.n_mavs))
+            for m in range(ep.n_mavs)) + (self._marker_series(),)
         return data, series
 
     def _out_plot_data(self, m: int):
+        from mav.viewer.rrd import series_color  # one palette for the outputs in both viewers
+
         ep = self.scene.epoch if self.scene.epoch is not None else self.replay.epochs[0]
         n_in = len(self.replay.input_names)
         x = np.arange(ep.n_steps, dtype=np.float64)
         names = self.replay.output_names
-        colors = ((40, 110, 230), (230, 120, 20), (30, 160, 70), (200, 40, 60))
-        data = (x, *[ep.net[m, :, n_in + k] for k in range(len(names))])
+        data = (x, *[ep.net[m, :, n_in + k] for k in range(len(names))], self._step_marker(ep.net[m, :, n_in]))
         series = (uplot.Series(label="step"),) + tuple(
-            uplot.Series(label=n, stroke=_rgb_css(colors[k % len(colors)]), width=1.2)
-            for k, n in enumerate(names))
+            uplot.Series(label=n, stroke=_rgb_css(series_color(k)), width=1.2)
+            for k, n in enumerate(names)) + (self._marker_series(),)
         return data, series
+
+    def _move_markers(self, *, force: bool = False) -> None:
+        """Move the charts' current-step markers (at most every PLOT_EVERY_S while playing)."""
+        now = time.monotonic()
+        if not force and self.playing and now - self._plot_time < PLOT_EVERY_S:
+            return
+        self._plot_time = now
+        self.dist_plot.data, self.dist_plot.series = self._dist_plot_data()
+        self._update_out_plot()
 
     def _followed(self) -> int | None:
         v = self.camera_dd.value
@@ -192,10 +282,8 @@ class ViewerApp:
             ep = self.replay.epochs[e]
             self.scene.set_epoch(ep)
             self.step_slider.max = max(1, ep.length)
-            self.dist_plot.data, self.dist_plot.series = self._dist_plot_data()
-            self._update_out_plot()
-            self.title.content = (f"**{self.source.path.name}**: {self.replay.label}  \n"
-                                  f"{self.replay.summary()}")
+            self.title.content = (f"**{md_text(self.source.path.name)}**: {md_text(self.replay.label)}  \n"
+                                  f"{md_text(self.replay.summary())}")
             if int(self.step_slider.value) != 0:
                 self.step_slider.value = 0  # runs show_step(0)
             else:
@@ -228,7 +316,7 @@ class ViewerApp:
         with self._lock:
             self._update_out_plot()
             if self.camera_dd.value == _OVERVIEW:
-                pos, look = overview_camera(self.replay.experiment.scenario)
+                pos, look = overview_camera(self.replay.experiment.scenario, self.replay.epochs)
                 for client in self.server.get_clients().values():
                     with client.atomic():
                         client.camera.position = tuple(pos)
@@ -255,6 +343,7 @@ class ViewerApp:
         with self._lock:
             self.scene.set_step(t)
             self.panel.content = self.panel_text()
+            self._move_markers(force=not self.playing or t >= self.scene.epoch.length)
             self._follow()
 
     def panel_text(self) -> str:
@@ -277,10 +366,10 @@ class ViewerApp:
         table = head + "".join(f"| {a} | " + " | ".join(v) + " |\n" for a, v in rows)
         state = {"evasive": "detected", "team": "damaged"}.get(self.replay.experiment.scenario.kind)
         tgt = f", target {state}: {'yes' if ep.target_state[t] else 'no'}" if state else ""
-        endings = ", ".join(f"MAV {m + 1} {ep.ending_name(m)} at step {ep.end_step[m]}"
+        endings = ", ".join(f"MAV {m + 1} {ep.ending_words(m)} at step {ep.end_step[m]}"
                             if ep.ending[m] != K.FLYING else f"MAV {m + 1} still flying" for m in range(M))
         return (f"**Step {t} / {ep.length}**{tgt}\n\n{table}\n"
-                f"Epoch {ep.index + 1} ended: **{ep.outcome_name}** ({endings})")
+                f"Epoch {ep.index + 1} ended: **{ep.outcome_words}** ({endings})")
 
     # --- playback ---
     def tick(self, dt: float) -> None:
@@ -343,7 +432,7 @@ def find_port(host: str, port: int, *, tries: int = 100) -> int:
 
 
 def serve(source: Source, *, host: str = "127.0.0.1", port: int = 8080, open_browser: bool = True,
-          epochs: int | None = None, seed: int | None = None, speed: int = 200, mav_scale: float = 12.0,
+          epochs: int | None = None, seed: int | None = None, speed: int = 200, mav_scale: float = DEFAULT_SCALE,
           echo: Callable[[str], None] = print) -> None:
     """Run the viewer until Ctrl-C or SIGTERM; prints the address (the next free port if busy)."""
     logging.getLogger("websockets.server").addFilter(_NoHandshakeNoise())

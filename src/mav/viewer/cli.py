@@ -15,6 +15,7 @@ import typer
 
 from mav.shared.errors import MavError
 from mav.viewer.replay import Replay, Source, choose_starts, generation_label, open_source
+from mav.viewer.scene import DEFAULT_SCALE
 
 FileArg = Annotated[Path, typer.Argument(
     help="An individual file (champion.json) or a run directory (its champion and bests/).")]
@@ -43,6 +44,31 @@ def _replay(src: Source, epochs: int | None, seed: int | None) -> Replay:
     return Replay.build(ind, choose_starts(ind.experiment, epochs=epochs, seed=seed), label=src.default)
 
 
+RUN_FILES = ("config.json", "history.csv", "checkpoint.json", "champion.json")
+"""Files that make a folder a run directory (any one of them)."""
+
+
+def _is_run_dir(folder: Path) -> bool:
+    return folder.is_dir() and any((folder / name).is_file() for name in RUN_FILES)
+
+
+def check_output(out: Path, src: Source, option: str) -> None:
+    """Refuse an output that is one of the replayed files, the source itself, or lies inside a run
+    directory (its own files or bests/): an export must never replace what it replays (issue 9.6)."""
+    target = out.resolve()
+    inputs = {src.path.resolve(), *(p.resolve() for p in src.choices.values())}
+    if target in inputs:
+        raise MavError(f"{option} {out}: that is the file being replayed; write the replay elsewhere")
+    folders = [target.parent] + ([target.parent.parent] if target.parent.name == "bests" else [])
+    if src.is_run:
+        run = src.path.resolve()
+        if target == run or run in target.parents:
+            raise MavError(f"{option} {out}: inside the run directory {src.path}; write the replay elsewhere")
+    for folder in folders:
+        if _is_run_dir(folder):
+            raise MavError(f"{option} {out}: inside the run directory {folder}; write the replay elsewhere")
+
+
 def _check_scale(scale: float) -> None:
     if not 0 < scale <= 100:
         raise MavError(f"--scale must be in (0, 100] (got {scale})")
@@ -59,7 +85,7 @@ def view_command(
     port: Annotated[int, typer.Option(help="Port; when busy, the next free one is used and printed.")] = 8080,
     browser: Annotated[bool, typer.Option("--browser/--no-browser", help="Open the page in a browser.")] = True,
     speed: Annotated[int, typer.Option(help="Playback speed, steps per second.")] = 200,
-    scale: ScaleOpt = 12.0,
+    scale: ScaleOpt = DEFAULT_SCALE,
 ) -> None:
     """Replay an individual in a browser 3D view (or write it as one HTML file)."""
     _check_scale(scale)
@@ -71,6 +97,7 @@ def view_command(
     if html is not None:
         from mav.viewer.html import write_html
 
+        check_output(html, src, "--html")
         replay = _replay(src, epochs, seed)
         t0 = time.perf_counter()
         path = write_html(replay, html, speed=float(speed), mav_scale=scale)
@@ -97,6 +124,7 @@ def record_command(
 
     _check_scale(scale)
     src = _source(file, generation)
+    check_output(out, src, "--out")
     replay = _replay(src, epochs, seed)
     t0 = time.perf_counter()
     path = write_rrd(replay, out, mav_scale=scale)

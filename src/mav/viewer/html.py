@@ -40,7 +40,7 @@ def replay_html(replay: Replay, *, speed: float = 200.0, mav_scale: float = 12.0
         server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
     try:
         exp = replay.experiment
-        pos, look = overview_camera(exp.scenario)
+        pos, look = overview_camera(exp.scenario, replay.epochs)
         server.initial_camera.position, server.initial_camera.look_at = tuple(pos), tuple(look)
         scene = ReplayScene(server.scene, exp.scenario, mav_scale=mav_scale, label=True)
         scene.set_epoch(replay.epochs[0])

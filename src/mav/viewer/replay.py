@@ -32,9 +32,16 @@ MAX_EPOCHS = 64
 """More epochs than this are refused: a team recording is about 11 MB per epoch."""
 _BATCH = 8
 """Epochs per recording kernel call (bounds the memory of the full-length recording buffers)."""
+MAX_RECORDING_BYTES = 2 * 1024**3
+"""Memory a recording kernel call may take: its buffers hold every step up to ``energy_steps``."""
 
 OUTCOME_NAMES = ("fail", "half_success", "success")
 """Names of kernel.FAIL, HALF_SUCCESS, SUCCESS."""
+OUTCOME_WORDS = {"fail": "failed", "half_success": "half success", "success": "success"}
+"""How an epoch's outcome reads in the viewers."""
+ENDING_WORDS = {"still_flying": "flying", "success": "hit the target", "fired_away": "fired away from the target",
+                "left_box": "left the box", "out_of_energy": "out of energy"}
+"""How a MAV's ending (kernel.ENDING_NAMES) reads in the viewers."""
 
 
 def input_names(exp: Experiment) -> list[str]:
@@ -139,10 +146,19 @@ class EpochReplay:
         """How MAV m's epoch ended (kernel.ENDING_NAMES)."""
         return K.ENDING_NAMES[int(self.ending[m])]
 
+    @property
+    def outcome_words(self) -> str:
+        """The outcome in words: 'success', 'half success', 'failed'."""
+        return OUTCOME_WORDS[self.outcome_name]
+
+    def ending_words(self, m: int) -> str:
+        """How MAV m's epoch ended, in words ('hit the target', 'left the box', ...)."""
+        return ENDING_WORDS[self.ending_name(m)]
+
     def status(self, m: int, t: int) -> str:
-        """MAV m at row t: 'flying', or how it ended once it has."""
+        """MAV m at row t in words: 'flying', or how it ended once it has ('hit the target', ...)."""
         return "flying" if t < self.end_step[m] or (
-            self.ending[m] == K.FLYING) else self.ending_name(m)
+            self.ending[m] == K.FLYING) else self.ending_words(m)
 
     def target_moves(self) -> bool:
         """The target's centre changes during the epoch (evasive scenario)."""
@@ -251,9 +267,10 @@ class Replay:
         if E > MAX_EPOCHS:
             raise MavError(f"{E} epochs asked, a replay holds at most {MAX_EPOCHS}")
         genome = individual.genome_array
+        batch = epochs_per_call(exp)
         results, epochs = [], []
-        for lo in range(0, E, _BATCH):
-            sub = starts.subset(slice(lo, min(E, lo + _BATCH)))
+        for lo in range(0, E, batch):
+            sub = starts.subset(slice(lo, min(E, lo + batch)))
             res, rec = simulate(genome, exp.scenario, exp.architecture, sub, record=True)
             results.append(res)
             for e in range(sub.n_epochs):
@@ -261,6 +278,31 @@ class Replay:
             del rec
         return cls(individual=individual, starts=starts, result=_concat(results, individual.experiment.scenario), epochs=epochs,
                    label=label)
+
+
+def recording_bytes_per_epoch(exp: Experiment) -> int:
+    """Bytes the recording kernel's buffers take for one epoch: every MAV's rows up to energy_steps."""
+    rows = exp.scenario.energy_steps + 1
+    n_net = len(input_names(exp)) + len(output_names(exp))
+    return 8 * rows * (exp.scenario.team_size * (K.N_REC_MAV + n_net) + K.N_REC_TARGET)
+
+
+def _size(n_bytes: float) -> str:
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if n_bytes < 1024 or unit == "PiB":
+            return f"{n_bytes:.0f} {unit}" if unit == "B" else f"{n_bytes:.1f} {unit}"
+        n_bytes /= 1024
+    return ""  # unreachable
+
+
+def epochs_per_call(exp: Experiment) -> int:
+    """Epochs per recording kernel call within MAX_RECORDING_BYTES; a MavError, before anything is
+    allocated, when even one epoch does not fit (a hand-edited ``energy_steps``)."""
+    per_epoch = recording_bytes_per_epoch(exp)
+    if per_epoch > MAX_RECORDING_BYTES:
+        raise MavError(f"energy_steps {exp.scenario.energy_steps}: recording one epoch would need "
+                       f"{_size(per_epoch)} of memory, a replay may use at most {_size(MAX_RECORDING_BYTES)}")
+    return max(1, min(_BATCH, MAX_RECORDING_BYTES // per_epoch))
 
 
 def choose_starts(exp: Experiment, *, epochs: int | None = None, seed: int | None = None) -> Starts:

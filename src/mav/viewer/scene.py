@@ -10,6 +10,10 @@ Paths grow with the step: they are cut into chunks of ``chunk_steps`` steps, eac
 node shown once the aircraft has flown past it, plus one short "tail" node re-sent per update. A
 step change therefore costs a few small messages, not the whole path (which matters in the HTML
 file, where every message is stored).
+
+Altitude cues: each chunk also carries the path's shadow on the floor (y = 0) and a drop line from
+its end down to the floor; the tail carries a drop line from the aircraft itself, so a dive through
+the floor reads as one.
 """
 
 from __future__ import annotations
@@ -30,6 +34,11 @@ TARGET_COLOR = (245, 170, 0)
 TARGET_ALERT_COLOR = (220, 20, 20)
 """Target when detected (evasive) or damaged (team)."""
 START_COLOR = (20, 170, 20)
+SHADOW_COLOR = (150, 150, 160)
+"""The path's shadow on the floor and the drop lines from the path to it (the altitude cue)."""
+DROP_LINE_COLOR = (190, 190, 200)
+DEFAULT_SCALE = 20.0
+"""Default drawing scale of the aircraft: 70 GU long, readable in the overview of a 1000 GU box."""
 SCENE_PER_GU = 0.01
 """Scene units per GU: the world box is 10 x 6 x 15 scene units. viser's defaults (camera near 0.01
 and far 1000, and ``get_render``'s fixed far plane of 1000) are made for scenes of this size."""
@@ -81,6 +90,21 @@ def box_edges(scenario: Scenario) -> np.ndarray:
 def to_scene(p_gu: np.ndarray) -> np.ndarray:
     """World positions in GU to scene units (float32)."""
     return (np.asarray(p_gu, dtype=np.float64) * SCENE_PER_GU).astype(np.float32)
+
+
+def with_altitude_cues(points: np.ndarray, color: tuple[int, int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """Segments and per-segment colours (N, 2, 3) of a path piece (scene units): the path in
+    ``color``, its shadow on the floor, and a drop line from its last point to the floor."""
+    path = segments(points)
+    shadow = path.copy()
+    shadow[..., 1] = 0.0
+    end = path[-1, 1]
+    drop = np.stack([end, end * np.array([1.0, 0.0, 1.0], dtype=np.float32)])[None]
+    segs = np.concatenate([path, shadow, drop]).astype(np.float32)
+    n = len(path)
+    cols = np.concatenate([np.tile(np.array(color, np.uint8), (n, 1)), np.tile(np.array(SHADOW_COLOR, np.uint8), (n, 1)),
+                           np.array([DROP_LINE_COLOR], np.uint8)])
+    return segs, np.repeat(cols[:, None, :], 2, axis=1)
 
 
 def segments(points: np.ndarray) -> np.ndarray:
@@ -163,8 +187,9 @@ class ReplayScene:
             path = to_scene(epoch.pos_world[m])
             chunks = []
             for i in range(epoch.length // C):
+                segs, cols = with_altitude_cues(path[i * C : (i + 1) * C + 1], color)
                 chunks.append(sc.add_line_segments(
-                    f"/epoch/path_{m}/c{i:05d}", segments(path[i * C : (i + 1) * C + 1]), color,
+                    f"/epoch/path_{m}/c{i:05d}", segs, cols,
                     thickness=2.0, thickness_units="screen", visible=False))
             self._chunks.append(chunks)
             self._tails.append(None)
@@ -209,9 +234,9 @@ class ReplayScene:
             lo = (t // C) * C
             if self._tails[m] is not None:
                 self._tails[m].remove()
+            segs, cols = with_altitude_cues(to_scene(ep.pos_world[m, lo : t + 1]), MAV_COLORS[m % len(MAV_COLORS)])
             self._tails[m] = sc.add_line_segments(
-                f"/epoch/path_{m}/tail", segments(to_scene(ep.pos_world[m, lo : t + 1])),
-                MAV_COLORS[m % len(MAV_COLORS)], thickness=2.0, thickness_units="screen")
+                f"/epoch/path_{m}/tail", segs, cols, thickness=2.0, thickness_units="screen")
         tp = to_scene(ep.target_pos_world[t])
         self._target.position = tuple(tp)
         alert = bool(ep.target_state[t])
