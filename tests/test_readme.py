@@ -97,6 +97,11 @@ def test_python_api_example(tmp_path, monkeypatch):
     code = [b for b in blocks("python")][0].replace("generations=100", "generations=4, validation_epochs=10")
     exec(compile(code, "README.md", "exec"), {})
     assert (tmp_path / "runs" / "api-demo" / "champion.json").exists()
+    first = (tmp_path / "runs" / "api-demo" / "history.csv").read_text()
+    namespace: dict = {}
+    exec(compile(code, "README.md", "exec"), namespace)  # the snippet can be re-run as it stands
+    assert (tmp_path / "runs" / "api-demo" / "history.csv").read_text() == first
+    assert isinstance(namespace["run"].history[-1]["best_fitness"], float)
 
 
 @pytest.mark.parametrize("path", ["src/mav/viewer", "src/mav/shared"])

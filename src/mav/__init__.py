@@ -5,12 +5,18 @@ The public API::
     from mav import Experiment, Scenario, Architecture, GA, evolve, load_individual, evaluate
 
     exp = Experiment(architecture=Architecture.from_number(1), generations=100)
-    run = evolve(exp, "runs/demo")
+    run = evolve(exp, "runs/demo", resume=True)  # safe to re-run: continues or returns the finished run
     champion = load_individual(run.champion_path)
     print(evaluate(champion, epochs=1000, seed=1).success_rate)
 """
 
+from __future__ import annotations
+
 __version__ = "0.1.0"
+
+import os  # noqa: E402
+from collections.abc import Callable  # noqa: E402
+from typing import TYPE_CHECKING  # noqa: E402
 
 from mav.shared.config import GA, Architecture, Experiment, Scenario, World  # noqa: E402
 from mav.shared.errors import MavError  # noqa: E402
@@ -18,12 +24,25 @@ from mav.shared.evaluate import Evaluation  # noqa: E402
 from mav.shared.evaluate import evaluate_individual as evaluate  # noqa: E402
 from mav.shared.individual import Individual, load_individual, save_individual  # noqa: E402
 
+if TYPE_CHECKING:
+    from mav.evolver.run import Progress, RunResult
 
-def evolve(experiment: Experiment, out=None, **kwargs):
-    """Run an evolution (see ``mav.evolver.run.evolve``); returns a RunResult."""
+
+def evolve(experiment: Experiment, out: str | os.PathLike[str] | None = None, *, resume: bool = False,
+           overwrite: bool = False, on_progress: Callable[[Progress], None] | None = None,
+           should_stop: Callable[[], bool] | None = None) -> RunResult:
+    """Run an evolution in the run directory ``out``; returns a RunResult (see ``mav.evolver.run.evolve``).
+
+    ``resume=True`` continues (or starts, or returns at once if finished) the run in ``out``;
+    ``overwrite=True`` starts it again; otherwise ``out`` must not hold a run yet. The memory the
+    run needs is checked first (a one-line MavError when the machine does not have it).
+    """
     from mav.evolver.run import evolve as _evolve
+    from mav.shared.config import check_memory
 
-    return _evolve(experiment, out, **kwargs)
+    check_memory(experiment)
+    return _evolve(experiment, out, resume=resume, overwrite=overwrite, on_progress=on_progress,
+                   should_stop=should_stop)
 
 
 __all__ = [
