@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import socket
 import subprocess
@@ -71,16 +72,30 @@ CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--enable-unsafe-swiftshader", "
                   "--disable-component-update", "--disable-sync", "--no-first-run", "--window-size=800,600"]
 
 
+REQUIRE_BROWSER = "MAV_REQUIRE_BROWSER"
+"""Set to 1 (CI's .ci/run does) and a missing chromium fails the browser tests instead of skipping them."""
+
+
+def find_chromium() -> str:
+    """The chromium executable. Without one the browser tests skip with the reason, unless
+    MAV_REQUIRE_BROWSER=1 asks for them (then it is a failure)."""
+    exe = shutil.which("chromium") or shutil.which("chromium-browser")
+    if exe is not None:
+        return exe
+    why = "chromium is not installed (apt-get install -y chromium; .ci/run installs it)"
+    if os.environ.get(REQUIRE_BROWSER) == "1":
+        pytest.fail(f"{why}, and {REQUIRE_BROWSER}=1 requires the browser tests")
+    pytest.skip(f"{why}: the headless-browser tests skip; set {REQUIRE_BROWSER}=1 to make this a failure")
+
+
 @pytest.fixture()
 def chromium():
-    """Start headless Chromium on a URL: ``open(url, *extra_flags)``; killed at teardown. Fails
-    without chromium."""
+    """Start headless Chromium on a URL: ``open(url, *extra_flags)``; killed at teardown. Without
+    chromium the test skips (fails under MAV_REQUIRE_BROWSER=1): see ``find_chromium``."""
     procs, dirs = [], []
+    exe = find_chromium()
 
     def open_url(url: str, *extra_flags: str) -> subprocess.Popen:
-        # checked in the test's body, so a missing browser is a test failure (CI installs it)
-        exe = shutil.which("chromium") or shutil.which("chromium-browser")
-        assert exe is not None, "chromium is not installed (apt-get install -y chromium); this test needs it"
         d = tempfile.mkdtemp(prefix="mav-chromium-")
         dirs.append(d)
         p = subprocess.Popen([exe, *CHROMIUM_FLAGS, *extra_flags, f"--user-data-dir={d}", url],
