@@ -269,6 +269,20 @@ def config_digest(exp: Experiment) -> str:
     return hashlib.sha256(exp.model_dump_json(exclude={"generations"}).encode()).hexdigest()
 
 
+def _remove_temporaries(run_dir: Path) -> None:
+    """Temporary files of atomic writes that a killed process left (the lock is held: none is live)."""
+    names = (CONFIG, HISTORY, CHAMPION, CHECKPOINT)
+    try:
+        for f in run_dir.glob(".*.tmp"):
+            if any(f.name.startswith(f".{n}.") for n in names):
+                f.unlink()
+        if (run_dir / BESTS).is_dir():
+            for f in (run_dir / BESTS).glob(".gen_*.json.*.tmp"):
+                f.unlink()
+    except OSError:
+        pass  # harmless leftovers; a read-only directory fails on its first write anyway
+
+
 def _clear_run(run_dir: Path) -> None:
     """Remove the files a run writes (never anything else in the directory)."""
     try:
@@ -454,7 +468,7 @@ def resume_point(run_dir: Path | str, exp: Experiment) -> int:
     """Check a run directory for resuming ``exp``; the generations done (0: nothing checkpointed).
 
     Raises a one-line MavError for damaged files, another configuration, a ``generations`` below
-    what is done, or a run that another process holds.
+    what is done, a run that another process holds, or an unwritable directory with work left.
     """
     run_dir = Path(run_dir)
     holder = RunDirLock(run_dir).holder() if run_dir.is_dir() else None
@@ -462,7 +476,11 @@ def resume_point(run_dir: Path | str, exp: Experiment) -> int:
         raise MavError(f"{run_dir} is in use by another mav process (pid {holder.get('pid')} "
                        f"on {holder.get('host')}): wait for it to end or stop it")
     ck = _load_resume(run_dir, exp)
-    return 0 if ck is None else ck.state.generation
+    done = 0 if ck is None else ck.state.generation
+    if done < exp.generations and not os.access(run_dir, os.W_OK):
+        reason = "read-only file system" if _read_only(run_dir) else "permission denied"
+        raise MavError(f"cannot write the run directory {run_dir}: {reason}")
+    return done
 
 
 def _fmt(v: float | None) -> str:
@@ -502,6 +520,7 @@ def evolve(exp: Experiment, out: Path | str | None = None, *, resume: bool = Fal
     make_dirs(run_dir)
     lock = RunDirLock(run_dir).acquire()
     try:
+        _remove_temporaries(run_dir)
         ck = None
         if overwrite:
             _clear_run(run_dir)

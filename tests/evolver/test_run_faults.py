@@ -1,0 +1,485 @@
+"""Faults of an evolution run and its run directory (issue 9 items 2, 3, 7, 8, 10; issue 8 items 7, 10).
+
+Kills at random moments resume to the uninterrupted run; a run directory is never a dead end;
+damaged run files, full and read-only disks and a second process are one-line errors.
+"""
+
+from __future__ import annotations
+
+import csv
+import errno
+import json
+import os
+import random
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from mav.evolver.run import LOCK, RunDirLock, evolve
+from mav.shared.config import Architecture, Experiment, Scenario
+from mav.shared.errors import MavError
+
+KILL_ARGS = ["--generations", "160", "--validate-every", "3", "--validation-epochs", "200",
+             "--checkpoint-every", "7", "--threads", "1", "--quiet"]
+KILL_TRIALS = 9
+EXP = Experiment(architecture=Architecture.from_number(5), generations=30, validate_every=5,
+                 validation_epochs=30, checkpoint_every_generations=4)
+
+
+def history(run_dir: Path) -> list[dict]:
+    """The history without its wall-time column (the only column that may differ)."""
+    with (Path(run_dir) / "history.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    for r in rows:
+        r.pop("wall_time_s")
+    return rows
+
+
+def _rows(run_dir: Path) -> int:
+    try:
+        return (run_dir / "history.csv").read_bytes().count(b"\n") - 1
+    except FileNotFoundError:
+        return -1
+
+
+def _cli(*args: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "mav.cli", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def _tree(d: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(d)): (p.read_bytes() if p.is_file() else b"<dir>")
+            for p in sorted(d.rglob("*"))}
+
+
+def _leftover_temporaries(d: Path) -> list[str]:
+    return [p.name for p in d.rglob("*.tmp")]
+
+
+# ----------------------------------------------------------------------------- 9.2 kills
+
+
+def test_sigkill_at_random_moments_then_resume_gives_the_uninterrupted_history_and_champion(tmp_path):
+    """Seeded kill times over the whole run (before the first checkpoint, between checkpoints,
+    during validation and champion writes; validation is most of a generation's time here): every
+    resumed run, on 1 or 2 threads, is byte-identical to the reference (wall time aside)."""
+    ref = _cli("evolve", *KILL_ARGS, "--out", str(tmp_path / "ref"))
+    _, err = ref.communicate(timeout=120)
+    assert ref.returncode == 0, err
+    rng = random.Random(20261213)
+    identical, tried, killed_rows = 0, 0, []
+    for trial in range(KILL_TRIALS):
+        d = tmp_path / f"kill{trial}"
+        proc = _cli("evolve", *KILL_ARGS, "--out", str(d))
+        t0 = time.monotonic()
+        while _rows(d) < 1 and time.monotonic() - t0 < 60:  # the kernel is loaded: the run is under way
+            time.sleep(0.002)
+        time.sleep(rng.uniform(0.0, 1.5))
+        proc.send_signal(signal.SIGKILL)
+        proc.communicate(timeout=60)
+        if proc.returncode != -signal.SIGKILL:
+            continue  # it finished before its kill time: not a trial
+        tried += 1
+        killed_rows.append(len(history(d)))
+        threads = str(1 + trial % min(2, os.cpu_count() or 1))  # the thread count changes nothing
+        res = _cli("evolve", "--resume", str(d), "--threads", threads, "--quiet")
+        _, err = res.communicate(timeout=120)
+        assert res.returncode == 0 and "Traceback" not in err, err
+        same = (history(d) == history(tmp_path / "ref")
+                and (d / "champion.json").read_bytes() == (tmp_path / "ref" / "champion.json").read_bytes()
+                and sorted(os.listdir(d / "bests")) == sorted(os.listdir(tmp_path / "ref" / "bests")))
+        identical += same
+        assert not _leftover_temporaries(d) and not (d / LOCK).exists()
+    print(f"kill-resume trials: {identical} identical of {tried} (killed at history rows {killed_rows})")
+    assert tried >= KILL_TRIALS - 2
+    assert identical == tried
+
+
+def test_resumed_rows_report_the_champion_of_the_checkpoint_not_a_later_one(tmp_path):
+    """A champion written after the last checkpoint (a kill between them) is not trusted."""
+    exp = EXP.model_copy(update={"checkpoint_every_generations": 20, "validate_every": 2})
+    full = evolve(exp, tmp_path / "full")
+    calls = {"n": 0}
+
+    def kill_at_17() -> bool:
+        calls["n"] += 1
+        if calls["n"] == 17:
+            raise KeyboardInterrupt  # like a SIGKILL: no checkpoint at the stop
+        return False
+
+    cut = tmp_path / "cut"
+    with pytest.raises(KeyboardInterrupt):
+        evolve(exp, cut, should_stop=kill_at_17)
+    assert not (cut / "checkpoint.json").exists()
+    evolve(exp, cut, resume=True)  # no checkpoint: starts again
+    assert history(cut) == history(full.run_dir)
+    # now a run killed between its checkpoint at generation 20 and the end
+    calls["n"] = 0
+
+    def kill_at_27() -> bool:
+        calls["n"] += 1
+        if calls["n"] == 27:
+            raise KeyboardInterrupt
+        return False
+
+    cut2 = tmp_path / "cut2"
+    with pytest.raises(KeyboardInterrupt):
+        evolve(exp, cut2, should_stop=kill_at_27)
+    assert json.loads((cut2 / "checkpoint.json").read_text())["generation"] == 20
+    res = evolve(exp, cut2, resume=True)
+    assert res.start_generation == 20
+    assert history(cut2) == history(full.run_dir)
+    assert (cut2 / "champion.json").read_bytes() == (full.run_dir / "champion.json").read_bytes()
+
+
+# ----------------------------------------------------------------------------- 9.3 dead ends
+
+
+def test_resume_of_a_run_killed_before_its_first_checkpoint_starts_it_again(tmp_path):
+    d = tmp_path / "r"
+    d.mkdir()
+    evolve(EXP.model_copy(update={"generations": 3}), tmp_path / "tmp")
+    shutil.copy(tmp_path / "tmp" / "config.json", d / "config.json")  # as left by an early kill
+    (d / "config.json").write_text((d / "config.json").read_text().replace('"generations": 3', '"generations": 30'))
+    (d / "history.csv").write_text("generation,best_fitness\n0,1.0\n")
+    r = CliRunner().invoke(_app(), ["evolve", "--resume", str(d), "--quiet", "--threads", "1"])
+    assert r.exit_code == 0, r.output
+    assert "no checkpoint yet" in " ".join(r.output.split())
+    assert history(d) == history(evolve(EXP, tmp_path / "ref").run_dir)
+
+
+def test_an_experiment_that_cannot_start_writes_no_run_directory(tmp_path):
+    try:
+        exp = Experiment(scenario=Scenario(min_start_distance_gu=5e5), generations=3, validation_epochs=5)
+    except ValueError:
+        pytest.skip("the configuration itself now refuses this distance")
+    with pytest.raises(MavError, match="cannot be met"):
+        evolve(exp, tmp_path / "r")
+    assert not (tmp_path / "r" / "config.json").exists()
+    evolve(exp.model_copy(update={"scenario": Scenario()}), tmp_path / "r")  # the name is still free
+
+
+# ----------------------------------------------------------------------------- 9.7 damage
+
+
+def _app():
+    from mav.cli import app
+
+    return app
+
+
+@pytest.fixture(scope="module")
+def stopped_run(tmp_path_factory) -> Path:
+    """A run stopped cleanly at generation 13 of 30 (a checkpoint at the stop)."""
+    d = tmp_path_factory.mktemp("stopped") / "run"
+    calls = {"n": 0}
+
+    def stop() -> bool:
+        calls["n"] += 1
+        return calls["n"] >= 13
+
+    assert evolve(EXP, d, should_stop=stop).status == "interrupted"
+    return d
+
+
+def _ck_edit(**change):
+    def edit(d: Path) -> None:
+        doc = json.loads((d / "checkpoint.json").read_text())
+        for k, v in change.items():
+            if v is _DELETE:
+                del doc[k]
+            else:
+                doc[k] = v(doc) if callable(v) else v
+        (d / "checkpoint.json").write_text(json.dumps(doc))
+    return edit
+
+
+_DELETE = object()
+
+
+def _replace_by_dir(name: str):
+    def edit(d: Path) -> None:
+        (d / name).unlink()
+        (d / name).mkdir()
+    return edit
+
+
+def _write(name: str, data: bytes):
+    return lambda d: (d / name).write_bytes(data)
+
+
+def _history_line(i: int, text: str):
+    def edit(d: Path) -> None:
+        lines = (d / "history.csv").read_text().splitlines(keepends=True)
+        lines[i] = text
+        (d / "history.csv").write_text("".join(lines))
+    return edit
+
+
+DAMAGE = {
+    "checkpoint without population": (_ck_edit(population=_DELETE), "checkpoint.json", "population"),
+    "ragged population": (_ck_edit(population=lambda c: [c["population"][0][:-1]] + c["population"][1:]),
+                          "checkpoint.json", "population"),
+    "string population": (_ck_edit(population=lambda c: [[str(v) for v in r] for r in c["population"]]),
+                          "checkpoint.json", "population"),
+    "all-NaN population": (_ck_edit(population=lambda c: [[float("nan")] * len(r) for r in c["population"]]),
+                           "checkpoint.json", "non-finite"),
+    "string generation": (_ck_edit(generation="13"), "checkpoint.json", "generation"),
+    "negative generation": (_ck_edit(generation=-4), "checkpoint.json", "generation"),
+    "generation beyond the run": (_ck_edit(generation=1000000), "checkpoint.json", "generation"),
+    "checkpoint is garbage": (_write("checkpoint.json", b"{not json"), "checkpoint.json", "JSON"),
+    "checkpoint is a directory": (_replace_by_dir("checkpoint.json"), "checkpoint.json", "directory"),
+    "config is a directory": (_replace_by_dir("config.json"), "config.json", "directory"),
+    "config is not UTF-8": (_write("config.json", b"\xff\xfe{"), "config.json", "UTF-8"),
+    "hand-edited config": (lambda d: (d / "config.json").write_text(
+        (d / "config.json").read_text().replace('"mutation_probability": 0.1', '"mutation_probability": 0.5')),
+        "config.json", "changed"),
+    "history deleted": (lambda d: (d / "history.csv").unlink(), "history.csv", "missing"),
+    "history is a directory": (_replace_by_dir("history.csv"), "history.csv", "directory"),
+    "history garbage row": (_history_line(5, "garbage,,\n"), "history.csv", "row 5"),
+    "history non-numeric value": (_history_line(3, "2,abc,1,1,0,0,0,0,,,1,0.1\n"), "history.csv", "not a number"),
+    "history not UTF-8": (_write("history.csv", b"generation\xff\n"), "history.csv", "UTF-8"),
+    "history cut short": (lambda d: (d / "history.csv").write_text(
+        "".join((d / "history.csv").read_text().splitlines(keepends=True)[:6])), "history.csv", "expects 13"),
+    "champion missing from checkpoint": (_ck_edit(champion=None), "checkpoint.json", "champion"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(DAMAGE))
+def test_resume_of_a_damaged_run_is_a_one_line_error_naming_the_file_and_changes_nothing(stopped_run, tmp_path, case):
+    edit, file, words = DAMAGE[case]
+    d = tmp_path / "run"
+    shutil.copytree(stopped_run, d)
+    edit(d)
+    before = _tree(d)
+    r = CliRunner().invoke(_app(), ["evolve", "--resume", str(d), "--quiet", "--threads", "1"])
+    assert r.exit_code == 2, (case, r.output)
+    lines = r.output.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), (case, r.output)
+    assert file in lines[0] and words in lines[0], (case, lines[0])
+    assert "Traceback" not in r.output
+    assert _tree(d) == before
+
+
+def test_resume_of_a_file_or_a_missing_directory_is_a_one_line_error(stopped_run, tmp_path):
+    for target, words in ((stopped_run / "champion.json", "not a run directory"),
+                          (tmp_path / "nowhere", "no such directory")):
+        r = CliRunner().invoke(_app(), ["evolve", "--resume", str(target), "--quiet"])
+        assert r.exit_code == 2 and words in r.output and len(r.output.strip().splitlines()) == 1, r.output
+
+
+def test_resume_refuses_fewer_generations_than_done(stopped_run, tmp_path):
+    d = tmp_path / "run"
+    shutil.copytree(stopped_run, d)
+    before = _tree(d)
+    r = CliRunner().invoke(_app(), ["evolve", "--resume", str(d), "--generations", "10", "--quiet"])
+    assert r.exit_code == 2 and "has done 13 generations" in r.output, r.output
+    assert _tree(d) == before
+
+
+# ----------------------------------------------------------------------------- 8.7 finished
+
+
+def test_resume_of_a_finished_run_says_it_is_finished_and_how_to_extend_it(tmp_path):
+    evolve(EXP.model_copy(update={"generations": 5}), tmp_path / "done")
+    before = _tree(tmp_path / "done")
+    r = CliRunner().invoke(_app(), ["evolve", "--resume", str(tmp_path / "done"), "--quiet"])
+    assert r.exit_code == 0, r.output
+    text = " ".join(r.output.split())
+    assert "is finished (5 generations)" in text and "--generations N" in text
+    assert "gen 0/" not in text and "finished 5 generations in" not in text
+    assert _tree(tmp_path / "done") == before
+
+
+# ----------------------------------------------------------------------------- 8.10 the API
+
+
+def test_api_history_is_numeric_and_resume_or_overwrite_make_a_rerun_safe(tmp_path):
+    seen = []
+    exp = EXP.model_copy(update={"generations": 6})
+    a = evolve(exp, tmp_path / "r", on_progress=seen.append)
+    assert [p.generation for p in seen] == list(range(6))
+    row = a.history[1]
+    assert isinstance(row["generation"], int) and isinstance(row["best_fitness"], float)
+    assert isinstance(row["agent_steps"], int) and row["validation_success_rate"] is None
+    assert isinstance(a.history[0]["validation_success_rate"], float)
+    with pytest.raises(MavError, match="already holds a run"):
+        evolve(exp, tmp_path / "r")
+    b = evolve(exp, tmp_path / "r", resume=True)  # finished: returns at once
+    assert b.status == "finished" and b.history == a.history and b.start_generation == 6
+    c = evolve(exp.model_copy(update={"generations": 8}), tmp_path / "r", resume=True)  # extends
+    assert c.start_generation == 6 and len(c.history) == 8 and c.history[:5] == a.history[:5]
+    d = evolve(exp, tmp_path / "r", overwrite=True)
+    assert len(d.history) == 6 and len(history(tmp_path / "r")) == 6
+    assert sorted(os.listdir(tmp_path / "r" / "bests")) == ["gen_000000.json", "gen_000005.json"]
+    e = evolve(exp, tmp_path / "fresh", resume=True)  # nothing to resume: starts it
+    assert e.start_generation == 0 and e.status == "finished"
+    with pytest.raises(MavError, match="another configuration"):
+        evolve(exp.model_copy(update={"seed": 9}), tmp_path / "r", resume=True)
+
+
+# ----------------------------------------------------------------------------- 9.10 lock
+
+
+def _dead_pid() -> int:
+    p = subprocess.Popen([sys.executable, "-c", "pass"])
+    p.wait()
+    return p.pid
+
+
+def test_a_run_directory_in_use_by_another_live_process_is_refused_in_one_line(stopped_run, tmp_path):
+    d = tmp_path / "run"
+    shutil.copytree(stopped_run, d)
+    sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        import socket
+
+        (d / LOCK).write_text(json.dumps({"host": socket.gethostname(), "pid": sleeper.pid}))
+        before = _tree(d)
+        r = CliRunner().invoke(_app(), ["evolve", "--resume", str(d), "--quiet"])
+        assert r.exit_code == 2 and "in use by another mav process" in r.output, r.output
+        assert len(r.output.strip().splitlines()) == 1
+        with pytest.raises(MavError, match=f"pid {sleeper.pid}"):
+            evolve(EXP, d, resume=True)
+        assert _tree(d) == before
+    finally:
+        sleeper.kill()
+        sleeper.wait()
+
+
+def test_a_stale_lock_of_a_dead_process_is_taken_over_and_released(stopped_run, tmp_path):
+    import socket
+
+    d = tmp_path / "run"
+    shutil.copytree(stopped_run, d)
+    (d / LOCK).write_text(json.dumps({"host": socket.gethostname(), "pid": _dead_pid()}))
+    assert evolve(EXP, d, resume=True).status == "finished"
+    assert not (d / LOCK).exists()
+
+
+def test_a_lock_held_by_this_process_is_shared_and_kept(stopped_run, tmp_path):
+    """A sweep worker holds the run's lock and calls evolve() in the same process."""
+    d = tmp_path / "run"
+    shutil.copytree(stopped_run, d)
+    outer = RunDirLock(d).acquire()
+    evolve(EXP, d, resume=True)
+    assert (d / LOCK).exists()
+    outer.release()
+    assert not (d / LOCK).exists()
+
+
+def test_two_concurrent_resumes_one_runs_the_other_is_refused(stopped_run, tmp_path):
+    d = tmp_path / "run"
+    shutil.copytree(stopped_run, d)
+    first = _cli("evolve", "--resume", str(d), "--generations", "2000", "--threads", "1", "--quiet")
+    t0 = time.monotonic()
+    while not (d / LOCK).exists() and time.monotonic() - t0 < 60:
+        time.sleep(0.01)
+    second = _cli("evolve", "--resume", str(d), "--threads", "1", "--quiet")
+    _, err2 = second.communicate(timeout=60)
+    first.send_signal(signal.SIGTERM)
+    _, err1 = first.communicate(timeout=60)
+    assert second.returncode == 2 and "in use by another mav process" in err2, err2
+    assert "Traceback" not in err2 and len(err2.strip().splitlines()) == 1
+    assert first.returncode == 130, err1
+    res = evolve(EXP.model_copy(update={"generations": 2000}), d, resume=True,
+                 should_stop=lambda: True)  # the run is consistent: it resumes
+    assert res.status == "interrupted"
+
+
+# ----------------------------------------------------------------------------- 9.8 disks
+
+
+def _mount_tmpfs(where: Path, size: str) -> bool:
+    if os.geteuid() != 0 or not shutil.which("mount"):
+        return False
+    where.mkdir(parents=True, exist_ok=True)
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(where)], capture_output=True)
+    return r.returncode == 0
+
+
+def _umount(where: Path) -> None:
+    subprocess.run(["umount", "-l", str(where)], capture_output=True)
+
+
+def _fail_writes(monkeypatch, code: int) -> None:
+    """The fallback: every atomic write fails with ``code`` (ENOSPC, EROFS)."""
+    import mav.shared.files as files
+
+    def mkstemp(*a, **k):
+        raise OSError(code, os.strerror(code))
+
+    monkeypatch.setattr(files.tempfile, "mkstemp", mkstemp)
+
+
+def test_a_full_disk_is_a_one_line_error_leaves_no_temporary_and_the_run_resumes(tmp_path, monkeypatch):
+    full = tmp_path / "full"
+    args = ["--generations", "200", "--validate-every", "2", "--validation-epochs", "30",
+            "--checkpoint-every", "5", "--threads", "1", "--quiet"]
+    ref = tmp_path / "ref"
+    assert CliRunner().invoke(_app(), ["evolve", *args, "--out", str(ref)]).exit_code == 0
+    mounted = _mount_tmpfs(full, "256k")
+    try:
+        if not mounted:
+            _fail_writes(monkeypatch, errno.ENOSPC)
+            full.mkdir()
+        r = CliRunner().invoke(_app(), ["evolve", *args, "--out", str(full / "run")])
+        assert r.exit_code == 2, r.output
+        assert r.output.strip().splitlines()[-1].startswith("error: cannot write "), r.output
+        assert "no space left on device" in r.output and "Traceback" not in r.output
+        assert not _leftover_temporaries(full)
+        if mounted:  # free the space: the run resumes to the uninterrupted history
+            copy = tmp_path / "copy"
+            shutil.copytree(full / "run", copy)
+            (copy / LOCK).unlink(missing_ok=True)
+            r2 = CliRunner().invoke(_app(), ["evolve", "--resume", str(copy), "--quiet", "--threads", "1"])
+            assert r2.exit_code == 0, r2.output
+            assert history(copy) == history(ref)
+            assert (copy / "champion.json").read_bytes() == (ref / "champion.json").read_bytes()
+    finally:
+        if mounted:
+            _umount(full)
+
+
+def test_a_read_only_disk_is_a_one_line_error_for_a_new_run_and_a_resume(stopped_run, tmp_path, monkeypatch):
+    ro = tmp_path / "ro"
+    mounted = _mount_tmpfs(ro, "4m")
+    try:
+        if mounted:
+            shutil.copytree(stopped_run, ro / "run")
+            assert subprocess.run(["mount", "-o", "remount,ro", str(ro)], capture_output=True).returncode == 0
+        else:
+            shutil.copytree(stopped_run, ro / "run")
+            _fail_writes(monkeypatch, errno.EROFS)
+            monkeypatch.setattr(os, "open", _erofs_open(os.open))
+        before = _tree(ro / "run")
+        for cmd in (["evolve", "--resume", str(ro / "run")], ["evolve", "--generations", "3", "--out", str(ro / "new")]):
+            r = CliRunner().invoke(_app(), [*cmd, "--quiet", "--threads", "1"])
+            assert r.exit_code == 2, (cmd, r.output)
+            last = r.output.strip().splitlines()
+            assert len(last) == 1 and "read-only file system" in last[0], (cmd, r.output)
+            assert "Traceback" not in r.output
+        assert _tree(ro / "run") == before
+    finally:
+        if mounted:
+            _umount(ro)
+
+
+def _erofs_open(real):
+    def fake(path, flags, *a, **k):
+        if flags & (os.O_WRONLY | os.O_RDWR | os.O_CREAT):
+            raise OSError(errno.EROFS, os.strerror(errno.EROFS), str(path))
+        return real(path, flags, *a, **k)
+    return fake
+
+
+def test_a_run_writes_only_its_own_files_and_releases_its_lock(tmp_path):
+    r = evolve(EXP.model_copy(update={"generations": 3}), tmp_path / "r")
+    names = sorted(p.name for p in r.run_dir.iterdir())
+    assert names == ["bests", "champion.json", "checkpoint.json", "config.json", "history.csv"]
