@@ -95,7 +95,7 @@ def overview_camera(scenario, epochs: list[EpochReplay] | None = None) -> tuple[
     direction = np.array([-0.55, 0.6, -0.58])
     direction /= np.linalg.norm(direction)
     # the bounding sphere fits the vertical field of view; the GUI panel takes part of the width
-    distance = 1.15 * radius / np.sin(CAMERA_FOV_RAD / 2)
+    distance = 0.85 * radius / np.sin(CAMERA_FOV_RAD / 2)  # the sphere is loose around a flat flight
     return (centre + distance * direction) * SCENE_PER_GU, centre * SCENE_PER_GU
 
 
@@ -142,7 +142,7 @@ class ViewerApp:
         exp = self.replay.experiment
         self.scene = ReplayScene(server.scene, exp.scenario, mav_scale=mav_scale)
         self._plot_time = 0.0
-        cam_pos, cam_look = overview_camera(exp.scenario, self.replay.epochs)
+        cam_pos, cam_look = overview_camera(exp.scenario, self.replay.epochs[:1])  # the epoch shown first
         ic = server.initial_camera
         ic.position, ic.look_at = tuple(cam_pos), tuple(cam_look)
         self._build_gui(speed, mav_scale)
@@ -281,6 +281,8 @@ class ViewerApp:
             self._set_play_label()
             ep = self.replay.epochs[e]
             self.scene.set_epoch(ep)
+            if hasattr(self, "camera_dd") and self.camera_dd.value == _OVERVIEW:
+                self._overview()
             self.step_slider.max = max(1, ep.length)
             self.title.content = (f"**{md_text(self.source.path.name)}**: {md_text(self.replay.label)}  \n"
                                   f"{md_text(self.replay.summary())}")
@@ -316,12 +318,16 @@ class ViewerApp:
         with self._lock:
             self._update_out_plot()
             if self.camera_dd.value == _OVERVIEW:
-                pos, look = overview_camera(self.replay.experiment.scenario, self.replay.epochs)
-                for client in self.server.get_clients().values():
-                    with client.atomic():
-                        client.camera.position = tuple(pos)
-                        client.camera.look_at = tuple(look)
+                self._overview()
             self._follow()
+
+    def _overview(self) -> None:
+        """Point every client's camera at the overview of the current epoch."""
+        pos, look = overview_camera(self.replay.experiment.scenario, [self.scene.epoch])
+        for client in self.server.get_clients().values():
+            with client.atomic():
+                client.camera.position = tuple(pos)
+                client.camera.look_at = tuple(look)
 
     def _follow(self) -> None:
         m = self._followed()
