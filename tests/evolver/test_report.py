@@ -85,7 +85,7 @@ def test_mav_report_writes_table_and_figures(study_dir):
         assert float(row["fitness_max"]) >= float(row["fitness_avg"])
         assert 0 <= float(row["success_avg"]) <= float(row["success_max"]) <= 1
     md = (rep / "table2.md").read_text().splitlines()
-    assert md[0].startswith("| group | arch |") and len(md) == 2 + len(rows)
+    assert md[0].startswith("| group | arch |") and md[2 + len(rows)] == ""
     for name in ("fig4_success_static.png", "fig5_6_success_vs_speed_arch05.png", "fig8_team_arch05.png",
                  "fig5_6_success_over_generations_arch05.png", "throughput.csv",
                  "fitness/static-arch01.png", "fitness/team-arch05.png", "report.md"):
@@ -129,3 +129,112 @@ def test_wall_time_estimate_extrapolates_measured_speed(study_dir):
     assert e1["missing_rates"] == [("static", 7)] and e1["generations"] == 8000
     assert abs(e1["worker_hours"] - want) < 1e-9 and abs(e1["wall_hours"] - want) < 1e-9
     assert abs(e4["wall_hours"] - max(want / 4, e4["longest_run_hours"])) < 1e-9
+
+
+def test_table2_md_states_its_units(study_dir):
+    out, _ = study_dir
+    build_report(out)
+    md = (out / "report" / "table2.md").read_text()
+    head = md.splitlines()[0]
+    assert "avg success (%)" in head and "SE, std/n (% points)" in head and "avg fitness (points)" in head
+    assert "% |" not in md.splitlines()[2]  # numbers only in the cells: the unit is in the header
+    assert "fractions (0-1)" in md
+
+
+@pytest.mark.parametrize("fmt, magic", [("pdf", b"%PDF"), ("svg", b"<?xml")])
+def test_report_figures_in_pdf_and_svg(study_dir, fmt, magic):
+    out, _ = study_dir
+    r = CliRunner().invoke(app, ["report", str(out), "--format", fmt])
+    assert r.exit_code == 0, r.output
+    figs = sorted((out / "report").rglob(f"*.{fmt}"))
+    assert len(figs) >= 8 and not list((out / "report").rglob("*.png"))
+    assert all(f.read_bytes()[:len(magic)] == magic for f in figs)
+    assert f"fig4_success_static.{fmt}" in (out / "report" / "report.md").read_text()
+
+
+def _png_width(path):
+    import struct
+
+    return struct.unpack(">I", path.read_bytes()[16:20])[0]
+
+
+def test_report_dpi_sets_the_png_resolution_and_defaults_above_110(study_dir):
+    out, _ = study_dir
+    build_report(out)
+    default_w = _png_width(out / "report" / "fitness" / "static-arch01.png")
+    assert default_w >= 7 * 200  # 7-inch figure at the default 200 dpi (was 110: 770 px)
+    r = CliRunner().invoke(app, ["report", str(out), "--dpi", "300"])
+    assert r.exit_code == 0, r.output
+    assert _png_width(out / "report" / "fitness" / "static-arch01.png") == 7 * 300
+    for bad in (["--dpi", "10"], ["--format", "jpg"]):
+        r = CliRunner().invoke(app, ["report", str(out), *bad])
+        assert r.exit_code == 2 and "Traceback" not in r.output
+
+
+def test_fig4_puts_the_architecture_factors_under_the_numbers():
+    from mav.evolver.report import _fig4, arch_factors
+
+    assert (arch_factors(1), arch_factors(5), arch_factors(24)) == ("Y\n--d", "YPR\n--d", "YPR\nHMc")
+    rows = [{"architecture": a, "success_avg": 0.5, "success_se_paper": 0.01, "success_max": 0.6, "seeds": 2}
+            for a in (1, 5, 24)]
+    fig = _fig4("g", rows)
+    ax = fig.axes[0]
+    labels = [t.get_text() for t in ax.get_xticklabels()]
+    assert labels == ["1\nY\n--d", "5\nYPR\n--d", "24\nYPR\nHMc"]
+    assert "hidden layer" in ax.get_xlabel() and "memory" in ax.get_xlabel()
+
+
+def test_success_curves_are_smoothed_means_with_a_band_over_seeds(study_dir):
+    """Fig. 8 (2-seed team data would do; here the static runs' 2 seeds): mean line inside a min-max band."""
+    import numpy as np
+
+    from mav.evolver.report import _success_curves, load_runs
+
+    out, _ = study_dir
+    runs = [r for r in load_runs(out)[0] if r.group == "static" and r.arch == 1]
+    assert len(runs) == 2
+    fig = _success_curves([(runs, "best_successes", "-", "x")], runs[0].exp.epochs, "y", "t")
+    ax = fig.axes[0]
+    assert len(ax.collections) == 1  # the band
+    band = ax.collections[0].get_paths()[0].vertices[:, 1]
+    line = ax.lines[0].get_ydata()
+    assert band.min() <= line.min() and line.max() <= band.max()
+    assert "band: min to max over seeds" in ax.get_title()
+    assert np.all(np.isfinite(line))
+
+
+def test_fitness_figures_say_what_fitness_adds_up(study_dir):
+    from mav.evolver.report import _fitness_fig, load_runs
+
+    out, _ = study_dir
+    runs = load_runs(out)[0]
+    static = [r for r in runs if r.group == "static" and r.arch == 1]
+    team = [r for r in runs if r.group == "team"]
+    assert _fitness_fig("static", 1, static).axes[0].get_ylabel() == "fitness: distance gained (GU) + 100 x successes"
+    assert "50 x half-successes" in _fitness_fig("team", 5, team).axes[0].get_ylabel()
+
+
+def test_long_csv_has_one_row_per_run_and_generation_with_the_runs_keys(study_dir):
+    out, _ = study_dir
+    build_report(out)
+    with (out / "report" / "history_long.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    head = list(rows[0])
+    assert head[:6] == ["run", "group", "scenario", "architecture", "seed", "target_speed_fraction"]
+    from mav.evolver.run import HISTORY_COLUMNS
+
+    assert set(HISTORY_COLUMNS) <= set(head) and "population" in head  # grid axes are columns too
+    from mav.evolver.report import load_runs
+
+    runs, _ = load_runs(out)
+    assert len(rows) == sum(len(r.rows) for r in runs)
+    by_run = {}
+    for row in rows:
+        by_run.setdefault(row["run"], []).append(row)
+    assert set(by_run) == {r.name for r in runs}
+    ev = by_run["evasive-ts0.5-arch05-seed000"]
+    assert {row["target_speed_fraction"] for row in ev} == {"0.5"} and ev[0]["scenario"] == "evasive"
+    assert [int(row["generation"]) for row in ev] == list(range(10))
+    hist = (out / "evasive-ts0.5-arch05-seed000" / "history.csv").read_text().splitlines()
+    first = dict(zip(hist[0].split(","), hist[1].split(","), strict=True))
+    assert all(ev[0][k] == v for k, v in first.items())

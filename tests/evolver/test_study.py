@@ -178,8 +178,8 @@ def test_a_killed_sweep_finishes_on_rerun_without_redoing_finished_runs(tmp_path
     assert len(doc["sessions"]) == 2
 
 
-def test_sge_and_slurm_job_scripts_carry_the_resources():
-    sge = jobqueue_cluster("sge", queue="all.q", cores=8, memory="16GB", walltime="48:00:00", pe="smp",
+def test_sge_and_slurm_job_scripts_carry_the_resources(tmp_path):
+    sge = jobqueue_cluster("sge", tls_dir=tmp_path / "tls", queue="all.q", cores=8, memory="16GB", walltime="48:00:00", pe="smp",
                            prologue=["module load python"], numba_cache_dir="/shared/numba")
     try:
         s = sge.job_script()
@@ -189,7 +189,7 @@ def test_sge_and_slurm_job_scripts_carry_the_resources():
                  "--nthreads 1", "module load python", "export NUMBA_CACHE_DIR=/shared/numba",
                  "export NUMBA_NUM_THREADS=1"):
         assert part in s, (part, s)
-    slurm = jobqueue_cluster("slurm", queue="compute", cores=4, memory="8GB", walltime="02:00:00", project="abc")
+    slurm = jobqueue_cluster("slurm", tls_dir=tmp_path / "tls", queue="compute", cores=4, memory="8GB", walltime="02:00:00", project="abc")
     try:
         s = slurm.job_script()
     finally:

@@ -9,14 +9,22 @@ Writes ``DIR/report/`` atomically (built in a temporary folder beside it, then r
   on that generation's ``epochs`` epochs); the champion's own generation fitness is a column too.
 - ``fig4_success_<group>.png``: validation success per architecture, mean over seeds with the
   paper's standard-error bars (std / number of seeds, paper Fig. 4), and the max over seeds; with
-  ``_memoryless`` the architectures without memory only, as the paper's figure.
+  ``_memoryless`` the architectures without memory only, as the paper's figure. Under each
+  architecture number, its factors (rotations, hidden layer, memory, input).
 - ``fig5_6_success_vs_speed_archNN.png``: evasive scenario, champion success against target speed,
   per architecture (paper Figs. 5 and 6); ``fig5_6_success_over_generations_archNN.png``: the best
   individual's successes per generation, one line per speed (the other reading of those figures).
 - ``fig8_team_archNN.png``: team scenario, best and mean success and half-success per generation,
   from the history (counts divided by the epochs per generation), averaged over seeds (paper Fig. 8).
+  Success curves are moving averages of each seed's history, the line the mean over seeds and the
+  band the range (min to max) over seeds.
 - ``fitness/<group>-archNN.png``: fitness curves, one line per run.
+- ``history_long.csv``: every run's history in one long table (one row per run and generation,
+  with the run's name, group, scenario, architecture, seed and grid parameters, then every history
+  column), for pandas or polars.
 - ``report.md``: all of the above, with the notes and the runs that did not finish.
+
+Figures are PNG (``dpi``), PDF or SVG (``fmt``).
 """
 
 from __future__ import annotations
@@ -25,9 +33,10 @@ import csv
 import io
 import math
 import os
+import re
 import shutil
 import uuid
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -37,7 +46,13 @@ from mav.evolver.run import CHAMPION, CONFIG, HISTORY, load_run_config
 from mav.evolver.study import MANIFEST, axis_token, load_manifest
 from mav.shared.config import Architecture, Experiment
 from mav.shared.errors import MavError
-from mav.shared.individual import atomic_write_text, load_individual
+from mav.shared.files import atomic_output, atomic_write_text, current_umask, make_dirs, write_error
+from mav.shared.individual import load_individual
+
+FORMATS = ("png", "pdf", "svg")
+DPI_RANGE = (50, 1200)
+LONG_CSV = "history_long.csv"
+LONG_KEYS = ["run", "group", "scenario", "architecture", "seed"]
 
 REPORT = "report"
 TABLE_COLUMNS = [
@@ -64,6 +79,7 @@ class RunData:
     champion_fitness: float
     best_fitness: float
     history: dict[str, np.ndarray]  # column -> (T,) over generations
+    rows: list[dict[str, str]] = field(default_factory=list)  # history.csv as written, for the long CSV
 
     @property
     def arch(self) -> int:
@@ -80,15 +96,20 @@ class Report:
     runs_missing: list[tuple[str, str]]
 
 
-def _read_history(path: Path) -> dict[str, np.ndarray]:
-    with path.open(newline="") as f:
+def _read_history(path: Path) -> tuple[dict[str, np.ndarray], list[dict[str, str]]]:
+    with path.open(newline="", encoding="utf-8") as f:
         rows = list(csv.DictReader(f))
     if not rows:
         raise MavError(f"{path}: empty history")
+    if any(None in r or None in r.values() for r in rows):
+        raise MavError(f"{path}: ragged rows")
     out = {"generation": np.array([int(r["generation"]) for r in rows])}
     for c in _HIST_FLOATS:
         out[c] = np.array([float(r[c]) if r[c] != "" else math.nan for r in rows])
-    return out
+    return out, rows
+
+
+_RUN_SUFFIX = re.compile(r"-arch\d+-seed\d+$")
 
 
 def _group_of(params: dict[str, Any]) -> str:
@@ -116,29 +137,39 @@ def _runs_in(study_dir: Path) -> list[tuple[str, dict[str, Any], str, str | None
 
 
 def load_runs(study_dir: Path | str) -> tuple[list[RunData], list[tuple[str, str]]]:
-    """The finished runs of a study directory, and (name, why) of those left out."""
+    """The finished runs of a study directory, and (name, why) of those left out.
+
+    Nothing outside ``study_dir`` is read: run names are checked with the manifest, and a run
+    directory that is a link out of the study is left out.
+    """
     study_dir = Path(study_dir)
     if not study_dir.is_dir():
         raise MavError(f"{study_dir}: no such directory")
+    root = study_dir.resolve()
     data, missing = [], []
     for name, params, status, error in _runs_in(study_dir):
         run_dir = study_dir / name
         if status != "finished" or params.get("architecture") is None:
             missing.append((name, f"{status}" + (f": {error}" if error else "")))
             continue
+        files = [run_dir, run_dir / CONFIG, run_dir / CHAMPION, run_dir / HISTORY]
+        if not all(f.resolve().is_relative_to(root) for f in files):
+            missing.append((name, f"left out: its files are outside {study_dir}"))
+            continue
         try:
             exp = load_run_config(run_dir)
             champ = load_individual(run_dir / CHAMPION)
-            hist = _read_history(run_dir / HISTORY)
+            hist, rows = _read_history(run_dir / HISTORY)
         except (MavError, OSError, KeyError, ValueError) as e:
             missing.append((name, f"unreadable: {e}"))
             continue
         if champ.validation is None:
             missing.append((name, "champion has no validation figures"))
             continue
-        data.append(RunData(name, _group_of(params), params, exp, champ.validation.success_rate,
+        group = _RUN_SUFFIX.sub("", name) if _RUN_SUFFIX.search(name) else _group_of(params)
+        data.append(RunData(name, group, params, exp, champ.validation.success_rate,
                             float(champ.fitness if champ.fitness is not None else math.nan),
-                            float(np.nanmax(hist["best_fitness"])), hist))
+                            float(np.nanmax(hist["best_fitness"])), hist, rows))
     return data, missing
 
 
@@ -189,14 +220,50 @@ def _table_csv(rows: list[dict[str, Any]]) -> str:
 
 
 def _table_md(rows: list[dict[str, Any]]) -> str:
-    head = ("| group | arch | description | seeds | avg fitness | max fitness | avg success | "
-            "max success | SE (std/n) |")
-    lines = [head, "|" + "---|" * 9]
+    head = ("| group | arch | description | seeds | avg fitness (points) | max fitness (points) | "
+            "avg success (%) | max success (%) | SE, std/n (% points) |")
+    lines = [head, "|---|---:|---|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         lines.append(f"| {r['group']} | {r['architecture']} | {r['description']} | {r['seeds']} | "
-                     f"{r['fitness_avg']:.1f} | {r['fitness_max']:.1f} | {100 * r['success_avg']:.1f}% | "
-                     f"{100 * r['success_max']:.1f}% | {100 * r['success_se_paper']:.2f} |")
+                     f"{r['fitness_avg']:.1f} | {r['fitness_max']:.1f} | {100 * r['success_avg']:.1f} | "
+                     f"{100 * r['success_max']:.1f} | {100 * r['success_se_paper']:.2f} |")
+    lines.append("")
+    lines.append("Fitness in fitness points (distance gained in grid units plus the success bonuses, "
+                 "docs/model.md section 6); success in % of the validation epochs; SE in percentage points. "
+                 "`table2.csv` has success as fractions (0-1).")
     return "\n".join(lines) + "\n"
+
+
+def long_history_csv(runs: list[RunData]) -> str:
+    """Every run's history as one long table: the run's keys, then every history column."""
+    axes = sorted({k for r in runs for k in r.params if k not in _NOT_AXES})
+    hist_cols: list[str] = []
+    for r in runs:
+        for c in (r.rows[0] if r.rows else {}):
+            if c not in hist_cols:
+                hist_cols.append(c)
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow([*LONG_KEYS, *_long_extra(axes), *hist_cols])
+    for r in sorted(runs, key=lambda r: r.name):
+        keys = [r.name, r.group, r.exp.scenario.kind, r.arch, r.params.get("seed", r.exp.seed)]
+        extra = [_long_value(r, k) for k in _long_extra(axes)]
+        for row in r.rows:
+            w.writerow([*keys, *extra, *(row.get(c, "") for c in hist_cols)])
+    return buf.getvalue()
+
+
+def _long_extra(axes: list[str]) -> list[str]:
+    """Grid axes, plus the evasive target speed (so every run's speed is a column)."""
+    return ["target_speed_fraction", *(a for a in axes if a != "target_speed_fraction")]
+
+
+def _long_value(r: RunData, key: str) -> Any:
+    if key in r.params:
+        return r.params[key]
+    if key == "target_speed_fraction":
+        return r.exp.scenario.target_speed_fraction if r.exp.scenario.kind == "evasive" else ""
+    return ""
 
 
 def _late_rate(r: RunData) -> float:
@@ -271,11 +338,24 @@ def estimate_wall_time(study: Any, rates: dict[tuple[str, int], float], *, worke
 def _figure(w: float = 7.0, h: float = 4.0):
     from matplotlib.figure import Figure  # Agg canvas, no pyplot state
 
-    fig = Figure(figsize=(w, h), dpi=110)
+    fig = Figure(figsize=(w, h))
     return fig, fig.add_subplot(1, 1, 1)
 
 
-def _fig4(path: Path, group: str, rows: list[dict[str, Any]]) -> None:
+def _save(fig: Any, path: Path, fmt: str, dpi: int) -> None:
+    """Write a figure atomically (a full disk is one line, no temporary file left)."""
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, format=fmt, dpi=dpi, metadata={"Software": "mav report"} if fmt == "png" else None)
+
+
+def arch_factors(number: int) -> str:
+    """An architecture's factors in two short lines: rotations; hidden layer, memory and input."""
+    a = Architecture.from_number(number)
+    rot = "Y" + ("P" if a.pitch else "") + ("R" if a.roll else "")
+    return f"{rot}\n{'H' if a.hidden else '-'}{'M' if a.memory else '-'}{'c' if a.input == 'continuous' else 'd'}"
+
+
+def _fig4(group: str, rows: list[dict[str, Any]]) -> None:
     fig, ax = _figure(max(5.0, 0.45 * len(rows) + 2), 4.0)
     x = np.arange(len(rows))
     avg = np.array([100 * r["success_avg"] for r in rows])
@@ -283,18 +363,19 @@ def _fig4(path: Path, group: str, rows: list[dict[str, Any]]) -> None:
     mx = np.array([100 * r["success_max"] for r in rows])
     ax.bar(x, avg, yerr=se, capsize=3, color="#4c78a8", label="mean over seeds ± SE (std / seeds)")
     ax.plot(x, mx, "o", color="#e45756", label="max over seeds")
-    ax.set_xticks(x, [str(r["architecture"]) for r in rows])
-    ax.set_xlabel("architecture")
+    ax.set_xticks(x, [f"{r['architecture']}\n{arch_factors(r['architecture'])}" for r in rows], fontsize=8)
+    ax.set_xlabel("architecture: rotations Y yaw, P pitch, R roll; H hidden layer, M memory; "
+                  "d/c discrete/continuous input", fontsize=8)
     ax.set_ylabel("champion validation success (%)")
     ax.set_ylim(0, 105)
     n = sorted({r["seeds"] for r in rows})
     ax.set_title(f"{group}: success per architecture (seeds: {', '.join(map(str, n))})", fontsize=10)
     ax.legend(fontsize=8, loc="upper right")
     fig.tight_layout()
-    fig.savefig(path)
+    return fig
 
 
-def _fig5_6(path: Path, arch: int, runs: list[RunData]) -> None:
+def _fig5_6(arch: int, runs: list[RunData]) -> None:
     by: dict[float, list[float]] = {}
     for r in runs:
         by.setdefault(float(r.exp.scenario.target_speed_fraction), []).append(r.success)
@@ -311,10 +392,10 @@ def _fig5_6(path: Path, arch: int, runs: list[RunData]) -> None:
     ax.set_title(f"evasive target, architecture {arch} ({len(runs)} runs)", fontsize=10)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path)
+    return fig
 
 
-def _fig5_6_generations(path: Path, arch: int, runs: list[RunData]) -> None:
+def _fig5_6_generations(arch: int, runs: list[RunData]) -> None:
     """Best individual's successes per generation (of the epochs per generation), one line per speed."""
     by: dict[float, list[RunData]] = {}
     for r in runs:
@@ -322,28 +403,34 @@ def _fig5_6_generations(path: Path, arch: int, runs: list[RunData]) -> None:
     epochs = runs[0].exp.epochs
     curves = [(by[speed], "best_successes", "-", f"Ts = {_speed_label(speed)} Ms ({len(by[speed])} seeds)")
               for speed in sorted(by)]
-    _success_curves(path, curves, epochs, f"best individual: % of the {epochs} epochs",
+    return _success_curves(curves, epochs, f"best individual: % of the {epochs} epochs",
                     f"evasive target, architecture {arch}: mean over seeds")
 
 
-def _success_curves(path: Path, curves, epochs: int, ylabel: str, title: str) -> None:
-    """Mean-over-seeds curves of history columns, as % of the epochs, smoothed to ~100 points.
+def _success_curves(curves, epochs: int, ylabel: str, title: str) -> None:
+    """Success curves of history columns, as % of the epochs: each seed's moving average over ~1/20 of
+    the run, the line the mean over seeds and the band the range (min to max) over seeds.
 
     curves: (runs, history column, line style, label) per line.
     """
     T = min(r.history["generation"].size for runs, *_ in curves for r in runs)
-    w = max(1, T // 100)
+    w = max(1, min(T // 20, 25))
     fig, ax = _figure(7.0, 4.0)
-    for runs, col, style, label in curves:
-        y = 100 * _smooth(_mean_curves(runs, col), w) / epochs
-        ax.plot(np.arange(y.size) + (w - 1) / 2, y, style, label=label)
+    for i, (runs, col, style, label) in enumerate(curves):
+        per_seed = np.stack([_smooth(r.history[col][:T], w) for r in runs]) * 100 / epochs
+        x = np.arange(per_seed.shape[1]) + (w - 1) / 2
+        color = f"C{i}"
+        ax.plot(x, per_seed.mean(axis=0), style, color=color, lw=1.4, label=label)
+        if len(runs) > 1:
+            ax.fill_between(x, per_seed.min(axis=0), per_seed.max(axis=0), color=color, alpha=0.15, lw=0)
     ax.set_xlabel("generation")
     ax.set_ylabel(ylabel)
     ax.set_ylim(0, 105)
-    ax.set_title(title + (f", moving average of {w} generations" if w > 1 else ""), fontsize=9)
+    smooth = f"moving average of {w} generations; " if w > 1 else ""
+    ax.set_title(f"{title}\n({smooth}line: mean over seeds, band: min to max over seeds)", fontsize=9)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path)
+    return fig
 
 
 def _speed_label(s: float) -> str:
@@ -366,18 +453,27 @@ def _mean_curves(runs: list[RunData], col: str) -> np.ndarray:
     return np.nanmean(np.stack([r.history[col][:T] for r in runs]), axis=0)
 
 
-def _fig8(path: Path, arch: int, runs: list[RunData]) -> None:
+def _fig8(arch: int, runs: list[RunData]) -> None:
     epochs = runs[0].exp.epochs
     curves = [(runs, col, style, label) for col, label, style in (
         ("best_successes", "success, best team", "-"),
         ("mean_successes", "success, average team", "--"),
         ("best_half_successes", "half-success, best team", "-"),
         ("mean_half_successes", "half-success, average team", "--"))]
-    _success_curves(path, curves, epochs, f"% of the {epochs} epochs per generation",
+    return _success_curves(curves, epochs, f"% of the {epochs} epochs per generation",
                     f"team scenario, architecture {arch}: mean over {len(runs)} seeds")
 
 
-def _fitness_fig(path: Path, group: str, arch: int, runs: list[RunData]) -> None:
+def _fitness_label(exp: Experiment) -> str:
+    """What the fitness adds up (docs/model.md section 6): equation 1, or equation 2 for teams."""
+    sc = exp.scenario
+    if sc.kind == "team":
+        return (f"fitness: distance gained (GU) + {sc.half_success_bonus:g} x half-successes "
+                f"+ {sc.success_bonus:g} x successes")
+    return f"fitness: distance gained (GU) + {sc.success_bonus:g} x successes"
+
+
+def _fitness_fig(group: str, arch: int, runs: list[RunData]) -> None:
     fig, ax = _figure(7.0, 4.0)
     for r in sorted(runs, key=lambda r: r.params["seed"]):
         ax.plot(r.history["generation"], r.history["best_fitness"], lw=0.8, alpha=0.8,
@@ -385,12 +481,12 @@ def _fitness_fig(path: Path, group: str, arch: int, runs: list[RunData]) -> None
     T = min(r.history["generation"].size for r in runs)
     ax.plot(np.arange(T), _mean_curves(runs, "mean_fitness"), "k--", lw=1.2, label="population mean (avg of seeds)")
     ax.set_xlabel("generation")
-    ax.set_ylabel("fitness (equation 1 or 2)")
+    ax.set_ylabel(_fitness_label(runs[0].exp), fontsize=9)
     ax.set_title(f"{group}, architecture {arch}: fitness per run", fontsize=10)
     if len(runs) <= 12:
         ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
-    fig.savefig(path)
+    return fig
 
 
 # ----------------------------------------------------------------------------- the report
@@ -430,32 +526,54 @@ def _markdown(study_dir: Path, rows, figures: list[str], runs: list[RunData], mi
     return "\n".join(parts)
 
 
-def build_report(study_dir: Path | str) -> Report:
-    """Write ``study_dir/report/`` (tables, figures, report.md) from the finished runs."""
+def build_report(study_dir: Path | str, *, fmt: str = "png", dpi: int = 200) -> Report:
+    """Write ``study_dir/report/`` (tables, figures, long CSV, report.md) from the finished runs.
+
+    Built in a temporary folder beside ``report/`` and renamed into place; a failure to write
+    (full or read-only disk) is one MavError line and leaves the old report as it was.
+    """
     study_dir = Path(study_dir)
+    if fmt not in FORMATS:
+        raise MavError(f"unknown figure format {fmt!r}: choose {', '.join(FORMATS)}")
+    if not DPI_RANGE[0] <= dpi <= DPI_RANGE[1]:
+        raise MavError(f"--dpi {dpi}: choose {DPI_RANGE[0]} to {DPI_RANGE[1]}")
     runs, missing = load_runs(study_dir)
     if not runs:
         why = f" ({missing[0][0]}: {missing[0][1]})" if missing else ""
         raise MavError(f"{study_dir}: no finished runs to report on{why}")
+    final = study_dir / REPORT
+    if final.is_symlink() or (final.exists() and not (final.is_dir() and (final / "report.md").is_file())):
+        raise MavError(f"{final} exists and is not a report folder written by mav report: move it away")
     tmp = study_dir / f".{REPORT}-{uuid.uuid4().hex[:8]}.tmp"
-    tmp.mkdir()
     try:
-        files = _write_all(tmp, study_dir, runs, missing)
-        final = study_dir / REPORT
+        tmp.mkdir()
+    except OSError as e:
+        raise write_error(tmp, e) from None
+    try:
+        os.chmod(tmp, 0o777 & ~current_umask())
+        files = _write_all(tmp, study_dir, runs, missing, fmt, dpi)
         old = None
         if final.exists():
             old = study_dir / f".{REPORT}-{uuid.uuid4().hex[:8]}.old"
             os.replace(final, old)
-        os.replace(tmp, final)
+        try:
+            os.replace(tmp, final)
+        except OSError:
+            if old is not None:
+                os.replace(old, final)
+            raise
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
+    except OSError as e:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise write_error(final, e) from None
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    return Report(study_dir / REPORT, files, len(runs), missing)
+    return Report(final, files, len(runs), missing)
 
 
-def _write_all(tmp: Path, study_dir: Path, runs: list[RunData], missing) -> list[str]:
+def _write_all(tmp: Path, study_dir: Path, runs: list[RunData], missing, fmt: str, dpi: int) -> list[str]:
     rows = table_rows(runs)
     atomic_write_text(tmp / "table2.csv", _table_csv(rows))
     atomic_write_text(tmp / "table2.md", _table_md(rows))
@@ -464,41 +582,35 @@ def _write_all(tmp: Path, study_dir: Path, runs: list[RunData], missing) -> list
     w.writeheader()
     w.writerows(throughput_rows(runs))
     atomic_write_text(tmp / "throughput.csv", buf.getvalue())
+    atomic_write_text(tmp / LONG_CSV, long_history_csv(runs))
     figures: list[str] = []
+
+    def save(fig: Any, name: str) -> None:
+        _save(fig, tmp / name, fmt, dpi)
+        figures.append(name)
+
     groups: dict[str, list[dict[str, Any]]] = {}
     for r in rows:
         groups.setdefault(r["group"], []).append(r)
     for group, grows in groups.items():
-        name = f"fig4_success_{group}.png"
-        _fig4(tmp / name, group, grows)
-        figures.append(name)
+        save(_fig4(group, grows), f"fig4_success_{group}.{fmt}")
         plain = [r for r in grows if not Architecture.from_number(r["architecture"]).memory]
         if plain and len(plain) < len(grows):  # the paper's Fig. 4 shows the memoryless ones
-            name = f"fig4_success_{group}_memoryless.png"
-            _fig4(tmp / name, f"{group}, without memory", plain)
-            figures.append(name)
+            save(_fig4(f"{group}, without memory", plain), f"fig4_success_{group}_memoryless.{fmt}")
     by_arch: dict[tuple[str, int], list[RunData]] = {}
     for r in runs:
         by_arch.setdefault((r.exp.scenario.kind, r.arch), []).append(r)
     for (kind, arch), rs in sorted(by_arch.items()):
         if kind == "evasive":
-            name = f"fig5_6_success_vs_speed_arch{arch:02d}.png"
-            _fig5_6(tmp / name, arch, rs)
-            figures.append(name)
-            name = f"fig5_6_success_over_generations_arch{arch:02d}.png"
-            _fig5_6_generations(tmp / name, arch, rs)
-            figures.append(name)
+            save(_fig5_6(arch, rs), f"fig5_6_success_vs_speed_arch{arch:02d}.{fmt}")
+            save(_fig5_6_generations(arch, rs), f"fig5_6_success_over_generations_arch{arch:02d}.{fmt}")
         if kind == "team":
-            name = f"fig8_team_arch{arch:02d}.png"
-            _fig8(tmp / name, arch, rs)
-            figures.append(name)
-    (tmp / "fitness").mkdir()
+            save(_fig8(arch, rs), f"fig8_team_arch{arch:02d}.{fmt}")
+    make_dirs(tmp / "fitness")
     by_group_arch: dict[tuple[str, int], list[RunData]] = {}
     for r in runs:
         by_group_arch.setdefault((r.group, r.arch), []).append(r)
     for (group, arch), rs in sorted(by_group_arch.items()):
-        name = f"fitness/{group}-arch{arch:02d}.png"
-        _fitness_fig(tmp / name, group, arch, rs)
-        figures.append(name)
+        save(_fitness_fig(group, arch, rs), f"fitness/{group}-arch{arch:02d}.{fmt}")
     atomic_write_text(tmp / "report.md", _markdown(study_dir, rows, figures, runs, missing))
-    return ["table2.csv", "table2.md", "throughput.csv", *figures, "report.md"]
+    return ["table2.csv", "table2.md", "throughput.csv", LONG_CSV, *figures, "report.md"]

@@ -36,11 +36,13 @@ import json
 import math
 import os
 import re
+import shlex
 import socket
 import time
 import tomllib
 import traceback
 import uuid
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -49,13 +51,19 @@ from typing import Any
 from mav.evolver.experiment_options import build_experiment
 from mav.evolver.run import BESTS, CHAMPION, CHECKPOINT, CONFIG, HISTORY, evolve, load_run_config
 from mav.shared.config import GA, Experiment, Scenario
-from mav.shared.errors import MavError, read_user_file
-from mav.shared.individual import atomic_write_text, load_individual
+from mav.shared.errors import MavError
+from mav.shared.files import atomic_write_text, make_dirs, read_user_file, write_error
+from mav.shared.individual import load_individual
 
 MANIFEST = "study.json"
 STUDY_COPY = "study.toml"
 MANIFEST_FORMAT = "mav-study-manifest"
 LOCK = ".mav-run.lock"
+TLS_DIR = ".dask-tls"  # the batch cluster's temporary TLS certificates, shared with the jobs
+# Bounds that stop a typo before anything is allocated: planning costs ~0.04 ms a run, and a study
+# of more runs than this is beyond any cluster mav targets (the paper's biggest grid has 1,080).
+MAX_RUNS = 20_000
+MAX_SEED = 2**32 - 1
 
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
 _STUDY_KEYS = {"name", "description", "experiment", "grid"}
@@ -98,6 +106,9 @@ class Study:
         seen: dict[str, int] = {}
         for gi, grid in enumerate(self.grids):
             for run in _expand_grid(self.base, grid, gi, out):
+                if run.name in seen and seen[run.name] == gi:
+                    raise MavError(f"study {self.name}: two runs of grid {gi + 1} would be named {run.name!r} "
+                                   f"(two values of an axis that differ only in punctuation)")
                 if run.name in seen:
                     raise MavError(f"study {self.name}: two runs would be named {run.name!r} "
                                    f"(grids {seen[run.name] + 1} and {gi + 1}); give the grids a name")
@@ -133,8 +144,13 @@ def parse_study(text: str, source: str = "<study>") -> Study:
         grids = [grids]
     if not isinstance(grids, list) or not grids or not all(isinstance(g, dict) for g in grids):
         raise MavError(f"{source}: a study needs at least one [[grid]] table")
+    total = 0
     for i, g in enumerate(grids):
         _check_grid(g, f"{source}: grid {i + 1}")
+        total += grid_size(g)
+        if total > MAX_RUNS:
+            raise MavError(f"{source}: the study has more than {MAX_RUNS:,} runs (grid {i + 1} brings it to "
+                           f"{total:,}): split it into several studies")
     return Study(name, description, base, grids, text)
 
 
@@ -151,12 +167,15 @@ def _check_grid(g: dict[str, Any], where: str) -> None:
     archs = g.get("architectures")
     if not isinstance(archs, list) or not archs or not all(isinstance(a, int) and not isinstance(a, bool) for a in archs):
         raise MavError(f"{where}: 'architectures' must be a non-empty list of architecture numbers")
+    if len(set(archs)) != len(archs):
+        raise MavError(f"{where}: 'architectures' lists {_first_repeat(archs)} twice")
     seeds = g.get("seeds", 1)
-    ok = (isinstance(seeds, int) and not isinstance(seeds, bool) and seeds >= 1) or (
-        isinstance(seeds, list) and seeds and all(isinstance(s, int) and s >= 0 for s in seeds)
+    ok = (_is_int(seeds) and 1 <= seeds <= MAX_RUNS) or (
+        isinstance(seeds, list) and seeds and all(_is_int(s) and 0 <= s <= MAX_SEED for s in seeds)
         and len(set(seeds)) == len(seeds))
     if not ok:
-        raise MavError(f"{where}: 'seeds' must be a count (>= 1) or a list of distinct seeds >= 0")
+        raise MavError(f"{where}: 'seeds' must be a count (1 to {MAX_RUNS:,}) or a list of distinct "
+                       f"seeds from 0 to {MAX_SEED}")
     for key, model in (("scenario", Scenario), ("ga", GA)):
         sub = g.get(key, {})
         if not isinstance(sub, dict):
@@ -166,18 +185,59 @@ def _check_grid(g: dict[str, Any], where: str) -> None:
                 raise MavError(f"{where}: unknown {key} field {k!r}")
             if isinstance(v, list) and not v:
                 raise MavError(f"{where}: {key}.{k} is an empty list")
+            if isinstance(v, list) and _first_repeat(v) is not None:
+                raise MavError(f"{where}: {key}.{k} lists {_first_repeat(v)!r} twice")
     for k in _GRID_TOP_KEYS & set(g):
         if isinstance(g[k], list) and not g[k]:
             raise MavError(f"{where}: {k} is an empty list")
+        if isinstance(g[k], list) and _first_repeat(g[k]) is not None:
+            raise MavError(f"{where}: {k} lists {_first_repeat(g[k])!r} twice")
     name = g.get("name")
     if name is not None and (not isinstance(name, str) or not _NAME_RE.match(name)):
         raise MavError(f"{where}: 'name' must be a string of letters, digits, '.', '_' or '-'")
 
 
-def axis_token(key: str, value: Any) -> str:
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _first_repeat(values: list[Any]) -> Any:
+    """The first value listed twice (compared as JSON would: 1 and 1.0 are the same), or None."""
+    seen: set[str] = set()
+    for v in values:
+        key = json.dumps(v, sort_keys=True, default=str)
+        key = json.dumps(float(v)) if isinstance(v, (int, float)) and not isinstance(v, bool) else key
+        if key in seen:
+            return v
+        seen.add(key)
+    return None
+
+
+def grid_size(g: dict[str, Any]) -> int:
+    """How many runs a (checked) grid has, computed without expanding it."""
+    seeds = g.get("seeds", 1)
+    n = len(g["architectures"]) * (seeds if isinstance(seeds, int) else len(seeds))
+    for section in ("scenario", "ga"):
+        for v in g.get(section, {}).values():
+            n *= len(v) if isinstance(v, list) else 1
+    for k in _GRID_TOP_KEYS & set(g):
+        n *= len(g[k]) if isinstance(g[k], list) else 1
+    return n
+
+
+def axis_token(key: str, value: Any, digits: int = 4) -> str:
     """How a grid parameter appears in run and group names: target_speed_fraction 0.5 -> ts0.5."""
-    s = f"{value:.4g}" if isinstance(value, float) else str(value)
+    s = f"{value:.{digits}g}" if isinstance(value, float) else str(value)
     return _AXIS_SHORT.get(key, key) + re.sub(r"[^A-Za-z0-9.]+", "_", s)
+
+
+def _axis_tokens(key: str, values: list[Any]) -> list[str]:
+    """Tokens of one axis: 4 significant digits, more if 4 would merge distinct values (0.33333, 0.333333)."""
+    for digits in range(4, 18):
+        tokens = [axis_token(key, v, digits) for v in values]
+        if len(set(tokens)) == len(tokens):
+            return tokens
+    return [axis_token(key, v, 17) for v in values]
 
 
 def _expand_grid(base: dict[str, Any], g: dict[str, Any], gi: int, out: Path) -> list[RunPlan]:
@@ -193,15 +253,16 @@ def _expand_grid(base: dict[str, Any], g: dict[str, Any], gi: int, out: Path) ->
         (axes.append(("top", k, v)) if isinstance(v, list) else fixed["top"].__setitem__(k, v))
     kind = {**base.get("scenario", {}), **fixed["scenario"]}.get("kind", "static")
     prefix = g.get("name") or (kind if isinstance(kind, str) else f"grid{gi + 1}")
+    token_of = [dict(zip(map(repr, vals), _axis_tokens(k, vals), strict=True)) for _, k, vals in axes]
     runs = []
     for combo in itertools.product(*(vals for _, _, vals in axes)):
         over = {"scenario": dict(fixed["scenario"]), "ga": dict(fixed["ga"]), "top": dict(fixed["top"])}
         params: dict[str, Any] = {"grid": gi + 1, "group": prefix, "scenario": kind}
         tokens = []
-        for (section, k, _), v in zip(axes, combo, strict=True):
+        for (section, k, _), v, tok in zip(axes, combo, token_of, strict=True):
             over[section][k] = v
             params[k] = v
-            tokens.append(axis_token(k, v))
+            tokens.append(tok[repr(v)])
         for arch in g["architectures"]:
             for seed in seeds:
                 name = "-".join([prefix, *tokens, f"arch{arch:02d}", f"seed{seed:03d}"])
@@ -288,11 +349,17 @@ class RunLock:
 
     def _create(self) -> bool:
         try:
-            fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666)
         except FileExistsError:
             return False
-        with os.fdopen(fd, "w") as f:
-            f.write(json.dumps({**self.me, "since": time.time()}))
+        except OSError as e:
+            raise write_error(self.path, e) from None
+        try:
+            with os.fdopen(fd, "w") as f:
+                f.write(json.dumps({**self.me, "since": time.time()}))
+        except OSError as e:
+            self.path.unlink(missing_ok=True)
+            raise write_error(self.path, e) from None
         return True
 
     def __enter__(self) -> RunLock:
@@ -314,7 +381,10 @@ class RunLock:
             pass
 
     def __exit__(self, *exc: object) -> None:
-        self.path.unlink(missing_ok=True)
+        try:
+            self.path.unlink(missing_ok=True)
+        except OSError:
+            pass
 
 
 class _StopPoll:
@@ -381,8 +451,7 @@ def run_task(spec: dict[str, Any]) -> dict[str, Any]:
 
         numba.set_num_threads(1)
         exp = Experiment.model_validate(spec["experiment"])
-        run_dir = Path(spec["run_dir"])
-        run_dir.mkdir(parents=True, exist_ok=True)
+        run_dir = make_dirs(spec["run_dir"])
         with RunLock(run_dir) as lock:
             state, done, problem = run_state(run_dir, exp)
             out.update(start_state=state, start_generation=done)
@@ -429,7 +498,12 @@ class RunRecord:
     info: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "status": self.status, "params": self.params,
+        """The manifest line. "running" is shown live but never written: the file must stay true
+        if the sweep dies, so a running run is written as it would be found after a crash."""
+        status = self.status
+        if status == "running":
+            status = "interrupted" if self.generations_done > 0 else "pending"
+        return {"name": self.name, "status": status, "params": self.params,
                 "generations": self.generations, "generations_done": self.generations_done,
                 "error": self.error, "attempts": self.attempts, **self.info}
 
@@ -470,17 +544,69 @@ class StudyResult:
         return sum(r.status == status for r in self.records)
 
 
+_STATUSES = ("pending", "running", "finished", "interrupted", "failed")
+
+
 def _read_manifest(out: Path) -> dict[str, Any] | None:
+    """The checked manifest of ``out``, or None if there is none; damage is one MavError line."""
     path = out / MANIFEST
-    try:
-        doc = json.loads(path.read_text())
-    except FileNotFoundError:
+    if not path.exists() and not path.is_symlink():
         return None
-    except ValueError as e:
-        raise MavError(f"{path}: not valid JSON ({e})") from None
+    try:
+        doc = json.loads(read_user_file(path))
+    except MavError as e:
+        raise MavError(f"{path}: damaged ({str(e).removeprefix(f'{path}: ')})") from None
+    except (ValueError, RecursionError) as e:
+        raise MavError(f"{path}: damaged (not valid JSON: {e})") from None
     if not isinstance(doc, dict) or doc.get("format") != MANIFEST_FORMAT:
         raise MavError(f"{path}: not a mav study manifest")
+    problem = _manifest_problem(doc)
+    if problem:
+        raise MavError(f"{path}: damaged ({problem}); rerun mav sweep with the study file to rewrite it")
     return doc
+
+
+def _manifest_problem(doc: dict[str, Any]) -> str | None:
+    """What is wrong with a manifest's fields (hand edits), or None."""
+    if not isinstance(doc.get("study"), str) or not _NAME_RE.match(doc["study"]):
+        return "'study' is not a study name"
+    runs = doc.get("runs")
+    if not isinstance(runs, list):
+        return "'runs' is not a list"
+    seen: set[str] = set()
+    for i, r in enumerate(runs):
+        where = f"runs[{i}]"
+        if not isinstance(r, dict):
+            return f"{where} is not a table"
+        name = r.get("name")
+        if not isinstance(name, str) or not _NAME_RE.match(name):  # no '/', no '..': stays in DIR
+            return f"{where}: name {name!r} is not a run name (letters, digits, '.', '_', '-')"
+        if name in seen:
+            return f"{where}: the run {name!r} is listed twice"
+        seen.add(name)
+        if r.get("status") not in _STATUSES:
+            return f"{where} ({name}): status {r.get('status')!r} is not one of {', '.join(_STATUSES)}"
+        params = r.get("params")
+        if not isinstance(params, dict):
+            return f"{where} ({name}): 'params' is not a table"
+        arch = params.get("architecture")
+        if arch is not None and not (_is_int(arch) and 1 <= arch <= 24):
+            return f"{where} ({name}): architecture {arch!r} is not a number from 1 to 24"
+        seed = params.get("seed")
+        if seed is not None and not (_is_int(seed) and seed >= 0):
+            return f"{where} ({name}): seed {seed!r} is not a non-negative integer"
+        for key in ("group", "scenario"):
+            v = params.get(key)
+            if v is not None and not (isinstance(v, str) and _NAME_RE.match(v)):
+                return f"{where} ({name}): {key} {v!r} is not a name (letters, digits, '.', '_', '-')"
+        for key in ("attempts", "generations_done"):
+            if key in r and not (_is_int(r[key]) and r[key] >= 0):
+                return f"{where} ({name}): {key} {r[key]!r} is not a non-negative integer"
+        if r.get("error") is not None and not isinstance(r["error"], str):
+            return f"{where} ({name}): 'error' is not a string"
+    if not isinstance(doc.get("sessions", []), list):
+        return "'sessions' is not a list"
+    return None
 
 
 def load_manifest(out_dir: Path | str) -> dict[str, Any]:
@@ -513,27 +639,38 @@ class _Manifest:
         self.old_runs = {r["name"]: r for r in (old or {}).get("runs", [])}
 
     def write(self, records: list[RunRecord], session: dict[str, Any] | None = None) -> None:
-        counts = {s: sum(r.status == s for r in records)
+        runs = [r.to_dict() for r in records]
+        counts = {s: sum(r["status"] == s for r in runs)
                   for s in ("pending", "running", "finished", "interrupted", "failed")}
         doc = {"format": MANIFEST_FORMAT, "version": 1, "study": self.study.name,
                "description": self.study.description, "created": self.created,
                "updated": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "counts": counts,
                "sessions": self.sessions + ([session] if session else []),
-               "runs": [r.to_dict() for r in records]}
+               "runs": runs}
         atomic_write_text(self.out / MANIFEST, json.dumps(doc, indent=1) + "\n")
+
+    def unchanged(self, records: list[RunRecord]) -> bool:
+        """True when the runs on disk already say what ``records`` say (nothing to write)."""
+        return [r.to_dict() for r in records] == list(self.old_runs.values())
 
 
 def run_study(study: Study, out_dir: Path | str, client: Any, *,
               on_update: Callable[[SweepStatus], None] | None = None,
               should_stop: Callable[[], bool] | None = None, poll_s: float = 0.5,
-              cluster_info: str = "", warm_up: bool = True) -> StudyResult:
+              cluster_info: str = "", warm_up: bool = True,
+              connect: Callable[[int], tuple[Any, str]] | None = None) -> StudyResult:
     """Run every unfinished run of ``study`` under ``out_dir`` on the Dask ``client``.
 
-    ``client`` may be None when nothing is left to run. ``should_stop`` is polled every ``poll_s``:
+    ``client`` may be None when nothing is left to run, or when ``connect`` is given: it is called
+    with the number of runs left (returning the client and a description) only if runs are left,
+    once the study directory is written. ``should_stop`` is polled every ``poll_s``:
     once true, runs not started are cancelled and running ones checkpoint and return. With
     ``warm_up``, one worker loads (or compiles) the kernel before the runs are submitted.
     """
     sweep = _Sweep(study, Path(out_dir).absolute(), client, cluster_info, warm_up)
+    if sweep.todo and client is None and connect is not None:
+        # the study directory is written (so a read-only or full disk is known) before a cluster starts
+        sweep.client, sweep.session["cluster"] = connect(len(sweep.todo))
     sweep.submit()
     try:
         while sweep.pending:
@@ -555,16 +692,10 @@ class _Sweep:
     def __init__(self, study: Study, out: Path, client: Any, cluster_info: str, warm_up: bool = True) -> None:
         self.study, self.out, self.client, self.warm_up = study, out, client, warm_up
         plan = study.plan(out)
-        try:
-            out.mkdir(parents=True, exist_ok=True)
-        except OSError as e:
-            raise MavError(f"cannot create the study directory {out}: {e.strerror or e}") from None
-        old = _read_manifest(out)
+        old = _read_manifest(out) if out.is_dir() else None
         if old is not None and old.get("study") != study.name:
             raise MavError(f"{out} holds the study {old.get('study')!r}, not {study.name!r}: choose another --out")
         self.manifest = _Manifest(study, out, old)
-        if study.source_text:
-            atomic_write_text(out / STUDY_COPY, study.source_text)
         self.t0 = time.time()
         self.records: list[RunRecord] = []
         self.todo: list[RunPlan] = []
@@ -573,7 +704,15 @@ class _Sweep:
         self.by_name = {r.name: r for r in self.records}
         self.session: dict[str, Any] = {"started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(self.t0)),
                                         "cluster": cluster_info, "submitted": len(self.todo)}
-        self.manifest.write(self.records, self.session)
+        # nothing to run and nothing new to say: write nothing (a finished study on a read-only or
+        # full disk still reports, and its files keep their times)
+        self.quiet = not self.todo and old is not None and self.manifest.unchanged(self.records) and (
+            not study.source_text or _same_text(out / STUDY_COPY, study.source_text))
+        if not self.quiet:
+            make_dirs(out)
+            if study.source_text and not _same_text(out / STUDY_COPY, study.source_text):
+                atomic_write_text(out / STUDY_COPY, study.source_text)
+            self.manifest.write(self.records, self.session)
         self.futures: dict[Any, RunPlan] = {}
         self.pending: set[Any] = set()
         self.submitted_at: dict[str, float] = {}
@@ -710,7 +849,15 @@ class _Sweep:
             self.session["min_dispatch_s"] = min(self.dispatch)
         if self.setup:
             self.session["mean_task_setup_s"] = sum(self.setup) / len(self.setup)
-        self.manifest.write(self.records, self.session)
+        if not self.quiet:
+            self.manifest.write(self.records, self.session)
+
+
+def _same_text(path: Path, text: str) -> bool:
+    try:
+        return path.read_text(encoding="utf-8") == text
+    except (OSError, UnicodeDecodeError):
+        return False
 
 
 # ----------------------------------------------------------------------------- clusters
@@ -741,34 +888,52 @@ def warm_task() -> dict[str, Any]:
 
 
 def local_cluster(workers: int | None = None) -> Any:
-    """One single-threaded worker process per core, bound to 127.0.0.1, no dashboard."""
+    """One single-threaded worker process per core, bound to 127.0.0.1.
+
+    Dask's HTTP server (dashboard, health checks) always starts; it is asked for any free port on
+    127.0.0.1, so a second sweep on the machine gets no "Port 8787 is already in use" warning.
+    """
     from distributed import LocalCluster
 
-    n = workers or os.cpu_count() or 1
-    if n < 1:
+    if workers is not None and workers < 1:
         raise MavError("--workers must be at least 1")
-    return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                        dashboard_address=None)
+    n = workers or os.cpu_count() or 1
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # port notices; the address is logged below
+        return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                            dashboard_address="127.0.0.1:0", worker_dashboard_address="127.0.0.1:0")
 
 
-def jobqueue_cluster(kind: str, *, queue: str | None = None, cores: int = 1, memory: str = "2GB",
-                     walltime: str | None = None, project: str | None = None, pe: str | None = None,
-                     resource_spec: str | None = None, prologue: list[str] | None = None,
-                     numba_cache_dir: str | None = None, interface: str | None = None) -> Any:
+def jobqueue_cluster(kind: str, *, tls_dir: Path | str, queue: str | None = None, cores: int = 1,
+                     memory: str = "2GB", walltime: str | None = None, project: str | None = None,
+                     pe: str | None = None, resource_spec: str | None = None,
+                     prologue: list[str] | None = None, numba_cache_dir: str | None = None,
+                     interface: str | None = None) -> Any:
     """An SGECluster or SLURMCluster whose jobs run ``cores`` single-threaded workers each.
 
-    Nothing is submitted until ``.scale(jobs=N)``; ``.job_script()`` shows what would be.
+    The scheduler listens on the network (the nodes must reach it), so it speaks TLS with mutual
+    authentication: ``Security.temporary()`` makes a fresh certificate authority and key for this
+    sweep, written to ``tls_dir`` (a folder on the shared file system, readable by the user only)
+    for the jobs. Without the key nobody can connect a client or a worker. Nothing is submitted
+    until ``.scale(jobs=N)``; ``.job_script()`` shows what would be.
     """
     from dask_jobqueue import SGECluster, SLURMCluster
+    from distributed.security import Security
 
     if cores < 1:
         raise MavError("--cores must be at least 1")
     lines = list(prologue or [])
     if numba_cache_dir:
-        lines.append(f"export NUMBA_CACHE_DIR={numba_cache_dir}")
+        lines.append(f"export NUMBA_CACHE_DIR={shlex.quote(str(numba_cache_dir))}")
     lines.append("export NUMBA_NUM_THREADS=1")
+    tls_dir = make_dirs(Path(tls_dir).absolute())
+    try:
+        os.chmod(tls_dir, 0o700)  # holds the private key
+    except OSError as e:
+        raise write_error(tls_dir, e) from None
     common: dict[str, Any] = dict(cores=cores, processes=cores, memory=memory, job_name="mav-sweep",
-                                  job_script_prologue=lines,
+                                  job_script_prologue=lines, security=Security.temporary(),
+                                  protocol="tls://", shared_temp_directory=str(tls_dir),
                                   # the scheduler must be reachable from the nodes; its HTTP server
                                   # (dashboard, health) stays on localhost, on a free port
                                   scheduler_options={"dashboard_address": "127.0.0.1:0"},
@@ -780,12 +945,16 @@ def jobqueue_cluster(kind: str, *, queue: str | None = None, cores: int = 1, mem
     if project:
         common["account" if kind == "slurm" else "project"] = project
     try:
-        if kind == "sge":
-            extra = [f"-pe {pe} {cores}"] if pe else []
-            return SGECluster(resource_spec=resource_spec or f"h_vmem={memory}",
-                              job_extra_directives=extra, **common)
-        if kind == "slurm":
-            return SLURMCluster(**common)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            if kind == "sge":
+                extra = [f"-pe {pe} {cores}"] if pe else []
+                return SGECluster(resource_spec=resource_spec or f"h_vmem={memory}",
+                                  job_extra_directives=extra, **common)
+            if kind == "slurm":
+                return SLURMCluster(**common)
     except ValueError as e:
         raise MavError(f"--cluster {kind}: {e}") from None
+    except OSError as e:
+        raise write_error(tls_dir, e) from None
     raise MavError(f"unknown --cluster {kind!r}: choose sge or slurm")

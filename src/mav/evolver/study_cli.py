@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import os
 import shutil
+import tempfile
 import time
+from enum import StrEnum
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -16,6 +18,9 @@ from rich.text import Text
 
 from mav.evolver.stop import StopFlag
 from mav.evolver.study import (
+    MANIFEST,
+    STUDY_COPY,
+    TLS_DIR,
     Study,
     SweepStatus,
     jobqueue_cluster,
@@ -25,6 +30,16 @@ from mav.evolver.study import (
     run_study,
 )
 from mav.shared.errors import MavError
+from mav.shared.files import make_dirs
+
+
+class FigureFormat(StrEnum):
+    """Figure file formats of mav report."""
+
+    png = "png"
+    pdf = "pdf"
+    svg = "svg"
+
 
 console = Console(stderr=True)
 out_console = Console()
@@ -55,8 +70,12 @@ def _render(st: SweepStatus, name: str, gens: dict[str, int | None]) -> Group:
     return Group(head, table)
 
 
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}" + ("" if n == 1 else "s")
+
+
 def _client_for(scheduler: str | None, cluster: str | None, workers: int | None, jq: dict[str, Any],
-                jobs: int, print_job_script: bool) -> tuple[Any, Any, str]:
+                jobs: int, print_job_script: bool, out_dir: Path) -> tuple[Any, Any, str]:
     """(client, cluster to close or None, description)."""
     from distributed import Client
 
@@ -66,19 +85,41 @@ def _client_for(scheduler: str | None, cluster: str | None, workers: int | None,
         except (OSError, TimeoutError, ValueError) as e:
             raise MavError(f"cannot connect to the scheduler {scheduler}: {e}") from None
     if cluster is not None:
-        cl = jobqueue_cluster(cluster, **jq)
-        if print_job_script:
-            out_console.print(cl.job_script(), markup=False, highlight=False)
-            cl.close()
+        if print_job_script:  # only prints: the certificates go to a folder removed at once
+            with tempfile.TemporaryDirectory(prefix="mav-tls-") as tmp:
+                cl = jobqueue_cluster(cluster, tls_dir=tmp, **jq)
+                try:
+                    out_console.print(cl.job_script(), markup=False, highlight=False)
+                finally:
+                    cl.close()
+                    for f in [v for k, v in vars(cl).items() if k.startswith("_job_") and hasattr(v, "close")]:
+                        f.close()  # dask-jobqueue's certificate files, before their folder goes
             raise typer.Exit(0)
         submit = {"sge": "qsub", "slurm": "sbatch"}[cluster]
         if shutil.which(submit) is None:
-            cl.close()
             raise MavError(f"--cluster {cluster}: no {submit} on this machine (run the sweep on a login node)")
+        make_dirs(out_dir)
+        cl = jobqueue_cluster(cluster, tls_dir=out_dir / TLS_DIR, **jq)
         cl.scale(jobs=jobs)
-        return Client(cl), cl, f"{cluster} x {jobs} jobs of {jq['cores']} workers"
+        return (Client(cl), cl, f"{cluster} x {_plural(jobs, 'job')} of {_plural(jq['cores'], 'worker')}, "
+                f"TLS scheduler {cl.scheduler_address}")
     cl = local_cluster(workers)
-    return Client(cl), cl, f"local, {len(cl.workers)} single-threaded workers"
+    n = len(cl.workers)
+    return Client(cl), cl, f"local, {n} single-threaded worker{'' if n == 1 else 's'}"
+
+
+def _check_out_dir(out_dir: Path) -> None:
+    """--out must be a study directory, or a new or empty folder (never '.' or a home folder)."""
+    if out_dir.exists() and not out_dir.is_dir():
+        raise MavError(f"--out {out_dir}: is a file, not a directory")
+    if out_dir.is_dir() and not (out_dir / MANIFEST).exists() and not (out_dir / STUDY_COPY).exists():
+        try:
+            empty = next(out_dir.iterdir(), None) is None
+        except OSError as e:
+            raise MavError(f"--out {out_dir}: cannot read ({e.strerror or e})") from None
+        if not empty:
+            raise MavError(f"--out {out_dir}: not empty and not a study directory (no {MANIFEST}): "
+                           "choose a new folder")
 
 
 def sweep_command(
@@ -86,7 +127,10 @@ def sweep_command(
     out: Annotated[Path | None, typer.Option(help="Study directory (default runs/<study name>).")] = None,
     workers: Annotated[int | None, typer.Option(help="Local workers, one single-threaded process each (default: all cores).")] = None,
     scheduler: Annotated[str | None, typer.Option(help="Use an existing Dask scheduler, e.g. tcp://HOST:8786.")] = None,
-    cluster: Annotated[str | None, typer.Option(help="Submit Dask workers as batch jobs: sge or slurm.")] = None,
+    cluster: Annotated[str | None, typer.Option(help=(
+        "Submit Dask workers as batch jobs: sge or slurm. The scheduler then listens on the network "
+        "with TLS and mutual authentication: fresh certificates for each sweep, in DIR/.dask-tls "
+        "(user-only), shared with the jobs through the file system."))] = None,
     queue: Annotated[str | None, typer.Option(help="Batch queue (SGE -q, SLURM -p).")] = None,
     cores: Annotated[int, typer.Option(help="Cores per batch job = single-threaded workers per job.")] = 1,
     memory: Annotated[str, typer.Option(help="Memory per batch job, e.g. 4GB.")] = "2GB",
@@ -114,6 +158,10 @@ def sweep_command(
         raise MavError("--workers is for the local cluster (batch jobs: --jobs and --cores)")
     if jobs < 1:
         raise MavError("--jobs must be at least 1")
+    if workers is not None and workers < 1:
+        raise MavError("--workers must be at least 1 (leave it out for one per core)")
+    if numba_cache_dir is not None and numba_cache_dir.exists() and not numba_cache_dir.is_dir():
+        raise MavError(f"--numba-cache-dir {numba_cache_dir}: is a file, not a directory")
     plan = study.plan(out_dir)
     if dry_run:
         _print_plan(study, plan)
@@ -125,19 +173,21 @@ def sweep_command(
               resource_spec=resource_spec, prologue=job_prologue or [], interface=interface,
               numba_cache_dir=str(numba_cache_dir) if numba_cache_dir else os.environ.get("NUMBA_CACHE_DIR"))
     if cluster is not None and print_job_script:
-        _client_for(None, cluster, None, jq, jobs, True)
-    todo = [p for p in plan if p.experiment is not None and run_state(p.run_dir, p.experiment)[0] != "finished"]
+        _client_for(None, cluster, None, jq, jobs, True, out_dir)
+    _check_out_dir(out_dir)
     flag = StopFlag(second_aborts=True)
     flag.install()
     gens = {p.name: (p.experiment.generations if p.experiment else None) for p in plan}
-    client = cl = None
-    desc = "nothing to run"
+    opened: dict[str, Any] = {}
+
+    def connect(n_todo: int) -> tuple[Any, str]:
+        console.print(f"[bold]mav sweep[/] {study.name}: {len(plan)} runs, {n_todo} to run, into {out_dir}")
+        opened["client"], opened["cluster"], desc = _client_for(scheduler, cluster, workers, jq, jobs, False, out_dir)
+        console.print(f"cluster: {desc}")
+        return opened["client"], desc
+
     t0 = time.perf_counter()
     try:
-        if todo:
-            console.print(f"[bold]mav sweep[/] {study.name}: {len(plan)} runs, {len(todo)} to run, into {out_dir}")
-            client, cl, desc = _client_for(scheduler, cluster, workers, jq, jobs, False)
-            console.print(f"cluster: {desc}")
         with Live(console=console, refresh_per_second=4, transient=False,
                   auto_refresh=not quiet and console.is_terminal) as live:
 
@@ -145,12 +195,13 @@ def sweep_command(
                 if not quiet:
                     live.update(_render(st, study.name, gens))
 
-            result = run_study(study, out_dir, client, on_update=on_update, should_stop=flag, cluster_info=desc)
+            result = run_study(study, out_dir, None, on_update=on_update, should_stop=flag,
+                               cluster_info="nothing to run", connect=connect)
     finally:
-        if client is not None:
-            client.close()
-        if cl is not None:
-            cl.close()
+        if opened.get("client") is not None:
+            opened["client"].close()
+        if opened.get("cluster") is not None:
+            opened["cluster"].close()
     _summary(result, out_dir, time.perf_counter() - t0, flag)
 
 
@@ -188,14 +239,16 @@ def report_command(
     estimate: Annotated[list[Path] | None, typer.Option(
         help="Also estimate the wall time of this study file from DIR's measured speed (repeatable).")] = None,
     workers: Annotated[int, typer.Option(help="Single-threaded workers for --estimate.")] = 2,
+    fmt: Annotated[FigureFormat, typer.Option("--format", help="Figure file format.")] = FigureFormat.png,
+    dpi: Annotated[int, typer.Option(help="Resolution of png figures (dots per inch; 50-1200).")] = 200,
 ) -> None:
-    """Table II, Figs. 4, 5/6 and 8 and fitness curves into DIR/report/ (written atomically)."""
+    """Table II, Figs. 4, 5/6 and 8, fitness curves and a long-format CSV into DIR/report/ (atomically)."""
     from mav.evolver.report import build_report, estimate_wall_time, load_runs, throughput_rows
 
     if workers < 1:
         raise MavError("--workers must be at least 1")
     studies = [load_study(p) for p in (estimate or [])]
-    rep = build_report(study_dir)
+    rep = build_report(study_dir, fmt=fmt.value, dpi=dpi)
     out_console.print(f"report of {rep.runs_used} runs: {rep.out_dir / 'report.md'}")
     for f in rep.files:
         out_console.print(f"  {rep.out_dir / f}")
