@@ -99,6 +99,7 @@ def test_an_address_that_cannot_be_bound_is_an_error_not_a_hang(static_file):
 def test_html_embeds_every_epoch_as_a_timed_recording(team_file, tmp_path):
     """The page carries viser's serialized scene: every epoch in turn, at the asked speed."""
     import base64
+    import json
     import math
 
     import msgspec
@@ -123,6 +124,13 @@ def test_html_embeds_every_epoch_as_a_timed_recording(team_file, tmp_path):
         frames = len(range(0, ep.length, stride)) + 1
         expected += frames * stride / speed + PAUSE_S
     assert doc["durationSeconds"] == pytest.approx(expected)
-    blob = str(doc["messages"])  # the status label's texts are in there, one per frame
-    for ep in replay.epochs:
-        assert f"epoch {ep.index + 1}  step {ep.length}/{ep.length}" in blob
+    # the HUD's table: one entry per frame, the epochs' starts on the player's clock
+    hud = json.loads(re.search(r'<script type="application/json" id="mav-hud-data">(.*?)</script>', text).group(1))
+    assert [e["start"] for e in hud["epochs"]][0] == 0.0
+    assert len(hud["frames"]["t"]) == sum(len(range(0, ep.length, max(1, math.ceil(speed / FPS),
+                                                                       math.ceil(ep.length / MAX_FRAMES_PER_EPOCH)))) + 1
+                                          for ep in replay.epochs)
+    last = [i for i, e in enumerate(hud["frames"]["epoch"]) if e == 1][-1]
+    assert hud["frames"]["step"][last] == replay.epochs[1].length
+    assert hud["epochs"][1]["start"] == hud["frames"]["t"][hud["frames"]["epoch"].index(1)]
+    assert "/epoch/label" not in str(doc["messages"])  # nothing drawn over the target any more
