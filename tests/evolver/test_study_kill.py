@@ -27,9 +27,9 @@ STUDY = """
 name = "kill"
 [experiment]
 generations = 40
-validation_epochs = 8
-validate_every = 10
-epochs = 2
+validation_epochs = 16
+validate_every = 5
+epochs = 4
 checkpoint_every_generations = 5
 [[grid]]
 architectures = [5]
@@ -88,7 +88,7 @@ def test_sigkilled_sweeps_rerun_to_exactly_the_uninterrupted_results(tmp_path):
     outcomes = []
     for trial in range(TRIALS):
         out = tmp_path / f"trial{trial}"
-        kill_rows, delay = rng.randrange(0, 80), rng.uniform(0.0, 0.3)
+        kill_rows, delay = rng.randrange(0, 80), rng.uniform(0.0, 0.05)
         kill_at = (kill_rows, round(delay, 3))
         proc = subprocess.Popen(_sweep(study, out), start_new_session=True,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
