@@ -165,7 +165,9 @@ def test_overview_camera_frames_the_flights_not_the_whole_box(server, static_fil
     box_extent = np.linalg.norm(np.array([sc.world.size_x_gu, sc.world.size_y_gu, sc.world.size_z_gu]))
     ratio = np.linalg.norm(pos - look) / np.linalg.norm(box_pos - overview_camera(sc)[1])
     assert ratio == pytest.approx(max(flight_extent, 0) / box_extent, rel=0.05)
-    assert tuple(server.initial_camera.look_at) == pytest.approx(tuple(look))
+    # the page opens on the overview of the first epoch; choosing "overview" frames the current one
+    first = overview_camera(sc, app.replay.epochs[:1])[1]
+    assert tuple(server.initial_camera.look_at) == pytest.approx(tuple(first))
 
 
 def test_legend_explains_the_markers(server, team_file):
