@@ -25,8 +25,8 @@ from mav.evolver.run import LOCK, RunDirLock, evolve
 from mav.shared.config import Architecture, Experiment, Scenario
 from mav.shared.errors import MavError
 
-KILL_ARGS = ["--generations", "160", "--validate-every", "3", "--validation-epochs", "200",
-             "--checkpoint-every", "7", "--threads", "1", "--quiet"]
+KILL_ARGS = ["--generations", "160", "--validate-every", "2", "--validation-epochs", "200",
+             "--checkpoint-every", "10", "--threads", "1", "--quiet"]
 KILL_TRIALS = 9
 EXP = Experiment(architecture=Architecture.from_number(5), generations=30, validate_every=5,
                  validation_epochs=30, checkpoint_every_generations=4)
@@ -48,6 +48,17 @@ def _rows(run_dir: Path) -> int:
         return -1
 
 
+def _wait_for_champion_rates(run_dir: Path, n: int, t0: float) -> None:
+    """Until champion.json has shown ``n`` distinct validation success rates."""
+    seen: set[float] = set()
+    while len(seen) < n and time.monotonic() - t0 < 60:
+        try:
+            seen.add(json.loads((run_dir / "champion.json").read_text())["validation"]["success_rate"])
+        except (OSError, ValueError, KeyError, TypeError):
+            pass
+        time.sleep(0.001)
+
+
 def _cli(*args: str) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "mav.cli", *args], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
@@ -67,7 +78,7 @@ def _leftover_temporaries(d: Path) -> list[str]:
 
 def test_sigkill_at_random_moments_then_resume_gives_the_uninterrupted_history_and_champion(tmp_path):
     """Seeded kill times over the whole run (before the first checkpoint, between checkpoints,
-    during validation and champion writes; validation is most of a generation's time here): every
+    during validation, which is most of a generation here) and just after a champion write: every
     resumed run, on 1 or 2 threads, is byte-identical to the reference (wall time aside)."""
     ref = _cli("evolve", *KILL_ARGS, "--out", str(tmp_path / "ref"))
     _, err = ref.communicate(timeout=120)
@@ -78,9 +89,13 @@ def test_sigkill_at_random_moments_then_resume_gives_the_uninterrupted_history_a
         d = tmp_path / f"kill{trial}"
         proc = _cli("evolve", *KILL_ARGS, "--out", str(d))
         t0 = time.monotonic()
-        while _rows(d) < 1 and time.monotonic() - t0 < 60:  # the kernel is loaded: the run is under way
-            time.sleep(0.002)
-        time.sleep(rng.uniform(0.0, 1.5))
+        if trial % 2 == 0:  # at a random moment of the run
+            while _rows(d) < 1 and time.monotonic() - t0 < 60:  # the kernel is loaded: the run is under way
+                time.sleep(0.002)
+            time.sleep(rng.uniform(0.0, 1.5))
+        else:  # just after the champion's validation rate changed (a champion newer than the checkpoint)
+            _wait_for_champion_rates(d, rng.choice([2, 3, 4]), t0)
+            time.sleep(rng.uniform(0.0, 0.03))
         proc.send_signal(signal.SIGKILL)
         proc.communicate(timeout=60)
         if proc.returncode != -signal.SIGKILL:
