@@ -28,8 +28,8 @@ from mav.evolver.stop import StopFlag
 from mav.shared.config import MAX_VALIDATION_EPOCHS, check_memory, check_work
 from mav.shared.errors import MavError
 
-console = Console(stderr=True)
-out_console = Console()
+console = Console(stderr=True, soft_wrap=True)  # log lines never break mid-path
+out_console = Console(soft_wrap=True)
 
 
 def set_threads(threads: int | None) -> None:

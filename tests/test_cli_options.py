@@ -1,0 +1,164 @@
+"""The command line's options: scenario-only options, choices and help, version, progress without a
+terminal, file modes, and one-line errors for ordinary mistakes in evolve, evaluate and bench."""
+
+from __future__ import annotations
+
+import io
+import os
+import re
+import shutil
+import stat
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from rich.console import Console
+from typer.testing import CliRunner
+
+from mav.cli import app
+from mav.evolver import cli as evolver_cli
+
+runner = CliRunner()
+DATA = Path(__file__).resolve().parents[1] / "src" / "mav" / "shared" / "data"
+TINY = ["--generations", "3", "--validation-epochs", "10", "--validate-every", "1"]
+
+
+def _one_line_error(args, *needles):
+    r = runner.invoke(app, args)
+    assert r.exit_code == 2, r.output
+    assert r.exception is None or isinstance(r.exception, SystemExit), repr(r.exception)
+    lines = [ln for ln in r.output.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: "), r.output
+    for n in needles:
+        assert n in r.output, r.output
+    return r.output
+
+
+def test_options_that_do_not_apply_to_the_scenario_are_one_line_errors(tmp_path):
+    _one_line_error(["evolve", "--target-speed", "0.5", "--out", str(tmp_path / "a")],
+                    "--target-speed applies only to the evasive scenario", "static")
+    _one_line_error(["evolve", "--scenario", "team", "--target-speed", "0.3", "--out", str(tmp_path / "b")],
+                    "evasive", "team")
+    cfg = tmp_path / "static.toml"
+    cfg.write_text("[scenario]\ndetection_radius_gu = 50.0\n")
+    _one_line_error(["evolve", "--config", str(cfg), "--out", str(tmp_path / "c")], "detection_radius_gu")
+    cfg.write_text("[scenario]\nkind = 'evasive'\nteammate_radius_gu = 10.0\n")
+    _one_line_error(["evolve", "--config", str(cfg), "--out", str(tmp_path / "d")], "teammate_radius_gu", "team")
+    assert not any((tmp_path / n).exists() for n in "abcd")
+
+
+def test_ordinary_mistakes_in_evolve_options_are_one_line_errors(tmp_path):
+    out = ["--out", str(tmp_path / "run")]
+    _one_line_error(["evolve", "--checkpoint-seconds", "soon", *out], "never")
+    _one_line_error(["evolve", "--checkpoint-seconds", "nan", *out], "nan")
+    _one_line_error(["evolve", "--population", "100000000", *out], "population")
+    _one_line_error(["evolve", "--epochs", "1000000000", *out], "epochs")
+    _one_line_error(["evolve", "--validation-epochs", "1000000000", *out], "validation_epochs")
+    _one_line_error(["evolve", "--init-range", "inf", *out], "finite")
+    _one_line_error(["evolve", "--rrd", str(tmp_path / "missing" / "x.rrd"), *TINY, *out], "does not exist")
+    _one_line_error(["evolve", "--rrd", str(tmp_path), *TINY, *out], "directory")
+    assert not (tmp_path / "run").exists()
+
+
+def test_checkpoint_seconds_never_is_written_and_resumes(tmp_path):
+    run = tmp_path / "run"
+    r = runner.invoke(app, ["evolve", *TINY, "--checkpoint-seconds", "never", "--quiet", "--out", str(run)])
+    assert r.exit_code == 0, r.output
+    assert '"checkpoint_every_seconds": "never"' in (run / "config.json").read_text()
+    assert runner.invoke(app, ["evaluate", str(run)]).exit_code == 0
+    r = runner.invoke(app, ["evolve", "--resume", str(run), "--generations", "5", "--quiet"])
+    assert r.exit_code == 0, r.output
+
+
+def test_help_lists_choices_in_panels_without_typer_type_noise():
+    r = runner.invoke(app, ["evolve", "--help"], env={"COLUMNS": "120"}, terminal_width=120)
+    assert r.exit_code == 0
+    text = r.output
+    assert "static|evasive|team" in text and "discrete|continuous" in text
+    panels = [m for m in re.findall(r"╭─ (\w+) ", text) if m != "Options"]
+    assert panels == ["Architecture", "Scenario", "GA", "Run", "Output"], panels
+    for cmd in ("evolve", "evaluate", "bench", "view", "record", "sweep", "report"):
+        h = runner.invoke(app, [cmd, "--help"], terminal_width=120).output
+        for noise in ("<bool>", "{file}", "<list["):
+            assert noise not in h, f"{cmd}: {noise}\n{h}"
+
+
+def test_version_completion_and_python_dash_m():
+    from mav import __version__
+
+    r = runner.invoke(app, ["--version"])
+    assert r.exit_code == 0 and r.output.strip() == f"mav {__version__}"
+    assert "--install-completion" in runner.invoke(app, ["--help"]).output
+    p = subprocess.run([sys.executable, "-m", "mav", "--version"], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0 and p.stdout.strip() == f"mav {__version__}", p.stderr
+    import mav
+
+    assert (Path(mav.__file__).parent / "py.typed").exists()
+
+
+def test_without_a_terminal_evolve_prints_plain_progress_lines(tmp_path, monkeypatch):
+    mav = shutil.which("mav")
+    assert mav
+    log = tmp_path / "log"
+    with log.open("w") as f:  # mav evolve ... > log 2>&1
+        p = subprocess.run([mav, "evolve", "--generations", "30", "--validation-epochs", "10",
+                            "--out", str(tmp_path / "run")], stdout=f, stderr=subprocess.STDOUT, timeout=300)
+    assert p.returncode == 0, log.read_text()
+    text = log.read_text()
+    assert re.search(r"^gen 30/30 +best .* hits\) +champion .* left$", text, re.M), text
+    monkeypatch.setattr(evolver_cli, "PLAIN_PROGRESS_SECONDS", 0.0)
+    r = runner.invoke(app, ["evolve", *TINY, "--out", str(tmp_path / "run2")])
+    assert r.exit_code == 0, r.output
+    assert [int(n) for n in re.findall(r"^gen (\d+)/3 ", r.output, re.M)] == [1, 2, 3], r.output
+
+
+@pytest.mark.parametrize("width", [80, 100])
+def test_the_progress_bar_shows_the_time_left_at_80_columns(width):
+    bar = evolver_cli._progress_bar(300, False, Console(file=io.StringIO()))
+    task = bar.add_task("evolve", total=300, best="1234.5", succ="3/4", champ="12.5%",
+                        rate="12.3 gen/s, 1.23M steps/s")
+    bar.update(task, completed=37)
+    c = Console(width=width, record=True, force_terminal=True, file=io.StringIO())
+    c.print(bar.make_tasks_table(bar.tasks))
+    line = c.export_text()
+    assert "gen 37/300" in line and re.search(r"-:--:--|\d+:\d\d:\d\d", line), line
+
+
+def test_with_umask_022_run_files_are_0644(tmp_path):
+    mav = shutil.which("mav")
+    run = tmp_path / "run"
+    p = subprocess.run(["sh", "-c", f'umask 022 && exec "{mav}" evolve --generations 3 --validation-epochs 10 '
+                        f'--quiet --out "{run}"'], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    files = [run / "champion.json", run / "config.json", run / "history.csv", run / "checkpoint.json",
+             *sorted((run / "bests").iterdir())]
+    modes = {f.name: oct(stat.S_IMODE(os.stat(f).st_mode)) for f in files}
+    assert set(modes.values()) == {"0o644"}, modes
+
+
+def test_evaluate_says_what_a_directory_is_not_and_checks_its_options(tmp_path):
+    (tmp_path / "runs").mkdir()
+    _one_line_error(["evaluate", str(tmp_path / "runs")], "neither an individual file nor a run directory")
+    champ = str(DATA / "evolved_static_arch5.json")
+    _one_line_error(["evaluate", champ, "--seed", "-1"], "--seed")
+    _one_line_error(["evaluate", champ, "--epochs", "1000000000"], "--epochs")
+    _one_line_error(["evaluate", champ, "--epochs", "0"], "--epochs")
+
+
+def test_evaluate_explains_the_team_endings():
+    r = runner.invoke(app, ["evaluate", str(DATA / "evolved_team_arch1.json"), "--epochs", "5"])
+    assert r.exit_code == 0, r.output
+    assert "MAV endings:" in r.output and "teammates still flying when the epoch ended" in r.output
+
+
+def test_bench_checks_its_options_and_says_up_front_how_long_it_takes():
+    _one_line_error(["bench", "--generations", "0"], "--generations")
+    _one_line_error(["bench", "--generations", "1000000000"], "--generations")
+    _one_line_error(["bench", "--scenarios", "orbit"], "orbit")
+    from mav.evolver.bench import run_bench
+
+    lines: list[str] = []
+    run_bench(generations=5, scenarios=["static"], log=lines.append)
+    assert "about" in lines[0] and "2 cases" in lines[0], lines[0]
+    assert sum("agent-steps/s" in ln for ln in lines) >= 2, lines
