@@ -498,3 +498,39 @@ def test_a_run_writes_only_its_own_files_and_releases_its_lock(tmp_path):
     r = evolve(EXP.model_copy(update={"generations": 3}), tmp_path / "r")
     names = sorted(p.name for p in r.run_dir.iterdir())
     assert names == ["bests", "champion.json", "checkpoint.json", "config.json", "history.csv"]
+
+
+def test_enospc_at_every_write_of_a_run_is_one_line_and_the_run_then_resumes_exactly(tmp_path, monkeypatch):
+    """A writer that fails at the n-th atomic write, for every n a small run makes."""
+    import mav.shared.files as files
+
+    args = ["--generations", "6", "--validate-every", "2", "--validation-epochs", "20",
+            "--checkpoint-every", "2", "--threads", "1", "--quiet"]
+    real = files.tempfile.mkstemp
+    calls = {"n": 0, "fail_at": 0}
+
+    def mkstemp(*a, **k):
+        calls["n"] += 1
+        if calls["n"] == calls["fail_at"]:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return real(*a, **k)
+
+    monkeypatch.setattr(files.tempfile, "mkstemp", mkstemp)
+    assert CliRunner().invoke(_app(), ["evolve", *args, "--out", str(tmp_path / "ref")]).exit_code == 0
+    writes = calls["n"]
+    assert writes >= 10
+    for n in range(1, writes + 1):
+        d = tmp_path / f"w{n}"
+        calls.update(n=0, fail_at=n)
+        r = CliRunner().invoke(_app(), ["evolve", *args, "--out", str(d)])
+        assert r.exit_code == 2, (n, r.output)
+        lines = r.output.strip().splitlines()
+        assert lines[-1].startswith("error: cannot write ") and "no space left on device" in lines[-1], (n, r.output)
+        assert len(lines) <= 3 and "Traceback" not in r.output  # banner line(s), then the error
+        assert not _leftover_temporaries(d) and not (d / LOCK).exists()
+        calls.update(n=0, fail_at=0)  # space again: resume, or start again if no run was written
+        again = ["--resume", str(d), "--quiet", "--threads", "1"] if (d / "config.json").exists() else [*args, "--out", str(d)]
+        r = CliRunner().invoke(_app(), ["evolve", *again])
+        assert r.exit_code == 0, (n, r.output)
+        assert history(d) == history(tmp_path / "ref"), n
+        assert (d / "champion.json").read_bytes() == (tmp_path / "ref" / "champion.json").read_bytes(), n
