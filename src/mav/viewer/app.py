@@ -44,6 +44,7 @@ from mav.viewer.scene import (
     TARGET_ALERT_COLOR,
     TARGET_COLOR,
     ReplayScene,
+    series_color,
     to_scene,
 )
 
@@ -230,8 +231,6 @@ class ViewerApp:
         return data, series
 
     def _out_plot_data(self, m: int):
-        from mav.viewer.rrd import series_color  # one palette for the outputs in both viewers
-
         ep = self.scene.epoch if self.scene.epoch is not None else self.replay.epochs[0]
         n_in = len(self.replay.input_names)
         x = np.arange(ep.n_steps, dtype=np.float64)

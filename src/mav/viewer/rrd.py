@@ -47,19 +47,10 @@ from mav.viewer.scene import (
     TARGET_COLOR,
     aircraft_mesh,
     box_edges,
+    series_color,
 )
 
 TIMELINE = "step"
-SERIES_COLORS = ((40, 110, 230), (230, 120, 20), (30, 160, 70), (200, 40, 60), (150, 60, 200),
-                 (20, 160, 170), (140, 90, 40), (90, 90, 90))
-"""Colours of the network's inputs and of its outputs, by position in their list (distinct in each)."""
-
-
-def series_color(k: int) -> tuple[int, int, int]:
-    """Colour of the k-th input (or output) series."""
-    return SERIES_COLORS[k % len(SERIES_COLORS)]
-
-
 def run_properties(replay: Replay) -> rr.AnyValues:
     """The replayed individual's metadata, as one set of recording properties."""
     ind = replay.individual

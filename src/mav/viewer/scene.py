@@ -37,6 +37,9 @@ START_COLOR = (20, 170, 20)
 SHADOW_COLOR = (150, 150, 160)
 """The path's shadow on the floor and the drop lines from the path to it (the altitude cue)."""
 DROP_LINE_COLOR = (190, 190, 200)
+SERIES_COLORS = ((40, 110, 230), (230, 120, 20), (30, 160, 70), (200, 40, 60), (150, 60, 200),
+                 (20, 160, 170), (140, 90, 40), (90, 90, 90))
+"""Colours of the network's inputs and of its outputs in charts, by position in their list."""
 DEFAULT_SCALE = 20.0
 """Default drawing scale of the aircraft: 70 GU long, readable in the overview of a 1000 GU box."""
 SCENE_PER_GU = 0.01
@@ -72,6 +75,11 @@ def aircraft_mesh(length_gu: float = AIRCRAFT_LENGTH_GU) -> tuple[np.ndarray, np
         [9, 10, 1], [9, 1, 10],
     ], dtype=np.int32)
     return v.astype(np.float32), f
+
+
+def series_color(k: int) -> tuple[int, int, int]:
+    """Colour of the k-th input (or output) series: distinct within the inputs, and the outputs."""
+    return SERIES_COLORS[k % len(SERIES_COLORS)]
 
 
 def box_edges(scenario: Scenario) -> np.ndarray:

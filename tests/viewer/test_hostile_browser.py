@@ -1,0 +1,66 @@
+"""A file name that is HTML, opened in the live viewer in a real browser, shows as text: no element
+from the name reaches the page (viser renders Markdown's raw HTML unsanitised; issue 9.5)."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import io
+import json
+import threading
+import time
+
+import pytest
+import viser
+import websockets
+
+from mav.viewer.app import ViewerApp
+from mav.viewer.replay import open_source
+from tests.viewer.conftest import free_port
+from tests.viewer.test_html_browser import _page_ws
+
+NAME = '<img src=x onerror="document.body.dataset.pwned=1">'
+
+_PROBE = ("JSON.stringify([document.querySelectorAll('img[src=\"x\"]').length, "
+          "document.body.dataset.pwned || null, document.body.innerText.includes('<img src=x')])")
+
+
+async def _probe(ws_url: str, deadline: float) -> list:
+    async with websockets.connect(ws_url, max_size=2**28) as ws:
+        n, last = 0, None
+        while time.monotonic() < deadline:
+            n += 1
+            await ws.send(json.dumps({"id": n, "method": "Runtime.evaluate",
+                                      "params": {"expression": _PROBE, "returnByValue": True}}))
+            while True:
+                msg = json.loads(await ws.recv())
+                if msg.get("id") == n:
+                    break
+            last = json.loads(msg["result"]["result"]["value"])
+            if last[2]:  # the title has been rendered
+                return last
+            await asyncio.sleep(0.5)
+        return last
+
+
+@pytest.mark.slow
+def test_a_hostile_file_name_shows_as_text_in_the_browser(chromium, static_file, tmp_path):
+    hostile = tmp_path / f"{NAME}.json"
+    hostile.write_bytes(static_file.read_bytes())
+    with contextlib.redirect_stdout(io.StringIO()):
+        server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    try:
+        ViewerApp(server, open_source(hostile), epochs=1)
+        connected = threading.Event()
+        server.on_client_connect(lambda c: connected.set())
+        port = free_port()
+        chromium(f"http://127.0.0.1:{server.get_port()}", f"--remote-debugging-port={port}")
+        deadline = time.monotonic() + 60
+        ws_url = _page_ws(port, deadline)
+        assert connected.wait(60)
+        images, pwned, shown = asyncio.run(_probe(ws_url, deadline))
+        assert shown, "the file name never appeared as text"
+        assert images == 0 and pwned is None
+    finally:
+        with contextlib.redirect_stdout(io.StringIO()):
+            server.stop()
