@@ -459,8 +459,20 @@ def test_a_client_without_the_certificates_cannot_join_the_batch_scheduler(tmp_p
         port = cl.scheduler_address.rsplit(":", 1)[1]
         with pytest.raises((OSError, TimeoutError)):
             Client(f"tcp://127.0.0.1:{port}", timeout="2s")
+        from distributed.security import Security
+
+        with pytest.raises((OSError, TimeoutError)):  # TLS, but certificates of another authority
+            Client(f"tls://127.0.0.1:{port}", security=Security.temporary(), timeout="3s")
         with Client(cl, timeout="10s") as c:  # the sweep's own client: the cluster's security
             assert c.scheduler_info()["address"].startswith("tls://")
+    finally:
+        cl.close()
+
+
+def test_a_print_only_cluster_listens_on_localhost(tmp_path):
+    cl = jobqueue_cluster("sge", tls_dir=tmp_path / "tls", listen_host="127.0.0.1")
+    try:
+        assert cl.scheduler_address.startswith("tls://127.0.0.1:")
     finally:
         cl.close()
 
@@ -486,3 +498,42 @@ def test_atomic_helper_is_what_the_study_writes_with():
 
     assert study_mod.atomic_write_text is atomic_write_text
     assert report_mod.atomic_write_text is atomic_write_text
+
+
+# ----------------------------------------------------------------------------- the study's own files
+
+
+@pytest.mark.parametrize("damage", ["garbage", "directory", "no generation", "not utf-8"])
+def test_a_damaged_checkpoint_is_a_conflict_and_the_run_is_kept(finished_study, tmp_path, damage):
+    """Never "restart" (which clears the run's files) on a checkpoint that exists but cannot be read."""
+    from mav.evolver.study import run_state
+
+    study = _copy(finished_study, tmp_path / "faults")
+    plan = parse_study(FINISHED).plan(study)[0]
+    ck = plan.run_dir / "checkpoint.json"
+    ck.unlink()
+    if damage == "directory":
+        ck.mkdir()
+    else:
+        ck.write_bytes({"garbage": b"{", "no generation": b"{}", "not utf-8": b"\xff\xfe"}[damage])
+    state, _, problem = run_state(plan.run_dir, plan.experiment)
+    assert state == "conflict" and "checkpoint.json: damaged" in problem
+    r = CliRunner().invoke(app, ["sweep", str(finished_study.parent / "faults.toml"), "--out", str(study),
+                                 "--dry-run"])
+    assert r.exit_code == 0 and "Traceback" not in r.output
+    assert (plan.run_dir / "history.csv").exists() and (plan.run_dir / "champion.json").exists()
+
+
+@pytest.mark.parametrize("content", [b"", b"{", b"[]", b'{"pid": "x"}', b'{"host": "HOST"}', b"\xff"])
+def test_a_garbage_lock_is_held_while_fresh_and_stale_when_old(tmp_path, content):
+    from mav.evolver.study import LOCK, RunLock
+
+    content = content.replace(b"HOST", socket.gethostname().encode())
+    (tmp_path / LOCK).write_bytes(content)
+    with pytest.raises(MavError, match="is in use"):
+        with RunLock(tmp_path, wait_s=0.0, stale_s=60):
+            pass
+    old = time.time() - 120
+    os.utime(tmp_path / LOCK, (old, old))
+    with RunLock(tmp_path, wait_s=0.0, stale_s=60):
+        assert json.loads((tmp_path / LOCK).read_text())["pid"] == os.getpid()

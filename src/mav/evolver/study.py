@@ -299,8 +299,11 @@ def run_state(run_dir: Path, exp: Experiment) -> tuple[str, int, str | None]:
     try:
         ck = json.loads((run_dir / CHECKPOINT).read_text())
         done = int(ck["generation"])
-    except (FileNotFoundError, ValueError, KeyError, TypeError):
+    except FileNotFoundError:
         return "restart", 0, None
+    except (OSError, ValueError, KeyError, TypeError, RecursionError) as e:
+        # a damaged checkpoint is not "never checkpointed": never clear such a run, say what is wrong
+        return "conflict", 0, f"{run_dir / CHECKPOINT}: damaged ({type(e).__name__}); move the run away"
     if done >= exp.generations and (run_dir / CHAMPION).exists():
         return "finished", done, None
     return "resume", done, None
@@ -332,10 +335,14 @@ class RunLock:
         try:
             doc = json.loads(self.path.read_text())
             age = time.time() - self.path.stat().st_mtime
-        except (FileNotFoundError, ValueError):
-            return None
-        if doc.get("host") == self.me["host"]:
+            if not isinstance(doc, dict):
+                raise ValueError("not a lock")
             pid = int(doc.get("pid", -1))
+        except FileNotFoundError:
+            return None
+        except (OSError, ValueError, TypeError, RecursionError):
+            return None if time.time() - _mtime(self.path) >= self.stale_s else {"host": "?", "pid": "?"}
+        if doc.get("host") == self.me["host"] and pid > 0:
             if pid == self.me["pid"]:
                 return None  # left by an earlier task of this very process
             try:
@@ -385,6 +392,13 @@ class RunLock:
             self.path.unlink(missing_ok=True)
         except OSError:
             pass
+
+
+def _mtime(path: Path) -> float:
+    try:
+        return path.stat().st_mtime
+    except OSError:
+        return -math.inf
 
 
 class _StopPoll:
@@ -562,7 +576,8 @@ def _read_manifest(out: Path) -> dict[str, Any] | None:
         raise MavError(f"{path}: not a mav study manifest")
     problem = _manifest_problem(doc)
     if problem:
-        raise MavError(f"{path}: damaged ({problem}); rerun mav sweep with the study file to rewrite it")
+        raise MavError(f"{path}: damaged ({problem}); move it away and rerun mav sweep: it is rebuilt "
+                       f"from the run directories")
     return doc
 
 
@@ -908,14 +923,15 @@ def jobqueue_cluster(kind: str, *, tls_dir: Path | str, queue: str | None = None
                      memory: str = "2GB", walltime: str | None = None, project: str | None = None,
                      pe: str | None = None, resource_spec: str | None = None,
                      prologue: list[str] | None = None, numba_cache_dir: str | None = None,
-                     interface: str | None = None) -> Any:
+                     interface: str | None = None, listen_host: str | None = None) -> Any:
     """An SGECluster or SLURMCluster whose jobs run ``cores`` single-threaded workers each.
 
     The scheduler listens on the network (the nodes must reach it), so it speaks TLS with mutual
     authentication: ``Security.temporary()`` makes a fresh certificate authority and key for this
     sweep, written to ``tls_dir`` (a folder on the shared file system, readable by the user only)
     for the jobs. Without the key nobody can connect a client or a worker. Nothing is submitted
-    until ``.scale(jobs=N)``; ``.job_script()`` shows what would be.
+    until ``.scale(jobs=N)``; ``.job_script()`` shows what would be. ``listen_host`` binds the
+    scheduler to one address (``--print-job-script`` uses 127.0.0.1: it only prints).
     """
     from dask_jobqueue import SGECluster, SLURMCluster
     from distributed.security import Security
@@ -936,7 +952,8 @@ def jobqueue_cluster(kind: str, *, tls_dir: Path | str, queue: str | None = None
                                   protocol="tls://", shared_temp_directory=str(tls_dir),
                                   # the scheduler must be reachable from the nodes; its HTTP server
                                   # (dashboard, health) stays on localhost, on a free port
-                                  scheduler_options={"dashboard_address": "127.0.0.1:0"},
+                                  scheduler_options={"dashboard_address": "127.0.0.1:0",
+                                                     **({"host": listen_host} if listen_host else {})},
                                   interface=interface)
     if queue:
         common["queue"] = queue

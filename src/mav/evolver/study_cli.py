@@ -87,7 +87,7 @@ def _client_for(scheduler: str | None, cluster: str | None, workers: int | None,
     if cluster is not None:
         if print_job_script:  # only prints: the certificates go to a folder removed at once
             with tempfile.TemporaryDirectory(prefix="mav-tls-") as tmp:
-                cl = jobqueue_cluster(cluster, tls_dir=tmp, **jq)
+                cl = jobqueue_cluster(cluster, tls_dir=tmp, listen_host="127.0.0.1", **jq)
                 try:
                     out_console.print(cl.job_script(), markup=False, highlight=False)
                 finally:
