@@ -534,3 +534,12 @@ def test_enospc_at_every_write_of_a_run_is_one_line_and_the_run_then_resumes_exa
         assert r.exit_code == 0, (n, r.output)
         assert history(d) == history(tmp_path / "ref"), n
         assert (d / "champion.json").read_bytes() == (tmp_path / "ref" / "champion.json").read_bytes(), n
+
+
+def test_an_experiment_that_cannot_start_leaves_no_directory_from_the_command_line(tmp_path):
+    toml = tmp_path / "far.toml"
+    toml.write_text("generations = 3\nvalidation_epochs = 5\n[scenario]\nmin_start_distance_gu = 500000.0\n")
+    r = CliRunner().invoke(_app(), ["evolve", "--config", str(toml), "--out", str(tmp_path / "r"), "--quiet"])
+    assert r.exit_code == 2 and "Traceback" not in r.output, r.output
+    assert r.output.strip().splitlines()[-1].startswith("error: ")
+    assert not (tmp_path / "r").exists()

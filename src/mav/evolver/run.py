@@ -197,18 +197,29 @@ class RunDirLock:
 # ----------------------------------------------------------------------------- run directories
 
 
-def prepare_run_dir(out: Path) -> None:
-    """Create a new run directory; refuse one that holds a run or cannot be written."""
+def prepare_run_dir(out: Path | str, *, create: bool = False) -> None:
+    """Check that ``out`` can become a new run directory (no run in it, writable); ``create`` makes it.
+
+    Without ``create`` nothing is written, so a command can check its ``--out`` before its work.
+    """
     out = Path(out)
     if (out / CONFIG).exists():
         raise MavError(f"{out} already holds a run: use --resume {out} or choose another --out")
     if out.exists() and not out.is_dir():
         raise MavError(f"cannot write the run directory {out}: it is a file")
-    make_dirs(out)
-    make_dirs(out / BESTS)
-    if not os.access(out, os.W_OK):
-        reason = "read-only file system" if _read_only(out) else "permission denied"
+    if (out / BESTS).exists() and not (out / BESTS).is_dir():
+        raise MavError(f"cannot write the run directory {out}: {out / BESTS} is a file")
+    base = out
+    while not base.exists() and base != base.parent:
+        base = base.parent
+    if not base.is_dir():
+        raise MavError(f"cannot write the run directory {out}: {base} is a file")
+    if not os.access(base, os.W_OK):
+        reason = "read-only file system" if _read_only(base) else "permission denied"
         raise MavError(f"cannot write the run directory {out}: {reason}")
+    if create:
+        make_dirs(out)
+        make_dirs(out / BESTS)
 
 
 def _read_only(path: Path) -> bool:
@@ -517,6 +528,8 @@ def evolve(exp: Experiment, out: Path | str | None = None, *, resume: bool = Fal
     draws = GA.reproduction_draws(exp.ga, exp.genome_length, exp.seed)  # generations
     if run_dir.exists() and not run_dir.is_dir():
         raise MavError(f"{run_dir}: a file, not a run directory")
+    if not (resume or overwrite):
+        prepare_run_dir(run_dir)  # before anything is written
     make_dirs(run_dir)
     lock = RunDirLock(run_dir).acquire()
     try:
@@ -532,7 +545,7 @@ def evolve(exp: Experiment, out: Path | str | None = None, *, resume: bool = Fal
                 return RunResult(run_dir, "finished", ck.state.generation, ck.champion, ck.wall_s,
                                  ck.kernel_s, ck.agent_steps, ck.history, ck.state.generation)
         if ck is None:
-            prepare_run_dir(run_dir)
+            prepare_run_dir(run_dir, create=True)
         return _run(exp, run_dir, ck, state0, val_starts, epochs_of, draws, lock, on_progress, should_stop)
     finally:
         lock.release()
