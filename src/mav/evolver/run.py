@@ -275,9 +275,12 @@ def load_run_config(run_dir: Path | str) -> Experiment:
         raise MavError(f"{path}: invalid configuration ({str(e).splitlines()[0]})") from None
 
 
-def config_digest(exp: Experiment) -> str:
-    """SHA-256 of the experiment without ``generations`` (the one field a resume may change)."""
-    return hashlib.sha256(exp.model_dump_json(exclude={"generations"}).encode()).hexdigest()
+def config_digest(config: Experiment | dict) -> str:
+    """SHA-256 of a configuration as its config.json holds it, without ``generations`` (the one
+    field a resume may change); keys sorted, so only a change of a value changes the digest."""
+    doc = json.loads(config.model_dump_json()) if isinstance(config, Experiment) else dict(config)
+    doc.pop("generations", None)
+    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
 
 
 def _remove_temporaries(run_dir: Path) -> None:
@@ -374,13 +377,18 @@ def _read_checkpoint(run_dir: Path, exp: Experiment, stored: Experiment) -> _Res
         raise MavError(f"{path}: damaged ({rows} history rows for generation {g})")
     wall_s, kernel_s = _number(doc, "wall_s", path), _number(doc, "kernel_s", path)
     agent_steps = int(_number(doc, "agent_steps", path, integer=True))
-    if version == CHECKPOINT_VERSION and doc.get("config_sha256") != config_digest(stored):
+    if version == CHECKPOINT_VERSION and doc.get("config_sha256") != config_digest(_config_doc(run_dir)):
         raise MavError(f"{run_dir / CONFIG} was changed after the checkpoint was written "
                        f"(only --generations may change when resuming)")
     state = GA.GAState(_population(doc.get("population"), path, exp), g)
     champion = _checkpoint_champion(doc, version, run_dir, path, exp)
     history_text, history = _read_history(run_dir, rows)
     return _Resume(state, champion, history_text, history, float(wall_s), float(kernel_s), agent_steps)
+
+
+def _config_doc(run_dir: Path) -> dict:
+    """config.json as JSON (already validated by ``load_run_config``)."""
+    return json.loads(_read_own(run_dir / CONFIG, "the run's configuration"))
 
 
 def _population(raw: Any, path: Path, exp: Experiment) -> np.ndarray:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import signal
+from types import FrameType
 
 
 class StopFlag:
@@ -20,7 +21,8 @@ class StopFlag:
         return self.stop
 
     def install(self) -> None:
-        def handler(signum, _frame):
+        """Catch SIGINT and SIGTERM in this (main) thread."""
+        def handler(signum: int, _frame: FrameType | None) -> None:
             if self.stop and self.second_aborts:
                 signal.signal(signal.SIGINT, signal.SIG_DFL)
                 raise KeyboardInterrupt
