@@ -338,7 +338,7 @@ def estimate_wall_time(study: Any, rates: dict[tuple[str, int], float], *, worke
 def _figure(w: float = 7.0, h: float = 4.0):
     from matplotlib.figure import Figure  # Agg canvas, no pyplot state
 
-    fig = Figure(figsize=(w, h))
+    fig = Figure(figsize=(w, h), layout="constrained")  # makes room for legends outside the axes
     return fig, fig.add_subplot(1, 1, 1)
 
 
@@ -356,7 +356,7 @@ def arch_factors(number: int) -> str:
 
 
 def _fig4(group: str, rows: list[dict[str, Any]]) -> None:
-    fig, ax = _figure(max(5.0, 0.45 * len(rows) + 2), 4.0)
+    fig, ax = _figure(max(5.5, 0.45 * len(rows) + 2), 4.2)
     x = np.arange(len(rows))
     avg = np.array([100 * r["success_avg"] for r in rows])
     se = np.array([100 * r["success_se_paper"] for r in rows])
@@ -364,14 +364,13 @@ def _fig4(group: str, rows: list[dict[str, Any]]) -> None:
     ax.bar(x, avg, yerr=se, capsize=3, color="#4c78a8", label="mean over seeds ± SE (std / seeds)")
     ax.plot(x, mx, "o", color="#e45756", label="max over seeds")
     ax.set_xticks(x, [f"{r['architecture']}\n{arch_factors(r['architecture'])}" for r in rows], fontsize=8)
-    ax.set_xlabel("architecture: rotations Y yaw, P pitch, R roll; H hidden layer, M memory; "
-                  "d/c discrete/continuous input", fontsize=8)
+    ax.set_xlabel("architecture (rotations Y yaw, P pitch, R roll;\n"
+                  "H hidden layer, M memory, d/c discrete/continuous input)", fontsize=8)
     ax.set_ylabel("champion validation success (%)")
     ax.set_ylim(0, 105)
     n = sorted({r["seeds"] for r in rows})
-    ax.set_title(f"{group}: success per architecture (seeds: {', '.join(map(str, n))})", fontsize=10)
-    ax.legend(fontsize=8, loc="upper right")
-    fig.tight_layout()
+    ax.set_title(f"{group}: success per architecture (seeds: {', '.join(map(str, n))})", fontsize=10, pad=22)
+    ax.legend(fontsize=8, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=2, frameon=False)
     return fig
 
 
@@ -391,7 +390,6 @@ def _fig5_6(arch: int, runs: list[RunData]) -> None:
     ax.set_ylim(0, 105)
     ax.set_title(f"evasive target, architecture {arch} ({len(runs)} runs)", fontsize=10)
     ax.legend(fontsize=8)
-    fig.tight_layout()
     return fig
 
 
@@ -404,17 +402,17 @@ def _fig5_6_generations(arch: int, runs: list[RunData]) -> None:
     curves = [(by[speed], "best_successes", "-", f"Ts = {_speed_label(speed)} Ms ({len(by[speed])} seeds)")
               for speed in sorted(by)]
     return _success_curves(curves, epochs, f"best individual: % of the {epochs} epochs",
-                    f"evasive target, architecture {arch}: mean over seeds")
+                    f"evasive target, architecture {arch}")
 
 
 def _success_curves(curves, epochs: int, ylabel: str, title: str) -> None:
-    """Success curves of history columns, as % of the epochs: each seed's moving average over ~1/20 of
-    the run, the line the mean over seeds and the band the range (min to max) over seeds.
+    """Success curves of history columns, as % of the epochs: each seed's moving average (over 5
+    generations, or 1/50 of a long run), the line the mean over seeds, the band the range over seeds.
 
     curves: (runs, history column, line style, label) per line.
     """
     T = min(r.history["generation"].size for runs, *_ in curves for r in runs)
-    w = max(1, min(T // 20, 25))
+    w = max(1, min(T // 4, max(5, T // 50)))  # 5 generations, or 1/50 of a long run
     fig, ax = _figure(7.0, 4.0)
     for i, (runs, col, style, label) in enumerate(curves):
         per_seed = np.stack([_smooth(r.history[col][:T], w) for r in runs]) * 100 / epochs
@@ -429,7 +427,6 @@ def _success_curves(curves, epochs: int, ylabel: str, title: str) -> None:
     smooth = f"moving average of {w} generations; " if w > 1 else ""
     ax.set_title(f"{title}\n({smooth}line: mean over seeds, band: min to max over seeds)", fontsize=9)
     ax.legend(fontsize=8)
-    fig.tight_layout()
     return fig
 
 
@@ -461,7 +458,7 @@ def _fig8(arch: int, runs: list[RunData]) -> None:
         ("best_half_successes", "half-success, best team", "-"),
         ("mean_half_successes", "half-success, average team", "--"))]
     return _success_curves(curves, epochs, f"% of the {epochs} epochs per generation",
-                    f"team scenario, architecture {arch}: mean over {len(runs)} seeds")
+                    f"team scenario, architecture {arch}, {len(runs)} seeds")
 
 
 def _fitness_label(exp: Experiment) -> str:
@@ -485,7 +482,6 @@ def _fitness_fig(group: str, arch: int, runs: list[RunData]) -> None:
     ax.set_title(f"{group}, architecture {arch}: fitness per run", fontsize=10)
     if len(runs) <= 12:
         ax.legend(fontsize=7, ncol=2)
-    fig.tight_layout()
     return fig
 
 
