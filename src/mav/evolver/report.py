@@ -544,7 +544,7 @@ def build_report(study_dir: Path | str, *, fmt: str = "png", dpi: int = 200) -> 
     try:
         tmp.mkdir()
     except OSError as e:
-        raise write_error(tmp, e) from None
+        raise write_error(final, e) from None
     try:
         os.chmod(tmp, 0o777 & ~current_umask())
         files = _write_all(tmp, study_dir, runs, missing, fmt, dpi)
