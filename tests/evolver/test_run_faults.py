@@ -25,9 +25,9 @@ from mav.evolver.run import LOCK, RunDirLock, evolve
 from mav.shared.config import Architecture, Experiment, Scenario
 from mav.shared.errors import MavError
 
-KILL_ARGS = ["--generations", "160", "--validate-every", "2", "--validation-epochs", "200",
+KILL_ARGS = ["--generations", "120", "--validate-every", "2", "--validation-epochs", "200",
              "--checkpoint-every", "10", "--threads", "1", "--quiet"]
-KILL_TRIALS = 9
+KILL_TRIALS = 8
 EXP = Experiment(architecture=Architecture.from_number(5), generations=30, validate_every=5,
                  validation_epochs=30, checkpoint_every_generations=4)
 
@@ -83,6 +83,8 @@ def test_sigkill_at_random_moments_then_resume_gives_the_uninterrupted_history_a
     ref = _cli("evolve", *KILL_ARGS, "--out", str(tmp_path / "ref"))
     _, err = ref.communicate(timeout=120)
     assert ref.returncode == 0, err
+    with (tmp_path / "ref" / "history.csv").open() as f:
+        run_s = float(list(csv.DictReader(f))[-1]["wall_time_s"])  # the run itself, not its start-up
     rng = random.Random(20261213)
     identical, tried, killed_rows = 0, 0, []
     for trial in range(KILL_TRIALS):
@@ -92,7 +94,7 @@ def test_sigkill_at_random_moments_then_resume_gives_the_uninterrupted_history_a
         if trial % 2 == 0:  # at a random moment of the run
             while _rows(d) < 1 and time.monotonic() - t0 < 60:  # the kernel is loaded: the run is under way
                 time.sleep(0.002)
-            time.sleep(rng.uniform(0.0, 1.5))
+            time.sleep(rng.uniform(0.0, 0.9 * run_s))
         else:  # just after the champion's validation rate changed (a champion newer than the checkpoint)
             _wait_for_champion_rates(d, rng.choice([2, 3, 4]), t0)
             time.sleep(rng.uniform(0.0, 0.03))

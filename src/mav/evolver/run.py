@@ -43,7 +43,8 @@ from mav.shared.errors import MavError
 from mav.shared.evaluate import GenerationStarts, summarise, validation_starts
 from mav.shared.files import atomic_write_text, file_mode, make_dirs, write_error
 from mav.shared.individual import Individual, load_individual, make_individual, save_individual
-from mav.shared.simulate import simulate
+from mav.shared.seeding import BlockUniforms
+from mav.shared.simulate import Starts, simulate
 
 CONFIG, HISTORY, CHAMPION, CHECKPOINT, BESTS = "config.json", "history.csv", "champion.json", "checkpoint.json", "bests"
 LOCK = ".mav-run.lock"  # the same file the sweep's RunLock uses
@@ -559,8 +560,8 @@ def evolve(exp: Experiment, out: Path | str | None = None, *, resume: bool = Fal
         lock.release()
 
 
-def _run(exp: Experiment, run_dir: Path, ck: _Resume | None, state0: GA.GAState, val_starts: Any,
-         epochs_of: GenerationStarts, draws: Any, lock: RunDirLock,
+def _run(exp: Experiment, run_dir: Path, ck: _Resume | None, state0: GA.GAState, val_starts: Starts,
+         epochs_of: GenerationStarts, draws: BlockUniforms, lock: RunDirLock,
          on_progress: Callable[[Progress], None] | None,
          should_stop: Callable[[], bool] | None) -> RunResult:
     make_dirs(run_dir / BESTS)
