@@ -483,6 +483,13 @@ def test_a_read_only_disk_is_a_one_line_error_for_a_new_run_and_a_resume(stopped
             assert len(last) == 1 and "read-only file system" in last[0], (cmd, r.output)
             assert "Traceback" not in r.output
         assert _tree(ro / "run") == before
+        if mounted:  # a finished run on a read-only disk: nothing to write, nothing refused
+            subprocess.run(["mount", "-o", "remount,rw", str(ro)], capture_output=True)
+            evolve(EXP, ro / "run", resume=True)
+            subprocess.run(["mount", "-o", "remount,ro", str(ro)], capture_output=True)
+            assert evolve(EXP, ro / "run", resume=True).status == "finished"
+            r = CliRunner().invoke(_app(), ["evolve", "--resume", str(ro / "run"), "--quiet"])
+            assert r.exit_code == 0 and "is finished" in " ".join(r.output.split()), r.output
     finally:
         if mounted:
             _umount(ro)

@@ -540,7 +540,15 @@ def evolve(exp: Experiment, out: Path | str | None = None, *, resume: bool = Fal
     if not (resume or overwrite):
         prepare_run_dir(run_dir)  # before anything is written
     make_dirs(run_dir)
-    lock = RunDirLock(run_dir).acquire()
+    try:
+        lock = RunDirLock(run_dir).acquire()
+    except MavError:
+        if resume and (run_dir / CONFIG).exists() and not os.access(run_dir, os.W_OK):
+            ck = _load_resume(run_dir, exp)  # a finished run on a read-only disk needs no writing
+            if ck is not None and ck.state.generation >= exp.generations:
+                return RunResult(run_dir, "finished", ck.state.generation, ck.champion, ck.wall_s,
+                                 ck.kernel_s, ck.agent_steps, ck.history, ck.state.generation)
+        raise
     try:
         _remove_temporaries(run_dir)
         ck = None
