@@ -152,6 +152,9 @@ def test_resumed_rows_report_the_champion_of_the_checkpoint_not_a_later_one(tmp_
     res = evolve(exp, cut2, resume=True)
     assert res.start_generation == 20
     assert history(cut2) == history(full.run_dir)
+    strip = [{k: v for k, v in r.items() if k != "wall_time_s"} for r in res.history]
+    assert strip == [{k: v for k, v in r.items() if k != "wall_time_s"} for r in full.history]
+    assert all(type(r["generation"]) is int for r in res.history) and len(res.history) == 30
     assert (cut2 / "champion.json").read_bytes() == (full.run_dir / "champion.json").read_bytes()
 
 
