@@ -531,6 +531,7 @@ def test_enospc_at_every_write_of_a_run_is_one_line_and_the_run_then_resumes_exa
     assert CliRunner().invoke(_app(), ["evolve", *args, "--out", str(tmp_path / "ref")]).exit_code == 0
     writes = calls["n"]
     assert writes >= 10
+    print(f"ENOSPC at each of {writes} writes")
     for n in range(1, writes + 1):
         d = tmp_path / f"w{n}"
         calls.update(n=0, fail_at=n)
