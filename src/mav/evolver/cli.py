@@ -25,7 +25,7 @@ from mav.evolver.run import (
 )
 from mav.evolver.run import Progress as GenProgress
 from mav.evolver.stop import StopFlag
-from mav.shared.config import MAX_VALIDATION_EPOCHS, check_memory, check_work
+from mav.shared.config import MAX_VALIDATION_EPOCHS, SCENARIO_KINDS, check_memory, check_work
 from mav.shared.errors import MavError
 
 console = Console(stderr=True, soft_wrap=True)  # log lines never break mid-path
@@ -43,12 +43,8 @@ def set_threads(threads: int | None) -> None:
     numba.set_num_threads(threads)
 
 
-class ScenarioChoice(StrEnum):
-    """The scenarios of SPEC 6."""
-
-    static = "static"
-    evasive = "evasive"
-    team = "team"
+ScenarioChoice = StrEnum("ScenarioChoice", {k: k for k in SCENARIO_KINDS})
+"""The scenarios of SPEC 6, as ``--scenario`` choices."""
 
 
 class InputChoice(StrEnum):
@@ -58,7 +54,15 @@ class InputChoice(StrEnum):
     continuous = "continuous"
 
 
-ARCH, SCEN, GA_PANEL, RUN, OUTPUT = "Architecture", "Scenario", "GA", "Run", "Output"
+ARCH, SCEN, GA_PANEL, RUN, OUTPUT = "Architecture", "Scenario", "Optimiser", "Run", "Output"
+
+
+class OptimizerChoice(StrEnum):
+    """Optimisers (docs/model.md §7)."""
+
+    cma_es = "cma-es"
+    openai_es = "openai-es"
+    ga = "ga"
 
 
 def _seconds(text: str | None) -> float | str | None:
@@ -84,13 +88,14 @@ def evolve_command(
     input: Annotated[InputChoice | None, typer.Option("--input", help="Factor: sensor encoding (SPEC 3).", rich_help_panel=ARCH)] = None,
     scenario: Annotated[ScenarioChoice | None, typer.Option(help="The task (SPEC 6); default static.", rich_help_panel=SCEN)] = None,
     target_speed: Annotated[float | None, typer.Option(metavar="FRACTION", help="Evasive only: target speed as a fraction of the MAV's (0.2).", rich_help_panel=SCEN)] = None,
-    population: Annotated[int | None, typer.Option(metavar="N", help="GA population (default 30).", rich_help_panel=GA_PANEL)] = None,
-    parents: Annotated[int | None, typer.Option(metavar="N", help="GA parents (default 5).", rich_help_panel=GA_PANEL)] = None,
-    offspring: Annotated[int | None, typer.Option(metavar="N", help="Offspring per parent (default 5).", rich_help_panel=GA_PANEL)] = None,
-    immigrants: Annotated[int | None, typer.Option(metavar="N", help="Random immigrants per generation (default 5).", rich_help_panel=GA_PANEL)] = None,
-    mutation_probability: Annotated[float | None, typer.Option(metavar="P", help="Per-gene mutation chance (0.1).", rich_help_panel=GA_PANEL)] = None,
-    mutation_range: Annotated[float | None, typer.Option(metavar="X", help="Mutation half-width (0.05).", rich_help_panel=GA_PANEL)] = None,
-    init_range: Annotated[float | None, typer.Option(metavar="X", help="Initial gene half-width (10).", rich_help_panel=GA_PANEL)] = None,
+    optimizer: Annotated[OptimizerChoice | None, typer.Option(help="The optimiser: CMA-ES (default), OpenAI-ES, or the paper's GA; settings in --config's [optimizer].", rich_help_panel=GA_PANEL)] = None,
+    population: Annotated[int | None, typer.Option(metavar="N", help="GA or CMA-ES population (default 30).", rich_help_panel=GA_PANEL)] = None,
+    parents: Annotated[int | None, typer.Option(metavar="N", help="GA only: parents (default 5).", rich_help_panel=GA_PANEL)] = None,
+    offspring: Annotated[int | None, typer.Option(metavar="N", help="GA only: offspring per parent (default 5).", rich_help_panel=GA_PANEL)] = None,
+    immigrants: Annotated[int | None, typer.Option(metavar="N", help="GA only: random immigrants per generation (default 5).", rich_help_panel=GA_PANEL)] = None,
+    mutation_probability: Annotated[float | None, typer.Option(metavar="P", help="GA only: per-gene mutation chance (0.1).", rich_help_panel=GA_PANEL)] = None,
+    mutation_range: Annotated[float | None, typer.Option(metavar="X", help="GA only: mutation half-width (0.05).", rich_help_panel=GA_PANEL)] = None,
+    init_range: Annotated[float | None, typer.Option(metavar="X", help="GA or OpenAI-ES: initial gene half-width (GA 10, OpenAI-ES 0).", rich_help_panel=GA_PANEL)] = None,
     generations: Annotated[int | None, typer.Option(metavar="N", help="Generations to run (default 300).", rich_help_panel=RUN)] = None,
     seed: Annotated[int | None, typer.Option(metavar="S", help="Evolutionary seed (default 0).", rich_help_panel=RUN)] = None,
     epochs: Annotated[int | None, typer.Option(metavar="N", help="Epochs per individual per generation (default 4).", rich_help_panel=RUN)] = None,
@@ -110,13 +115,20 @@ def evolve_command(
     overrides = dict(
         arch_factors={"pitch": pitch, "roll": roll, "hidden": hidden, "memory": memory, "input": _value(input)},
         scenario={"kind": _value(scenario), "target_speed_fraction": target_speed},
-        ga={"population": population, "parents": parents, "offspring_per_parent": offspring,
-            "immigrants": immigrants, "mutation_probability": mutation_probability,
-            "mutation_range": mutation_range, "init_range": init_range},
+        optimizer={"name": _value(optimizer), "population": population, "parents": parents,
+                   "offspring_per_parent": offspring, "immigrants": immigrants,
+                   "mutation_probability": mutation_probability, "mutation_range": mutation_range,
+                   "init_range": init_range},
         generations=generations, seed=seed, epochs=epochs, validation_epochs=validation_epochs,
         validate_every=validate_every, checkpoint_every_generations=checkpoint_every,
         checkpoint_every_seconds=_seconds(checkpoint_seconds),
-        given={"target_speed_fraction": "--target-speed"} if target_speed is not None else None,
+        given={k: flag for k, flag, v in (
+            ("target_speed_fraction", "--target-speed", target_speed), ("population", "--population", population),
+            ("parents", "--parents", parents), ("offspring_per_parent", "--offspring", offspring),
+            ("immigrants", "--immigrants", immigrants),
+            ("mutation_probability", "--mutation-probability", mutation_probability),
+            ("mutation_range", "--mutation-range", mutation_range), ("init_range", "--init-range", init_range),
+        ) if v is not None} or None,
     )
     if resume is not None:
         if config is not None or out is not None or arch is not None:
@@ -148,7 +160,7 @@ def evolve_command(
 
         rr_log = FitnessLog(rrd, exp)
     console.print(f"[bold]mav evolve[/]: {exp.scenario.kind} scenario, {exp.architecture.describe()}, "
-                  f"seed {exp.seed}, {exp.generations} generations")
+                  f"optimiser {exp.optimizer.name}, seed {exp.seed}, {exp.generations} generations")
     t0 = time.perf_counter()
     plain = not quiet and not console.is_terminal  # a log file, nohup, CI: plain lines instead of a bar
     with _progress_bar(exp.generations, quiet or plain) as bar:
@@ -316,8 +328,8 @@ def bench_command(
         raise MavError("--generations must be between 1 and 100,000")
     kinds = [s.strip() for s in scenarios.split(",") if s.strip()]
     for k in kinds:
-        if k not in ("static", "evasive", "team"):
-            raise MavError(f"unknown scenario {k!r}: choose static, evasive or team")
+        if k not in SCENARIO_KINDS:
+            raise MavError(f"unknown scenario {k!r}: choose {', '.join(SCENARIO_KINDS)}")
     report = run_bench(generations=generations, scenarios=kinds, log=None if json_out else console.print)
     if json_out:
         sys.stdout.write(json.dumps(report) + "\n")

@@ -14,7 +14,7 @@ what the machine has.
 from __future__ import annotations
 
 import math
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import (
     BaseModel,
@@ -224,8 +224,10 @@ class Architecture(Frozen):
 
 
 class GA(Frozen):
-    """The genetic algorithm's hyperparameters (SPEC 7)."""
+    """The paper's genetic algorithm and its hyperparameters (SPEC 7): ``optimizer = {name = "ga"}``."""
 
+    name: Literal["ga"] = "ga"
+    """The paper's simple genetic algorithm."""
     population: int = Field(30, ge=2, le=MAX_POPULATION)
     """Individuals per generation."""
     parents: int = Field(5, ge=1)
@@ -255,15 +257,68 @@ class GA(Frozen):
         return self
 
 
+class CMAES(Frozen):
+    """CMA-ES (Hansen), the reference implementation pycma, through ask/tell (SPEC 7)."""
+
+    name: Literal["cma-es"] = "cma-es"
+    """Covariance matrix adaptation evolution strategy."""
+    population: int = Field(30, ge=2, le=MAX_POPULATION)
+    """Samples a generation (pycma's ``popsize``, lambda)."""
+    sigma0: float = Field(3.0, gt=0, le=MAX_GENE)
+    """Initial step size, in gene units."""
+    mean0: float = Field(0.0, ge=-MAX_GENE, le=MAX_GENE)
+    """Every gene of the initial mean."""
+    diagonal: bool = False
+    """Diagonal covariance only (sep-CMA-ES): cheaper for long genomes."""
+
+
+class OpenAIES(Frozen):
+    """OpenAI-ES (Salimans et al. 2017) as evorobotpy2 runs it (SPEC 7)."""
+
+    name: Literal["openai-es"] = "openai-es"
+    """Evolution-strategy gradient with antithetic pairs, centred ranks, Adam and weight decay."""
+    pairs: int = Field(15, ge=1, le=MAX_POPULATION // 2)
+    """Antithetic pairs a generation; the population is 2 x pairs + 1 (the centre is tested too)."""
+    sigma: float = Field(0.5, gt=0, le=MAX_GENE)
+    """Standard deviation of the perturbations, in gene units."""
+    learning_rate: float = Field(0.1, gt=0, le=MAX_GENE)
+    """Adam's step size."""
+    weight_decay: float = Field(0.005, ge=0, le=1)
+    """L2 coefficient added to the gradient (evorobotpy2's ``wdecay``)."""
+    beta1: float = Field(0.9, ge=0, lt=1)
+    """Adam's first-moment decay."""
+    beta2: float = Field(0.999, ge=0, lt=1)
+    """Adam's second-moment decay."""
+    epsilon: float = Field(1e-8, gt=0, le=1)
+    """Adam's denominator guard."""
+    init_range: float = Field(0.0, ge=0, le=MAX_GENE)
+    """Initial centre: genes uniform in [-init_range, init_range] (0: the origin)."""
+
+    @property
+    def population(self) -> int:
+        """Individuals tested a generation: the pairs and the centre."""
+        return 2 * self.pairs + 1
+
+
+OptimizerConfig = Annotated[GA | CMAES | OpenAIES, Field(discriminator="name")]
+"""An optimiser and its hyperparameters, chosen by ``name``."""
+OPTIMIZER_NAMES: tuple[str, ...] = ("ga", "cma-es", "openai-es")
+
+
 class Experiment(Frozen):
-    """One evolutionary run: scenario, architecture, GA and budget (SPEC 5, 7, 8)."""
+    """One evolutionary run: scenario, architecture, optimiser and budget (SPEC 5, 7, 8).
+
+    The optimiser defaults to CMA-ES, which solves the paper's tasks in a few hundred generations;
+    the paper's studies set ``optimizer = {name = "ga"}``. A ``ga`` block without an ``optimizer``
+    (the form of files written by mav 0.1) means the paper's GA with those settings.
+    """
 
     scenario: Scenario = Scenario()
     """What is flown and how it is scored."""
     architecture: Architecture = Architecture.from_number(5)
     """The controller (default: architecture 5)."""
-    ga: GA = GA()
-    """The genetic algorithm."""
+    optimizer: OptimizerConfig = CMAES()
+    """The optimiser and its hyperparameters (``name``: ga, cma-es or openai-es)."""
     generations: int = Field(300, ge=1, le=MAX_GENERATIONS)
     """Generations to run."""
     seed: int = Field(0, ge=0, le=MAX_SEED)
@@ -278,6 +333,30 @@ class Experiment(Frozen):
     """Write a checkpoint at least this often (generations)."""
     checkpoint_every_seconds: float = Field(60.0, gt=0, allow_inf_nan=True)
     """... and at least this often (seconds of wall time); ``"never"`` (or ``inf``): by generations only."""
+
+    @model_validator(mode="before")
+    @classmethod
+    def _legacy_ga(cls, data: Any) -> Any:
+        if isinstance(data, dict) and "ga" in data:
+            if "optimizer" in data:
+                raise ValueError("give the GA's settings inside optimizer (optimizer = {name = \"ga\", ...}), "
+                                 "not in a separate ga block")
+            data = dict(data)
+            ga = data.pop("ga")
+            data["optimizer"] = {"name": "ga", **ga} if isinstance(ga, dict) else ga
+        return data
+
+    @property
+    def population(self) -> int:
+        """Individuals tested a generation, whichever the optimiser."""
+        return self.optimizer.population
+
+    @property
+    def ga(self) -> GA:
+        """The GA's settings (only when the optimiser is the paper's GA)."""
+        if not isinstance(self.optimizer, GA):
+            raise AttributeError(f"the optimiser is {self.optimizer.name}, not the GA")
+        return self.optimizer
 
     @field_validator("checkpoint_every_seconds", mode="before")
     @classmethod
@@ -295,7 +374,7 @@ class Experiment(Frozen):
     @model_validator(mode="after")
     def _check_work(self) -> Experiment:
         sc = self.scenario
-        work = self.ga.population * self.epochs * sc.team_size * sc.energy_steps
+        work = self.population * self.epochs * sc.team_size * sc.energy_steps
         if work > MAX_AGENT_STEPS_PER_GENERATION:
             raise ValueError(
                 f"a generation could take {work:.3g} agent-steps (population x epochs x team x energy_steps); "
@@ -309,8 +388,8 @@ class Experiment(Frozen):
         sc = self.scenario
         M = sc.team_size
         per_epoch = 8 * (3 + 4 * M) * 4 + 32 * M  # start draws and their copies, per-episode results
-        genomes = 4 * self.ga.population * self.genome_length * 8  # population, offspring, draws
-        generation = self.ga.population * self.epochs * 32 * M + 4096 * per_epoch
+        genomes = 4 * self.population * self.genome_length * 8  # population, offspring, draws
+        generation = self.population * self.epochs * 32 * M + 4096 * per_epoch
         epochs = max(self.validation_epochs, evaluation_epochs)
         return genomes + generation + epochs * per_epoch
 
