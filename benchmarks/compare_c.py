@@ -20,21 +20,20 @@ import numba
 import numpy as np
 
 from mav.evolver.bench import packaged_individual
-from mav.shared import kernel as K
 from mav.shared import seeding
 from mav.shared.individual import load_individual
-from mav.shared.simulate import kernel_params, sample_starts, simulate
+from mav.shared.kernel import kernel_params
+from mav.shared.simulate import sample_starts, simulate
 
 HERE = Path(__file__).resolve().parent
 
 
 def write_input(path: Path, genomes, exp, starts, repeats: int) -> None:
-    ip, fp, _ = kernel_params(exp.scenario, exp.architecture)
-    header = np.array([genomes.shape[0], starts.n_epochs, genomes.shape[1], ip[K.I_NIN], ip[K.I_NROT],
-                       ip[K.I_NHID], ip[K.I_MEM], ip[K.I_DISCRETE], ip[K.I_PITCH], ip[K.I_ROLL],
-                       ip[K.I_MAX_STEPS], repeats], dtype="<i8")
-    params = np.array([fp[K.F_SX], fp[K.F_SY], fp[K.F_SZ], fp[K.F_DIAG], fp[K.F_RADIUS], fp[K.F_SPEED],
-                       fp[K.F_MAXROT_RAD], fp[K.F_COUPLING], fp[K.F_TAN_DEADBAND]], dtype="<f8")
+    p = kernel_params(exp.scenario, exp.architecture)
+    header = np.array([genomes.shape[0], starts.n_epochs, genomes.shape[1], p.n_in, p.n_rot, p.n_hidden,
+                       p.memory, p.discrete, p.pitch, p.roll, p.energy_steps, repeats], dtype="<i8")
+    params = np.array([p.size_x_gu, p.size_y_gu, p.size_z_gu, p.diagonal_gu, p.target_radius_gu,
+                       p.speed_gu_per_step, p.max_rotation_rad, p.yaw_roll_coupling, p.tan_deadband], dtype="<f8")
     with path.open("wb") as f:
         for arr in (header, params, genomes, starts.mav_pos[:, 0, :], starts.mav_azimuth_rad[:, 0], starts.target_pos):
             f.write(np.ascontiguousarray(arr, dtype=arr.dtype.newbyteorder("<")).tobytes())

@@ -13,8 +13,8 @@ from mav.shared.simulate import kernel_params, simulate
 from tests.helpers import constant_genome, starts
 
 SC = Scenario()
-IP_D, FP, _ = kernel_params(SC, Architecture.from_number(5))
-IP_C, _, _ = kernel_params(SC, Architecture.from_number(6))
+P_D = kernel_params(SC, Architecture.from_number(5))  # discrete inputs
+P_C = kernel_params(SC, Architecture.from_number(6))  # continuous inputs
 
 
 def level_frame(azimuth_deg: float = 0.0):
@@ -30,7 +30,7 @@ def sense(pos, frame, target, continuous=True):
     x = np.zeros((1, 4))
     f, u, r = frame
     d = K.sense(np.array([pos], dtype=float), f, u, r, 0, np.array(target, dtype=float), x,
-                IP_C if continuous else IP_D, FP)
+                P_C if continuous else P_D)
     return x[0], d
 
 

@@ -27,12 +27,12 @@ def _compare(sc, arch, genomes, n_epochs=6):
             ref_pos, ref_tgt, ref_end = reference_epoch(genomes[p], sc, arch, st.mav_pos[e, 0], st.mav_azimuth_rad[e, 0],
                                                         st.target_pos[e], st.target_seed[e], STEPS)
             n = len(ref_pos)
-            k = rec.mav[p * E + e, 0, :n, K.R_POS : K.R_POS + 3]
+            k = rec.pos_world[p * E + e, 0, :n]
             assert np.allclose(k, ref_pos, atol=1e-6), (p, e)
             if ref_end != "still_flying":
                 assert K.ENDING_NAMES[res.ending[p, e, 0]] == ref_end
             if sc.kind == "evasive":
-                assert np.allclose(rec.target[p * E + e, : len(ref_tgt), :3], ref_tgt, atol=1e-6)
+                assert np.allclose(rec.target_pos_world[p * E + e, : len(ref_tgt)], ref_tgt, atol=1e-6)
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 4, 5, 6, 11, 14, 17, 23])

@@ -21,9 +21,8 @@ def _flee(target, mav, speed=2.0, planar=False, box=(1000.0, 600.0, 1500.0)):
     sc = Scenario(kind="evasive", target_speed_fraction=speed / 2.0,
                   world={"size_x_gu": box[0], "size_y_gu": box[1], "size_z_gu": box[2]},
                   start_margin_gu=0.1, target_margin_gu=0.1, target_radius_gu=0.1)
-    _, fp, _ = kernel_params(sc, ARCH5)
     t = np.array(target, dtype=float)
-    K.flee(t, np.array([mav], dtype=float), 0, flee_directions(planar), fp)
+    K.flee(t, np.array([mav], dtype=float), 0, flee_directions(planar), kernel_params(sc, ARCH5))
     return t
 
 

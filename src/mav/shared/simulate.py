@@ -17,7 +17,11 @@ import numpy as np
 from mav.shared import kernel as K
 from mav.shared.config import Architecture, Scenario
 from mav.shared.errors import MavError
+from mav.shared.kernel import Recording, kernel_params
 from mav.shared.network import layout
+
+__all__ = ["BatchResult", "Recording", "Starts", "alpha", "fitness", "flee_directions", "kernel_params",
+           "sample_starts", "simulate"]
 
 
 @dataclass(frozen=True)
@@ -100,43 +104,11 @@ def flee_directions(planar: bool) -> np.ndarray:
     return np.array(dirs, dtype=np.float64)
 
 
-@lru_cache(maxsize=64)
-def kernel_params(scenario: Scenario, arch: Architecture) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(iparams, fparams, flee_dirs) for the kernel, from the configuration."""
-    lay = layout(arch, scenario.n_inputs)
-    ip = np.zeros(K.N_IPARAMS, dtype=np.int64)
-    ip[K.I_KIND] = {"static": K.KIND_STATIC, "evasive": K.KIND_EVASIVE, "team": K.KIND_TEAM}[scenario.kind]
-    ip[K.I_TEAM] = scenario.team_size
-    ip[K.I_NIN] = lay.n_in
-    ip[K.I_NROT] = lay.n_rot
-    ip[K.I_NHID] = lay.n_hidden
-    ip[K.I_MEM] = lay.memory
-    ip[K.I_DISCRETE] = int(lay.discrete)
-    ip[K.I_PITCH] = int(arch.pitch)
-    ip[K.I_ROLL] = int(arch.roll)
-    ip[K.I_MAX_STEPS] = scenario.energy_steps
-    ip[K.I_DAMAGE_STEPS] = scenario.damage_duration_steps
-    fp = np.zeros(K.N_FPARAMS, dtype=np.float64)
-    w = scenario.world
-    fp[K.F_SX], fp[K.F_SY], fp[K.F_SZ] = w.size_x_gu, w.size_y_gu, w.size_z_gu
-    fp[K.F_DIAG] = w.diagonal_gu
-    fp[K.F_RADIUS] = scenario.target_radius_gu
-    fp[K.F_SPEED] = scenario.speed_gu_per_step
-    fp[K.F_MAXROT_RAD] = math.radians(scenario.max_rotation_deg)
-    fp[K.F_COUPLING] = scenario.yaw_roll_coupling
-    fp[K.F_DEADBAND_RAD] = math.radians(scenario.deadband_deg)
-    fp[K.F_TAN_DEADBAND] = math.tan(math.radians(scenario.deadband_deg))
-    fp[K.F_TARGET_SPEED] = scenario.target_speed_gu_per_step
-    fp[K.F_DETECT_RADIUS] = scenario.detection_radius_gu
-    fp[K.F_DETECT_PROB] = scenario.detection_probability
-    fp[K.F_TEAM_RADIUS] = scenario.teammate_radius_gu
-    fp[K.F_SUCCESS_BONUS] = scenario.success_bonus
-    fp[K.F_HALF_BONUS] = scenario.half_success_bonus
-    for arr in (ip, fp):
-        arr.setflags(write=False)
-    dirs = flee_directions(planar=not arch.pitch)
+@lru_cache(maxsize=2)
+def _flee_dirs(planar: bool) -> np.ndarray:
+    dirs = flee_directions(planar)
     dirs.setflags(write=False)
-    return ip, fp, dirs
+    return dirs
 
 
 @dataclass(frozen=True)
@@ -167,20 +139,6 @@ class BatchResult:
         return int(self.steps.sum())
 
 
-@dataclass(frozen=True)
-class Recording:
-    """Per-step state of recorded episodes (P*E of them, episode k = p * E + e).
-
-    mav (P*E, M, T+1, N_REC_MAV): position, forward, up, energy, flying, distance (kernel.R_*);
-    net (P*E, M, T+1, n_in + n_out): inputs, rotation outputs, end unit;
-    target (P*E, T+1, N_REC_TARGET): centre and state. Rows past ``length`` are unused.
-    """
-
-    mav: np.ndarray
-    net: np.ndarray
-    target: np.ndarray
-
-
 def _check_genomes(genomes: np.ndarray, scenario: Scenario, arch: Architecture) -> np.ndarray:
     g = np.ascontiguousarray(genomes, dtype=np.float64)
     if g.ndim == 1:
@@ -195,10 +153,9 @@ def simulate(genomes: np.ndarray, scenario: Scenario, arch: Architecture, starts
              record: bool = False) -> tuple[BatchResult, Recording | None]:
     """One batch-kernel call: every genome (P, G) on every epoch of ``starts``."""
     g = _check_genomes(genomes, scenario, arch)
-    ip, fp, dirs = kernel_params(scenario, arch)
+    p = kernel_params(scenario, arch)
+    dirs = _flee_dirs(not arch.pitch)
     P, E, M = g.shape[0], starts.n_epochs, scenario.team_size
-    ip = ip.copy()
-    ip[K.I_NCHUNKS] = numba.get_num_threads()  # workers; episodes are handed out dynamically
     if starts.mav_pos.shape[1] != M:
         raise MavError(f"start conditions are for {starts.mav_pos.shape[1]} MAVs, the scenario has {M}")
     ending = np.zeros((P, E, M), dtype=np.int8)
@@ -212,7 +169,7 @@ def simulate(genomes: np.ndarray, scenario: Scenario, arch: Architecture, starts
     succ = np.zeros(P, dtype=np.int32)
     half = np.zeros(P, dtype=np.int32)
     best = np.zeros(1, dtype=np.int64)
-    n_net = ip[K.I_NIN] + ip[K.I_NROT] + 1
+    n_net = p.n_in + p.n_rot + 1
     if record:
         T1 = scenario.energy_steps + 1
         rec_mav = np.zeros((P * E, M, T1, K.N_REC_MAV))
@@ -222,7 +179,8 @@ def simulate(genomes: np.ndarray, scenario: Scenario, arch: Architecture, starts
         rec_mav = np.zeros((1, M, 1, K.N_REC_MAV))
         rec_net = np.zeros((1, M, 1, n_net))
         rec_target = np.zeros((1, 1, K.N_REC_TARGET))
-    K.run_batch(g, ip, fp, dirs, starts.mav_pos, starts.mav_azimuth_rad, starts.target_pos,
+    # workers: numba's thread count; episodes are handed out to them dynamically
+    K.run_batch(g, p, dirs, numba.get_num_threads(), starts.mav_pos, starts.mav_azimuth_rad, starts.target_pos,
                 starts.target_seed, ending, d_start, d_end, steps, outcome, length, hits,
                 fit, succ, half, best, record, rec_mav, rec_net, rec_target)
     result = BatchResult(ending, d_start, d_end, steps, outcome, length, hits, fit, succ, half, int(best[0]))

@@ -1,0 +1,70 @@
+"""The batch kernel: every (individual x epoch) episode of a generation in one compiled call.
+
+One numba function (``batch.run_batch``) runs all episodes to their ends (SPEC 2-6): it senses,
+runs the network, rotates, moves, spends energy and checks the end conditions of each MAV of each
+episode, for the static, evasive and team scenarios alike. Replays call it with recording
+switched on, so what the viewer shows is what evolution measured.
+
+Parts: ``params`` (the model's scalars by name), ``step`` (one MAV's step, inlined into both
+drivers), ``episode`` (the single-MAV and the team drivers), ``batch`` (scheduling, scratch,
+scoring), ``record`` (recording layout and named views), ``intrinsics`` (sincos and atomic add,
+with pure-Python twins for ``NUMBA_DISABLE_JIT=1``), ``cache`` (numba's cache, invalidated by an
+edit of any of these files).
+"""
+
+from mav.shared.kernel import cache  # noqa: F401 -- first: registers the cache locator before any njit
+
+# isort: split
+from mav.shared.kernel.batch import best_index, run_batch, score
+from mav.shared.kernel.episode import (
+    ENDING_NAMES,
+    FAIL,
+    FIRED_AWAY,
+    FLYING,
+    HALF_SUCCESS,
+    HIT,
+    LEFT_BOX,
+    OUT_OF_ENERGY,
+    SUCCESS,
+    run_single_episode,
+    run_team_episode,
+)
+from mav.shared.kernel.params import (
+    KIND_CODES,
+    KIND_EVASIVE,
+    KIND_STATIC,
+    KIND_TEAM,
+    Params,
+    kernel_params,
+)
+from mav.shared.kernel.record import (
+    N_REC_MAV,
+    N_REC_TARGET,
+    R_DIST,
+    R_ENERGY,
+    R_FLYING,
+    R_FWD,
+    R_POS,
+    R_UP,
+    Recording,
+)
+from mav.shared.kernel.step import (
+    MEM_ELMAN,
+    MEM_JORDAN,
+    MEM_NONE,
+    epoch_uniform,
+    flee,
+    network,
+    rotate,
+    rotate_scalar,
+    sense,
+    sense_scalar,
+)
+
+__all__ = [
+    "ENDING_NAMES", "FAIL", "FIRED_AWAY", "FLYING", "HALF_SUCCESS", "HIT", "KIND_CODES", "KIND_EVASIVE",
+    "KIND_STATIC", "KIND_TEAM", "LEFT_BOX", "MEM_ELMAN", "MEM_JORDAN", "MEM_NONE", "N_REC_MAV", "N_REC_TARGET",
+    "OUT_OF_ENERGY", "R_DIST", "R_ENERGY", "R_FLYING", "R_FWD", "R_POS", "R_UP", "SUCCESS", "Params", "Recording",
+    "best_index", "epoch_uniform", "flee", "kernel_params", "network", "rotate", "rotate_scalar", "run_batch",
+    "run_single_episode", "run_team_episode", "score", "sense", "sense_scalar",
+]

@@ -1,0 +1,124 @@
+"""The batch: every (individual x epoch) episode of a generation in one compiled call, then scoring.
+
+Shapes use one alphabet: P individuals, E epochs, M MAVs in a team, T steps, G genes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from mav.shared.kernel.episode import (
+    HALF_SUCCESS,
+    LEFT_BOX,
+    OUT_OF_ENERGY,
+    SUCCESS,
+    run_single_episode,
+    run_team_episode,
+)
+from mav.shared.kernel.intrinsics import atomic_fetch_add
+from mav.shared.kernel.params import KIND_TEAM
+from mav.shared.kernel.step import scratch_width
+
+_PAD = 32  # float64 slots between per-thread scratch arrays (256 bytes)
+
+
+@njit(cache=True, parallel=True)
+def run_batch(genomes, p, flee_dirs, n_workers, mav_pos0, mav_azimuth0, target_pos0, target_seed,
+              out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits,
+              out_fitness, out_successes, out_half, out_best, record, rec_mav, rec_net, rec_target):
+    """Run every (individual, epoch) episode to its end, then score every individual.
+
+    genomes (P, G); p the model's ``Params``; flee_dirs (K, 3); mav_pos0 (E, M, 3); mav_azimuth0
+    (E, M) radians; target_pos0 (E, 3); target_seed (E,) uint64. Outputs: out_ending, out_d_start,
+    out_d_end, out_steps (P, E, M); out_outcome, out_length, out_hits (P, E); out_fitness
+    (equation 1 or 2), out_successes and out_half (successful and half-successful epochs) (P,);
+    out_best (1,) the index of the best individual (NaN the worst, ties the lower index). With
+    ``record``: rec_mav (P*E, M, T+1, N_REC_MAV), rec_net (P*E, M, T+1, n_in + n_out), rec_target
+    (P*E, T+1, N_REC_TARGET), else of length 1 on the first axis.
+
+    Scheduling is dynamic: ``n_workers`` workers take the next episode from a shared atomic
+    counter, so long and short episodes (evolved controllers fly thousands of steps, half of random
+    ones fire at once) balance across threads. Each episode writes only its own slots, so the
+    results do not depend on the thread count.
+    """
+    P = genomes.shape[0]
+    E = mav_pos0.shape[0]
+    M = p.team_size
+    single = p.kind != KIND_TEAM  # the scenario switch: one MAV in locals, or a team in rows
+    n_ep = P * E
+    n_workers = min(n_workers, n_ep)
+    counter = np.zeros(1, dtype=np.int64)
+    for _w in prange(n_workers):
+        # Per-worker scratch, written every step, in one buffer padded by 256 bytes on each side so
+        # that two threads' scratch never shares a cache line (false sharing halved the 2-thread
+        # speed-up).
+        n_w = M * scratch_width(p)  # per MAV: inputs, memory, hidden, activations
+        buf = np.zeros(_PAD + M * 12 + _PAD + n_w + _PAD + 3 + _PAD + 2 * M + _PAD)
+        o = _PAD
+        state = buf[o : o + M * 12].reshape((M, 12))
+        o += M * 12 + _PAD
+        w = buf[o : o + n_w]
+        o += n_w + _PAD
+        target = buf[o : o + 3]
+        o += 3 + _PAD
+        energy = buf[o : o + M]  # whole numbers of steps, kept as floats
+        flying = np.zeros(M + 16 * _PAD, dtype=np.bool_)[8 * _PAD : 8 * _PAD + M]
+        while True:
+            k = atomic_fetch_add(counter, 0, 1)
+            if k >= n_ep:
+                break
+            i = k // E
+            e = k % E
+            r = k if record else 0
+            if single:
+                outcome, length, hits = run_single_episode(
+                    genomes[i], p, flee_dirs, mav_pos0[e], mav_azimuth0[e], target_pos0[e],
+                    target_seed[e], out_ending[i, e], out_d_start[i, e], out_d_end[i, e], out_steps[i, e],
+                    record, rec_mav[r], rec_net[r], rec_target[r], state, w, target)
+            else:
+                outcome, length, hits = run_team_episode(
+                    genomes[i], p, flee_dirs, mav_pos0[e], mav_azimuth0[e], target_pos0[e],
+                    target_seed[e], out_ending[i, e], out_d_start[i, e], out_d_end[i, e], out_steps[i, e],
+                    record, rec_mav[r], rec_net[r], rec_target[r], state, energy, flying, w, target)
+            out_outcome[i, e] = outcome
+            out_length[i, e] = length
+            out_hits[i, e] = hits
+    score(out_ending, out_d_start, out_d_end, out_outcome, p, out_fitness, out_successes, out_half)
+    out_best[0] = best_index(out_fitness)
+
+
+@njit(cache=True)
+def best_index(fitness):
+    """The first maximum of ``fitness`` (P,); a NaN never wins."""
+    best = 0
+    for i in range(1, fitness.shape[0]):
+        if fitness[i] > fitness[best] or (np.isnan(fitness[best]) and not np.isnan(fitness[i])):
+            best = i
+    return best
+
+
+@njit(cache=True)
+def score(ending, d_start, d_end, outcome, p, out_fitness, out_successes, out_half):
+    """Equation 1 (SPEC 6.1, 6.2) or 2 (SPEC 6.3) per individual: <alpha> + 50 gamma + 100 beta.
+
+    alpha is d_start - d_end per MAV, 0 for a MAV that left the box or ran out of energy, averaged
+    over epochs and team members; beta and gamma count successful and half-successful epochs.
+    """
+    P, E, M = ending.shape
+    for i in range(P):
+        acc = 0.0
+        succ = 0
+        half = 0
+        for e in range(E):
+            for m in range(M):
+                en = ending[i, e, m]
+                if en != LEFT_BOX and en != OUT_OF_ENERGY:
+                    acc += d_start[i, e, m] - d_end[i, e, m]
+            if outcome[i, e] == SUCCESS:
+                succ += 1
+            elif outcome[i, e] == HALF_SUCCESS:
+                half += 1
+        out_successes[i] = succ
+        out_half[i] = half
+        out_fitness[i] = acc / (E * M) + p.success_bonus * succ + p.half_success_bonus * half

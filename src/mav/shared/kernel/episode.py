@@ -1,0 +1,325 @@
+"""One episode (one genome, one epoch, M MAVs) run to its end: the two drivers of ``step``.
+
+``run_single_episode`` (static and evasive: one MAV, its state in locals) and
+``run_team_episode`` (M MAVs, state in rows) take the same steps in the same order (SPEC 2, 5,
+6): the target's turn, then every MAV senses and thinks on the state at the start of the step,
+then, in MAV order, the end unit or a rotation, a move, a unit of energy and the checks. Both call
+``step.sense_scalar``, ``step.network``, ``step.fly`` and ``step.outside_box``, so the physics of a
+step is written once; tests hold both drivers to the readable reference.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from mav.shared.kernel.params import KIND_EVASIVE, KIND_TEAM
+from mav.shared.kernel.record import record_mav, record_single, record_target
+from mav.shared.kernel.step import (
+    dist,
+    epoch_uniform,
+    flee,
+    fly,
+    network,
+    outside_box,
+    scratch_offsets,
+    scratch_width,
+    sense_scalar,
+)
+
+# How a MAV's epoch ended (SPEC 5).
+FLYING, HIT, FIRED_AWAY, LEFT_BOX, OUT_OF_ENERGY = 0, 1, 2, 3, 4
+ENDING_NAMES = ("still_flying", "success", "fired_away", "left_box", "out_of_energy")
+# How an episode ended (SPEC 6.3; static and evasive use FAIL and SUCCESS only).
+FAIL, HALF_SUCCESS, SUCCESS = 0, 1, 2
+
+
+@njit(cache=True)
+def run_single_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, target_seed,
+                       ending, d_start, d_end, steps, record, rec_mav, rec_net, rec_target,
+                       state, w, target):
+    """One MAV's episode (static and evasive scenarios), its state in locals; returns
+    (outcome, length, hits).
+
+    Arguments as ``run_team_episode``'s with M = 1; ``state`` (1, 12) and ``target`` (3,) serve the
+    target's flee only.
+    """
+    kind = p.kind
+    n_in = p.n_in
+    n_rot = p.n_rot
+    max_steps = p.energy_steps
+    radius = p.target_radius_gu
+    mo, ho, ao = scratch_offsets(p, 0)
+    H = p.n_hidden
+    mem_kind = p.memory
+    feedforward = p.feedforward
+    n_out = n_rot + 1
+    b_out = n_out * n_in  # where the biases start, for the feedforward case (SPEC 4.4)
+    discrete = p.discrete
+    tan_db = p.tan_deadband
+    diag = p.diagonal_gu
+    tx = target_pos0[0]
+    ty = target_pos0[1]
+    tz = target_pos0[2]
+    px = mav_pos0[0, 0]
+    py = mav_pos0[0, 1]
+    pz = mav_pos0[0, 2]
+    az = mav_azimuth0[0]
+    f0 = math.sin(az)
+    f1 = 0.0
+    f2 = math.cos(az)
+    u0 = 0.0
+    u1 = 1.0
+    u2 = 0.0
+    r0 = -f2  # right = f x up
+    r1 = 0.0
+    r2 = f0
+    for i in range(w.shape[0]):
+        w[i] = 0.0  # memory starts at 0 every epoch (SPEC 4.3)
+    d0 = math.sqrt((px - tx) ** 2 + (py - ty) ** 2 + (pz - tz) ** 2)
+    d_start[0] = d0
+    end = FLYING
+    outcome = FAIL
+    detected = False
+    t = 0
+    n_moves = 0
+    d = d0
+    while t < max_steps:
+        if kind == KIND_EVASIVE:  # the target's turn, before the MAV (SPEC 6.2)
+            if detected:
+                state[0, 0] = px
+                state[0, 1] = py
+                state[0, 2] = pz
+                target[0] = tx
+                target[1] = ty
+                target[2] = tz
+                flee(target, state, 0, flee_dirs, p)
+                tx = target[0]
+                ty = target[1]
+                tz = target[2]
+            if math.sqrt((px - tx) ** 2 + (py - ty) ** 2 + (pz - tz) ** 2) > p.detection_radius_gu:
+                detected = False
+            elif not detected:
+                detected = epoch_uniform(target_seed, t) < p.detection_probability
+        x0, x1, x2, x3, d = sense_scalar(px, py, pz, f0, f1, f2, r1, u1, tx, ty, tz, discrete, tan_db, radius, diag)
+        w[0] = x0
+        w[1] = x1
+        w[2] = x2
+        w[3] = x3
+        if feedforward:  # written out: see the note in ``step``
+            for k in range(n_out):
+                acc = g[b_out + k]
+                for i in range(n_in):
+                    acc += g[k * n_in + i] * w[i]
+                w[ao + k] = acc
+        else:
+            network(g, w, 0, mo, ho, ao, n_in, n_rot, H, mem_kind)
+        if record:
+            record_single(rec_mav, rec_net, rec_target, t, px, py, pz, f0, f1, f2, u0, u1, u2,
+                          max_steps - t, True, d, w, ao, n_in, n_rot, tx, ty, tz, detected)
+        if w[ao + n_rot] > 0.0:  # the end unit: the epoch ends here, without moving (SPEC 2)
+            end = HIT if d <= radius else FIRED_AWAY
+            if end == HIT:
+                outcome = SUCCESS
+            n_moves = t
+            t += 1
+            break
+        px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2 = fly(w, ao, p, px, py, pz, f0, f1, f2, u0, u1, u2,
+                                                             r0, r1, r2)
+        t += 1
+        n_moves = t
+        if outside_box(px, py, pz, p):
+            end = LEFT_BOX
+            break
+        if t >= max_steps:  # energy spent: one unit per step
+            end = OUT_OF_ENERGY
+            break
+    d_end[0] = math.sqrt((px - tx) ** 2 + (py - ty) ** 2 + (pz - tz) ** 2)
+    ending[0] = end
+    steps[0] = n_moves
+    if record:
+        record_single(rec_mav, rec_net, rec_target, t, px, py, pz, f0, f1, f2, u0, u1, u2,
+                      max_steps - n_moves, False, d_end[0], w, ao, n_in, n_rot, tx, ty, tz, detected)
+        rec_net[0, t, :] = 0.0
+    return outcome, t, 0
+
+
+@njit(cache=True)
+def run_team_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, target_seed,
+                     ending, d_start, d_end, steps, record, rec_mav, rec_net, rec_target,
+                     state, energy, flying, w, target):
+    """Run one episode of M MAVs to its end; return (outcome, length, hits).
+
+    g (G,); mav_pos0 (M, 3); mav_azimuth0 (M,); target_pos0 (3,). Per-MAV results go to ending,
+    d_start, d_end, steps (M,). With ``record``, rec_mav (M, T+1, N_REC_MAV), rec_net
+    (M, T+1, n_in + n_out) and rec_target (T+1, N_REC_TARGET) receive row t of each step and the
+    row after the last one (``record``). Scratch, reused across episodes: state (M, 12) =
+    position, forward, up, right; energy, flying (M,); w (M * W) the networks' inputs, memory,
+    hidden units and activations (``step.scratch_width`` values per MAV); target (3,).
+    """
+    kind = p.kind
+    M = p.team_size
+    n_in = p.n_in
+    n_rot = p.n_rot
+    W = scratch_width(p)
+    max_steps = p.energy_steps
+    damage_steps = p.damage_duration_steps
+    radius = p.target_radius_gu
+    team_r = p.teammate_radius_gu
+    _, _, ao0 = scratch_offsets(p, 0)  # activations' offset within a MAV's block of w
+    H = p.n_hidden
+    mem_kind = p.memory
+    feedforward = p.feedforward
+    n_out = n_rot + 1
+    b_out = n_out * n_in  # where the biases start, for the feedforward case (SPEC 4.4)
+    discrete = p.discrete
+    tan_db = p.tan_deadband
+    diag = p.diagonal_gu
+    for i in range(3):
+        target[i] = target_pos0[i]
+    for m in range(M):
+        az = mav_azimuth0[m]
+        for i in range(3):
+            state[m, i] = mav_pos0[m, i]
+        state[m, 3] = math.sin(az)
+        state[m, 4] = 0.0
+        state[m, 5] = math.cos(az)
+        state[m, 6] = 0.0
+        state[m, 7] = 1.0
+        state[m, 8] = 0.0
+        state[m, 9] = -state[m, 5]  # right = f x up
+        state[m, 10] = 0.0
+        state[m, 11] = state[m, 3]
+        energy[m] = max_steps
+        flying[m] = True
+        ending[m] = FLYING
+        d_start[m] = dist(state, m, target)
+        d_end[m] = d_start[m]
+        steps[m] = 0
+    for i in range(w.shape[0]):
+        w[i] = 0.0  # memory starts at 0 every epoch (SPEC 4.3)
+    detected = False
+    damaged = False
+    damaged_at = 0
+    hits = 0
+    outcome = FAIL
+    n_flying = M
+    t = 0
+    while t < max_steps and n_flying > 0 and outcome != SUCCESS:
+        # --- the target's turn (SPEC 6.2 / 6.3), before the MAVs ---
+        if kind == KIND_EVASIVE:
+            if detected:
+                flee(target, state, 0, flee_dirs, p)
+            if dist(state, 0, target) > p.detection_radius_gu:
+                detected = False
+            elif not detected:
+                detected = epoch_uniform(target_seed, t) < p.detection_probability
+        elif kind == KIND_TEAM:
+            if damaged and t - damaged_at >= damage_steps:
+                damaged = False
+        if record:
+            record_target(rec_target, t, target, detected or damaged)
+        tx = target[0]
+        ty = target[1]
+        tz = target[2]
+        # --- 1. sense and 2. think, all MAVs on the state at the start of the step ---
+        for m in range(M):
+            if not flying[m]:
+                continue
+            xo = m * W
+            mo, ho, ao = scratch_offsets(p, xo)
+            x0, x1, x2, x3, d = sense_scalar(state[m, 0], state[m, 1], state[m, 2], state[m, 3], state[m, 4],
+                                             state[m, 5], state[m, 10], state[m, 7], tx, ty, tz,
+                                             discrete, tan_db, radius, diag)
+            w[xo] = x0
+            w[xo + 1] = x1
+            w[xo + 2] = x2
+            w[xo + 3] = x3
+            if kind == KIND_TEAM:  # the team's two inputs (SPEC 3)
+                w[xo + 4] = 1.0 if damaged else 0.0
+                near = 0.0
+                for q in range(M):
+                    if q != m and flying[q]:
+                        ddx = state[m, 0] - state[q, 0]
+                        ddy = state[m, 1] - state[q, 1]
+                        ddz = state[m, 2] - state[q, 2]
+                        if math.sqrt(ddx * ddx + ddy * ddy + ddz * ddz) <= team_r:
+                            near = 1.0
+                            break
+                w[xo + 5] = near
+            if feedforward:  # written out: see the note in ``step``
+                for k in range(n_out):
+                    acc = g[b_out + k]
+                    for i in range(n_in):
+                        acc += g[k * n_in + i] * w[xo + i]
+                    w[ao + k] = acc
+            else:
+                network(g, w, xo, mo, ho, ao, n_in, n_rot, H, mem_kind)
+            if record:
+                record_mav(rec_mav, rec_net, m, t, state, energy[m], True, d, w, xo, ao, n_in, n_rot)
+        # --- the end unit, in MAV order; then 3. rotate, 4. move, 5. energy, 6. checks (SPEC 2, 5) ---
+        for m in range(M):
+            if not flying[m]:
+                continue
+            ao = m * W + ao0
+            if w[ao + n_rot] > 0.0:
+                d = dist(state, m, target)
+                d_end[m] = d
+                flying[m] = False
+                n_flying -= 1
+                steps[m] = t
+                if d <= radius:
+                    ending[m] = HIT
+                    if kind == KIND_TEAM:
+                        hits += 1
+                        if damaged:
+                            outcome = SUCCESS
+                        else:
+                            damaged = True
+                            damaged_at = t
+                            outcome = HALF_SUCCESS
+                    else:
+                        outcome = SUCCESS
+                else:
+                    ending[m] = FIRED_AWAY
+                continue
+            px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2 = fly(
+                w, ao, p, state[m, 0], state[m, 1], state[m, 2], state[m, 3], state[m, 4], state[m, 5],
+                state[m, 6], state[m, 7], state[m, 8], state[m, 9], state[m, 10], state[m, 11])
+            state[m, 0] = px
+            state[m, 1] = py
+            state[m, 2] = pz
+            state[m, 3] = f0
+            state[m, 4] = f1
+            state[m, 5] = f2
+            state[m, 6] = u0
+            state[m, 7] = u1
+            state[m, 8] = u2
+            state[m, 9] = r0
+            state[m, 10] = r1
+            state[m, 11] = r2
+            energy[m] -= 1
+            steps[m] = t + 1
+            if outside_box(px, py, pz, p):
+                ending[m] = LEFT_BOX
+            elif energy[m] <= 0:
+                ending[m] = OUT_OF_ENERGY
+            else:
+                continue
+            flying[m] = False
+            n_flying -= 1
+            d_end[m] = dist(state, m, target)
+        t += 1
+    # MAVs still flying when a team epoch ended: their current distance counts (SPEC 6.3)
+    for m in range(M):
+        if flying[m]:
+            d_end[m] = dist(state, m, target)
+    if record:
+        record_target(rec_target, t, target, detected or damaged)
+        for m in range(M):
+            record_mav(rec_mav, rec_net, m, t, state, energy[m], flying[m], dist(state, m, target),
+                       w, m * W, m * W + ao0, n_in, n_rot)
+            if not flying[m]:
+                rec_net[m, t, :] = 0.0
+    return outcome, t, hits

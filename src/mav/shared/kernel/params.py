@@ -1,0 +1,96 @@
+"""Every scalar the kernel reads, by name: one ``Params`` NamedTuple built from the configuration.
+
+Fields carry the configuration's own names and units (``Scenario``, ``World``, ``Architecture``,
+the network ``Layout``); the three values the kernel would otherwise derive on every call are
+precomputed here and named for what they are (``max_rotation_rad``, ``tan_deadband``,
+``diagonal_gu``). numba compiles attribute access on a NamedTuple (``p.detection_radius_gu``) to a
+field load, so naming costs nothing at run time. The thread count is not a model parameter: it is
+an argument of ``run_batch``.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+from typing import NamedTuple
+
+from mav.shared.config import Architecture, Scenario
+from mav.shared.network import MEMORY_NONE, layout
+
+# Scenario kinds as the kernel sees them (``Scenario.kind``).
+KIND_STATIC, KIND_EVASIVE, KIND_TEAM = 0, 1, 2
+KIND_CODES = {"static": KIND_STATIC, "evasive": KIND_EVASIVE, "team": KIND_TEAM}
+
+
+class Params(NamedTuple):
+    """The model parameters of one kernel call (SPEC 2-6), under the configuration's names."""
+
+    kind: int  # KIND_* code of Scenario.kind
+    team_size: int  # M
+    energy_steps: int  # steps of energy per MAV: the episode's longest length T
+    damage_duration_steps: int
+    # the network (mav.shared.network.Layout)
+    n_in: int
+    n_rot: int
+    n_hidden: int  # 0 without a hidden layer
+    memory: int  # MEMORY_* code
+    discrete: bool
+    feedforward: bool  # no hidden layer and no memory: the network is one matrix product
+    # the architecture's rotations (yaw always)
+    pitch: bool
+    roll: bool
+    # the world and the MAV
+    size_x_gu: float
+    size_y_gu: float
+    size_z_gu: float
+    diagonal_gu: float
+    target_radius_gu: float
+    speed_gu_per_step: float
+    max_rotation_rad: float  # radians(Scenario.max_rotation_deg)
+    yaw_roll_coupling: float
+    tan_deadband: float  # tan(radians(Scenario.deadband_deg)), for the discrete inputs
+    # the evasive target
+    target_speed_gu_per_step: float
+    detection_radius_gu: float
+    detection_probability: float
+    # the team
+    teammate_radius_gu: float
+    # fitness (equations 1 and 2)
+    success_bonus: float
+    half_success_bonus: float
+
+
+@lru_cache(maxsize=64)
+def kernel_params(scenario: Scenario, arch: Architecture) -> Params:
+    """The kernel's ``Params`` for ``scenario`` flown by ``arch``."""
+    lay = layout(arch, scenario.n_inputs)
+    w = scenario.world
+    return Params(
+        kind=KIND_CODES[scenario.kind],
+        team_size=int(scenario.team_size),
+        energy_steps=int(scenario.energy_steps),
+        damage_duration_steps=int(scenario.damage_duration_steps),
+        n_in=int(lay.n_in),
+        n_rot=int(lay.n_rot),
+        n_hidden=int(lay.n_hidden),
+        memory=int(lay.memory),
+        discrete=bool(lay.discrete),
+        feedforward=lay.n_hidden == 0 and lay.memory == MEMORY_NONE,
+        pitch=bool(arch.pitch),
+        roll=bool(arch.roll),
+        size_x_gu=float(w.size_x_gu),
+        size_y_gu=float(w.size_y_gu),
+        size_z_gu=float(w.size_z_gu),
+        diagonal_gu=float(w.diagonal_gu),
+        target_radius_gu=float(scenario.target_radius_gu),
+        speed_gu_per_step=float(scenario.speed_gu_per_step),
+        max_rotation_rad=math.radians(scenario.max_rotation_deg),
+        yaw_roll_coupling=float(scenario.yaw_roll_coupling),
+        tan_deadband=math.tan(math.radians(scenario.deadband_deg)),
+        target_speed_gu_per_step=float(scenario.target_speed_gu_per_step),
+        detection_radius_gu=float(scenario.detection_radius_gu),
+        detection_probability=float(scenario.detection_probability),
+        teammate_radius_gu=float(scenario.teammate_radius_gu),
+        success_bonus=float(scenario.success_bonus),
+        half_success_bonus=float(scenario.half_success_bonus),
+    )

@@ -1,0 +1,289 @@
+"""One MAV's step (SPEC 2-4), written once and inlined into both episode drivers.
+
+``sense_scalar`` gives the sensor inputs (SPEC 3), ``network`` the activations (SPEC 4.2-4.3),
+``fly`` turns the rotation outputs into yaw, pitch and roll, rotates the frame and moves (SPEC 2),
+``outside_box`` is the box check of SPEC 5. The single-MAV driver calls them on state in locals,
+the team driver on state in rows of an (M, 12) array; ``inline="always"`` puts the same code in
+both, so either keeps its state in registers. (The feedforward network, one matrix product, is
+written out in each driver: as an inlined function, its loop ran the whole kernel 6-8% slower.)
+
+Frames: world Y is up; each MAV carries forward f, up u and right r = f x u (SPEC 2).
+Heading azimuth a (radians) means f = (sin a, 0, cos a).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import config, njit
+
+from mav.shared.kernel.intrinsics import sincos
+
+MEM_NONE, MEM_JORDAN, MEM_ELMAN = 0, 1, 2  # mav.shared.network.MEMORY_*
+
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_MIX1 = np.uint64(0xBF58476D1CE4E5B9)
+_MIX2 = np.uint64(0x94D049BB133111EB)
+
+
+@njit(cache=True, inline="always")
+def epoch_uniform(seed, step):
+    """Uniform [0, 1) for ``step`` of an epoch's own target stream (splitmix64 of seed and step)."""
+    z = seed + (np.uint64(step) + np.uint64(1)) * _GOLDEN
+    z = (z ^ (z >> np.uint64(30))) * _MIX1
+    z = (z ^ (z >> np.uint64(27))) * _MIX2
+    z = z ^ (z >> np.uint64(31))
+    return float(z >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+
+
+if config.DISABLE_JIT:
+    _M64 = (1 << 64) - 1
+
+    def epoch_uniform(seed, step):  # noqa: F811 -- the interpreted twin: Python ints wrap explicitly
+        """Uniform [0, 1) for ``step`` of an epoch's own target stream (splitmix64 of seed and step)."""
+        z = (int(seed) + (int(step) + 1) * int(_GOLDEN)) & _M64
+        z = ((z ^ (z >> 30)) * int(_MIX1)) & _M64
+        z = ((z ^ (z >> 27)) * int(_MIX2)) & _M64
+        z = z ^ (z >> 31)
+        return float(z >> 11) * (1.0 / 9007199254740992.0)
+
+
+@njit(cache=True, inline="always")
+def _sign_deadband(s, c, tan_db):
+    """sign(atan2(s, c)), 0 when abs(atan2(s, c)) <= deadband (tan_db = tan(deadband) < inf)."""
+    if c > 0.0 and abs(s) <= tan_db * c:
+        return 0.0
+    if s > 0.0:
+        return 1.0
+    if s < 0.0:
+        return -1.0
+    # s == 0 and c < 0: the angle is 180 degrees, which the (-180, 180] convention makes positive
+    return 1.0 if c < 0.0 else 0.0
+
+
+@njit(cache=True, inline="always")
+def _atan2_wrapped(s, c):
+    """atan2 in (-pi, pi]."""
+    a = math.atan2(s, c)
+    return math.pi if a <= -math.pi else a
+
+
+@njit(cache=True, inline="always")
+def sense_scalar(px, py, pz, f0, f1, f2, r1, u1, tx, ty, tz, discrete, tan_db, radius, diag):
+    """The four sensor inputs of SPEC 3 and the distance: (x0, x1, x2, x3, d).
+
+    Discrete encodings are decided from the same vectors without trigonometry (a sign and a
+    dead-band test against tan(deadband)); continuous ones use atan2.
+    """
+    dx = tx - px
+    dy = ty - py
+    dz = tz - pz
+    th2 = dx * dx + dz * dz
+    d = math.sqrt(th2 + dy * dy)
+    fh2 = f0 * f0 + f2 * f2
+    th = math.sqrt(th2)
+    fh = math.sqrt(fh2)
+    # Psi: from the horizontal projection of f to that of t; positive = target to the right
+    if fh2 < 1e-24 or th2 < 1e-24:
+        ps = 0.0
+        pc = 1.0
+    else:
+        ps = f0 * dz - f2 * dx
+        pc = f0 * dx + f2 * dz
+    # Theta = elevation(t) - elevation(f), as sine and cosine of the difference
+    ts = dy * fh - th * f1
+    tc = th * fh + dy * f1
+    # Phi: bank angle, positive = right wing down
+    rs = -r1
+    rc = u1
+    if discrete:
+        return (_sign_deadband(ps, pc, tan_db), _sign_deadband(ts, tc, tan_db), _sign_deadband(rs, rc, tan_db),
+                1.0 if d <= radius else 0.0, d)
+    return (_atan2_wrapped(ps, pc) / math.pi, _atan2_wrapped(ts, tc) / math.pi, _atan2_wrapped(rs, rc) / math.pi,
+            d / diag, d)
+
+
+@njit(cache=True, inline="always")
+def network(g, w, xo, mo, ho, ao, n_in, n_rot, H, kind):
+    """SPEC 4.2-4.3 for one MAV: fill w[ao:ao + n_out] with activations, update memory in place.
+
+    g (G,) genome; w one flat scratch array holding this MAV's inputs, memory, hidden units and
+    activations at offsets xo, mo, ho, ao (one array: fewer reference counts per call). Rotation
+    outputs are tanh(w[ao:ao + n_rot]); the end unit fires when w[ao + n_rot] > 0. ``kind``:
+    MEM_NONE/JORDAN/ELMAN.
+    """
+    n_out = n_rot + 1
+    if H > 0:
+        n_mem = H if kind == MEM_ELMAN else 0
+        cols = n_in + n_mem
+        b1 = H * cols
+        w2 = b1 + H
+        b2 = w2 + n_out * H
+        for j in range(H):
+            s = g[b1 + j]
+            row = j * cols
+            for i in range(n_in):
+                s += g[row + i] * w[xo + i]
+            for i in range(n_mem):
+                s += g[row + n_in + i] * w[mo + i]
+            w[ho + j] = math.tanh(s)
+        if kind == MEM_ELMAN:
+            for j in range(H):
+                w[mo + j] = w[ho + j]
+        for k in range(n_out):
+            s = g[b2 + k]
+            row = w2 + k * H
+            for j in range(H):
+                s += g[row + j] * w[ho + j]
+            w[ao + k] = s
+    else:
+        n_mem = n_rot if kind == MEM_JORDAN else 0
+        cols = n_in + n_mem
+        b = n_out * cols
+        for k in range(n_out):
+            s = g[b + k]
+            row = k * cols
+            for i in range(n_in):
+                s += g[row + i] * w[xo + i]
+            for i in range(n_mem):
+                s += g[row + n_in + i] * w[mo + i]
+            w[ao + k] = s
+        if kind == MEM_JORDAN:
+            for k in range(n_rot):
+                w[mo + k] = math.tanh(w[ao + k])
+
+
+@njit(cache=True, inline="always")
+def scratch_offsets(p, xo):
+    """Offsets in w of one MAV's (inputs, memory, hidden units, activations), its block at xo."""
+    mo = xo + p.n_in
+    ho = mo + max(p.n_hidden, p.n_rot)
+    return mo, ho, ho + max(p.n_hidden, 1)
+
+
+@njit(cache=True, inline="always")
+def scratch_width(p):
+    """Values of w per MAV: inputs, memory, hidden units, activations."""
+    return p.n_in + max(p.n_hidden, p.n_rot) + max(p.n_hidden, 1) + p.n_rot + 1
+
+
+@njit(cache=True, inline="always")
+def rotate_scalar(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll):
+    """Yaw about u, then pitch about the new r, then roll about the new f (SPEC 2); re-orthonormalise.
+
+    Positive yaw turns the nose right, positive pitch raises it, positive roll lowers the right
+    wing. Returns the new (f, u, r) as nine scalars.
+    """
+    if yaw != 0.0:
+        s, c = sincos(yaw)
+        f0, f1, f2, r0, r1, r2 = c * f0 + s * r0, c * f1 + s * r1, c * f2 + s * r2, c * r0 - s * f0, c * r1 - s * f1, c * r2 - s * f2
+    if pitch != 0.0:
+        s, c = sincos(pitch)
+        f0, f1, f2, u0, u1, u2 = c * f0 + s * u0, c * f1 + s * u1, c * f2 + s * u2, c * u0 - s * f0, c * u1 - s * f1, c * u2 - s * f2
+    if roll != 0.0:
+        s, c = sincos(roll)
+        r0, r1, r2, u0, u1, u2 = c * r0 - s * u0, c * r1 - s * u1, c * r2 - s * u2, c * u0 + s * r0, c * u1 + s * r1, c * u2 + s * r2
+    # Gram-Schmidt keeps 15,000 steps free of drift (SPEC 2)
+    n = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
+    f0 /= n
+    f1 /= n
+    f2 /= n
+    dot = u0 * f0 + u1 * f1 + u2 * f2
+    u0 -= dot * f0
+    u1 -= dot * f1
+    u2 -= dot * f2
+    n = math.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+    u0 /= n
+    u1 /= n
+    u2 /= n
+    return f0, f1, f2, u0, u1, u2, f1 * u2 - f2 * u1, f2 * u0 - f0 * u2, f0 * u1 - f1 * u0
+
+
+@njit(cache=True, inline="always")
+def fly(w, ao, p, px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2):
+    """Rotate by the network's outputs w[ao:ao + n_rot] and move one step (SPEC 2).
+
+    Returns the new position, forward, up and right as twelve scalars.
+    """
+    maxrot = p.max_rotation_rad
+    yaw = math.tanh(w[ao]) * maxrot
+    pitch = 0.0
+    roll = 0.0
+    if p.pitch:
+        pitch = math.tanh(w[ao + 1]) * maxrot
+    if p.roll:
+        roll = math.tanh(w[ao + 2]) * maxrot + p.yaw_roll_coupling * yaw
+    f0, f1, f2, u0, u1, u2, r0, r1, r2 = rotate_scalar(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll)
+    speed = p.speed_gu_per_step
+    return px + speed * f0, py + speed * f1, pz + speed * f2, f0, f1, f2, u0, u1, u2, r0, r1, r2
+
+
+@njit(cache=True, inline="always")
+def outside_box(px, py, pz, p):
+    """Whether the point left the world box (SPEC 5)."""
+    return px < 0.0 or px > p.size_x_gu or py < 0.0 or py > p.size_y_gu or pz < 0.0 or pz > p.size_z_gu
+
+
+@njit(cache=True, inline="always")
+def dist(pos, m, b):
+    """Distance from pos[m] (a row of an (M, 3+) array) to the point b (3,)."""
+    dx = pos[m, 0] - b[0]
+    dy = pos[m, 1] - b[1]
+    dz = pos[m, 2] - b[2]
+    return math.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+@njit(cache=True, inline="always")
+def flee(target, pos, m, flee_dirs, p):
+    """Move the target by its speed to the candidate farthest from MAV m (SPEC 6.2, step 1).
+
+    flee_dirs (K, 3) unit directions; candidates outside the box are skipped; none left: stay.
+    """
+    ts = p.target_speed_gu_per_step
+    best = -1.0
+    bx = target[0]
+    by = target[1]
+    bz = target[2]
+    for k in range(flee_dirs.shape[0]):
+        cx = target[0] + ts * flee_dirs[k, 0]
+        cy = target[1] + ts * flee_dirs[k, 1]
+        cz = target[2] + ts * flee_dirs[k, 2]
+        if outside_box(cx, cy, cz, p):
+            continue
+        dx = cx - pos[m, 0]
+        dy = cy - pos[m, 1]
+        dz = cz - pos[m, 2]
+        d2 = dx * dx + dy * dy + dz * dz
+        if d2 > best:
+            best = d2
+            bx = cx
+            by = cy
+            bz = cz
+    target[0] = bx
+    target[1] = by
+    target[2] = bz
+
+
+# --- array forms, for tests and tools ---
+
+
+@njit(cache=True)
+def sense(pos, fwd, up, right, m, target, x, p):
+    """``sense_scalar`` for MAV m (rows of (M, 3) arrays): inputs into x[m, :4]; returns the distance."""
+    x0, x1, x2, x3, d = sense_scalar(pos[m, 0], pos[m, 1], pos[m, 2], fwd[m, 0], fwd[m, 1], fwd[m, 2],
+                                     right[m, 1], up[m, 1], target[0], target[1], target[2],
+                                     p.discrete, p.tan_deadband, p.target_radius_gu, p.diagonal_gu)
+    x[m, 0] = x0
+    x[m, 1] = x1
+    x[m, 2] = x2
+    x[m, 3] = x3
+    return d
+
+
+@njit(cache=True)
+def rotate(fwd, up, right, m, yaw, pitch, roll):
+    """``rotate_scalar`` for MAV m (rows of (M, 3) arrays), in place."""
+    (fwd[m, 0], fwd[m, 1], fwd[m, 2], up[m, 0], up[m, 1], up[m, 2], right[m, 0], right[m, 1],
+     right[m, 2]) = rotate_scalar(fwd[m, 0], fwd[m, 1], fwd[m, 2], up[m, 0], up[m, 1], up[m, 2],
+                                  right[m, 0], right[m, 1], right[m, 2], yaw, pitch, roll)
