@@ -55,7 +55,7 @@ def test_ordinary_mistakes_in_evolve_options_are_one_line_errors(tmp_path):
     _one_line_error(["evolve", "--population", "100000000", *out], "population")
     _one_line_error(["evolve", "--epochs", "1000000000", *out], "epochs")
     _one_line_error(["evolve", "--validation-epochs", "1000000000", *out], "validation_epochs")
-    _one_line_error(["evolve", "--init-range", "inf", *out], "finite")
+    _one_line_error(["evolve", "--optimizer", "ga", "--init-range", "inf", *out], "finite")
     _one_line_error(["evolve", "--rrd", str(tmp_path / "missing" / "x.rrd"), *TINY, *out], "does not exist")
     _one_line_error(["evolve", "--rrd", str(tmp_path), *TINY, *out], "directory")
     assert not (tmp_path / "run").exists()
@@ -77,7 +77,7 @@ def test_help_lists_choices_in_panels_without_typer_type_noise():
     text = r.output
     assert "static|evasive|team" in text and "discrete|continuous" in text
     panels = [m for m in re.findall(r"╭─ (\w+) ", text) if m != "Options"]
-    assert panels == ["Architecture", "Scenario", "GA", "Run", "Output"], panels
+    assert panels == ["Architecture", "Scenario", "Optimiser", "Run", "Output"], panels
     for cmd in ("evolve", "evaluate", "bench", "view", "record", "sweep", "report"):
         h = runner.invoke(app, [cmd, "--help"], terminal_width=120).output
         for noise in ("<bool>", "{file}", "<list["):
