@@ -108,3 +108,12 @@ def test_memory_a_run_needs_is_checked_against_the_machine():
     with pytest.raises(MavError, match="GiB of memory"):
         check_memory(big)
     check_memory(Experiment())  # the default fits anywhere
+
+
+def test_a_full_covariance_too_large_for_the_machine_is_refused_and_diagonal_fits():
+    big = {"architecture": {"hidden": True, "memory": True, "hidden_units": 256}}
+    exp = build_experiment(big)
+    assert exp.optimizer.name == "cma-es" and exp.genome_length > 60_000
+    with pytest.raises(MavError, match="diagonal"):
+        check_memory(exp)
+    check_memory(build_experiment({**big, "optimizer": {"name": "cma-es", "diagonal": True}}))

@@ -388,7 +388,11 @@ class Experiment(Frozen):
         sc = self.scenario
         M = sc.team_size
         per_epoch = 8 * (3 + 4 * M) * 4 + 32 * M  # start draws and their copies, per-episode results
-        genomes = 4 * self.population * self.genome_length * 8  # population, offspring, draws
+        G = self.genome_length
+        genomes = 4 * self.population * G * 8  # population, offspring, draws
+        opt = self.optimizer
+        if getattr(opt, "name", None) == "cma-es" and not getattr(opt, "diagonal", True):
+            genomes += 4 * G * G * 8  # covariance, its eigenvectors and the update's copies
         generation = self.population * self.epochs * 32 * M + 4096 * per_epoch
         epochs = max(self.validation_epochs, evaluation_epochs)
         return genomes + generation + epochs * per_epoch
@@ -434,4 +438,5 @@ def check_memory(experiment: Experiment, *, evaluation_epochs: int = 0) -> None:
     have = available_memory_bytes()
     if have is not None and need > have:
         raise MavError(f"this would need about {need / 2**30:.1f} GiB of memory; "
-                       f"{have / 2**30:.1f} GiB is available (fewer individuals, genes or epochs)")
+                       f"{have / 2**30:.1f} GiB is available (fewer individuals, genes or epochs; "
+                       f"for CMA-ES, diagonal = true)")
