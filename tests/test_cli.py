@@ -104,7 +104,8 @@ def test_missing_file(tmp_path):
 def test_unknown_architecture_and_impossible_parameters(tmp_path):
     _fails(["evolve", "--arch", "25", "--out", str(tmp_path / "a")], "unknown architecture 25")
     _fails(["evolve", "--generations", "-3", "--out", str(tmp_path / "b")], "generations")
-    _fails(["evolve", "--population", "31", "--out", str(tmp_path / "c")], "population")
+    _fails(["evolve", "--optimizer", "ga", "--population", "31", "--out", str(tmp_path / "c")], "population")
+    _fails(["evolve", "--parents", "3", "--out", str(tmp_path / "c")], "--parents", "not a setting of the cma-es")
     _usage_error(["evolve", "--scenario", "orbit", "--out", str(tmp_path / "d")], "orbit", "static")
     _fails(["evolve", "--no-pitch", "--roll", "--out", str(tmp_path / "e")], "roll must also have pitch")
     assert not any((tmp_path / n).exists() for n in "abcde")
@@ -141,7 +142,30 @@ def test_config_file_sets_every_field(tmp_path):
     cfg = json.loads((tmp_path / "r" / "config.json").read_text())
     assert cfg["seed"] == 9 and cfg["scenario"]["kind"] == "evasive"
     assert cfg["scenario"]["detection_radius_gu"] == 40 and cfg["architecture"]["pitch"] is False
-    assert cfg["scenario"]["speed_gu_per_step"] == 2.0 and cfg["ga"]["population"] == 30
+    assert cfg["scenario"]["speed_gu_per_step"] == 2.0
+    assert cfg["optimizer"]["name"] == "cma-es" and cfg["optimizer"]["population"] == 30  # mav's default
+
+
+def test_config_file_chooses_the_optimizer_and_its_settings(tmp_path):
+    """[optimizer] in TOML picks the method; --optimizer on the command line wins; a GA block means the GA."""
+    p = tmp_path / "exp.toml"
+    p.write_text('generations = 2\nvalidation_epochs = 5\n[optimizer]\nname = "openai-es"\npairs = 4\nsigma = 0.3\n')
+    r = runner.invoke(app, ["evolve", "--config", str(p), "--out", str(tmp_path / "a"), "--quiet"])
+    assert r.exit_code == 0, r.output
+    cfg = json.loads((tmp_path / "a" / "config.json").read_text())["optimizer"]
+    assert (cfg["name"], cfg["pairs"], cfg["sigma"]) == ("openai-es", 4, 0.3)
+    r = runner.invoke(app, ["evolve", "--config", str(p), "--optimizer", "ga", "--out", str(tmp_path / "b"), "--quiet"])
+    assert r.exit_code == 0, r.output
+    assert json.loads((tmp_path / "b" / "config.json").read_text())["optimizer"]["name"] == "ga"
+    p.write_text("generations = 2\nvalidation_epochs = 5\n[ga]\nmutation_range = 0.2\n")
+    r = runner.invoke(app, ["evolve", "--config", str(p), "--out", str(tmp_path / "c"), "--quiet"])
+    assert r.exit_code == 0, r.output
+    cfg = json.loads((tmp_path / "c" / "config.json").read_text())["optimizer"]
+    assert (cfg["name"], cfg["mutation_range"]) == ("ga", 0.2)
+    p.write_text('[optimizer]\nname = "cma-es"\nsigma0 = -1\n')
+    _fails(["evolve", "--config", str(p), "--out", str(tmp_path / "d")], "sigma0")
+    p.write_text('[optimizer]\nname = "sgd"\n')
+    _fails(["evolve", "--config", str(p), "--out", str(tmp_path / "e")], "optimizer")
 
 
 def test_resume_of_a_finished_run_can_extend_it(tmp_path):

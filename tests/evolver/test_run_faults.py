@@ -22,14 +22,14 @@ import pytest
 from typer.testing import CliRunner
 
 from mav.evolver.run import LOCK, RunDirLock, evolve
-from mav.shared.config import Architecture, Experiment, Scenario
+from mav.shared.config import CMAES, GA, Architecture, Experiment, OpenAIES, Scenario
 from mav.shared.errors import MavError
 
 KILL_ARGS = ["--generations", "120", "--validate-every", "2", "--validation-epochs", "200",
              "--checkpoint-every", "10", "--threads", "1", "--quiet"]
 KILL_TRIALS = 8
 EXP = Experiment(architecture=Architecture.from_number(5), generations=30, validate_every=5,
-                 validation_epochs=30, checkpoint_every_generations=4)
+                 validation_epochs=30, checkpoint_every_generations=4, optimizer=GA())
 
 
 def history(run_dir: Path) -> list[dict]:
@@ -212,10 +212,11 @@ def _ck_edit(**change):
     def edit(d: Path) -> None:
         doc = json.loads((d / "checkpoint.json").read_text())
         for k, v in change.items():
+            where = doc["optimizer"]["state"] if k == "population" else doc  # the GA's state
             if v is _DELETE:
-                del doc[k]
+                del where[k]
             else:
-                doc[k] = v(doc) if callable(v) else v
+                where[k] = v(where) if callable(v) else v
         (d / "checkpoint.json").write_text(json.dumps(doc))
     return edit
 
@@ -556,3 +557,29 @@ def test_an_experiment_that_cannot_start_leaves_no_directory_from_the_command_li
     assert r.exit_code == 2 and "Traceback" not in r.output, r.output
     assert r.output.strip().splitlines()[-1].startswith("error: ")
     assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.parametrize(("optimizer", "edit", "needle"), [
+    (CMAES(), lambda st: st.update(told_fitness=st["told_fitness"][:-1]), "told_fitness"),
+    (CMAES(), lambda st: st["told_fitness"][0].append(1.0), "told_fitness[0]"),
+    (OpenAIES(), lambda st: st.update(centre=st["centre"][:-1]), "centre"),
+    (OpenAIES(), lambda st: st.update(adam_v=[-1.0] * len(st["adam_v"])), "adam_v"),
+], ids=["cma-es short", "cma-es ragged", "openai-es centre", "openai-es adam_v"])
+def test_damaged_strategy_states_are_one_line_errors(tmp_path, optimizer, edit, needle):
+    """The checkpoint of CMA-ES and OpenAI-ES runs is checked as the GA's is."""
+    exp = EXP.model_copy(update={"optimizer": optimizer})
+    d = tmp_path / "run"
+    calls = {"n": 0}
+
+    def stop() -> bool:
+        calls["n"] += 1
+        return calls["n"] >= 6
+
+    assert evolve(exp, d, should_stop=stop).status == "interrupted"
+    doc = json.loads((d / "checkpoint.json").read_text())
+    assert doc["optimizer"]["name"] == optimizer.name
+    edit(doc["optimizer"]["state"])
+    (d / "checkpoint.json").write_text(json.dumps(doc))
+    with pytest.raises(MavError) as e:
+        evolve(exp, d, resume=True)
+    assert "\n" not in str(e.value) and "checkpoint.json" in str(e.value) and needle in str(e.value)

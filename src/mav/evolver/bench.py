@@ -19,7 +19,7 @@ import numpy as np
 
 from mav.evolver.run import evolve
 from mav.shared import seeding
-from mav.shared.config import Experiment
+from mav.shared.config import GA, Experiment
 from mav.shared.individual import Individual, parse_individual
 from mav.shared.simulate import sample_starts, simulate
 
@@ -77,13 +77,13 @@ def run_bench(*, generations: int = 200, scenarios: list[str] | None = None,
         for kind in scenarios:
             ind = packaged_individual(kind)
             exp = ind.experiment
-            P = exp.ga.population
+            P = exp.population
             evolved = np.tile(ind.genome_array, (P, 1))
             G = exp.genome_length
 
             def random_pop(g: int, _G=G, _exp=exp) -> np.ndarray:
                 rng = seeding.stream(777, seeding.INIT, g)
-                return rng.uniform(-_exp.ga.init_range, _exp.ga.init_range, size=(_exp.ga.population, _G))
+                return rng.uniform(-GA().init_range, GA().init_range, size=(_exp.population, _G))
 
             for label, genomes_for in (("random", random_pop), ("evolved", lambda g, e=evolved: e)):
                 case = f"{kind}/{label}"

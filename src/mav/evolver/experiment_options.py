@@ -9,15 +9,26 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from mav.shared.config import _SCENARIO_DEFAULTS, Architecture, Experiment, Scenario
-from mav.shared.errors import MavError, read_user_file
+from mav.shared.config import (
+    _SCENARIO_DEFAULTS,
+    CMAES,
+    GA,
+    Architecture,
+    Experiment,
+    OpenAIES,
+    Scenario,
+)
+from mav.shared.errors import MavError, loc_part, read_user_file
+
+OPTIMIZER_FIELDS: dict[str, list[str]] = {c().name: list(c.model_fields) for c in (GA, CMAES, OpenAIES)}
+"""Optimiser name -> the fields of its settings."""
 
 
 def validation_message(err: ValidationError) -> str:
     """The first problem of a pydantic error, as one line."""
     e = err.errors()[0]
-    where = ".".join(str(p) for p in e["loc"])
-    msg = e["msg"].removeprefix("Value error, ")
+    where = ".".join(loc_part(p) for p in e["loc"])
+    msg = " ".join(e["msg"].removeprefix("Value error, ").split())
     return f"{where}: {msg}" if where else msg
 
 
@@ -61,8 +72,8 @@ def check_scenario_fields(exp: Experiment, given: dict[str, str] | None = None) 
 
 def build_experiment(base: dict[str, Any] | None = None, *, arch: int | None = None,
                      arch_factors: dict[str, Any] | None = None, scenario: dict[str, Any] | None = None,
-                     ga: dict[str, Any] | None = None, given: dict[str, str] | None = None,
-                     **top: Any) -> Experiment:
+                     ga: dict[str, Any] | None = None, optimizer: dict[str, Any] | None = None,
+                     given: dict[str, str] | None = None, **top: Any) -> Experiment:
     """Merge ``base`` (a config file's fields) with overrides; None overrides are ignored.
 
     Validation is strict (``generations = true`` or ``"1.5"`` for a number is an error); ``given``
@@ -70,9 +81,16 @@ def build_experiment(base: dict[str, Any] | None = None, *, arch: int | None = N
     option does not apply to the scenario.
     """
     data: dict[str, Any] = dict(base or {})
-    for key in ("architecture", "scenario", "ga"):
+    if isinstance(data.get("optimizer"), str):
+        data["optimizer"] = {"name": data["optimizer"]}
+    for key in ("architecture", "scenario", "ga", "optimizer"):
         if key in data and not isinstance(data[key], dict):
             raise MavError(f"{key}: expected a table of fields, not {type(data[key]).__name__}")
+    if "ga" in data:  # the form of mav 0.1: a ga block means the paper's GA
+        if "optimizer" in data:
+            raise MavError('give the GA\'s settings inside optimizer (optimizer = {name = "ga", ...}), '
+                           'not in a separate ga block')
+        data["optimizer"] = {"name": "ga", **data.pop("ga")}
     try:
         if arch is not None:
             data["architecture"] = Architecture.from_number(arch).model_dump()
@@ -81,8 +99,21 @@ def build_experiment(base: dict[str, Any] | None = None, *, arch: int | None = N
     factors = {k: v for k, v in (arch_factors or {}).items() if v is not None}
     if factors:
         data["architecture"] = {**data.get("architecture", Architecture.from_number(5).model_dump()), **factors}
-    for key, over in (("scenario", scenario), ("ga", ga)):
+    ga_over = {k: v for k, v in (ga or {}).items() if v is not None}
+    for key, over in (("scenario", scenario), ("optimizer", ga_over and {"name": "ga", **ga_over}),
+                      ("optimizer", optimizer)):
         over = {k: v for k, v in (over or {}).items() if v is not None}
+        if key == "optimizer" and over:
+            old = dict(data.get("optimizer", {"name": Experiment().optimizer.name}))
+            if "name" in over and over["name"] != old.get("name"):
+                old = {"name": over["name"]}  # another optimiser: its own defaults
+            extra = sorted(set(over) - set(OPTIMIZER_FIELDS.get(old["name"], over)))
+            if extra and old["name"] in OPTIMIZER_FIELDS:
+                flags = ", ".join((given or {}).get(k, k) for k in extra)
+                raise MavError(f"{flags}: not a setting of the {old['name']} optimiser "
+                               f"(its settings: {', '.join(OPTIMIZER_FIELDS[old['name']])})")
+            data["optimizer"] = {**old, **over}
+            continue
         if over:
             old = dict(data.get(key, {}))
             old_kind = old.get("kind", "static")

@@ -25,15 +25,14 @@ import math
 import warnings
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Annotated, Any, ClassVar, Literal, Protocol
+from typing import Any, ClassVar, Protocol
 
 import numpy as np
-from pydantic import Field, FiniteFloat
 
 from mav.evolver import ga as GA
 from mav.shared import seeding
+from mav.shared.config import CMAES, OpenAIES
 from mav.shared.config import GA as GAConfig
-from mav.shared.config import Frozen
 from mav.shared.errors import MavError
 
 OPTIMIZER_NOISE = 5
@@ -76,7 +75,16 @@ def _worst_for_nan(fitness: np.ndarray) -> np.ndarray:
     return f
 
 
+def _only_numbers(value: Any) -> bool:
+    """True for a number or nested lists of numbers (JSON's: no strings, no booleans)."""
+    if isinstance(value, list):
+        return all(_only_numbers(v) for v in value)
+    return type(value) in (int, float)
+
+
 def _float_matrix(value: Any, what: str, shape: tuple[int, ...]) -> np.ndarray:
+    if not _only_numbers(value):
+        raise MavError(f"checkpoint: {what} is not an array of numbers")
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
@@ -98,13 +106,14 @@ def _int_field(doc: dict, key: str) -> int:
 # --- the paper's GA -------------------------------------------------------------------------
 
 
-class GAOptimizer(Frozen):
-    """The paper's GA as an optimiser (docs/model.md §7); hyperparameters as in ``GA``."""
+class GAOptimizer:
+    """The paper's GA as an optimiser (docs/model.md §7)."""
 
-    name: Literal["ga"] = "ga"
-    """The paper's simple genetic algorithm."""
-    ga: GAConfig = GAConfig()
-    """Its hyperparameters."""
+    name: ClassVar[str] = "ga"
+
+    def __init__(self, config: GAConfig | None = None) -> None:
+        self.ga = config if config is not None else GAConfig()
+        self.population = self.ga.population
 
     def init(self, n_genes: int, seed: int) -> _GAState:
         st = GA.initial(self.ga, n_genes, seed)
@@ -145,19 +154,15 @@ def _ga_draws(ga: GAConfig, n_genes: int, seed: int) -> seeding.BlockUniforms:
 # --- CMA-ES (pycma) -------------------------------------------------------------------------
 
 
-class CMAESOptimizer(Frozen):
+class CMAESOptimizer:
     """CMA-ES, the reference implementation (pycma), through ask/tell."""
 
-    name: Literal["cma-es"] = "cma-es"
-    """Covariance matrix adaptation evolution strategy (Hansen)."""
-    population: int = Field(30, ge=2, le=10_000)
-    """Samples a generation (pycma's ``popsize``, lambda)."""
-    sigma0: Annotated[float, Field(gt=0, le=1e6)] = 3.0
-    """Initial step size, in gene units."""
-    mean0: FiniteFloat = 0.0
-    """Every gene of the initial mean."""
-    diagonal: bool = False
-    """Diagonal covariance only (sep-CMA-ES): cheaper for long genomes."""
+    name: ClassVar[str] = "cma-es"
+
+    def __init__(self, config: CMAES | None = None, **fields: Any) -> None:
+        self.config = config if config is not None else CMAES(**fields)
+        c = self.config
+        self.population, self.sigma0, self.mean0, self.diagonal = c.population, c.sigma0, c.mean0, c.diagonal
 
     def init(self, n_genes: int, seed: int) -> _CMAState:
         return _CMAState(self._strategy(n_genes, seed), generation=0, told=[], pending=None)
@@ -206,6 +211,8 @@ class CMAESOptimizer(Frozen):
         state = self.init(n_genes, seed)
         for i, row in enumerate(told):
             try:
+                if not _only_numbers(row):
+                    raise ValueError
                 f = np.asarray(row, dtype=np.float64)
             except (TypeError, ValueError):
                 raise MavError(f"checkpoint: told_fitness[{i}] is not a list of numbers") from None
@@ -232,31 +239,16 @@ def _tell_cma(es, x: np.ndarray, fitness: np.ndarray) -> None:
 # --- OpenAI-ES ------------------------------------------------------------------------------
 
 
-class OpenAIESOptimizer(Frozen):
+class OpenAIESOptimizer:
     """OpenAI-ES (Salimans et al. 2017) as evorobotpy2 runs it."""
 
-    name: Literal["openai-es"] = "openai-es"
-    """Natural-evolution-strategy gradient with antithetic sampling, ranks and Adam."""
-    pairs: int = Field(15, ge=1, le=5_000)
-    """Antithetic pairs a generation; the population is 2 pairs + 1 (the centre is tested too)."""
-    sigma: Annotated[float, Field(gt=0, le=1e3)] = 0.5
-    """Standard deviation of the perturbations, in gene units."""
-    learning_rate: Annotated[float, Field(gt=0, le=1e3)] = 0.1
-    """Adam's step size."""
-    weight_decay: Annotated[float, Field(ge=0, le=1)] = 0.005
-    """L2 coefficient added to the gradient (evorobotpy2's ``wdecay``)."""
-    beta1: Annotated[float, Field(ge=0, lt=1)] = 0.9
-    """Adam's first-moment decay."""
-    beta2: Annotated[float, Field(ge=0, lt=1)] = 0.999
-    """Adam's second-moment decay."""
-    epsilon: Annotated[float, Field(gt=0, le=1)] = 1e-8
-    """Adam's denominator guard."""
-    init_range: Annotated[float, Field(ge=0, le=1e3)] = 0.0
-    """Initial centre: genes uniform in [-init_range, init_range] (0: the origin)."""
+    name: ClassVar[str] = "openai-es"
 
-    @property
-    def population(self) -> int:
-        return 2 * self.pairs + 1
+    def __init__(self, config: OpenAIES | None = None, **fields: Any) -> None:
+        self.config = c = config if config is not None else OpenAIES(**fields)
+        self.pairs, self.sigma, self.learning_rate, self.weight_decay = c.pairs, c.sigma, c.learning_rate, c.weight_decay
+        self.beta1, self.beta2, self.epsilon, self.init_range = c.beta1, c.beta2, c.epsilon, c.init_range
+        self.population = c.population
 
     def init(self, n_genes: int, seed: int) -> _ESState:
         rng = seeding.stream(seed, seeding.INIT)
@@ -323,13 +315,15 @@ def _centred_ranks(f: np.ndarray) -> np.ndarray:
     return ranks / (n - 1) - 0.5 if n > 1 else np.zeros(n)
 
 
-OptimizerConfig = Annotated[GAOptimizer | CMAESOptimizer | OpenAIESOptimizer, Field(discriminator="name")]
-"""The optimiser field of an experiment: one of the registered kinds, by ``name``."""
-
 REGISTRY: dict[str, type] = {"ga": GAOptimizer, "cma-es": CMAESOptimizer, "openai-es": OpenAIESOptimizer}
-"""Optimiser name -> its config class (which is also the optimiser)."""
+"""Optimiser name -> its implementation (built from the config of that name, mav.shared.config)."""
+
+
+def make_optimizer(config: GAConfig | CMAES | OpenAIES) -> Optimizer:
+    """The optimiser an experiment's ``optimizer`` field describes."""
+    return REGISTRY[config.name](config)
 
 
 def population_size(opt) -> int:
     """Individuals tested a generation."""
-    return opt.ga.population if isinstance(opt, GAOptimizer) else opt.population
+    return opt.population

@@ -296,7 +296,7 @@ def worst_case_agent_steps_per_generation(exp: Experiment) -> float:
     """Agent-steps of a generation in which every MAV flies until its energy is gone (SPEC 2, 8)."""
     sc = exp.scenario
     per_epoch = sc.team_size * sc.energy_steps
-    return exp.ga.population * exp.epochs * per_epoch + exp.validation_epochs * per_epoch / exp.validate_every
+    return exp.population * exp.epochs * per_epoch + exp.validation_epochs * per_epoch / exp.validate_every
 
 
 def estimate_wall_time(study: Any, rates: dict[tuple[str, int], float], *, workers: int,
@@ -488,7 +488,8 @@ def _fitness_fig(group: str, arch: int, runs: list[RunData]) -> None:
 # ----------------------------------------------------------------------------- the report
 
 
-def _markdown(study_dir: Path, rows, figures: list[str], runs: list[RunData], missing) -> str:
+def _markdown(study_dir: Path, rows, figures: list[str], runs: list[RunData], missing,
+              claims_md: str = "") -> str:
     title = study_dir.name
     if (study_dir / MANIFEST).exists():
         title = load_manifest(study_dir).get("study", title)
@@ -504,6 +505,8 @@ def _markdown(study_dir: Path, rows, figures: list[str], runs: list[RunData], mi
              "`table2.csv` also has the usual std/sqrt(n) as `success_se`.\n",
              _table_md(rows), "\n## Figures\n"]
     parts += [f"![{f}]({f})\n" for f in figures]
+    if claims_md:
+        parts.append("\n" + claims_md.strip() + "\n")
     parts.append("\n## Throughput\n")
     parts.append("Measured on this study's runs (wall time per run from its history, one single-threaded "
                  "worker per run; `late` = the second half of each run). `mav report DIR --estimate STUDY.toml "
@@ -522,7 +525,8 @@ def _markdown(study_dir: Path, rows, figures: list[str], runs: list[RunData], mi
     return "\n".join(parts)
 
 
-def build_report(study_dir: Path | str, *, fmt: str = "png", dpi: int = 200) -> Report:
+def build_report(study_dir: Path | str, *, fmt: str = "png", dpi: int = 200,
+                 claims_file: Path | str | None = None) -> Report:
     """Write ``study_dir/report/`` (tables, figures, long CSV, report.md) from the finished runs.
 
     Built in a temporary folder beside ``report/`` and renamed into place; a failure to write
@@ -547,7 +551,7 @@ def build_report(study_dir: Path | str, *, fmt: str = "png", dpi: int = 200) -> 
         raise write_error(final, e) from None
     try:
         os.chmod(tmp, 0o777 & ~current_umask())
-        files = _write_all(tmp, study_dir, runs, missing, fmt, dpi)
+        files = _write_all(tmp, study_dir, runs, missing, fmt, dpi, claims_file)
         old = None
         if final.exists():
             old = study_dir / f".{REPORT}-{uuid.uuid4().hex[:8]}.old"
@@ -569,7 +573,8 @@ def build_report(study_dir: Path | str, *, fmt: str = "png", dpi: int = 200) -> 
     return Report(final, files, len(runs), missing)
 
 
-def _write_all(tmp: Path, study_dir: Path, runs: list[RunData], missing, fmt: str, dpi: int) -> list[str]:
+def _write_all(tmp: Path, study_dir: Path, runs: list[RunData], missing, fmt: str, dpi: int,
+               claims_file: Path | str | None = None) -> list[str]:
     rows = table_rows(runs)
     atomic_write_text(tmp / "table2.csv", _table_csv(rows))
     atomic_write_text(tmp / "table2.md", _table_md(rows))
@@ -608,5 +613,9 @@ def _write_all(tmp: Path, study_dir: Path, runs: list[RunData], missing, fmt: st
         by_group_arch.setdefault((r.group, r.arch), []).append(r)
     for (group, arch), rs in sorted(by_group_arch.items()):
         save(_fitness_fig(group, arch, rs), f"fitness/{group}-arch{arch:02d}.{fmt}")
-    atomic_write_text(tmp / "report.md", _markdown(study_dir, rows, figures, runs, missing))
-    return ["table2.csv", "table2.md", "throughput.csv", LONG_CSV, *figures, "report.md"]
+    from mav.evolver.claims import claims_section
+
+    claims_csv, claims_md = claims_section(runs, claims_file=claims_file)
+    atomic_write_text(tmp / "claims.csv", claims_csv)
+    atomic_write_text(tmp / "report.md", _markdown(study_dir, rows, figures, runs, missing, claims_md))
+    return ["table2.csv", "table2.md", "throughput.csv", LONG_CSV, "claims.csv", *figures, "report.md"]

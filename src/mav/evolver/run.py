@@ -1,7 +1,7 @@
 """The evolution loop and its run directory (SPEC 7-9).
 
 Per generation: the generation's epochs are drawn once (common random numbers), one kernel call
-tests the whole population, the GA makes the next generation; every ``validate_every`` generations
+tests the whole population, the optimiser (mav.evolver.optimizers) makes the next; every ``validate_every`` generations
 (and at the last) the generation-best is measured on the validation set and may become the champion.
 
 Run directory (SPEC 9), every file written atomically except the history, which is appended one row
@@ -10,7 +10,7 @@ per generation and cut back to the checkpoint on resume:
     history.csv      one row per generation
     champion.json    the best validated individual so far
     bests/gen_NNNNNN.json   the generation-best of every validated generation (for the viewer)
-    checkpoint.json  everything the rest of the run depends on: population, generation, the
+    checkpoint.json  everything the rest of the run depends on: the optimiser's state, generation, the
                      champion as of that generation, history length, a digest of the configuration
     .mav-run.lock    held (pid, host) while a process writes the run
 
@@ -37,13 +37,12 @@ from typing import Any
 import numpy as np
 from pydantic import ValidationError
 
-from mav.evolver import ga as GA
+from mav.evolver.optimizers import Optimizer, make_optimizer
 from mav.shared.config import Experiment
 from mav.shared.errors import MavError
 from mav.shared.evaluate import GenerationStarts, summarise, validation_starts
 from mav.shared.files import atomic_write_text, file_mode, make_dirs, write_error
 from mav.shared.individual import Individual, load_individual, make_individual, save_individual
-from mav.shared.seeding import BlockUniforms
 from mav.shared.simulate import Starts, simulate
 
 CONFIG, HISTORY, CHAMPION, CHECKPOINT, BESTS = "config.json", "history.csv", "champion.json", "checkpoint.json", "bests"
@@ -55,7 +54,7 @@ HISTORY_COLUMNS = [
 ]
 INT_COLUMNS = frozenset({"generation", "best_successes", "best_half_successes", "agent_steps"})
 CHECKPOINT_FORMAT = "mav-checkpoint"
-CHECKPOINT_VERSION = 2
+CHECKPOINT_VERSION = 3
 HistoryRow = dict[str, int | float | None]
 """One generation of the history: ints for counts, floats, None where the value is empty."""
 
@@ -73,6 +72,10 @@ class Progress:
     kernel_s: float
     generation_s: float
     validated: bool
+    mean_fitness: float = math.nan
+    worst_fitness: float = math.nan
+    validation_success_rate: float | None = None
+    """The generation-best's validation success rate (None: not validated this generation)."""
 
 
 @dataclass
@@ -321,7 +324,7 @@ def _clear_run(run_dir: Path) -> None:
 class _Resume:
     """A validated checkpoint with the history it fixes."""
 
-    state: GA.GAState
+    state: Any  # the optimiser's state; every kind has ``generation``
     champion: Individual
     history_text: str  # header and the checkpoint's rows, byte for byte
     history: list[HistoryRow]
@@ -330,13 +333,13 @@ class _Resume:
     agent_steps: int
 
 
-def _write_checkpoint(run_dir: Path, exp: Experiment, state: GA.GAState, champion_doc: dict | None,
+def _write_checkpoint(run_dir: Path, exp: Experiment, opt: Optimizer, state: Any, champion_doc: dict | None,
                       history_rows: int, wall_s: float, kernel_s: float, agent_steps: int) -> None:
     doc = {
         "format": CHECKPOINT_FORMAT,
         "version": CHECKPOINT_VERSION,
-        "generation": state.generation,
-        "population": state.population.tolist(),
+        "generation": opt.generation(state),
+        "optimizer": {"name": opt.name, "state": opt.state_dict(state)},
         "history_rows": history_rows,
         "config_sha256": config_digest(exp),
         "champion": champion_doc,
@@ -368,7 +371,7 @@ def _read_checkpoint(run_dir: Path, exp: Experiment, stored: Experiment) -> _Res
     if not isinstance(doc, dict) or doc.get("format") != CHECKPOINT_FORMAT:
         raise MavError(f"{path}: not a mav checkpoint")
     version = doc.get("version")
-    if version not in (1, CHECKPOINT_VERSION):
+    if version not in (1, 2, CHECKPOINT_VERSION):
         raise MavError(f"{path}: checkpoint version {version!r} is not supported")
     g = int(_number(doc, "generation", path, integer=True))
     if g < 1 or g > stored.generations:
@@ -378,13 +381,36 @@ def _read_checkpoint(run_dir: Path, exp: Experiment, stored: Experiment) -> _Res
         raise MavError(f"{path}: damaged ({rows} history rows for generation {g})")
     wall_s, kernel_s = _number(doc, "wall_s", path), _number(doc, "kernel_s", path)
     agent_steps = int(_number(doc, "agent_steps", path, integer=True))
-    if version == CHECKPOINT_VERSION and doc.get("config_sha256") != config_digest(_config_doc(run_dir)):
+    if version >= 2 and doc.get("config_sha256") != config_digest(_config_doc(run_dir)):
         raise MavError(f"{run_dir / CONFIG} was changed after the checkpoint was written "
                        f"(only --generations may change when resuming)")
-    state = GA.GAState(_population(doc.get("population"), path, exp), g)
+    state = _optimizer_state(doc, version, g, path, exp)
     champion = _checkpoint_champion(doc, version, run_dir, path, exp)
     history_text, history = _read_history(run_dir, rows)
     return _Resume(state, champion, history_text, history, float(wall_s), float(kernel_s), agent_steps)
+
+
+def _optimizer_state(doc: dict, version: int, g: int, path: Path, exp: Experiment) -> Any:
+    """The optimiser's state from a checkpoint (versions 1-2 held the GA's population only)."""
+    opt = make_optimizer(exp.optimizer)
+    if version < 3:
+        if opt.name != "ga":
+            raise MavError(f"{path}: a GA checkpoint, but the run's optimiser is {opt.name}")
+        raw = {"generation": g, "population": _population(doc.get("population"), path, exp).tolist()}
+    else:
+        block = doc.get("optimizer")
+        if not isinstance(block, dict) or not isinstance(block.get("state"), dict):
+            raise MavError(f"{path}: damaged (no optimizer state)")
+        if block.get("name") != opt.name:
+            raise MavError(f"{path}: a checkpoint of optimiser {block.get('name')!r}, but the run's is {opt.name}")
+        raw = block["state"]
+    try:
+        state = opt.load_state(raw, exp.genome_length, exp.seed)
+    except MavError as e:
+        raise MavError(f"{path}: damaged ({str(e).removeprefix('checkpoint: ')})") from None
+    if opt.generation(state) != g:
+        raise MavError(f"{path}: damaged (the optimiser's state is of generation {opt.generation(state)}, not {g})")
+    return state
 
 
 def _config_doc(run_dir: Path) -> dict:
@@ -393,7 +419,7 @@ def _config_doc(run_dir: Path) -> dict:
 
 
 def _population(raw: Any, path: Path, exp: Experiment) -> np.ndarray:
-    P, G = exp.ga.population, exp.genome_length
+    P, G = exp.population, exp.genome_length
     if raw is None:
         raise MavError(f"{path}: damaged (no population)")
     if (not isinstance(raw, list) or len(raw) != P
@@ -530,11 +556,11 @@ def evolve(exp: Experiment, out: Path | str | None = None, *, resume: bool = Fal
         raise MavError("resume and overwrite exclude each other")
     run_dir = Path(out) if out is not None else default_run_dir(exp)
     # everything that can fail on the experiment itself, before anything is written
-    state0 = GA.initial(exp.ga, exp.genome_length, exp.seed)
+    opt = make_optimizer(exp.optimizer)
+    state0 = opt.init(exp.genome_length, exp.seed)
     val_starts = validation_starts(exp)
-    epochs_of = GenerationStarts(exp)  # blocks of generations' epochs and GA draws, kept across
+    epochs_of = GenerationStarts(exp)  # blocks of generations' epochs, kept across generations
     epochs_of.get(0)
-    draws = GA.reproduction_draws(exp.ga, exp.genome_length, exp.seed)  # generations
     if run_dir.exists() and not run_dir.is_dir():
         raise MavError(f"{run_dir}: a file, not a run directory")
     if not (resume or overwrite):
@@ -563,13 +589,13 @@ def evolve(exp: Experiment, out: Path | str | None = None, *, resume: bool = Fal
                                  ck.kernel_s, ck.agent_steps, ck.history, ck.state.generation)
         if ck is None:
             prepare_run_dir(run_dir, create=True)
-        return _run(exp, run_dir, ck, state0, val_starts, epochs_of, draws, lock, on_progress, should_stop)
+        return _run(exp, run_dir, ck, opt, state0, val_starts, epochs_of, lock, on_progress, should_stop)
     finally:
         lock.release()
 
 
-def _run(exp: Experiment, run_dir: Path, ck: _Resume | None, state0: GA.GAState, val_starts: Starts,
-         epochs_of: GenerationStarts, draws: BlockUniforms, lock: RunDirLock,
+def _run(exp: Experiment, run_dir: Path, ck: _Resume | None, opt: Optimizer, state0: Any, val_starts: Starts,
+         epochs_of: GenerationStarts, lock: RunDirLock,
          on_progress: Callable[[Progress], None] | None,
          should_stop: Callable[[], bool] | None) -> RunResult:
     make_dirs(run_dir / BESTS)
@@ -607,7 +633,8 @@ def _run(exp: Experiment, run_dir: Path, ck: _Resume | None, state0: GA.GAState,
             t_gen = time.perf_counter()
             starts = epochs_of.get(g)
             t_k = time.perf_counter()
-            result, _ = simulate(state.population, sc, arch, starts)
+            pop = opt.ask(state)
+            result, _ = simulate(pop, sc, arch, starts)
             k_s = time.perf_counter() - t_k
             fit, succ, half = result.fitness, result.successes, result.half_successes
             best = result.best
@@ -616,12 +643,12 @@ def _run(exp: Experiment, run_dir: Path, ck: _Resume | None, state0: GA.GAState,
             validated = g % exp.validate_every == 0 or g == exp.generations - 1
             if validated:
                 t_k = time.perf_counter()
-                vres, _ = simulate(state.population[best], sc, arch, val_starts)
+                vres, _ = simulate(pop[best], sc, arch, val_starts)
                 k_s += time.perf_counter() - t_k
                 steps += vres.agent_steps
                 val = summarise(vres, exp)
                 val_rate = val.success_rate
-                ind = make_individual(exp, state.population[best], generation=g, fitness=float(fit[best]),
+                ind = make_individual(exp, pop[best], generation=g, fitness=float(fit[best]),
                                       successes=int(succ[best]), validation=val.measurement())
                 save_individual(ind, run_dir / BESTS / f"gen_{g:06d}.json")
                 if champion is None or _better(ind, champion):
@@ -645,19 +672,20 @@ def _run(exp: Experiment, run_dir: Path, ck: _Resume | None, state0: GA.GAState,
             except OSError as e:
                 raise write_error(hist_path, e) from None
             history.append(dict(zip(HISTORY_COLUMNS, values, strict=True)))
-            state = GA.tell(state, fit, exp.ga, exp.seed, draws)
+            state = opt.tell(state, fit)
             stop = should_stop() if should_stop else False
             now = time.perf_counter()
             if (stop or state.generation % exp.checkpoint_every_generations == 0
                     or now - last_ckpt >= exp.checkpoint_every_seconds or state.generation == exp.generations):
-                _write_checkpoint(run_dir, exp, state, champion_doc, len(history), wall, kernel_s, agent_steps)
+                _write_checkpoint(run_dir, exp, opt, state, champion_doc, len(history), wall, kernel_s, agent_steps)
                 last_ckpt = now
             if now - last_beat >= 30.0:
                 lock.beat()
                 last_beat = now
             if on_progress:
                 on_progress(Progress(g, exp.generations, float(fit[best]), int(succ[best]), champ_rate,
-                                     steps, k_s, now - t_gen, validated))
+                                     steps, k_s, now - t_gen, validated, float(mean_fit), float(worst_fit),
+                                     val_rate))
             if stop and state.generation < exp.generations:
                 status = "interrupted"
                 break

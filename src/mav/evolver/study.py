@@ -50,7 +50,7 @@ from typing import Any
 
 from mav.evolver.experiment_options import build_experiment
 from mav.evolver.run import BESTS, CHAMPION, CHECKPOINT, CONFIG, HISTORY, evolve, load_run_config
-from mav.shared.config import GA, Experiment, Scenario
+from mav.shared.config import CMAES, GA, Experiment, OpenAIES, Scenario
 from mav.shared.errors import MavError
 from mav.shared.files import atomic_write_text, make_dirs, read_user_file, write_error
 from mav.shared.individual import load_individual
@@ -67,11 +67,12 @@ MAX_SEED = 2**32 - 1
 
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
 _STUDY_KEYS = {"name", "description", "experiment", "grid"}
-_GRID_OWN_KEYS = {"name", "architectures", "seeds", "scenario", "ga"}
+_OPTIMIZER_KEYS = {k for c in (GA, CMAES, OpenAIES) for k in c.model_fields}
+_GRID_OWN_KEYS = {"name", "architectures", "seeds", "scenario", "ga", "optimizer"}
 # Experiment fields a grid may set directly (scalars or lists = axes); the rest are grid keys.
-_GRID_TOP_KEYS = set(Experiment.model_fields) - {"scenario", "architecture", "ga", "seed"}
+_GRID_TOP_KEYS = set(Experiment.model_fields) - {"scenario", "architecture", "ga", "optimizer", "seed"}
 # Short names of axes in run names; other fields use their own name.
-_AXIS_SHORT = {"target_speed_fraction": "ts", "generations": "gens", "epochs": "ep",
+_AXIS_SHORT = {"name": "", "target_speed_fraction": "ts", "generations": "gens", "epochs": "ep",
                "population": "pop", "mutation_probability": "pm", "mutation_range": "mr"}
 
 
@@ -176,12 +177,13 @@ def _check_grid(g: dict[str, Any], where: str) -> None:
     if not ok:
         raise MavError(f"{where}: 'seeds' must be a count (1 to {MAX_RUNS:,}) or a list of distinct "
                        f"seeds from 0 to {MAX_SEED}")
-    for key, model in (("scenario", Scenario), ("ga", GA)):
+    for key, fields in (("scenario", Scenario.model_fields), ("ga", GA.model_fields),
+                        ("optimizer", _OPTIMIZER_KEYS)):
         sub = g.get(key, {})
         if not isinstance(sub, dict):
             raise MavError(f"{where}: '{key}' must be a table")
         for k, v in sub.items():
-            if k not in model.model_fields:
+            if k not in fields:
                 raise MavError(f"{where}: unknown {key} field {k!r}")
             if isinstance(v, list) and not v:
                 raise MavError(f"{where}: {key}.{k} is an empty list")
@@ -217,7 +219,7 @@ def grid_size(g: dict[str, Any]) -> int:
     """How many runs a (checked) grid has, computed without expanding it."""
     seeds = g.get("seeds", 1)
     n = len(g["architectures"]) * (seeds if isinstance(seeds, int) else len(seeds))
-    for section in ("scenario", "ga"):
+    for section in ("scenario", "ga", "optimizer"):
         for v in g.get(section, {}).values():
             n *= len(v) if isinstance(v, list) else 1
     for k in _GRID_TOP_KEYS & set(g):
@@ -244,8 +246,8 @@ def _expand_grid(base: dict[str, Any], g: dict[str, Any], gi: int, out: Path) ->
     """The runs of one grid: the cartesian product of its list-valued fields, archs and seeds."""
     seeds = list(range(g.get("seeds", 1))) if isinstance(g.get("seeds", 1), int) else list(g["seeds"])
     axes: list[tuple[str, str, list[Any]]] = []  # (section, field, values)
-    fixed: dict[str, dict[str, Any]] = {"scenario": {}, "ga": {}, "top": {}}
-    for section in ("scenario", "ga"):
+    fixed: dict[str, dict[str, Any]] = {"scenario": {}, "ga": {}, "optimizer": {}, "top": {}}
+    for section in ("scenario", "ga", "optimizer"):
         for k, v in g.get(section, {}).items():
             (axes.append((section, k, v)) if isinstance(v, list) else fixed[section].__setitem__(k, v))
     for k in sorted(_GRID_TOP_KEYS & set(g)):
@@ -256,12 +258,13 @@ def _expand_grid(base: dict[str, Any], g: dict[str, Any], gi: int, out: Path) ->
     token_of = [dict(zip(map(repr, vals), _axis_tokens(k, vals), strict=True)) for _, k, vals in axes]
     runs = []
     for combo in itertools.product(*(vals for _, _, vals in axes)):
-        over = {"scenario": dict(fixed["scenario"]), "ga": dict(fixed["ga"]), "top": dict(fixed["top"])}
+        over = {"scenario": dict(fixed["scenario"]), "ga": dict(fixed["ga"]),
+                "optimizer": dict(fixed["optimizer"]), "top": dict(fixed["top"])}
         params: dict[str, Any] = {"grid": gi + 1, "group": prefix, "scenario": kind}
         tokens = []
         for (section, k, _), v, tok in zip(axes, combo, token_of, strict=True):
             over[section][k] = v
-            params[k] = v
+            params["optimizer" if (section, k) == ("optimizer", "name") else k] = v
             tokens.append(tok[repr(v)])
         for arch in g["architectures"]:
             for seed in seeds:
@@ -269,7 +272,7 @@ def _expand_grid(base: dict[str, Any], g: dict[str, Any], gi: int, out: Path) ->
                 p = {**params, "architecture": arch, "seed": seed}
                 try:
                     exp = build_experiment(base, arch=arch, scenario=over["scenario"], ga=over["ga"],
-                                           seed=seed, **over["top"])
+                                           optimizer=over["optimizer"], seed=seed, **over["top"])
                     runs.append(RunPlan(name, out / name, p, exp))
                 except MavError as e:
                     runs.append(RunPlan(name, out / name, p, None, f"invalid configuration: {e}"))

@@ -241,14 +241,15 @@ def report_command(
     workers: Annotated[int, typer.Option(help="Single-threaded workers for --estimate.")] = 2,
     fmt: Annotated[FigureFormat, typer.Option("--format", help="Figure file format.")] = FigureFormat.png,
     dpi: Annotated[int, typer.Option(help="Resolution of png figures (dots per inch; 50-1200).")] = 200,
+    claims: Annotated[Path | None, typer.Option(metavar="FILE.toml", help="Claims to check besides the paper's (same format as the packaged claims.toml; an id replaces the packaged claim).")] = None,
 ) -> None:
-    """Table II, Figs. 4, 5/6 and 8, fitness curves and a long-format CSV into DIR/report/ (atomically)."""
+    """Table II, Figs. 4, 5/6 and 8, the paper's claims checked, fitness curves and a long CSV into DIR/report/."""
     from mav.evolver.report import build_report, estimate_wall_time, load_runs, throughput_rows
 
     if workers < 1:
         raise MavError("--workers must be at least 1")
     studies = [load_study(p) for p in (estimate or [])]
-    rep = build_report(study_dir, fmt=fmt.value, dpi=dpi)
+    rep = build_report(study_dir, fmt=fmt.value, dpi=dpi, claims_file=claims)
     out_console.print(f"report of {rep.runs_used} runs: {rep.out_dir / 'report.md'}")
     for f in rep.files:
         out_console.print(f"  {rep.out_dir / f}")
