@@ -10,7 +10,7 @@ import typer
 from mav import __version__
 from mav.evolver import cli as evolver_cli
 from mav.evolver import study_cli
-from mav.shared.errors import MavError, one_line_errors
+from mav.shared.errors import MavError, one_line, one_line_errors
 from mav.viewer import cli as viewer_cli
 
 
@@ -21,7 +21,7 @@ class _App(typer.Typer):
         try:
             return super().__call__(*args, **kwargs)
         except MavError as e:
-            typer.echo(f"error: {e}", err=True)
+            typer.echo(f"error: {one_line(e)}", err=True)
             sys.exit(2)
 
 

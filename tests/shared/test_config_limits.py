@@ -117,3 +117,17 @@ def test_a_full_covariance_too_large_for_the_machine_is_refused_and_diagonal_fit
     with pytest.raises(MavError, match="diagonal"):
         check_memory(exp)
     check_memory(build_experiment({**big, "optimizer": {"name": "cma-es", "diagonal": True}}))
+
+
+def test_a_field_name_with_a_line_break_is_still_a_one_line_error(tmp_path):
+    p = tmp_path / "exp.json"
+    p.write_text(json.dumps({"architecture": {"hidden\n": True}}))
+    with pytest.raises(MavError) as e:
+        build_experiment(read_config_file(p))
+    assert "\n" not in str(e.value) and "'hidden\\n'" in str(e.value)
+    exp = Experiment()
+    doc = json.loads(make_individual(exp, [0.0] * exp.genome_length).model_dump_json())
+    doc["experiment"]["scenario"]["\r"] = 1
+    with pytest.raises(MavError) as e:
+        parse_individual(json.dumps(doc))
+    assert "\n" not in str(e.value) and "\r" not in str(e.value)

@@ -5,6 +5,17 @@ class MavError(Exception):
     """A problem with the user's input (file, option, configuration), stated in one line."""
 
 
+def loc_part(part) -> str:
+    """One part of a field's location for a message: a name as it is, anything odd quoted."""
+    text = str(part)
+    return text if text.isprintable() and text.strip() == text and text else repr(part)
+
+
+def one_line(err: BaseException) -> str:
+    """The text of an error with its line breaks escaped, so it prints as one line."""
+    return str(err).replace("\r", "\\r").replace("\n", "\\n")
+
+
 def one_line_errors(func):
     """Wrap a CLI command: a MavError prints ``error: ...`` on stderr and exits 2, no traceback."""
     import functools
@@ -15,7 +26,7 @@ def one_line_errors(func):
         try:
             return func(*args, **kwargs)
         except MavError as e:
-            print(f"error: {e}", file=sys.stderr)
+            print(f"error: {one_line(e)}", file=sys.stderr)
             raise SystemExit(2) from None
 
     return wrapper

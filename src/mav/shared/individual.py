@@ -17,7 +17,7 @@ from pydantic import Field, ValidationError, model_validator
 
 from mav import __version__
 from mav.shared.config import Experiment, Frozen
-from mav.shared.errors import MavError, read_user_file
+from mav.shared.errors import MavError, loc_part, read_user_file
 from mav.shared.files import atomic_write_text  # noqa: F401  (re-exported for callers)
 
 FORMAT = "mav-individual"
@@ -105,8 +105,8 @@ def save_individual(individual: Individual, path: Path | str) -> Path:
 
 def _one_line(err: ValidationError) -> str:
     e = err.errors()[0]
-    where = ".".join(str(p) for p in e["loc"]) or "document"
-    msg = e["msg"].removeprefix("Value error, ")
+    where = ".".join(loc_part(p) for p in e["loc"]) or "document"
+    msg = " ".join(e["msg"].removeprefix("Value error, ").split())
     more = f" (and {err.error_count() - 1} more problems)" if err.error_count() > 1 else ""
     return f"{where}: {msg}{more}"
 
