@@ -7,8 +7,7 @@ Imports flow one way: ``mav.shared`` <- the evolver, the viewer and the studies 
 - nothing in ``mav.shared`` imports the package root ``mav`` (``mav/__init__.py`` re-exports from
   every program, so importing it from the shared model would pull them all in).
 
-The studies are the sweeps and the reports built from many runs: ``mav.studies`` when it exists,
-and today ``mav.evolver.study*`` and ``mav.evolver.report`` inside the evolver.
+The studies are the sweeps and the reports built from many runs: the package ``mav.studies``.
 """
 
 from __future__ import annotations
@@ -31,14 +30,12 @@ def module_name(path: Path) -> str:
 
 def is_studies(name: str) -> bool:
     """A module of the studies program (sweeps and reports)."""
-    return (name == "mav.studies" or name.startswith("mav.studies.")
-            or name.startswith("mav.evolver.study") or name == "mav.evolver.report"
-            or name.startswith("mav.evolver.report."))
+    return name == "mav.studies" or name.startswith("mav.studies.")
 
 
 def is_evolver(name: str) -> bool:
-    """A module of the evolver program proper (the studies that still live in it are not counted)."""
-    return (name == "mav.evolver" or name.startswith("mav.evolver.")) and not is_studies(name)
+    """A module of the evolver program."""
+    return name == "mav.evolver" or name.startswith("mav.evolver.")
 
 
 def is_viewer(name: str) -> bool:
@@ -102,6 +99,11 @@ def test_the_scan_sees_every_program():
 def test_viewer_never_imports_the_evolver_or_the_studies():
     """The individual file is the only thing that passes from the evolver to the viewer."""
     assert violations(is_viewer, lambda t: is_evolver(t) or is_studies(t)) == []
+
+
+def test_evolver_never_imports_the_studies_or_the_viewer():
+    """The studies drive the evolver's runs; the engine knows nothing of them (nor of the viewer)."""
+    assert violations(is_evolver, lambda t: is_studies(t) or is_viewer(t)) == []
 
 
 def test_studies_never_import_the_viewer():

@@ -22,10 +22,10 @@ import pytest
 from typer.testing import CliRunner
 
 from mav.cli import app
-from mav.evolver import report as report_mod
-from mav.evolver.report import build_report
+from mav.studies import report as report_mod
+from mav.studies.report import build_report
 from mav.evolver.run import evolve
-from mav.evolver.study import (
+from mav.studies.sweep import (
     MANIFEST,
     MAX_RUNS,
     jobqueue_cluster,
@@ -494,7 +494,7 @@ def test_sweep_help_says_the_batch_scheduler_uses_tls():
 
 def test_atomic_helper_is_what_the_study_writes_with():
     """The study and report modules write through mav.shared.files (no own tempfile/os.replace code)."""
-    import mav.evolver.study as study_mod
+    import mav.studies.sweep as study_mod
 
     assert study_mod.atomic_write_text is atomic_write_text
     assert report_mod.atomic_write_text is atomic_write_text
@@ -506,7 +506,7 @@ def test_atomic_helper_is_what_the_study_writes_with():
 @pytest.mark.parametrize("damage", ["garbage", "directory", "no generation", "not utf-8"])
 def test_a_damaged_checkpoint_is_a_conflict_and_the_run_is_kept(finished_study, tmp_path, damage):
     """Never "restart" (which clears the run's files) on a checkpoint that exists but cannot be read."""
-    from mav.evolver.study import run_state
+    from mav.studies.sweep import run_state
 
     study = _copy(finished_study, tmp_path / "faults")
     plan = parse_study(FINISHED).plan(study)[0]
@@ -526,7 +526,7 @@ def test_a_damaged_checkpoint_is_a_conflict_and_the_run_is_kept(finished_study, 
 
 @pytest.mark.parametrize("content", [b"", b"{", b"[]", b'{"pid": "x"}', b'{"host": "HOST"}', b"\xff"])
 def test_a_garbage_lock_is_held_while_fresh_and_stale_when_old(tmp_path, content):
-    from mav.evolver.study import LOCK, RunLock
+    from mav.studies.sweep import LOCK, RunLock
 
     content = content.replace(b"HOST", socket.gethostname().encode())
     (tmp_path / LOCK).write_bytes(content)

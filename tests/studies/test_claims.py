@@ -9,7 +9,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from mav.evolver.claims import (
+from mav.studies.claims import (
     CSV_COLUMNS,
     Claim,
     RunRecord,

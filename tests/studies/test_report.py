@@ -10,8 +10,8 @@ from distributed import Client
 from typer.testing import CliRunner
 
 from mav.cli import app
-from mav.evolver.report import TABLE_COLUMNS, build_report
-from mav.evolver.study import load_manifest, local_cluster, parse_study, run_study
+from mav.studies.report import TABLE_COLUMNS, build_report
+from mav.studies.sweep import load_manifest, local_cluster, parse_study, run_study
 
 TINY = """
 name = "tiny"
@@ -116,7 +116,7 @@ def test_sweeping_a_finished_study_runs_nothing(study_dir):
 
 def test_wall_time_estimate_extrapolates_measured_speed(study_dir):
     """generations / measured generations-per-second, summed, divided by the workers."""
-    from mav.evolver.report import estimate_wall_time, load_runs, throughput_rows
+    from mav.studies.report import estimate_wall_time, load_runs, throughput_rows
 
     out, _ = study_dir
     runs, _ = load_runs(out)
@@ -172,7 +172,7 @@ def test_report_dpi_sets_the_png_resolution_and_defaults_above_110(study_dir):
 
 
 def test_fig4_puts_the_architecture_factors_under_the_numbers():
-    from mav.evolver.report import _fig4, arch_factors
+    from mav.studies.report import _fig4, arch_factors
 
     assert (arch_factors(1), arch_factors(5), arch_factors(24)) == ("Y\n--d", "YPR\n--d", "YPR\nHMc")
     rows = [{"architecture": a, "success_avg": 0.5, "success_se_paper": 0.01, "success_max": 0.6, "seeds": 2}
@@ -188,7 +188,7 @@ def test_success_curves_are_smoothed_means_with_a_band_over_seeds(study_dir):
     """Fig. 8 (2-seed team data would do; here the static runs' 2 seeds): mean line inside a min-max band."""
     import numpy as np
 
-    from mav.evolver.report import _success_curves, load_runs
+    from mav.studies.report import _success_curves, load_runs
 
     out, _ = study_dir
     runs = [r for r in load_runs(out)[0] if r.group == "static" and r.arch == 1]
@@ -204,7 +204,7 @@ def test_success_curves_are_smoothed_means_with_a_band_over_seeds(study_dir):
 
 
 def test_fitness_figures_say_what_fitness_adds_up(study_dir):
-    from mav.evolver.report import _fitness_fig, load_runs
+    from mav.studies.report import _fitness_fig, load_runs
 
     out, _ = study_dir
     runs = load_runs(out)[0]
@@ -224,7 +224,7 @@ def test_long_csv_has_one_row_per_run_and_generation_with_the_runs_keys(study_di
     from mav.evolver.run import HISTORY_COLUMNS
 
     assert set(HISTORY_COLUMNS) <= set(head) and "population" in head  # grid axes are columns too
-    from mav.evolver.report import load_runs
+    from mav.studies.report import load_runs
 
     runs, _ = load_runs(out)
     assert len(rows) == sum(len(r.rows) for r in runs)

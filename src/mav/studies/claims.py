@@ -218,8 +218,8 @@ def parse_claims(text: str, source: str = "<string>") -> list[Claim]:
 
 
 def default_claims() -> list[Claim]:
-    """The packaged claims: the paper's section III (``mav/evolver/data/claims.toml``)."""
-    text = resources.files("mav.evolver").joinpath("data", "claims.toml").read_text(encoding="utf-8")
+    """The packaged claims: the paper's section III (``mav/studies/data/claims.toml``)."""
+    text = resources.files("mav.studies").joinpath("data", "claims.toml").read_text(encoding="utf-8")
     return parse_claims(text, "claims.toml (packaged)")
 
 

@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 
 from mav.evolver.run import CHAMPION, CONFIG, HISTORY, load_run_config
-from mav.evolver.study import MANIFEST, axis_token, load_manifest
+from mav.studies.sweep import MANIFEST, axis_token, load_manifest
 from mav.shared.config import Architecture, Experiment
 from mav.shared.errors import MavError
 from mav.shared.files import atomic_output, atomic_write_text, current_umask, make_dirs, write_error
@@ -613,7 +613,7 @@ def _write_all(tmp: Path, study_dir: Path, runs: list[RunData], missing, fmt: st
         by_group_arch.setdefault((r.group, r.arch), []).append(r)
     for (group, arch), rs in sorted(by_group_arch.items()):
         save(_fitness_fig(group, arch, rs), f"fitness/{group}-arch{arch:02d}.{fmt}")
-    from mav.evolver.claims import claims_section
+    from mav.studies.claims import claims_section
 
     claims_csv, claims_md = claims_section(runs, claims_file=claims_file)
     atomic_write_text(tmp / "claims.csv", claims_csv)

@@ -21,7 +21,7 @@ import sys
 import time
 from pathlib import Path
 
-from mav.evolver.study import MANIFEST
+from mav.studies.sweep import MANIFEST
 
 STUDY = """
 name = "kill"

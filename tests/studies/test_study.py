@@ -15,7 +15,7 @@ from typer.testing import CliRunner
 
 from mav.cli import app
 from mav.evolver.run import CONFIG, HISTORY, evolve
-from mav.evolver.study import (
+from mav.studies.sweep import (
     MANIFEST,
     jobqueue_cluster,
     load_manifest,
@@ -257,8 +257,8 @@ def test_live_display_shows_done_running_failed_and_time_left():
 
     from rich.console import Console
 
-    from mav.evolver.study import RunRecord, SweepStatus
-    from mav.evolver.study_cli import _render
+    from mav.studies.sweep import RunRecord, SweepStatus
+    from mav.studies.cli import _render
 
     recs = [RunRecord("a", {}, 10, status="finished"), RunRecord("b", {}, 10, status="running"),
             RunRecord("c", {}, 10, status="failed", error="x"), RunRecord("d", {}, 10)]
@@ -312,7 +312,7 @@ def test_sigterm_stops_running_runs_at_a_checkpoint_and_the_rerun_resumes_them(t
 
 
 def test_studies_do_not_import_the_viewer():
-    code = ("import sys, mav.evolver.study, mav.evolver.report; "
+    code = ("import sys, mav.studies.sweep, mav.studies.report; "
             "sys.exit(any(m.startswith('mav.viewer') for m in sys.modules))")
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
 
@@ -320,7 +320,7 @@ def test_studies_do_not_import_the_viewer():
 @pytest.mark.parametrize("name", ["static", "evasive", "team", "static-quick", "evasive-quick", "team-quick",
                                   "throughput"])
 def test_shipped_studies_parse_and_have_the_paper_grids(name, tmp_path):
-    from mav.evolver.study import load_study
+    from mav.studies.sweep import load_study
 
     plan = load_study(Path(__file__).parents[2] / "studies" / f"{name}.toml").plan(tmp_path)
     assert plan and all(p.experiment is not None for p in plan)
@@ -336,7 +336,7 @@ def test_shipped_studies_parse_and_have_the_paper_grids(name, tmp_path):
 
 
 def test_a_live_lock_keeps_a_second_writer_out_and_a_stale_one_does_not(tmp_path):
-    from mav.evolver.study import LOCK, RunLock
+    from mav.studies.sweep import LOCK, RunLock
 
     holder = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
     try:
@@ -353,7 +353,7 @@ def test_a_live_lock_keeps_a_second_writer_out_and_a_stale_one_does_not(tmp_path
 
 
 def test_cli_batch_cluster_without_its_submit_command_is_an_error(tmp_path, monkeypatch):
-    import mav.evolver.study_cli as study_cli
+    import mav.studies.cli as study_cli
 
     monkeypatch.setattr(study_cli.shutil, "which", lambda _name: None)
     study = tmp_path / "s.toml"

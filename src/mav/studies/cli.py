@@ -17,7 +17,7 @@ from rich.table import Table
 from rich.text import Text
 
 from mav.evolver.stop import StopFlag
-from mav.evolver.study import (
+from mav.studies.sweep import (
     MANIFEST,
     STUDY_COPY,
     TLS_DIR,
@@ -244,7 +244,7 @@ def report_command(
     claims: Annotated[Path | None, typer.Option(metavar="FILE.toml", help="Claims to check besides the paper's (same format as the packaged claims.toml; an id replaces the packaged claim).")] = None,
 ) -> None:
     """Table II, Figs. 4, 5/6 and 8, the paper's claims checked, fitness curves and a long CSV into DIR/report/."""
-    from mav.evolver.report import build_report, estimate_wall_time, load_runs, throughput_rows
+    from mav.studies.report import build_report, estimate_wall_time, load_runs, throughput_rows
 
     if workers < 1:
         raise MavError("--workers must be at least 1")
