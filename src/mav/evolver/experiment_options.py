@@ -68,6 +68,11 @@ def check_scenario_fields(exp: Experiment, given: dict[str, str] | None = None) 
     for field, only in SCENARIO_ONLY.items():
         if only != kind and getattr(exp.scenario, field) != getattr(defaults, field):
             raise MavError(f"scenario.{field} applies only to the {only} scenario (this run is {kind})")
+    for i, stage in enumerate(exp.stages):
+        for field in stage.scenario:
+            only = SCENARIO_ONLY.get(field)
+            if only is not None and only != kind:
+                raise MavError(f"stages.{i}.scenario.{field} applies only to the {only} scenario (this run is {kind})")
 
 
 def build_experiment(base: dict[str, Any] | None = None, *, arch: int | None = None,
@@ -83,6 +88,9 @@ def build_experiment(base: dict[str, Any] | None = None, *, arch: int | None = N
     data: dict[str, Any] = dict(base or {})
     if isinstance(data.get("optimizer"), str):
         data["optimizer"] = {"name": data["optimizer"]}
+    if "stages" in data and not (isinstance(data["stages"], list)
+                                 and all(isinstance(st, dict) for st in data["stages"])):
+        raise MavError("stages: expected a list of tables ([[stages]] in TOML)")
     for key in ("architecture", "scenario", "ga", "optimizer"):
         if key in data and not isinstance(data[key], dict):
             raise MavError(f"{key}: expected a table of fields, not {type(data[key]).__name__}")

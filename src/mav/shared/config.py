@@ -22,6 +22,7 @@ from pydantic import (
     Field,
     field_serializer,
     field_validator,
+    model_serializer,
     model_validator,
 )
 
@@ -305,6 +306,36 @@ OptimizerConfig = Annotated[GA | CMAES | OpenAIES, Field(discriminator="name")]
 OPTIMIZER_NAMES: tuple[str, ...] = ("ga", "cma-es", "openai-es")
 
 
+class Stage(Frozen):
+    """One stage of incremental evolution (docs/model.md §7.1): a scenario override and a rule for moving on.
+
+    The stage lasts ``generations`` generations, or until the validation success rate reaches
+    ``success_rate`` at ``held`` consecutive validations of the stage, whichever comes first. The
+    last stage is the experiment's own scenario and lasts to the experiment's ``generations``.
+    """
+
+    scenario: dict[str, Any] = Field(default_factory=dict)
+    """Scenario fields that differ in this stage (e.g. ``target_speed_fraction = 0.5``); never ``kind``."""
+    generations: int | None = Field(None, ge=1, le=MAX_GENERATIONS)
+    """Move on after this many generations of the stage."""
+    success_rate: float | None = Field(None, gt=0, le=1)
+    """Move on when a validation of the stage reaches this success rate ``held`` times in a row."""
+    held: int = Field(1, ge=1, le=MAX_GENERATIONS)
+    """Consecutive validations at ``success_rate`` or above that end the stage."""
+    label: str | None = Field(None, max_length=80)
+    """A name for humans (default: ``stage N``)."""
+
+    @model_validator(mode="after")
+    def _check(self) -> Stage:
+        if self.generations is None and self.success_rate is None:
+            raise ValueError("a stage needs a rule for moving on: generations, success_rate (and held), or both")
+        if self.held != 1 and self.success_rate is None:
+            raise ValueError("held counts validations at success_rate: give success_rate too")
+        if "kind" in self.scenario:
+            raise ValueError("a stage cannot change the scenario's kind (the genome would change)")
+        return self
+
+
 class Experiment(Frozen):
     """One evolutionary run: scenario, architecture, optimiser and budget (SPEC 5, 7, 8).
 
@@ -333,6 +364,9 @@ class Experiment(Frozen):
     """Write a checkpoint at least this often (generations)."""
     checkpoint_every_seconds: float = Field(60.0, gt=0, allow_inf_nan=True)
     """... and at least this often (seconds of wall time); ``"never"`` (or ``inf``): by generations only."""
+    stages: tuple[Stage, ...] = ()
+    """Incremental evolution: stages flown before this scenario, each with its rule for moving on
+    (docs/model.md §7.1); the population or search distribution carries over from stage to stage."""
 
     @model_validator(mode="before")
     @classmethod
@@ -367,6 +401,11 @@ class Experiment(Frozen):
             raise ValueError('a number of seconds or "never", not nan')
         return v
 
+    @field_validator("stages", mode="before")
+    @classmethod
+    def _stage_list(cls, v: Any) -> Any:
+        return tuple(v) if isinstance(v, list) else v  # TOML's [[stages]] is a list, even in strict mode
+
     @field_serializer("checkpoint_every_seconds", when_used="json")
     def _write_never(self, v: float) -> float | str:
         return "never" if math.isinf(v) else v
@@ -382,6 +421,46 @@ class Experiment(Frozen):
             )
         check_work(sc, self.validation_epochs, "validation_epochs")
         return self
+
+    @model_validator(mode="after")
+    def _check_stages(self) -> Experiment:
+        for i in range(len(self.stages)):
+            try:
+                stage_exp = self.stage_experiment(i)
+            except ValueError as e:
+                msg = " ".join(str(e).split())
+                if hasattr(e, "errors"):
+                    first = e.errors()[0]
+                    where = ".".join(str(p) for p in first["loc"])
+                    msg = " ".join(first["msg"].removeprefix("Value error, ").split())
+                    msg = f"{where}: {msg}" if where else msg
+                raise ValueError(f"stages.{i}.scenario.{msg}") from None
+            if stage_exp.genome_length != self.genome_length:
+                raise ValueError(f"stages.{i} changes the genome length ({stage_exp.genome_length}, "
+                                 f"not {self.genome_length})")
+        return self
+
+    @model_serializer(mode="wrap")
+    def _omit_no_stages(self, handler: Any) -> Any:
+        doc = handler(self)
+        if isinstance(doc, dict) and not self.stages:
+            doc.pop("stages", None)  # files of runs without stages stay as they were
+        return doc
+
+    def stage_experiment(self, stage: int) -> Experiment:
+        """The experiment stage ``stage`` flies: its scenario override applied, no stages of its own.
+
+        ``stage`` runs over 0 .. len(stages); the last index is the experiment's own scenario.
+        """
+        if stage == len(self.stages):
+            return self if not self.stages else self.model_copy(update={"stages": ()})
+        base = self.scenario.model_dump()
+        over = dict(self.stages[stage].scenario)
+        if isinstance(over.get("world"), dict):
+            over["world"] = {**base["world"], **over["world"]}
+        scenario = Scenario.model_validate({**base, **over}, strict=True)
+        doc = {name: getattr(self, name) for name in type(self).model_fields}
+        return Experiment.model_validate({**doc, "scenario": scenario, "stages": ()})
 
     def memory_bytes(self, *, evaluation_epochs: int = 0) -> int:
         """An upper estimate of the memory an evolution (or an evaluation on that many epochs) needs."""
