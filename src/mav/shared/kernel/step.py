@@ -206,14 +206,32 @@ def fly(w, ao, p, px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2):
 
     Returns the new position, forward, up and right as twelve scalars.
     """
+    yaw_out = math.tanh(w[ao])
+    pitch_out = 0.0
+    roll_out = 0.0
+    if p.pitch:
+        pitch_out = math.tanh(w[ao + 1])
+    if p.roll:
+        roll_out = math.tanh(w[ao + 2])
+    return fly_outputs(yaw_out, pitch_out, roll_out, p, px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2)
+
+
+@njit(cache=True, inline="always")
+def fly_outputs(yaw_out, pitch_out, roll_out, p, px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2):
+    """Rotate by rotation outputs in [-1, 1] (the networks' tanh units) and move one step (SPEC 2).
+
+    ``fly``'s second half, shared with the per-step entry point (``stepper``) that takes its
+    rotation outputs from outside; outputs of rotations the architecture lacks are ignored.
+    Returns the new position, forward, up and right as twelve scalars.
+    """
     maxrot = p.max_rotation_rad
-    yaw = math.tanh(w[ao]) * maxrot
+    yaw = yaw_out * maxrot
     pitch = 0.0
     roll = 0.0
     if p.pitch:
-        pitch = math.tanh(w[ao + 1]) * maxrot
+        pitch = pitch_out * maxrot
     if p.roll:
-        roll = math.tanh(w[ao + 2]) * maxrot + p.yaw_roll_coupling * yaw
+        roll = roll_out * maxrot + p.yaw_roll_coupling * yaw
     f0, f1, f2, u0, u1, u2, r0, r1, r2 = rotate_scalar(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll)
     speed = p.speed_gu_per_step
     return px + speed * f0, py + speed * f1, pz + speed * f2, f0, f1, f2, u0, u1, u2, r0, r1, r2

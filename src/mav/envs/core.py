@@ -1,0 +1,229 @@
+"""What every mav env shares: the scenario from options, the spaces, and N episodes in arrays.
+
+``EpisodeBatch`` holds the state of N episodes of M MAVs and advances them through
+``mav.shared.kernel.stepper`` (one compiled call per step for all N), so the single-MAV env
+(N = 1), the vector env (N) and the team env (N = 1, M agents) all fly the kernel's own step.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium
+import numpy as np
+from pydantic import ValidationError
+
+from mav.shared import kernel as K
+from mav.shared.config import Architecture, Scenario
+from mav.shared.errors import MavError, one_line
+from mav.shared.kernel import stepper as S
+from mav.shared.simulate import Starts, flee_directions, sample_starts
+
+SCENARIO_FIELDS: tuple[str, ...] = tuple(f for f in Scenario.model_fields if f != "kind")
+START_OPTIONS = ("starts", "epoch", "mav_pos", "mav_azimuth_rad", "target_pos", "target_seed")
+OUTCOME_NAMES = ("fail", "half_success", "success")
+
+
+class EnvOptionError(MavError, ValueError):
+    """A bad env option, action or start condition, stated in one line."""
+
+
+def make_scenario(kind: str, scenario: Scenario | dict | None = None, **fields: Any) -> Scenario:
+    """The ``kind`` scenario: ``scenario`` (a Scenario or a dict of its fields) updated by ``fields``."""
+    base: dict[str, Any] = {}
+    if isinstance(scenario, Scenario):
+        base = scenario.model_dump()
+        if scenario.kind != kind:
+            raise EnvOptionError(f"scenario kind {scenario.kind!r} given to a {kind!r} env")
+    elif isinstance(scenario, dict):
+        base = dict(scenario)
+    elif scenario is not None:
+        raise EnvOptionError(f"scenario must be a mav Scenario or a dict, not {type(scenario).__name__}")
+    for name in (*base, *fields):
+        if name not in SCENARIO_FIELDS and name != "kind":
+            raise EnvOptionError(f"unknown scenario field {name!r}; the fields are: {', '.join(SCENARIO_FIELDS)}")
+    if base.get("kind", kind) != kind:
+        raise EnvOptionError(f"scenario kind {base['kind']!r} given to a {kind!r} env")
+    data = {**base, **fields, "kind": kind}
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as e:
+        raise EnvOptionError(f"bad scenario option: {one_line(e)}") from None
+
+
+def make_architecture(arch: int | Architecture | dict) -> Architecture:
+    """Architecture ``arch``: a Table I number (1-24), an Architecture, or a dict of its factors."""
+    try:
+        if isinstance(arch, Architecture):
+            return arch
+        if isinstance(arch, dict):
+            return Architecture.model_validate(arch)
+        if isinstance(arch, (int, np.integer)) and not isinstance(arch, bool):
+            return Architecture.from_number(int(arch))
+    except (ValidationError, ValueError) as e:
+        raise EnvOptionError(f"bad architecture: {one_line(e)}") from None
+    raise EnvOptionError(f"arch must be a number 1-24, an Architecture or a dict, not {arch!r}")
+
+
+def observation_names(scenario: Scenario, arch: Architecture) -> tuple[str, ...]:
+    """Names of the sensor inputs (SPEC 3), in observation order."""
+    if arch.input == "discrete":
+        names = ("psi_sign", "theta_sign", "phi_sign", "target_in_radius")
+    else:
+        names = ("psi_over_pi", "theta_over_pi", "phi_over_pi", "distance_over_diagonal")
+    return names + (("damaged", "teammate_near") if scenario.kind == "team" else ())
+
+
+def action_names(arch: Architecture) -> tuple[str, ...]:
+    """Names of the action components: the rotation outputs, then the end unit."""
+    return ("yaw",) + (("pitch",) if arch.pitch else ()) + (("roll",) if arch.roll else ()) + ("end",)
+
+
+def observation_space(scenario: Scenario, arch: Architecture) -> gymnasium.spaces.Box:
+    """Box of the sensor inputs: angles in [-1, 1] (signs, or angle / pi), distance and flags in [0, 1]."""
+    n = scenario.n_inputs
+    low = np.array([-1.0, -1.0, -1.0] + [0.0] * (n - 3))
+    return gymnasium.spaces.Box(low=low, high=np.ones(n), dtype=np.float64)
+
+
+def action_space(arch: Architecture) -> gymnasium.spaces.Box:
+    """Box [-1, 1]^(n_rot + 1): rotation outputs (times the maximum rotation), then the end unit (> 0 fires)."""
+    n = arch.n_rotations + 1
+    return gymnasium.spaces.Box(low=-np.ones(n), high=np.ones(n), dtype=np.float64)
+
+
+def check_actions(actions: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
+    """``actions`` as float64 of ``shape``, rotation outputs clipped to [-1, 1]; NaN or a wrong shape: an error."""
+    try:
+        a = np.array(actions, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise EnvOptionError(f"{what}: action must be numbers of shape {shape}, got {actions!r}") from None
+    if a.shape != shape:
+        raise EnvOptionError(f"{what}: action has shape {a.shape}, this env needs {shape} "
+                             f"(rotation outputs then the end unit)")
+    if not np.isfinite(a).all():
+        raise EnvOptionError(f"{what}: action has NaN or infinite components: {a.tolist() if a.size < 20 else '...'}")
+    np.clip(a[..., :-1], -1.0, 1.0, out=a[..., :-1])
+    return a
+
+
+def start_from_options(options: dict | None, scenario: Scenario) -> tuple | None:
+    """One episode's start (mav_pos (M, 3), azimuth (M,), target (3,), seed) from reset options, or None."""
+    if not options:
+        return None
+    unknown = sorted(set(options) - set(START_OPTIONS))
+    if unknown:
+        raise EnvOptionError(f"unknown reset option(s) {unknown}; the options are: {', '.join(START_OPTIONS)} "
+                             "(scenario fields are given to the env's constructor)")
+    M = scenario.team_size
+    if "starts" in options:
+        st = options["starts"]
+        if not isinstance(st, Starts):
+            raise EnvOptionError("reset option 'starts' must be a mav.shared.simulate.Starts")
+        e = int(options.get("epoch", 0))
+        if not 0 <= e < st.n_epochs:
+            raise EnvOptionError(f"reset option epoch {e} out of range: the starts have {st.n_epochs} epochs")
+        pos, az, tgt, seed = st.mav_pos[e], st.mav_azimuth_rad[e], st.target_pos[e], st.target_seed[e]
+    else:
+        need = {"mav_pos", "mav_azimuth_rad", "target_pos"}
+        if not need <= set(options):
+            raise EnvOptionError(f"reset options need all of {sorted(need)} (target_seed optional) or 'starts'")
+        pos, az, tgt = options["mav_pos"], options["mav_azimuth_rad"], options["target_pos"]
+        seed = options.get("target_seed", 0)
+    pos = np.asarray(pos, dtype=np.float64)
+    az = np.asarray(az, dtype=np.float64).reshape(-1)
+    tgt = np.asarray(tgt, dtype=np.float64)
+    if pos.shape != (M, 3) or az.shape != (M,) or tgt.shape != (3,):
+        raise EnvOptionError(f"start shapes: mav_pos {pos.shape}, mav_azimuth_rad {az.shape}, target_pos "
+                             f"{tgt.shape}; this scenario needs ({M}, 3), ({M},), (3,)")
+    w = scenario.world
+    size = np.array([w.size_x_gu, w.size_y_gu, w.size_z_gu])
+    for name, v in (("mav_pos", pos), ("target_pos", tgt)):
+        if not np.isfinite(v).all() or (v < 0).any() or (v > size).any():
+            raise EnvOptionError(f"reset option {name} must lie in the world box [0, {size.tolist()}]")
+    if not np.isfinite(az).all():
+        raise EnvOptionError("reset option mav_azimuth_rad must be finite")
+    try:
+        seed = np.uint64(int(seed))
+    except (TypeError, ValueError, OverflowError):
+        raise EnvOptionError(f"reset option target_seed must be an integer in [0, 2**64), not {seed!r}") from None
+    return pos, az, tgt, seed
+
+
+class EpisodeBatch:
+    """N episodes of one scenario (M MAVs each) in arrays, stepped by the kernel's stepper."""
+
+    def __init__(self, scenario: Scenario, arch: Architecture, n: int) -> None:
+        self.scenario = scenario
+        self.arch = arch
+        self.params = K.kernel_params(scenario, arch)
+        self.flee_dirs = flee_directions(not arch.pitch)
+        p = self.params
+        M = scenario.team_size
+        self.n, self.m = n, M
+        self.n_act = p.n_rot + 1
+        self.state = np.zeros((n, M, 12))
+        self.energy = np.zeros((n, M))
+        self.flying = np.zeros((n, M), dtype=np.bool_)
+        self.target = np.zeros((n, 3))
+        self.seed = np.zeros(n, dtype=np.uint64)
+        self.status = np.zeros((n, S.S_N), dtype=np.int64)
+        self.status[:, S.S_DONE] = 1
+        self.ending = np.zeros((n, M), dtype=np.int8)
+        self.d_start = np.zeros((n, M))
+        self.d_end = np.zeros((n, M))
+        self.d_sensed = np.zeros((n, M))
+        self.steps = np.zeros((n, M), dtype=np.int32)
+        self.obs = np.zeros((n, M, p.n_in))
+        self.reward = np.zeros((n, M))
+        self.ended = np.zeros((n, M), dtype=np.bool_)
+        self.fitness = np.zeros(n)
+        self.done = np.zeros(n, dtype=np.bool_)
+        # start conditions waiting for the autoresets of the vector env
+        self.pool = Starts(np.zeros((0, M, 3)), np.zeros((0, M)), np.zeros((0, 3)), np.zeros(0, dtype=np.uint64))
+        self.pool_next = np.zeros(1, dtype=np.int64)
+
+    def sample(self, rng: np.random.Generator, k: int) -> Starts:
+        """``k`` fresh start conditions drawn from ``rng`` (``simulate.sample_starts``)."""
+        return sample_starts(self.scenario, self.arch, k, rng)
+
+    def begin(self, n: int, pos, az, tgt, seed) -> None:
+        """Start episode ``n`` from one start condition and sense its first step."""
+        S.begin(self.params, self.flee_dirs, n, np.ascontiguousarray(pos, dtype=np.float64),
+                np.ascontiguousarray(az, dtype=np.float64), np.ascontiguousarray(tgt, dtype=np.float64),
+                np.uint64(seed), self.state, self.energy, self.flying, self.target, self.seed, self.status,
+                self.ending, self.d_start, self.d_end, self.d_sensed, self.steps, self.obs, self.reward,
+                self.ended, self.fitness)
+
+    def step(self, actions: np.ndarray, *, autoreset: bool = False) -> int:
+        """One step of all N episodes; actions (N, M, n_rot + 1) already checked. Returns starts used."""
+        pool = self.pool
+        used = S.step_envs(self.params, self.flee_dirs, actions, autoreset, pool.mav_pos, pool.mav_azimuth_rad,
+                           pool.target_pos, pool.target_seed, self.pool_next, self.state, self.energy,
+                           self.flying, self.target, self.seed, self.status, self.ending, self.d_start,
+                           self.d_end, self.d_sensed, self.steps, self.obs, self.reward, self.ended,
+                           self.fitness, self.done)
+        return used
+
+    def refill(self, rng: np.random.Generator, need: int) -> None:
+        """Make sure at least ``need`` pooled starts wait, drawing fresh ones from ``rng``."""
+        left = self.pool.n_epochs - int(self.pool_next[0])
+        if left >= need:
+            return
+        rest = self.pool.subset(slice(int(self.pool_next[0]), None))
+        new = self.sample(rng, max(need, 4 * self.n))
+        self.pool = Starts(*(np.ascontiguousarray(np.concatenate([a, b])) for a, b in
+                             zip((rest.mav_pos, rest.mav_azimuth_rad, rest.target_pos, rest.target_seed),
+                                 (new.mav_pos, new.mav_azimuth_rad, new.target_pos, new.target_seed), strict=True)))
+        self.pool_next[0] = 0
+
+    def info(self, n: int, m: int = 0) -> dict[str, Any]:
+        """The info of MAV m of episode n: ending, distance (GU), step; fitness and outcome once it ended."""
+        info: dict[str, Any] = {"ending": K.ENDING_NAMES[int(self.ending[n, m])],
+                                "distance": float(self.d_sensed[n, m]), "steps": int(self.steps[n, m])}
+        if self.status[n, S.S_DONE]:
+            info["fitness"] = float(self.fitness[n])
+            info["outcome"] = OUTCOME_NAMES[int(self.status[n, S.S_OUTCOME])]
+            info["d_start"] = float(self.d_start[n, m])
+            info["d_end"] = float(self.d_end[n, m])
+        return info

@@ -1,0 +1,317 @@
+"""The per-step entry point: N episodes advanced one step in one compiled call, actions from outside.
+
+Gymnasium and PettingZoo environments (``mav.envs``) own the policy, so they cannot hand the
+whole episode to ``batch.run_batch``. ``step_envs`` advances N episodes (M MAVs each) by one step
+given external actions, in the order of the episode drivers (SPEC 2, 5, 6): the end unit or a
+rotation, a move, a unit of energy and the checks in MAV order; then, if the episode goes on, the
+target's turn of the next step and every MAV's sensing. The physics is ``step``'s own inline code
+(``sense_scalar``, ``fly_outputs``, ``outside_box``, ``flee``, ``epoch_uniform``), the very code
+the drivers inline, so an env and evolution fly the same task; tests hold an env driven by a
+champion's network equal, step for step, to ``mav evaluate``.
+
+Per-episode arrays (N episodes, M MAVs, K pooled start conditions): state (N, M, 12) position,
+forward, up, right; energy (N, M); flying (N, M); target (N, 3); seed (N,) uint64; status (N, S_N)
+int64 (the ``S_*`` slots); ending, d_start, d_end, d_sensed (N, M); steps (N, M); obs (N, M, n_in);
+reward (N, M); ended (N, M) MAVs whose part ended on this call; fitness (N,) equation 1 or 2 of the
+episode, set when it ends.
+
+Rewards: at its end a single-MAV episode pays its fitness (equation 1 with one epoch). A team
+pays each MAV its share alpha/M of <alpha> when its part ends (or when the episode ends, if it is
+still flying), and the bonus of a hit to the MAV that hit: the half-success bonus on the first hit,
+the rest of the success bonus on the second; the MAVs' rewards sum to equation 2 of the epoch.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from mav.shared.kernel.episode import (
+    FAIL,
+    FIRED_AWAY,
+    FLYING,
+    HALF_SUCCESS,
+    HIT,
+    LEFT_BOX,
+    OUT_OF_ENERGY,
+    SUCCESS,
+)
+from mav.shared.kernel.params import KIND_EVASIVE, KIND_TEAM
+from mav.shared.kernel.step import (
+    dist,
+    epoch_uniform,
+    flee,
+    fly_outputs,
+    network,
+    outside_box,
+    scratch_offsets,
+    sense_scalar,
+)
+
+# Slots of ``status`` (N, S_N).
+S_T, S_DETECTED, S_DAMAGED, S_DAMAGED_AT, S_HITS, S_OUTCOME, S_N_FLYING, S_DONE = range(8)
+S_N = 8
+
+
+@njit(cache=True)
+def _sense(p, n, state, flying, target, status, obs, d_sensed, ended):
+    """Sensor inputs (SPEC 3) of every MAV that flies or ended on this call into obs[n]."""
+    M = p.team_size
+    team_r = p.teammate_radius_gu
+    tx = target[n, 0]
+    ty = target[n, 1]
+    tz = target[n, 2]
+    for m in range(M):
+        if not (flying[n, m] or ended[n, m]):
+            continue
+        s = state[n]
+        x0, x1, x2, x3, d = sense_scalar(s[m, 0], s[m, 1], s[m, 2], s[m, 3], s[m, 4], s[m, 5], s[m, 10], s[m, 7],
+                                         tx, ty, tz, p.discrete, p.tan_deadband, p.target_radius_gu, p.diagonal_gu)
+        d_sensed[n, m] = d
+        obs[n, m, 0] = x0
+        obs[n, m, 1] = x1
+        obs[n, m, 2] = x2
+        obs[n, m, 3] = min(x3, 1.0)  # d / diagonal exceeds 1 only in the final observation after leaving the box
+        if p.kind == KIND_TEAM:  # the team's two inputs (SPEC 3)
+            obs[n, m, 4] = 1.0 if status[n, S_DAMAGED] != 0 else 0.0
+            near = 0.0
+            for q in range(M):
+                if q != m and flying[n, q]:
+                    ddx = s[m, 0] - s[q, 0]
+                    ddy = s[m, 1] - s[q, 1]
+                    ddz = s[m, 2] - s[q, 2]
+                    if math.sqrt(ddx * ddx + ddy * ddy + ddz * ddz) <= team_r:
+                        near = 1.0
+                        break
+            obs[n, m, 5] = near
+
+
+@njit(cache=True)
+def _target_turn(p, flee_dirs, n, state, target, seed, status):
+    """The target's turn of step status[n, S_T], before the MAVs (SPEC 6.2 / 6.3)."""
+    t = status[n, S_T]
+    if p.kind == KIND_EVASIVE:
+        if status[n, S_DETECTED] != 0:
+            flee(target[n], state[n], 0, flee_dirs, p)
+        if dist(state[n], 0, target[n]) > p.detection_radius_gu:
+            status[n, S_DETECTED] = 0
+        elif status[n, S_DETECTED] == 0:
+            status[n, S_DETECTED] = 1 if epoch_uniform(seed[n], t) < p.detection_probability else 0
+    elif p.kind == KIND_TEAM:
+        if status[n, S_DAMAGED] != 0 and t - status[n, S_DAMAGED_AT] >= p.damage_duration_steps:
+            status[n, S_DAMAGED] = 0
+
+
+@njit(cache=True)
+def begin(p, flee_dirs, n, mav_pos0, mav_azimuth0, target_pos0, target_seed, state, energy, flying, target, seed,
+          status, ending, d_start, d_end, d_sensed, steps, obs, reward, ended, fitness):
+    """Start episode n from mav_pos0 (M, 3), mav_azimuth0 (M,), target_pos0 (3,), target_seed; sense step 0."""
+    M = p.team_size
+    for i in range(3):
+        target[n, i] = target_pos0[i]
+    seed[n] = target_seed
+    for k in range(S_N):
+        status[n, k] = 0
+    status[n, S_OUTCOME] = FAIL
+    status[n, S_N_FLYING] = M
+    s = state[n]
+    for m in range(M):
+        az = mav_azimuth0[m]
+        for i in range(3):
+            s[m, i] = mav_pos0[m, i]
+        s[m, 3] = math.sin(az)
+        s[m, 4] = 0.0
+        s[m, 5] = math.cos(az)
+        s[m, 6] = 0.0
+        s[m, 7] = 1.0
+        s[m, 8] = 0.0
+        s[m, 9] = -s[m, 5]  # right = f x up
+        s[m, 10] = 0.0
+        s[m, 11] = s[m, 3]
+        energy[n, m] = p.energy_steps
+        flying[n, m] = True
+        ending[n, m] = FLYING
+        d_start[n, m] = dist(s, m, target[n])
+        d_end[n, m] = d_start[n, m]
+        steps[n, m] = 0
+        reward[n, m] = 0.0
+        ended[n, m] = False
+        for i in range(obs.shape[2]):
+            obs[n, m, i] = 0.0
+    fitness[n] = 0.0
+    _target_turn(p, flee_dirs, n, state, target, seed, status)
+    _sense(p, n, state, flying, target, status, obs, d_sensed, ended)
+
+
+@njit(cache=True)
+def advance(p, flee_dirs, n, actions, state, energy, flying, target, seed, status, ending, d_start, d_end,
+            d_sensed, steps, obs, reward, ended):
+    """Advance episode n one step with actions (M, n_rot + 1): rotation outputs, then the end unit.
+
+    The end unit fires when actions[m, n_rot] > 0 (SPEC 2). Returns whether the episode ended.
+    """
+    M = p.team_size
+    n_rot = p.n_rot
+    single = p.kind != KIND_TEAM
+    radius = p.target_radius_gu
+    t = status[n, S_T]
+    s = state[n]
+    tg = target[n]
+    half_b = p.half_success_bonus
+    for m in range(M):
+        reward[n, m] = 0.0
+        ended[n, m] = False
+    # --- the end unit, in MAV order; then rotate, move, energy, checks (SPEC 2, 5) ---
+    for m in range(M):
+        if not flying[n, m]:
+            continue
+        if actions[m, n_rot] > 0.0:
+            # the single-MAV driver decides on the distance it sensed, the team driver measures it
+            d = d_sensed[n, m] if single else dist(s, m, tg)
+            d_end[n, m] = dist(s, m, tg)
+            flying[n, m] = False
+            ended[n, m] = True
+            status[n, S_N_FLYING] -= 1
+            steps[n, m] = t
+            if d <= radius:
+                ending[n, m] = HIT
+                if single:
+                    status[n, S_OUTCOME] = SUCCESS
+                else:
+                    status[n, S_HITS] += 1
+                    if status[n, S_DAMAGED] != 0:
+                        status[n, S_OUTCOME] = SUCCESS
+                        reward[n, m] += p.success_bonus - half_b
+                    else:
+                        status[n, S_DAMAGED] = 1
+                        status[n, S_DAMAGED_AT] = t
+                        status[n, S_OUTCOME] = HALF_SUCCESS
+                        reward[n, m] += half_b
+            else:
+                ending[n, m] = FIRED_AWAY
+            continue
+        yaw_out = actions[m, 0]
+        pitch_out = actions[m, 1] if p.pitch else 0.0
+        roll_out = actions[m, 2] if p.roll else 0.0
+        px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2 = fly_outputs(
+            yaw_out, pitch_out, roll_out, p, s[m, 0], s[m, 1], s[m, 2], s[m, 3], s[m, 4], s[m, 5],
+            s[m, 6], s[m, 7], s[m, 8], s[m, 9], s[m, 10], s[m, 11])
+        s[m, 0] = px
+        s[m, 1] = py
+        s[m, 2] = pz
+        s[m, 3] = f0
+        s[m, 4] = f1
+        s[m, 5] = f2
+        s[m, 6] = u0
+        s[m, 7] = u1
+        s[m, 8] = u2
+        s[m, 9] = r0
+        s[m, 10] = r1
+        s[m, 11] = r2
+        energy[n, m] -= 1
+        steps[n, m] = t + 1
+        if outside_box(px, py, pz, p):
+            ending[n, m] = LEFT_BOX
+        elif energy[n, m] <= 0:
+            ending[n, m] = OUT_OF_ENERGY
+        else:
+            continue
+        flying[n, m] = False
+        ended[n, m] = True
+        status[n, S_N_FLYING] -= 1
+        d_end[n, m] = dist(s, m, tg)
+    t += 1
+    status[n, S_T] = t
+    done = not (t < p.energy_steps and status[n, S_N_FLYING] > 0 and status[n, S_OUTCOME] != SUCCESS)
+    if done:
+        status[n, S_DONE] = 1
+        for m in range(M):
+            if flying[n, m]:  # still flying when a team epoch ended: its current distance counts (SPEC 6.3)
+                d_end[n, m] = dist(s, m, tg)
+                ended[n, m] = True
+    else:
+        _target_turn(p, flee_dirs, n, state, target, seed, status)
+    # each MAV's share of <alpha> when its part ends (SPEC 6.3; alpha = 0 after leaving the box or energy)
+    for m in range(M):
+        if ended[n, m] and ending[n, m] != LEFT_BOX and ending[n, m] != OUT_OF_ENERGY:
+            reward[n, m] += (d_start[n, m] - d_end[n, m]) / M
+    _sense(p, n, state, flying, target, status, obs, d_sensed, ended)
+    return done
+
+
+@njit(cache=True)
+def episode_fitness(p, n, ending, d_start, d_end, status):
+    """Equation 1 or 2 of episode n as one epoch, computed as ``batch.score`` computes it."""
+    M = p.team_size
+    acc = 0.0
+    for m in range(M):
+        en = ending[n, m]
+        if en != LEFT_BOX and en != OUT_OF_ENERGY:
+            acc += d_start[n, m] - d_end[n, m]
+    succ = 1 if status[n, S_OUTCOME] == SUCCESS else 0
+    half = 1 if status[n, S_OUTCOME] == HALF_SUCCESS else 0
+    return acc / (1 * M) + p.success_bonus * succ + p.half_success_bonus * half
+
+
+@njit(cache=True)
+def step_envs(p, flee_dirs, actions, autoreset, pool_pos, pool_azimuth, pool_target, pool_seed, pool_next,
+              state, energy, flying, target, seed, status, ending, d_start, d_end, d_sensed, steps, obs, reward,
+              ended, fitness, done_out):
+    """Advance N episodes one step: actions (N, M, n_rot + 1); returns how many pooled starts it used.
+
+    With ``autoreset``, an episode that ended on the previous call starts again from the next
+    pooled start (pool_pos (K, M, 3), pool_azimuth (K, M), pool_target (K, 3), pool_seed (K,),
+    the next one at pool_next[0]) and ignores its action (Gymnasium's next-step autoreset).
+    done_out (N,) says which episodes ended on this call; for them the single-MAV reward is the
+    episode's fitness, also in fitness (N,).
+    """
+    N = actions.shape[0]
+    used = 0
+    for n in range(N):
+        done_out[n] = False
+        if status[n, S_DONE] != 0:
+            if autoreset:
+                k = pool_next[0]
+                begin(p, flee_dirs, n, pool_pos[k], pool_azimuth[k], pool_target[k], pool_seed[k], state, energy,
+                      flying, target, seed, status, ending, d_start, d_end, d_sensed, steps, obs, reward, ended,
+                      fitness)
+                pool_next[0] = k + 1
+                used += 1
+            continue
+        if advance(p, flee_dirs, n, actions[n], state, energy, flying, target, seed, status, ending, d_start,
+                   d_end, d_sensed, steps, obs, reward, ended):
+            done_out[n] = True
+            fitness[n] = episode_fitness(p, n, ending, d_start, d_end, status)
+            if p.kind != KIND_TEAM:
+                reward[n, 0] = fitness[n]
+    return used
+
+
+@njit(cache=True)
+def run_networks(g, p, obs, w, out):
+    """A champion's network (SPEC 4.2-4.3, ``step.network``) on B observations: the policy of an env.
+
+    g (G,); obs (B, n_in); w (B, W) each MAV's scratch (inputs, memory, hidden, activations; zero it
+    when an episode starts); out (B, n_rot + 1): tanh of the rotation units, then the end unit's
+    activation clipped to [-1, 1] (its sign, which is all the env reads, is kept).
+    """
+    n_in = p.n_in
+    n_rot = p.n_rot
+    n_out = n_rot + 1
+    mo, ho, ao = scratch_offsets(p, 0)
+    for b in range(obs.shape[0]):
+        wb = w[b]
+        for i in range(n_in):
+            wb[i] = obs[b, i]
+        if p.feedforward:  # as the drivers write it out
+            for k in range(n_out):
+                acc = g[n_out * n_in + k]
+                for i in range(n_in):
+                    acc += g[k * n_in + i] * wb[i]
+                wb[ao + k] = acc
+        else:
+            network(g, wb, 0, mo, ho, ao, n_in, n_rot, p.n_hidden, p.memory)
+        for k in range(n_rot):
+            out[b, k] = math.tanh(wb[ao + k])
+        out[b, n_rot] = max(-1.0, min(1.0, wb[ao + n_rot]))
