@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 
+import numpy as np
 import pytest
 from distributed import Client
 from typer.testing import CliRunner
@@ -238,3 +239,67 @@ def test_long_csv_has_one_row_per_run_and_generation_with_the_runs_keys(study_di
     hist = (out / "evasive-ts0.5-arch05-seed000" / "history.csv").read_text().splitlines()
     first = dict(zip(hist[0].split(","), hist[1].split(","), strict=True))
     assert all(ev[0][k] == v for k, v in first.items())
+
+
+OPTIMISERS = """
+name = "tiny-optimisers"
+[experiment]
+generations = 6
+validation_epochs = 10
+validate_every = 2
+[[grid]]
+architectures = [1]
+seeds = 2
+optimizer = { name = ["ga", "cma-es", "openai-es"] }
+"""
+
+
+@pytest.fixture(scope="module")
+def optimisers_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("optimisers")
+    with local_cluster(2) as cl, Client(cl) as client:
+        result = run_study(parse_study(OPTIMISERS), out, client)
+    assert {r.status for r in result.records} == {"finished"}
+    return out
+
+
+def test_report_compares_optimisers_against_episodes(optimisers_dir):
+    """Issue 11: a study of several optimisers gets a table per optimiser and success against episodes."""
+    from mav.studies.report import (
+        OPTIMISER_COLUMNS,
+        _fig_optimisers,
+        episodes_curve,
+        load_runs,
+        optimiser_study,
+    )
+
+    out = optimisers_dir
+    rep = build_report(out)
+    assert {"optimisers.csv", "optimisers.md", "optimisers/static.png"} <= set(rep.files)
+    with (out / "report" / "optimisers.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert list(rows[0]) == OPTIMISER_COLUMNS
+    got = {(r["task"], r["architecture"], r["optimizer"], r["seeds"], r["episodes"]) for r in rows}
+    assert got == {("static", "1", "GA", "2", "720"), ("static", "1", "CMA-ES", "2", "720"),
+                   ("static", "1", "OpenAI-ES", "2", "744")}  # 6 x 30 x 4; 6 x (2 x 15 + 1) x 4
+    for r in rows:
+        assert 0 <= float(r["success_min"]) <= float(r["success_avg"]) <= float(r["success_max"]) <= 1
+    md = (out / "report" / "optimisers.md").read_text()
+    assert "| arch | GA | CMA-ES | OpenAI-ES |" in md and "sigma0=3.0" in md and "pairs=15" in md
+    assert "## Optimisers" in (out / "report" / "report.md").read_text()
+    assert (out / "report" / "optimisers" / "static.png").read_bytes()[:4] == b"\x89PNG"
+    # the table II outputs are still there, one group per optimiser as before
+    assert {"table2.csv", "table2.md", "fig4_success_static-ga.png"} <= set(rep.files)
+
+    runs = load_runs(out)[0]
+    assert optimiser_study(runs) and not optimiser_study([r for r in runs if r.exp.optimizer.name == "ga"])
+    for r in runs:
+        x, y = episodes_curve(r)
+        assert x[0] == r.exp.population * r.exp.epochs and np.all(np.diff(y) >= 0)
+        assert y[-1] == pytest.approx(r.success)  # the curve ends at the champion's validation success
+    ax = _fig_optimisers("static", runs).axes[0]
+    assert len(ax.lines) == 3 and len(ax.collections) == 3  # a line and a min-max band per optimiser
+    assert sorted(line.get_xdata()[-1] for line in ax.lines) == [720, 720, 744]
+    for line, band in zip(ax.lines, ax.collections, strict=True):
+        ys = band.get_paths()[0].vertices[:, 1]
+        assert ys.min() <= min(line.get_ydata()) and max(line.get_ydata()) <= ys.max()
