@@ -8,6 +8,8 @@ The public API::
     run = evolve(exp, "runs/demo", resume=True)  # safe to re-run: continues or returns the finished run
     champion = load_individual(run.champion_path)
     print(evaluate(champion, epochs=1000, seed=1).success_rate)
+
+``Task(exp)`` scores a (P, G) batch of genomes on a generation's epochs, for an optimiser of your own.
 """
 
 from __future__ import annotations
@@ -26,6 +28,15 @@ from mav.shared.individual import Individual, load_individual, save_individual  
 
 if TYPE_CHECKING:
     from mav.evolver.run import Progress, RunResult
+    from mav.evolver.task import Task
+
+
+def __getattr__(name: str):
+    if name == "Task":  # imported when first used: mav.shared imports this module
+        from mav.evolver.task import Task
+
+        return Task
+    raise AttributeError(f"module 'mav' has no attribute {name!r}")
 
 
 def evolve(experiment: Experiment, out: str | os.PathLike[str] | None = None, *, resume: bool = False,
@@ -46,6 +57,6 @@ def evolve(experiment: Experiment, out: str | os.PathLike[str] | None = None, *,
 
 
 __all__ = [
-    "GA", "Architecture", "Evaluation", "Experiment", "Individual", "MavError", "Scenario", "World",
+    "GA", "Architecture", "Evaluation", "Experiment", "Individual", "MavError", "Scenario", "Task", "World",
     "__version__", "evaluate", "evolve", "load_individual", "save_individual",
 ]

@@ -21,6 +21,7 @@ at any moment resumes to exactly the history and champion of an uninterrupted ru
 
 from __future__ import annotations
 
+import bisect
 import csv
 import hashlib
 import io
@@ -47,16 +48,21 @@ from mav.shared.simulate import Starts, simulate
 
 CONFIG, HISTORY, CHAMPION, CHECKPOINT, BESTS = "config.json", "history.csv", "champion.json", "checkpoint.json", "bests"
 LOCK = ".mav-run.lock"  # the same file the sweep's RunLock uses
-HISTORY_COLUMNS = [
+OLD_HISTORY_COLUMNS = [
     "generation", "best_fitness", "mean_fitness", "worst_fitness", "best_successes", "mean_successes",
     "best_half_successes", "mean_half_successes", "validation_success_rate", "champion_success_rate",
     "agent_steps", "wall_time_s",
 ]
-INT_COLUMNS = frozenset({"generation", "best_successes", "best_half_successes", "agent_steps"})
+"""The history of checkpoint versions 1-3; a resume of such a run adds the two new columns."""
+HISTORY_COLUMNS = [*OLD_HISTORY_COLUMNS, "optimizer", "stage"]
+"""One row per generation; ``optimizer`` names the optimiser, ``stage`` the stage index (0 without stages)."""
+INT_COLUMNS = frozenset({"generation", "best_successes", "best_half_successes", "agent_steps", "stage"})
+STR_COLUMNS = frozenset({"optimizer"})
 CHECKPOINT_FORMAT = "mav-checkpoint"
-CHECKPOINT_VERSION = 3
-HistoryRow = dict[str, int | float | None]
-"""One generation of the history: ints for counts, floats, None where the value is empty."""
+CHECKPOINT_VERSION = 4
+HistoryRow = dict[str, int | float | str | None]
+"""One generation of the history: ints for counts and the stage, floats, the optimiser's name, None
+where the value is empty."""
 
 
 @dataclass
@@ -76,6 +82,12 @@ class Progress:
     worst_fitness: float = math.nan
     validation_success_rate: float | None = None
     """The generation-best's validation success rate (None: not validated this generation)."""
+    stage: int = 0
+    """The stage this generation flew (0 .. stages - 1)."""
+    stages: int = 1
+    """Stages of the experiment, its own scenario included (1 without stages)."""
+    stage_label: str = ""
+    """The stage's label ("" without stages)."""
 
 
 @dataclass
@@ -100,6 +112,42 @@ class RunResult:
     @property
     def champion_path(self) -> Path:
         return self.run_dir / CHAMPION
+
+
+@dataclass(frozen=True)
+class StageState:
+    """Where incremental evolution stands (docs/model.md §7.1): the stage index, the validations in a
+    row at its success rate, its first generation, and the first generation of every stage so far."""
+
+    index: int = 0
+    held: int = 0
+    start: int = 0
+    starts: tuple[int, ...] = (0,)
+
+    def of(self, generation: int) -> int:
+        """The stage that flew ``generation`` (a generation of this run so far)."""
+        return bisect.bisect_right(self.starts, generation) - 1
+
+
+@dataclass
+class _StageTask:
+    exp: Experiment
+    epochs_of: GenerationStarts
+    val_starts: Starts
+
+
+class _StageTasks:
+    """Each stage's experiment, generation epochs (kept across generations) and validation set."""
+
+    def __init__(self, exp: Experiment) -> None:
+        self.exp = exp
+        self._tasks: dict[int, _StageTask] = {}
+
+    def get(self, index: int) -> _StageTask:
+        if index not in self._tasks:
+            e = self.exp.stage_experiment(index)
+            self._tasks = {index: _StageTask(e, GenerationStarts(e), validation_starts(e))}  # one at a time
+        return self._tasks[index]
 
 
 # ----------------------------------------------------------------------------- the lock
@@ -331,10 +379,12 @@ class _Resume:
     wall_s: float
     kernel_s: float
     agent_steps: int
+    stage: StageState = field(default_factory=lambda: StageState())
 
 
 def _write_checkpoint(run_dir: Path, exp: Experiment, opt: Optimizer, state: Any, champion_doc: dict | None,
-                      history_rows: int, wall_s: float, kernel_s: float, agent_steps: int) -> None:
+                      history_rows: int, wall_s: float, kernel_s: float, agent_steps: int,
+                      stage: StageState) -> None:
     doc = {
         "format": CHECKPOINT_FORMAT,
         "version": CHECKPOINT_VERSION,
@@ -346,6 +396,8 @@ def _write_checkpoint(run_dir: Path, exp: Experiment, opt: Optimizer, state: Any
         "wall_s": wall_s,
         "kernel_s": kernel_s,
         "agent_steps": agent_steps,
+        "stage": {"index": stage.index, "held": stage.held, "start_generation": stage.start,
+                  "starts": list(stage.starts)},
         "rng": "every stream is derived from (seed, purpose, generation): nothing else to store",
     }
     atomic_write_text(run_dir / CHECKPOINT, json.dumps(doc))
@@ -371,7 +423,7 @@ def _read_checkpoint(run_dir: Path, exp: Experiment, stored: Experiment) -> _Res
     if not isinstance(doc, dict) or doc.get("format") != CHECKPOINT_FORMAT:
         raise MavError(f"{path}: not a mav checkpoint")
     version = doc.get("version")
-    if version not in (1, 2, CHECKPOINT_VERSION):
+    if version not in (1, 2, 3, CHECKPOINT_VERSION):
         raise MavError(f"{path}: checkpoint version {version!r} is not supported")
     g = int(_number(doc, "generation", path, integer=True))
     if g < 1 or g > stored.generations:
@@ -385,9 +437,30 @@ def _read_checkpoint(run_dir: Path, exp: Experiment, stored: Experiment) -> _Res
         raise MavError(f"{run_dir / CONFIG} was changed after the checkpoint was written "
                        f"(only --generations may change when resuming)")
     state = _optimizer_state(doc, version, g, path, exp)
-    champion = _checkpoint_champion(doc, version, run_dir, path, exp)
-    history_text, history = _read_history(run_dir, rows)
-    return _Resume(state, champion, history_text, history, float(wall_s), float(kernel_s), agent_steps)
+    stage = _checkpoint_stage(doc, version, g, path, exp)
+    champion = _checkpoint_champion(doc, version, run_dir, path, exp, stage)
+    name = "ga" if version < 3 else exp.optimizer.name
+    history_text, history = _read_history(run_dir, rows, old_header=version < 4, optimizer=name)
+    return _Resume(state, champion, history_text, history, float(wall_s), float(kernel_s), agent_steps, stage)
+
+
+def _checkpoint_stage(doc: dict, version: int, g: int, path: Path, exp: Experiment) -> StageState:
+    """The stage of a checkpoint (versions 1-3 had none: stage 0 from generation 0)."""
+    if version < 4:
+        return StageState()
+    raw = doc.get("stage")
+    if not isinstance(raw, dict):
+        raise MavError(f"{path}: damaged (no stage)")
+    index, held, start, starts = (raw.get(k) for k in ("index", "held", "start_generation", "starts"))
+    ints = [index, held, start, *(starts if isinstance(starts, list) else [None])]
+    if any(not isinstance(v, int) or isinstance(v, bool) or v < 0 for v in ints):
+        raise MavError(f"{path}: damaged (the stage's index, held, start_generation and starts must be "
+                       f"non-negative integers)")
+    if (index > len(exp.stages) or len(starts) != index + 1 or starts[0] != 0 or starts[-1] != start
+            or any(b <= a for a, b in zip(starts, starts[1:], strict=False)) or start > g):
+        raise MavError(f"{path}: damaged (stage {index} starting at generation {start}, starts {starts}, "
+                       f"does not fit a run of {len(exp.stages) + 1} stages at generation {g})")
+    return StageState(index, held, start, tuple(starts))
 
 
 def _optimizer_state(doc: dict, version: int, g: int, path: Path, exp: Experiment) -> Any:
@@ -433,7 +506,8 @@ def _population(raw: Any, path: Path, exp: Experiment) -> np.ndarray:
     return pop
 
 
-def _checkpoint_champion(doc: dict, version: int, run_dir: Path, path: Path, exp: Experiment) -> Individual:
+def _checkpoint_champion(doc: dict, version: int, run_dir: Path, path: Path, exp: Experiment,
+                         stage: StageState) -> Individual:
     if version == 1:  # the champion was the generation-best of champion_generation
         cg = doc.get("champion_generation")
         if not isinstance(cg, int) or isinstance(cg, bool) or not 0 <= cg < doc["generation"]:
@@ -450,24 +524,34 @@ def _checkpoint_champion(doc: dict, version: int, run_dir: Path, path: Path, exp
             raise MavError(f"{path}: damaged champion ({'.'.join(map(str, first['loc']))}: {first['msg']})") from None
     if champ.validation is None or champ.generation >= doc["generation"]:
         raise MavError(f"{path}: damaged (its champion is not a validated individual of an earlier generation)")
-    if config_digest(champ.experiment) != config_digest(exp):
+    if config_digest(champ.experiment) != config_digest(exp.stage_experiment(stage.of(champ.generation))):
         raise MavError(f"{path}: its champion belongs to another configuration")
     return champ
 
 
-def _read_history(run_dir: Path, rows: int) -> tuple[str, list[HistoryRow]]:
-    """The header and first ``rows`` rows of the history (text, numeric); later rows are dropped."""
+def _read_history(run_dir: Path, rows: int, *, old_header: bool = False,
+                  optimizer: str = "ga") -> tuple[str, list[HistoryRow]]:
+    """The header and first ``rows`` rows of the history (text, parsed); later rows are dropped.
+
+    ``old_header``: the checkpoint predates the optimizer and stage columns, so the history may have
+    the old header; its rows are given those columns (``optimizer``, stage 0).
+    """
     path = run_dir / HISTORY
     if not path.exists():
         raise MavError(f"{path}: missing (the checkpoint expects {rows} rows)")
     text = _read_own(path, "the run's history")
     lines = text.splitlines(keepends=True)
-    if not lines or lines[0].rstrip("\r\n") != ",".join(HISTORY_COLUMNS):
+    header = lines[0].rstrip("\r\n") if lines else None
+    old = old_header and header == ",".join(OLD_HISTORY_COLUMNS)
+    if header != ",".join(HISTORY_COLUMNS) and not old:
         raise MavError(f"{path}: damaged (the header is not mav's history columns)")
     if len(lines) - 1 < rows or (len(lines) - 1 == rows and not lines[-1].endswith("\n")):
         n = len(lines) - 1 - (0 if lines[-1].endswith("\n") else 1)
         raise MavError(f"{path}: has {max(n, 0)} complete rows, the checkpoint expects {rows}")
     kept = lines[: rows + 1]
+    if old:
+        kept = [",".join(HISTORY_COLUMNS) + "\n"] + [f"{ln.rstrip(chr(13) + chr(10))},{optimizer},0\n"
+                                                     for ln in kept[1:]]
     out = []
     for i, fields in enumerate(csv.reader(io.StringIO("".join(kept[1:])))):
         out.append(_parse_row(fields, i, path))
@@ -482,6 +566,9 @@ def _parse_row(fields: list[str], i: int, path: Path) -> HistoryRow:
     row: HistoryRow = {}
     for name, v in zip(HISTORY_COLUMNS, fields, strict=True):
         try:
+            if name in STR_COLUMNS:
+                row[name] = v
+                continue
             row[name] = None if v == "" else (int(v) if name in INT_COLUMNS else float(v))
         except ValueError:
             raise MavError(f"{path}: damaged (row {i + 1}: {name} is {v[:20]!r}, not a number)") from None
@@ -558,9 +645,8 @@ def evolve(exp: Experiment, out: Path | str | None = None, *, resume: bool = Fal
     # everything that can fail on the experiment itself, before anything is written
     opt = make_optimizer(exp.optimizer)
     state0 = opt.init(exp.genome_length, exp.seed)
-    val_starts = validation_starts(exp)
-    epochs_of = GenerationStarts(exp)  # blocks of generations' epochs, kept across generations
-    epochs_of.get(0)
+    tasks = _StageTasks(exp)
+    tasks.get(0).epochs_of.get(0)
     if run_dir.exists() and not run_dir.is_dir():
         raise MavError(f"{run_dir}: a file, not a run directory")
     if not (resume or overwrite):
@@ -589,24 +675,23 @@ def evolve(exp: Experiment, out: Path | str | None = None, *, resume: bool = Fal
                                  ck.kernel_s, ck.agent_steps, ck.history, ck.state.generation)
         if ck is None:
             prepare_run_dir(run_dir, create=True)
-        return _run(exp, run_dir, ck, opt, state0, val_starts, epochs_of, lock, on_progress, should_stop)
+        return _run(exp, run_dir, ck, opt, state0, tasks, lock, on_progress, should_stop)
     finally:
         lock.release()
 
 
-def _run(exp: Experiment, run_dir: Path, ck: _Resume | None, opt: Optimizer, state0: Any, val_starts: Starts,
-         epochs_of: GenerationStarts, lock: RunDirLock,
-         on_progress: Callable[[Progress], None] | None,
+def _run(exp: Experiment, run_dir: Path, ck: _Resume | None, opt: Optimizer, state0: Any, tasks: _StageTasks,
+         lock: RunDirLock, on_progress: Callable[[Progress], None] | None,
          should_stop: Callable[[], bool] | None) -> RunResult:
     make_dirs(run_dir / BESTS)
     atomic_write_text(run_dir / CONFIG, exp.model_dump_json(indent=1) + "\n")
     header = ",".join(HISTORY_COLUMNS) + "\n"
     if ck is None:
-        state, champion, history = state0, None, []
+        state, champion, history, stage = state0, None, [], StageState()
         wall0, kernel_s, agent_steps = 0.0, 0.0, 0
         atomic_write_text(run_dir / HISTORY, header)
     else:
-        state, champion, history = ck.state, ck.champion, list(ck.history)
+        state, champion, history, stage = ck.state, ck.champion, list(ck.history), ck.stage
         wall0, kernel_s, agent_steps = ck.wall_s, ck.kernel_s, ck.agent_steps
         save_individual(champion, run_dir / CHAMPION)  # the champion as of the checkpoint
         try:
@@ -618,7 +703,6 @@ def _run(exp: Experiment, run_dir: Path, ck: _Resume | None, opt: Optimizer, sta
         atomic_write_text(run_dir / HISTORY, ck.history_text)  # drops rows written after it
     champion_doc = None if champion is None else json.loads(champion.model_dump_json())
     start_generation = state.generation
-    sc, arch = exp.scenario, exp.architecture
     t_start = time.perf_counter()
     last_ckpt = last_beat = t_start
     status = "finished"
@@ -631,7 +715,9 @@ def _run(exp: Experiment, run_dir: Path, ck: _Resume | None, opt: Optimizer, sta
         while state.generation < exp.generations:
             g = state.generation
             t_gen = time.perf_counter()
-            starts = epochs_of.get(g)
+            task = tasks.get(stage.index)  # the stage's experiment, epochs and validation set
+            sc, arch = task.exp.scenario, task.exp.architecture
+            starts = task.epochs_of.get(g)
             t_k = time.perf_counter()
             pop = opt.ask(state)
             result, _ = simulate(pop, sc, arch, starts)
@@ -640,18 +726,19 @@ def _run(exp: Experiment, run_dir: Path, ck: _Resume | None, opt: Optimizer, sta
             best = result.best
             steps = result.agent_steps
             val_rate = None
-            validated = g % exp.validate_every == 0 or g == exp.generations - 1
+            validated = _validated(exp, stage, g)
             if validated:
                 t_k = time.perf_counter()
-                vres, _ = simulate(pop[best], sc, arch, val_starts)
+                vres, _ = simulate(pop[best], sc, arch, task.val_starts)
                 k_s += time.perf_counter() - t_k
                 steps += vres.agent_steps
-                val = summarise(vres, exp)
+                val = summarise(vres, task.exp)
                 val_rate = val.success_rate
-                ind = make_individual(exp, pop[best], generation=g, fitness=float(fit[best]),
+                ind = make_individual(task.exp, pop[best], generation=g, fitness=float(fit[best]),
                                       successes=int(succ[best]), validation=val.measurement())
                 save_individual(ind, run_dir / BESTS / f"gen_{g:06d}.json")
-                if champion is None or _better(ind, champion):
+                # the champion is the best validated individual of the current stage (docs/model.md §8)
+                if champion is None or champion.generation < stage.start or _better(ind, champion):
                     champion = ind
                     champion_doc = json.loads(ind.model_dump_json())
                     save_individual(ind, run_dir / CHAMPION)
@@ -661,11 +748,14 @@ def _run(exp: Experiment, run_dir: Path, ck: _Resume | None, opt: Optimizer, sta
             mean_fit, worst_fit = fit.mean(), fit.min()
             if not np.isfinite(mean_fit):  # only NaN-safe reductions when needed (they cost 10x)
                 mean_fit, worst_fit = np.nanmean(fit), np.nanmin(fit)
-            champ_rate = champion.validation.success_rate if champion else None
-            values: list[int | float | None] = [
+            in_stage = champion is not None and champion.generation >= stage.start
+            champ_rate = champion.validation.success_rate if in_stage else None
+            values: list[int | float | str | None] = [
                 g, float(fit[best]), float(mean_fit), float(worst_fit), int(succ[best]), float(succ.mean()),
-                int(half[best]), float(half.mean()), val_rate, champ_rate, int(steps), float(f"{wall:.3f}")]
-            text = [v if isinstance(v, int) else _fmt(v) for v in values[:-1]] + [f"{wall:.3f}"]
+                int(half[best]), float(half.mean()), val_rate, champ_rate, int(steps), float(f"{wall:.3f}"),
+                opt.name, stage.index]
+            text = [v if isinstance(v, (int, str)) else _fmt(v) for v in values]
+            text[HISTORY_COLUMNS.index("wall_time_s")] = f"{wall:.3f}"
             try:
                 hist_file.write(_history_text([text]))
                 hist_file.flush()
@@ -673,11 +763,14 @@ def _run(exp: Experiment, run_dir: Path, ck: _Resume | None, opt: Optimizer, sta
                 raise write_error(hist_path, e) from None
             history.append(dict(zip(HISTORY_COLUMNS, values, strict=True)))
             state = opt.tell(state, fit)
+            flown = stage
+            stage = _next_stage(exp, stage, g, val_rate)
             stop = should_stop() if should_stop else False
             now = time.perf_counter()
-            if (stop or state.generation % exp.checkpoint_every_generations == 0
+            if (stop or state.generation % exp.checkpoint_every_generations == 0 or stage.index != flown.index
                     or now - last_ckpt >= exp.checkpoint_every_seconds or state.generation == exp.generations):
-                _write_checkpoint(run_dir, exp, opt, state, champion_doc, len(history), wall, kernel_s, agent_steps)
+                _write_checkpoint(run_dir, exp, opt, state, champion_doc, len(history), wall, kernel_s, agent_steps,
+                                  stage)
                 last_ckpt = now
             if now - last_beat >= 30.0:
                 lock.beat()
@@ -685,7 +778,7 @@ def _run(exp: Experiment, run_dir: Path, ck: _Resume | None, opt: Optimizer, sta
             if on_progress:
                 on_progress(Progress(g, exp.generations, float(fit[best]), int(succ[best]), champ_rate,
                                      steps, k_s, now - t_gen, validated, float(mean_fit), float(worst_fit),
-                                     val_rate))
+                                     val_rate, flown.index, len(exp.stages) + 1, stage_label(exp, flown.index)))
             if stop and state.generation < exp.generations:
                 status = "interrupted"
                 break
@@ -697,6 +790,46 @@ def _run(exp: Experiment, run_dir: Path, ck: _Resume | None, opt: Optimizer, sta
     wall = wall0 + time.perf_counter() - t_start
     return RunResult(run_dir, status, state.generation, champion, wall, kernel_s, agent_steps, history,
                      start_generation)
+
+
+# ----------------------------------------------------------------------------- stages
+
+
+def stage_label(exp: Experiment, index: int) -> str:
+    """A stage's name for humans: its ``label``, else "stage N"; "" for an experiment without stages."""
+    if not exp.stages:
+        return ""
+    if index < len(exp.stages) and exp.stages[index].label:
+        return exp.stages[index].label
+    return f"stage {index}" + (" (final)" if index == len(exp.stages) else "")
+
+
+def _validated(exp: Experiment, stage: StageState, g: int) -> bool:
+    """Validation generations (docs/model.md §8): every ``validate_every``, the last, and with stages
+    also a stage's first generation and the last of a stage that ends by its generation count."""
+    if g % exp.validate_every == 0 or g == exp.generations - 1:
+        return True
+    if stage.index > 0 and g == stage.start:
+        return True
+    if stage.index < len(exp.stages):
+        n = exp.stages[stage.index].generations
+        return n is not None and g == stage.start + n - 1
+    return False
+
+
+def _next_stage(exp: Experiment, stage: StageState, g: int, val_rate: float | None) -> StageState:
+    """The stage of generation g + 1, after generation g of ``stage`` (validated: ``val_rate``)."""
+    if stage.index >= len(exp.stages):
+        return stage  # the experiment's own scenario lasts to the end
+    rule = exp.stages[stage.index]
+    held = stage.held
+    if val_rate is not None and rule.success_rate is not None:
+        held = held + 1 if val_rate >= rule.success_rate else 0
+    by_count = rule.generations is not None and g + 1 - stage.start >= rule.generations
+    by_rate = rule.success_rate is not None and held >= rule.held
+    if by_count or by_rate:
+        return StageState(stage.index + 1, 0, g + 1, (*stage.starts, g + 1))
+    return StageState(stage.index, held, stage.start, stage.starts)
 
 
 def _better(a: Individual, b: Individual) -> bool:
