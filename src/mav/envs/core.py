@@ -7,6 +7,7 @@
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import gymnasium
@@ -107,14 +108,24 @@ def check_actions(actions: Any, shape: tuple[int, ...], what: str) -> np.ndarray
     return a
 
 
-def start_from_options(options: dict | None, scenario: Scenario) -> tuple | None:
-    """One episode's start (mav_pos (M, 3), azimuth (M,), target (3,), seed) from reset options, or None."""
+def start_from_options(options: dict | None, scenario: Scenario, *, strict: bool = True) -> tuple | None:
+    """One episode's start (mav_pos (M, 3), azimuth (M,), target (3,), seed) from reset options, or None.
+
+    An unknown option is an error, or with ``strict=False`` a warning (PettingZoo's
+    ``parallel_api_test`` resets with an arbitrary option and expects it to be accepted).
+    """
     if not options:
         return None
     unknown = sorted(set(options) - set(START_OPTIONS))
     if unknown:
-        raise EnvOptionError(f"unknown reset option(s) {unknown}; the options are: {', '.join(START_OPTIONS)} "
-                             "(scenario fields are given to the env's constructor)")
+        msg = (f"unknown reset option(s) {unknown}; the options are: {', '.join(START_OPTIONS)} "
+               "(scenario fields are given to the env's constructor)")
+        if strict:
+            raise EnvOptionError(msg)
+        warnings.warn(msg + "; ignored", stacklevel=3)
+        options = {k: v for k, v in options.items() if k in START_OPTIONS}
+        if not options:
+            return None
     M = scenario.team_size
     if "starts" in options:
         st = options["starts"]
@@ -218,12 +229,14 @@ class EpisodeBatch:
         self.pool_next[0] = 0
 
     def info(self, n: int, m: int = 0) -> dict[str, Any]:
-        """The info of MAV m of episode n: ending, distance (GU), step; fitness and outcome once it ended."""
+        """The info of MAV m of episode n: ending, distance (GU), steps; d_start and d_end once its part
+        ended; fitness and outcome once the episode ended."""
         info: dict[str, Any] = {"ending": K.ENDING_NAMES[int(self.ending[n, m])],
                                 "distance": float(self.d_sensed[n, m]), "steps": int(self.steps[n, m])}
+        if self.status[n, S.S_DONE] or not self.flying[n, m]:
+            info["d_start"] = float(self.d_start[n, m])
+            info["d_end"] = float(self.d_end[n, m])
         if self.status[n, S.S_DONE]:
             info["fitness"] = float(self.fitness[n])
             info["outcome"] = OUTCOME_NAMES[int(self.status[n, S.S_OUTCOME])]
-            info["d_start"] = float(self.d_start[n, m])
-            info["d_end"] = float(self.d_end[n, m])
         return info

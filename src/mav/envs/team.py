@@ -21,12 +21,14 @@ flying). ``truncations`` are never set. ``infos[agent]``: ``ending``, ``distance
 ## Rewards
 The team's fitness (equation 2 for one epoch), paid to the MAVs that earn it when their part
 ends: alpha/M (d_start - d_end, 0 after leaving the box or energy) to each MAV, the half-success
-bonus to the first hitter, the rest of the success bonus to the second. The agents' returns sum
+bonus to the first hitter, the rest of the success bonus to the one that hits the damaged target
+(a hit after the damage wore off pays nothing more). The agents' returns sum
 to the epoch's fitness.
 
 ## Arguments
 ``MavTeamEnv(arch=1, scenario=None, **fields)``, as ``MavEnv``; ``reset(seed=..., options=...)``
-as ``MavEnv.reset``, starts of M MAVs.
+as ``MavEnv.reset``, starts of M MAVs; an unknown reset option is a warning here, not an error
+(PettingZoo's ``parallel_api_test`` resets with an arbitrary option).
 
 ## Version history
 - v0: the model of docs/model.md, mav 0.1.
@@ -89,7 +91,7 @@ class MavTeamEnv(ParallelEnv):
         if seed is not None or self._rng is None:
             self._rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed)))
         b = self._batch
-        start = start_from_options(options, self.scenario)
+        start = start_from_options(options, self.scenario, strict=False)
         if start is None:
             st = b.sample(self._rng, 1)
             start = (st.mav_pos[0], st.mav_azimuth_rad[0], st.target_pos[0], st.target_seed[0])

@@ -18,7 +18,7 @@ episode, set when it ends.
 Rewards: at its end a single-MAV episode pays its fitness (equation 1 with one epoch). A team
 pays each MAV its share alpha/M of <alpha> when its part ends (or when the episode ends, if it is
 still flying), and the bonus of a hit to the MAV that hit: the half-success bonus on the first hit,
-the rest of the success bonus on the second; the MAVs' rewards sum to equation 2 of the epoch.
+the rest of the success bonus on a hit while the target is damaged; the MAVs' rewards sum to equation 2 of the epoch.
 """
 
 from __future__ import annotations
@@ -39,7 +39,6 @@ from mav.shared.kernel.episode import (
 )
 from mav.shared.kernel.params import KIND_EVASIVE, KIND_TEAM
 from mav.shared.kernel.step import (
-    dist,
     epoch_uniform,
     flee,
     fly_outputs,
@@ -54,7 +53,16 @@ S_T, S_DETECTED, S_DAMAGED, S_DAMAGED_AT, S_HITS, S_OUTCOME, S_N_FLYING, S_DONE 
 S_N = 8
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
+def _dist(state, n, m, target):
+    """``step.dist`` for MAV m of episode n, without array views (each costs reference counts)."""
+    dx = state[n, m, 0] - target[n, 0]
+    dy = state[n, m, 1] - target[n, 1]
+    dz = state[n, m, 2] - target[n, 2]
+    return math.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+@njit(cache=True, inline="always")
 def _sense(p, n, state, flying, target, status, obs, d_sensed, ended):
     """Sensor inputs (SPEC 3) of every MAV that flies or ended on this call into obs[n]."""
     M = p.team_size
@@ -65,8 +73,7 @@ def _sense(p, n, state, flying, target, status, obs, d_sensed, ended):
     for m in range(M):
         if not (flying[n, m] or ended[n, m]):
             continue
-        s = state[n]
-        x0, x1, x2, x3, d = sense_scalar(s[m, 0], s[m, 1], s[m, 2], s[m, 3], s[m, 4], s[m, 5], s[m, 10], s[m, 7],
+        x0, x1, x2, x3, d = sense_scalar(state[n, m, 0], state[n, m, 1], state[n, m, 2], state[n, m, 3], state[n, m, 4], state[n, m, 5], state[n, m, 10], state[n, m, 7],
                                          tx, ty, tz, p.discrete, p.tan_deadband, p.target_radius_gu, p.diagonal_gu)
         d_sensed[n, m] = d
         obs[n, m, 0] = x0
@@ -78,23 +85,23 @@ def _sense(p, n, state, flying, target, status, obs, d_sensed, ended):
             near = 0.0
             for q in range(M):
                 if q != m and flying[n, q]:
-                    ddx = s[m, 0] - s[q, 0]
-                    ddy = s[m, 1] - s[q, 1]
-                    ddz = s[m, 2] - s[q, 2]
+                    ddx = state[n, m, 0] - state[n, q, 0]
+                    ddy = state[n, m, 1] - state[n, q, 1]
+                    ddz = state[n, m, 2] - state[n, q, 2]
                     if math.sqrt(ddx * ddx + ddy * ddy + ddz * ddz) <= team_r:
                         near = 1.0
                         break
             obs[n, m, 5] = near
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _target_turn(p, flee_dirs, n, state, target, seed, status):
     """The target's turn of step status[n, S_T], before the MAVs (SPEC 6.2 / 6.3)."""
     t = status[n, S_T]
     if p.kind == KIND_EVASIVE:
         if status[n, S_DETECTED] != 0:
             flee(target[n], state[n], 0, flee_dirs, p)
-        if dist(state[n], 0, target[n]) > p.detection_radius_gu:
+        if _dist(state, n, 0, target) > p.detection_radius_gu:
             status[n, S_DETECTED] = 0
         elif status[n, S_DETECTED] == 0:
             status[n, S_DETECTED] = 1 if epoch_uniform(seed[n], t) < p.detection_probability else 0
@@ -115,24 +122,23 @@ def begin(p, flee_dirs, n, mav_pos0, mav_azimuth0, target_pos0, target_seed, sta
         status[n, k] = 0
     status[n, S_OUTCOME] = FAIL
     status[n, S_N_FLYING] = M
-    s = state[n]
     for m in range(M):
         az = mav_azimuth0[m]
         for i in range(3):
-            s[m, i] = mav_pos0[m, i]
-        s[m, 3] = math.sin(az)
-        s[m, 4] = 0.0
-        s[m, 5] = math.cos(az)
-        s[m, 6] = 0.0
-        s[m, 7] = 1.0
-        s[m, 8] = 0.0
-        s[m, 9] = -s[m, 5]  # right = f x up
-        s[m, 10] = 0.0
-        s[m, 11] = s[m, 3]
+            state[n, m, i] = mav_pos0[m, i]
+        state[n, m, 3] = math.sin(az)
+        state[n, m, 4] = 0.0
+        state[n, m, 5] = math.cos(az)
+        state[n, m, 6] = 0.0
+        state[n, m, 7] = 1.0
+        state[n, m, 8] = 0.0
+        state[n, m, 9] = -state[n, m, 5]  # right = f x up
+        state[n, m, 10] = 0.0
+        state[n, m, 11] = state[n, m, 3]
         energy[n, m] = p.energy_steps
         flying[n, m] = True
         ending[n, m] = FLYING
-        d_start[n, m] = dist(s, m, target[n])
+        d_start[n, m] = _dist(state, n, m, target)
         d_end[n, m] = d_start[n, m]
         steps[n, m] = 0
         reward[n, m] = 0.0
@@ -144,7 +150,7 @@ def begin(p, flee_dirs, n, mav_pos0, mav_azimuth0, target_pos0, target_seed, sta
     _sense(p, n, state, flying, target, status, obs, d_sensed, ended)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def advance(p, flee_dirs, n, actions, state, energy, flying, target, seed, status, ending, d_start, d_end,
             d_sensed, steps, obs, reward, ended):
     """Advance episode n one step with actions (M, n_rot + 1): rotation outputs, then the end unit.
@@ -156,8 +162,6 @@ def advance(p, flee_dirs, n, actions, state, energy, flying, target, seed, statu
     single = p.kind != KIND_TEAM
     radius = p.target_radius_gu
     t = status[n, S_T]
-    s = state[n]
-    tg = target[n]
     half_b = p.half_success_bonus
     for m in range(M):
         reward[n, m] = 0.0
@@ -168,8 +172,8 @@ def advance(p, flee_dirs, n, actions, state, energy, flying, target, seed, statu
             continue
         if actions[m, n_rot] > 0.0:
             # the single-MAV driver decides on the distance it sensed, the team driver measures it
-            d = d_sensed[n, m] if single else dist(s, m, tg)
-            d_end[n, m] = dist(s, m, tg)
+            d = d_sensed[n, m] if single else _dist(state, n, m, target)
+            d_end[n, m] = _dist(state, n, m, target)
             flying[n, m] = False
             ended[n, m] = True
             status[n, S_N_FLYING] -= 1
@@ -186,8 +190,9 @@ def advance(p, flee_dirs, n, actions, state, energy, flying, target, seed, statu
                     else:
                         status[n, S_DAMAGED] = 1
                         status[n, S_DAMAGED_AT] = t
+                        if status[n, S_OUTCOME] == FAIL:  # a hit after the damage wore off pays nothing more
+                            reward[n, m] += half_b
                         status[n, S_OUTCOME] = HALF_SUCCESS
-                        reward[n, m] += half_b
             else:
                 ending[n, m] = FIRED_AWAY
             continue
@@ -195,20 +200,20 @@ def advance(p, flee_dirs, n, actions, state, energy, flying, target, seed, statu
         pitch_out = actions[m, 1] if p.pitch else 0.0
         roll_out = actions[m, 2] if p.roll else 0.0
         px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2 = fly_outputs(
-            yaw_out, pitch_out, roll_out, p, s[m, 0], s[m, 1], s[m, 2], s[m, 3], s[m, 4], s[m, 5],
-            s[m, 6], s[m, 7], s[m, 8], s[m, 9], s[m, 10], s[m, 11])
-        s[m, 0] = px
-        s[m, 1] = py
-        s[m, 2] = pz
-        s[m, 3] = f0
-        s[m, 4] = f1
-        s[m, 5] = f2
-        s[m, 6] = u0
-        s[m, 7] = u1
-        s[m, 8] = u2
-        s[m, 9] = r0
-        s[m, 10] = r1
-        s[m, 11] = r2
+            yaw_out, pitch_out, roll_out, p, state[n, m, 0], state[n, m, 1], state[n, m, 2], state[n, m, 3], state[n, m, 4], state[n, m, 5],
+            state[n, m, 6], state[n, m, 7], state[n, m, 8], state[n, m, 9], state[n, m, 10], state[n, m, 11])
+        state[n, m, 0] = px
+        state[n, m, 1] = py
+        state[n, m, 2] = pz
+        state[n, m, 3] = f0
+        state[n, m, 4] = f1
+        state[n, m, 5] = f2
+        state[n, m, 6] = u0
+        state[n, m, 7] = u1
+        state[n, m, 8] = u2
+        state[n, m, 9] = r0
+        state[n, m, 10] = r1
+        state[n, m, 11] = r2
         energy[n, m] -= 1
         steps[n, m] = t + 1
         if outside_box(px, py, pz, p):
@@ -220,7 +225,7 @@ def advance(p, flee_dirs, n, actions, state, energy, flying, target, seed, statu
         flying[n, m] = False
         ended[n, m] = True
         status[n, S_N_FLYING] -= 1
-        d_end[n, m] = dist(s, m, tg)
+        d_end[n, m] = _dist(state, n, m, target)
     t += 1
     status[n, S_T] = t
     done = not (t < p.energy_steps and status[n, S_N_FLYING] > 0 and status[n, S_OUTCOME] != SUCCESS)
@@ -228,7 +233,7 @@ def advance(p, flee_dirs, n, actions, state, energy, flying, target, seed, statu
         status[n, S_DONE] = 1
         for m in range(M):
             if flying[n, m]:  # still flying when a team epoch ended: its current distance counts (SPEC 6.3)
-                d_end[n, m] = dist(s, m, tg)
+                d_end[n, m] = _dist(state, n, m, target)
                 ended[n, m] = True
     else:
         _target_turn(p, flee_dirs, n, state, target, seed, status)
@@ -240,7 +245,7 @@ def advance(p, flee_dirs, n, actions, state, energy, flying, target, seed, statu
     return done
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def episode_fitness(p, n, ending, d_start, d_end, status):
     """Equation 1 or 2 of episode n as one epoch, computed as ``batch.score`` computes it."""
     M = p.team_size
