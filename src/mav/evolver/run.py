@@ -7,12 +7,29 @@ tests the whole population, the optimiser (mav.evolver.optimizers) makes the nex
 Run directory (SPEC 9), every file written atomically except the history, which is appended one row
 per generation and cut back to the checkpoint on resume:
     config.json      the resolved experiment
-    history.csv      one row per generation
-    champion.json    the best validated individual so far
+    history.csv      one row per generation (HISTORY_COLUMNS)
+    champion.json    the best validated individual so far (of the current stage)
     bests/gen_NNNNNN.json   the generation-best of every validated generation (for the viewer)
     checkpoint.json  everything the rest of the run depends on: the optimiser's state, generation, the
                      champion as of that generation, history length, a digest of the configuration
     .mav-run.lock    held (pid, host) while a process writes the run
+
+Incremental evolution (``experiment.stages``): stage i < len(stages) flies the experiment with
+stage i's scenario override (``Experiment.stage_experiment(i)``), the last stage the experiment's own
+scenario. A generation's epochs are drawn from the same streams as without stages (keyed by seed and
+generation) but for the stage's scenario, and its validations use the stage's validation set. A
+stage moves on after ``generations`` generations of it, or after the validation that makes
+``held`` validations in a row of the stage reach ``success_rate``, whichever comes first; the last
+stage lasts to ``experiment.generations`` (a run that reaches them earlier ends in its stage). The
+optimiser's state carries over unchanged: only the task changes. Besides every
+``validate_every``-th generation and the last, a stage's first generation is validated, and the last
+generation of a stage that ends by its count. The champion is the best validated individual of the
+current stage: ``champion.json`` holds it (its experiment the stage's, so ``mav evaluate`` measures
+the stage's task); a new stage starts a new champion at its first generation; ``bests/`` keeps the
+generation-bests of every stage, each with its stage's experiment. ``history.csv`` says the
+optimiser and the stage index of every generation; the checkpoint stores the stage index, the
+validations held, and the first generation of every stage so far (a checkpoint is also written at
+every switch).
 
 A resume trusts nothing after the checkpoint: it rewrites ``champion.json`` from the checkpoint's
 champion, drops generation-bests and history rows written after it, and continues; so a run killed
@@ -116,7 +133,7 @@ class RunResult:
 
 @dataclass(frozen=True)
 class StageState:
-    """Where incremental evolution stands (docs/model.md §7.1): the stage index, the validations in a
+    """Where incremental evolution stands (the module docstring): the stage index, the validations in a
     row at its success rate, its first generation, and the first generation of every stage so far."""
 
     index: int = 0
@@ -737,7 +754,7 @@ def _run(exp: Experiment, run_dir: Path, ck: _Resume | None, opt: Optimizer, sta
                 ind = make_individual(task.exp, pop[best], generation=g, fitness=float(fit[best]),
                                       successes=int(succ[best]), validation=val.measurement())
                 save_individual(ind, run_dir / BESTS / f"gen_{g:06d}.json")
-                # the champion is the best validated individual of the current stage (docs/model.md §8)
+                # the champion is the best validated individual of the current stage (module docstring)
                 if champion is None or champion.generation < stage.start or _better(ind, champion):
                     champion = ind
                     champion_doc = json.loads(ind.model_dump_json())

@@ -307,7 +307,7 @@ OPTIMIZER_NAMES: tuple[str, ...] = ("ga", "cma-es", "openai-es")
 
 
 class Stage(Frozen):
-    """One stage of incremental evolution (docs/model.md §7.1): a scenario override and a rule for moving on.
+    """One stage of incremental evolution (mav.evolver.run): a scenario override and a rule for moving on.
 
     The stage lasts ``generations`` generations, or until the validation success rate reaches
     ``success_rate`` at ``held`` consecutive validations of the stage, whichever comes first. The
@@ -366,7 +366,7 @@ class Experiment(Frozen):
     """... and at least this often (seconds of wall time); ``"never"`` (or ``inf``): by generations only."""
     stages: tuple[Stage, ...] = ()
     """Incremental evolution: stages flown before this scenario, each with its rule for moving on
-    (docs/model.md §7.1); the population or search distribution carries over from stage to stage."""
+    (mav.evolver.run); the population or search distribution carries over from stage to stage."""
 
     @model_validator(mode="before")
     @classmethod
