@@ -9,7 +9,7 @@ import typer
 
 from mav import __version__
 from mav.evolver import cli as evolver_cli
-from mav.evolver import study_cli
+from mav.studies import cli as study_cli
 from mav.shared.errors import MavError, one_line, one_line_errors
 from mav.viewer import cli as viewer_cli
 
