@@ -1,0 +1,149 @@
+"""The standards' own checkers, seeding, options and clear errors of ``mav.envs``."""
+
+from __future__ import annotations
+
+import warnings
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from pettingzoo.test import parallel_api_test, parallel_seed_test
+
+import mav.envs as E
+from mav.envs import EnvOptionError
+
+
+@pytest.mark.parametrize("env_id", E.ENV_IDS)
+@pytest.mark.parametrize("arch", [5, 2])
+def test_check_env_passes_on_every_registered_id(env_id, arch):
+    """Gymnasium's checker passes without a warning (a discrete 3-D and a continuous planar architecture)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(gymnasium.make(env_id, arch=arch).unwrapped, skip_render_check=True)
+
+
+def test_team_env_passes_pettingzoo_parallel_api_and_seed_tests():
+    """PettingZoo's parallel_api_test and parallel_seed_test pass on the team env."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # parallel_api_test resets with an arbitrary option: a warning
+        parallel_api_test(E.MavTeamEnv(arch=1), num_cycles=300)
+    parallel_seed_test(lambda: E.MavTeamEnv(arch=1))
+
+
+def test_spaces_are_named_and_bounded():
+    """Observation and action names match the Boxes; the end unit is the last action component."""
+    env = gymnasium.make("mav/Static-v0", arch=6).unwrapped  # continuous, yaw + pitch + roll
+    assert env.observation_names == ("psi_over_pi", "theta_over_pi", "phi_over_pi", "distance_over_diagonal")
+    assert env.action_names == ("yaw", "pitch", "roll", "end")
+    assert env.action_space.shape == (4,) and env.observation_space.shape == (4,)
+    team = E.MavTeamEnv(arch=1)
+    assert team.observation_names[-2:] == ("damaged", "teammate_near")
+    assert team.action_space("mav_0").shape == (2,)
+
+
+def _episode(env, seed, actions):
+    obs, _ = env.reset(seed=seed)
+    out = [obs]
+    for a in actions:
+        obs, r, term, trunc, info = env.step(a)
+        out.append(obs)
+        if term:
+            break
+    return np.array(out), info
+
+
+def test_same_seed_same_episode_and_fitness_paid_at_the_end():
+    """reset(seed=s) is reproducible; other seeds give other starts; only the last step pays."""
+    env = gymnasium.make("mav/Evasive-v0", arch=5)
+    acts = [np.array([0.5, -0.2, 0.1, -1.0])] * 3000
+    a, ia = _episode(env, 7, acts)
+    b, ib = _episode(env, 7, acts)
+    c, _ = _episode(env, 8, acts)
+    np.testing.assert_array_equal(a, b)
+    assert ia == ib and ia["ending"] in ("left_box", "out_of_energy") and ia["fitness"] == 0.0
+    assert not np.array_equal(a[:1], c[:1]) or a.shape != c.shape
+    env.reset(seed=3)
+    _, r, term, _, info = env.step(np.array([0.0, 0.0, 0.0, 1.0]))  # fire at once
+    assert term and info["ending"] in ("success", "fired_away") and r == info["fitness"]
+
+
+def test_scenario_fields_are_env_options():
+    """Any scenario field is a constructor option, nested world included."""
+    env = gymnasium.make("mav/Static-v0", arch=1, target_radius_gu=30.0, energy_steps=50,
+                         world={"size_x_gu": 800.0, "size_y_gu": 600.0, "size_z_gu": 900.0}).unwrapped
+    assert env.scenario.target_radius_gu == 30.0 and env.scenario.world.size_x_gu == 800.0
+    env.reset(seed=0)
+    for _ in range(49):
+        _, _, term, _, info = env.step(np.array([0.0, -1.0]))
+        assert not term
+    _, _, term, _, info = env.step(np.array([0.0, -1.0]))
+    assert term and info["ending"] == "out_of_energy" and info["steps"] == 50
+
+
+@pytest.mark.parametrize(("kwargs", "match"), [
+    ({"target_radius": 3.0}, "unknown scenario field 'target_radius'"),
+    ({"energy_steps": -1}, "bad scenario option"),
+    ({"arch": 99}, "bad architecture"),
+    ({"team_size": 3}, "team_size"),
+    ({"render_mode": "human"}, "render_mode"),
+])
+def test_bad_options_are_clear_errors(kwargs, match):
+    with pytest.raises(EnvOptionError, match=match):
+        gymnasium.make("mav/Static-v0", **kwargs)
+
+
+def test_bad_actions_and_resets_are_clear_errors():
+    env = gymnasium.make("mav/Static-v0", arch=5, disable_env_checker=True)
+    with pytest.raises(EnvOptionError, match="call reset"):
+        env.unwrapped.step(np.zeros(4))  # gymnasium.make's OrderEnforcing says it first
+    env.reset(seed=0)
+    with pytest.raises(EnvOptionError, match=r"shape \(3,\), this env needs \(4,\)"):
+        env.step(np.zeros(3))
+    with pytest.raises(EnvOptionError, match="NaN"):
+        env.step(np.array([0.0, np.nan, 0.0, -1.0]))
+    with pytest.raises(EnvOptionError, match="numbers"):
+        env.step("left")
+    with pytest.raises(EnvOptionError, match="unknown reset option"):
+        env.reset(options={"target_radius_gu": 3})
+    with pytest.raises(EnvOptionError, match="world box"):
+        env.reset(options={"mav_pos": [[-5.0, 1.0, 1.0]], "mav_azimuth_rad": [0.0], "target_pos": [1.0, 1.0, 1.0]})
+    team = E.MavTeamEnv(arch=1)
+    team.reset(seed=0)
+    with pytest.raises(EnvOptionError, match="missing"):
+        team.step({"mav_0": np.zeros(2)})
+    vec = E.MavVectorEnv("static", 4, arch=5)
+    vec.reset(seed=0)
+    with pytest.raises(EnvOptionError, match="NaN"):
+        vec.step(np.full((4, 4), np.nan))
+
+
+def test_vector_env_autoresets_and_is_seeded():
+    """Next-step autoreset: an ended env restarts on the next step paying 0; same seed, same rollout."""
+    def roll(seed):
+        vec = gymnasium.make_vec("mav/Static-v0", num_envs=8, vectorization_mode="vector_entry_point", arch=5)
+        assert vec.metadata["autoreset_mode"] == gymnasium.vector.AutoresetMode.NEXT_STEP
+        obs, _ = vec.reset(seed=seed)
+        vec.action_space.seed(seed)
+        trace = [obs]
+        prev_done = np.zeros(8, dtype=bool)
+        for _ in range(20):
+            obs, rew, term, trunc, info = vec.step(vec.action_space.sample())
+            assert vec.observation_space.contains(obs)
+            assert (rew[prev_done] == 0).all() and not term[prev_done].any()
+            assert ("fitness" in info) == term.any()
+            prev_done = term
+            trace.append(obs)
+        return np.array(trace)
+    np.testing.assert_array_equal(roll(1), roll(1))
+
+
+def test_distance_shaping_adds_the_closing_distance():
+    """The shaped return is the fitness plus scale * (d_start - d_final)."""
+    env = E.DistanceShaping(gymnasium.make("mav/Static-v0", arch=5), scale=0.5)
+    _, info0 = env.reset(seed=2)
+    ret, term = 0.0, False
+    while not term:
+        _, r, term, _, info = env.step(np.array([0.3, 0.0, 0.0, -1.0]))
+        ret += r
+    assert ret == pytest.approx(info["fitness"] + 0.5 * (info0["distance"] - info["distance"]))
