@@ -103,11 +103,44 @@ def run_bench(*, generations: int = 200, scenarios: list[str] | None = None,
                     say(f"{case:16s} {all_threads} threads / 1 thread: {entry['speedup']:.2f}x")
                 report["cases"][case] = entry
         report["cost_per_agent_step_vs_static"] = _relative_costs(report, say)
+        report["vector_env"] = vector_env_throughput(log=say)
         numba.set_num_threads(all_threads)
         report["outside_kernel"] = _outside_kernel(generations, report, say)
     finally:
         numba.set_num_threads(before)
     return report
+
+
+def vector_env_throughput(*, num_envs: int = 1024, steps: int = 300, rounds: int = 3,
+                          log: Callable[[str], None] | None = None) -> dict:
+    """Agent-steps/s of ``mav.envs.MavVectorEnv`` (static, arch 5): N MAVs per ``step`` call, one thread.
+
+    Counted through the whole Gymnasium API (action checks, one stepper call, outputs); two action
+    streams: end unit held off (long episodes, as an evolved controller flies) and uniform random
+    actions (half fire at once: many autoresets). The best of ``rounds`` rounds counts.
+    """
+    from mav.envs import MavVectorEnv  # the envs are not part of evolution: imported when measured
+
+    say = log or (lambda _s: None)
+    env = MavVectorEnv("static", num_envs, arch=5)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    random_actions = rng.uniform(-1.0, 1.0, (16, num_envs, env.single_action_space.shape[0]))
+    flying = random_actions.copy()
+    flying[..., -1] = -1.0
+    out: dict = {"num_envs": num_envs, "threads": 1, "agent_steps_per_s": {}}
+    for label, acts in (("end_unit_off", flying), ("random", random_actions)):
+        for k in range(16):
+            env.step(acts[k])  # compile and warm up
+        best = 0.0
+        for _ in range(rounds):
+            t = time.perf_counter()
+            for k in range(steps):
+                env.step(acts[k % 16])
+            best = max(best, num_envs * steps / (time.perf_counter() - t))
+        out["agent_steps_per_s"][label] = best
+        say(f"vector env N={num_envs} {label:12s} 1 thr {best / 1e6:6.2f} M agent-steps/s")
+    return out
 
 
 def estimated_seconds(generations: int, n_scenarios: int) -> float:
