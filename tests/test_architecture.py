@@ -116,8 +116,6 @@ def test_shared_imports_no_program(other):
     assert violations(is_shared, other) == []
 
 
-@pytest.mark.xfail(strict=True, reason="mav/shared/individual.py does `from mav import __version__`; "
-                   "the version belongs in mav.shared (remove this mark with that fix)")
 def test_shared_never_imports_the_package_root():
     """No ``import mav`` or ``from mav import ...`` inside ``mav.shared``: the package root re-exports
     from every program, so shared code that reads it depends on all of them (and on import order).

@@ -121,7 +121,9 @@ def test_citation_cff_has_the_required_keys_and_cites_mav_and_the_paper():
         assert cff.get(key), key
     assert str(cff["cff-version"]) == "1.2.0"
     pyproject = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["project"]
-    assert str(cff["version"]) == pyproject["version"]
+    from mav.shared.version import __version__
+
+    assert str(cff["version"]) == __version__ and pyproject["dynamic"] == ["version"]
     assert cff["license"] == pyproject["license"]["text"]
     if isinstance(cff.get("references"), list):  # parsed with PyYAML
         (paper,) = cff["references"]

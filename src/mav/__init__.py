@@ -14,17 +14,16 @@ The public API::
 
 from __future__ import annotations
 
-__version__ = "0.1.0"
+import os
+from collections.abc import Callable
+from typing import TYPE_CHECKING
 
-import os  # noqa: E402
-from collections.abc import Callable  # noqa: E402
-from typing import TYPE_CHECKING  # noqa: E402
-
-from mav.shared.config import GA, Architecture, Experiment, Scenario, World  # noqa: E402
-from mav.shared.errors import MavError  # noqa: E402
-from mav.shared.evaluate import Evaluation  # noqa: E402
-from mav.shared.evaluate import evaluate_individual as evaluate  # noqa: E402
-from mav.shared.individual import Individual, load_individual, save_individual  # noqa: E402
+from mav.shared.config import CMAES, GA, Architecture, Experiment, OpenAIES, Scenario, World
+from mav.shared.errors import MavError
+from mav.shared.evaluate import Evaluation
+from mav.shared.evaluate import evaluate_individual as evaluate
+from mav.shared.individual import Individual, load_individual, save_individual
+from mav.shared.version import __version__
 
 if TYPE_CHECKING:
     from mav.evolver.run import Progress, RunResult
@@ -32,7 +31,7 @@ if TYPE_CHECKING:
 
 
 def __getattr__(name: str):
-    if name == "Task":  # imported when first used: mav.shared imports this module
+    if name == "Task":  # imported when first used (it imports the evolver)
         from mav.evolver.task import Task
 
         return Task
@@ -57,6 +56,6 @@ def evolve(experiment: Experiment, out: str | os.PathLike[str] | None = None, *,
 
 
 __all__ = [
-    "GA", "Architecture", "Evaluation", "Experiment", "Individual", "MavError", "Scenario", "Task", "World",
+    "CMAES", "GA", "Architecture", "Evaluation", "Experiment", "Individual", "MavError", "OpenAIES", "Scenario", "Task", "World",
     "__version__", "evaluate", "evolve", "load_individual", "save_individual",
 ]

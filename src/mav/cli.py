@@ -7,10 +7,10 @@ from typing import Annotated
 
 import typer
 
-from mav import __version__
 from mav.evolver import cli as evolver_cli
-from mav.studies import cli as study_cli
 from mav.shared.errors import MavError, one_line, one_line_errors
+from mav.shared.version import __version__
+from mav.studies import cli as study_cli
 from mav.viewer import cli as viewer_cli
 
 

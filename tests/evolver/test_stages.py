@@ -1,5 +1,5 @@
 """Incremental evolution: stages switch when their rule says, resume across a switch exactly,
-bad stage rules are one-line errors (docs/model.md §7.1, §8)."""
+bad stage rules are one-line errors (docs/model.md §7.4, §8)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Optimisers behind one protocol: init / ask / tell / state_dict / load_state (docs/model.md §7).
+"""Optimisers behind one protocol: init / ask / tell / state_dict / load_state (docs/model.md §7.1).
 
 The evolution loop knows only :class:`Optimizer`. Each optimiser is a small object holding its
 hyperparameters (a frozen pydantic model, so it is a field of the experiment and of every
@@ -107,7 +107,7 @@ def _int_field(doc: dict, key: str) -> int:
 
 
 class GAOptimizer:
-    """The paper's GA as an optimiser (docs/model.md §7)."""
+    """The paper's GA as an optimiser (docs/model.md §7.1)."""
 
     name: ClassVar[str] = "ga"
 

@@ -15,10 +15,10 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import Field, ValidationError, model_validator
 
-from mav import __version__
 from mav.shared.config import Experiment, Frozen
 from mav.shared.errors import MavError, loc_part, read_user_file
 from mav.shared.files import atomic_write_text  # noqa: F401  (re-exported for callers)
+from mav.shared.version import __version__
 
 FORMAT = "mav-individual"
 VERSION = 1
