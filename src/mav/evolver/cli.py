@@ -167,9 +167,15 @@ def evolve_command(
         task = bar.add_task("evolve", total=exp.generations, best="-", succ="-", champ="-", rate="-")
         rates = _Rates()
         last_line = [time.perf_counter()]
+        shown_stage = [-1]
 
         def on_progress(p: GenProgress) -> None:
             rates.add(p)
+            if p.stages > 1 and p.stage != shown_stage[0]:  # incremental evolution: say when a stage starts
+                shown_stage[0] = p.stage
+                name = p.stage_label if p.stage_label.startswith("stage") else f"stage {p.stage} ({p.stage_label})"
+                console.print(f"{name}, {p.stage + 1} of {p.stages}, from generation {p.generation}",
+                              soft_wrap=True, highlight=False)
             champ = "-" if p.champion_success_rate is None else f"{100 * p.champion_success_rate:.1f}%"
             fields = dict(best=f"{p.best_fitness:.1f}", succ=f"{p.best_successes}/{exp.epochs}", champ=champ,
                           rate=rates.text())
