@@ -143,3 +143,11 @@ def test_stages_come_from_toml_and_a_config_without_stages_is_written_as_before(
     assert exp.stage_experiment(2).scenario.target_speed_fraction == 1.0
     assert Experiment.model_validate_json(exp.model_dump_json()) == exp
     assert "stages" not in Experiment().model_dump_json()
+
+
+def test_the_viewer_lists_the_generation_bests_by_stage(full):
+    from mav.viewer.replay import open_source
+
+    labels = list(open_source(full.run_dir).choices)
+    assert labels[:3] == ["champion", "generation 0 (stage 0)", "generation 3 (stage 0)"]
+    assert "generation 4 (stage 1)" in labels and labels[-1] == "generation 13 (stage 2)"

@@ -32,9 +32,10 @@ def _source(file: Path, generation: int | None) -> Source:
     src = open_source(file)
     if generation is None:
         return src
-    label = generation_label(generation)
-    if label not in src.choices:
-        saved = ", ".join(str(k.split()[-1]) for k in src.choices if k.startswith("generation")) or "none"
+    plain = generation_label(generation)
+    label = next((k for k in src.choices if k == plain or k.startswith(plain + " (stage ")), None)
+    if label is None:
+        saved = ", ".join(str(k.split()[1]) for k in src.choices if k.startswith("generation")) or "none"
         raise MavError(f"{file}: no saved generation {generation} (saved: {saved})")
     return Source(path=src.path, choices=src.choices, default=label)
 

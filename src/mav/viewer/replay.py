@@ -13,6 +13,7 @@ drawing, is x = forward, y = up, z = right, so ``world_from_body`` has columns (
 
 from __future__ import annotations
 
+import csv
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -347,8 +348,19 @@ class Source:
         return load_individual(self.choices[label])
 
 
-def generation_label(generation: int) -> str:
-    return f"generation {generation}"
+def generation_label(generation: int, stage: int | None = None) -> str:
+    """"generation 25", or "generation 25 (stage 1)" for a run with stages."""
+    return f"generation {generation}" + ("" if stage is None else f" (stage {stage})")
+
+
+def _stages_of(run_dir: Path) -> dict[int, int]:
+    """Generation -> stage, from the run's history (empty: no stages, or no readable history)."""
+    try:
+        with (run_dir / "history.csv").open(newline="", encoding="utf-8") as f:
+            out = {int(r["generation"]): int(r["stage"]) for r in csv.DictReader(f) if r.get("stage")}
+    except (OSError, ValueError, KeyError, UnicodeDecodeError, csv.Error):
+        return {}
+    return out if len(set(out.values())) > 1 else {}
 
 
 def open_source(path: Path | str) -> Source:
@@ -361,12 +373,13 @@ def open_source(path: Path | str) -> Source:
     choices: dict[str, Path] = {}
     champion = path / "champion.json"
     bests = sorted((path / "bests").glob("gen_*.json")) if (path / "bests").is_dir() else []
+    stages = _stages_of(path) if bests else {}
     for b in bests:
         try:
             gen = int(b.stem.removeprefix("gen_"))
         except ValueError:
             continue
-        choices[generation_label(gen)] = b
+        choices[generation_label(gen, stages.get(gen))] = b
     if champion.is_file():
         choices = {"champion": champion, **choices}
         default = "champion"
