@@ -264,7 +264,7 @@ DAMAGE = {
     "history deleted": (lambda d: (d / "history.csv").unlink(), "history.csv", "missing"),
     "history is a directory": (_replace_by_dir("history.csv"), "history.csv", "directory"),
     "history garbage row": (_history_line(5, "garbage,,\n"), "history.csv", "row 5"),
-    "history non-numeric value": (_history_line(3, "2,abc,1,1,0,0,0,0,,,1,0.1\n"), "history.csv", "not a number"),
+    "history non-numeric value": (_history_line(3, "2,abc,1,1,0,0,0,0,,,1,0.1,cma-es,0\n"), "history.csv", "not a number"),
     "history not UTF-8": (_write("history.csv", b"generation\xff\n"), "history.csv", "UTF-8"),
     "history cut short": (lambda d: (d / "history.csv").write_text(
         "".join((d / "history.csv").read_text().splitlines(keepends=True)[:6])), "history.csv", "expects 13"),
