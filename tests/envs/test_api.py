@@ -147,3 +147,14 @@ def test_distance_shaping_adds_the_closing_distance():
         _, r, term, _, info = env.step(np.array([0.3, 0.0, 0.0, -1.0]))
         ret += r
     assert ret == pytest.approx(info["fitness"] + 0.5 * (info0["distance"] - info["distance"]))
+
+
+def test_render_mode_rerun_returns_the_recording():
+    """render_mode="rerun": render() gives the episodes so far as .rrd bytes."""
+    env = gymnasium.make("mav/Static-v0", arch=5, render_mode="rerun")
+    env.reset(seed=0)
+    for _ in range(5):
+        env.step(np.array([0.1, 0.0, 0.0, -1.0]))
+    data = env.render()
+    assert data[:4] == b"RRF2" and len(data) > 1000
+    env.close()

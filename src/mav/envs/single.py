@@ -32,8 +32,12 @@ radius, else ``fired_away``), ``left_box`` or ``out_of_energy``; ``truncated`` i
 or 0 after leaving the box or running out of energy, plus ``success_bonus`` for a hit): the return
 is mav's fitness of that epoch. ``mav.envs.DistanceShaping`` adds a dense, potential-based term.
 
+## Rendering
+``render_mode="rerun"`` logs every episode to an in-memory Rerun recording (``mav.envs.render``);
+``env.render()`` returns it as ``.rrd`` bytes.
+
 ## Arguments
-``gymnasium.make("mav/Static-v0", arch=5, scenario=None, **fields)``: ``arch`` a Table I number,
+``gymnasium.make("mav/Static-v0", arch=5, scenario=None, render_mode=None, **fields)``: ``arch`` a Table I number,
 an ``Architecture`` or a dict; ``scenario`` a ``Scenario`` or a dict; ``fields`` any scenario field
 (``target_radius_gu=20``, ``world={"size_x_gu": 800}``, ...). An unknown field is an error.
 
@@ -66,14 +70,14 @@ from mav.shared.kernel.stepper import S_DONE
 class MavEnv(gymnasium.Env):
     """One MAV of the static or evasive scenario as a Gymnasium env (see the module docstring)."""
 
-    metadata = {"render_modes": [], "render_fps": 30}
+    metadata = {"render_modes": ["rerun"], "render_fps": 30}
     kind = "static"
 
     def __init__(self, arch: int | Architecture | dict = 5, scenario: Scenario | dict | None = None, *,
                  render_mode: str | None = None, **fields: Any) -> None:
-        if render_mode is not None:
-            raise EnvOptionError(f"render_mode {render_mode!r} is not supported (choose None)")
-        self.render_mode = None
+        if render_mode not in (None, "rerun"):
+            raise EnvOptionError(f"render_mode {render_mode!r} is not supported (choose None or 'rerun')")
+        self.render_mode = render_mode
         self.scenario = make_scenario(self.kind, scenario, **fields)
         if self.scenario.team_size != 1:
             raise EnvOptionError("a single-MAV env has team_size 1; use mav.envs.MavTeamEnv for teams")
@@ -84,6 +88,11 @@ class MavEnv(gymnasium.Env):
         self.action_names = action_names(self.arch)
         self._batch = EpisodeBatch(self.scenario, self.arch, 1)
         self._started = False
+        self._rerun = None
+        if render_mode == "rerun":
+            from mav.envs.render import RerunLog
+
+            self._rerun = RerunLog(self.scenario, f"mav/{self.kind.capitalize()}-v0, {self.arch.describe()}")
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -94,6 +103,9 @@ class MavEnv(gymnasium.Env):
             start = (st.mav_pos[0], st.mav_azimuth_rad[0], st.target_pos[0], st.target_seed[0])
         b.begin(0, *start)
         self._started = True
+        if self._rerun is not None:
+            self._rerun.begin()
+            self._log()
         return b.obs[0, 0].copy(), b.info(0)
 
     def step(self, action):
@@ -103,7 +115,23 @@ class MavEnv(gymnasium.Env):
         a = check_actions(action, (b.n_act,), f"mav/{self.kind.capitalize()}-v0")
         b.step(a.reshape(1, 1, -1))
         done = bool(b.done[0])
+        if self._rerun is not None:
+            self._log()
         return b.obs[0, 0].copy(), float(b.reward[0, 0]), done, False, b.info(0)
+
+    def render(self) -> bytes | None:
+        """With ``render_mode="rerun"``: the Rerun recording of the episodes so far, as .rrd bytes."""
+        return None if self._rerun is None else self._rerun.rrd_bytes()
+
+    def close(self) -> None:
+        if self._rerun is not None:
+            self._rerun.close()
+            self._rerun = None
+        super().close()
+
+    def _log(self) -> None:
+        b = self._batch
+        self._rerun.log(int(b.status[0, 0]), b.state[0, :, :3], b.target[0], b.d_sensed[0])
 
 
 class StaticEnv(MavEnv):
