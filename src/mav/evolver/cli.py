@@ -171,7 +171,7 @@ def evolve_command(
 
         def on_progress(p: GenProgress) -> None:
             rates.add(p)
-            if p.stages > 1 and p.stage != shown_stage[0]:  # incremental evolution: say when a stage starts
+            if not quiet and p.stages > 1 and p.stage != shown_stage[0]:  # say when a stage starts
                 shown_stage[0] = p.stage
                 name = p.stage_label if p.stage_label.startswith("stage") else f"stage {p.stage} ({p.stage_label})"
                 console.print(f"{name}, {p.stage + 1} of {p.stages}, from generation {p.generation}",
