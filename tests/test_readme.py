@@ -46,7 +46,7 @@ def tiny(cmd: str) -> str:
     if " --generations " in cmd:
         cmd = re.sub(r"--generations (\d+)", shrink, cmd)
     if cmd.startswith("mav evolve"):
-        if " --generations " not in cmd:
+        if " --generations " not in cmd and "--resume" not in cmd:  # a resume keeps the run's budget
             cmd += " --generations 3"
         if "--resume" not in cmd:
             cmd += " --validation-epochs 10"
