@@ -81,6 +81,18 @@ def test_scenario_fields_are_env_options():
     assert term and info["ending"] == "out_of_energy" and info["steps"] == 50
 
 
+def test_every_scenario_field_is_an_option():
+    """Each scenario field, given by name with its current value, is accepted and kept."""
+    from mav.envs.core import SCENARIO_FIELDS
+
+    for kind, make in (("evasive", lambda **kw: gymnasium.make("mav/Evasive-v0", **kw).unwrapped),
+                       ("team", lambda **kw: E.MavTeamEnv(**kw))):
+        base = make().scenario
+        for name in SCENARIO_FIELDS:
+            value = getattr(base, name)
+            assert getattr(make(**{name: value}).scenario, name) == value, (kind, name)
+
+
 @pytest.mark.parametrize(("kwargs", "match"), [
     ({"target_radius": 3.0}, "unknown scenario field 'target_radius'"),
     ({"energy_steps": -1}, "bad scenario option"),

@@ -71,6 +71,10 @@ class MavVectorEnv(VectorEnv):
             self._np_random, _ = gymnasium.utils.seeding.np_random()
         return self._np_random
 
+    @np_random.setter
+    def np_random(self, value: np.random.Generator) -> None:
+        self._np_random = value
+
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         if seed is not None:
             self._np_random, _ = gymnasium.utils.seeding.np_random(seed)
