@@ -1,4 +1,4 @@
-"""Faults of an evolution run and its run directory (issue 9 items 2, 3, 7, 8, 10; issue 8 items 7, 10).
+"""Faults of an evolution run and its run directory.
 
 Kills at random moments resume to the uninterrupted run; a run directory is never a dead end;
 damaged run files, full and read-only disks and a second process are one-line errors.

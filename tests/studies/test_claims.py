@@ -1,4 +1,4 @@
-"""The paper's claims as data, checked on hand-built run sets (issue 12)."""
+"""The paper's claims as data, checked on hand-built run sets."""
 
 from __future__ import annotations
 
@@ -107,7 +107,7 @@ def _claim(cid: str) -> Claim:
 
 
 def test_roll_hurts_fails_when_arch5_matches_arch3_and_11_beats_9() -> None:
-    """The situation of issue 12: the static study's roll claim does not hold."""
+    """The situation of the static study as run with the paper's GA: the roll claim does not hold."""
     base = {3: 0.80, 4: 0.60, 9: 0.55, 10: 0.05, 5: 0.80, 6: 0.55, 11: 0.85, 12: 0.30}
     r = evaluate_claim(_claim("static.roll_hurts"), _runs("static", {(a, None): v for a, v in base.items()}))
     assert r.verdict != "holds"

@@ -1,4 +1,4 @@
-"""Studies (issue 5): grid expansion, isolated failures, resuming a killed sweep, job scripts, CLI errors."""
+"""Studies: grid expansion, isolated failures, resuming a killed sweep, job scripts, CLI errors."""
 
 from __future__ import annotations
 

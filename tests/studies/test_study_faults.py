@@ -1,4 +1,4 @@
-"""Studies and reports against faults and bad input (issue 9 items 8, 9, 11, 12; issue 8 item 12).
+"""Studies and reports against faults and bad input.
 
 Full and read-only disks are real small tmpfs mounts when the test may mount one (root), and a
 writer that raises ENOSPC / EROFS at every atomic write otherwise; both kinds run in CI.

@@ -1,4 +1,4 @@
-"""Fault injection (issue 9): `mav sweep` SIGKILLed at random moments, then rerun, equals a sweep never killed.
+"""Fault injection: `mav sweep` SIGKILLed at random moments, then rerun, equals a sweep never killed.
 
 The whole process group dies (the sweep, its scheduler and its worker processes) at moments drawn
 from a seeded generator: a number of history rows written across the study (0 = during start-up

@@ -1,4 +1,4 @@
-"""`mav view` and `mav record` against faults and hostile input (issue 9): a full disk, outputs that
+"""`mav view` and `mav record` against faults and hostile input: a full disk, outputs that
 would replace their inputs, a hand-edited energy too large to record, file names that are HTML."""
 
 from __future__ import annotations

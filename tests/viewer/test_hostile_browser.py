@@ -1,5 +1,5 @@
 """A file name that is HTML, opened in the live viewer in a real browser, shows as text: no element
-from the name reaches the page (viser renders Markdown's raw HTML unsanitised; issue 9.5)."""
+from the name reaches the page (viser renders Markdown's raw HTML unsanitised)."""
 
 from __future__ import annotations
 

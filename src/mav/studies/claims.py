@@ -1,4 +1,4 @@
-"""The paper's qualitative findings (section III), checked on a study's runs (issue 12).
+"""The paper's qualitative findings (section III), checked on a study's runs.
 
 A claim compares the champions' validation success of two sides, each either a selection of
 runs (architectures, and for the evasive scenario target speeds) or a constant success rate:

@@ -1,4 +1,4 @@
-"""`mav sweep` and `mav report` (issue 5): thin typer commands over ``study`` and ``report``."""
+"""`mav sweep` and `mav report`: thin typer commands over ``sweep`` and ``report``."""
 
 from __future__ import annotations
 

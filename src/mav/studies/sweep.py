@@ -1,4 +1,4 @@
-"""Studies: grids of runs on Dask (issue 5; the paper's simulations A, B and C, section III).
+"""Studies: grids of runs on Dask (the paper's simulations A, B and C, section III).
 
 A study file (TOML) names a base experiment and one or more grids; every combination of a grid's
 architectures, seeds and listed parameter values is one run with its own run directory

@@ -1,4 +1,4 @@
-"""The viewer (issue 4): replay a saved individual with the shared kernel in recording mode, then
+"""The viewer: replay a saved individual with the shared kernel in recording mode, then
 show it in the browser (viser), as one HTML file, or as a Rerun recording.
 
 ``mav.viewer.replay`` is the plain library the three outputs share; it imports ``mav.shared`` only

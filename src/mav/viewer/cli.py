@@ -1,4 +1,4 @@
-"""`mav view` and `mav record` (issue 4): thin typer commands over ``mav.viewer``.
+"""`mav view` and `mav record`: thin typer commands over ``mav.viewer``.
 
 Both replay an individual file or a run directory by re-simulating it with the shared kernel
 (``mav.viewer.replay``); ``view`` serves it in the browser (``app``) or writes one HTML file
@@ -55,7 +55,7 @@ def _is_run_dir(folder: Path) -> bool:
 
 def check_output(out: Path, src: Source, option: str) -> None:
     """Refuse an output that is one of the replayed files, the source itself, or lies inside a run
-    directory (its own files or bests/): an export must never replace what it replays (issue 9.6)."""
+    directory (its own files or bests/): an export must never replace what it replays."""
     target = out.resolve()
     inputs = {src.path.resolve(), *(p.resolve() for p in src.choices.values())}
     if target in inputs:

@@ -180,7 +180,7 @@ def recording_bytes(replay: Replay, *, mav_scale: float = 8.0) -> bytes:
     """The whole recording as .rrd bytes, built in memory with a fresh recording id.
 
     In memory, not through Rerun's file sink: on a full disk that sink logs an error and then
-    blocks forever, ignoring Ctrl-C (issue 9.4); the bytes go through mav's own atomic writer."""
+    blocks forever, ignoring Ctrl-C; the bytes go through mav's own atomic writer."""
     ind = replay.individual
     rec = rr.RecordingStream("mav_replay", recording_id=str(uuid.uuid4()))
     mem = rec.memory_recording()
