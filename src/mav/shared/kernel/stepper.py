@@ -153,9 +153,9 @@ def begin(p, flee_dirs, n, mav_pos0, mav_azimuth0, target_pos0, target_seed, sta
 @njit(cache=True, inline="always")
 def advance(p, flee_dirs, n, actions, state, energy, flying, target, seed, status, ending, d_start, d_end,
             d_sensed, steps, obs, reward, ended):
-    """Advance episode n one step with actions (M, n_rot + 1): rotation outputs, then the end unit.
+    """Advance episode n one step with actions[n] (N, M, n_rot + 1): rotation outputs, then the end unit.
 
-    The end unit fires when actions[m, n_rot] > 0 (SPEC 2). Returns whether the episode ended.
+    The end unit fires when actions[n, m, n_rot] > 0 (SPEC 2). Returns whether the episode ended.
     """
     M = p.team_size
     n_rot = p.n_rot
@@ -170,7 +170,7 @@ def advance(p, flee_dirs, n, actions, state, energy, flying, target, seed, statu
     for m in range(M):
         if not flying[n, m]:
             continue
-        if actions[m, n_rot] > 0.0:
+        if actions[n, m, n_rot] > 0.0:
             # the single-MAV driver decides on the distance it sensed, the team driver measures it
             d = d_sensed[n, m] if single else _dist(state, n, m, target)
             d_end[n, m] = _dist(state, n, m, target)
@@ -196,9 +196,9 @@ def advance(p, flee_dirs, n, actions, state, energy, flying, target, seed, statu
             else:
                 ending[n, m] = FIRED_AWAY
             continue
-        yaw_out = actions[m, 0]
-        pitch_out = actions[m, 1] if p.pitch else 0.0
-        roll_out = actions[m, 2] if p.roll else 0.0
+        yaw_out = actions[n, m, 0]
+        pitch_out = actions[n, m, 1] if p.pitch else 0.0
+        roll_out = actions[n, m, 2] if p.roll else 0.0
         px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2 = fly_outputs(
             yaw_out, pitch_out, roll_out, p, state[n, m, 0], state[n, m, 1], state[n, m, 2], state[n, m, 3], state[n, m, 4], state[n, m, 5],
             state[n, m, 6], state[n, m, 7], state[n, m, 8], state[n, m, 9], state[n, m, 10], state[n, m, 11])
@@ -284,7 +284,7 @@ def step_envs(p, flee_dirs, actions, autoreset, pool_pos, pool_azimuth, pool_tar
                 pool_next[0] = k + 1
                 used += 1
             continue
-        if advance(p, flee_dirs, n, actions[n], state, energy, flying, target, seed, status, ending, d_start,
+        if advance(p, flee_dirs, n, actions, state, energy, flying, target, seed, status, ending, d_start,
                    d_end, d_sensed, steps, obs, reward, ended):
             done_out[n] = True
             fitness[n] = episode_fitness(p, n, ending, d_start, d_end, status)
