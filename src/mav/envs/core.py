@@ -173,23 +173,20 @@ class EpisodeBatch:
         M = scenario.team_size
         self.n, self.m = n, M
         self.n_act = p.n_rot + 1
-        self.state = np.zeros((n, M, 12))
-        self.energy = np.zeros((n, M))
-        self.flying = np.zeros((n, M), dtype=np.bool_)
-        self.target = np.zeros((n, 3))
-        self.seed = np.zeros(n, dtype=np.uint64)
+        # the stepper's packed arrays (``mav.shared.kernel.stepper``), and named views of their slots
+        self.mav = np.zeros((n, M, S.F_N))
+        self.ep = np.zeros((n, S.E_N))
         self.status = np.zeros((n, S.S_N), dtype=np.int64)
         self.status[:, S.S_DONE] = 1
-        self.ending = np.zeros((n, M), dtype=np.int8)
-        self.d_start = np.zeros((n, M))
-        self.d_end = np.zeros((n, M))
-        self.d_sensed = np.zeros((n, M))
-        self.steps = np.zeros((n, M), dtype=np.int32)
+        self.seed = np.zeros(n, dtype=np.uint64)
         self.obs = np.zeros((n, M, p.n_in))
-        self.reward = np.zeros((n, M))
-        self.ended = np.zeros((n, M), dtype=np.bool_)
-        self.fitness = np.zeros(n)
         self.done = np.zeros(n, dtype=np.bool_)
+        self.state = self.mav[:, :, S.F_POS:S.F_POS + 12]  # position, forward, up, right
+        self.target = self.ep[:, S.E_TARGET:S.E_TARGET + 3]
+        self.fitness = self.ep[:, S.E_FITNESS]
+        self.energy, self.d_start, self.d_end, self.d_sensed, self.reward, self.flying, self.ended, self.ending, \
+            self.steps = (self.mav[:, :, k] for k in (S.F_ENERGY, S.F_D_START, S.F_D_END, S.F_D_SENSED, S.F_REWARD,
+                                                      S.F_FLYING, S.F_ENDED, S.F_ENDING, S.F_STEPS))
         # start conditions waiting for the autoresets of the vector env
         self.pool = Starts(np.zeros((0, M, 3)), np.zeros((0, M)), np.zeros((0, 3)), np.zeros(0, dtype=np.uint64))
         self.pool_next = np.zeros(1, dtype=np.int64)
@@ -202,18 +199,14 @@ class EpisodeBatch:
         """Start episode ``n`` from one start condition and sense its first step."""
         S.begin(self.params, self.flee_dirs, n, np.ascontiguousarray(pos, dtype=np.float64),
                 np.ascontiguousarray(az, dtype=np.float64), np.ascontiguousarray(tgt, dtype=np.float64),
-                np.uint64(seed), self.state, self.energy, self.flying, self.target, self.seed, self.status,
-                self.ending, self.d_start, self.d_end, self.d_sensed, self.steps, self.obs, self.reward,
-                self.ended, self.fitness)
+                np.uint64(seed), self.mav, self.ep, self.status, self.seed, self.obs)
 
     def step(self, actions: np.ndarray, *, autoreset: bool = False) -> int:
         """One step of all N episodes; actions (N, M, n_rot + 1) already checked. Returns starts used."""
         pool = self.pool
         used = S.step_envs(self.params, self.flee_dirs, actions, autoreset, pool.mav_pos, pool.mav_azimuth_rad,
-                           pool.target_pos, pool.target_seed, self.pool_next, self.state, self.energy,
-                           self.flying, self.target, self.seed, self.status, self.ending, self.d_start,
-                           self.d_end, self.d_sensed, self.steps, self.obs, self.reward, self.ended,
-                           self.fitness, self.done)
+                           pool.target_pos, pool.target_seed, self.pool_next, self.mav, self.ep, self.status,
+                           self.seed, self.obs, self.done)
         return used
 
     def refill(self, rng: np.random.Generator, need: int) -> None:

@@ -111,7 +111,8 @@ class MavVectorEnv(VectorEnv):
 
     def _infos(self, *, done: np.ndarray | None) -> dict[str, np.ndarray]:
         b = self._batch
-        infos = {"ending": b.ending[:, 0].copy(), "distance": b.d_sensed[:, 0].copy(), "steps": b.steps[:, 0].copy()}
+        infos = {"ending": b.ending[:, 0].astype(np.int8), "distance": b.d_sensed[:, 0].copy(),
+                 "steps": b.steps[:, 0].astype(np.int32)}
         if done is not None and done.any():
             infos["fitness"] = np.where(done, b.fitness, 0.0)
             infos["_fitness"] = done

@@ -9,16 +9,18 @@ target's turn of the next step and every MAV's sensing. The physics is ``step``'
 the drivers inline, so an env and evolution fly the same task; tests hold an env driven by a
 champion's network equal, step for step, to ``mav evaluate``.
 
-Per-episode arrays (N episodes, M MAVs, K pooled start conditions): state (N, M, 12) position,
-forward, up, right; energy (N, M); flying (N, M); target (N, 3); seed (N,) uint64; status (N, S_N)
-int64 (the ``S_*`` slots); ending, d_start, d_end, d_sensed (N, M); steps (N, M); obs (N, M, n_in);
-reward (N, M); ended (N, M) MAVs whose part ended on this call; fitness (N,) equation 1 or 2 of the
-episode, set when it ends.
+State of N episodes of M MAVs in four arrays (few arrays: each array an inlined helper takes
+costs reference counts on every call, which halved the speed with one array per quantity):
+mav (N, M, F_N) float64, per MAV: position, forward, up, right (F_POS..F_POS + 11), then the
+``F_*`` slots (energy, distances, reward, flags, ending and steps as whole floats); ep (N, E_N)
+float64, per episode: the target's position and the fitness; status (N, S_N) int64, the ``S_*``
+slots; seed (N,) uint64, each epoch's target stream. obs (N, M, n_in) receives the sensor inputs.
 
 Rewards: at its end a single-MAV episode pays its fitness (equation 1 with one epoch). A team
 pays each MAV its share alpha/M of <alpha> when its part ends (or when the episode ends, if it is
-still flying), and the bonus of a hit to the MAV that hit: the half-success bonus on the first hit,
-the rest of the success bonus on a hit while the target is damaged; the MAVs' rewards sum to equation 2 of the epoch.
+still flying), and the change of the episode's bonus to the MAV that hit: the half-success bonus
+on the first hit, the rest of the success bonus on a hit while the target is damaged; the MAVs'
+rewards sum to equation 2 of the epoch.
 """
 
 from __future__ import annotations
@@ -51,31 +53,39 @@ from mav.shared.kernel.step import (
 # Slots of ``status`` (N, S_N).
 S_T, S_DETECTED, S_DAMAGED, S_DAMAGED_AT, S_HITS, S_OUTCOME, S_N_FLYING, S_DONE = range(8)
 S_N = 8
+# Slots of ``mav`` (N, M, F_N) after the 12 of position, forward, up, right.
+F_POS = 0
+F_ENERGY, F_D_START, F_D_END, F_D_SENSED, F_REWARD, F_FLYING, F_ENDED, F_ENDING, F_STEPS = range(12, 21)
+F_N = 21
+# Slots of ``ep`` (N, E_N): the target's position (0-2), the episode's fitness.
+E_TARGET, E_FITNESS = 0, 3
+E_N = 4
 
 
 @njit(cache=True, inline="always")
-def _dist(state, n, m, target):
-    """``step.dist`` for MAV m of episode n, without array views (each costs reference counts)."""
-    dx = state[n, m, 0] - target[n, 0]
-    dy = state[n, m, 1] - target[n, 1]
-    dz = state[n, m, 2] - target[n, 2]
+def _dist(px, py, pz, tx, ty, tz):
+    """``step.dist`` on scalars (an inlined helper taking arrays costs reference counts per call)."""
+    dx = px - tx
+    dy = py - ty
+    dz = pz - tz
     return math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
 @njit(cache=True, inline="always")
-def _sense(p, n, state, flying, target, status, obs, d_sensed, ended):
+def _sense(p, n, mav, ep, status, obs):
     """Sensor inputs (SPEC 3) of every MAV that flies or ended on this call into obs[n]."""
     M = p.team_size
     team_r = p.teammate_radius_gu
-    tx = target[n, 0]
-    ty = target[n, 1]
-    tz = target[n, 2]
+    tx = ep[n, 0]
+    ty = ep[n, 1]
+    tz = ep[n, 2]
     for m in range(M):
-        if not (flying[n, m] or ended[n, m]):
+        if mav[n, m, F_FLYING] == 0.0 and mav[n, m, F_ENDED] == 0.0:
             continue
-        x0, x1, x2, x3, d = sense_scalar(state[n, m, 0], state[n, m, 1], state[n, m, 2], state[n, m, 3], state[n, m, 4], state[n, m, 5], state[n, m, 10], state[n, m, 7],
-                                         tx, ty, tz, p.discrete, p.tan_deadband, p.target_radius_gu, p.diagonal_gu)
-        d_sensed[n, m] = d
+        x0, x1, x2, x3, d = sense_scalar(mav[n, m, 0], mav[n, m, 1], mav[n, m, 2], mav[n, m, 3], mav[n, m, 4],
+                                         mav[n, m, 5], mav[n, m, 10], mav[n, m, 7], tx, ty, tz,
+                                         p.discrete, p.tan_deadband, p.target_radius_gu, p.diagonal_gu)
+        mav[n, m, F_D_SENSED] = d
         obs[n, m, 0] = x0
         obs[n, m, 1] = x1
         obs[n, m, 2] = x2
@@ -84,10 +94,10 @@ def _sense(p, n, state, flying, target, status, obs, d_sensed, ended):
             obs[n, m, 4] = 1.0 if status[n, S_DAMAGED] != 0 else 0.0
             near = 0.0
             for q in range(M):
-                if q != m and flying[n, q]:
-                    ddx = state[n, m, 0] - state[n, q, 0]
-                    ddy = state[n, m, 1] - state[n, q, 1]
-                    ddz = state[n, m, 2] - state[n, q, 2]
+                if q != m and mav[n, q, F_FLYING] != 0.0:
+                    ddx = mav[n, m, 0] - mav[n, q, 0]
+                    ddy = mav[n, m, 1] - mav[n, q, 1]
+                    ddz = mav[n, m, 2] - mav[n, q, 2]
                     if math.sqrt(ddx * ddx + ddy * ddy + ddz * ddz) <= team_r:
                         near = 1.0
                         break
@@ -95,13 +105,13 @@ def _sense(p, n, state, flying, target, status, obs, d_sensed, ended):
 
 
 @njit(cache=True, inline="always")
-def _target_turn(p, flee_dirs, n, state, target, seed, status):
+def _target_turn(p, flee_dirs, n, mav, ep, status, seed):
     """The target's turn of step status[n, S_T], before the MAVs (SPEC 6.2 / 6.3)."""
     t = status[n, S_T]
     if p.kind == KIND_EVASIVE:
         if status[n, S_DETECTED] != 0:
-            flee(target[n], state[n], 0, flee_dirs, p)
-        if _dist(state, n, 0, target) > p.detection_radius_gu:
+            flee(ep[n], mav[n], 0, flee_dirs, p)  # ep[n, :3] is the target, mav[n, :, :3] the positions
+        if _dist(mav[n, 0, 0], mav[n, 0, 1], mav[n, 0, 2], ep[n, 0], ep[n, 1], ep[n, 2]) > p.detection_radius_gu:
             status[n, S_DETECTED] = 0
         elif status[n, S_DETECTED] == 0:
             status[n, S_DETECTED] = 1 if epoch_uniform(seed[n], t) < p.detection_probability else 0
@@ -111,48 +121,55 @@ def _target_turn(p, flee_dirs, n, state, target, seed, status):
 
 
 @njit(cache=True)
-def begin(p, flee_dirs, n, mav_pos0, mav_azimuth0, target_pos0, target_seed, state, energy, flying, target, seed,
-          status, ending, d_start, d_end, d_sensed, steps, obs, reward, ended, fitness):
+def begin(p, flee_dirs, n, mav_pos0, mav_azimuth0, target_pos0, target_seed, mav, ep, status, seed, obs):
     """Start episode n from mav_pos0 (M, 3), mav_azimuth0 (M,), target_pos0 (3,), target_seed; sense step 0."""
     M = p.team_size
+    for i in range(E_N):
+        ep[n, i] = 0.0
     for i in range(3):
-        target[n, i] = target_pos0[i]
+        ep[n, E_TARGET + i] = target_pos0[i]
     seed[n] = target_seed
     for k in range(S_N):
         status[n, k] = 0
     status[n, S_OUTCOME] = FAIL
     status[n, S_N_FLYING] = M
     for m in range(M):
+        for k in range(F_N):
+            mav[n, m, k] = 0.0
         az = mav_azimuth0[m]
         for i in range(3):
-            state[n, m, i] = mav_pos0[m, i]
-        state[n, m, 3] = math.sin(az)
-        state[n, m, 4] = 0.0
-        state[n, m, 5] = math.cos(az)
-        state[n, m, 6] = 0.0
-        state[n, m, 7] = 1.0
-        state[n, m, 8] = 0.0
-        state[n, m, 9] = -state[n, m, 5]  # right = f x up
-        state[n, m, 10] = 0.0
-        state[n, m, 11] = state[n, m, 3]
-        energy[n, m] = p.energy_steps
-        flying[n, m] = True
-        ending[n, m] = FLYING
-        d_start[n, m] = _dist(state, n, m, target)
-        d_end[n, m] = d_start[n, m]
-        steps[n, m] = 0
-        reward[n, m] = 0.0
-        ended[n, m] = False
+            mav[n, m, i] = mav_pos0[m, i]
+        mav[n, m, 3] = math.sin(az)
+        mav[n, m, 4] = 0.0
+        mav[n, m, 5] = math.cos(az)
+        mav[n, m, 6] = 0.0
+        mav[n, m, 7] = 1.0
+        mav[n, m, 8] = 0.0
+        mav[n, m, 9] = -mav[n, m, 5]  # right = f x up
+        mav[n, m, 10] = 0.0
+        mav[n, m, 11] = mav[n, m, 3]
+        mav[n, m, F_ENERGY] = p.energy_steps
+        mav[n, m, F_FLYING] = 1.0
+        mav[n, m, F_ENDING] = FLYING
+        mav[n, m, F_D_START] = _dist(mav[n, m, 0], mav[n, m, 1], mav[n, m, 2], ep[n, 0], ep[n, 1], ep[n, 2])
+        mav[n, m, F_D_END] = mav[n, m, F_D_START]
         for i in range(obs.shape[2]):
             obs[n, m, i] = 0.0
-    fitness[n] = 0.0
-    _target_turn(p, flee_dirs, n, state, target, seed, status)
-    _sense(p, n, state, flying, target, status, obs, d_sensed, ended)
+    _target_turn(p, flee_dirs, n, mav, ep, status, seed)
+    _sense(p, n, mav, ep, status, obs)
 
 
 @njit(cache=True, inline="always")
-def advance(p, flee_dirs, n, actions, state, energy, flying, target, seed, status, ending, d_start, d_end,
-            d_sensed, steps, obs, reward, ended):
+def _end_part(mav, n, m, status, ending):
+    """MAV m of episode n stops flying with ``ending``."""
+    mav[n, m, F_FLYING] = 0.0
+    mav[n, m, F_ENDED] = 1.0
+    mav[n, m, F_ENDING] = ending
+    status[n, S_N_FLYING] -= 1
+
+
+@njit(cache=True, inline="always")
+def advance(p, flee_dirs, n, actions, mav, ep, status, seed, obs):
     """Advance episode n one step with actions[n] (N, M, n_rot + 1): rotation outputs, then the end unit.
 
     The end unit fires when actions[n, m, n_rot] > 0 (SPEC 2). Returns whether the episode ended.
@@ -164,96 +181,91 @@ def advance(p, flee_dirs, n, actions, state, energy, flying, target, seed, statu
     t = status[n, S_T]
     half_b = p.half_success_bonus
     for m in range(M):
-        reward[n, m] = 0.0
-        ended[n, m] = False
+        mav[n, m, F_REWARD] = 0.0
+        mav[n, m, F_ENDED] = 0.0
     # --- the end unit, in MAV order; then rotate, move, energy, checks (SPEC 2, 5) ---
     for m in range(M):
-        if not flying[n, m]:
+        if mav[n, m, F_FLYING] == 0.0:
             continue
         if actions[n, m, n_rot] > 0.0:
             # the single-MAV driver decides on the distance it sensed, the team driver measures it
-            d = d_sensed[n, m] if single else _dist(state, n, m, target)
-            d_end[n, m] = _dist(state, n, m, target)
-            flying[n, m] = False
-            ended[n, m] = True
-            status[n, S_N_FLYING] -= 1
-            steps[n, m] = t
+            d = mav[n, m, F_D_SENSED] if single else _dist(mav[n, m, 0], mav[n, m, 1], mav[n, m, 2], ep[n, 0], ep[n, 1], ep[n, 2])
+            mav[n, m, F_D_END] = _dist(mav[n, m, 0], mav[n, m, 1], mav[n, m, 2], ep[n, 0], ep[n, 1], ep[n, 2])
+            mav[n, m, F_STEPS] = t
             if d <= radius:
-                ending[n, m] = HIT
+                _end_part(mav, n, m, status, HIT)
                 if single:
                     status[n, S_OUTCOME] = SUCCESS
                 else:
                     status[n, S_HITS] += 1
                     if status[n, S_DAMAGED] != 0:
                         status[n, S_OUTCOME] = SUCCESS
-                        reward[n, m] += p.success_bonus - half_b
+                        mav[n, m, F_REWARD] += p.success_bonus - half_b
                     else:
                         status[n, S_DAMAGED] = 1
                         status[n, S_DAMAGED_AT] = t
                         if status[n, S_OUTCOME] == FAIL:  # a hit after the damage wore off pays nothing more
-                            reward[n, m] += half_b
+                            mav[n, m, F_REWARD] += half_b
                         status[n, S_OUTCOME] = HALF_SUCCESS
             else:
-                ending[n, m] = FIRED_AWAY
+                _end_part(mav, n, m, status, FIRED_AWAY)
             continue
         yaw_out = actions[n, m, 0]
         pitch_out = actions[n, m, 1] if p.pitch else 0.0
         roll_out = actions[n, m, 2] if p.roll else 0.0
         px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2 = fly_outputs(
-            yaw_out, pitch_out, roll_out, p, state[n, m, 0], state[n, m, 1], state[n, m, 2], state[n, m, 3], state[n, m, 4], state[n, m, 5],
-            state[n, m, 6], state[n, m, 7], state[n, m, 8], state[n, m, 9], state[n, m, 10], state[n, m, 11])
-        state[n, m, 0] = px
-        state[n, m, 1] = py
-        state[n, m, 2] = pz
-        state[n, m, 3] = f0
-        state[n, m, 4] = f1
-        state[n, m, 5] = f2
-        state[n, m, 6] = u0
-        state[n, m, 7] = u1
-        state[n, m, 8] = u2
-        state[n, m, 9] = r0
-        state[n, m, 10] = r1
-        state[n, m, 11] = r2
-        energy[n, m] -= 1
-        steps[n, m] = t + 1
+            yaw_out, pitch_out, roll_out, p, mav[n, m, 0], mav[n, m, 1], mav[n, m, 2], mav[n, m, 3], mav[n, m, 4],
+            mav[n, m, 5], mav[n, m, 6], mav[n, m, 7], mav[n, m, 8], mav[n, m, 9], mav[n, m, 10], mav[n, m, 11])
+        mav[n, m, 0] = px
+        mav[n, m, 1] = py
+        mav[n, m, 2] = pz
+        mav[n, m, 3] = f0
+        mav[n, m, 4] = f1
+        mav[n, m, 5] = f2
+        mav[n, m, 6] = u0
+        mav[n, m, 7] = u1
+        mav[n, m, 8] = u2
+        mav[n, m, 9] = r0
+        mav[n, m, 10] = r1
+        mav[n, m, 11] = r2
+        mav[n, m, F_ENERGY] -= 1.0
+        mav[n, m, F_STEPS] = t + 1
         if outside_box(px, py, pz, p):
-            ending[n, m] = LEFT_BOX
-        elif energy[n, m] <= 0:
-            ending[n, m] = OUT_OF_ENERGY
+            _end_part(mav, n, m, status, LEFT_BOX)
+        elif mav[n, m, F_ENERGY] <= 0.0:
+            _end_part(mav, n, m, status, OUT_OF_ENERGY)
         else:
             continue
-        flying[n, m] = False
-        ended[n, m] = True
-        status[n, S_N_FLYING] -= 1
-        d_end[n, m] = _dist(state, n, m, target)
+        mav[n, m, F_D_END] = _dist(mav[n, m, 0], mav[n, m, 1], mav[n, m, 2], ep[n, 0], ep[n, 1], ep[n, 2])
     t += 1
     status[n, S_T] = t
     done = not (t < p.energy_steps and status[n, S_N_FLYING] > 0 and status[n, S_OUTCOME] != SUCCESS)
     if done:
         status[n, S_DONE] = 1
         for m in range(M):
-            if flying[n, m]:  # still flying when a team epoch ended: its current distance counts (SPEC 6.3)
-                d_end[n, m] = _dist(state, n, m, target)
-                ended[n, m] = True
+            if mav[n, m, F_FLYING] != 0.0:  # still flying when a team epoch ended: its distance counts (SPEC 6.3)
+                mav[n, m, F_D_END] = _dist(mav[n, m, 0], mav[n, m, 1], mav[n, m, 2], ep[n, 0], ep[n, 1], ep[n, 2])
+                mav[n, m, F_ENDED] = 1.0
     else:
-        _target_turn(p, flee_dirs, n, state, target, seed, status)
+        _target_turn(p, flee_dirs, n, mav, ep, status, seed)
     # each MAV's share of <alpha> when its part ends (SPEC 6.3; alpha = 0 after leaving the box or energy)
     for m in range(M):
-        if ended[n, m] and ending[n, m] != LEFT_BOX and ending[n, m] != OUT_OF_ENERGY:
-            reward[n, m] += (d_start[n, m] - d_end[n, m]) / M
-    _sense(p, n, state, flying, target, status, obs, d_sensed, ended)
+        en = mav[n, m, F_ENDING]
+        if mav[n, m, F_ENDED] != 0.0 and en != LEFT_BOX and en != OUT_OF_ENERGY:
+            mav[n, m, F_REWARD] += (mav[n, m, F_D_START] - mav[n, m, F_D_END]) / M
+    _sense(p, n, mav, ep, status, obs)
     return done
 
 
 @njit(cache=True, inline="always")
-def episode_fitness(p, n, ending, d_start, d_end, status):
+def episode_fitness(p, n, mav, status):
     """Equation 1 or 2 of episode n as one epoch, computed as ``batch.score`` computes it."""
     M = p.team_size
     acc = 0.0
     for m in range(M):
-        en = ending[n, m]
+        en = mav[n, m, F_ENDING]
         if en != LEFT_BOX and en != OUT_OF_ENERGY:
-            acc += d_start[n, m] - d_end[n, m]
+            acc += mav[n, m, F_D_START] - mav[n, m, F_D_END]
     succ = 1 if status[n, S_OUTCOME] == SUCCESS else 0
     half = 1 if status[n, S_OUTCOME] == HALF_SUCCESS else 0
     return acc / (1 * M) + p.success_bonus * succ + p.half_success_bonus * half
@@ -261,15 +273,14 @@ def episode_fitness(p, n, ending, d_start, d_end, status):
 
 @njit(cache=True)
 def step_envs(p, flee_dirs, actions, autoreset, pool_pos, pool_azimuth, pool_target, pool_seed, pool_next,
-              state, energy, flying, target, seed, status, ending, d_start, d_end, d_sensed, steps, obs, reward,
-              ended, fitness, done_out):
+              mav, ep, status, seed, obs, done_out):
     """Advance N episodes one step: actions (N, M, n_rot + 1); returns how many pooled starts it used.
 
     With ``autoreset``, an episode that ended on the previous call starts again from the next
     pooled start (pool_pos (K, M, 3), pool_azimuth (K, M), pool_target (K, 3), pool_seed (K,),
     the next one at pool_next[0]) and ignores its action (Gymnasium's next-step autoreset).
     done_out (N,) says which episodes ended on this call; for them the single-MAV reward is the
-    episode's fitness, also in fitness (N,).
+    episode's fitness, also in ep[:, E_FITNESS].
     """
     N = actions.shape[0]
     used = 0
@@ -278,18 +289,16 @@ def step_envs(p, flee_dirs, actions, autoreset, pool_pos, pool_azimuth, pool_tar
         if status[n, S_DONE] != 0:
             if autoreset:
                 k = pool_next[0]
-                begin(p, flee_dirs, n, pool_pos[k], pool_azimuth[k], pool_target[k], pool_seed[k], state, energy,
-                      flying, target, seed, status, ending, d_start, d_end, d_sensed, steps, obs, reward, ended,
-                      fitness)
+                begin(p, flee_dirs, n, pool_pos[k], pool_azimuth[k], pool_target[k], pool_seed[k], mav, ep,
+                      status, seed, obs)
                 pool_next[0] = k + 1
                 used += 1
             continue
-        if advance(p, flee_dirs, n, actions, state, energy, flying, target, seed, status, ending, d_start,
-                   d_end, d_sensed, steps, obs, reward, ended):
+        if advance(p, flee_dirs, n, actions, mav, ep, status, seed, obs):
             done_out[n] = True
-            fitness[n] = episode_fitness(p, n, ending, d_start, d_end, status)
+            ep[n, E_FITNESS] = episode_fitness(p, n, mav, status)
             if p.kind != KIND_TEAM:
-                reward[n, 0] = fitness[n]
+                mav[n, 0, F_REWARD] = ep[n, E_FITNESS]
     return used
 
 
