@@ -23,6 +23,7 @@ from mav.shared.errors import MavError
 from mav.shared.evaluate import Evaluation
 from mav.shared.evaluate import evaluate_individual as evaluate
 from mav.shared.individual import Individual, load_individual, save_individual
+from mav.shared.scenarios import SCENARIOS, EvasiveScenario, StaticScenario, TeamScenario
 from mav.shared.version import __version__
 
 if TYPE_CHECKING:
@@ -56,6 +57,7 @@ def evolve(experiment: Experiment, out: str | os.PathLike[str] | None = None, *,
 
 
 __all__ = [
-    "CMAES", "GA", "Architecture", "Evaluation", "Experiment", "Individual", "MavError", "OpenAIES", "Scenario", "Task", "World",
+    "CMAES", "GA", "SCENARIOS", "Architecture", "Evaluation", "EvasiveScenario", "Experiment", "Individual", "MavError",
+    "OpenAIES", "Scenario", "StaticScenario", "Task", "TeamScenario", "World",
     "__version__", "evaluate", "evolve", "load_individual", "save_individual",
 ]

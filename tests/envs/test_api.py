@@ -82,13 +82,11 @@ def test_scenario_fields_are_env_options():
 
 
 def test_every_scenario_field_is_an_option():
-    """Each scenario field, given by name with its current value, is accepted and kept."""
-    from mav.envs.core import SCENARIO_FIELDS
-
+    """Each field of the env's scenario kind, given by name with its current value, is accepted and kept."""
     for kind, make in (("evasive", lambda **kw: gymnasium.make("mav/Evasive-v0", **kw).unwrapped),
                        ("team", lambda **kw: E.MavTeamEnv(**kw))):
         base = make().scenario
-        for name in SCENARIO_FIELDS:
+        for name in (f for f in type(base).model_fields if f != "kind"):
             value = getattr(base, name)
             assert getattr(make(**{name: value}).scenario, name) == value, (kind, name)
 

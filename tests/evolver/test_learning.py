@@ -11,7 +11,8 @@ ARCH1 = Architecture.from_number(1)
 
 
 def _run(tmp_path, kind, generations, seed=0):
-    exp = Experiment(scenario=Scenario(kind=kind, target_speed_fraction=0.2), architecture=ARCH1,
+    speed = {"target_speed_fraction": 0.2} if kind == "evasive" else {}
+    exp = Experiment(scenario=Scenario(kind=kind, **speed), architecture=ARCH1,
                      generations=generations, seed=seed, validation_epochs=100, validate_every=20)
     res = evolve(exp, tmp_path / kind)
     rows = list(csv.DictReader((tmp_path / kind / "history.csv").open()))

@@ -21,9 +21,9 @@ def _load_toml(tmp_path, text):
 
 @pytest.mark.parametrize("line", [
     "[scenario]\nyaw_roll_coupling = nan", "[scenario]\nyaw_roll_coupling = inf",
-    "[scenario]\nsuccess_bonus = nan", "[scenario]\nhalf_success_bonus = -inf",
+    "[scenario]\nsuccess_bonus = nan", "[scenario]\nkind = 'team'\nhalf_success_bonus = -inf",
     "[scenario]\nkind = 'evasive'\ntarget_speed_fraction = inf", "[scenario.world]\nsize_x_gu = inf",
-    "[scenario]\ndetection_radius_gu = inf", "[ga]\nmutation_range = inf", "[ga]\ninit_range = nan",
+    "[scenario]\nkind = 'evasive'\ndetection_radius_gu = inf", "[ga]\nmutation_range = inf", "[ga]\ninit_range = nan",
     "checkpoint_every_seconds = nan", "[scenario]\nspeed_gu_per_step = inf",
 ])
 def test_non_finite_numbers_are_one_line_errors_where_they_make_no_sense(tmp_path, line):

@@ -32,7 +32,7 @@ def _cases():
     """(name, genomes, scenario, architecture, starts): short epochs of every scenario and driver."""
     out = []
     for kind, n in (("static", 5), ("static", 23), ("evasive", 6), ("evasive", 14), ("team", 1), ("team", 11)):
-        sc = Scenario(kind=kind, energy_steps=150, target_speed_fraction=0.5)
+        sc = Scenario(kind=kind, energy_steps=150, **({"target_speed_fraction": 0.5} if kind == "evasive" else {}))
         arch = Architecture.from_number(n)
         rng = np.random.default_rng(n)
         g = rng.uniform(-3, 3, (3, genome_length(arch, sc.n_inputs)))

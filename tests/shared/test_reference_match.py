@@ -49,5 +49,5 @@ def test_kernel_matches_reference_on_random_genomes(n):
 @pytest.mark.parametrize("n", [1, 3, 5])
 def test_kernel_matches_reference_on_pursuit(kind, n):
     arch = Architecture.from_number(n)
-    sc = Scenario(kind=kind, target_speed_fraction=0.5)
+    sc = Scenario(kind=kind, **({"target_speed_fraction": 0.5} if kind == "evasive" else {}))
     _compare(sc, arch, pursuit_genome(arch)[None, :])

@@ -184,7 +184,7 @@ def test_a_sweep_that_fills_the_disk_fails_in_one_line_and_its_manifest_never_sa
     lines without a traceback, study.json says no run is running; with room again, the rerun finishes."""
     toml = tmp_path / "full.toml"
     toml.write_text(FULL)
-    with tmpfs(tmp_path / "fs", "256k") as fs:
+    with tmpfs(tmp_path / "fs", "128k") as fs:  # the four runs need about 160k
         out = fs / "out"
         cmd = [sys.executable, "-m", "mav.cli", "sweep", str(toml), "--out", str(out), "--workers", "1", "--quiet"]
         r = subprocess.run(cmd, capture_output=True, text=True, timeout=180)

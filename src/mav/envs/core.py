@@ -15,12 +15,13 @@ import numpy as np
 from pydantic import ValidationError
 
 from mav.shared import kernel as K
+from mav.shared.config import SCENARIO_FIELDS as ALL_SCENARIO_FIELDS
 from mav.shared.config import Architecture, Scenario
 from mav.shared.errors import MavError, one_line
 from mav.shared.kernel import stepper as S
 from mav.shared.simulate import Starts, flee_directions, sample_starts
 
-SCENARIO_FIELDS: tuple[str, ...] = tuple(f for f in Scenario.model_fields if f != "kind")
+SCENARIO_FIELDS: tuple[str, ...] = tuple(f for f in ALL_SCENARIO_FIELDS if f != "kind")
 START_OPTIONS = ("starts", "epoch", "mav_pos", "mav_azimuth_rad", "target_pos", "target_seed")
 OUTCOME_NAMES = ("fail", "half_success", "success")
 
@@ -72,7 +73,7 @@ def observation_names(scenario: Scenario, arch: Architecture) -> tuple[str, ...]
         names = ("psi_sign", "theta_sign", "phi_sign", "target_in_radius")
     else:
         names = ("psi_over_pi", "theta_over_pi", "phi_over_pi", "distance_over_diagonal")
-    return names + (("damaged", "teammate_near") if scenario.kind == "team" else ())
+    return names + scenario.spec.extra_inputs
 
 
 def action_names(arch: Architecture) -> tuple[str, ...]:

@@ -19,18 +19,20 @@ import numpy as np
 
 from mav.evolver.run import evolve
 from mav.shared import seeding
-from mav.shared.config import GA, Experiment
+from mav.shared.config import GA, SCENARIO_KINDS, SCENARIOS, Experiment
+from mav.shared.errors import MavError
 from mav.shared.individual import Individual, parse_individual
 from mav.shared.simulate import sample_starts, simulate
 
 # Evolved controllers shipped for benchmarking (evolved by mav itself; see saved_individuals/README.md).
-EVOLVED = {"static": "evolved_static_arch5.json", "evasive": "evolved_evasive_arch5.json",
-           "team": "evolved_team_arch1.json"}
+EVOLVED = {kind: spec.champion_file for kind, spec in SCENARIOS.items() if spec.champion_file}
 
 
 def packaged_individual(kind: str) -> Individual:
     """The evolved controller shipped for the ``kind`` scenario."""
-    name = EVOLVED[kind]
+    name = EVOLVED.get(kind)
+    if name is None:
+        raise MavError(f"no evolved controller is packaged for the {kind} scenario (its ScenarioSpec.champion_file)")
     text = resources.files("mav.shared").joinpath("data", name).read_text()
     return parse_individual(text, f"mav/shared/data/{name}")
 
@@ -64,7 +66,7 @@ def run_bench(*, generations: int = 200, scenarios: list[str] | None = None,
               log: Callable[[str], None] | None = None) -> dict:
     """Measure every case at 1 thread and at all cores; returns a JSON-ready report."""
     say = log or (lambda _s: None)
-    scenarios = scenarios or ["static", "evasive", "team"]
+    scenarios = scenarios or list(EVOLVED)  # every kind that ships an evolved controller
     all_threads = numba.config.NUMBA_NUM_THREADS
     thread_counts = sorted({1, all_threads})
     report: dict = {"threads": thread_counts, "generations": generations, "cases": {}}
@@ -160,7 +162,7 @@ def _relative_costs(report: dict, say: Callable[[str], None]) -> dict:
         base = cases.get(f"static/{label}")
         if base is None:
             continue
-        for kind in ("evasive", "team"):
+        for kind in SCENARIO_KINDS[1:]:
             other = cases.get(f"{kind}/{label}")
             if other is not None:
                 ratio = base["agent_steps_per_s"]["1"] / other["agent_steps_per_s"]["1"]

@@ -10,15 +10,14 @@ from typing import Any
 from pydantic import ValidationError
 
 from mav.shared.config import (
-    _SCENARIO_DEFAULTS,
     CMAES,
     GA,
     Architecture,
     Experiment,
     OpenAIES,
-    Scenario,
 )
 from mav.shared.errors import MavError, loc_part, read_user_file
+from mav.shared.scenarios import SCENARIOS, error_loc, foreign_fields, upgrade_scenario_v1
 
 OPTIMIZER_FIELDS: dict[str, list[str]] = {c().name: list(c.model_fields) for c in (GA, CMAES, OpenAIES)}
 """Optimiser name -> the fields of its settings."""
@@ -27,7 +26,7 @@ OPTIMIZER_FIELDS: dict[str, list[str]] = {c().name: list(c.model_fields) for c i
 def validation_message(err: ValidationError) -> str:
     """The first problem of a pydantic error, as one line."""
     e = err.errors()[0]
-    where = ".".join(loc_part(p) for p in e["loc"])
+    where = ".".join(loc_part(p) for p in error_loc(e["loc"]))
     msg = " ".join(e["msg"].removeprefix("Value error, ").split())
     return f"{where}: {msg}" if where else msg
 
@@ -46,33 +45,30 @@ def read_config_file(path: Path) -> dict[str, Any]:
     return data
 
 
-# Scenario fields that mean something in one scenario only (SPEC 6.2, 6.3).
-SCENARIO_ONLY: dict[str, str] = {
-    "target_speed_fraction": "evasive", "detection_radius_gu": "evasive", "detection_probability": "evasive",
-    "damage_duration_steps": "team", "teammate_radius_gu": "team", "half_success_bonus": "team",
-}
+def _only(owners: tuple[str, ...]) -> str:
+    return " or ".join(owners)
 
 
-def check_scenario_fields(exp: Experiment, given: dict[str, str] | None = None) -> None:
-    """A one-line error for a field (or an option in ``given``: field -> flag) that the scenario ignores.
+def check_scenario_fields(data: dict[str, Any], given: dict[str, str] | None = None) -> None:
+    """A one-line error for a scenario field (or an option in ``given``: field -> flag) of another kind.
 
-    An option given on the command line is an error whatever its value; a field of a file only when
-    it differs from its default (a resolved configuration states every field).
+    ``data`` is the experiment's fields before validation; the kinds' own fields are in the registry
+    (``mav.shared.scenarios``).
     """
-    kind = exp.scenario.kind
-    for field, flag in (given or {}).items():
-        only = SCENARIO_ONLY.get(field)
-        if only is not None and only != kind:
-            raise MavError(f"{flag} applies only to the {only} scenario (this run is {kind}: add --scenario {only})")
-    defaults = Scenario(kind=kind)
-    for field, only in SCENARIO_ONLY.items():
-        if only != kind and getattr(exp.scenario, field) != getattr(defaults, field):
-            raise MavError(f"scenario.{field} applies only to the {only} scenario (this run is {kind})")
-    for i, stage in enumerate(exp.stages):
-        for field in stage.scenario:
-            only = SCENARIO_ONLY.get(field)
-            if only is not None and only != kind:
-                raise MavError(f"stages.{i}.scenario.{field} applies only to the {only} scenario (this run is {kind})")
+    sc = data.get("scenario", {})
+    kind = sc.get("kind", "static") if isinstance(sc, dict) else getattr(sc, "kind", "static")
+    if not isinstance(kind, str) or kind not in SCENARIOS:
+        return  # validation names the kind
+    for field, owners in foreign_fields(kind, list(given or {})):
+        raise MavError(f"{(given or {})[field]} applies only to the {_only(owners)} scenario "
+                       f"(this run is {kind}: add --scenario {owners[0]})")
+    for field, owners in foreign_fields(kind, list(sc) if isinstance(sc, dict) else []):
+        raise MavError(f"scenario.{field} applies only to the {_only(owners)} scenario (this run is {kind})")
+    for i, stage in enumerate(data.get("stages") or []):
+        over = stage.get("scenario", {}) if isinstance(stage, dict) else {}
+        for field, owners in foreign_fields(kind, list(over) if isinstance(over, dict) else []):
+            raise MavError(f"stages.{i}.scenario.{field} applies only to the {_only(owners)} scenario "
+                           f"(this run is {kind})")
 
 
 def build_experiment(base: dict[str, Any] | None = None, *, arch: int | None = None,
@@ -86,6 +82,8 @@ def build_experiment(base: dict[str, Any] | None = None, *, arch: int | None = N
     option does not apply to the scenario.
     """
     data: dict[str, Any] = dict(base or {})
+    if isinstance(data.get("scenario"), dict):  # a format-1 block (an old config.json) states every kind's fields
+        data["scenario"] = upgrade_scenario_v1(data["scenario"])
     if isinstance(data.get("optimizer"), str):
         data["optimizer"] = {"name": data["optimizer"]}
     if "stages" in data and not (isinstance(data["stages"], list)
@@ -127,13 +125,13 @@ def build_experiment(base: dict[str, Any] | None = None, *, arch: int | None = N
             old_kind = old.get("kind", "static")
             if key == "scenario" and "kind" in over and over["kind"] != old_kind and isinstance(old_kind, str):
                 # values that were only the old kind's defaults give way to the new kind's
-                was = _SCENARIO_DEFAULTS.get(old_kind, {})
-                old = {k: v for k, v in old.items() if not (k in was and was[k] == v)}
+                was = SCENARIOS[old_kind].config.model_fields if old_kind in SCENARIOS else {}
+                old = {k: v for k, v in old.items() if not (k in was and k != "kind" and was[k].default == v)}
             data[key] = {**old, **over}
     data.update({k: v for k, v in top.items() if v is not None})
+    check_scenario_fields(data, given)
     try:
         exp = Experiment.model_validate(data, strict=True)
     except ValidationError as e:
         raise MavError(validation_message(e)) from None
-    check_scenario_fields(exp, given)
     return exp

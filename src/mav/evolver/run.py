@@ -61,6 +61,7 @@ from mav.shared.errors import MavError
 from mav.shared.evaluate import GenerationStarts, summarise, validation_starts
 from mav.shared.files import atomic_write_text, file_mode, make_dirs, write_error
 from mav.shared.individual import Individual, load_individual, make_individual, save_individual
+from mav.shared.scenarios import error_loc, scenario_v1, upgrade_scenario_v1
 from mav.shared.simulate import Starts, simulate
 
 CONFIG, HISTORY, CHAMPION, CHECKPOINT, BESTS = "config.json", "history.csv", "champion.json", "checkpoint.json", "bests"
@@ -335,13 +336,36 @@ def load_run_config(run_dir: Path | str) -> Experiment:
         raise MavError(f"{run_dir} is not a run directory (no {CONFIG})")
     text = _read_own(path, "the run's configuration")
     try:
-        return Experiment.model_validate_json(text)
+        return Experiment.model_validate_json(_upgraded_config_text(text))
     except ValidationError as e:
         first = e.errors()[0]
-        where = ".".join(str(p) for p in first["loc"]) or "document"
+        where = ".".join(str(p) for p in error_loc(first["loc"])) or "document"
         raise MavError(f"{path}: invalid configuration ({where}: {first['msg']})") from None
     except ValueError as e:
         raise MavError(f"{path}: invalid configuration ({str(e).splitlines()[0]})") from None
+
+
+def _upgraded_config_text(text: str) -> str:
+    """config.json's text, its scenario block upgraded when a run begun before per-kind scenarios wrote it."""
+    try:
+        doc = json.loads(text)
+    except (ValueError, RecursionError):
+        return text  # validation names the problem
+    if not (isinstance(doc, dict) and isinstance(doc.get("scenario"), dict)):
+        return text
+    up = upgrade_scenario_v1(doc["scenario"])
+    return text if up == doc["scenario"] else json.dumps({**doc, "scenario": up})
+
+
+def _config_digests(doc: dict) -> set[str]:
+    """The digests a checkpoint may hold for config.json ``doc``: of the file as it is, and with its
+    scenario block in the other format (format 1 stated every kind's fields: a run begun before
+    per-kind scenarios, whose config.json a resume rewrites)."""
+    out = {config_digest(doc)}
+    if isinstance(doc.get("scenario"), dict):
+        block = upgrade_scenario_v1(doc["scenario"])
+        out |= {config_digest({**doc, "scenario": b}) for b in (block, scenario_v1(block))}
+    return out
 
 
 def config_digest(config: Experiment | dict) -> str:
@@ -450,7 +474,7 @@ def _read_checkpoint(run_dir: Path, exp: Experiment, stored: Experiment) -> _Res
         raise MavError(f"{path}: damaged ({rows} history rows for generation {g})")
     wall_s, kernel_s = _number(doc, "wall_s", path), _number(doc, "kernel_s", path)
     agent_steps = int(_number(doc, "agent_steps", path, integer=True))
-    if version >= 2 and doc.get("config_sha256") != config_digest(_config_doc(run_dir)):
+    if version >= 2 and doc.get("config_sha256") not in _config_digests(_config_doc(run_dir)):
         raise MavError(f"{run_dir / CONFIG} was changed after the checkpoint was written "
                        f"(only --generations may change when resuming)")
     state = _optimizer_state(doc, version, g, path, exp)

@@ -1,8 +1,8 @@
 """Experiment configuration: frozen pydantic models, one field per default of SPEC 1-8.
 
-Every number the spec calls a "default" is a field here. Scenario-dependent defaults (SPEC 6.3:
-scenario C flies slower, longer and turns wider) are filled in by a validator when the field is not
-given, so a resolved configuration always states every value explicitly.
+Every number the spec calls a "default" is a field here. The scenario is one class per kind
+(``mav.shared.scenarios``: the team flies slower, longer and turns wider by its own defaults), so a
+resolved configuration always states every value of its kind explicitly.
 
 Every number is finite (``inf`` and ``nan`` are errors) except ``checkpoint_every_seconds``, whose
 "never" is written as the string ``"never"`` (``inf`` is read as "never" too). A ``null`` is never
@@ -17,8 +17,6 @@ import math
 from typing import Annotated, Any, Literal
 
 from pydantic import (
-    BaseModel,
-    ConfigDict,
     Field,
     field_serializer,
     field_validator,
@@ -26,23 +24,25 @@ from pydantic import (
     model_validator,
 )
 
-ScenarioKind = Literal["static", "evasive", "team"]
-SCENARIO_KINDS: tuple[str, ...] = ("static", "evasive", "team")
+from mav.shared.scenarios import (  # noqa: F401  (re-exported: the scenarios' home is mav.shared.scenarios)
+    SCENARIO_FIELDS,
+    SCENARIO_KINDS,
+    SCENARIOS,
+    EvasiveScenario,
+    Scenario,
+    ScenarioConfig,
+    StaticScenario,
+    TeamScenario,
+)
+from mav.shared.scenarios.base import MAX_ENERGY_STEPS, MAX_SIZE_GU, Frozen, World  # noqa: F401
+
+ScenarioKind = Literal[SCENARIO_KINDS]  # type: ignore[valid-type]
+"""A scenario kind of the registry, as a field type."""
 MemoryKind = Literal["none", "jordan", "elman"]
 InputEncoding = Literal["discrete", "continuous"]
 
 
-class Frozen(BaseModel):
-    """Base: immutable, no unknown fields (a typo in a config file is an error)."""
-
-    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
-
-
 # Upper bounds: far above any use, low enough that a typo cannot ask for terabytes or years.
-MAX_SIZE_GU = 1e6
-"""Largest world extent, radius or margin, in GU."""
-MAX_ENERGY_STEPS = 1_000_000
-"""Longest episode (steps); the paper's longest is 15,000."""
 MAX_AGENT_STEPS_PER_GENERATION = 2_000_000_000
 """population x epochs x team size x energy: about 10 minutes of kernel time per generation."""
 MAX_POPULATION = 100_000
@@ -52,109 +52,6 @@ MAX_GENERATIONS = 10_000_000
 MAX_SEED = 2**63 - 1
 MAX_GENE = 1e6
 """Largest ``init_range`` and ``mutation_range``."""
-
-
-class World(Frozen):
-    """The flight box (SPEC 1). Y is up."""
-
-    size_x_gu: float = Field(1000.0, gt=0, le=MAX_SIZE_GU)
-    """Extent of the box along X, from 0."""
-    size_y_gu: float = Field(600.0, gt=0, le=MAX_SIZE_GU)
-    """Extent of the box along Y (altitude), from 0."""
-    size_z_gu: float = Field(1500.0, gt=0, le=MAX_SIZE_GU)
-    """Extent of the box along Z, from 0."""
-
-    @property
-    def diagonal_gu(self) -> float:
-        """Length of the box diagonal: the scale of the continuous distance input (SPEC 3)."""
-        return math.sqrt(self.size_x_gu**2 + self.size_y_gu**2 + self.size_z_gu**2)
-
-
-# SPEC 2 and 6.3: defaults that depend on the scenario kind.
-_SCENARIO_DEFAULTS: dict[str, dict[str, Any]] = {
-    "static": {"speed_gu_per_step": 2.0, "energy_steps": 5000, "max_rotation_deg": 1.0, "team_size": 1},
-    "evasive": {"speed_gu_per_step": 2.0, "energy_steps": 5000, "max_rotation_deg": 1.0, "team_size": 1},
-    "team": {"speed_gu_per_step": 1.0, "energy_steps": 15000, "max_rotation_deg": 3.0, "team_size": 4},
-}
-
-
-class Scenario(Frozen):
-    """Task, aircraft and sensing parameters (SPEC 2, 3, 5, 6).
-
-    Fields left out take the defaults of the chosen ``kind`` (SPEC 6.3 changes speed, energy,
-    rotation limit and team size for the team scenario).
-    """
-
-    kind: ScenarioKind = "static"
-    """static (SPEC 6.1), evasive (SPEC 6.2) or team (SPEC 6.3)."""
-    world: World = World()
-    """The flight box."""
-    target_radius_gu: float = Field(15.0, gt=0, le=MAX_SIZE_GU)
-    """Radius of the target sphere; firing within it is a hit (SPEC 1, 5)."""
-    speed_gu_per_step: float = Field(None, gt=0, le=MAX_SIZE_GU)  # type: ignore[assignment]
-    """MAV speed; default 2 (team: 1) GU per step (SPEC 2)."""
-    energy_steps: int = Field(None, gt=0, le=MAX_ENERGY_STEPS)  # type: ignore[assignment]
-    """Starting energy, one unit spent per step; default 5,000 (team: 15,000) (SPEC 2)."""
-    max_rotation_deg: float = Field(None, gt=0, le=180)  # type: ignore[assignment]
-    """Largest yaw, pitch or roll per step; default 1 (team: 3) degrees (SPEC 2, 6.3)."""
-    yaw_roll_coupling: float = Field(1.0, ge=-100, le=100)
-    """Automatic roll added per degree of yaw, for architectures with roll (SPEC 2)."""
-    deadband_deg: float = Field(1.0, ge=0, lt=90)
-    """Discrete angle inputs are 0 within this dead band (SPEC 3)."""
-    start_margin_gu: float = Field(100.0, ge=0, le=MAX_SIZE_GU)
-    """MAV start positions keep this distance from every face of the box (SPEC 5)."""
-    target_margin_gu: float = Field(50.0, ge=0, le=MAX_SIZE_GU)
-    """Target centres keep target radius + this from every face (SPEC 5)."""
-    min_start_distance_gu: float = Field(100.0, ge=0, le=MAX_SIZE_GU)
-    """A start closer than this to the target is redrawn (SPEC 5)."""
-    target_speed_fraction: float = Field(0.2, ge=0, le=100)
-    """Evasive target speed as a fraction of the MAV speed (SPEC 6.2)."""
-    detection_radius_gu: float = Field(35.0, ge=0, le=MAX_SIZE_GU)
-    """The evasive target can detect a MAV within this distance (SPEC 6.2)."""
-    detection_probability: float = Field(0.5, ge=0, le=1)
-    """Chance per step that an undetected MAV within the radius is detected (SPEC 6.2)."""
-    team_size: int = Field(None, ge=1, le=64)  # type: ignore[assignment]
-    """MAVs flying one shared genome per epoch; 1, or 4 in the team scenario (SPEC 6.3)."""
-    damage_duration_steps: int = Field(200, ge=1, le=MAX_ENERGY_STEPS)
-    """A damaged target is sane again after this many steps (SPEC 6.3)."""
-    teammate_radius_gu: float = Field(60.0, ge=0, le=MAX_SIZE_GU)
-    """The teammate input is 1 when a flying teammate is this close (SPEC 6.3)."""
-    half_success_bonus: float = Field(50.0, ge=-1e9, le=1e9)
-    """Fitness per half-successful epoch, equation 2 (SPEC 6.3)."""
-    success_bonus: float = Field(100.0, ge=-1e9, le=1e9)
-    """Fitness per successful epoch, equations 1 and 2 (SPEC 6.1, 6.3)."""
-
-    @model_validator(mode="before")
-    @classmethod
-    def _fill_kind_defaults(cls, data: Any) -> Any:
-        if isinstance(data, dict):
-            kind = data.get("kind", "static")
-            defaults = _SCENARIO_DEFAULTS.get(kind) if isinstance(kind, str) else None
-            if defaults is not None:  # only fields left out: a null stays a null (an error)
-                data = {**defaults, **data}
-        return data
-
-    @model_validator(mode="after")
-    def _check_geometry(self) -> Scenario:
-        w = self.world
-        for name, size in (("x", w.size_x_gu), ("y", w.size_y_gu), ("z", w.size_z_gu)):
-            if 2 * self.start_margin_gu >= size:
-                raise ValueError(f"start_margin_gu {self.start_margin_gu} leaves no room along {name} (box {size})")
-            if 2 * (self.target_radius_gu + self.target_margin_gu) >= size:
-                raise ValueError(f"target margin leaves no room along {name} (box {size})")
-        if self.kind != "team" and self.team_size != 1:
-            raise ValueError(f"team_size must be 1 for the {self.kind} scenario")
-        return self
-
-    @property
-    def n_inputs(self) -> int:
-        """Sensor inputs per MAV: 4, plus damaged and teammate in the team scenario (SPEC 3)."""
-        return 6 if self.kind == "team" else 4
-
-    @property
-    def target_speed_gu_per_step(self) -> float:
-        """Evasive target speed in GU per step (SPEC 6.2); 0 for a static target."""
-        return self.target_speed_fraction * self.speed_gu_per_step if self.kind == "evasive" else 0.0
 
 
 # SPEC 4.1: factors of architectures 1..24, in table order (odd discrete, even continuous).
@@ -344,8 +241,8 @@ class Experiment(Frozen):
     (the form of files written by mav 0.1) means the paper's GA with those settings.
     """
 
-    scenario: Scenario = Scenario()
-    """What is flown and how it is scored."""
+    scenario: ScenarioConfig = StaticScenario()
+    """What is flown and how it is scored: a scenario of one kind (mav.shared.scenarios)."""
     architecture: Architecture = Architecture.from_number(5)
     """The controller (default: architecture 5)."""
     optimizer: OptimizerConfig = CMAES()

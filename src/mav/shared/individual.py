@@ -3,6 +3,11 @@
 It is the only thing that passes between the evolver and the viewer: the full resolved experiment
 (scenario, architecture, GA, seed), the genome, where it came from and how it measured. It alone is
 enough to replay the individual exactly. Writes are atomic (temporary name, then rename).
+
+Format 2 holds the scenario block of its kind only (``mav.shared.scenarios``); a format-1 file
+(every kind's fields in one block) is read through :func:`upgrade_v1`, and
+``python -m mav.shared.upgrade FILE...`` rewrites files in format 2 (byte-stable: a file already
+in format 2 is left as it is).
 """
 
 from __future__ import annotations
@@ -18,10 +23,13 @@ from pydantic import Field, ValidationError, model_validator
 from mav.shared.config import Experiment, Frozen
 from mav.shared.errors import MavError, loc_part, read_user_file
 from mav.shared.files import atomic_write_text  # noqa: F401  (re-exported for callers)
+from mav.shared.scenarios import error_loc, upgrade_scenario_v1
 from mav.shared.version import __version__
 
 FORMAT = "mav-individual"
-VERSION = 1
+VERSION = 2
+READS = (1, 2)
+"""Versions this mav reads (1 through the upgrader)."""
 
 
 class Measurement(Frozen):
@@ -47,7 +55,7 @@ class Individual(Frozen):
     """A saved controller with everything needed to replay it."""
 
     format: Literal["mav-individual"] = FORMAT
-    version: Literal[1] = VERSION
+    version: Literal[2] = VERSION
     mav_version: str = __version__
     experiment: Experiment
     """The resolved experiment the individual was evolved in."""
@@ -105,7 +113,7 @@ def save_individual(individual: Individual, path: Path | str) -> Path:
 
 def _one_line(err: ValidationError) -> str:
     e = err.errors()[0]
-    where = ".".join(loc_part(p) for p in e["loc"]) or "document"
+    where = ".".join(loc_part(p) for p in error_loc(e["loc"])) or "document"
     msg = " ".join(e["msg"].removeprefix("Value error, ").split())
     more = f" (and {err.error_count() - 1} more problems)" if err.error_count() > 1 else ""
     return f"{where}: {msg}{more}"
@@ -121,15 +129,38 @@ def parse_individual(text: str, source: str = "<string>") -> Individual:
         raise MavError(f"{source}: nested too deeply to be a mav individual file") from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise MavError(f"{source}: not a mav individual file (no \"format\": \"{FORMAT}\")")
-    if data.get("version") != VERSION:
+    if data.get("version") not in READS or type(data.get("version")) is not int:
         raise MavError(f"{source}: individual file version {data.get('version')!r} is not supported "
-                       f"(this mav reads version {VERSION})")
+                       f"(this mav reads versions {', '.join(map(str, READS))})")
+    if data["version"] == 1:
+        text = json.dumps(upgrade_v1(data))
     try:  # strict: "1.5" is not a gene, true is not a count; JSON's NaN/Infinity are errors
         return Individual.model_validate_json(text, strict=True)
     except ValidationError as e:
         raise MavError(f"{source}: {_one_line(e)}") from None
 
 
+def upgrade_v1(doc: dict) -> dict:
+    """A format-1 individual document as format 2: the scenario block of its kind only."""
+    doc = {**doc, "version": 2}
+    exp = doc.get("experiment")
+    if isinstance(exp, dict) and isinstance(exp.get("scenario"), dict):
+        doc["experiment"] = {**exp, "scenario": upgrade_scenario_v1(exp["scenario"])}
+    return doc
+
+
 def load_individual(path: Path | str) -> Individual:
-    """Read an individual file (SPEC 9)."""
+    """Read an individual file (docs/model.md §9.2), of format 2 or 1."""
     return parse_individual(read_user_file(path), str(path))
+
+
+def upgrade_file(path: Path | str) -> bool:
+    """Rewrite an individual file in format 2 (values unchanged); True when its bytes changed."""
+    path = Path(path)
+    old = read_user_file(path)
+    new = parse_individual(old, str(path)).model_dump_json(indent=1) + "\n"
+    if new == old:
+        return False
+    atomic_write_text(path, new)
+    return True
+

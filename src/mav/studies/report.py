@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 
 from mav.evolver.run import CHAMPION, CONFIG, HISTORY, load_run_config
-from mav.shared.config import Architecture, Experiment
+from mav.shared.config import SCENARIOS, Architecture, Experiment
 from mav.shared.errors import MavError
 from mav.shared.files import atomic_output, atomic_write_text, current_umask, make_dirs, write_error
 from mav.shared.individual import load_individual
@@ -464,7 +464,7 @@ def _fig8(arch: int, runs: list[RunData]) -> None:
 def _fitness_label(exp: Experiment) -> str:
     """What the fitness adds up (docs/model.md section 6): equation 1, or equation 2 for teams."""
     sc = exp.scenario
-    if sc.kind == "team":
+    if "half_success_bonus" in type(sc).model_fields:  # equation 2
         return (f"fitness: distance gained (GU) + {sc.half_success_bonus:g} x half-successes "
                 f"+ {sc.success_bonus:g} x successes")
     return f"fitness: distance gained (GU) + {sc.success_bonus:g} x successes"
@@ -770,10 +770,11 @@ def _write_all(tmp: Path, study_dir: Path, runs: list[RunData], missing, fmt: st
     for r in runs:
         by_arch.setdefault((r.exp.scenario.kind, r.arch), []).append(r)
     for (kind, arch), rs in sorted(by_arch.items()):
-        if kind == "evasive":
+        kind_figures = SCENARIOS[kind].report_figures  # the kind's own figures (mav.shared.scenarios)
+        if "success_vs_speed" in kind_figures:
             save(_fig5_6(arch, rs), f"fig5_6_success_vs_speed_arch{arch:02d}.{fmt}")
             save(_fig5_6_generations(arch, rs), f"fig5_6_success_over_generations_arch{arch:02d}.{fmt}")
-        if kind == "team":
+        if "team" in kind_figures:
             save(_fig8(arch, rs), f"fig8_team_arch{arch:02d}.{fmt}")
     make_dirs(tmp / "fitness")
     by_group_arch: dict[tuple[str, int], list[RunData]] = {}

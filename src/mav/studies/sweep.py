@@ -50,7 +50,7 @@ from typing import Any
 
 from mav.evolver.experiment_options import build_experiment
 from mav.evolver.run import BESTS, CHAMPION, CHECKPOINT, CONFIG, HISTORY, evolve, load_run_config
-from mav.shared.config import CMAES, GA, Experiment, OpenAIES, Scenario
+from mav.shared.config import CMAES, GA, SCENARIO_FIELDS, Experiment, OpenAIES
 from mav.shared.errors import MavError
 from mav.shared.files import atomic_write_text, make_dirs, read_user_file, write_error
 from mav.shared.individual import load_individual
@@ -177,7 +177,7 @@ def _check_grid(g: dict[str, Any], where: str) -> None:
     if not ok:
         raise MavError(f"{where}: 'seeds' must be a count (1 to {MAX_RUNS:,}) or a list of distinct "
                        f"seeds from 0 to {MAX_SEED}")
-    for key, fields in (("scenario", Scenario.model_fields), ("ga", GA.model_fields),
+    for key, fields in (("scenario", SCENARIO_FIELDS), ("ga", GA.model_fields),
                         ("optimizer", _OPTIMIZER_KEYS)):
         sub = g.get(key, {})
         if not isinstance(sub, dict):

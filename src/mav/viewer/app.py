@@ -105,7 +105,7 @@ def legend_text(scenario) -> str:
     def sw(rgb, mark="■"):
         return f'<span style="color:{_rgb_css(rgb)}">{mark}</span>'
 
-    alert = {"evasive": "detected the MAV", "team": "damaged"}.get(scenario.kind)
+    alert = scenario.spec.target_alert
     lines = [f"{sw(MAV_COLORS[0], '✈')} aircraft (drawn larger than life) and its path so far"
              + (", one colour per MAV" if scenario.team_size > 1 else ""),
              f"{sw(START_COLOR, '●')} start", f"{sw(TARGET_COLOR, '●')} target"
@@ -369,7 +369,7 @@ class ViewerApp:
             rows.append((f"out: {name}", [f"{ep.net[m, t, n_in + k]:+.3f}" if thinks[m] else "–"
                                           for m in range(M)]))
         table = head + "".join(f"| {a} | " + " | ".join(v) + " |\n" for a, v in rows)
-        state = {"evasive": "detected", "team": "damaged"}.get(self.replay.experiment.scenario.kind)
+        state = self.replay.experiment.scenario.spec.target_state
         tgt = f", target {state}: {'yes' if ep.target_state[t] else 'no'}" if state else ""
         endings = ", ".join(f"MAV {m + 1} {ep.ending_words(m)} at step {ep.end_step[m]}"
                             if ep.ending[m] != K.FLYING else f"MAV {m + 1} still flying" for m in range(M))

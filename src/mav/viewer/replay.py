@@ -47,10 +47,7 @@ ENDING_WORDS = {"still_flying": "flying", "success": "hit the target", "fired_aw
 
 def input_names(exp: Experiment) -> list[str]:
     """Names of the network's sensor inputs (SPEC 3, 6.3)."""
-    names = ["psi", "theta", "phi", "distance"]
-    if exp.scenario.kind == "team":
-        names += ["damaged", "teammate"]
-    return names
+    return ["psi", "theta", "phi", "distance", *exp.scenario.spec.extra_inputs]
 
 
 def output_names(exp: Experiment) -> list[str]:

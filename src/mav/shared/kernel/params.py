@@ -16,10 +16,12 @@ from typing import NamedTuple
 
 from mav.shared.config import Architecture, Scenario
 from mav.shared.network import MEMORY_NONE, layout
+from mav.shared.scenarios import SCENARIOS, evasive, static, team
 
-# Scenario kinds as the kernel sees them (``Scenario.kind``).
-KIND_STATIC, KIND_EVASIVE, KIND_TEAM = 0, 1, 2
-KIND_CODES = {"static": KIND_STATIC, "evasive": KIND_EVASIVE, "team": KIND_TEAM}
+# Scenario kinds as the kernel sees them (``Scenario.kind``): each kind's file states its code, and
+# the kernel's one branch per kind tests these globals (numba folds them as constants).
+KIND_STATIC, KIND_EVASIVE, KIND_TEAM = static.KERNEL_CODE, evasive.KERNEL_CODE, team.KERNEL_CODE
+KIND_CODES: dict[str, int] = {kind: spec.kernel_code for kind, spec in SCENARIOS.items()}
 
 
 class Params(NamedTuple):
@@ -49,11 +51,11 @@ class Params(NamedTuple):
     max_rotation_rad: float  # radians(Scenario.max_rotation_deg)
     yaw_roll_coupling: float
     tan_deadband: float  # tan(radians(Scenario.deadband_deg)), for the discrete inputs
-    # the evasive target
+    # the evasive target (0 for the kinds without one)
     target_speed_gu_per_step: float
     detection_radius_gu: float
     detection_probability: float
-    # the team
+    # the team (0 for the kinds without one)
     teammate_radius_gu: float
     # fitness (equations 1 and 2)
     success_bonus: float
@@ -62,14 +64,18 @@ class Params(NamedTuple):
 
 @lru_cache(maxsize=64)
 def kernel_params(scenario: Scenario, arch: Architecture) -> Params:
-    """The kernel's ``Params`` for ``scenario`` flown by ``arch``."""
+    """The kernel's ``Params`` for ``scenario`` flown by ``arch``.
+
+    A field the scenario's kind does not have is 0: the kernel reads it only in that kind's branch
+    (the half-success bonus multiplies a count that is 0 outside the team scenario).
+    """
     lay = layout(arch, scenario.n_inputs)
     w = scenario.world
     return Params(
         kind=KIND_CODES[scenario.kind],
         team_size=int(scenario.team_size),
         energy_steps=int(scenario.energy_steps),
-        damage_duration_steps=int(scenario.damage_duration_steps),
+        damage_duration_steps=int(getattr(scenario, "damage_duration_steps", 0)),
         n_in=int(lay.n_in),
         n_rot=int(lay.n_rot),
         n_hidden=int(lay.n_hidden),
@@ -88,9 +94,9 @@ def kernel_params(scenario: Scenario, arch: Architecture) -> Params:
         yaw_roll_coupling=float(scenario.yaw_roll_coupling),
         tan_deadband=math.tan(math.radians(scenario.deadband_deg)),
         target_speed_gu_per_step=float(scenario.target_speed_gu_per_step),
-        detection_radius_gu=float(scenario.detection_radius_gu),
-        detection_probability=float(scenario.detection_probability),
-        teammate_radius_gu=float(scenario.teammate_radius_gu),
+        detection_radius_gu=float(getattr(scenario, "detection_radius_gu", 0)),
+        detection_probability=float(getattr(scenario, "detection_probability", 0)),
+        teammate_radius_gu=float(getattr(scenario, "teammate_radius_gu", 0)),
         success_bonus=float(scenario.success_bonus),
-        half_success_bonus=float(scenario.half_success_bonus),
+        half_success_bonus=float(getattr(scenario, "half_success_bonus", 0)),
     )

@@ -1,0 +1,179 @@
+"""What every scenario shares: the frozen-model base, the flight box, and the ``Scenario`` base class.
+
+A scenario kind is one file of this package (``static.py``, ``evasive.py``, ``team.py``): its config
+class, a subclass of :class:`Scenario` with its own defaults and fields, and its
+:class:`ScenarioSpec` (inputs, kernel code, labels), listed once in the registry
+(``mav.shared.scenarios``). ``Scenario(kind="evasive", ...)`` builds the kind's own class.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+# Upper bounds: far above any use, low enough that a typo cannot ask for terabytes or years.
+MAX_SIZE_GU = 1e6
+"""Largest world extent, radius or margin, in GU."""
+MAX_ENERGY_STEPS = 1_000_000
+"""Longest episode (steps); the paper's longest is 15,000."""
+
+
+class Frozen(BaseModel):
+    """Base: immutable, no unknown fields (a typo in a config file is an error)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
+
+
+class World(Frozen):
+    """The flight box (docs/model.md §1). Y is up."""
+
+    size_x_gu: float = Field(1000.0, gt=0, le=MAX_SIZE_GU)
+    """Extent of the box along X, from 0."""
+    size_y_gu: float = Field(600.0, gt=0, le=MAX_SIZE_GU)
+    """Extent of the box along Y (altitude), from 0."""
+    size_z_gu: float = Field(1500.0, gt=0, le=MAX_SIZE_GU)
+    """Extent of the box along Z, from 0."""
+
+    @property
+    def diagonal_gu(self) -> float:
+        """Length of the box diagonal: the scale of the continuous distance input (§3)."""
+        return math.sqrt(self.size_x_gu**2 + self.size_y_gu**2 + self.size_z_gu**2)
+
+
+@dataclass(frozen=True)
+class ScenarioSpec:
+    """One scenario kind as the rest of mav sees it: the registry's row."""
+
+    kind: str
+    """The ``kind`` tag of its config (and its ``--scenario`` choice)."""
+    config: type[Scenario]
+    """Its config class."""
+    kernel_code: int
+    """Its code in the kernel (``mav.shared.kernel.params.KIND_*``)."""
+    extra_inputs: tuple[str, ...] = ()
+    """Sensor inputs it adds to the four of every MAV (§3), in network order."""
+    title: str = ""
+    """A few words for people: "static target"."""
+    target_state: str | None = None
+    """What the target's one bit of state means ("detected", "damaged"), or None."""
+    target_alert: str | None = None
+    """Legend text for the target's alert colour ("once it has ..."), or None."""
+    champion_file: str | None = None
+    """The evolved controller packaged for it in ``mav/shared/data`` (``mav bench``'s evolved case)."""
+    report_figures: tuple[str, ...] = ()
+    """Figures ``mav report`` draws for its runs, beside those of every kind ("success_vs_speed", "team")."""
+
+
+class Scenario(Frozen):
+    """Task, aircraft and sensing parameters every scenario has (docs/model.md §2, 3, 5, 6).
+
+    ``Scenario(kind=..., ...)`` and ``Scenario.model_validate`` build the kind's own class
+    (``StaticScenario``, ``EvasiveScenario``, ``TeamScenario``); a field of another kind is an error.
+    """
+
+    kind: str = "static"
+    """The scenario kind (``mav.shared.scenarios.SCENARIO_KINDS``)."""
+    world: World = World()
+    """The flight box."""
+    target_radius_gu: float = Field(15.0, gt=0, le=MAX_SIZE_GU)
+    """Radius of the target sphere; firing within it is a hit (§1, 5)."""
+    speed_gu_per_step: float = Field(2.0, gt=0, le=MAX_SIZE_GU)
+    """MAV speed in GU per step (§2)."""
+    energy_steps: int = Field(5000, gt=0, le=MAX_ENERGY_STEPS)
+    """Starting energy, one unit spent per step (§2)."""
+    max_rotation_deg: float = Field(1.0, gt=0, le=180)
+    """Largest yaw, pitch or roll per step, in degrees (§2)."""
+    yaw_roll_coupling: float = Field(1.0, ge=-100, le=100)
+    """Automatic roll added per degree of yaw, for architectures with roll (§2)."""
+    deadband_deg: float = Field(1.0, ge=0, lt=90)
+    """Discrete angle inputs are 0 within this dead band (§3)."""
+    start_margin_gu: float = Field(100.0, ge=0, le=MAX_SIZE_GU)
+    """MAV start positions keep this distance from every face of the box (§5)."""
+    target_margin_gu: float = Field(50.0, ge=0, le=MAX_SIZE_GU)
+    """Target centres keep target radius + this from every face (§5)."""
+    min_start_distance_gu: float = Field(100.0, ge=0, le=MAX_SIZE_GU)
+    """A start closer than this to the target is redrawn (§5)."""
+    success_bonus: float = Field(100.0, ge=-1e9, le=1e9)
+    """Fitness per successful epoch, equations 1 and 2 (§6)."""
+
+    spec: ClassVar[ScenarioSpec]
+    """The kind's registry row (set by each kind's file)."""
+
+    def __new__(cls, *args: Any, **data: Any) -> Scenario:
+        if cls is Scenario:  # the base builds the kind's own class
+            cls = _config_class(data.get("kind", "static"))
+        return super().__new__(cls)
+
+    @classmethod
+    def model_validate(cls, obj: Any, **kwargs: Any) -> Scenario:  # type: ignore[override]
+        if cls is Scenario:
+            kind = obj.get("kind", "static") if isinstance(obj, dict) else getattr(obj, "kind", "static")
+            return _config_class(kind).model_validate(obj, **kwargs)
+        return super().model_validate(obj, **kwargs)
+
+    @classmethod
+    def model_validate_json(cls, json_data: Any, **kwargs: Any) -> Scenario:  # type: ignore[override]
+        if cls is Scenario:
+            import json
+
+            return cls.model_validate(json.loads(json_data), **kwargs)
+        return super().model_validate_json(json_data, **kwargs)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _fields_of_the_kind(cls, data: Any) -> Any:
+        if isinstance(data, dict) and cls is not Scenario:
+            from mav.shared.scenarios import field_owners
+
+            owners = field_owners()
+            for name in data:
+                if name not in cls.model_fields and name in owners:
+                    raise ValueError(f"{name} applies only to the {' or '.join(owners[name])} scenario "
+                                     f"(this is {cls.spec.kind})")
+        return data
+
+    @model_validator(mode="after")
+    def _check_geometry(self) -> Scenario:
+        w = self.world
+        for name, size in (("x", w.size_x_gu), ("y", w.size_y_gu), ("z", w.size_z_gu)):
+            if 2 * self.start_margin_gu >= size:
+                raise ValueError(f"start_margin_gu {self.start_margin_gu} leaves no room along {name} (box {size})")
+            if 2 * (self.target_radius_gu + self.target_margin_gu) >= size:
+                raise ValueError(f"target margin leaves no room along {name} (box {size})")
+        return self
+
+    @property
+    def n_inputs(self) -> int:
+        """Sensor inputs per MAV: the four of §3 and the kind's own."""
+        return 4 + len(self.spec.extra_inputs)
+
+    @property
+    def target_speed_gu_per_step(self) -> float:
+        """Target speed in GU per step; 0 for a target that does not move."""
+        return 0.0
+
+
+class SingleMavScenario(Scenario):
+    """A scenario flown by one MAV."""
+
+    @property
+    def team_size(self) -> int:
+        """MAVs per epoch: one."""
+        return 1
+
+    @property
+    def half_success_bonus(self) -> float:
+        """No half-success without a team: equation 1 is equation 2 with this 0."""
+        return 0.0
+
+
+def _config_class(kind: Any) -> type[Scenario]:
+    from mav.shared.scenarios import SCENARIOS
+
+    spec = SCENARIOS.get(kind) if isinstance(kind, str) else None
+    if spec is None:
+        raise ValueError(f"unknown scenario kind {kind!r}: choose {', '.join(SCENARIOS)}")
+    return spec.config
