@@ -1,4 +1,4 @@
-"""The genetic algorithm (SPEC 7)."""
+"""The genetic algorithm (docs/model.md §7)."""
 
 from __future__ import annotations
 

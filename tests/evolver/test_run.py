@@ -1,4 +1,4 @@
-"""Evolution runs: determinism, interruption and resume, champion files (SPEC 7-9)."""
+"""Evolution runs: determinism, interruption and resume, champion files (docs/model.md §7-§9)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""A small, readable, slow reference of one single-MAV epoch (SPEC 2-6.2), for tests only.
+"""A small, readable, slow reference of one single-MAV epoch (docs/model.md §2-§6.2), for tests only.
 
 Independent of the kernel's implementation choices: rotations by Rodrigues matrices, angles by
 atan2 with explicit wrapping, the network by ``ReferenceNetwork``.

@@ -1,4 +1,4 @@
-"""Sign conventions and frame keeping of SPEC 2-3, one test per convention."""
+"""Sign conventions and frame keeping of docs/model.md §2-§3, one test per convention."""
 
 from __future__ import annotations
 
@@ -35,7 +35,7 @@ def sense(pos, frame, target, continuous=True):
 
 
 def test_right_is_forward_cross_up():
-    """SPEC 2: the frame is right-handed with Y up; heading +Z, the right wing points to -X."""
+    """docs/model.md §2: the frame is right-handed with Y up; heading +Z, the right wing points to -X."""
     f, u, r = level_frame(0.0)
     assert np.allclose(r[0], [-1.0, 0.0, 0.0])
 
@@ -73,7 +73,7 @@ def test_target_to_the_right_gives_a_positive_horizontal_angle():
 
 
 def test_target_behind_is_plus_180_degrees():
-    """SPEC 3: Psi is in (-180, 180]; straight behind is +180."""
+    """docs/model.md §3: Psi is in (-180, 180]; straight behind is +180."""
     x, _ = sense([500, 300, 500], level_frame(0.0), [500, 300, 400])
     assert x[0] == 1.0
 
@@ -109,7 +109,7 @@ def test_distance_inputs():
 
 
 def test_discrete_dead_band():
-    """SPEC 3: discrete angles are 0 within the dead band (1 degree), a sign outside it."""
+    """docs/model.md §3: discrete angles are 0 within the dead band (1 degree), a sign outside it."""
     ahead = [500 - 100 * math.tan(math.radians(0.9)), 300, 600]  # 0.9 degrees to the right
     x, _ = sense([500, 300, 500], level_frame(0.0), ahead, continuous=False)
     assert x[0] == 0.0
@@ -119,7 +119,7 @@ def test_discrete_dead_band():
 
 
 def test_vertical_target_has_zero_horizontal_angle():
-    """SPEC 3 degenerate case: no horizontal projection, Psi = 0."""
+    """docs/model.md §3 degenerate case: no horizontal projection, Psi = 0."""
     x, _ = sense([500, 300, 500], level_frame(0.0), [500, 400, 500])
     assert x[0] == 0.0
 
@@ -151,7 +151,7 @@ def test_straight_flight_moves_speed_per_step_along_the_nose():
 
 
 def test_yaw_only_aircraft_keeps_its_altitude():
-    """SPEC 2: without pitch the aircraft stays at its starting altitude."""
+    """docs/model.md §2: without pitch the aircraft stays at its starting altitude."""
     res, rec = _fly(1, (0.7,), pos=(500, 333.3, 750))
     n = res.length[0, 0]
     y = rec.mav[0, 0, : n + 1, K.R_POS + 1]
@@ -165,7 +165,7 @@ def test_out_of_energy_after_exactly_energy_steps():
 
 
 def test_yaw_roll_coupling_banks_into_the_turn():
-    """SPEC 2: with roll, each yaw adds coupling x yaw of roll (right turn, right wing down)."""
+    """docs/model.md §2: with roll, each yaw adds coupling x yaw of roll (right turn, right wing down)."""
     _, rec = _fly(5, (0.5, 0.0, 0.0), pos=(500, 300, 750))
     up = rec.mav[0, 0, 10, K.R_UP : K.R_UP + 3]
     fwd = rec.mav[0, 0, 10, K.R_FWD : K.R_FWD + 3]
@@ -178,7 +178,7 @@ def test_yaw_roll_coupling_banks_into_the_turn():
 
 
 def test_firing_ends_the_epoch_where_the_mav_is():
-    """SPEC 2: a MAV whose end unit fires neither rotates nor moves in that step."""
+    """docs/model.md §2: a MAV whose end unit fires neither rotates nor moves in that step."""
     res, rec = _fly(1, (0.3,), fire=True, pos=(500, 300, 500), target=(500, 300, 800))
     assert res.steps[0, 0, 0] == 0 and res.length[0, 0] == 1  # the firing step is the only step
     assert res.ending[0, 0, 0] == K.FIRED_AWAY

@@ -1,4 +1,4 @@
-"""Architectures, genome layout and the network equations (SPEC 4)."""
+"""Architectures, genome layout and the network equations (docs/model.md §4)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from mav.shared.network import ReferenceNetwork, genome_length, layout, unpack
 from mav.shared.simulate import simulate
 from tests.helpers import starts
 
-# SPEC 4.1 Table I (19-20 yaw-only) and the SPEC 4.4 lengths, written out by hand.
+# docs/model.md §4.1 Table I (19-20 yaw-only) and the docs/model.md §4.4 lengths, written out by hand.
 TABLE = {
     1: (False, False, False, "none", 10), 2: (False, False, False, "none", 10),
     3: (True, False, False, "none", 15), 4: (True, False, False, "none", 15),
@@ -40,7 +40,7 @@ def test_architecture_table_and_genome_length(n):
 
 
 def test_team_inputs_lengthen_the_genome():
-    """SPEC 6.3: two extra inputs; arch 1 has 2 outputs x (6 inputs) + 2 biases."""
+    """docs/model.md §6.3: two extra inputs; arch 1 has 2 outputs x (6 inputs) + 2 biases."""
     assert genome_length(Architecture.from_number(1), 6) == 14
     assert Experiment(scenario=Scenario(kind="team"), architecture=Architecture.from_number(23)).genome_length == 10 * 16 + 10 + 44
 
@@ -74,7 +74,7 @@ def test_wrong_genome_length_names_both_lengths():
 
 @pytest.mark.parametrize("n", range(1, 25))
 def test_kernel_network_matches_the_reference(n):
-    """SPEC 4.2-4.3 over 30 steps of memory, kernel against the numpy reference."""
+    """docs/model.md §4.2-§4.3 over 30 steps of memory, kernel against the numpy reference."""
     arch = Architecture.from_number(n)
     lay = layout(arch, 4)
     rng = np.random.default_rng(n)
@@ -95,7 +95,7 @@ def test_kernel_network_matches_the_reference(n):
 
 @pytest.mark.parametrize("n", [13, 19, 23])
 def test_memory_is_reset_at_every_epoch(n):
-    """SPEC 4.3: an epoch repeated in one batch plays out identically for memory architectures."""
+    """docs/model.md §4.3: an epoch repeated in one batch plays out identically for memory architectures."""
     arch = Architecture.from_number(n)
     rng = np.random.default_rng(0)
     g = rng.uniform(-1, 1, (1, genome_length(arch, 4)))

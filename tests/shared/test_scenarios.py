@@ -1,4 +1,4 @@
-"""Evasive target (SPEC 6.2) and team (SPEC 6.3) scenarios, in the same batch kernel."""
+"""Evasive target (docs/model.md §6.2) and team (docs/model.md §6.3) scenarios, in the same batch kernel."""
 
 from __future__ import annotations
 
@@ -113,7 +113,7 @@ def test_evasive_replay_repeats_the_targets_moves():
     assert not np.array_equal(a.target, c.target)
 
 
-# --- team (SPEC 6.3) ---
+# --- team (docs/model.md §6.3) ---
 
 TEAM = Scenario(kind="team")
 

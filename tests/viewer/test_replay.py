@@ -113,7 +113,7 @@ def test_quaternion_maps_body_axes_to_forward_up_right():
 
 
 def test_a_level_aircraft_heading_x_has_right_wing_towards_plus_z():
-    """SPEC 2 frames: heading +X level, up +Y, so right = f x u = +Z (the mesh's right wing)."""
+    """docs/model.md §2 frames: heading +X level, up +Y, so right = f x u = +Z (the mesh's right wing)."""
     R = world_from_body(np.array([1.0, 0, 0]), np.array([0, 1.0, 0]))
     np.testing.assert_allclose(R[:, 2], [0, 0, 1])
 

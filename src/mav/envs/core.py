@@ -68,7 +68,7 @@ def make_architecture(arch: int | Architecture | dict) -> Architecture:
 
 
 def observation_names(scenario: Scenario, arch: Architecture) -> tuple[str, ...]:
-    """Names of the sensor inputs (SPEC 3), in observation order."""
+    """Names of the sensor inputs (docs/model.md §3), in observation order."""
     if arch.input == "discrete":
         names = ("psi_sign", "theta_sign", "phi_sign", "target_in_radius")
     else:

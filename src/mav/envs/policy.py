@@ -1,9 +1,9 @@
-"""A mav champion as an env policy: its network (SPEC 4) run by the kernel's own network code.
+"""A mav champion as an env policy: its network (docs/model.md §4) run by the kernel's own network code.
 
 ``ChampionPolicy(individual)(obs)`` maps observations (B, n_in) to actions (B, n_rot + 1): tanh of
 the rotation units and the end unit's activation clipped to [-1, 1], through
 ``mav.shared.kernel.stepper.run_networks`` (``step.network``, the code the drivers inline). Call
-``reset()`` (or ``reset(rows)``) when episodes start: the network's memory starts at 0 (SPEC 4.3).
+``reset()`` (or ``reset(rows)``) when episodes start: the network's memory starts at 0 (docs/model.md §4.3).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""``mav/Static-v0`` and ``mav/Evasive-v0``: one MAV against a static or an evasive target (SPEC 2-6).
+"""``mav/Static-v0`` and ``mav/Evasive-v0``: one MAV against a static or an evasive target (docs/model.md §2-§6).
 
 ## Description
 A fixed-wing MAV flies at constant speed in a box and must fire its end unit within the target's
@@ -6,7 +6,7 @@ radius (docs/model.md). The env is stepped by the batch kernel's own step code
 (``mav.shared.kernel.stepper``), so a policy is measured on exactly the task evolution measures.
 
 ## Observation space
-``Box(n_in,)`` float64, the scenario's sensor inputs (SPEC 3), named in ``env.observation_names``:
+``Box(n_in,)`` float64, the scenario's sensor inputs (docs/model.md §3), named in ``env.observation_names``:
 discrete architectures see ``psi_sign, theta_sign, phi_sign`` in {-1, 0, 1} and
 ``target_in_radius`` in {0, 1}; continuous ones ``psi_over_pi, theta_over_pi, phi_over_pi`` in
 [-1, 1] and ``distance_over_diagonal`` in [0, 1].
@@ -22,7 +22,7 @@ tanh outputs are (values beyond [-1, 1] are clipped), then the end unit, which f
 ``target_pos`` (and ``target_seed`` of the evasive target's stream).
 
 ## Episode end
-``terminated`` on the paper's endings (SPEC 5): the end unit fired (``success`` within the
+``terminated`` on the paper's endings (docs/model.md §5): the end unit fired (``success`` within the
 radius, else ``fired_away``), ``left_box`` or ``out_of_energy``; ``truncated`` is never set.
 ``info``: ``ending``, ``distance`` (GU), ``steps``; at the end ``fitness``, ``outcome``,
 ``d_start``, ``d_end``.
@@ -135,12 +135,12 @@ class MavEnv(gymnasium.Env):
 
 
 class StaticEnv(MavEnv):
-    """``mav/Static-v0``: a static target (SPEC 6.1)."""
+    """``mav/Static-v0``: a static target (docs/model.md §6.1)."""
 
     kind = "static"
 
 
 class EvasiveEnv(MavEnv):
-    """``mav/Evasive-v0``: a target that flees once it detects the MAV (SPEC 6.2)."""
+    """``mav/Evasive-v0``: a target that flees once it detects the MAV (docs/model.md §6.2)."""
 
     kind = "evasive"

@@ -1,4 +1,4 @@
-"""The team scenario as a PettingZoo ``ParallelEnv``: one agent per MAV (SPEC 6.3).
+"""The team scenario as a PettingZoo ``ParallelEnv``: one agent per MAV (docs/model.md §6.3).
 
 ## Description
 M MAVs (``team_size``, 4 by default) must hit a target twice, the second hit while it is still
@@ -6,14 +6,14 @@ damaged from the first. Stepped by the batch kernel's own step code
 (``mav.shared.kernel.stepper``), all MAVs in one compiled call.
 
 ## Agents, observations, actions
-Agents ``mav_0`` ... ``mav_{M-1}``. Each observes the six team sensor inputs (SPEC 3), a float64
+Agents ``mav_0`` ... ``mav_{M-1}``. Each observes the six team sensor inputs (docs/model.md §3), a float64
 ``Box(6,)`` named in ``env.observation_names``: the four of ``MavEnv`` then ``damaged`` and
 ``teammate_near`` in {0, 1}; each acts as in ``MavEnv``: ``Box([-1, 1]^(n_rot + 1))``, rotation
 outputs then the end unit (fires when > 0). A step needs an action for every agent in
 ``env.agents``; all sense the state at the start of the step, then act in agent order.
 
 ## Episode end
-An agent is terminated when its MAV's part ends (SPEC 5: it fired, left the box or ran out of
+An agent is terminated when its MAV's part ends (docs/model.md §5: it fired, left the box or ran out of
 energy) and leaves ``env.agents``; all are terminated when the episode ends (a success, or no MAV
 flying). ``truncations`` are never set. ``infos[agent]``: ``ending``, ``distance`` (GU),
 ``steps``; when the episode ended, ``fitness`` (equation 2 of the epoch) and ``outcome``.

@@ -44,11 +44,11 @@ def set_threads(threads: int | None) -> None:
 
 
 ScenarioChoice = StrEnum("ScenarioChoice", {k: k for k in SCENARIO_KINDS})
-"""The scenarios of SPEC 6, as ``--scenario`` choices."""
+"""The scenarios of docs/model.md §6, as ``--scenario`` choices."""
 
 
 class InputChoice(StrEnum):
-    """Sensor encodings of SPEC 3."""
+    """Sensor encodings of docs/model.md §3."""
 
     discrete = "discrete"
     continuous = "continuous"
@@ -80,13 +80,13 @@ def _value(choice: Enum | None) -> str | None:
 
 
 def evolve_command(
-    arch: Annotated[int | None, typer.Option(metavar="N", help="Architecture number 1-24 (SPEC 4.1); default 5.", rich_help_panel=ARCH)] = None,
+    arch: Annotated[int | None, typer.Option(metavar="N", help="Architecture number 1-24 (docs/model.md §4.1); default 5.", rich_help_panel=ARCH)] = None,
     pitch: Annotated[bool | None, typer.Option("--pitch/--no-pitch", help="Factor: pitch output.", rich_help_panel=ARCH)] = None,
     roll: Annotated[bool | None, typer.Option("--roll/--no-roll", help="Factor: roll output.", rich_help_panel=ARCH)] = None,
     hidden: Annotated[bool | None, typer.Option("--hidden/--no-hidden", help="Factor: hidden layer of 10.", rich_help_panel=ARCH)] = None,
     memory: Annotated[bool | None, typer.Option("--memory/--no-memory", help="Factor: Jordan/Elman memory.", rich_help_panel=ARCH)] = None,
-    input: Annotated[InputChoice | None, typer.Option("--input", help="Factor: sensor encoding (SPEC 3).", rich_help_panel=ARCH)] = None,
-    scenario: Annotated[ScenarioChoice | None, typer.Option(help="The task (SPEC 6); default static.", rich_help_panel=SCEN)] = None,
+    input: Annotated[InputChoice | None, typer.Option("--input", help="Factor: sensor encoding (docs/model.md §3).", rich_help_panel=ARCH)] = None,
+    scenario: Annotated[ScenarioChoice | None, typer.Option(help="The task (docs/model.md §6); default static.", rich_help_panel=SCEN)] = None,
     target_speed: Annotated[float | None, typer.Option(metavar="FRACTION", help="Evasive only: target speed as a fraction of the MAV's (0.2).", rich_help_panel=SCEN)] = None,
     optimizer: Annotated[OptimizerChoice | None, typer.Option(help="The optimiser: CMA-ES (default), OpenAI-ES, or the paper's GA; settings in --config's [optimizer].", rich_help_panel=GA_PANEL)] = None,
     population: Annotated[int | None, typer.Option(metavar="N", help="GA or CMA-ES population (default 30).", rich_help_panel=GA_PANEL)] = None,
@@ -110,7 +110,7 @@ def evolve_command(
     rrd: Annotated[Path | None, typer.Option(metavar="FILE.rrd", help="Also log fitness curves to this Rerun .rrd file.", rich_help_panel=OUTPUT)] = None,
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar or progress lines.", rich_help_panel=OUTPUT)] = False,
 ) -> None:
-    """Evolve controllers (SPEC 7) and save the champion as a self-describing JSON file."""
+    """Evolve controllers (docs/model.md §7) and save the champion as a self-describing JSON file."""
     set_threads(threads)
     overrides = dict(
         arch_factors={"pitch": pitch, "roll": roll, "hidden": hidden, "memory": memory, "input": _value(input)},

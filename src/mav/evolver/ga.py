@@ -1,4 +1,4 @@
-"""The paper's simple genetic algorithm (SPEC 7), as state plus plain functions.
+"""The paper's simple genetic algorithm (docs/model.md §7), as state plus plain functions.
 
 ``GAState`` holds what evolves (population and generation); ``GA`` (mav.shared.config) holds the
 hyperparameters. ``initial`` makes generation 0, ``tell`` turns a tested generation into the next.
@@ -54,7 +54,7 @@ def _rank(fitness):
 
 @njit(cache=True)
 def _reproduce(pop, order, u, parents, per_parent, immigrants, p_mut, r_mut, r_init, elitism):
-    """Offspring of the ranked parents, mutated from the uniforms u, then immigrants (SPEC 7)."""
+    """Offspring of the ranked parents, mutated from the uniforms u, then immigrants (docs/model.md §7)."""
     G = pop.shape[1]
     n_off = parents * per_parent
     out = np.empty((n_off + immigrants, G))
@@ -81,7 +81,7 @@ def reproduction_draws(ga: GA, n_genes: int, seed: int) -> seeding.BlockUniforms
 
 def tell(state: GAState, fitness: np.ndarray, ga: GA, seed: int,
          draws: seeding.BlockUniforms | None = None) -> GAState:
-    """The next generation: offspring of the top ``parents``, then immigrants (SPEC 7).
+    """The next generation: offspring of the top ``parents``, then immigrants (docs/model.md §7).
 
     Layout of the result: parent 0's offspring first (the first of them the unmutated elite when
     ``elitism``), then parent 1's, ..., then the immigrants. ``draws`` (from

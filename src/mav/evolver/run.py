@@ -1,10 +1,10 @@
-"""The evolution loop and its run directory (SPEC 7-9).
+"""The evolution loop and its run directory (docs/model.md §7-§9).
 
 Per generation: the generation's epochs are drawn once (common random numbers), one kernel call
 tests the whole population, the optimiser (mav.evolver.optimizers) makes the next; every ``validate_every`` generations
 (and at the last) the generation-best is measured on the validation set and may become the champion.
 
-Run directory (SPEC 9), every file written atomically except the history, which is appended one row
+Run directory (docs/model.md §9), every file written atomically except the history, which is appended one row
 per generation and cut back to the checkpoint on resume:
     config.json      the resolved experiment
     history.csv      one row per generation (HISTORY_COLUMNS)
@@ -874,6 +874,6 @@ def _next_stage(exp: Experiment, stage: StageState, g: int, val_rate: float | No
 
 
 def _better(a: Individual, b: Individual) -> bool:
-    """Champion order (SPEC 8): higher validation success rate, ties: higher validation fitness."""
+    """Champion order (docs/model.md §8): higher validation success rate, ties: higher validation fitness."""
     va, vb = a.validation, b.validation
     return (va.success_rate, va.fitness) > (vb.success_rate, vb.fitness)

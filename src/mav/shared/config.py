@@ -1,6 +1,6 @@
-"""Experiment configuration: frozen pydantic models, one field per default of SPEC 1-8.
+"""Experiment configuration: frozen pydantic models, one field per default of docs/model.md §1-§8.
 
-Every number the spec calls a "default" is a field here. The scenario is one class per kind
+Every number the model (docs/model.md) calls a "default" is a field here. The scenario is one class per kind
 (``mav.shared.scenarios``: the team flies slower, longer and turns wider by its own defaults), so a
 resolved configuration always states every value of its kind explicitly.
 
@@ -54,37 +54,37 @@ MAX_GENE = 1e6
 """Largest ``init_range`` and ``mutation_range``."""
 
 
-# SPEC 4.1: factors of architectures 1..24, in table order (odd discrete, even continuous).
+# docs/model.md §4.1: factors of architectures 1..24, in table order (odd discrete, even continuous).
 _ROTATIONS = [(False, False), (True, False), (True, True)]
 
 
 class Architecture(Frozen):
-    """A controller architecture by its factors (SPEC 4.1); ``number`` maps to Table I."""
+    """A controller architecture by its factors (docs/model.md §4.1); ``number`` maps to Table I."""
 
     pitch: bool = True
     """The network has a pitch output."""
     roll: bool = True
-    """The network has a roll output (needs pitch; SPEC 4.1 has no roll-without-pitch row)."""
+    """The network has a roll output (needs pitch; docs/model.md §4.1 has no roll-without-pitch row)."""
     hidden: bool = False
     """A hidden layer of ``hidden_units`` tanh units."""
     memory: bool = False
-    """Jordan memory without a hidden layer, Elman memory with one (SPEC 4.3)."""
+    """Jordan memory without a hidden layer, Elman memory with one (docs/model.md §4.3)."""
     input: InputEncoding = "discrete"
-    """Sensor encoding (SPEC 3)."""
+    """Sensor encoding (docs/model.md §3)."""
     hidden_units: int = Field(10, ge=1, le=256)
-    """Size of the hidden layer (SPEC 4.1: 10)."""
+    """Size of the hidden layer (docs/model.md §4.1: 10)."""
 
     @model_validator(mode="after")
     def _check(self) -> Architecture:
         if self.roll and not self.pitch:
-            raise ValueError("an architecture with roll must also have pitch (SPEC 4.1)")
+            raise ValueError("an architecture with roll must also have pitch (docs/model.md §4.1)")
         return self
 
     @classmethod
     def from_number(cls, number: int) -> Architecture:
-        """Architecture ``number`` (1-24) of SPEC 4.1."""
+        """Architecture ``number`` (1-24) of docs/model.md §4.1."""
         if not isinstance(number, int) or not 1 <= number <= 24:
-            raise ValueError(f"unknown architecture {number!r}: choose 1-24 (SPEC 4.1)")
+            raise ValueError(f"unknown architecture {number!r}: choose 1-24 (docs/model.md §4.1)")
         i = number - 1
         pitch, roll = _ROTATIONS[(i // 2) % 3]
         hidden = (i // 6) % 2 == 1
@@ -102,7 +102,7 @@ class Architecture(Frozen):
 
     @property
     def memory_kind(self) -> MemoryKind:
-        """none, jordan (no hidden layer) or elman (hidden layer) (SPEC 4.3)."""
+        """none, jordan (no hidden layer) or elman (hidden layer) (docs/model.md §4.3)."""
         if not self.memory:
             return "none"
         return "elman" if self.hidden else "jordan"
@@ -122,7 +122,7 @@ class Architecture(Frozen):
 
 
 class GA(Frozen):
-    """The paper's genetic algorithm and its hyperparameters (SPEC 7): ``optimizer = {name = "ga"}``."""
+    """The paper's genetic algorithm and its hyperparameters (docs/model.md §7): ``optimizer = {name = "ga"}``."""
 
     name: Literal["ga"] = "ga"
     """The paper's simple genetic algorithm."""
@@ -156,7 +156,7 @@ class GA(Frozen):
 
 
 class CMAES(Frozen):
-    """CMA-ES (Hansen), the reference implementation pycma, through ask/tell (SPEC 7)."""
+    """CMA-ES (Hansen), the reference implementation pycma, through ask/tell (docs/model.md §7)."""
 
     name: Literal["cma-es"] = "cma-es"
     """Covariance matrix adaptation evolution strategy."""
@@ -171,7 +171,7 @@ class CMAES(Frozen):
 
 
 class OpenAIES(Frozen):
-    """OpenAI-ES (Salimans et al. 2017) as evorobotpy2 runs it (SPEC 7)."""
+    """OpenAI-ES (Salimans et al. 2017) as evorobotpy2 runs it (docs/model.md §7)."""
 
     name: Literal["openai-es"] = "openai-es"
     """Evolution-strategy gradient with antithetic pairs, centred ranks, Adam and weight decay."""
@@ -234,7 +234,7 @@ class Stage(Frozen):
 
 
 class Experiment(Frozen):
-    """One evolutionary run: scenario, architecture, optimiser and budget (SPEC 5, 7, 8).
+    """One evolutionary run: scenario, architecture, optimiser and budget (docs/model.md §5, §7, §8).
 
     The optimiser defaults to CMA-ES, which solves the paper's tasks in a few hundred generations;
     the paper's studies set ``optimizer = {name = "ga"}``. A ``ga`` block without an ``optimizer``
@@ -250,13 +250,13 @@ class Experiment(Frozen):
     generations: int = Field(300, ge=1, le=MAX_GENERATIONS)
     """Generations to run."""
     seed: int = Field(0, ge=0, le=MAX_SEED)
-    """The evolutionary seed: determines the whole run (SPEC 7)."""
+    """The evolutionary seed: determines the whole run (docs/model.md §7)."""
     epochs: int = Field(4, ge=1, le=MAX_EPOCHS)
-    """Epochs per individual per generation (SPEC 5)."""
+    """Epochs per individual per generation (docs/model.md §5)."""
     validation_epochs: int = Field(200, ge=1, le=MAX_VALIDATION_EPOCHS)
-    """Size of the fixed validation set (SPEC 8)."""
+    """Size of the fixed validation set (docs/model.md §8)."""
     validate_every: int = Field(25, ge=1, le=MAX_GENERATIONS)
-    """Validate the generation-best every this many generations, and at the last (SPEC 8)."""
+    """Validate the generation-best every this many generations, and at the last (docs/model.md §8)."""
     checkpoint_every_generations: int = Field(50, ge=1, le=MAX_GENERATIONS)
     """Write a checkpoint at least this often (generations)."""
     checkpoint_every_seconds: float = Field(60.0, gt=0, allow_inf_nan=True)
@@ -375,7 +375,7 @@ class Experiment(Frozen):
 
     @property
     def genome_length(self) -> int:
-        """Genes per individual for this architecture and scenario (SPEC 4.4)."""
+        """Genes per individual for this architecture and scenario (docs/model.md §4.4)."""
         from mav.shared.network import genome_length
 
         return genome_length(self.architecture, self.scenario.n_inputs)

@@ -1,4 +1,4 @@
-"""Measuring an individual on a set of epochs (SPEC 8), with the same kernel evolution uses.
+"""Measuring an individual on a set of epochs (docs/model.md §8), with the same kernel evolution uses.
 
 Epoch sets are pure functions of seeds: ``generation_starts`` (the epochs of one generation of a
 run), ``validation_starts`` (the run's fixed validation set) and ``evaluation_starts`` (a fresh set
@@ -37,7 +37,7 @@ class GenerationStarts:
         self._starts: Starts | None = None
 
     def get(self, generation: int) -> Starts:
-        """The epochs every individual of ``generation`` is tested on (common random numbers, SPEC 5)."""
+        """The epochs every individual of ``generation`` is tested on (common random numbers, docs/model.md §5)."""
         b, k = divmod(generation, self.block)
         if b != self._index:
             exp = self.exp
@@ -49,12 +49,12 @@ class GenerationStarts:
 
 
 def generation_starts(exp: Experiment, generation: int) -> Starts:
-    """The epochs every individual of ``generation`` is tested on (common random numbers, SPEC 5)."""
+    """The epochs every individual of ``generation`` is tested on (common random numbers, docs/model.md §5)."""
     return GenerationStarts(exp).get(generation)
 
 
 def validation_starts(exp: Experiment) -> Starts:
-    """The run's validation set: separate from evolution's streams, the same for all (SPEC 8)."""
+    """The run's validation set: separate from evolution's streams, the same for all (docs/model.md §8)."""
     rng = seeding.stream(exp.seed, seeding.VALIDATION)
     return sample_starts(exp.scenario, exp.architecture, exp.validation_epochs, rng)
 

@@ -1,4 +1,4 @@
-"""The individual file: one self-describing, versioned JSON document (SPEC 9).
+"""The individual file: one self-describing, versioned JSON document (docs/model.md §9).
 
 It is the only thing that passes between the evolver and the viewer: the full resolved experiment
 (scenario, architecture, GA, seed), the genome, where it came from and how it measured. It alone is
@@ -33,7 +33,7 @@ READS = (1, 2)
 
 
 class Measurement(Frozen):
-    """An individual measured on a set of epochs (SPEC 8)."""
+    """An individual measured on a set of epochs (docs/model.md §8)."""
 
     epochs: int = Field(ge=0)
     """How many epochs."""
@@ -62,7 +62,7 @@ class Individual(Frozen):
     architecture_number: int | None = None
     """Table I number, for humans (the factors in ``experiment`` are authoritative)."""
     genome: list[float]
-    """SPEC 4.4 layout."""
+    """docs/model.md §4.4 layout."""
     generation: int = Field(0, ge=0)
     """The generation it was the best of."""
     fitness: float | None = None

@@ -1,8 +1,8 @@
-"""Controllers: genome layout and a readable reference of the network equations (SPEC 4).
+"""Controllers: genome layout and a readable reference of the network equations (docs/model.md §4).
 
 The compiled kernel (``mav.shared.kernel``) evaluates the same equations; tests hold the two equal.
 
-Genome layout (SPEC 4.4), a flat float64 vector:
+Genome layout (docs/model.md §4.4), a flat float64 vector:
 - no hidden layer: W (n_out x (n_in + n_mem)) row-major, then b (n_out);
   n_mem = n_rot for Jordan memory, else 0.
 - hidden layer: W1 (H x (n_in + n_mem)) row-major, then b1 (H), then W2 (n_out x H), then b2 (n_out);
@@ -66,12 +66,12 @@ def layout(arch: Architecture, n_inputs: int) -> Layout:
 
 
 def genome_length(arch: Architecture, n_inputs: int) -> int:
-    """Genes of ``arch`` with ``n_inputs`` inputs (SPEC 4.4)."""
+    """Genes of ``arch`` with ``n_inputs`` inputs (docs/model.md §4.4)."""
     return layout(arch, n_inputs).genome_length
 
 
 def unpack(genome: np.ndarray, lay: Layout) -> dict[str, np.ndarray]:
-    """Split a genome (G,) into named weight matrices and bias vectors (SPEC 4.4)."""
+    """Split a genome (G,) into named weight matrices and bias vectors (docs/model.md §4.4)."""
     g = np.asarray(genome, dtype=np.float64)
     if g.shape != (lay.genome_length,):
         raise ValueError(f"genome has {g.size} genes, the architecture needs {lay.genome_length}")
@@ -97,7 +97,7 @@ def unpack(genome: np.ndarray, lay: Layout) -> dict[str, np.ndarray]:
 
 
 class ReferenceNetwork:
-    """A plain numpy network, one step at a time: the readable reference of SPEC 4.2-4.3."""
+    """A plain numpy network, one step at a time: the readable reference of docs/model.md §4.2-§4.3."""
 
     def __init__(self, genome: np.ndarray, lay: Layout) -> None:
         self.lay = lay
@@ -105,7 +105,7 @@ class ReferenceNetwork:
         self.reset()
 
     def reset(self) -> None:
-        """Memory starts at 0 at every epoch (SPEC 4.3)."""
+        """Memory starts at 0 at every epoch (docs/model.md §4.3)."""
         self.memory = np.zeros(self.lay.n_mem)
 
     def step(self, x: np.ndarray) -> tuple[np.ndarray, bool]:

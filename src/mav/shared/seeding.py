@@ -1,4 +1,4 @@
-"""Explicit, seeded randomness (SPEC 7; STYLE habit 6).
+"""Explicit, seeded randomness (docs/model.md §7; STYLE habit 6).
 
 Every random stream is a pure function of the evolutionary seed, a purpose and an index (for
 example the generation), so a resumed run draws exactly what an uninterrupted one draws, and the

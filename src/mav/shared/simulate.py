@@ -1,4 +1,4 @@
-"""From configuration to kernel call: start conditions, parameters, results, fitness (SPEC 5, 6).
+"""From configuration to kernel call: start conditions, parameters, results, fitness (docs/model.md §5, §6).
 
 The data flow: ``sample_starts`` draws the epochs once per generation (common random numbers for
 the whole population), ``simulate`` makes one batch-kernel call over (P individuals x E epochs x M
@@ -26,7 +26,7 @@ __all__ = ["BatchResult", "Recording", "Starts", "alpha", "fitness", "flee_direc
 
 @dataclass(frozen=True)
 class Starts:
-    """Start conditions of E epochs (SPEC 5): the same for every individual of a generation.
+    """Start conditions of E epochs (docs/model.md §5): the same for every individual of a generation.
 
     mav_pos (E, M, 3) GU; mav_azimuth_rad (E, M), heading f = (sin a, 0, cos a);
     target_pos (E, 3) GU; target_seed (E,) uint64, the seed of each epoch's own target stream.
@@ -47,7 +47,7 @@ class Starts:
 
 
 def sample_starts(scenario: Scenario, arch: Architecture, n_epochs: int, rng: np.random.Generator) -> Starts:
-    """Draw ``n_epochs`` start conditions (SPEC 5; SPEC 6.3 for teams).
+    """Draw ``n_epochs`` start conditions (docs/model.md §5; docs/model.md §6.3 for teams).
 
     Per epoch, one row of uniforms: the target centre (3), every MAV's position (3 M) and heading
     azimuth (M); an epoch whose MAVs start too close to the target is drawn again.
@@ -68,7 +68,7 @@ def sample_starts(scenario: Scenario, arch: Architecture, n_epochs: int, rng: np
         t = t_pad + u[:, :3] * t_span
         p = m_lo + u[:, 3 : 3 + 3 * M].reshape(n, M, 3) * m_span
         if not arch.pitch:
-            # planar task: the target and every MAV share one altitude (SPEC 5, 6.3)
+            # planar task: the target and every MAV share one altitude (docs/model.md §5, §6.3)
             p[:, :, 1] = p[:, :1, 1]
             t[:, 1] = p[:, 0, 1]
         a = (2.0 * math.pi) * u[:, 3 + 3 * M :]
@@ -88,7 +88,7 @@ def sample_starts(scenario: Scenario, arch: Architecture, n_epochs: int, rng: np
 
 
 def flee_directions(planar: bool) -> np.ndarray:
-    """The 26 flee candidates of SPEC 6.2 as unit vectors (K, 3); the 8 horizontal ones if planar.
+    """The 26 flee candidates of docs/model.md §6.2 as unit vectors (K, 3); the 8 horizontal ones if planar.
 
     Order: straight up, straight down, then for elevations -45, 0, +45 degrees the azimuths
     0, 45, ..., 315 degrees (x = cos(el) sin(az), y = sin(el), z = cos(el) cos(az)).
@@ -194,7 +194,7 @@ def alpha(result: BatchResult) -> np.ndarray:
 
 
 def fitness(result: BatchResult, scenario: Scenario) -> np.ndarray:
-    """Equation 1 (SPEC 6.1, 6.2) or equation 2 (SPEC 6.3) per individual (P,), as numpy code.
+    """Equation 1 (docs/model.md §6.1, §6.2) or equation 2 (docs/model.md §6.3) per individual (P,), as numpy code.
 
     The kernel scores every batch itself (``BatchResult.fitness``, the figure evolution uses);
     this readable version is the reference tests hold it to. <alpha> is the mean over epochs (and

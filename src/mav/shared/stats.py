@@ -1,4 +1,4 @@
-"""Small statistics for reporting success rates (SPEC 8)."""
+"""Small statistics for reporting success rates (docs/model.md §8)."""
 
 from __future__ import annotations
 

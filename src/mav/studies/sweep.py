@@ -23,7 +23,7 @@ Study file format::
     validation_epochs = 100
     scenario = { kind = "evasive" }
     [[grid]]                          # one or more grids
-    architectures = [5, 11]           # Table I numbers (SPEC 4.1)
+    architectures = [5, 11]           # Table I numbers (docs/model.md §4.1)
     seeds = 3                         # 3 means seeds 0, 1, 2; or a list [0, 4, 7]
     scenario = { target_speed_fraction = [0.2, 0.25, 0.5] }   # a list is an axis of the grid
     # ga = { ... }, generations = ..., epochs = ..., name = "prefix": also allowed; lists are axes

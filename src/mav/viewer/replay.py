@@ -1,4 +1,4 @@
-"""Replay: re-simulate a saved individual with the batch kernel in recording mode (SPEC 9).
+"""Replay: re-simulate a saved individual with the batch kernel in recording mode (docs/model.md §9).
 
 The viewer never re-implements the model: ``Replay.build`` calls ``mav.shared.simulate.simulate``
 with ``record=True``, the very kernel evolution used, and cuts its recording into one
@@ -7,7 +7,7 @@ arrays, so the three outputs show the same flights.
 
 Shapes use the shared alphabet: E epochs, M MAVs in a team, T steps of one epoch (rows 0..T).
 Row t is the state at the start of step t; the last row is the state after the epoch ended.
-Frames: world Y up; forward f, up u, right r = f x u (SPEC 2). The aircraft's body frame, for
+Frames: world Y up; forward f, up u, right r = f x u (docs/model.md §2). The aircraft's body frame, for
 drawing, is x = forward, y = up, z = right, so ``world_from_body`` has columns (f, u, r).
 """
 
@@ -46,12 +46,12 @@ ENDING_WORDS = {"still_flying": "flying", "success": "hit the target", "fired_aw
 
 
 def input_names(exp: Experiment) -> list[str]:
-    """Names of the network's sensor inputs (SPEC 3, 6.3)."""
+    """Names of the network's sensor inputs (docs/model.md §3, §6.3)."""
     return ["psi", "theta", "phi", "distance", *exp.scenario.spec.extra_inputs]
 
 
 def output_names(exp: Experiment) -> list[str]:
-    """Names of the network's outputs: rotations (tanh), then the end unit (SPEC 4.1)."""
+    """Names of the network's outputs: rotations (tanh), then the end unit (docs/model.md §4.1)."""
     arch = exp.architecture
     return ["yaw"] + (["pitch"] if arch.pitch else []) + (["roll"] if arch.roll else []) + ["end"]
 

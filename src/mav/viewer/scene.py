@@ -1,4 +1,4 @@
-"""The 3D scene of a replay in viser: world box, ground grid, target, aircraft, paths (SPEC 1, 2).
+"""The 3D scene of a replay in viser: world box, ground grid, target, aircraft, paths (docs/model.md §1, §2).
 
 ``ReplayScene`` draws one epoch at one step on a viser scene. The live app (``app.py``) and the
 self-contained HTML export (``html.py``) both drive it, so they look the same. Poses come from
@@ -25,7 +25,7 @@ from mav.shared.config import Scenario
 from mav.viewer.replay import EpochReplay
 
 AIRCRAFT_LENGTH_GU = 3.5
-"""Length of the drawn aircraft (SPEC 1: the model treats it as a point)."""
+"""Length of the drawn aircraft (docs/model.md §1: the model treats it as a point)."""
 MAV_COLORS = ((40, 110, 230), (230, 120, 20), (30, 160, 70), (170, 50, 190), (200, 40, 60),
               (20, 160, 170), (120, 120, 20), (90, 90, 90))
 BOX_COLOR = (60, 60, 60)

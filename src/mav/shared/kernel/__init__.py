@@ -1,6 +1,6 @@
 """The batch kernel: every (individual x epoch) episode of a generation in one compiled call.
 
-One numba function (``batch.run_batch``) runs all episodes to their ends (SPEC 2-6): it senses,
+One numba function (``batch.run_batch``) runs all episodes to their ends (docs/model.md §2-§6): it senses,
 runs the network, rotates, moves, spends energy and checks the end conditions of each MAV of each
 episode, for the static, evasive and team scenarios alike. Replays call it with recording
 switched on, so what the viewer shows is what evolution measured.

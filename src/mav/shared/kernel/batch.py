@@ -100,7 +100,7 @@ def best_index(fitness):
 
 @njit(cache=True)
 def score(ending, d_start, d_end, outcome, p, out_fitness, out_successes, out_half):
-    """Equation 1 (SPEC 6.1, 6.2) or 2 (SPEC 6.3) per individual: <alpha> + 50 gamma + 100 beta.
+    """Equation 1 (docs/model.md §6.1, §6.2) or 2 (docs/model.md §6.3) per individual: <alpha> + 50 gamma + 100 beta.
 
     alpha is d_start - d_end per MAV, 0 for a MAV that left the box or ran out of energy, averaged
     over epochs and team members; beta and gamma count successful and half-successful epochs.

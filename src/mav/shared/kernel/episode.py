@@ -1,7 +1,7 @@
 """One episode (one genome, one epoch, M MAVs) run to its end: the two drivers of ``step``.
 
 ``run_single_episode`` (static and evasive: one MAV, its state in locals) and
-``run_team_episode`` (M MAVs, state in rows) take the same steps in the same order (SPEC 2, 5,
+``run_team_episode`` (M MAVs, state in rows) take the same steps in the same order (docs/model.md §2, §5,
 6): the target's turn, then every MAV senses and thinks on the state at the start of the step,
 then, in MAV order, the end unit or a rotation, a move, a unit of energy and the checks. Both call
 ``step.sense_scalar``, ``step.network``, ``step.fly`` and ``step.outside_box``, so the physics of a
@@ -28,10 +28,10 @@ from mav.shared.kernel.step import (
     sense_scalar,
 )
 
-# How a MAV's epoch ended (SPEC 5).
+# How a MAV's epoch ended (docs/model.md §5).
 FLYING, HIT, FIRED_AWAY, LEFT_BOX, OUT_OF_ENERGY = 0, 1, 2, 3, 4
 ENDING_NAMES = ("still_flying", "success", "fired_away", "left_box", "out_of_energy")
-# How an episode ended (SPEC 6.3; static and evasive use FAIL and SUCCESS only).
+# How an episode ended (docs/model.md §6.3; static and evasive use FAIL and SUCCESS only).
 FAIL, HALF_SUCCESS, SUCCESS = 0, 1, 2
 
 
@@ -55,7 +55,7 @@ def run_single_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, tar
     mem_kind = p.memory
     feedforward = p.feedforward
     n_out = n_rot + 1
-    b_out = n_out * n_in  # where the biases start, for the feedforward case (SPEC 4.4)
+    b_out = n_out * n_in  # where the biases start, for the feedforward case (docs/model.md §4.4)
     discrete = p.discrete
     tan_db = p.tan_deadband
     diag = p.diagonal_gu
@@ -76,7 +76,7 @@ def run_single_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, tar
     r1 = 0.0
     r2 = f0
     for i in range(w.shape[0]):
-        w[i] = 0.0  # memory starts at 0 every epoch (SPEC 4.3)
+        w[i] = 0.0  # memory starts at 0 every epoch (docs/model.md §4.3)
     d0 = math.sqrt((px - tx) ** 2 + (py - ty) ** 2 + (pz - tz) ** 2)
     d_start[0] = d0
     end = FLYING
@@ -86,7 +86,7 @@ def run_single_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, tar
     n_moves = 0
     d = d0
     while t < max_steps:
-        if kind == KIND_EVASIVE:  # the target's turn, before the MAV (SPEC 6.2)
+        if kind == KIND_EVASIVE:  # the target's turn, before the MAV (docs/model.md §6.2)
             if detected:
                 state[0, 0] = px
                 state[0, 1] = py
@@ -118,7 +118,7 @@ def run_single_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, tar
         if record:
             record_single(rec_mav, rec_net, rec_target, t, px, py, pz, f0, f1, f2, u0, u1, u2,
                           max_steps - t, True, d, w, ao, n_in, n_rot, tx, ty, tz, detected)
-        if w[ao + n_rot] > 0.0:  # the end unit: the epoch ends here, without moving (SPEC 2)
+        if w[ao + n_rot] > 0.0:  # the end unit: the epoch ends here, without moving (docs/model.md §2)
             end = HIT if d <= radius else FIRED_AWAY
             if end == HIT:
                 outcome = SUCCESS
@@ -172,7 +172,7 @@ def run_team_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, targe
     mem_kind = p.memory
     feedforward = p.feedforward
     n_out = n_rot + 1
-    b_out = n_out * n_in  # where the biases start, for the feedforward case (SPEC 4.4)
+    b_out = n_out * n_in  # where the biases start, for the feedforward case (docs/model.md §4.4)
     discrete = p.discrete
     tan_db = p.tan_deadband
     diag = p.diagonal_gu
@@ -198,7 +198,7 @@ def run_team_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, targe
         d_end[m] = d_start[m]
         steps[m] = 0
     for i in range(w.shape[0]):
-        w[i] = 0.0  # memory starts at 0 every epoch (SPEC 4.3)
+        w[i] = 0.0  # memory starts at 0 every epoch (docs/model.md §4.3)
     detected = False
     damaged = False
     damaged_at = 0
@@ -207,7 +207,7 @@ def run_team_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, targe
     n_flying = M
     t = 0
     while t < max_steps and n_flying > 0 and outcome != SUCCESS:
-        # --- the target's turn (SPEC 6.2 / 6.3), before the MAVs ---
+        # --- the target's turn (docs/model.md §6.2 / 6.3), before the MAVs ---
         if kind == KIND_EVASIVE:
             if detected:
                 flee(target, state, 0, flee_dirs, p)
@@ -236,7 +236,7 @@ def run_team_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, targe
             w[xo + 1] = x1
             w[xo + 2] = x2
             w[xo + 3] = x3
-            if kind == KIND_TEAM:  # the team's two inputs (SPEC 3)
+            if kind == KIND_TEAM:  # the team's two inputs (docs/model.md §3)
                 w[xo + 4] = 1.0 if damaged else 0.0
                 near = 0.0
                 for q in range(M):
@@ -258,7 +258,7 @@ def run_team_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, targe
                 network(g, w, xo, mo, ho, ao, n_in, n_rot, H, mem_kind)
             if record:
                 record_mav(rec_mav, rec_net, m, t, state, energy[m], True, d, w, xo, ao, n_in, n_rot)
-        # --- the end unit, in MAV order; then 3. rotate, 4. move, 5. energy, 6. checks (SPEC 2, 5) ---
+        # --- the end unit, in MAV order; then 3. rotate, 4. move, 5. energy, 6. checks (docs/model.md §2, §5) ---
         for m in range(M):
             if not flying[m]:
                 continue
@@ -311,7 +311,7 @@ def run_team_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, targe
             n_flying -= 1
             d_end[m] = dist(state, m, target)
         t += 1
-    # MAVs still flying when a team epoch ended: their current distance counts (SPEC 6.3)
+    # MAVs still flying when a team epoch ended: their current distance counts (docs/model.md §6.3)
     for m in range(M):
         if flying[m]:
             d_end[m] = dist(state, m, target)

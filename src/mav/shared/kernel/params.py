@@ -25,7 +25,7 @@ KIND_CODES: dict[str, int] = {kind: spec.kernel_code for kind, spec in SCENARIOS
 
 
 class Params(NamedTuple):
-    """The model parameters of one kernel call (SPEC 2-6), under the configuration's names."""
+    """The model parameters of one kernel call (docs/model.md §2-§6), under the configuration's names."""
 
     kind: int  # KIND_* code of Scenario.kind
     team_size: int  # M

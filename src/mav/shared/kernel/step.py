@@ -1,13 +1,13 @@
-"""One MAV's step (SPEC 2-4), written once and inlined into both episode drivers.
+"""One MAV's step (docs/model.md §2-§4), written once and inlined into both episode drivers.
 
-``sense_scalar`` gives the sensor inputs (SPEC 3), ``network`` the activations (SPEC 4.2-4.3),
-``fly`` turns the rotation outputs into yaw, pitch and roll, rotates the frame and moves (SPEC 2),
-``outside_box`` is the box check of SPEC 5. The single-MAV driver calls them on state in locals,
+``sense_scalar`` gives the sensor inputs (docs/model.md §3), ``network`` the activations (docs/model.md §4.2-§4.3),
+``fly`` turns the rotation outputs into yaw, pitch and roll, rotates the frame and moves (docs/model.md §2),
+``outside_box`` is the box check of docs/model.md §5. The single-MAV driver calls them on state in locals,
 the team driver on state in rows of an (M, 12) array; ``inline="always"`` puts the same code in
 both, so either keeps its state in registers. (The feedforward network, one matrix product, is
 written out in each driver: as an inlined function, its loop ran the whole kernel 6-8% slower.)
 
-Frames: world Y is up; each MAV carries forward f, up u and right r = f x u (SPEC 2).
+Frames: world Y is up; each MAV carries forward f, up u and right r = f x u (docs/model.md §2).
 Heading azimuth a (radians) means f = (sin a, 0, cos a).
 """
 
@@ -71,7 +71,7 @@ def _atan2_wrapped(s, c):
 
 @njit(cache=True, inline="always")
 def sense_scalar(px, py, pz, f0, f1, f2, r1, u1, tx, ty, tz, discrete, tan_db, radius, diag):
-    """The four sensor inputs of SPEC 3 and the distance: (x0, x1, x2, x3, d).
+    """The four sensor inputs of docs/model.md §3 and the distance: (x0, x1, x2, x3, d).
 
     Discrete encodings are decided from the same vectors without trigonometry (a sign and a
     dead-band test against tan(deadband)); continuous ones use atan2.
@@ -106,7 +106,7 @@ def sense_scalar(px, py, pz, f0, f1, f2, r1, u1, tx, ty, tz, discrete, tan_db, r
 
 @njit(cache=True, inline="always")
 def network(g, w, xo, mo, ho, ao, n_in, n_rot, H, kind):
-    """SPEC 4.2-4.3 for one MAV: fill w[ao:ao + n_out] with activations, update memory in place.
+    """docs/model.md §4.2-§4.3 for one MAV: fill w[ao:ao + n_out] with activations, update memory in place.
 
     g (G,) genome; w one flat scratch array holding this MAV's inputs, memory, hidden units and
     activations at offsets xo, mo, ho, ao (one array: fewer reference counts per call). Rotation
@@ -170,7 +170,7 @@ def scratch_width(p):
 
 @njit(cache=True, inline="always")
 def rotate_scalar(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll):
-    """Yaw about u, then pitch about the new r, then roll about the new f (SPEC 2); re-orthonormalise.
+    """Yaw about u, then pitch about the new r, then roll about the new f (docs/model.md §2); re-orthonormalise.
 
     Positive yaw turns the nose right, positive pitch raises it, positive roll lowers the right
     wing. Returns the new (f, u, r) as nine scalars.
@@ -184,7 +184,7 @@ def rotate_scalar(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll):
     if roll != 0.0:
         s, c = sincos(roll)
         r0, r1, r2, u0, u1, u2 = c * r0 - s * u0, c * r1 - s * u1, c * r2 - s * u2, c * u0 + s * r0, c * u1 + s * r1, c * u2 + s * r2
-    # Gram-Schmidt keeps 15,000 steps free of drift (SPEC 2)
+    # Gram-Schmidt keeps 15,000 steps free of drift (docs/model.md §2)
     n = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
     f0 /= n
     f1 /= n
@@ -202,7 +202,7 @@ def rotate_scalar(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll):
 
 @njit(cache=True, inline="always")
 def fly(w, ao, p, px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2):
-    """Rotate by the network's outputs w[ao:ao + n_rot] and move one step (SPEC 2).
+    """Rotate by the network's outputs w[ao:ao + n_rot] and move one step (docs/model.md §2).
 
     Returns the new position, forward, up and right as twelve scalars.
     """
@@ -218,7 +218,7 @@ def fly(w, ao, p, px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2):
 
 @njit(cache=True, inline="always")
 def fly_outputs(yaw_out, pitch_out, roll_out, p, px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2):
-    """Rotate by rotation outputs in [-1, 1] (the networks' tanh units) and move one step (SPEC 2).
+    """Rotate by rotation outputs in [-1, 1] (the networks' tanh units) and move one step (docs/model.md §2).
 
     ``fly``'s second half, shared with the per-step entry point (``stepper``) that takes its
     rotation outputs from outside; outputs of rotations the architecture lacks are ignored.
@@ -239,7 +239,7 @@ def fly_outputs(yaw_out, pitch_out, roll_out, p, px, py, pz, f0, f1, f2, u0, u1,
 
 @njit(cache=True, inline="always")
 def outside_box(px, py, pz, p):
-    """Whether the point left the world box (SPEC 5)."""
+    """Whether the point left the world box (docs/model.md §5)."""
     return px < 0.0 or px > p.size_x_gu or py < 0.0 or py > p.size_y_gu or pz < 0.0 or pz > p.size_z_gu
 
 
@@ -254,7 +254,7 @@ def dist(pos, m, b):
 
 @njit(cache=True, inline="always")
 def flee(target, pos, m, flee_dirs, p):
-    """Move the target by its speed to the candidate farthest from MAV m (SPEC 6.2, step 1).
+    """Move the target by its speed to the candidate farthest from MAV m (docs/model.md §6.2, step 1).
 
     flee_dirs (K, 3) unit directions; candidates outside the box are skipped; none left: stay.
     """

@@ -2,7 +2,7 @@
 
 Gymnasium and PettingZoo environments (``mav.envs``) own the policy, so they cannot hand the
 whole episode to ``batch.run_batch``. ``step_envs`` advances N episodes (M MAVs each) by one step
-given external actions, in the order of the episode drivers (SPEC 2, 5, 6): the end unit or a
+given external actions, in the order of the episode drivers (docs/model.md §2, §5, §6): the end unit or a
 rotation, a move, a unit of energy and the checks in MAV order; then, if the episode goes on, the
 target's turn of the next step and every MAV's sensing. The physics is ``step``'s own inline code
 (``sense_scalar``, ``fly_outputs``, ``outside_box``, ``flee``, ``epoch_uniform``), the very code
@@ -73,7 +73,7 @@ def _dist(px, py, pz, tx, ty, tz):
 
 @njit(cache=True, inline="always")
 def _sense(p, n, mav, ep, status, obs):
-    """Sensor inputs (SPEC 3) of every MAV that flies or ended on this call into obs[n]."""
+    """Sensor inputs (docs/model.md §3) of every MAV that flies or ended on this call into obs[n]."""
     M = p.team_size
     team_r = p.teammate_radius_gu
     tx = ep[n, 0]
@@ -90,7 +90,7 @@ def _sense(p, n, mav, ep, status, obs):
         obs[n, m, 1] = x1
         obs[n, m, 2] = x2
         obs[n, m, 3] = min(x3, 1.0)  # d / diagonal exceeds 1 only in the final observation after leaving the box
-        if p.kind == KIND_TEAM:  # the team's two inputs (SPEC 3)
+        if p.kind == KIND_TEAM:  # the team's two inputs (docs/model.md §3)
             obs[n, m, 4] = 1.0 if status[n, S_DAMAGED] != 0 else 0.0
             near = 0.0
             for q in range(M):
@@ -106,7 +106,7 @@ def _sense(p, n, mav, ep, status, obs):
 
 @njit(cache=True, inline="always")
 def _target_turn(p, flee_dirs, n, mav, ep, status, seed):
-    """The target's turn of step status[n, S_T], before the MAVs (SPEC 6.2 / 6.3)."""
+    """The target's turn of step status[n, S_T], before the MAVs (docs/model.md §6.2 / 6.3)."""
     t = status[n, S_T]
     if p.kind == KIND_EVASIVE:
         if status[n, S_DETECTED] != 0:
@@ -172,7 +172,7 @@ def _end_part(mav, n, m, status, ending):
 def advance(p, flee_dirs, n, actions, mav, ep, status, seed, obs):
     """Advance episode n one step with actions[n] (N, M, n_rot + 1): rotation outputs, then the end unit.
 
-    The end unit fires when actions[n, m, n_rot] > 0 (SPEC 2). Returns whether the episode ended.
+    The end unit fires when actions[n, m, n_rot] > 0 (docs/model.md §2). Returns whether the episode ended.
     """
     M = p.team_size
     n_rot = p.n_rot
@@ -183,7 +183,7 @@ def advance(p, flee_dirs, n, actions, mav, ep, status, seed, obs):
     for m in range(M):
         mav[n, m, F_REWARD] = 0.0
         mav[n, m, F_ENDED] = 0.0
-    # --- the end unit, in MAV order; then rotate, move, energy, checks (SPEC 2, 5) ---
+    # --- the end unit, in MAV order; then rotate, move, energy, checks (docs/model.md §2, §5) ---
     for m in range(M):
         if mav[n, m, F_FLYING] == 0.0:
             continue
@@ -243,12 +243,12 @@ def advance(p, flee_dirs, n, actions, mav, ep, status, seed, obs):
     if done:
         status[n, S_DONE] = 1
         for m in range(M):
-            if mav[n, m, F_FLYING] != 0.0:  # still flying when a team epoch ended: its distance counts (SPEC 6.3)
+            if mav[n, m, F_FLYING] != 0.0:  # still flying when a team epoch ended: its distance counts (docs/model.md §6.3)
                 mav[n, m, F_D_END] = _dist(mav[n, m, 0], mav[n, m, 1], mav[n, m, 2], ep[n, 0], ep[n, 1], ep[n, 2])
                 mav[n, m, F_ENDED] = 1.0
     else:
         _target_turn(p, flee_dirs, n, mav, ep, status, seed)
-    # each MAV's share of <alpha> when its part ends (SPEC 6.3; alpha = 0 after leaving the box or energy)
+    # each MAV's share of <alpha> when its part ends (docs/model.md §6.3; alpha = 0 after leaving the box or energy)
     for m in range(M):
         en = mav[n, m, F_ENDING]
         if mav[n, m, F_ENDED] != 0.0 and en != LEFT_BOX and en != OUT_OF_ENERGY:
@@ -304,7 +304,7 @@ def step_envs(p, flee_dirs, actions, autoreset, pool_pos, pool_azimuth, pool_tar
 
 @njit(cache=True)
 def run_networks(g, p, obs, w, out):
-    """A champion's network (SPEC 4.2-4.3, ``step.network``) on B observations: the policy of an env.
+    """A champion's network (docs/model.md §4.2-§4.3, ``step.network``) on B observations: the policy of an env.
 
     g (G,); obs (B, n_in); w (B, W) each MAV's scratch (inputs, memory, hidden, activations; zero it
     when an episode starts); out (B, n_rot + 1): tanh of the rotation units, then the end unit's
