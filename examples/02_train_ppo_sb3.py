@@ -43,7 +43,8 @@ def success_rate(model, arch: int, epochs: int = 1000, seed: int = 1) -> float:
 
 def main() -> None:
     from stable_baselines3 import PPO  # the optional extra
-    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--arch", type=int, default=5, choices=[1, 5, 11])
@@ -51,8 +52,11 @@ def main() -> None:
     ap.add_argument("--shaping", type=float, default=1.0)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
-    venv = make_vec_env("mav/Static-v0", n_envs=8, seed=args.seed, env_kwargs={"arch": args.arch},
-                        wrapper_class=DistanceShaping, wrapper_kwargs={"scale": args.shaping})
+    def make_env():  # SB3's make_vec_env asks for render_mode="rgb_array", which mav.envs does not draw
+        return Monitor(DistanceShaping(gymnasium.make("mav/Static-v0", arch=args.arch), scale=args.shaping))
+
+    venv = DummyVecEnv([make_env] * 8)
+    venv.seed(args.seed)
     model = PPO("MlpPolicy", venv, seed=args.seed, verbose=1, n_steps=1024, gamma=0.999)
     model.learn(total_timesteps=args.timesteps)
     rate = success_rate(model, args.arch)
