@@ -550,8 +550,14 @@ def optimiser_rows(runs: list[RunData]) -> list[dict[str, Any]]:
     for r in runs:
         by.setdefault((task_of(r), r.arch, optimizer_label(r)), []).append(r)
     rows = []
-    for (task, arch, opt), rs in sorted(by.items(), key=lambda kv: (_group_sort(kv[0][0], kv[1]), kv[0][1],
-                                                                    _optimizer_order(kv[0][2]))):
+    def order(kv: tuple[tuple[str, int, str], list[RunData]]) -> tuple:
+        (task, arch, opt), rs = kv
+        p = {k: v for k, v in rs[0].params.items() if k not in _OPTIMIZER_FIELDS}
+        return (p.get("scenario", ""), str(p.get("group", "")),
+                tuple(f"{float(v):020.6f}" if isinstance(v, (int, float)) else str(v)
+                      for k, v in p.items() if k not in _NOT_AXES), task, arch, _optimizer_order(opt))
+
+    for (task, arch, opt), rs in sorted(by.items(), key=order):
         succ = _stats([r.success for r in rs])
         reach = []
         for r in rs:
@@ -646,7 +652,7 @@ def _fig_optimisers(task: str, runs: list[RunData]) -> Any:
     fig.supylabel("champion validation success (%)", fontsize=8)
     fig.suptitle(f"{task}: success against episodes evaluated\n(line: mean over seeds, band: min to max "
                  "over seeds)", fontsize=9)
-    fig.legend(fontsize=8, loc="outside lower center", ncol=len(opts), frameon=False)
+    fig.legend(fontsize=8, loc="outside right upper", frameon=False)
     return fig
 
 
