@@ -41,7 +41,7 @@ def test_inputs_stay_in_range_and_psi_mirrors(yaw, pitch, roll, dx, dy, dz):
             assert vd == math.copysign(1.0, vc)
     # mirror the target across the vertical plane through the nose: Psi changes sign
     h = np.array([fu[0], 0.0, fu[2]])
-    if np.linalg.norm(h) > 1e-6 and math.hypot(dx, dz) > 1e-6:
+    if np.linalg.norm(h) > 1e-6 and math.hypot(dx, dz) > 1e-3:  # nearer, rounding of the offset decides the sign
         h /= np.linalg.norm(h)
         off = t - p
         side = np.cross(h, [0.0, 1.0, 0.0])
