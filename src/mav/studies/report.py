@@ -293,7 +293,7 @@ def throughput_rows(runs: list[RunData]) -> list[dict[str, Any]]:
 
 
 def worst_case_agent_steps_per_generation(exp: Experiment) -> float:
-    """Agent-steps of a generation in which every MAV flies until its energy is gone (SPEC 2, 8)."""
+    """Agent-steps of a generation in which every MAV flies until its energy is gone (docs/model.md §2, §8)."""
     sc = exp.scenario
     per_epoch = sc.team_size * sc.energy_steps
     return exp.population * exp.epochs * per_epoch + exp.validation_epochs * per_epoch / exp.validate_every
@@ -671,7 +671,7 @@ def _markdown(study_dir: Path, rows, figures: list[str], runs: list[RunData], mi
              "Per group and architecture, over the finished seeds. **Fitness** is each run's best generation "
              "fitness in its history (max of `best_fitness`, equation 1 or 2 on that generation's epochs), "
              "then averaged or maxed over seeds. **Success** is the champion's success rate on the run's fixed "
-             f"validation set ({', '.join(map(str, val))} epochs; SPEC 8). **SE (std/n)** is the paper's standard "
+             f"validation set ({', '.join(map(str, val))} epochs; docs/model.md §8). **SE (std/n)** is the paper's standard "
              "error: the sample standard deviation over seeds divided by the number of seeds (Fig. 4); "
              "`table2.csv` also has the usual std/sqrt(n) as `success_se`.\n",
              _table_md(rows), "\n## Figures\n"]
