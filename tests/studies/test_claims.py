@@ -9,6 +9,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from mav.shared.errors import MavError
 from mav.studies.claims import (
     CSV_COLUMNS,
     Claim,
@@ -25,7 +26,6 @@ from mav.studies.claims import (
     record_of,
     sign_flip_test,
 )
-from mav.shared.errors import MavError
 
 CLAIMS = default_claims()
 

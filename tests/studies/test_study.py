@@ -15,6 +15,7 @@ from typer.testing import CliRunner
 
 from mav.cli import app
 from mav.evolver.run import CONFIG, HISTORY, evolve
+from mav.shared.errors import MavError
 from mav.studies.sweep import (
     MANIFEST,
     jobqueue_cluster,
@@ -23,7 +24,6 @@ from mav.studies.sweep import (
     run_state,
     run_task,
 )
-from mav.shared.errors import MavError
 
 GRID = """
 name = "grid"
@@ -257,8 +257,8 @@ def test_live_display_shows_done_running_failed_and_time_left():
 
     from rich.console import Console
 
-    from mav.studies.sweep import RunRecord, SweepStatus
     from mav.studies.cli import _render
+    from mav.studies.sweep import RunRecord, SweepStatus
 
     recs = [RunRecord("a", {}, 10, status="finished"), RunRecord("b", {}, 10, status="running"),
             RunRecord("c", {}, 10, status="failed", error="x"), RunRecord("d", {}, 10)]

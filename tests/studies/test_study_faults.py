@@ -22,9 +22,11 @@ import pytest
 from typer.testing import CliRunner
 
 from mav.cli import app
+from mav.evolver.run import evolve
+from mav.shared.errors import MavError
+from mav.shared.files import atomic_write_text
 from mav.studies import report as report_mod
 from mav.studies.report import build_report
-from mav.evolver.run import evolve
 from mav.studies.sweep import (
     MANIFEST,
     MAX_RUNS,
@@ -33,8 +35,6 @@ from mav.studies.sweep import (
     parse_study,
     run_study,
 )
-from mav.shared.errors import MavError
-from mav.shared.files import atomic_write_text
 
 FINISHED = """
 name = "faults"

@@ -17,6 +17,8 @@ from rich.table import Table
 from rich.text import Text
 
 from mav.evolver.stop import StopFlag
+from mav.shared.errors import MavError
+from mav.shared.files import make_dirs
 from mav.studies.sweep import (
     MANIFEST,
     STUDY_COPY,
@@ -29,8 +31,6 @@ from mav.studies.sweep import (
     run_state,
     run_study,
 )
-from mav.shared.errors import MavError
-from mav.shared.files import make_dirs
 
 
 class FigureFormat(StrEnum):
