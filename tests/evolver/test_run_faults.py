@@ -175,10 +175,8 @@ def test_resume_of_a_run_killed_before_its_first_checkpoint_starts_it_again(tmp_
 
 
 def test_an_experiment_that_cannot_start_writes_no_run_directory(tmp_path):
-    try:
-        exp = Experiment(scenario=Scenario(min_start_distance_gu=5e5), generations=3, validation_epochs=5)
-    except ValueError:
-        pytest.skip("the configuration itself now refuses this distance")
+    """A start distance no box can hold passes the config but fails at the first draw of epochs."""
+    exp = Experiment(scenario=Scenario(min_start_distance_gu=5e5), generations=3, validation_epochs=5)
     with pytest.raises(MavError, match="cannot be met"):
         evolve(exp, tmp_path / "r")
     assert not (tmp_path / "r" / "config.json").exists()

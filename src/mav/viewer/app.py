@@ -16,6 +16,7 @@ import contextlib
 import errno
 import html
 import io
+import ipaddress
 import logging
 import re
 import signal
@@ -461,7 +462,7 @@ def _serve(source: Source, stop_event: threading.Event, *, host: str, port: int,
         app = ViewerApp(server, source, epochs=epochs, seed=seed, speed=speed, mav_scale=mav_scale,
                         replay=replay)
         real_port = server.get_port()
-        shown = "127.0.0.1" if host in ("0.0.0.0", "") else host
+        shown = "127.0.0.1" if _every_interface(host) else host  # a URL a browser here can open
         url = f"http://{shown}:{real_port}"
         if port != 0 and real_port != port:
             echo(f"port {port} is busy, using {real_port}")
@@ -480,3 +481,11 @@ def _serve(source: Source, stop_event: threading.Event, *, host: str, port: int,
     finally:
         with contextlib.redirect_stdout(io.StringIO()):
             server.stop()
+
+
+def _every_interface(host: str) -> bool:
+    """True for a wildcard bind address (all IPv4 or IPv6 interfaces, or empty)."""
+    try:
+        return host == "" or ipaddress.ip_address(host).is_unspecified
+    except ValueError:  # a host name
+        return False

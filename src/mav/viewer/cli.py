@@ -82,7 +82,7 @@ def view_command(
     epochs: EpochsOpt = None,
     seed: SeedOpt = None,
     generation: GenerationOpt = None,
-    host: Annotated[str, typer.Option(help="Address to bind; 0.0.0.0 exposes the viewer to the network.")] = "127.0.0.1",
+    host: Annotated[str, typer.Option(help="Address to bind (default 127.0.0.1: this machine only); an address of every interface exposes the viewer to the network.")] = "127.0.0.1",
     port: Annotated[int, typer.Option(help="Port; when busy, the next free one is used and printed.")] = 8080,
     browser: Annotated[bool, typer.Option("--browser/--no-browser", help="Open the page in a browser.")] = True,
     speed: Annotated[int, typer.Option(help="Playback speed, steps per second.")] = 200,
