@@ -300,7 +300,6 @@ def run_team_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, targe
             state[m, 10] = r1
             state[m, 11] = r2
             energy[m] -= 1
-            steps[m] = t + 1
             if outside_box(px, py, pz, p):
                 ending[m] = LEFT_BOX
             elif energy[m] <= 0:
@@ -309,11 +308,15 @@ def run_team_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, targe
                 continue
             flying[m] = False
             n_flying -= 1
+            steps[m] = t + 1
             d_end[m] = dist(state, m, target)
         t += 1
-    # MAVs still flying when a team epoch ended: their current distance counts (docs/model.md §6.3)
+    # MAVs still flying when a team epoch ended: they moved on every step, and their current
+    # distance counts (docs/model.md §6.3). The output rows are written only when a MAV stops: they
+    # sit beside other episodes' rows, which the other threads write (false sharing).
     for m in range(M):
         if flying[m]:
+            steps[m] = t
             d_end[m] = dist(state, m, target)
     if record:
         record_target(rec_target, t, target, detected or damaged)
