@@ -303,3 +303,38 @@ def test_report_compares_optimisers_against_episodes(optimisers_dir):
     for line, band in zip(ax.lines, ax.collections, strict=True):
         ys = band.get_paths()[0].vertices[:, 1]
         assert ys.min() <= min(line.get_ydata()) and max(line.get_ydata()) <= ys.max()
+
+
+STAGED = """
+name = "staged"
+[experiment]
+generations = 9
+validation_epochs = 10
+validate_every = 3
+stages = [{ scenario = { target_radius_gu = 150.0 }, generations = 4, label = "large target" }]
+[[grid]]
+architectures = [1]
+seeds = 2
+"""
+
+
+def test_report_curves_mark_the_stage_switches(tmp_path):
+    """Incremental evolution: the success and fitness curves show where the stages switch."""
+    from mav.studies.report import _fitness_fig, _success_curves, load_runs, stage_starts
+
+    with local_cluster(1) as cl, Client(cl) as client:
+        result = run_study(parse_study(STAGED), tmp_path, client)
+    assert {r.status for r in result.records} == {"finished"}
+    runs = load_runs(tmp_path)[0]
+    assert [stage_starts(r) for r in runs] == [[4], [4]]  # 4 generations of the large target, then stage 1
+    for fig in (_success_curves([(runs, "best_successes", "-", "x")], runs[0].exp.epochs, "y", "t"),
+                _fitness_fig("static", 1, runs)):
+        ax = fig.axes[0]
+        marks = [ln for ln in ax.lines if ln.get_label() == "stage switch"]
+        assert len(marks) == 1 and list(marks[0].get_xdata()) == [4, 4]
+    assert "stage switch" in {t.get_text() for t in ax.get_legend().get_texts()}
+    build_report(tmp_path)  # and the whole report builds
+    # a run without stages has none
+    static = load_runs(tmp_path)[0][0]
+    static.rows = [{k: v for k, v in row.items() if k != "stage"} for row in static.rows]
+    assert stage_starts(static) == []

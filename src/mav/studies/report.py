@@ -36,6 +36,7 @@ import os
 import re
 import shutil
 import uuid
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -421,6 +422,7 @@ def _success_curves(curves, epochs: int, ylabel: str, title: str) -> None:
         ax.plot(x, per_seed.mean(axis=0), style, color=color, lw=1.4, label=label)
         if len(runs) > 1:
             ax.fill_between(x, per_seed.min(axis=0), per_seed.max(axis=0), color=color, alpha=0.15, lw=0)
+    _mark_stages(ax, [r for runs, *_ in curves for r in runs])
     ax.set_xlabel("generation")
     ax.set_ylabel(ylabel)
     ax.set_ylim(0, 105)
@@ -450,6 +452,23 @@ def _mean_curves(runs: list[RunData], col: str) -> np.ndarray:
     return np.nanmean(np.stack([r.history[col][:T] for r in runs]), axis=0)
 
 
+def stage_starts(r: RunData) -> list[int]:
+    """The generations at which a staged run entered its next stage (docs/model.md §7.4); empty
+    for a run without stages (its history has no ``stage`` column, or one stage throughout)."""
+    return [int(row["generation"]) for prev, row in zip(r.rows, r.rows[1:], strict=False)
+            if row.get("stage", "") != prev.get("stage", "")]
+
+
+def _mark_stages(ax: Any, runs: list[RunData], x_of: Callable[[RunData, int], float] = lambda _r, g: g) -> None:
+    """Dotted vertical lines where the runs' stages switch (one legend entry). Runs whose rule is
+    a success rate switch at different generations: each run's switches are drawn, fainter."""
+    switches = {(x_of(r, g)) for r in runs for g in stage_starts(r)}
+    shared = len({tuple(stage_starts(r)) for r in runs}) == 1
+    for k, x in enumerate(sorted(switches)):
+        ax.axvline(x, color="0.35", ls=":", lw=1.0, alpha=0.9 if shared else 0.45,
+                   label=("stage switch" if shared else "stage switch (per run)") if k == 0 else None)
+
+
 def _fig8(arch: int, runs: list[RunData]) -> None:
     epochs = runs[0].exp.epochs
     curves = [(runs, col, style, label) for col, label, style in (
@@ -477,6 +496,7 @@ def _fitness_fig(group: str, arch: int, runs: list[RunData]) -> None:
                 label=f"seed {r.params['seed']} best")
     T = min(r.history["generation"].size for r in runs)
     ax.plot(np.arange(T), _mean_curves(runs, "mean_fitness"), "k--", lw=1.2, label="population mean (avg of seeds)")
+    _mark_stages(ax, runs)
     ax.set_xlabel("generation")
     ax.set_ylabel(_fitness_label(runs[0].exp), fontsize=9)
     ax.set_title(f"{group}, architecture {arch}: fitness per run", fontsize=10)
@@ -643,6 +663,7 @@ def _fig_optimisers(task: str, runs: list[RunData]) -> Any:
             ax.plot(x, ys.mean(axis=0), color=f"C{i}", lw=1.3, label=f"{opt} ({len(rs)} seeds)" if k == 0 else None)
             if len(rs) > 1:
                 ax.fill_between(x, ys.min(axis=0), ys.max(axis=0), color=f"C{i}", alpha=0.15, lw=0)
+            _mark_stages(ax, rs, lambda r, g: g * r.exp.population * r.exp.epochs)
         ax.set_title(f"arch {arch} ({arch_factors(arch).replace(chr(10), ' ')})", fontsize=8)
         ax.set_ylim(0, 105)
         ax.tick_params(labelsize=7)
