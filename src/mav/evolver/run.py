@@ -60,7 +60,7 @@ from mav.shared.config import Experiment
 from mav.shared.errors import MavError
 from mav.shared.evaluate import GenerationStarts, summarise, validation_starts
 from mav.shared.files import atomic_write_text, file_mode, make_dirs, write_error
-from mav.shared.individual import Individual, load_individual, make_individual, save_individual
+from mav.shared.individual import Individual, load_individual, make_individual, save_individual, upgrade_v1
 from mav.shared.scenarios import error_loc, scenario_v1, upgrade_scenario_v1
 from mav.shared.simulate import Starts, simulate
 
@@ -558,6 +558,8 @@ def _checkpoint_champion(doc: dict, version: int, run_dir: Path, path: Path, exp
         raw = doc.get("champion")
         if not isinstance(raw, dict):
             raise MavError(f"{path}: damaged (no champion)")
+        if raw.get("version") == 1:  # a checkpoint written before per-kind scenarios (docs/model.md §9.2)
+            raw = upgrade_v1(raw)
         try:
             champ = Individual.model_validate(raw)
         except ValidationError as e:
