@@ -105,3 +105,41 @@ def test_damaged_states_are_one_line_errors():
 
 def test_registry_names_match_the_classes():
     assert {k: v().name for k, v in REGISTRY.items()} == {k: k for k in REGISTRY}
+
+
+def _flat(pop: np.ndarray) -> np.ndarray:
+    """A fitness that never improves: every generation-best equals the first."""
+    return np.zeros(pop.shape[0])
+
+
+def test_cma_es_restarts_after_a_stall_and_resumes_through_json():
+    """``restart_after``: a stalled search starts again from mean0 and sigma0 with fresh noise; the
+    restarts follow from the told fitness, so a JSON round trip gives the same next generations."""
+    G, seed = 6, 2
+    opt = CMAESOptimizer(population=8, restart_after=3, sigma0=2.0, mean0=1.0)
+    s = opt.init(G, seed)
+    for _ in range(8):  # generation 1 sets the best, none better after it: a restart at 4; then 5, and 8
+        s = opt.tell(s, _flat(opt.ask(s)))
+    assert s.restarts == 2 and opt.state_dict(s)["restarts"] == 2
+    fresh = opt.ask(s)
+    assert abs(fresh.mean() - 1.0) < 1.0 and 1.0 < fresh.std() < 3.0  # around mean0, spread ~ sigma0
+    assert not np.array_equal(fresh, opt.ask(opt.init(G, seed)))  # the restart's own noise
+    doc = json.loads(json.dumps(opt.state_dict(s)))
+    b = opt.load_state(doc, G, seed)
+    assert b.restarts == 2
+    for _ in range(4):
+        pa, pb = opt.ask(s), opt.ask(b)
+        np.testing.assert_array_equal(pa, pb)
+        s, b = opt.tell(s, _flat(pa)), opt.tell(b, _flat(pb))
+    assert s.restarts == b.restarts == 3
+
+
+def test_cma_es_without_restart_after_never_restarts_and_improving_searches_do_not():
+    s = (opt := CMAESOptimizer(population=8)).init(5, 0)
+    for _ in range(10):
+        s = opt.tell(s, _flat(opt.ask(s)))
+    assert s.restarts == 0
+    s = (opt := CMAESOptimizer(population=8, restart_after=5)).init(5, 0)
+    for k in range(12):  # a fitness that rises every generation
+        s = opt.tell(s, np.full(8, float(k)))
+    assert s.restarts == 0

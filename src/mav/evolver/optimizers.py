@@ -163,16 +163,18 @@ class CMAESOptimizer:
         self.config = config if config is not None else CMAES(**fields)
         c = self.config
         self.population, self.sigma0, self.mean0, self.diagonal = c.population, c.sigma0, c.mean0, c.diagonal
+        self.restart_after = c.restart_after
 
     def init(self, n_genes: int, seed: int) -> _CMAState:
-        return _CMAState(self._strategy(n_genes, seed), generation=0, told=[], pending=None)
+        return _CMAState(self._strategy(n_genes, seed), generation=0, told=[], pending=None, seed=seed)
 
-    def _strategy(self, n_genes: int, seed: int):
+    def _strategy(self, n_genes: int, seed: int, restart: int = 0):
         try:
             import cma
         except ImportError:  # pragma: no cover - cma is a dependency
             raise MavError("the cma-es optimiser needs the 'cma' package (pip install cma)") from None
-        rng = seeding.stream(seed, OPTIMIZER_NOISE)
+        # the first search draws from the run's noise stream; restart k from its own (k, ) sub-stream
+        rng = seeding.stream(seed, OPTIMIZER_NOISE, *((restart,) if restart else ()))
 
         def randn(*shape):
             return rng.standard_normal(shape)
@@ -195,13 +197,23 @@ class CMAESOptimizer:
         x = self.ask(state)
         f = np.asarray(fitness, dtype=np.float64)
         _tell_cma(state.es, x, f)
-        return _CMAState(state.es, state.generation + 1, [*state.told, f.tolist()], None)
+        g = state.generation + 1
+        es, restarts, best, best_at = state.es, state.restarts, state.best, state.best_at
+        top = float(np.max(f[np.isfinite(f)])) if np.isfinite(f).any() else -math.inf
+        if top > best:
+            best, best_at = top, g
+        if self.restart_after and g - best_at >= self.restart_after:  # stalled: a new search
+            restarts += 1
+            es = self._strategy(x.shape[1], state.seed, restarts)
+            best, best_at = -math.inf, g
+        return _CMAState(es, g, [*state.told, f.tolist()], None, state.seed, restarts, best, best_at)
 
     def generation(self, state: _CMAState) -> int:
         return state.generation
 
     def state_dict(self, state: _CMAState) -> dict:
-        return {"generation": state.generation, "told_fitness": state.told}
+        # "restarts" is for the reader: a resume derives it again from the told fitness
+        return {"generation": state.generation, "restarts": state.restarts, "told_fitness": state.told}
 
     def load_state(self, doc: dict, n_genes: int, seed: int) -> _CMAState:
         g = _int_field(doc, "generation")
@@ -224,10 +236,18 @@ class CMAESOptimizer:
 
 @dataclass
 class _CMAState:
+    """pycma's strategy and what rebuilds it: every generation's told fitness (a resume replays
+    them). ``restarts``, ``best`` and ``best_at`` (the best generation-best fitness of the current
+    search, and when) follow from the told fitness too."""
+
     es: Any
     generation: int
     told: list = field(default_factory=list)
     pending: np.ndarray | None = None
+    seed: int = 0
+    restarts: int = 0
+    best: float = -math.inf
+    best_at: int = 0
 
 
 def _tell_cma(es, x: np.ndarray, fitness: np.ndarray) -> None:

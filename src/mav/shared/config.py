@@ -168,6 +168,10 @@ class CMAES(Frozen):
     """Every gene of the initial mean."""
     diagonal: bool = False
     """Diagonal covariance only (sep-CMA-ES): cheaper for long genomes."""
+    restart_after: int = Field(0, ge=0, le=MAX_GENERATIONS)
+    """Restart after this many generations without a better generation-best fitness: a new search
+    from ``mean0`` and ``sigma0`` with fresh noise, the population unchanged (0: never restart).
+    The run's champion is kept across restarts (docs/model.md §7.2)."""
 
 
 class OpenAIES(Frozen):
