@@ -581,3 +581,45 @@ def test_damaged_strategy_states_are_one_line_errors(tmp_path, optimizer, edit, 
     with pytest.raises(MavError) as e:
         evolve(exp, d, resume=True)
     assert "\n" not in str(e.value) and "checkpoint.json" in str(e.value) and needle in str(e.value)
+
+
+STAGED_TOML = """
+generations = 60
+validate_every = 3
+validation_epochs = 60
+checkpoint_every_generations = 7
+stages = [{ scenario = { target_radius_gu = 150.0 }, generations = 25, label = "large target" }]
+"""  # architecture 5, mav's default
+
+
+def test_sigkill_of_a_staged_run_around_its_stage_switch_resumes_to_the_uninterrupted_run(tmp_path):
+    """Incremental evolution: kills before, around and after the switch at generation 25 (checkpoints
+    every 7 generations, so some kills fall between the switch and the next checkpoint)."""
+    cfg = tmp_path / "staged.toml"
+    cfg.write_text(STAGED_TOML)
+    ref = _cli("evolve", "--config", str(cfg), "--out", str(tmp_path / "ref"), "--threads", "1", "--quiet")
+    _, err = ref.communicate(timeout=120)
+    assert ref.returncode == 0, err
+    stages = [int(r["stage"]) for r in history(tmp_path / "ref")]
+    assert stages.index(1) == 25
+    rng = random.Random(7)
+    tried = 0
+    for trial, rows in enumerate((20, 26, 29, 40)):  # history rows at the kill
+        d = tmp_path / f"kill{trial}"
+        proc = _cli("evolve", "--config", str(cfg), "--out", str(d), "--threads", "1", "--quiet")
+        t0 = time.monotonic()
+        while _rows(d) < rows and proc.poll() is None and time.monotonic() - t0 < 90:
+            time.sleep(0.001)
+        time.sleep(rng.uniform(0.0, 0.01))
+        proc.send_signal(signal.SIGKILL)
+        proc.communicate(timeout=60)
+        if proc.returncode != -signal.SIGKILL:
+            continue
+        tried += 1
+        res = _cli("evolve", "--resume", str(d), "--threads", str(1 + trial % 2), "--quiet")
+        _, err = res.communicate(timeout=120)
+        assert res.returncode == 0 and "Traceback" not in err, err
+        assert history(d) == history(tmp_path / "ref")
+        assert (d / "champion.json").read_bytes() == (tmp_path / "ref" / "champion.json").read_bytes()
+        assert sorted(os.listdir(d / "bests")) == sorted(os.listdir(tmp_path / "ref" / "bests"))
+    assert tried >= 3
