@@ -1,7 +1,8 @@
 """A small, readable, slow reference of one single-MAV epoch (docs/model.md §2-§6.2), for tests only.
 
 Independent of the kernel's implementation choices: rotations by Rodrigues matrices, angles by
-atan2 with explicit wrapping, the network by ``ReferenceNetwork``.
+atan2 with explicit wrapping, the network by ``ReferenceNetwork``. Every reading of the scenario
+(docs/model.md §10.8) is followed, in degrees and words rather than the kernel's codes.
 """
 
 from __future__ import annotations
@@ -39,14 +40,48 @@ def _inputs(p, f, u, r, target, sc: Scenario, discrete: bool):
     elev = lambda v: math.degrees(math.atan2(v[1], math.hypot(v[0], v[2])))  # noqa: E731
     theta = _wrap_deg(elev(t) - elev(f))
     phi = _wrap_deg(math.degrees(math.atan2(-r[1], u[1])))
+    edges = [180.0] + ([sc.deadband_deg] if discrete else []) + ([45.0] if discrete and sc.discrete_roll == "levels5" else [])
+    margin = min(abs(abs(a) - e) for a in (psi, theta, phi) for e in edges)  # to the nearest jump of an input
     if discrete:
         enc = lambda a: 0.0 if abs(a) <= sc.deadband_deg else math.copysign(1.0, a)  # noqa: E731
-        return np.array([enc(psi), enc(theta), enc(phi), 1.0 if d <= sc.target_radius_gu else 0.0]), d
-    return np.array([psi / 180, theta / 180, phi / 180, d / sc.world.diagonal_gu]), d
+        roll = enc(phi)
+        if sc.discrete_roll == "levels5" and abs(phi) <= 45.0:
+            roll *= 0.5  # five levels: +-0.5 up to 45 degrees of bank, +-1 beyond
+        return np.array([enc(psi), enc(theta), roll, 1.0 if d <= sc.target_radius_gu else 0.0]), d, margin
+    per_degree = {"fraction_of_pi": 1 / 180, "radians": math.pi / 180, "degrees": 1.0}[sc.angle_scale]
+    unit = {"diagonal": sc.world.diagonal_gu, "gu": 1.0, "target_radius": sc.target_radius_gu}[sc.distance_scale]
+    return np.array([psi * per_degree, theta * per_degree, phi * per_degree, d / unit]), d, margin
 
 
-def reference_epoch(genome, sc: Scenario, arch: Architecture, mav_pos, azimuth_rad, target_pos, seed, steps):
-    """Positions (T+1, 3) of the first ``steps`` steps (or until the epoch ends), and the ending."""
+def _rotate(f, u, r, yaw, pitch, roll, sc: Scenario):
+    """The three rotations of one step in the scenario's order, each about the axis as the ones
+    before it left it; yaw about u or about the world vertical."""
+    for name in sc.rotation_order.split("_"):
+        if name == "yaw":
+            # positive yaw turns towards r = f x u, i.e. clockwise about u (or about +Y, seen from above)
+            if sc.yaw_axis == "world":
+                R = _rot(np.array([0.0, 1.0, 0.0]), -yaw)
+                f, u, r = R @ f, R @ u, R @ r
+            else:
+                R = _rot(u, -yaw)
+                f, r = R @ f, R @ r
+        elif name == "pitch":
+            R = _rot(r, pitch)  # positive pitch raises the nose: f towards u, about r
+            f, u = R @ f, R @ u
+        else:
+            R = _rot(f, roll)  # positive roll lowers the right wing: r towards -u, about f
+            r, u = R @ r, R @ u
+    return f, u, r
+
+
+def reference_epoch(genome, sc: Scenario, arch: Architecture, mav_pos, azimuth_rad, target_pos, seed, steps,
+                    margins: list | None = None):
+    """Positions (T+1, 3) of the first ``steps`` steps (or until the epoch ends), and the ending.
+
+    ``margins``: a list that receives, for each step, how far (in degrees) the sensed angles were
+    from the nearest value where an input jumps (180 degrees, the dead band, 45 degrees for five
+    roll levels): where it is ~0, rounding decides the input, and a flight may part from the kernel's.
+    """
     net = ReferenceNetwork(genome, layout(arch, sc.n_inputs))
     p = np.array(mav_pos, dtype=float)
     f = np.array([math.sin(azimuth_rad), 0.0, math.cos(azimuth_rad)])
@@ -71,19 +106,18 @@ def reference_epoch(genome, sc: Scenario, arch: Architecture, mav_pos, azimuth_r
             elif not detected:
                 detected = epoch_uniform(np.uint64(seed), t) < sc.detection_probability
         targets.append(target.copy())
-        x, d = _inputs(p, f, u, r, target, sc, arch.input == "discrete")
+        x, d, margin = _inputs(p, f, u, r, target, sc, arch.input == "discrete")
+        if margins is not None:
+            margins.append(margin)
         rot, end = net.step(x)
         if end:
             return np.array(out), np.array(targets), ("success" if d <= sc.target_radius_gu else "fired_away")
         yaw = rot[0] * maxrot
         pitch = rot[1] * maxrot if arch.pitch else 0.0
         roll = (rot[2] * maxrot + sc.yaw_roll_coupling * yaw) if arch.roll else 0.0
-        R = _rot(u, -yaw)  # positive yaw turns towards r = f x u, i.e. clockwise about u
-        f, r = R @ f, R @ r
-        R = _rot(r, pitch)  # positive pitch raises the nose: f towards u, about r
-        f, u = R @ f, R @ u
-        R = _rot(f, roll)  # positive roll lowers the right wing: r towards -u, about f
-        r, u = R @ r, R @ u
+        if sc.roll_coupling == "shared_limit":
+            roll = float(np.clip(roll, -maxrot, maxrot))
+        f, u, r = _rotate(f, u, r, yaw, pitch, roll, sc)
         p = p + sc.speed_gu_per_step * f
         out.append(p.copy())
         if np.any(p < 0) or np.any(p > box):

@@ -40,6 +40,15 @@ def _cases():
         if kind != "team" and n == 5:
             g[1] = pursuit_genome(arch)  # hits the target
         out.append((f"{kind}{n}", g, sc, arch, sample_starts(sc, arch, 3, stream(3, n))))
+    readings = {"roll_coupling": "shared_limit", "rotation_order": "roll_pitch_yaw", "yaw_axis": "world",
+                "discrete_roll": "levels5"}  # every other reading (docs/model.md §10.8), in both drivers
+    for kind, n, extra in (("static", 5, readings), ("team", 11, readings),
+                           ("static", 6, {"angle_scale": "degrees", "distance_scale": "gu", **readings})):
+        sc = Scenario(kind=kind, energy_steps=150, **extra)
+        arch = Architecture.from_number(n)
+        g = np.random.default_rng(100 + n).uniform(-3, 3, (3, genome_length(arch, sc.n_inputs)))
+        g[0, -1] = -30.0
+        out.append((f"{kind}{n}_readings", g, sc, arch, sample_starts(sc, arch, 3, stream(5, n))))
     for kind, arch_n in (("static", 5), ("evasive", 5), ("team", 1)):  # the shipped champions: hits
         ind = load_individual(DATA / f"evolved_{kind}_arch{arch_n}.json")
         sc, arch = ind.experiment.scenario, ind.experiment.architecture

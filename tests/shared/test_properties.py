@@ -30,8 +30,8 @@ def test_inputs_stay_in_range_and_psi_mirrors(yaw, pitch, roll, dx, dy, dz):
     fu = np.array([f0, f1, f2])
     p = np.array([500.0, 300.0, 700.0])
     t = p + np.array([dx, dy, dz])
-    c = K.sense_scalar(*p, f0, f1, f2, r1, u1, *t, False, math.tan(math.radians(1)), 15.0, 1897.4)
-    d = K.sense_scalar(*p, f0, f1, f2, r1, u1, *t, True, math.tan(math.radians(1)), 15.0, 1897.4)
+    c = K.sense_scalar(*p, f0, f1, f2, r1, u1, *t, False, math.tan(math.radians(1)), 15.0, 1897.4, math.pi, 0)
+    d = K.sense_scalar(*p, f0, f1, f2, r1, u1, *t, True, math.tan(math.radians(1)), 15.0, 1897.4, math.pi, 0)
     assert all(-1.0 <= v <= 1.0 for v in c[:3]) and 0.0 <= c[3]
     assert all(v in (-1.0, 0.0, 1.0) for v in d[:3]) and d[3] in (0.0, 1.0)
     # discrete is the sign of continuous outside the dead band (and away from the +-180 wrap,
@@ -46,7 +46,7 @@ def test_inputs_stay_in_range_and_psi_mirrors(yaw, pitch, roll, dx, dy, dz):
         off = t - p
         side = np.cross(h, [0.0, 1.0, 0.0])
         mirrored = p + off - 2 * (off @ side) * side
-        m = K.sense_scalar(*p, f0, f1, f2, r1, u1, *mirrored, False, 0.0, 15.0, 1897.4)
+        m = K.sense_scalar(*p, f0, f1, f2, r1, u1, *mirrored, False, 0.0, 15.0, 1897.4, math.pi, 0)
         if abs(abs(c[0]) - 1.0) > 1e-9:
             assert math.isclose(m[0], -c[0], abs_tol=1e-9)
 

@@ -18,21 +18,31 @@ from tests.shared.reference import reference_epoch
 STEPS = 200
 
 
-def _compare(sc, arch, genomes, n_epochs=6):
+def _compare(sc, arch, genomes, n_epochs=6, edge_deg=0.0):
+    """The kernel's flights against the reference's; with ``edge_deg`` > 0, each only up to the
+    first step whose sensed angles come within ``edge_deg`` of a jump of an input (there rounding,
+    not the model, picks the input). Returns the steps compared."""
     st = sample_starts(sc, arch, n_epochs, stream(11, 2))
     res, rec = simulate(genomes, sc, arch, st, record=True)
     E = st.n_epochs
+    compared = 0
     for p in range(genomes.shape[0]):
         for e in range(E):
+            margins: list[float] = []
             ref_pos, ref_tgt, ref_end = reference_epoch(genomes[p], sc, arch, st.mav_pos[e, 0], st.mav_azimuth_rad[e, 0],
-                                                        st.target_pos[e], st.target_seed[e], STEPS)
+                                                        st.target_pos[e], st.target_seed[e], STEPS, margins)
             n = len(ref_pos)
+            near = [t for t, m in enumerate(margins) if m < edge_deg]
+            if near:
+                n, ref_end = near[0] + 1, "still_flying"  # positions up to the step that sensed it
             k = rec.pos_world[p * E + e, 0, :n]
-            assert np.allclose(k, ref_pos, atol=1e-6), (p, e)
+            assert np.allclose(k, ref_pos[:n], atol=1e-6), (p, e)
+            compared += n - 1
             if ref_end != "still_flying":
                 assert K.ENDING_NAMES[res.ending[p, e, 0]] == ref_end
             if sc.kind == "evasive":
-                assert np.allclose(rec.target_pos_world[p * E + e, : len(ref_tgt)], ref_tgt, atol=1e-6)
+                assert np.allclose(rec.target_pos_world[p * E + e, : min(n, len(ref_tgt))], ref_tgt[:n], atol=1e-6)
+    return compared
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 4, 5, 6, 11, 14, 17, 23])

@@ -7,6 +7,7 @@
 
 from __future__ import annotations
 
+import math
 import warnings
 from typing import Any
 
@@ -19,6 +20,7 @@ from mav.shared.config import SCENARIO_FIELDS as ALL_SCENARIO_FIELDS
 from mav.shared.config import Architecture, Scenario
 from mav.shared.errors import MavError, one_line
 from mav.shared.kernel import stepper as S
+from mav.shared.kernel.params import angle_divisor, distance_divisor
 from mav.shared.simulate import Starts, flee_directions, sample_starts
 
 SCENARIO_FIELDS: tuple[str, ...] = tuple(f for f in ALL_SCENARIO_FIELDS if f != "kind")
@@ -70,10 +72,16 @@ def make_architecture(arch: int | Architecture | dict) -> Architecture:
 def observation_names(scenario: Scenario, arch: Architecture) -> tuple[str, ...]:
     """Names of the sensor inputs (docs/model.md §3), in observation order."""
     if arch.input == "discrete":
-        names = ("psi_sign", "theta_sign", "phi_sign", "target_in_radius")
-    else:
-        names = ("psi_over_pi", "theta_over_pi", "phi_over_pi", "distance_over_diagonal")
+        phi = "phi_level" if scenario.discrete_roll == "levels5" else "phi_sign"
+        names = ("psi_sign", "theta_sign", phi, "target_in_radius")
+    else:  # the continuous scales (docs/model.md §10.8)
+        a = _ANGLE_SUFFIX[scenario.angle_scale]
+        names = (f"psi_{a}", f"theta_{a}", f"phi_{a}", _DISTANCE_NAME[scenario.distance_scale])
     return names + scenario.spec.extra_inputs
+
+
+_ANGLE_SUFFIX = {"fraction_of_pi": "over_pi", "radians": "rad", "degrees": "deg"}
+_DISTANCE_NAME = {"diagonal": "distance_over_diagonal", "gu": "distance_gu", "target_radius": "distance_over_radius"}
 
 
 def action_names(arch: Architecture) -> tuple[str, ...]:
@@ -82,10 +90,18 @@ def action_names(arch: Architecture) -> tuple[str, ...]:
 
 
 def observation_space(scenario: Scenario, arch: Architecture) -> gymnasium.spaces.Box:
-    """Box of the sensor inputs: angles in [-1, 1] (signs, or angle / pi), distance and flags in [0, 1]."""
+    """Box of the sensor inputs: angles in [-1, 1] (signs, or angle / pi), distance and flags in [0, 1];
+    continuous angles in radians or degrees and distances on other scales (docs/model.md §10.8)
+    widen their bounds: the distance observation never exceeds the box diagonal on its scale."""
     n = scenario.n_inputs
     low = np.array([-1.0, -1.0, -1.0] + [0.0] * (n - 3))
-    return gymnasium.spaces.Box(low=low, high=np.ones(n), dtype=np.float64)
+    high = np.ones(n)
+    if arch.input == "continuous":
+        a = math.pi / angle_divisor(scenario)
+        low[:3] = -a
+        high[:3] = a
+        high[3] = scenario.world.diagonal_gu / distance_divisor(scenario)
+    return gymnasium.spaces.Box(low=low, high=high, dtype=np.float64)
 
 
 def action_space(arch: Architecture) -> gymnasium.spaces.Box:

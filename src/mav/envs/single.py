@@ -9,7 +9,9 @@ radius (docs/model.md). The env is stepped by the batch kernel's own step code
 ``Box(n_in,)`` float64, the scenario's sensor inputs (docs/model.md §3), named in ``env.observation_names``:
 discrete architectures see ``psi_sign, theta_sign, phi_sign`` in {-1, 0, 1} and
 ``target_in_radius`` in {0, 1}; continuous ones ``psi_over_pi, theta_over_pi, phi_over_pi`` in
-[-1, 1] and ``distance_over_diagonal`` in [0, 1].
+[-1, 1] and ``distance_over_diagonal`` in [0, 1]. Other readings of the scenario (docs/model.md
+§10.8) rename and rescale them: ``phi_level`` in {-1, -0.5, 0, 0.5, 1}, angles ``*_rad`` or ``*_deg``,
+``distance_gu`` or ``distance_over_radius``, each bounded by the box diagonal on its scale.
 
 ## Action space
 ``Box([-1, 1]^(n_rot + 1))`` float64, named in ``env.action_names``: the rotation outputs

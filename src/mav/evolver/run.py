@@ -61,7 +61,12 @@ from mav.shared.errors import MavError
 from mav.shared.evaluate import GenerationStarts, summarise, validation_starts
 from mav.shared.files import atomic_write_text, file_mode, make_dirs, write_error
 from mav.shared.individual import Individual, load_individual, make_individual, save_individual
-from mav.shared.scenarios import error_loc, scenario_v1, upgrade_scenario_v1
+from mav.shared.scenarios import (
+    error_loc,
+    scenario_v1,
+    upgrade_scenario_v1,
+    without_default_readings,
+)
 from mav.shared.simulate import Starts, simulate
 
 CONFIG, HISTORY, CHAMPION, CHECKPOINT, BESTS = "config.json", "history.csv", "champion.json", "checkpoint.json", "bests"
@@ -373,6 +378,8 @@ def config_digest(config: Experiment | dict) -> str:
     field a resume may change); keys sorted, so only a change of a value changes the digest."""
     doc = json.loads(config.model_dump_json()) if isinstance(config, Experiment) else dict(config)
     doc.pop("generations", None)
+    if isinstance(doc.get("scenario"), dict):  # a config.json from before the readings has none
+        doc["scenario"] = without_default_readings(doc["scenario"])
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
 
 

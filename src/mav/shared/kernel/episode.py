@@ -58,7 +58,9 @@ def run_single_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, tar
     b_out = n_out * n_in  # where the biases start, for the feedforward case (docs/model.md §4.4)
     discrete = p.discrete
     tan_db = p.tan_deadband
-    diag = p.diagonal_gu
+    dist_div = p.distance_divisor
+    angle_div = p.angle_divisor
+    roll_code = p.discrete_roll
     tx = target_pos0[0]
     ty = target_pos0[1]
     tz = target_pos0[2]
@@ -102,7 +104,8 @@ def run_single_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, tar
                 detected = False
             elif not detected:
                 detected = epoch_uniform(target_seed, t) < p.detection_probability
-        x0, x1, x2, x3, d = sense_scalar(px, py, pz, f0, f1, f2, r1, u1, tx, ty, tz, discrete, tan_db, radius, diag)
+        x0, x1, x2, x3, d = sense_scalar(px, py, pz, f0, f1, f2, r1, u1, tx, ty, tz, discrete, tan_db, radius,
+                                         dist_div, angle_div, roll_code)
         w[0] = x0
         w[1] = x1
         w[2] = x2
@@ -175,7 +178,9 @@ def run_team_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, targe
     b_out = n_out * n_in  # where the biases start, for the feedforward case (docs/model.md §4.4)
     discrete = p.discrete
     tan_db = p.tan_deadband
-    diag = p.diagonal_gu
+    dist_div = p.distance_divisor
+    angle_div = p.angle_divisor
+    roll_code = p.discrete_roll
     for i in range(3):
         target[i] = target_pos0[i]
     for m in range(M):
@@ -231,7 +236,7 @@ def run_team_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, targe
             mo, ho, ao = scratch_offsets(p, xo)
             x0, x1, x2, x3, d = sense_scalar(state[m, 0], state[m, 1], state[m, 2], state[m, 3], state[m, 4],
                                              state[m, 5], state[m, 10], state[m, 7], tx, ty, tz,
-                                             discrete, tan_db, radius, diag)
+                                             discrete, tan_db, radius, dist_div, angle_div, roll_code)
             w[xo] = x0
             w[xo + 1] = x1
             w[xo + 2] = x2

@@ -3,7 +3,9 @@
 Fields carry the configuration's own names and units (``Scenario``, ``World``, ``Architecture``,
 the network ``Layout``); the three values the kernel would otherwise derive on every call are
 precomputed here and named for what they are (``max_rotation_rad``, ``tan_deadband``,
-``diagonal_gu``). numba compiles attribute access on a NamedTuple (``p.detection_radius_gu``) to a
+``diagonal_gu``, the input scales ``angle_divisor`` and ``distance_divisor``). The readings
+(docs/model.md §10.8) are string choices in the configuration and int codes here: the index of the
+choice in ``READINGS``, 0 for the default; the kernel branches on them outside its arithmetic. numba compiles attribute access on a NamedTuple (``p.detection_radius_gu``) to a
 field load, so naming costs nothing at run time. The thread count is not a model parameter: it is
 an argument of ``run_batch``.
 """
@@ -16,12 +18,35 @@ from typing import NamedTuple
 
 from mav.shared.config import Architecture, Scenario
 from mav.shared.network import MEMORY_NONE, layout
-from mav.shared.scenarios import SCENARIOS, evasive, static, team
+from mav.shared.scenarios import READINGS, SCENARIOS, evasive, static, team
 
 # Scenario kinds as the kernel sees them (``Scenario.kind``): each kind's file states its code, and
 # the kernel's one branch per kind tests these globals (numba folds them as constants).
 KIND_STATIC, KIND_EVASIVE, KIND_TEAM = static.KERNEL_CODE, evasive.KERNEL_CODE, team.KERNEL_CODE
 KIND_CODES: dict[str, int] = {kind: spec.kernel_code for kind, spec in SCENARIOS.items()}
+
+# Reading codes (docs/model.md §10.8): the index of the choice in READINGS; the kernel names the
+# ones it tests.
+ROLL_ADDED, ROLL_SHARED_LIMIT = (READINGS["roll_coupling"].index(v) for v in ("added", "shared_limit"))
+YAW_BODY, YAW_WORLD = (READINGS["yaw_axis"].index(v) for v in ("body", "world"))
+ORDER_YAW_PITCH_ROLL = READINGS["rotation_order"].index("yaw_pitch_roll")
+ROLL_SIGN, ROLL_LEVELS5 = (READINGS["discrete_roll"].index(v) for v in ("sign", "levels5"))
+
+
+def reading_code(scenario: Scenario, name: str) -> int:
+    """The kernel's code of the scenario's reading ``name``."""
+    return READINGS[name].index(getattr(scenario, name))
+
+
+def angle_divisor(scenario: Scenario) -> float:
+    """Continuous angle input = angle in radians / this (docs/model.md §3, §10.8)."""
+    return {"fraction_of_pi": math.pi, "radians": 1.0, "degrees": math.pi / 180.0}[scenario.angle_scale]
+
+
+def distance_divisor(scenario: Scenario) -> float:
+    """Continuous distance input = distance in GU / this (docs/model.md §3, §10.8)."""
+    return {"diagonal": scenario.world.diagonal_gu, "gu": 1.0,
+            "target_radius": scenario.target_radius_gu}[scenario.distance_scale]
 
 
 class Params(NamedTuple):
@@ -51,6 +76,13 @@ class Params(NamedTuple):
     max_rotation_rad: float  # radians(Scenario.max_rotation_deg)
     yaw_roll_coupling: float
     tan_deadband: float  # tan(radians(Scenario.deadband_deg)), for the discrete inputs
+    # the readings (docs/model.md §10.8): codes of the choices (0 = default) and the input scales
+    roll_coupling: int  # ROLL_ADDED or ROLL_SHARED_LIMIT
+    rotation_order: int  # index in READINGS["rotation_order"]
+    yaw_axis: int  # YAW_BODY or YAW_WORLD
+    discrete_roll: int  # ROLL_SIGN or ROLL_LEVELS5
+    angle_divisor: float  # continuous angle input = radians / this (pi: fractions of 180 degrees)
+    distance_divisor: float  # continuous distance input = GU / this (the diagonal by default)
     # the evasive target (0 for the kinds without one)
     target_speed_gu_per_step: float
     detection_radius_gu: float
@@ -93,6 +125,12 @@ def kernel_params(scenario: Scenario, arch: Architecture) -> Params:
         max_rotation_rad=math.radians(scenario.max_rotation_deg),
         yaw_roll_coupling=float(scenario.yaw_roll_coupling),
         tan_deadband=math.tan(math.radians(scenario.deadband_deg)),
+        roll_coupling=reading_code(scenario, "roll_coupling"),
+        rotation_order=reading_code(scenario, "rotation_order"),
+        yaw_axis=reading_code(scenario, "yaw_axis"),
+        discrete_roll=reading_code(scenario, "discrete_roll"),
+        angle_divisor=float(angle_divisor(scenario)),
+        distance_divisor=float(distance_divisor(scenario)),
         target_speed_gu_per_step=float(scenario.target_speed_gu_per_step),
         detection_radius_gu=float(getattr(scenario, "detection_radius_gu", 0)),
         detection_probability=float(getattr(scenario, "detection_probability", 0)),

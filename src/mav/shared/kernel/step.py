@@ -9,6 +9,10 @@ written out in each driver: as an inlined function, its loop ran the whole kerne
 
 Frames: world Y is up; each MAV carries forward f, up u and right r = f x u (docs/model.md §2).
 Heading azimuth a (radians) means f = (sin a, 0, cos a).
+
+The readings (docs/model.md §10.8) arrive as codes in ``Params``; each default takes the code path
+it always took (the same arithmetic in the same order, so the same bits), and the others branch
+off it on values that do not change within an episode.
 """
 
 from __future__ import annotations
@@ -19,6 +23,12 @@ import numpy as np
 from numba import config, njit
 
 from mav.shared.kernel.intrinsics import sincos
+from mav.shared.kernel.params import (
+    ORDER_YAW_PITCH_ROLL,
+    ROLL_LEVELS5,
+    ROLL_SHARED_LIMIT,
+    YAW_WORLD,
+)
 
 MEM_NONE, MEM_JORDAN, MEM_ELMAN = 0, 1, 2  # mav.shared.network.MEMORY_*
 
@@ -70,11 +80,24 @@ def _atan2_wrapped(s, c):
 
 
 @njit(cache=True, inline="always")
-def sense_scalar(px, py, pz, f0, f1, f2, r1, u1, tx, ty, tz, discrete, tan_db, radius, diag):
+def _roll_discrete(s, c, tan_db, roll_code):
+    """The discrete roll input (docs/model.md §3, §10.8): the sign with the dead band, or with
+    ``ROLL_LEVELS5`` half of it while the bank is at most 45 degrees (abs(s) <= tan(45) * c)."""
+    v = _sign_deadband(s, c, tan_db)
+    if roll_code == ROLL_LEVELS5 and v != 0.0 and c > 0.0 and abs(s) <= c:
+        return 0.5 * v
+    return v
+
+
+@njit(cache=True, inline="always")
+def sense_scalar(px, py, pz, f0, f1, f2, r1, u1, tx, ty, tz, discrete, tan_db, radius, dist_div,
+                 angle_div, roll_code):
     """The four sensor inputs of docs/model.md §3 and the distance: (x0, x1, x2, x3, d).
 
     Discrete encodings are decided from the same vectors without trigonometry (a sign and a
-    dead-band test against tan(deadband)); continuous ones use atan2.
+    dead-band test against tan(deadband)); continuous ones use atan2. Continuous angles are
+    radians / ``angle_div`` (pi by default) and the distance d / ``dist_div`` (the box diagonal by
+    default); ``roll_code`` is the discrete roll reading (docs/model.md §10.8).
     """
     dx = tx - px
     dy = ty - py
@@ -98,10 +121,10 @@ def sense_scalar(px, py, pz, f0, f1, f2, r1, u1, tx, ty, tz, discrete, tan_db, r
     rs = -r1
     rc = u1
     if discrete:
-        return (_sign_deadband(ps, pc, tan_db), _sign_deadband(ts, tc, tan_db), _sign_deadband(rs, rc, tan_db),
+        return (_sign_deadband(ps, pc, tan_db), _sign_deadband(ts, tc, tan_db), _roll_discrete(rs, rc, tan_db, roll_code),
                 1.0 if d <= radius else 0.0, d)
-    return (_atan2_wrapped(ps, pc) / math.pi, _atan2_wrapped(ts, tc) / math.pi, _atan2_wrapped(rs, rc) / math.pi,
-            d / diag, d)
+    return (_atan2_wrapped(ps, pc) / angle_div, _atan2_wrapped(ts, tc) / angle_div, _atan2_wrapped(rs, rc) / angle_div,
+            d / dist_div, d)
 
 
 @njit(cache=True, inline="always")
@@ -169,22 +192,47 @@ def scratch_width(p):
 
 
 @njit(cache=True, inline="always")
-def rotate_scalar(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll):
-    """Yaw about u, then pitch about the new r, then roll about the new f (docs/model.md §2); re-orthonormalise.
-
-    Positive yaw turns the nose right, positive pitch raises it, positive roll lowers the right
-    wing. Returns the new (f, u, r) as nine scalars.
-    """
+def _yaw_body(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw):
+    """Yaw about u: the nose towards r (docs/model.md §2)."""
     if yaw != 0.0:
         s, c = sincos(yaw)
         f0, f1, f2, r0, r1, r2 = c * f0 + s * r0, c * f1 + s * r1, c * f2 + s * r2, c * r0 - s * f0, c * r1 - s * f1, c * r2 - s * f2
+    return f0, f1, f2, u0, u1, u2, r0, r1, r2
+
+
+@njit(cache=True, inline="always")
+def _yaw_world(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw):
+    """Yaw about the world vertical +Y, clockwise seen from above: the body yaw of a level MAV
+    (docs/model.md §10.8)."""
+    if yaw != 0.0:
+        s, c = sincos(yaw)
+        f0, f2 = c * f0 - s * f2, c * f2 + s * f0
+        u0, u2 = c * u0 - s * u2, c * u2 + s * u0
+        r0, r2 = c * r0 - s * r2, c * r2 + s * r0
+    return f0, f1, f2, u0, u1, u2, r0, r1, r2
+
+
+@njit(cache=True, inline="always")
+def _pitch(f0, f1, f2, u0, u1, u2, r0, r1, r2, pitch):
+    """Pitch about r: the nose towards u (docs/model.md §2)."""
     if pitch != 0.0:
         s, c = sincos(pitch)
         f0, f1, f2, u0, u1, u2 = c * f0 + s * u0, c * f1 + s * u1, c * f2 + s * u2, c * u0 - s * f0, c * u1 - s * f1, c * u2 - s * f2
+    return f0, f1, f2, u0, u1, u2, r0, r1, r2
+
+
+@njit(cache=True, inline="always")
+def _roll(f0, f1, f2, u0, u1, u2, r0, r1, r2, roll):
+    """Roll about f: the right wing down, r towards -u (docs/model.md §2)."""
     if roll != 0.0:
         s, c = sincos(roll)
         r0, r1, r2, u0, u1, u2 = c * r0 - s * u0, c * r1 - s * u1, c * r2 - s * u2, c * u0 + s * r0, c * u1 + s * r1, c * u2 + s * r2
-    # Gram-Schmidt keeps 15,000 steps free of drift (docs/model.md §2)
+    return f0, f1, f2, u0, u1, u2, r0, r1, r2
+
+
+@njit(cache=True, inline="always")
+def _orthonormal(f0, f1, f2, u0, u1, u2):
+    """Gram-Schmidt keeps 15,000 steps free of drift (docs/model.md §2): (f, u, r = f x u)."""
     n = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
     f0 /= n
     f1 /= n
@@ -198,6 +246,54 @@ def rotate_scalar(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll):
     u1 /= n
     u2 /= n
     return f0, f1, f2, u0, u1, u2, f1 * u2 - f2 * u1, f2 * u0 - f0 * u2, f0 * u1 - f1 * u0
+
+
+@njit(cache=True, inline="always")
+def rotate_scalar(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll):
+    """Yaw about u, then pitch about the new r, then roll about the new f (docs/model.md §2); re-orthonormalise.
+
+    Positive yaw turns the nose right, positive pitch raises it, positive roll lowers the right
+    wing. Returns the new (f, u, r) as nine scalars. (The default readings; ``rotate_reading``
+    takes the others.)
+    """
+    f0, f1, f2, u0, u1, u2, r0, r1, r2 = _yaw_body(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw)
+    f0, f1, f2, u0, u1, u2, r0, r1, r2 = _pitch(f0, f1, f2, u0, u1, u2, r0, r1, r2, pitch)
+    f0, f1, f2, u0, u1, u2, r0, r1, r2 = _roll(f0, f1, f2, u0, u1, u2, r0, r1, r2, roll)
+    return _orthonormal(f0, f1, f2, u0, u1, u2)
+
+
+@njit(cache=True, inline="always")
+def rotation_at(order, k):
+    """Which rotation (0 yaw, 1 pitch, 2 roll) comes k-th (0-2) in rotation order ``order``: the
+    index of the order in READINGS["rotation_order"], the six permutations in lexicographic order
+    (yaw_pitch_roll, yaw_roll_pitch, pitch_yaw_roll, ...; docs/model.md §10.8)."""
+    first = order // 2
+    if k == 0:
+        return first
+    lo = 1 if first == 0 else 0
+    hi = 1 if first == 2 else 2
+    return lo if (k == 1) == (order % 2 == 0) else hi
+
+
+@njit(cache=True, inline="always")
+def rotate_reading(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll, order, yaw_code):
+    """``rotate_scalar`` under the rotation-order and yaw-axis readings (docs/model.md §10.8):
+    the three rotations in ``order``, yaw about u or (``YAW_WORLD``) about world +Y; each about
+    the axis as the rotations before it left it. The default readings are ``rotate_scalar`` itself."""
+    if order == ORDER_YAW_PITCH_ROLL and yaw_code != YAW_WORLD:
+        return rotate_scalar(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll)
+    for k in range(3):
+        which = rotation_at(order, k)
+        if which == 0:
+            if yaw_code == YAW_WORLD:
+                f0, f1, f2, u0, u1, u2, r0, r1, r2 = _yaw_world(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw)
+            else:
+                f0, f1, f2, u0, u1, u2, r0, r1, r2 = _yaw_body(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw)
+        elif which == 1:
+            f0, f1, f2, u0, u1, u2, r0, r1, r2 = _pitch(f0, f1, f2, u0, u1, u2, r0, r1, r2, pitch)
+        else:
+            f0, f1, f2, u0, u1, u2, r0, r1, r2 = _roll(f0, f1, f2, u0, u1, u2, r0, r1, r2, roll)
+    return _orthonormal(f0, f1, f2, u0, u1, u2)
 
 
 @njit(cache=True, inline="always")
@@ -232,7 +328,10 @@ def fly_outputs(yaw_out, pitch_out, roll_out, p, px, py, pz, f0, f1, f2, u0, u1,
         pitch = pitch_out * maxrot
     if p.roll:
         roll = roll_out * maxrot + p.yaw_roll_coupling * yaw
-    f0, f1, f2, u0, u1, u2, r0, r1, r2 = rotate_scalar(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll)
+        if p.roll_coupling == ROLL_SHARED_LIMIT:  # the automatic roll shares the limit (docs/model.md §10.8)
+            roll = min(max(roll, -maxrot), maxrot)
+    f0, f1, f2, u0, u1, u2, r0, r1, r2 = rotate_reading(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll,
+                                                        p.rotation_order, p.yaw_axis)
     speed = p.speed_gu_per_step
     return px + speed * f0, py + speed * f1, pz + speed * f2, f0, f1, f2, u0, u1, u2, r0, r1, r2
 
@@ -291,7 +390,8 @@ def sense(pos, fwd, up, right, m, target, x, p):
     """``sense_scalar`` for MAV m (rows of (M, 3) arrays): inputs into x[m, :4]; returns the distance."""
     x0, x1, x2, x3, d = sense_scalar(pos[m, 0], pos[m, 1], pos[m, 2], fwd[m, 0], fwd[m, 1], fwd[m, 2],
                                      right[m, 1], up[m, 1], target[0], target[1], target[2],
-                                     p.discrete, p.tan_deadband, p.target_radius_gu, p.diagonal_gu)
+                                     p.discrete, p.tan_deadband, p.target_radius_gu, p.distance_divisor,
+                                     p.angle_divisor, p.discrete_roll)
     x[m, 0] = x0
     x[m, 1] = x1
     x[m, 2] = x2

@@ -84,12 +84,15 @@ def _sense(p, n, mav, ep, status, obs):
             continue
         x0, x1, x2, x3, d = sense_scalar(mav[n, m, 0], mav[n, m, 1], mav[n, m, 2], mav[n, m, 3], mav[n, m, 4],
                                          mav[n, m, 5], mav[n, m, 10], mav[n, m, 7], tx, ty, tz,
-                                         p.discrete, p.tan_deadband, p.target_radius_gu, p.diagonal_gu)
+                                         p.discrete, p.tan_deadband, p.target_radius_gu, p.distance_divisor,
+                                         p.angle_divisor, p.discrete_roll)
         mav[n, m, F_D_SENSED] = d
         obs[n, m, 0] = x0
         obs[n, m, 1] = x1
         obs[n, m, 2] = x2
-        obs[n, m, 3] = min(x3, 1.0)  # d / diagonal exceeds 1 only in the final observation after leaving the box
+        # d / diagonal exceeds 1 only in the final observation after leaving the box (the bound of the
+        # distance's observation space: 1.0 for the default scale, docs/model.md §10.8)
+        obs[n, m, 3] = min(x3, p.diagonal_gu / p.distance_divisor)
         if p.kind == KIND_TEAM:  # the team's two inputs (docs/model.md §3)
             obs[n, m, 4] = 1.0 if status[n, S_DAMAGED] != 0 else 0.0
             near = 0.0

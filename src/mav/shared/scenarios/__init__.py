@@ -14,7 +14,7 @@ from typing import Annotated, Any, Union
 from pydantic import Discriminator, Tag
 
 from mav.shared.scenarios import evasive, static, team
-from mav.shared.scenarios.base import Scenario, ScenarioSpec, SingleMavScenario, World
+from mav.shared.scenarios.base import READINGS, Scenario, ScenarioSpec, SingleMavScenario, World
 from mav.shared.scenarios.evasive import EvasiveScenario
 from mav.shared.scenarios.static import StaticScenario
 from mav.shared.scenarios.team import TeamScenario
@@ -91,11 +91,25 @@ def upgrade_scenario_v1(doc: Any) -> Any:
             if k in own or k not in _V1_FIELDS or isinstance(v, bool) or v != _V1_FIELDS[k]}
 
 
+def without_default_readings(doc: Any) -> Any:
+    """A scenario block without the reading fields (docs/model.md §10.8) that hold their defaults:
+    the block as a mav before the readings wrote it (a config digest of either is the same)."""
+    if not isinstance(doc, dict):
+        return doc
+    return {k: v for k, v in doc.items() if not (k in READINGS and v == READINGS[k][0])}
+
+
+def reading_of(scenario: Scenario) -> dict[str, str]:
+    """The scenario's readings that are not the defaults (docs/model.md §10.8), in field order."""
+    return {k: getattr(scenario, k) for k, choices in READINGS.items() if getattr(scenario, k) != choices[0]}
+
+
 def scenario_v1(doc: dict) -> dict:
     """A scenario block as format 1 stated it: the fields its kind lacks at their format-1 values."""
     return {**doc, **{k: v for k, v in _V1_FIELDS.items() if k not in doc}}
 
 
-__all__ = ["SCENARIOS", "SCENARIO_FIELDS", "SCENARIO_KINDS", "EvasiveScenario", "Scenario", "ScenarioConfig",
+__all__ = ["READINGS", "SCENARIOS", "SCENARIO_FIELDS", "SCENARIO_KINDS", "EvasiveScenario", "Scenario", "ScenarioConfig",
            "ScenarioSpec", "SingleMavScenario", "StaticScenario", "TeamScenario", "World", "error_loc", "field_owners",
-           "foreign_fields", "scenario_v1", "spec_of", "upgrade_scenario_v1"]
+           "foreign_fields", "reading_of", "scenario_v1", "spec_of", "upgrade_scenario_v1",
+           "without_default_readings"]

@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal, get_args
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_serializer, model_validator
 
 # Upper bounds: far above any use, low enough that a typo cannot ask for terabytes or years.
 MAX_SIZE_GU = 1e6
@@ -41,6 +41,25 @@ class World(Frozen):
     def diagonal_gu(self) -> float:
         """Length of the box diagonal: the scale of the continuous distance input (§3)."""
         return math.sqrt(self.size_x_gu**2 + self.size_y_gu**2 + self.size_z_gu**2)
+
+
+# The readings (docs/model.md §10.8): choices the paper leaves open, each a scenario field whose
+# first value is mav's default.
+RollCoupling = Literal["added", "shared_limit"]
+RotationOrder = Literal["yaw_pitch_roll", "yaw_roll_pitch", "pitch_yaw_roll", "pitch_roll_yaw",
+                        "roll_yaw_pitch", "roll_pitch_yaw"]
+YawAxis = Literal["body", "world"]
+DiscreteRoll = Literal["sign", "levels5"]
+AngleScale = Literal["fraction_of_pi", "radians", "degrees"]
+DistanceScale = Literal["diagonal", "gu", "target_radius"]
+READINGS: dict[str, tuple[str, ...]] = {
+    "roll_coupling": get_args(RollCoupling), "rotation_order": get_args(RotationOrder),
+    "yaw_axis": get_args(YawAxis), "discrete_roll": get_args(DiscreteRoll),
+    "angle_scale": get_args(AngleScale), "distance_scale": get_args(DistanceScale),
+}
+"""Reading field -> its choices, the default first (docs/model.md §10.8)."""
+LEVELS5_BOUND_DEG = 45.0
+"""``discrete_roll = "levels5"``: a bank beyond this many degrees reads +-1, a smaller one +-0.5."""
 
 
 @dataclass(frozen=True)
@@ -98,6 +117,21 @@ class Scenario(Frozen):
     """A start closer than this to the target is redrawn (§5)."""
     success_bonus: float = Field(100.0, ge=-1e9, le=1e9)
     """Fitness per successful epoch, equations 1 and 2 (§6)."""
+    # The readings (§10.8): the default of each is mav's original choice.
+    roll_coupling: RollCoupling = "added"
+    """The yaw-induced roll on top of the commanded roll ("added"), or the sum clipped to
+    +-max_rotation_deg ("shared_limit") (§2, §10.8)."""
+    rotation_order: RotationOrder = "yaw_pitch_roll"
+    """The order of the three body rotations within a step (§2, §10.8)."""
+    yaw_axis: YawAxis = "body"
+    """Yaw about the body's up vector ("body") or about the world vertical +Y ("world") (§2, §10.8)."""
+    discrete_roll: DiscreteRoll = "sign"
+    """Discrete roll input: the sign with the dead band ("sign"), or five levels -1, -0.5, 0, 0.5, 1
+    ("levels5", +-1 beyond 45 degrees of bank) (§3, §10.8)."""
+    angle_scale: AngleScale = "fraction_of_pi"
+    """Continuous angle inputs as fractions of 180 degrees, in radians or in degrees (§3, §10.8)."""
+    distance_scale: DistanceScale = "diagonal"
+    """Continuous distance input over the box diagonal, in GU, or over the target radius (§3, §10.8)."""
 
     spec: ClassVar[ScenarioSpec]
     """The kind's registry row (set by each kind's file)."""
@@ -134,6 +168,15 @@ class Scenario(Frozen):
                     raise ValueError(f"{name} applies only to the {' or '.join(owners[name])} scenario "
                                      f"(this is {cls.spec.kind})")
         return data
+
+    @model_serializer(mode="wrap")
+    def _omit_default_readings(self, handler: Any) -> Any:
+        doc = handler(self)
+        if isinstance(doc, dict):  # files with the default readings stay as they were (§10.8)
+            for name, choices in READINGS.items():
+                if doc.get(name) == choices[0]:
+                    del doc[name]
+        return doc
 
     @model_validator(mode="after")
     def _check_geometry(self) -> Scenario:
