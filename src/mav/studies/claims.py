@@ -25,6 +25,10 @@ part holds, **fails** when any tested part fails, is **untested** when no part h
 **undecided** otherwise (including parts without runs). Its p-value is the largest of its parts'
 (an intersection-union test: no correction for the number of parts is needed).
 
+Runs are grouped by optimiser and variant (the grid's other parameters), so a study with reading
+axes (docs/model.md §10.8) has its claims checked per reading; :func:`readings_markdown` and
+:func:`readings_csv` then pivot the verdicts into one column per reading.
+
 Entry point: :func:`claims_section` (runs -> ``claims.csv`` text and a Markdown section).
 """
 
@@ -48,6 +52,7 @@ from pydantic import Discriminator, Field, Tag, ValidationError, field_validator
 
 from mav.shared.config import Frozen, ScenarioKind
 from mav.shared.errors import MavError, read_user_file
+from mav.shared.scenarios import READINGS
 
 ALPHA = 0.05
 RESAMPLES = 9999
@@ -55,12 +60,13 @@ SPEED_TOLERANCE = 5e-4
 """Target speed fractions match within this (so 0.333 selects the runs at 1/3)."""
 VERDICTS = ("holds", "fails", "undecided", "untested")
 CSV_COLUMNS = [
-    "optimizer", "variant", "scenario", "claim", "statement", "kind", "relation", "margin",
+    "optimizer", "variant", "reading", "scenario", "claim", "statement", "kind", "relation", "margin",
     "lower", "lower_mean", "lower_runs", "higher", "higher_mean", "higher_runs", "seeds_per_cell",
     "difference", "p_value", "p_reverse", "parts", "parts_holding", "parts_failing", "verdict",
     "detail", "quote",
 ]
 _EPS = 1e-12
+DEFAULT_READING = "default"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -252,9 +258,23 @@ class RunRecord:
     variant: str = ""
     """Other grid parameters as one label (e.g. a kinematic reading); claims are checked per
     (optimizer, variant)."""
+    reading: str = DEFAULT_READING
+    """The run's readings that are not the defaults (docs/model.md §10.8), and its generation
+    budget when the study varies it, as one label: ``"roll_coupling=shared_limit"``."""
 
 
 _NOT_VARIANT = {"grid", "scenario", "architecture", "seed", "target_speed_fraction", "optimizer"}
+
+
+def reading_label(params: dict[str, Any], scenario: Any) -> str:
+    """The reading of a run (``RunRecord.reading``): its non-default reading fields, from its
+    scenario (so a reading fixed for the whole study counts too), and ``generations`` when a grid
+    axis; ``"default"`` when none."""
+    tokens = {k: getattr(scenario, k, choices[0]) for k, choices in READINGS.items()}
+    tokens = {k: v for k, v in tokens.items() if v != READINGS[k][0]}
+    if "generations" in params:
+        tokens["generations"] = params["generations"]
+    return " ".join(f"{k}={v}" for k, v in tokens.items()) or DEFAULT_READING
 
 
 def record_of(run: Any) -> RunRecord:
@@ -266,12 +286,16 @@ def record_of(run: Any) -> RunRecord:
     kind = exp.scenario.kind
     opt = params.get("optimizer") or getattr(exp, "optimizer", None) or "ga"
     opt = getattr(opt, "name", None) or getattr(opt, "kind", None) or opt
-    variant = " ".join(f"{k}={params[k]}" for k in sorted(params) if k not in _NOT_VARIANT)
+    reading = reading_label(params, exp.scenario)
+    variant = {k: params[k] for k in sorted(params) if k not in _NOT_VARIANT}
+    if reading != DEFAULT_READING:  # a reading not on an axis still makes its own group
+        variant |= {k: v for k, v in (t.split("=", 1) for t in reading.split(" ")) if k not in variant}
     return RunRecord(
         scenario=kind, architecture=int(run.arch), seed=int(params.get("seed", exp.seed)),
         success=float(run.success),
         target_speed_fraction=float(exp.scenario.target_speed_fraction) if kind == "evasive" else None,
-        optimizer=str(opt), variant=variant)
+        optimizer=str(opt), variant=" ".join(f"{k}={v}" for k, v in sorted(variant.items())),
+        reading=reading)
 
 
 def _cell_values(runs: Sequence[RunRecord], cell: tuple[int, float | None]) -> np.ndarray:
@@ -427,6 +451,7 @@ class ClaimResult:
     claim: Claim
     optimizer: str
     variant: str
+    reading: str
     lower_mean: float
     lower_runs: int
     higher_mean: float
@@ -516,8 +541,8 @@ def _pairs(claim: Claim) -> list[tuple[Any, Any]]:
 
 
 def evaluate_claim(claim: Claim, runs: Sequence[RunRecord], *, optimizer: str = "ga",
-                   variant: str = "", alpha: float = ALPHA, resamples: int = RESAMPLES,
-                   seed: int = 0) -> ClaimResult:
+                   variant: str = "", reading: str = DEFAULT_READING, alpha: float = ALPHA,
+                   resamples: int = RESAMPLES, seed: int = 0) -> ClaimResult:
     """One claim on one group of runs (runs of other scenarios are ignored)."""
     runs = [r for r in runs if r.scenario == claim.scenario]
     parts = tuple(_part(claim, i, lo, hi, runs, alpha=alpha, resamples=resamples, seed=seed)
@@ -533,7 +558,7 @@ def evaluate_claim(claim: Claim, runs: Sequence[RunRecord], *, optimizer: str = 
     tested = [p for p in parts if p.verdict != "untested"]
     p = max(pt.p_value for pt in parts) if len(tested) == len(parts) else math.nan
     p_rev = min((pt.p_reverse for pt in tested), default=math.nan)
-    return ClaimResult(claim, optimizer, variant, *side["lower"], *side["higher"], p, p_rev, parts,
+    return ClaimResult(claim, optimizer, variant, reading, *side["lower"], *side["higher"], p, p_rev, parts,
                        _combine([pt.verdict for pt in parts]))
 
 
@@ -547,7 +572,8 @@ def evaluate_claims(claims: Sequence[Claim], runs: Iterable[Any], *, alpha: floa
     out = []
     for (opt, variant), rs in sorted(groups.items()):
         kinds = {r.scenario for r in rs}
-        out += [evaluate_claim(c, rs, optimizer=opt, variant=variant, alpha=alpha,
+        reading = " / ".join(sorted({r.reading for r in rs}))  # one: the variant holds the reading axes
+        out += [evaluate_claim(c, rs, optimizer=opt, variant=variant, reading=reading, alpha=alpha,
                                resamples=resamples, seed=seed)
                 for c in claims if c.scenario in kinds]
     return out
@@ -598,7 +624,8 @@ def claims_csv(results: Sequence[ClaimResult]) -> str:
     for r in results:
         c = r.claim
         w.writerow({
-            "optimizer": r.optimizer, "variant": r.variant, "scenario": c.scenario, "claim": c.id,
+            "optimizer": r.optimizer, "variant": r.variant, "reading": r.reading, "scenario": c.scenario,
+            "claim": c.id,
             "statement": c.statement, "kind": c.kind, "relation": c.relation, "margin": repr(c.margin),
             "lower": _side_text(c.lower), "lower_mean": repr(r.lower_mean), "lower_runs": r.lower_runs,
             "higher": _side_text(c.higher), "higher_mean": repr(r.higher_mean),
@@ -670,9 +697,105 @@ def claims_markdown(results: Sequence[ClaimResult], *, alpha: float = ALPHA, hea
     return "\n".join(lines)
 
 
+def reading_study(results: Sequence[ClaimResult]) -> bool:
+    """Whether the results compare readings: some group has a reading other than the default."""
+    return any(r.reading != DEFAULT_READING for r in results)
+
+
+def _reading_columns(results: Sequence[ClaimResult]) -> dict[str, list[tuple[str, str]]]:
+    """optimizer -> its groups as (variant, column label), the default reading first: the label
+    is the reading, with the variant when two groups of the optimizer share a reading."""
+    out: dict[str, list[tuple[str, str]]] = {}
+    for r in results:
+        cols = out.setdefault(r.optimizer, [])
+        if r.variant not in [v for v, _ in cols]:
+            cols.append((r.variant, r.reading))
+    for opt, cols in out.items():
+        readings = [lab for _, lab in cols]
+        out[opt] = [(v, lab if readings.count(lab) == 1 else f"{lab} ({v})")
+                    for v, lab in sorted(cols, key=lambda c: (c[1] != DEFAULT_READING, c[1], c[0]))]
+    return out
+
+
+def _pivot(results: Sequence[ClaimResult]):
+    """(optimizer, columns, claims in order, (claim id, variant) -> result) of the results."""
+    by = {(r.claim.id, r.optimizer, r.variant): r for r in results}
+    for opt, cols in _reading_columns(results).items():
+        claims = list(dict.fromkeys(r.claim.id for r in results if r.optimizer == opt))
+        yield opt, cols, claims, {(c, v): by[(c, opt, v)] for c in claims for v, _ in cols if (c, opt, v) in by}
+
+
+def readings_csv(results: Sequence[ClaimResult]) -> str:
+    """``readings.csv``: one row per optimizer and claim, one verdict column per reading (empty
+    where that optimizer has no runs of the reading)."""
+    pivots = list(_pivot(results))
+    labels = list(dict.fromkeys(lab for _, cols, _, _ in pivots for _, lab in cols))
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["optimizer", "claim", "statement", *labels])
+    for opt, cols, claims, cell in pivots:
+        by_label = {lab: v for v, lab in cols}
+        for c in claims:
+            first = next(cell[(c, v)] for v, _ in cols if (c, v) in cell)
+            w.writerow([opt, c, first.claim.statement,
+                        *(cell[(c, by_label[lab])].verdict if (c, by_label.get(lab)) in cell else ""
+                          for lab in labels)])
+    return buf.getvalue()
+
+
+def readings_markdown(results: Sequence[ClaimResult], *, heading: str = "##") -> str:
+    """The report's "Readings" section: which reading (docs/model.md §10.8) upholds which claims."""
+    lines = [f"{heading} Readings", "",
+             "The claims per reading of the paper's open choices (docs/model.md §10.8): one column per "
+             "reading, named by the fields it changes from the default; each cell is the claim's verdict "
+             "on that reading's runs, with the two sides' mean success (lower / higher). The last row counts "
+             "the claims each reading upholds and fails, of those it tests. `readings.csv` has the verdicts, "
+             "`claims.csv` every figure.", ""]
+    for opt, cols, claims, cell in _pivot(results):
+        if len(_reading_columns(results)) > 1:
+            lines += [f"{heading}# Optimizer {opt}", ""]
+        never = [c for c in claims if all(cell[(c, v)].verdict == "untested" for v, _ in cols if (c, v) in cell)]
+        lines += ["| claim | " + " | ".join(lab.replace("|", "/") for _, lab in cols) + " |",
+                  "|---|" + "---|" * len(cols)]
+        for c in claims:
+            if c in never:
+                continue
+            row = []
+            for v, _ in cols:
+                r = cell.get((c, v))
+                if r is None or r.verdict == "untested":
+                    row.append("untested" if r is not None else "")
+                    continue
+                verdict = f"**{r.verdict}**" if r.verdict == "holds" else r.verdict
+                row.append(f"{verdict} {_figure(r.claim.lower, r.lower_mean)} / {_figure(r.claim.higher, r.higher_mean)}")
+            lines.append(f"| {c} | " + " | ".join(row) + " |")
+        counts = []
+        for v, _ in cols:
+            rs = [cell[(c, v)] for c in claims if (c, v) in cell and cell[(c, v)].verdict != "untested"]
+            counts.append(f"{sum(r.verdict == 'holds' for r in rs)} hold, {sum(r.verdict == 'fails' for r in rs)} "
+                          f"fail of {len(rs)}")
+        lines += ["| **claims held** | " + " | ".join(counts) + " |", ""]
+        if never:
+            lines += ["Untested in every reading (no runs of the architectures they compare): "
+                      + ", ".join(never) + ".", ""]
+    return "\n".join(lines)
+
+
+def _figure(side: Side, mean: float) -> str:
+    """A side's figure in a readings cell: its mean success, or the constant it is compared with."""
+    return f"{100 * float(side):g}%" if isinstance(side, float) else _pct(mean)
+
+
+def claims_sections(runs: Iterable[Any], *, claims_file: Path | str | None = None,
+                    alpha: float = ALPHA, seed: int = 0) -> tuple[list[ClaimResult], str, str]:
+    """(results, ``claims.csv`` text, Markdown "Claims" section) for a study's runs: RunRecords
+    or `mav report`'s RunData; ``claims_file`` adds to (or replaces by id) the packaged claims."""
+    results = evaluate_claims(load_claims(claims_file), runs, alpha=alpha, seed=seed)
+    return results, claims_csv(results), claims_markdown(results, alpha=alpha)
+
+
 def claims_section(runs: Iterable[Any], *, claims_file: Path | str | None = None,
                    alpha: float = ALPHA, seed: int = 0) -> tuple[str, str]:
     """(``claims.csv`` text, Markdown "Claims" section) for a study's runs: RunRecords or
     `mav report`'s RunData; ``claims_file`` adds to (or replaces by id) the packaged claims."""
-    results = evaluate_claims(load_claims(claims_file), runs, alpha=alpha, seed=seed)
-    return claims_csv(results), claims_markdown(results, alpha=alpha)
+    return claims_sections(runs, claims_file=claims_file, alpha=alpha, seed=seed)[1:]

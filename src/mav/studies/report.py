@@ -22,6 +22,9 @@ Writes ``DIR/report/`` atomically (built in a temporary folder beside it, then r
 - ``history_long.csv``: every run's history in one long table (one row per run and generation,
   with the run's name, group, scenario, architecture, seed and grid parameters, then every history
   column), for pandas or polars.
+- ``claims.csv``: the paper's claims checked on the runs (``mav.studies.claims``), per optimiser
+  and reading; with reading axes (docs/model.md §10.8) also ``readings.md`` and ``readings.csv``,
+  one column per reading: which reading upholds which claims.
 - ``report.md``: all of the above, with the notes and the runs that did not finish.
 
 Figures are PNG (``dpi``), PDF or SVG (``fmt``).
@@ -802,10 +805,16 @@ def _write_all(tmp: Path, study_dir: Path, runs: list[RunData], missing, fmt: st
             by_task.setdefault(task_of(r), []).append(r)
         for task, rs in by_task.items():
             save(_fig_optimisers(task, rs), f"optimisers/{task}.{fmt}")
-    from mav.studies.claims import claims_section
+    from mav.studies.claims import claims_sections, reading_study, readings_csv, readings_markdown
 
-    claims_csv, claims_md = claims_section(runs, claims_file=claims_file)
+    results, claims_csv, claims_md = claims_sections(runs, claims_file=claims_file)
     atomic_write_text(tmp / "claims.csv", claims_csv)
+    if reading_study(results):  # the claims per reading, side by side (docs/model.md §10.8)
+        atomic_write_text(tmp / "readings.csv", readings_csv(results))
+        readings_md = readings_markdown(results)
+        atomic_write_text(tmp / "readings.md", readings_md)
+        claims_md = readings_md.strip() + "\n\n" + claims_md
+        extra += ["readings.csv", "readings.md"]
     atomic_write_text(tmp / "report.md", _markdown(study_dir, rows, figures, runs, missing, claims_md,
                                                              optimisers_md))
     return ["table2.csv", "table2.md", "throughput.csv", LONG_CSV, "claims.csv", *extra, *figures, "report.md"]

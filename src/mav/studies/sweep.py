@@ -73,7 +73,10 @@ _GRID_OWN_KEYS = {"name", "architectures", "seeds", "scenario", "ga", "optimizer
 _GRID_TOP_KEYS = set(Experiment.model_fields) - {"scenario", "architecture", "ga", "optimizer", "seed"}
 # Short names of axes in run names; other fields use their own name.
 _AXIS_SHORT = {"name": "", "target_speed_fraction": "ts", "generations": "gens", "epochs": "ep",
-               "population": "pop", "mutation_probability": "pm", "mutation_range": "mr"}
+               "population": "pop", "mutation_probability": "pm", "mutation_range": "mr",
+               # the readings (docs/model.md §10.8): static-yaw_world-arch05-seed000
+               "roll_coupling": "coupling_", "rotation_order": "order_", "yaw_axis": "yaw_",
+               "discrete_roll": "droll_", "angle_scale": "angles_", "distance_scale": "dist_"}
 
 
 # ----------------------------------------------------------------------------- the study file
