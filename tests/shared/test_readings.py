@@ -457,3 +457,46 @@ def test_kernel_matches_reference_with_every_alternative_at_once():
         g = np.random.default_rng(7).uniform(-3, 3, (3, genome_length(arch, 4)))
         g[:, -1] = -30.0
         assert _compare(sc, arch, g, n_epochs=4, edge_deg=EDGE_DEG) >= 3 * 4 * 40
+
+
+# ----------------------------------------------------------------------------- the envs' stepper
+
+
+@pytest.mark.parametrize("n, readings", [
+    (5, {"roll_coupling": "shared_limit", "rotation_order": "roll_pitch_yaw", "yaw_axis": "world",
+         "discrete_roll": "levels5"}),
+    (6, {"rotation_order": "pitch_roll_yaw", "yaw_axis": "world", "angle_scale": "degrees", "distance_scale": "gu"}),
+])
+def test_the_vector_env_flies_a_reading_as_the_kernel_does(n, readings):
+    """The per-step entry point (the Gymnasium envs) under other readings equals the batch kernel, bit for bit."""
+    import gymnasium
+
+    import mav.envs as E
+    from mav.shared.evaluate import evaluation_starts
+
+    arch = Architecture.from_number(n)
+    exp = Experiment(scenario=Scenario(energy_steps=400, **readings), architecture=arch)
+    g = pursuit_genome(arch, gain=2.0) if n == 5 else np.random.default_rng(3).uniform(-1, 1, genome_length(arch, 4))
+    if n == 6:
+        g[12:16], g[-1] = 0.0, -30.0  # the end unit (row 3 of W, its bias last) stays quiet
+    ind = make_individual(exp, g)
+    epochs = 12
+    st = evaluation_starts(exp, epochs=epochs, seed=2)
+    res, _ = simulate(g, exp.scenario, arch, st)
+    env = gymnasium.make_vec("mav/Static-v0", num_envs=epochs, vectorization_mode="vector_entry_point",
+                             arch=arch, scenario=exp.scenario)
+    policy = E.ChampionPolicy(ind, batch=epochs)
+    obs, _ = env.reset(options={"starts": st})
+    first = np.zeros(epochs, dtype=bool)
+    ending = np.zeros(epochs, dtype=int)
+    steps = np.zeros(epochs, dtype=int)
+    while not first.all():
+        assert all(env.single_observation_space.contains(o) for o in obs[~first])
+        obs, _, terminated, _, info = env.step(policy(obs))
+        new = terminated & ~first
+        ending[new] = info["ending"][new]
+        steps[new] = info["steps"][new]
+        first |= terminated
+    np.testing.assert_array_equal(ending, res.ending[0, :, 0])
+    np.testing.assert_array_equal(steps, res.steps[0, :, 0])
+    assert steps.sum() > epochs * 50
