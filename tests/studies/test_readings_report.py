@@ -15,11 +15,13 @@ import pytest
 from mav.evolver.run import evolve
 from mav.shared.config import Scenario
 from mav.studies.claims import (
+    ALPHA,
     DEFAULT_READING,
     RunRecord,
     claims_csv,
     default_claims,
     evaluate_claims,
+    permutation_test,
     reading_label,
     reading_study,
     readings_csv,
@@ -146,7 +148,12 @@ def test_the_readings_study_changes_one_field_at_a_time_over_archs_1_to_12():
         ("yaw_axis", "world"), ("discrete_roll", "levels5"), ("angle_scale", "radians"), ("angle_scale", "degrees"),
         ("distance_scale", "gu"), ("distance_scale", "target_radius"), ("generations", 3000)]}
     assert set(by) == {"default"} | alternatives
-    assert all(cells == {(a, s) for a in range(1, 13) for s in range(3)} for cells in by.values())
+    assert all(cells == {(a, s) for a in range(1, 13) for s in range(5)} for cells in by.values())
+    # its seeds can decide a pairs claim: one pair, clearly apart, tests below alpha (3 seeds cannot)
+    rng = np.random.default_rng(0)
+    for n, decides in ((5, True), (3, False)):
+        t = permutation_test([0.1 + 0.01 * np.arange(n)], [0.9 + 0.01 * np.arange(n)], rng=rng)
+        assert (t.p < ALPHA) is decides
 
 
 @pytest.fixture(scope="module")
