@@ -80,11 +80,11 @@ def _atan2_wrapped(s, c):
 
 
 @njit(cache=True, inline="always")
-def _roll_discrete(s, c, tan_db, roll_code):
-    """The discrete roll input (docs/model.md §3, §10.8): the sign with the dead band, or with
-    ``ROLL_LEVELS5`` half of it while the bank is at most 45 degrees (abs(s) <= tan(45) * c)."""
+def _roll_levels5(s, c, tan_db):
+    """The discrete roll input in five levels (docs/model.md §3, §10.8): the sign with the dead band,
+    halved while the bank is at most 45 degrees (abs(s) <= tan(45) * c)."""
     v = _sign_deadband(s, c, tan_db)
-    if roll_code == ROLL_LEVELS5 and v != 0.0 and c > 0.0 and abs(s) <= c:
+    if v != 0.0 and c > 0.0 and abs(s) <= c:
         return 0.5 * v
     return v
 
@@ -121,7 +121,10 @@ def sense_scalar(px, py, pz, f0, f1, f2, r1, u1, tx, ty, tz, discrete, tan_db, r
     rs = -r1
     rc = u1
     if discrete:
-        return (_sign_deadband(ps, pc, tan_db), _sign_deadband(ts, tc, tan_db), _roll_discrete(rs, rc, tan_db, roll_code),
+        if roll_code == ROLL_LEVELS5:
+            return (_sign_deadband(ps, pc, tan_db), _sign_deadband(ts, tc, tan_db), _roll_levels5(rs, rc, tan_db),
+                    1.0 if d <= radius else 0.0, d)
+        return (_sign_deadband(ps, pc, tan_db), _sign_deadband(ts, tc, tan_db), _sign_deadband(rs, rc, tan_db),
                 1.0 if d <= radius else 0.0, d)
     return (_atan2_wrapped(ps, pc) / angle_div, _atan2_wrapped(ts, tc) / angle_div, _atan2_wrapped(rs, rc) / angle_div,
             d / dist_div, d)
