@@ -83,6 +83,7 @@ class Params(NamedTuple):
     discrete_roll: int  # ROLL_SIGN or ROLL_LEVELS5
     angle_divisor: float  # continuous angle input = radians / this (pi: fractions of 180 degrees)
     distance_divisor: float  # continuous distance input = GU / this (the diagonal by default)
+    default_kinematics: bool  # roll_coupling, rotation_order and yaw_axis all at their defaults
     # the evasive target (0 for the kinds without one)
     target_speed_gu_per_step: float
     detection_radius_gu: float
@@ -131,6 +132,7 @@ def kernel_params(scenario: Scenario, arch: Architecture) -> Params:
         discrete_roll=reading_code(scenario, "discrete_roll"),
         angle_divisor=float(angle_divisor(scenario)),
         distance_divisor=float(distance_divisor(scenario)),
+        default_kinematics=all(reading_code(scenario, k) == 0 for k in ("roll_coupling", "rotation_order", "yaw_axis")),
         target_speed_gu_per_step=float(scenario.target_speed_gu_per_step),
         detection_radius_gu=float(getattr(scenario, "detection_radius_gu", 0)),
         detection_probability=float(getattr(scenario, "detection_probability", 0)),

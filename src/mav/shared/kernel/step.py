@@ -331,10 +331,13 @@ def fly_outputs(yaw_out, pitch_out, roll_out, p, px, py, pz, f0, f1, f2, u0, u1,
         pitch = pitch_out * maxrot
     if p.roll:
         roll = roll_out * maxrot + p.yaw_roll_coupling * yaw
+    if p.default_kinematics:  # one test for the three kinematic readings: their own branches cost ~2%
+        f0, f1, f2, u0, u1, u2, r0, r1, r2 = rotate_scalar(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll)
+    else:
         if p.roll_coupling == ROLL_SHARED_LIMIT:  # the automatic roll shares the limit (docs/model.md §10.8)
             roll = min(max(roll, -maxrot), maxrot)
-    f0, f1, f2, u0, u1, u2, r0, r1, r2 = rotate_reading(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll,
-                                                        p.rotation_order, p.yaw_axis)
+        f0, f1, f2, u0, u1, u2, r0, r1, r2 = rotate_reading(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll,
+                                                            p.rotation_order, p.yaw_axis)
     speed = p.speed_gu_per_step
     return px + speed * f0, py + speed * f1, pz + speed * f2, f0, f1, f2, u0, u1, u2, r0, r1, r2
 
