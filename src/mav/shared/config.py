@@ -173,6 +173,13 @@ class CMAES(Frozen):
     from ``mean0`` and ``sigma0`` with fresh noise, the population unchanged (0: never restart).
     The run's champion is kept across restarts (docs/model.md §7.2)."""
 
+    @model_serializer(mode="wrap")
+    def _omit_no_restarts(self, handler: Any) -> Any:
+        doc = handler(self)
+        if isinstance(doc, dict) and not self.restart_after:
+            doc.pop("restart_after", None)  # files and digests of runs without restarts stay as they were
+        return doc
+
 
 class OpenAIES(Frozen):
     """OpenAI-ES (Salimans et al. 2017) as evorobotpy2 runs it (docs/model.md §7)."""
