@@ -1,4 +1,4 @@
-"""A small, readable, slow reference of one single-MAV epoch (docs/model.md §2-§6.2), for tests only.
+"""A small, readable, slow reference of one single-MAV epoch (docs/model.md §2-§6.2, §11), for tests only.
 
 Independent of the kernel's implementation choices: rotations by Rodrigues matrices, angles by
 atan2 with explicit wrapping, the network by ``ReferenceNetwork``.
@@ -45,6 +45,39 @@ def _inputs(p, f, u, r, target, sc: Scenario, discrete: bool):
     return np.array([psi / 180, theta / 180, phi / 180, d / sc.world.diagonal_gu]), d
 
 
+def reference_cast(o, d, tmax, buildings):
+    """Brute force: the first t in [0, tmax] where o + t d meets the ground (Y = 0) or any building
+    (B, 5: x_min, z_min, size_x, size_z, height; closed boxes), else None."""
+    o, d = np.asarray(o, dtype=float), np.asarray(d, dtype=float)
+    hits = []
+    if d[1] < 0 and -o[1] / d[1] <= tmax:
+        hits.append(-o[1] / d[1])
+    for x, z, sx, sz, h in np.asarray(buildings, dtype=float).reshape(-1, 5):
+        lo, hi = np.array([x, 0.0, z]), np.array([x + sx, h, z + sz])
+        t0, t1 = 0.0, tmax
+        for a in range(3):
+            if d[a] == 0:
+                if not lo[a] <= o[a] <= hi[a]:
+                    t0, t1 = 1.0, 0.0
+                continue
+            ta, tb = sorted(((lo[a] - o[a]) / d[a], (hi[a] - o[a]) / d[a]))
+            t0, t1 = max(t0, ta), min(t1, tb)
+        if t0 <= t1:
+            hits.append(t0)
+    return min(hits) if hits else None
+
+
+def _rays(p, f, u, r, sc: Scenario, discrete: bool):
+    city = sc.world.city
+    out = []
+    for az, el in city.rays:
+        a, e = math.radians(az), math.radians(el)
+        d = math.cos(e) * math.cos(a) * f + math.cos(e) * math.sin(a) * r + math.sin(e) * u
+        t = reference_cast(p, d, city.ray_range_gu, sc.world.buildings())
+        out.append((0.0 if t is None else 1.0) if discrete else (1.0 if t is None else t / city.ray_range_gu))
+    return np.array(out)
+
+
 def reference_epoch(genome, sc: Scenario, arch: Architecture, mav_pos, azimuth_rad, target_pos, seed, steps):
     """Positions (T+1, 3) of the first ``steps`` steps (or until the epoch ends), and the ending."""
     net = ReferenceNetwork(genome, layout(arch, sc.n_inputs))
@@ -72,6 +105,8 @@ def reference_epoch(genome, sc: Scenario, arch: Architecture, mav_pos, azimuth_r
                 detected = epoch_uniform(np.uint64(seed), t) < sc.detection_probability
         targets.append(target.copy())
         x, d = _inputs(p, f, u, r, target, sc, arch.input == "discrete")
+        if sc.world.city is not None:
+            x = np.concatenate([x, _rays(p, f, u, r, sc, arch.input == "discrete")])
         rot, end = net.step(x)
         if end:
             return np.array(out), np.array(targets), ("success" if d <= sc.target_radius_gu else "fired_away")
@@ -84,6 +119,11 @@ def reference_epoch(genome, sc: Scenario, arch: Architecture, mav_pos, azimuth_r
         f, u = R @ f, R @ u
         R = _rot(f, roll)  # positive roll lowers the right wing: r towards -u, about f
         r, u = R @ r, R @ u
+        if sc.world.city is not None:  # the move, as a segment, against the ground and every building
+            th = reference_cast(p, f, sc.speed_gu_per_step, sc.world.buildings())
+            if th is not None:
+                out.append(p + th * f)
+                return np.array(out), np.array(targets), "crashed"
         p = p + sc.speed_gu_per_step * f
         out.append(p.copy())
         if np.any(p < 0) or np.any(p > box):

@@ -48,9 +48,13 @@ def make_scenario(kind: str, scenario: Scenario | dict | None = None, **fields: 
         raise EnvOptionError(f"scenario kind {base['kind']!r} given to a {kind!r} env")
     data = {**base, **fields, "kind": kind}
     try:
-        return Scenario.model_validate(data)
+        sc = Scenario.model_validate(data)
     except ValidationError as e:
         raise EnvOptionError(f"bad scenario option: {one_line(e)}") from None
+    if sc.world.city is not None:
+        raise EnvOptionError("the envs fly the empty box: a city (world.city, docs/model.md §11) is for "
+                             "mav evolve and mav evaluate")
+    return sc
 
 
 def make_architecture(arch: int | Architecture | dict) -> Architecture:

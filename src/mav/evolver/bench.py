@@ -26,11 +26,16 @@ from mav.shared.simulate import sample_starts, simulate
 
 # Evolved controllers shipped for benchmarking (evolved by mav itself; see saved_individuals/README.md).
 EVOLVED = {kind: spec.champion_file for kind, spec in SCENARIOS.items() if spec.champion_file}
+CITY_CASE = "city"
+"""The static target in the default city with its five rays (docs/model.md §11): a case beside the kinds."""
+CASE_FILES = {**EVOLVED, CITY_CASE: "evolved_city_arch5.json"}
+"""What ``mav bench --scenarios`` can measure, each with its packaged controller: the kinds and the city."""
+BENCH_CASES: tuple[str, ...] = tuple(CASE_FILES)
 
 
 def packaged_individual(kind: str) -> Individual:
-    """The evolved controller shipped for the ``kind`` scenario."""
-    name = EVOLVED.get(kind)
+    """The evolved controller shipped for the ``kind`` scenario (or the city case)."""
+    name = CASE_FILES.get(kind)
     if name is None:
         raise MavError(f"no evolved controller is packaged for the {kind} scenario (its ScenarioSpec.champion_file)")
     text = resources.files("mav.shared").joinpath("data", name).read_text()
@@ -66,7 +71,7 @@ def run_bench(*, generations: int = 200, scenarios: list[str] | None = None,
               log: Callable[[str], None] | None = None) -> dict:
     """Measure every case at 1 thread and at all cores; returns a JSON-ready report."""
     say = log or (lambda _s: None)
-    scenarios = scenarios or list(EVOLVED)  # every kind that ships an evolved controller
+    scenarios = scenarios or list(CASE_FILES)  # every kind that ships an evolved controller, and the city
     all_threads = numba.config.NUMBA_NUM_THREADS
     thread_counts = sorted({1, all_threads})
     report: dict = {"threads": thread_counts, "generations": generations, "cases": {}}
@@ -89,7 +94,8 @@ def run_bench(*, generations: int = 200, scenarios: list[str] | None = None,
 
             for label, genomes_for in (("random", random_pop), ("evolved", lambda g, e=evolved: e)):
                 case = f"{kind}/{label}"
-                entry = {"scenario": kind, "controller": label, "architecture": exp.architecture.number,
+                entry = {"scenario": exp.scenario.kind, "city": exp.scenario.world.city is not None,
+                         "controller": label, "architecture": exp.architecture.number,
                          "population": P, "epochs": exp.epochs, "agent_steps_per_s": {}}
                 say(f"{case:16s} measuring ...")
                 measured = _throughput(exp, genomes_for, generations, thread_counts)
@@ -155,14 +161,14 @@ def _duration(secs: float) -> str:
 
 
 def _relative_costs(report: dict, say: Callable[[str], None]) -> dict:
-    """Time per agent-step of the evasive and team cases relative to the static case (1 thread)."""
+    """Time per agent-step of the evasive, team and city cases relative to the static case (1 thread)."""
     out = {}
     cases = report["cases"]
     for label in ("random", "evolved"):
         base = cases.get(f"static/{label}")
         if base is None:
             continue
-        for kind in SCENARIO_KINDS[1:]:
+        for kind in (*SCENARIO_KINDS[1:], CITY_CASE):
             other = cases.get(f"{kind}/{label}")
             if other is not None:
                 ratio = base["agent_steps_per_s"]["1"] / other["agent_steps_per_s"]["1"]

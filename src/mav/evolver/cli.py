@@ -88,6 +88,10 @@ def evolve_command(
     input: Annotated[InputChoice | None, typer.Option("--input", help="Factor: sensor encoding (docs/model.md §3).", rich_help_panel=ARCH)] = None,
     scenario: Annotated[ScenarioChoice | None, typer.Option(help="The task (docs/model.md §6); default static.", rich_help_panel=SCEN)] = None,
     target_speed: Annotated[float | None, typer.Option(metavar="FRACTION", help="Evasive only: target speed as a fraction of the MAV's (0.2).", rich_help_panel=SCEN)] = None,
+    city: Annotated[bool, typer.Option("--city", help="Fly in a generated city with range sensors (docs/model.md §11); [scenario.world.city] in --config sets every field.", rich_help_panel=SCEN)] = False,
+    city_file: Annotated[str | None, typer.Option(metavar="FILE|NAME", help="A city layout file (JSON boxes), or business_quarter, the shipped one (docs/model.md §11).", rich_help_panel=SCEN)] = None,
+    city_seed: Annotated[int | None, typer.Option(metavar="S", help="Seed of the generated city (0).", rich_help_panel=SCEN)] = None,
+    city_density: Annotated[float | None, typer.Option(metavar="P", help="Chance that a lot of the generated city holds a building (0.6).", rich_help_panel=SCEN)] = None,
     optimizer: Annotated[OptimizerChoice | None, typer.Option(help="The optimiser: CMA-ES (default), OpenAI-ES, or the paper's GA; settings in --config's [optimizer].", rich_help_panel=GA_PANEL)] = None,
     population: Annotated[int | None, typer.Option(metavar="N", help="GA or CMA-ES population (default 30).", rich_help_panel=GA_PANEL)] = None,
     parents: Annotated[int | None, typer.Option(metavar="N", help="GA only: parents (default 5).", rich_help_panel=GA_PANEL)] = None,
@@ -119,6 +123,7 @@ def evolve_command(
                    "offspring_per_parent": offspring, "immigrants": immigrants,
                    "mutation_probability": mutation_probability, "mutation_range": mutation_range,
                    "init_range": init_range},
+        city={"on": True if city else None, "file": city_file, "seed": city_seed, "density": city_density},
         generations=generations, seed=seed, epochs=epochs, validation_epochs=validation_epochs,
         validate_every=validate_every, checkpoint_every_generations=checkpoint_every,
         checkpoint_every_seconds=_seconds(checkpoint_seconds),
@@ -322,7 +327,7 @@ def evaluate_command(
 def bench_command(
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
     generations: Annotated[int, typer.Option(metavar="N", help="Generations per measurement (200: about 3 minutes in all).")] = 200,
-    scenarios: Annotated[str, typer.Option(metavar="LIST", help="Comma-separated scenarios to measure: static, evasive, team.")] = "static,evasive,team",
+    scenarios: Annotated[str, typer.Option(metavar="LIST", help="Comma-separated scenarios to measure: static, evasive, team, city (the static target in the default city).")] = "static,evasive,team,city",
 ) -> None:
     """Kernel agent-steps per second (random and evolved controllers, 1 thread and all cores).
 
@@ -333,9 +338,11 @@ def bench_command(
     if not 1 <= generations <= 100_000:
         raise MavError("--generations must be between 1 and 100,000")
     kinds = [s.strip() for s in scenarios.split(",") if s.strip()]
+    from mav.evolver.bench import BENCH_CASES
+
     for k in kinds:
-        if k not in SCENARIO_KINDS:
-            raise MavError(f"unknown scenario {k!r}: choose {', '.join(SCENARIO_KINDS)}")
+        if k not in BENCH_CASES:
+            raise MavError(f"unknown scenario {k!r}: choose {', '.join(BENCH_CASES)}")
     report = run_bench(generations=generations, scenarios=kinds, log=None if json_out else console.print)
     if json_out:
         sys.stdout.write(json.dumps(report) + "\n")

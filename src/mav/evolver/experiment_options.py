@@ -74,7 +74,8 @@ def check_scenario_fields(data: dict[str, Any], given: dict[str, str] | None = N
 def build_experiment(base: dict[str, Any] | None = None, *, arch: int | None = None,
                      arch_factors: dict[str, Any] | None = None, scenario: dict[str, Any] | None = None,
                      ga: dict[str, Any] | None = None, optimizer: dict[str, Any] | None = None,
-                     given: dict[str, str] | None = None, **top: Any) -> Experiment:
+                     given: dict[str, str] | None = None, city: dict[str, Any] | None = None,
+                     **top: Any) -> Experiment:
     """Merge ``base`` (a config file's fields) with overrides; None overrides are ignored.
 
     Validation is strict (``generations = true`` or ``"1.5"`` for a number is an error); ``given``
@@ -129,6 +130,16 @@ def build_experiment(base: dict[str, Any] | None = None, *, arch: int | None = N
                 old = {k: v for k, v in old.items() if not (k in was and k != "kind" and was[k].default == v)}
             data[key] = {**old, **over}
     data.update({k: v for k, v in top.items() if v is not None})
+    city_over = {k: v for k, v in (city or {}).items() if v is not None}
+    if city_over:  # --city options: fields of scenario.world.city (docs/model.md §11)
+        sc = dict(data.get("scenario", {}))
+        world = dict(sc.get("world", {})) if isinstance(sc.get("world"), dict) else {}
+        old_city = world.get("city") if isinstance(world.get("city"), dict) else {}
+        if "file" in city_over:
+            old_city = {k: v for k, v in old_city.items() if k != "buildings"}  # the new file's, not the old
+        world["city"] = {**old_city, **{k: v for k, v in city_over.items() if k != "on"}}
+        sc["world"] = world
+        data["scenario"] = sc
     check_scenario_fields(data, given)
     try:
         exp = Experiment.model_validate(data, strict=True)

@@ -300,9 +300,10 @@ def _read_only(path: Path) -> bool:
 
 
 def default_run_dir(exp: Experiment, root: Path = Path("runs")) -> Path:
-    """runs/<scenario>-arch<N>-seed<S>, with -2, -3, ... if taken."""
+    """runs/<scenario>[-city]-arch<N>-seed<S>, with -2, -3, ... if taken."""
     num = exp.architecture.number
-    base = f"{exp.scenario.kind}-arch{num if num is not None else 'custom'}-seed{exp.seed}"
+    city = "-city" if exp.scenario.world.city is not None else ""
+    base = f"{exp.scenario.kind}{city}-arch{num if num is not None else 'custom'}-seed{exp.seed}"
     path = root / base
     i = 2
     while path.exists():

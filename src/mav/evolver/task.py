@@ -98,6 +98,8 @@ class Task:
         endings = {name: (ending == code).sum(axis=1) for code, name in enumerate(K.ENDING_NAMES)}
         if exp.scenario.kind != "team":
             endings.pop("still_flying", None)
+        if exp.scenario.world.city is None:
+            endings.pop("crashed", None)
         return TaskResult(np.array(result.fitness, dtype=np.float64), np.array(result.successes),
                           np.array(result.half_successes), endings, int(result.agent_steps))
 

@@ -135,6 +135,8 @@ def summarise(result: BatchResult, exp: Experiment, row: int = 0, seed: int | No
     endings = {name: int(c) for name, c in zip(K.ENDING_NAMES, counts, strict=True)}
     if sc.kind != "team":
         endings.pop("still_flying")
+    if sc.world.city is None:  # only a city has something to crash into (docs/model.md §11)
+        endings.pop("crashed")
     return Evaluation(scenario=sc.kind, epochs=E, successes=succ, half_successes=half, mean_fitness=fit,
                       endings=endings, agent_steps=int(result.steps[row].sum()), seed=seed,
                       per_epoch_outcome=[int(v) for v in outcome])

@@ -122,3 +122,19 @@ def read_user_file(path: Path | str) -> str:
         raise MavError(f"{path}: not a UTF-8 text file") from None
     except OSError as e:
         raise MavError(f"{path}: cannot read ({e.strerror or e})") from None
+
+
+def json_document(text: str, source: str, what: str, fmt: str) -> dict:
+    """The JSON document ``text`` whose ``format`` is ``fmt`` (``what`` names it for people: "a mav
+    individual file"); not JSON, nested too deeply or of another format is a one-line MavError."""
+    import json
+
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise MavError(f"{source}: not valid JSON ({e.msg} at line {e.lineno} column {e.colno})") from None
+    except RecursionError:
+        raise MavError(f"{source}: nested too deeply to be {what}") from None
+    if not isinstance(data, dict) or data.get("format") != fmt:
+        raise MavError(f"{source}: not {what} (no \"format\": \"{fmt}\")")
+    return data

@@ -22,7 +22,7 @@ from pydantic import Field, ValidationError, model_validator
 
 from mav.shared.config import Experiment, Frozen
 from mav.shared.errors import MavError, loc_part, read_user_file
-from mav.shared.files import atomic_write_text  # noqa: F401  (re-exported for callers)
+from mav.shared.files import atomic_write_text, json_document  # noqa: F401  (re-exported for callers)
 from mav.shared.scenarios import error_loc, upgrade_scenario_v1
 from mav.shared.version import __version__
 
@@ -121,14 +121,7 @@ def _one_line(err: ValidationError) -> str:
 
 def parse_individual(text: str, source: str = "<string>") -> Individual:
     """Parse an individual document; any problem is a MavError with one line naming ``source``."""
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise MavError(f"{source}: not valid JSON ({e.msg} at line {e.lineno} column {e.colno})") from None
-    except RecursionError:
-        raise MavError(f"{source}: nested too deeply to be a mav individual file") from None
-    if not isinstance(data, dict) or data.get("format") != FORMAT:
-        raise MavError(f"{source}: not a mav individual file (no \"format\": \"{FORMAT}\")")
+    data = json_document(text, source, "a mav individual file", FORMAT)
     if data.get("version") not in READS or type(data.get("version")) is not int:
         raise MavError(f"{source}: individual file version {data.get('version')!r} is not supported "
                        f"(this mav reads versions {', '.join(map(str, READS))})")

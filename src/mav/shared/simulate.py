@@ -18,7 +18,9 @@ from mav.shared import kernel as K
 from mav.shared.config import Architecture, Scenario
 from mav.shared.errors import MavError
 from mav.shared.kernel import Recording, kernel_params
+from mav.shared.kernel.city import city_arrays
 from mav.shared.network import layout
+from mav.shared.scenarios.city import clear_points
 
 __all__ = ["BatchResult", "Recording", "Starts", "alpha", "fitness", "flee_directions", "kernel_params",
            "sample_starts", "simulate"]
@@ -50,7 +52,8 @@ def sample_starts(scenario: Scenario, arch: Architecture, n_epochs: int, rng: np
     """Draw ``n_epochs`` start conditions (docs/model.md §5; docs/model.md §6.3 for teams).
 
     Per epoch, one row of uniforms: the target centre (3), every MAV's position (3 M) and heading
-    azimuth (M); an epoch whose MAVs start too close to the target is drawn again.
+    azimuth (M); an epoch whose MAVs start too close to the target, or, in a city, a MAV or the
+    target too close to a building (docs/model.md §11), is drawn again.
     """
     w = scenario.world
     size = np.array([w.size_x_gu, w.size_y_gu, w.size_z_gu])
@@ -61,6 +64,8 @@ def sample_starts(scenario: Scenario, arch: Architecture, n_epochs: int, rng: np
     M = scenario.team_size
     E = n_epochs
     min_d2 = scenario.min_start_distance_gu**2
+    city = w.city
+    buildings = w.buildings()
     todo = None  # None: every epoch (the first draw); then the indices of epochs drawn again
     for _ in range(10_000):
         n = E if todo is None else todo.size
@@ -73,6 +78,9 @@ def sample_starts(scenario: Scenario, arch: Architecture, n_epochs: int, rng: np
             t[:, 1] = p[:, 0, 1]
         a = (2.0 * math.pi) * u[:, 3 + 3 * M :]
         bad = (((p - t[:, None, :]) ** 2).sum(axis=2) < min_d2).any(axis=1)
+        if city is not None:  # starts and targets clear of the buildings (docs/model.md §11)
+            bad |= ~clear_points(t, buildings, city.target_clearance_gu, scenario.target_radius_gu)
+            bad |= ~clear_points(p.reshape(-1, 3), buildings, city.start_clearance_gu).reshape(n, M).all(axis=1)
         if todo is None:
             tgt, mav, az = t, p, a
             todo = np.flatnonzero(bad)
@@ -82,7 +90,8 @@ def sample_starts(scenario: Scenario, arch: Architecture, n_epochs: int, rng: np
         if todo.size == 0:
             break
     else:
-        raise MavError(f"min_start_distance_gu {scenario.min_start_distance_gu} cannot be met in this box")
+        city_note = " and the city's clearances (docs/model.md §11)" if city is not None else ""
+        raise MavError(f"min_start_distance_gu {scenario.min_start_distance_gu}{city_note} cannot be met in this box")
     seeds = rng.integers(0, 2**63, size=E, dtype=np.int64).astype(np.uint64)
     return Starts(mav, az, tgt, seeds)
 
@@ -182,14 +191,15 @@ def simulate(genomes: np.ndarray, scenario: Scenario, arch: Architecture, starts
     # workers: numba's thread count; episodes are handed out to them dynamically
     K.run_batch(g, p, dirs, numba.get_num_threads(), starts.mav_pos, starts.mav_azimuth_rad, starts.target_pos,
                 starts.target_seed, ending, d_start, d_end, steps, outcome, length, hits,
-                fit, succ, half, best, record, rec_mav, rec_net, rec_target)
+                fit, succ, half, best, record, rec_mav, rec_net, rec_target,
+                city_arrays(scenario.world, scenario.speed_gu_per_step))
     result = BatchResult(ending, d_start, d_end, steps, outcome, length, hits, fit, succ, half, int(best[0]))
     return result, (Recording(rec_mav, rec_net, rec_target) if record else None)
 
 
 def alpha(result: BatchResult) -> np.ndarray:
-    """d_start - d_end per MAV (P, E, M); 0 for a MAV that left the box or ran out of energy."""
-    lost = (result.ending == K.LEFT_BOX) | (result.ending == K.OUT_OF_ENERGY)
+    """d_start - d_end per MAV (P, E, M); 0 for a MAV that left the box, crashed or ran out of energy."""
+    lost = (result.ending == K.LEFT_BOX) | (result.ending == K.OUT_OF_ENERGY) | (result.ending == K.CRASHED)
     return np.where(lost, 0.0, result.d_start - result.d_end)
 
 

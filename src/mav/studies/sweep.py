@@ -54,6 +54,7 @@ from mav.shared.config import CMAES, GA, SCENARIO_FIELDS, Experiment, OpenAIES
 from mav.shared.errors import MavError
 from mav.shared.files import atomic_write_text, make_dirs, read_user_file, write_error
 from mav.shared.individual import load_individual
+from mav.shared.scenarios.city import City
 
 MANIFEST = "study.json"
 STUDY_COPY = "study.toml"
@@ -68,12 +69,14 @@ MAX_SEED = 2**32 - 1
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
 _STUDY_KEYS = {"name", "description", "experiment", "grid"}
 _OPTIMIZER_KEYS = {k for c in (GA, CMAES, OpenAIES) for k in c.model_fields}
-_GRID_OWN_KEYS = {"name", "architectures", "seeds", "scenario", "ga", "optimizer"}
+_GRID_OWN_KEYS = {"name", "architectures", "seeds", "scenario", "ga", "optimizer", "city"}
 # Experiment fields a grid may set directly (scalars or lists = axes); the rest are grid keys.
 _GRID_TOP_KEYS = set(Experiment.model_fields) - {"scenario", "architecture", "ga", "optimizer", "seed"}
+_SECTIONS = ("scenario", "ga", "optimizer", "city")
+"""Grid tables whose list-valued fields are axes (``city``: fields of scenario.world.city, docs/model.md §11)."""
 # Short names of axes in run names; other fields use their own name.
 _AXIS_SHORT = {"name": "", "target_speed_fraction": "ts", "generations": "gens", "epochs": "ep",
-               "population": "pop", "mutation_probability": "pm", "mutation_range": "mr"}
+               "population": "pop", "mutation_probability": "pm", "mutation_range": "mr", "density": "dens"}
 
 
 # ----------------------------------------------------------------------------- the study file
@@ -178,7 +181,7 @@ def _check_grid(g: dict[str, Any], where: str) -> None:
         raise MavError(f"{where}: 'seeds' must be a count (1 to {MAX_RUNS:,}) or a list of distinct "
                        f"seeds from 0 to {MAX_SEED}")
     for key, fields in (("scenario", SCENARIO_FIELDS), ("ga", GA.model_fields),
-                        ("optimizer", _OPTIMIZER_KEYS)):
+                        ("optimizer", _OPTIMIZER_KEYS), ("city", City.model_fields)):
         sub = g.get(key, {})
         if not isinstance(sub, dict):
             raise MavError(f"{where}: '{key}' must be a table")
@@ -219,7 +222,7 @@ def grid_size(g: dict[str, Any]) -> int:
     """How many runs a (checked) grid has, computed without expanding it."""
     seeds = g.get("seeds", 1)
     n = len(g["architectures"]) * (seeds if isinstance(seeds, int) else len(seeds))
-    for section in ("scenario", "ga", "optimizer"):
+    for section in _SECTIONS:
         for v in g.get(section, {}).values():
             n *= len(v) if isinstance(v, list) else 1
     for k in _GRID_TOP_KEYS & set(g):
@@ -246,8 +249,8 @@ def _expand_grid(base: dict[str, Any], g: dict[str, Any], gi: int, out: Path) ->
     """The runs of one grid: the cartesian product of its list-valued fields, archs and seeds."""
     seeds = list(range(g.get("seeds", 1))) if isinstance(g.get("seeds", 1), int) else list(g["seeds"])
     axes: list[tuple[str, str, list[Any]]] = []  # (section, field, values)
-    fixed: dict[str, dict[str, Any]] = {"scenario": {}, "ga": {}, "optimizer": {}, "top": {}}
-    for section in ("scenario", "ga", "optimizer"):
+    fixed: dict[str, dict[str, Any]] = {"scenario": {}, "ga": {}, "optimizer": {}, "city": {}, "top": {}}
+    for section in _SECTIONS:
         for k, v in g.get(section, {}).items():
             (axes.append((section, k, v)) if isinstance(v, list) else fixed[section].__setitem__(k, v))
     for k in sorted(_GRID_TOP_KEYS & set(g)):
@@ -258,8 +261,7 @@ def _expand_grid(base: dict[str, Any], g: dict[str, Any], gi: int, out: Path) ->
     token_of = [dict(zip(map(repr, vals), _axis_tokens(k, vals), strict=True)) for _, k, vals in axes]
     runs = []
     for combo in itertools.product(*(vals for _, _, vals in axes)):
-        over = {"scenario": dict(fixed["scenario"]), "ga": dict(fixed["ga"]),
-                "optimizer": dict(fixed["optimizer"]), "top": dict(fixed["top"])}
+        over = {section: dict(v) for section, v in fixed.items()}
         params: dict[str, Any] = {"grid": gi + 1, "group": prefix, "scenario": kind}
         tokens = []
         for (section, k, _), v, tok in zip(axes, combo, token_of, strict=True):
@@ -272,7 +274,8 @@ def _expand_grid(base: dict[str, Any], g: dict[str, Any], gi: int, out: Path) ->
                 p = {**params, "architecture": arch, "seed": seed}
                 try:
                     exp = build_experiment(base, arch=arch, scenario=over["scenario"], ga=over["ga"],
-                                           optimizer=over["optimizer"], seed=seed, **over["top"])
+                                           optimizer=over["optimizer"], city=over["city"], seed=seed,
+                                           **over["top"])
                     runs.append(RunPlan(name, out / name, p, exp))
                 except MavError as e:
                     runs.append(RunPlan(name, out / name, p, None, f"invalid configuration: {e}"))

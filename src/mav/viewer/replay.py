@@ -41,13 +41,15 @@ OUTCOME_NAMES = ("fail", "half_success", "success")
 OUTCOME_WORDS = {"fail": "failed", "half_success": "half success", "success": "success"}
 """How an epoch's outcome reads in the viewers."""
 ENDING_WORDS = {"still_flying": "flying", "success": "hit the target", "fired_away": "fired away from the target",
-                "left_box": "left the box", "out_of_energy": "out of energy"}
+                "left_box": "left the box", "out_of_energy": "out of energy", "crashed": "crashed"}
 """How a MAV's ending (kernel.ENDING_NAMES) reads in the viewers."""
 
 
 def input_names(exp: Experiment) -> list[str]:
-    """Names of the network's sensor inputs (docs/model.md §3, §6.3)."""
-    return ["psi", "theta", "phi", "distance", *exp.scenario.spec.extra_inputs]
+    """Names of the network's sensor inputs (docs/model.md §3, §6.3, §11.3: ray_AZ_EL in degrees)."""
+    city = exp.scenario.world.city
+    rays = [f"ray_{az:g}_{el:g}" for az, el in city.rays] if city is not None else []
+    return ["psi", "theta", "phi", "distance", *exp.scenario.spec.extra_inputs, *rays]
 
 
 def output_names(exp: Experiment) -> list[str]:

@@ -5,6 +5,7 @@ one ``step`` sequence timeline that starts at 0 in every epoch:
 
     /                           ViewCoordinates RIGHT_HAND_Y_UP (static)
     world/box                   the box's 12 edges (static)
+    world/city                  the buildings of a city, as solid boxes (static; docs/model.md §11)
     epoch_N/mav_M               Transform3D per step (translation, quaternion xyzw) + aircraft Mesh3D
     epoch_N/path_M              the segment flown in each step (LineStrips3D per step)
     epoch_N/starts              start positions (Points3D, static)
@@ -41,6 +42,7 @@ from mav.viewer.files import atomic_write_bytes
 from mav.viewer.replay import Replay
 from mav.viewer.scene import (
     BOX_COLOR,
+    CITY_COLOR,
     MAV_COLORS,
     START_COLOR,
     TARGET_ALERT_COLOR,
@@ -95,6 +97,12 @@ def log_replay(rec: rr.RecordingStream, replay: Replay, *, mav_scale: float = 8.
     sc = exp.scenario
     rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Y_UP, static=True)  # the whole recording is Y up
     rec.log("world/box", rr.LineStrips3D(box_edges(sc), colors=[BOX_COLOR], radii=[1.0]), static=True)
+    b = sc.world.buildings()
+    if len(b):  # the city's buildings, as 3D boxes (docs/model.md §11)
+        half = np.stack([b[:, 2], b[:, 4], b[:, 3]], axis=1) / 2
+        centers = np.stack([b[:, 0], np.zeros(len(b)), b[:, 1]], axis=1) + half
+        rec.log("world/city", rr.Boxes3D(centers=centers, half_sizes=half, colors=[CITY_COLOR],
+                                         fill_mode="solid"), static=True)
     verts, faces = aircraft_mesh()
     verts = verts * mav_scale
     n_in = len(replay.input_names)

@@ -95,6 +95,24 @@ def box_edges(scenario: Scenario) -> np.ndarray:
     return np.array(edges)
 
 
+CITY_COLOR = (150, 160, 175)
+"""The buildings of a city (docs/model.md §11)."""
+
+
+def city_mesh(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    """The city's buildings as one mesh in GU: vertices (8 B, 3) and triangles (12 B, 3), outward."""
+    b = scenario.world.buildings()
+    lo = np.stack([b[:, 0], np.zeros(len(b)), b[:, 1]], axis=1)
+    size = np.stack([b[:, 2], b[:, 4], b[:, 3]], axis=1)
+    corner = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)], dtype=np.float64)
+    verts = (lo[:, None, :] + corner[None] * size[:, None, :]).reshape(-1, 3)
+    # corner index = 4 i + 2 j + k (x, y, z); two triangles a face, counter-clockwise seen from outside
+    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    tri = np.array([t for a, b_, c, d in quads for t in ((a, b_, c), (a, c, d))], dtype=np.int64)
+    faces = (tri[None] + 8 * np.arange(len(b))[:, None, None]).reshape(-1, 3)
+    return verts, faces
+
+
 def to_scene(p_gu: np.ndarray) -> np.ndarray:
     """World positions in GU to scene units (float32)."""
     return (np.asarray(p_gu, dtype=np.float64) * SCENE_PER_GU).astype(np.float32)
@@ -165,6 +183,10 @@ class ReplayScene:
                     cell_color=(200, 200, 200), section_color=(150, 150, 150),
                     fade_distance=4.0 * w.diagonal_gu * k, shadow_opacity=0.0)
         sc.add_frame("/world/axes", axes_length=100.0 * k, axes_radius=3.0 * k)
+        if w.city is not None and len(w.buildings()):  # one batched mesh for every building
+            verts, faces = city_mesh(self.scenario)
+            sc.add_mesh_simple("/world/city", to_scene(verts), faces.astype(np.uint32), color=CITY_COLOR,
+                               flat_shading=True, opacity=0.85)
 
     # --- one epoch ---
     def set_epoch(self, epoch: EpochReplay) -> None:

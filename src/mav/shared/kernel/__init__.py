@@ -8,7 +8,7 @@ switched on, so what the viewer shows is what evolution measured.
 Parts: ``params`` (the model's scalars by name), ``step`` (one MAV's step, inlined into both
 drivers), ``episode`` (the single-MAV and the team drivers), ``batch`` (scheduling, scratch,
 scoring), ``record`` (recording layout and named views), ``intrinsics`` (sincos and atomic add,
-with pure-Python twins for ``NUMBA_DISABLE_JIT=1``), ``cache`` (numba's cache, invalidated by an
+with pure-Python twins for ``NUMBA_DISABLE_JIT=1``), ``city`` (range sensors and crashes, docs/model.md §11), ``cache`` (numba's cache, invalidated by an
 edit of any of these files).
 """
 
@@ -17,6 +17,7 @@ from mav.shared.kernel import cache  # noqa: F401 -- first: registers the cache 
 # isort: split
 from mav.shared.kernel.batch import best_index, run_batch, score
 from mav.shared.kernel.episode import (
+    CRASHED,
     ENDING_NAMES,
     FAIL,
     FIRED_AWAY,
@@ -62,7 +63,7 @@ from mav.shared.kernel.step import (
 )
 
 __all__ = [
-    "ENDING_NAMES", "FAIL", "FIRED_AWAY", "FLYING", "HALF_SUCCESS", "HIT", "KIND_CODES", "KIND_EVASIVE",
+    "CRASHED", "ENDING_NAMES", "FAIL", "FIRED_AWAY", "FLYING", "HALF_SUCCESS", "HIT", "KIND_CODES", "KIND_EVASIVE",
     "KIND_STATIC", "KIND_TEAM", "LEFT_BOX", "MEM_ELMAN", "MEM_JORDAN", "MEM_NONE", "N_REC_MAV", "N_REC_TARGET",
     "OUT_OF_ENERGY", "R_DIST", "R_ENERGY", "R_FLYING", "R_FWD", "R_POS", "R_UP", "SUCCESS", "Params", "Recording",
     "best_index", "epoch_uniform", "flee", "kernel_params", "network", "rotate", "rotate_scalar", "run_batch",

@@ -9,6 +9,7 @@ import numpy as np
 from numba import njit, prange
 
 from mav.shared.kernel.episode import (
+    CRASHED,
     HALF_SUCCESS,
     LEFT_BOX,
     OUT_OF_ENERGY,
@@ -26,7 +27,7 @@ _PAD = 32  # float64 slots between per-thread scratch arrays (256 bytes)
 @njit(cache=True, parallel=True)
 def run_batch(genomes, p, flee_dirs, n_workers, mav_pos0, mav_azimuth0, target_pos0, target_seed,
               out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits,
-              out_fitness, out_successes, out_half, out_best, record, rec_mav, rec_net, rec_target):
+              out_fitness, out_successes, out_half, out_best, record, rec_mav, rec_net, rec_target, city):
     """Run every (individual, epoch) episode to its end, then score every individual.
 
     genomes (P, G); p the model's ``Params``; flee_dirs (K, 3); mav_pos0 (E, M, 3); mav_azimuth0
@@ -35,7 +36,8 @@ def run_batch(genomes, p, flee_dirs, n_workers, mav_pos0, mav_azimuth0, target_p
     (equation 1 or 2), out_successes and out_half (successful and half-successful epochs) (P,);
     out_best (1,) the index of the best individual (NaN the worst, ties the lower index). With
     ``record``: rec_mav (P*E, M, T+1, N_REC_MAV), rec_net (P*E, M, T+1, n_in + n_out), rec_target
-    (P*E, T+1, N_REC_TARGET), else of length 1 on the first axis.
+    (P*E, T+1, N_REC_TARGET), else of length 1 on the first axis. ``city``: the tuple of
+    ``kernel.city`` (``city_arrays``, or ``no_city()`` for the empty box).
 
     Scheduling is dynamic: ``n_workers`` workers take the next episode from a shared atomic
     counter, so long and short episodes (evolved controllers fly thousands of steps, half of random
@@ -75,7 +77,7 @@ def run_batch(genomes, p, flee_dirs, n_workers, mav_pos0, mav_azimuth0, target_p
                 outcome, length, hits = run_single_episode(
                     genomes[i], p, flee_dirs, mav_pos0[e], mav_azimuth0[e], target_pos0[e],
                     target_seed[e], out_ending[i, e], out_d_start[i, e], out_d_end[i, e], out_steps[i, e],
-                    record, rec_mav[r], rec_net[r], rec_target[r], state, w, target)
+                    record, rec_mav[r], rec_net[r], rec_target[r], state, w, target, city)
             else:
                 outcome, length, hits = run_team_episode(
                     genomes[i], p, flee_dirs, mav_pos0[e], mav_azimuth0[e], target_pos0[e],
@@ -102,7 +104,7 @@ def best_index(fitness):
 def score(ending, d_start, d_end, outcome, p, out_fitness, out_successes, out_half):
     """Equation 1 (docs/model.md §6.1, §6.2) or 2 (docs/model.md §6.3) per individual: <alpha> + 50 gamma + 100 beta.
 
-    alpha is d_start - d_end per MAV, 0 for a MAV that left the box or ran out of energy, averaged
+    alpha is d_start - d_end per MAV, 0 for a MAV that left the box, crashed or ran out of energy, averaged
     over epochs and team members; beta and gamma count successful and half-successful epochs.
     """
     P, E, M = ending.shape
@@ -113,7 +115,7 @@ def score(ending, d_start, d_end, outcome, p, out_fitness, out_successes, out_ha
         for e in range(E):
             for m in range(M):
                 en = ending[i, e, m]
-                if en != LEFT_BOX and en != OUT_OF_ENERGY:
+                if en != LEFT_BOX and en != OUT_OF_ENERGY and en != CRASHED:
                     acc += d_start[i, e, m] - d_end[i, e, m]
             if outcome[i, e] == SUCCESS:
                 succ += 1

@@ -14,6 +14,7 @@ import math
 
 from numba import njit
 
+from mav.shared.kernel.city import NO_HIT, cast, sense_rays
 from mav.shared.kernel.params import KIND_EVASIVE, KIND_TEAM
 from mav.shared.kernel.record import record_mav, record_single, record_target
 from mav.shared.kernel.step import (
@@ -29,8 +30,8 @@ from mav.shared.kernel.step import (
 )
 
 # How a MAV's epoch ended (docs/model.md §5).
-FLYING, HIT, FIRED_AWAY, LEFT_BOX, OUT_OF_ENERGY = 0, 1, 2, 3, 4
-ENDING_NAMES = ("still_flying", "success", "fired_away", "left_box", "out_of_energy")
+FLYING, HIT, FIRED_AWAY, LEFT_BOX, OUT_OF_ENERGY, CRASHED = 0, 1, 2, 3, 4, 5
+ENDING_NAMES = ("still_flying", "success", "fired_away", "left_box", "out_of_energy", "crashed")
 # How an episode ended (docs/model.md §6.3; static and evasive use FAIL and SUCCESS only).
 FAIL, HALF_SUCCESS, SUCCESS = 0, 1, 2
 
@@ -38,12 +39,12 @@ FAIL, HALF_SUCCESS, SUCCESS = 0, 1, 2
 @njit(cache=True)
 def run_single_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, target_seed,
                        ending, d_start, d_end, steps, record, rec_mav, rec_net, rec_target,
-                       state, w, target):
+                       state, w, target, city):
     """One MAV's episode (static and evasive scenarios), its state in locals; returns
     (outcome, length, hits).
 
     Arguments as ``run_team_episode``'s with M = 1; ``state`` (1, 12) and ``target`` (3,) serve the
-    target's flee only.
+    target's flee only. ``city``: the city tuple of ``kernel.city`` (its meta empty without a city).
     """
     kind = p.kind
     n_in = p.n_in
@@ -59,6 +60,8 @@ def run_single_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, tar
     discrete = p.discrete
     tan_db = p.tan_deadband
     diag = p.diagonal_gu
+    in_city = city[0].shape[0] > 0  # rays after the four inputs, and crashes (docs/model.md §11)
+    speed = p.speed_gu_per_step
     tx = target_pos0[0]
     ty = target_pos0[1]
     tz = target_pos0[2]
@@ -107,6 +110,8 @@ def run_single_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, tar
         w[1] = x1
         w[2] = x2
         w[3] = x3
+        if in_city:
+            sense_rays(w, 4, px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2, discrete, city)
         if feedforward:  # written out: see the note in ``step``
             for k in range(n_out):
                 acc = g[b_out + k]
@@ -125,10 +130,21 @@ def run_single_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, tar
             n_moves = t
             t += 1
             break
+        ox = px
+        oy = py
+        oz = pz
         px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2 = fly(w, ao, p, px, py, pz, f0, f1, f2, u0, u1, u2,
                                                              r0, r1, r2)
         t += 1
         n_moves = t
+        if in_city:  # the whole move against the buildings and the ground (docs/model.md §11)
+            th = cast(ox, oy, oz, f0, f1, f2, speed, city)
+            if th != NO_HIT:
+                px = ox + th * f0
+                py = oy + th * f1
+                pz = oz + th * f2
+                end = CRASHED
+                break
         if outside_box(px, py, pz, p):
             end = LEFT_BOX
             break

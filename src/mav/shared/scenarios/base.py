@@ -10,9 +10,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any, ClassVar
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_serializer, model_validator
+
+from mav.shared.scenarios.city import City
 
 # Upper bounds: far above any use, low enough that a typo cannot ask for terabytes or years.
 MAX_SIZE_GU = 1e6
@@ -36,6 +40,28 @@ class World(Frozen):
     """Extent of the box along Y (altitude), from 0."""
     size_z_gu: float = Field(1500.0, gt=0, le=MAX_SIZE_GU)
     """Extent of the box along Z, from 0."""
+    city: City | None = None
+    """Buildings on the ground and the MAVs' range sensors (docs/model.md §11); None: the empty box."""
+
+    @model_validator(mode="after")
+    def _city_in_box(self) -> World:
+        if self.city is not None:
+            from mav.shared.scenarios.city import check_in_box
+
+            check_in_box(self.buildings(), self.size_x_gu, self.size_y_gu, self.size_z_gu)
+        return self
+
+    @model_serializer(mode="wrap")
+    def _without_no_city(self, handler: Any) -> Any:
+        # no city: the world is written as it was before cities, so files and digests stay the same
+        out = handler(self)
+        if self.city is None and isinstance(out, dict):
+            out.pop("city", None)
+        return out
+
+    def buildings(self) -> np.ndarray:
+        """The city's buildings (B, 5) as [x_min, z_min, size_x, size_z, height] (read-only); (0, 5) without one."""
+        return _buildings(self.city, self.size_x_gu, self.size_z_gu)
 
     @property
     def diagonal_gu(self) -> float:
@@ -145,10 +171,24 @@ class Scenario(Frozen):
                 raise ValueError(f"target margin leaves no room along {name} (box {size})")
         return self
 
+    @model_validator(mode="after")
+    def _check_city(self) -> Scenario:
+        if self.world.city is not None:
+            from mav.shared.scenarios.city import check_room
+
+            check_room(self)
+        return self
+
     @property
     def n_inputs(self) -> int:
-        """Sensor inputs per MAV: the four of §3 and the kind's own."""
-        return 4 + len(self.spec.extra_inputs)
+        """Sensor inputs per MAV: the four of §3, the kind's own, then one per ray of the city (§11)."""
+        return 4 + len(self.spec.extra_inputs) + self.n_rays
+
+    @property
+    def n_rays(self) -> int:
+        """Range sensors per MAV (docs/model.md §11): the city's rays, 0 without a city."""
+        city = self.world.city
+        return 0 if city is None else len(city.rays)
 
     @property
     def target_speed_gu_per_step(self) -> float:
@@ -177,3 +217,10 @@ def _config_class(kind: Any) -> type[Scenario]:
     if spec is None:
         raise ValueError(f"unknown scenario kind {kind!r}: choose {', '.join(SCENARIOS)}")
     return spec.config
+
+
+@lru_cache(maxsize=16)
+def _buildings(city: City | None, size_x_gu: float, size_z_gu: float) -> np.ndarray:
+    b = np.zeros((0, 5)) if city is None else city.boxes(size_x_gu, size_z_gu)
+    b.setflags(write=False)
+    return b

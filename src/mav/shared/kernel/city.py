@@ -1,0 +1,199 @@
+"""The city in the kernel (docs/model.md §11): range sensors and crashes, exact, by a grid walk.
+
+Buildings stand on the ground, so the ground plane (XZ) is cut into square cells and every cell
+lists the buildings whose footprint touches it (``cell_start``/``cell_items``, compressed rows)
+and the height of its tallest one. A ray (or a MAV's move) walks the cells it crosses in order
+(2D DDA) and tests the listed boxes exactly (slab test); a cell whose tallest building is below
+the ray's lowest point in that cell is skipped, and the walk stops once a hit lies before the
+cell's exit. Each cell also holds the tallest building within ``reach`` of it (the ray range or
+the move, whichever is longer): a MAV above that height with a ray that does not descend below
+it sees no building at all, in one comparison. The cost per ray thus grows with the cells a ray
+crosses and the buildings that share them, not with the number of buildings in the city.
+
+The arrays travel as one tuple, ``city = (meta, rays, boxes, cell_start, cell_items, cell_h)``:
+meta (cell side, nx, nz, ray range) or empty without a city; rays (K, 3) body-frame coefficients
+(forward, right, up); boxes (B, 5) x0, z0, x1, z1, height; cell_h (nx * nz, 2) the tallest
+building in the cell and within reach of it. A hit is a point of a closed box (a face touched
+counts) or of the ground (Y = 0) at distance t along a unit direction, 0 <= t <= the reach asked.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import numpy as np
+from numba import njit
+
+NO_HIT = -1.0
+_FAR = 1e300
+MAX_CELLS = 1 << 22
+"""Most cells of the grid; a larger world gets larger cells (the results do not change)."""
+
+
+def no_city() -> tuple:
+    """The city tuple of a world without one (typed as a real one: the kernel compiles once)."""
+    return (np.zeros(0), np.zeros((0, 3)), np.zeros((0, 5)), np.zeros(1, dtype=np.int64),
+            np.zeros(0, dtype=np.int64), np.zeros((0, 2)))
+
+
+@lru_cache(maxsize=16)
+def city_arrays(world, speed_gu_per_step: float) -> tuple:
+    """The kernel's city tuple for ``world`` (``scenarios.base.World``) and a MAV of this speed."""
+    city = world.city
+    if city is None:
+        return no_city()
+    b5 = world.buildings()
+    boxes = np.stack([b5[:, 0], b5[:, 1], b5[:, 0] + b5[:, 2], b5[:, 1] + b5[:, 3], b5[:, 4]], axis=1)
+    c = float(city.cell_gu)
+    while math.ceil(world.size_x_gu / c) * math.ceil(world.size_z_gu / c) > MAX_CELLS:
+        c *= 2.0
+    nx, nz = math.ceil(world.size_x_gu / c), math.ceil(world.size_z_gu / c)
+    lists: list[list[int]] = [[] for _ in range(nx * nz)]
+    hmax = np.zeros((nx, nz))
+    for k, (x0, z0, x1, z1, h) in enumerate(boxes):
+        # every cell whose closed square touches the closed footprint
+        i0, i1 = max(math.ceil(x0 / c) - 1, 0), min(math.floor(x1 / c), nx - 1)
+        j0, j1 = max(math.ceil(z0 / c) - 1, 0), min(math.floor(z1 / c), nz - 1)
+        for i in range(i0, i1 + 1):
+            for j in range(j0, j1 + 1):
+                lists[i * nz + j].append(k)
+                hmax[i, j] = max(hmax[i, j], h)
+    reach = math.ceil(max(city.ray_range_gu, speed_gu_per_step) / c) + 1  # + 1: a point on a cell's edge
+    near = hmax.copy()
+    for axis in (0, 1):  # a square window of 2 reach + 1 cells, as two running maxima
+        grown = near.copy()
+        for s in range(1, reach + 1):
+            lo, hi = [slice(None)] * 2, [slice(None)] * 2
+            lo[axis], hi[axis] = slice(s, None), slice(None, -s)
+            grown[tuple(lo)] = np.maximum(grown[tuple(lo)], near[tuple(hi)])
+            grown[tuple(hi)] = np.maximum(grown[tuple(hi)], near[tuple(lo)])
+        near = grown
+    start = np.zeros(nx * nz + 1, dtype=np.int64)
+    start[1:] = np.cumsum([len(v) for v in lists])
+    items = np.array([k for v in lists for k in v], dtype=np.int64)
+    cell_h = np.stack([hmax.ravel(), near.ravel()], axis=1)
+    meta = np.array([c, nx, nz, city.ray_range_gu], dtype=np.float64)
+    out = (meta, city.ray_directions(), boxes, start, items, cell_h)
+    for a in out:
+        a.setflags(write=False)
+    return out
+
+
+@njit(cache=True, inline="always")
+def _slab(o, d, lo, hi, tn, tf):
+    """[tn, tf] cut to the t where o + t d lies in [lo, hi] along one axis (empty: tn > tf)."""
+    if d != 0.0:
+        a = (lo - o) / d
+        b = (hi - o) / d
+        if a > b:
+            a, b = b, a
+        return max(tn, a), min(tf, b)
+    if o < lo or o > hi:
+        return 1.0, 0.0
+    return tn, tf
+
+
+@njit(cache=True, inline="always")
+def ray_box(ox, oy, oz, dx, dy, dz, x0, z0, x1, z1, h, tmax):
+    """The smallest t in [0, tmax] with o + t d in the closed box [x0, x1] x [0, h] x [z0, z1], or NO_HIT."""
+    tn, tf = _slab(ox, dx, x0, x1, 0.0, tmax)
+    if tn > tf:
+        return NO_HIT
+    tn, tf = _slab(oz, dz, z0, z1, tn, tf)
+    if tn > tf:
+        return NO_HIT
+    tn, tf = _slab(oy, dy, 0.0, h, tn, tf)
+    return tn if tn <= tf else NO_HIT
+
+
+@njit(cache=True, inline="always")
+def _dda_axis(o, d, i, c):
+    """One axis of the grid walk from cell i: (step, t between cell edges, t of the next edge)."""
+    if d > 0.0:
+        return 1, c / d, ((i + 1) * c - o) / d
+    if d < 0.0:
+        return -1, -c / d, (i * c - o) / d
+    return 0, _FAR, _FAR
+
+
+@njit(cache=True, inline="always")
+def cast(ox, oy, oz, dx, dy, dz, tmax, city):
+    """The first hit of the ray o + t d (d a unit vector), 0 <= t <= tmax: the t of the nearest
+    building face or the ground, or NO_HIT."""
+    meta = city[0]
+    boxes = city[2]
+    cell_start = city[3]
+    cell_items = city[4]
+    cell_h = city[5]
+    best = _FAR
+    if dy < 0.0:  # the ground
+        tg = -oy / dy
+        if tg <= tmax:
+            best = tg
+    tlim = min(best, tmax)
+    c = meta[0]
+    nx = int(meta[1])
+    nz = int(meta[2])
+    i = min(max(int(ox / c), 0), nx - 1)
+    j = min(max(int(oz / c), 0), nz - 1)
+    if oy + min(dy, 0.0) * tlim > cell_h[i * nz + j, 1]:
+        return best if best <= tmax else NO_HIT  # no building within reach reaches this low
+    si, tdx, tx = _dda_axis(ox, dx, i, c)
+    sj, tdz, tz = _dda_axis(oz, dz, j, c)
+    t_in = 0.0
+    while True:
+        t_out = min(tx, tz)
+        k = i * nz + j
+        y_a = oy + dy * t_in
+        y_b = oy + dy * min(t_out, tlim)
+        if min(y_a, y_b) <= cell_h[k, 0]:
+            for q in range(cell_start[k], cell_start[k + 1]):
+                b = cell_items[q]
+                th = ray_box(ox, oy, oz, dx, dy, dz, boxes[b, 0], boxes[b, 1], boxes[b, 2], boxes[b, 3],
+                             boxes[b, 4], tlim)
+                if th >= 0.0 and th < tlim:
+                    tlim = th
+                    best = th
+        if tlim <= t_out:
+            break
+        if tx < tz:
+            i += si
+            t_in = tx
+            tx += tdx
+            if i < 0 or i >= nx:
+                break
+        else:
+            j += sj
+            t_in = tz
+            tz += tdz
+            if j < 0 or j >= nz:
+                break
+    return best if best <= tmax else NO_HIT
+
+
+@njit(cache=True, inline="always")
+def sense_rays(w, xo, px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2, discrete, city):
+    """The range inputs (docs/model.md §11) into w[xo:xo + K]: continuous, the distance over the
+    range (1: nothing in range); discrete, 1 when a face or the ground is within range, else 0."""
+    rays = city[1]
+    rng = city[0][3]
+    for k in range(rays.shape[0]):
+        a = rays[k, 0]
+        b = rays[k, 1]
+        e = rays[k, 2]
+        t = cast(px, py, pz, a * f0 + b * r0 + e * u0, a * f1 + b * r1 + e * u1, a * f2 + b * r2 + e * u2,
+                 rng, city)
+        if discrete:
+            w[xo + k] = 0.0 if t < 0.0 else 1.0
+        else:
+            w[xo + k] = 1.0 if t < 0.0 else t / rng
+
+
+@njit(cache=True)
+def cast_many(origins, dirs, tmax, city):
+    """``cast`` of rays (n, 3) from origins (n, 3), for tests and tools: (n,) hits or NO_HIT."""
+    out = np.empty(origins.shape[0])
+    for n in range(origins.shape[0]):
+        out[n] = cast(origins[n, 0], origins[n, 1], origins[n, 2], dirs[n, 0], dirs[n, 1], dirs[n, 2], tmax, city)
+    return out

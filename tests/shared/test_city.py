@@ -1,0 +1,258 @@
+"""The city (docs/model.md §11): exact rays and crashes, starts clear of buildings, kernel = reference."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from mav.shared import kernel as K
+from mav.shared.config import Architecture, Experiment, Scenario
+from mav.shared.errors import MavError
+from mav.shared.kernel.city import NO_HIT, cast_many, city_arrays
+from mav.shared.network import genome_length
+from mav.shared.scenarios.base import World
+from mav.shared.scenarios.city import City, clear_points
+from mav.shared.seeding import stream
+from mav.shared.simulate import sample_starts, simulate
+from tests.helpers import starts
+from tests.shared.reference import reference_cast, reference_epoch
+
+
+def _random_layout(rng: np.random.Generator, n: int, size=(1000.0, 600.0, 1500.0)) -> tuple:
+    """Up to ``n`` non-overlapping boxes anywhere (not aligned to any grid), some touching."""
+    out: list[tuple] = []
+    for _ in range(4 * n):
+        if len(out) >= n:
+            break
+        sx, sz = rng.uniform(3, 120, 2)
+        x, z = rng.uniform(0, size[0] - sx), rng.uniform(0, size[2] - sz)
+        if out and rng.random() < 0.2:  # touch the previous box's +x face exactly
+            px, pz, psx, psz, _ = out[-1]
+            x, z = px + psx, pz
+            if x + sx > size[0] or z + sz > size[2]:
+                continue
+        cand = (x, z, sx, sz, rng.uniform(5, size[1]))
+        if all(not (x < b[0] + b[2] and b[0] < x + sx and z < b[1] + b[3] and b[1] < z + sz) for b in out):
+            out.append(cand)
+    return tuple(out)
+
+
+def _world(buildings, cell=25.0, ray_range=200.0) -> World:
+    return World(city=City(buildings=buildings, cell_gu=cell, ray_range_gu=ray_range))
+
+
+def _unit(v):
+    v = np.asarray(v, dtype=float)
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def _check_rays(world: World, origins, dirs, tmax):
+    got = cast_many(origins, dirs, tmax, city_arrays(world, 2.0))
+    b = world.buildings()
+    for o, d, t in zip(origins, dirs, got, strict=True):
+        ref = reference_cast(o, d, tmax, b)
+        if ref is None:
+            assert t == NO_HIT, (o, d, t)
+        else:
+            assert t == pytest.approx(ref, abs=1e-9), (o, d, t, ref)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(0, 60), cell=st.sampled_from([7.0, 25.0, 60.0, 333.0]),
+       tmax=st.sampled_from([2.0, 50.0, 200.0, 900.0]))
+def test_rays_match_brute_force_on_random_cities_and_poses(seed, n, cell, tmax):
+    rng = np.random.default_rng(seed)
+    world = _world(_random_layout(rng, n), cell=cell, ray_range=max(tmax, 1.0))
+    m = 300
+    origins = rng.uniform([0, 0, 0], [1000, 600, 1500], (m, 3))
+    dirs = _unit(rng.normal(size=(m, 3)))
+    # axis-aligned, horizontal and vertical rays, and origins on cell edges and box faces
+    dirs[:40] = np.eye(3)[rng.integers(0, 3, 40)] * rng.choice([-1.0, 1.0], (40, 1))
+    dirs[40:80, 1] = 0.0
+    dirs[40:80] = _unit(dirs[40:80])
+    origins[80:120, 0] = np.round(origins[80:120, 0] / cell) * cell
+    b = world.buildings()
+    if len(b):
+        k = rng.integers(0, len(b), 40)
+        origins[120:160, 0] = b[k, 0] + b[k, 2]  # on a +x face's plane
+    _check_rays(world, origins, dirs, tmax)
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), density=st.floats(0.0, 1.0), street=st.floats(0.0, 80.0))
+def test_rays_match_brute_force_in_generated_cities(seed, density, street):
+    world = World(city=City(seed=seed, density=density, street_width_gu=street, plaza_fraction=0.0))
+    rng = np.random.default_rng(seed)
+    origins = rng.uniform([0, 0, 0], [1000, 300, 1500], (300, 3))
+    dirs = _unit(rng.normal(size=(300, 3)) * [1.0, 0.2, 1.0])
+    _check_rays(world, origins, dirs, 200.0)
+
+
+def test_a_move_clipping_a_corner_between_two_steps_is_a_crash_on_that_step():
+    # a building whose (x_min, z_min) corner the MAV cuts: both ends of the move are outside it
+    world = _world(((100.0, 100.0, 10.0, 10.0, 50.0),))
+    sc = Scenario(world=world)
+    arch = Architecture.from_number(3)
+    f = _unit([1.0, 0.0, -1.0])  # azimuth 135 degrees
+    before = np.array([99.5, 20.0, 101.2])
+    after = before + 2 * f
+    assert before[0] < 100 and after[2] < 100  # neither end of the move is in the building
+    assert reference_cast(before, f, 2.0, world.buildings()) is not None
+    # a straight flight that makes that move as its 31st
+    p0 = before - 30 * 2 * f
+    g = np.zeros(genome_length(arch, sc.n_inputs))
+    g[-1] = -1.0  # the end unit stays off; every rotation output is 0
+    res, rec = simulate(g, sc, arch, starts([[p0]], [[135.0]], [[800.0, 300.0, 1200.0]]), record=True)
+    assert K.ENDING_NAMES[res.ending[0, 0, 0]] == "crashed"
+    assert res.steps[0, 0, 0] == 31
+    assert np.allclose(rec.pos_world[0, 0, 30], before)
+    hit = rec.pos_world[0, 0, 31]  # the MAV stops where it met the building
+    assert 100 <= hit[0] <= 110 and 100 <= hit[2] <= 110
+    assert np.linalg.norm(hit - before) < 2.0
+
+
+@pytest.mark.parametrize("city", [True, False])
+def test_reaching_the_ground_is_a_crash_in_a_city_and_leaving_the_box_without_one(city):
+    arch = Architecture.from_number(3)
+    sc = Scenario(world=World(city=City(buildings=())) if city else World())
+    g = np.zeros(genome_length(arch, sc.n_inputs))
+    g[-2] = -30.0  # pitch bias: the nose goes down a degree a step, a loop that reaches Y = 0
+    g[-1] = -1.0
+    res, rec = simulate(g, sc, arch, starts([[[500.0, 150.0, 700.0]]], [[0.0]], [[500.0, 300.0, 100.0]]), record=True)
+    assert K.ENDING_NAMES[res.ending[0, 0, 0]] == ("crashed" if city else "left_box")
+    last = rec.pos_world[0, 0, res.steps[0, 0, 0]]
+    assert (last[1] == pytest.approx(0.0, abs=1e-9)) if city else last[1] < 0
+
+
+@pytest.mark.parametrize("n", [1, 3, 4, 9, 10, 15])
+def test_kernel_matches_reference_in_a_city(n):
+    arch = Architecture.from_number(n)
+    sc = Scenario(world=World(city=City(seed=3, density=0.9, height_max_gu=500.0)), start_margin_gu=30.0)
+    st_ = sample_starts(sc, arch, 6, stream(5, 2))
+    rng = np.random.default_rng(n)
+    g = rng.uniform(-3, 3, (3, genome_length(arch, sc.n_inputs)))
+    g[:, -1] = -30.0
+    res, rec = simulate(g, sc, arch, st_, record=True)
+    E = st_.n_epochs
+    crashes = 0
+    for p in range(3):
+        for e in range(E):
+            ref_pos, _, ref_end = reference_epoch(g[p], sc, arch, st_.mav_pos[e, 0], st_.mav_azimuth_rad[e, 0],
+                                                  st_.target_pos[e], st_.target_seed[e], 400)
+            k = rec.pos_world[p * E + e, 0, : len(ref_pos)]
+            assert np.allclose(k, ref_pos, atol=1e-6), (p, e)
+            if ref_end != "still_flying":
+                assert K.ENDING_NAMES[res.ending[p, e, 0]] == ref_end
+            crashes += ref_end == "crashed"
+    assert crashes > 0  # the comparison covered crashes
+
+
+def test_starts_and_targets_keep_their_clearance():
+    sc = Scenario(world=World(city=City(seed=1, density=1.0, plaza_fraction=0.0)))
+    for arch in (Architecture.from_number(1), Architecture.from_number(10)):
+        s = sample_starts(sc, arch, 400, stream(1, 2))
+        b, city = sc.world.buildings(), sc.world.city
+        assert clear_points(s.mav_pos.reshape(-1, 3), b, city.start_clearance_gu).all()
+        assert clear_points(s.target_pos, b, city.target_clearance_gu, sc.target_radius_gu).all()
+        assert not clear_points(s.mav_pos.reshape(-1, 3), b, city.start_clearance_gu + 200).all()
+
+
+def test_generated_city_is_a_pure_function_of_its_seed():
+    a = World(city=City(seed=4)).buildings()
+    assert np.array_equal(a, World(city=City(seed=4)).buildings())
+    assert not np.array_equal(a, World(city=City(seed=5)).buildings())
+    assert 40 <= len(a) <= 140  # the default quarter: 5 x 7 blocks of up to 4 buildings
+
+
+def test_no_city_passes_empty_arrays_and_the_inputs_stay_four():
+    sc = Scenario()
+    assert sc.n_inputs == 4 and sc.n_rays == 0
+    assert city_arrays(sc.world, 2.0)[0].shape == (0,)
+    assert Scenario(world=World(city=City())).n_inputs == 9
+
+
+def _exp(city: dict) -> Experiment:
+    from mav.evolver.experiment_options import build_experiment
+
+    return build_experiment({"scenario": {"world": {"city": city}}})
+
+
+@pytest.mark.parametrize("buildings, words", [
+    ([[0, 0, 50, 50, 80], [40, 40, 50, 50, 80]], "buildings 0 and 1 overlap"),
+    ([[0, 0, -5, 50, 80]], "size_x_gu -5 is not above 0"),
+    ([[0, 0, 5, 50, 0]], "height_gu 0 is not above 0"),
+    ([[990, 0, 50, 50, 80]], "is not inside the box"),
+    ([[0, 0, 50, 50, 800]], "is not inside the box"),
+])
+def test_bad_buildings_are_one_line_errors(buildings, words, tmp_path):
+    with pytest.raises(MavError) as e:
+        _exp({"buildings": buildings})
+    assert words in str(e.value) and "\n" not in str(e.value)
+    path = tmp_path / "c.json"
+    path.write_text(json.dumps({"format": "mav-city", "buildings": buildings}))
+    with pytest.raises(MavError) as e:
+        _exp({"file": str(path)})
+    assert words in str(e.value) and "\n" not in str(e.value)
+
+
+@pytest.mark.parametrize("text, words", [
+    ("{", "not valid JSON"),
+    ('{"buildings": []}', "not a city layout"),
+    ('{"format": "mav-city", "buildings": [[1, 2, 3]]}', "buildings.0"),
+    ('{"format": "mav-city", "buildings": [[1, 2, 3, 4, "x"]]}', "buildings.0.4"),
+])
+def test_malformed_city_files_are_one_line_errors(text, words, tmp_path):
+    path = tmp_path / "c.json"
+    path.write_text(text)
+    with pytest.raises(MavError) as e:
+        _exp({"file": str(path)})
+    assert words in str(e.value) and str(path) in str(e.value) and "\n" not in str(e.value)
+    with pytest.raises(MavError, match="no such file"):
+        _exp({"file": str(tmp_path / "missing.json")})
+
+
+def test_a_city_without_room_for_starts_is_a_one_line_error():
+    with pytest.raises(MavError, match="no room for starts"):
+        _exp({"buildings": [[0, 0, 1000, 1500, 590]]})
+
+
+def test_the_shipped_quarter_loads_and_is_embedded_in_the_resolved_config():
+    exp = _exp({"file": "business_quarter"})
+    b = exp.scenario.world.city.buildings
+    assert b is not None and len(b) >= 20
+    again = Experiment.model_validate_json(exp.model_dump_json())
+    assert again == exp and again.scenario.world.city.buildings == b
+
+
+def test_a_city_champion_file_replays_without_its_layout_file(tmp_path):
+    from mav.shared.evaluate import evaluate_individual
+    from mav.shared.individual import load_individual, make_individual, save_individual
+
+    lay = tmp_path / "lay.json"
+    lay.write_text(json.dumps({"format": "mav-city", "buildings": [[300, 300, 80, 80, 200], [500, 700, 60, 90, 150]]}))
+    exp = _exp({"file": str(lay)}).model_copy(update={"validation_epochs": 20})
+    g = np.random.default_rng(0).uniform(-1, 1, exp.genome_length)
+    path = save_individual(make_individual(exp, g), tmp_path / "ind.json")
+    before = evaluate_individual(load_individual(path), epochs=20, seed=3)
+    lay.unlink()
+    after = evaluate_individual(load_individual(path), epochs=20, seed=3)
+    assert before == after and "crashed" in after.endings
+
+
+def test_ray_inputs_read_distance_over_range_and_one_when_clear():
+    world = _world(((400.0, 600.0, 300.0, 100.0, 300.0),), ray_range=200.0)
+    sc = Scenario(world=world)
+    g = np.zeros(genome_length(Architecture.from_number(4), sc.n_inputs))
+    g[-1] = -1.0
+    # nose along +z at x = 550, 100 GU before the building's z_min face: the nose ray and the two
+    # at 30 degrees meet that face, the two at 60 degrees pass beside the building
+    st_ = starts([[[550.0, 150.0, 500.0]]], [[0.0]], [[100.0, 300.0, 1300.0]])
+    for n, expect in ((4, [1.0, 100 / math.cos(math.radians(30)) / 200, 0.5, 100 / math.cos(math.radians(30)) / 200, 1.0]),
+                      (3, [0.0, 1.0, 1.0, 1.0, 0.0])):
+        _, rec = simulate(g, sc, Architecture.from_number(n), st_, record=True)
+        assert np.allclose(rec.net[0, 0, 0, 4:9], expect)
