@@ -56,6 +56,7 @@ import numpy as np
 from pydantic import ValidationError
 
 from mav.evolver.optimizers import Optimizer, make_optimizer
+from mav.shared import kernel as K
 from mav.shared.config import Experiment
 from mav.shared.errors import MavError
 from mav.shared.evaluate import GenerationStarts, summarise, validation_starts
@@ -74,7 +75,11 @@ OLD_HISTORY_COLUMNS = [
 """The history of checkpoint versions 1-3; a resume of such a run adds the two new columns."""
 HISTORY_COLUMNS = [*OLD_HISTORY_COLUMNS, "optimizer", "stage"]
 """One row per generation; ``optimizer`` names the optimiser, ``stage`` the stage index (0 without stages)."""
-INT_COLUMNS = frozenset({"generation", "best_successes", "best_half_successes", "agent_steps", "stage"})
+CITY_HISTORY_COLUMNS = ["best_crashes", "mean_crashes"]
+"""Added after HISTORY_COLUMNS in a run whose world has a city (docs/model.md §11): epochs the
+generation-best crashed in, and the population's mean."""
+INT_COLUMNS = frozenset({"generation", "best_successes", "best_half_successes", "agent_steps", "stage",
+                         "best_crashes"})
 STR_COLUMNS = frozenset({"optimizer"})
 CHECKPOINT_FORMAT = "mav-checkpoint"
 CHECKPOINT_VERSION = 4
@@ -482,7 +487,8 @@ def _read_checkpoint(run_dir: Path, exp: Experiment, stored: Experiment) -> _Res
     stage = _checkpoint_stage(doc, version, g, path, exp)
     champion = _checkpoint_champion(doc, version, run_dir, path, exp, stage)
     name = "ga" if version < 3 else exp.optimizer.name
-    history_text, history = _read_history(run_dir, rows, old_header=version < 4, optimizer=name)
+    history_text, history = _read_history(run_dir, rows, old_header=version < 4, optimizer=name,
+                                          columns=history_columns(exp))
     return _Resume(state, champion, history_text, history, float(wall_s), float(kernel_s), agent_steps, stage)
 
 
@@ -571,8 +577,13 @@ def _checkpoint_champion(doc: dict, version: int, run_dir: Path, path: Path, exp
     return champ
 
 
-def _read_history(run_dir: Path, rows: int, *, old_header: bool = False,
-                  optimizer: str = "ga") -> tuple[str, list[HistoryRow]]:
+def history_columns(exp: Experiment) -> list[str]:
+    """The history's columns for ``exp``: HISTORY_COLUMNS, then the crash counts in a city."""
+    return HISTORY_COLUMNS + (CITY_HISTORY_COLUMNS if exp.scenario.world.city is not None else [])
+
+
+def _read_history(run_dir: Path, rows: int, *, old_header: bool = False, optimizer: str = "ga",
+                  columns: list[str] = HISTORY_COLUMNS) -> tuple[str, list[HistoryRow]]:
     """The header and first ``rows`` rows of the history (text, parsed); later rows are dropped.
 
     ``old_header``: the checkpoint predates the optimizer and stage columns, so the history may have
@@ -585,7 +596,7 @@ def _read_history(run_dir: Path, rows: int, *, old_header: bool = False,
     lines = text.splitlines(keepends=True)
     header = lines[0].rstrip("\r\n") if lines else None
     old = old_header and header == ",".join(OLD_HISTORY_COLUMNS)
-    if header != ",".join(HISTORY_COLUMNS) and not old:
+    if header != ",".join(columns) and not old:
         raise MavError(f"{path}: damaged (the header is not mav's history columns)")
     if len(lines) - 1 < rows or (len(lines) - 1 == rows and not lines[-1].endswith("\n")):
         n = len(lines) - 1 - (0 if lines[-1].endswith("\n") else 1)
@@ -596,17 +607,17 @@ def _read_history(run_dir: Path, rows: int, *, old_header: bool = False,
                                                      for ln in kept[1:]]
     out = []
     for i, fields in enumerate(csv.reader(io.StringIO("".join(kept[1:])))):
-        out.append(_parse_row(fields, i, path))
+        out.append(_parse_row(fields, i, path, columns))
     if len(out) != rows:
         raise MavError(f"{path}: damaged (rows are not one per line)")
     return "".join(kept), out
 
 
-def _parse_row(fields: list[str], i: int, path: Path) -> HistoryRow:
-    if len(fields) != len(HISTORY_COLUMNS):
-        raise MavError(f"{path}: damaged (row {i + 1} has {len(fields)} fields, not {len(HISTORY_COLUMNS)})")
+def _parse_row(fields: list[str], i: int, path: Path, columns: list[str]) -> HistoryRow:
+    if len(fields) != len(columns):
+        raise MavError(f"{path}: damaged (row {i + 1} has {len(fields)} fields, not {len(columns)})")
     row: HistoryRow = {}
-    for name, v in zip(HISTORY_COLUMNS, fields, strict=True):
+    for name, v in zip(columns, fields, strict=True):
         try:
             if name in STR_COLUMNS:
                 row[name] = v
@@ -727,7 +738,8 @@ def _run(exp: Experiment, run_dir: Path, ck: _Resume | None, opt: Optimizer, sta
          should_stop: Callable[[], bool] | None) -> RunResult:
     make_dirs(run_dir / BESTS)
     atomic_write_text(run_dir / CONFIG, exp.model_dump_json(indent=1) + "\n")
-    header = ",".join(HISTORY_COLUMNS) + "\n"
+    columns = history_columns(exp)
+    header = ",".join(columns) + "\n"
     if ck is None:
         state, champion, history, stage = state0, None, [], StageState()
         wall0, kernel_s, agent_steps = 0.0, 0.0, 0
@@ -796,6 +808,9 @@ def _run(exp: Experiment, run_dir: Path, ck: _Resume | None, opt: Optimizer, sta
                 g, float(fit[best]), float(mean_fit), float(worst_fit), int(succ[best]), float(succ.mean()),
                 int(half[best]), float(half.mean()), val_rate, champ_rate, int(steps), float(f"{wall:.3f}"),
                 opt.name, stage.index]
+            if len(columns) > len(HISTORY_COLUMNS):  # a city: crashed epochs of the best, and the mean
+                crashes = (result.ending == K.CRASHED).sum(axis=(1, 2))
+                values += [int(crashes[best]), float(crashes.mean())]
             text = [v if isinstance(v, (int, str)) else _fmt(v) for v in values]
             text[HISTORY_COLUMNS.index("wall_time_s")] = f"{wall:.3f}"
             try:
@@ -803,7 +818,7 @@ def _run(exp: Experiment, run_dir: Path, ck: _Resume | None, opt: Optimizer, sta
                 hist_file.flush()
             except OSError as e:
                 raise write_error(hist_path, e) from None
-            history.append(dict(zip(HISTORY_COLUMNS, values, strict=True)))
+            history.append(dict(zip(columns, values, strict=True)))
             state = opt.tell(state, fit)
             flown = stage
             stage = _next_stage(exp, stage, g, val_rate)
