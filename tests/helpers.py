@@ -50,3 +50,25 @@ def starts(mav_pos, azimuth_deg, target_pos, seed: int = 0) -> Starts:
     tp = np.asarray(target_pos, dtype=np.float64)
     E = mp.shape[0]
     return Starts(mp, az, tp, (np.arange(E, dtype=np.uint64) + np.uint64(seed)) * np.uint64(7919))
+
+
+def history_rows(run_dir) -> list[dict]:
+    """A run's history.csv as dicts, without the wall time (which differs between equal runs)."""
+    import csv
+    from pathlib import Path
+
+    with (Path(run_dir) / "history.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    for r in rows:
+        r.pop("wall_time_s")
+    return rows
+
+
+def stop_after(n: int):
+    """A ``should_stop`` for ``evolve`` that says stop at its n-th call."""
+    calls = {"n": 0}
+
+    def stop() -> bool:
+        calls["n"] += 1
+        return calls["n"] >= n
+    return stop

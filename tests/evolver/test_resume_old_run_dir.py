@@ -10,6 +10,7 @@ from pathlib import Path
 from mav.evolver.run import config_digest, evolve, load_run_config
 from mav.shared.config import Architecture, Experiment, Scenario
 from mav.shared.scenarios import scenario_v1
+from tests.helpers import stop_after
 
 EXP = Experiment(scenario=Scenario(kind="evasive", energy_steps=300), architecture=Architecture.from_number(1),
                  generations=9, validate_every=3, validation_epochs=10, checkpoint_every_generations=2)
@@ -40,25 +41,16 @@ def _as_format_1(run_dir: Path, *, checkpoint: bool = True) -> None:
         path.write_text(json.dumps(doc, indent=1) + "\n")
 
 
-def _stop_after(n: int):
-    calls = {"n": 0}
-
-    def stop() -> bool:
-        calls["n"] += 1
-        return calls["n"] >= n
-    return stop
-
-
 def test_an_old_run_directory_resumes_twice_to_the_uninterrupted_history(tmp_path):
     full = evolve(EXP, tmp_path / "full")
     part = tmp_path / "part"
-    assert evolve(EXP, part, should_stop=_stop_after(4)).generations_done == 4
+    assert evolve(EXP, part, should_stop=stop_after(4)).generations_done == 4
     _as_format_1(part)
     assert "team_size" in json.loads((part / "config.json").read_text())["scenario"]
     assert load_run_config(part) == EXP
-    assert evolve(EXP, part, resume=True, should_stop=_stop_after(2)).generations_done == 6
+    assert evolve(EXP, part, resume=True, should_stop=stop_after(2)).generations_done == 6
     _as_format_1(part, checkpoint=False)  # config.json as old again, beside the checkpoint this mav wrote
-    assert evolve(EXP, part, resume=True, should_stop=_stop_after(1)).generations_done == 7
+    assert evolve(EXP, part, resume=True, should_stop=stop_after(1)).generations_done == 7
     rest = evolve(EXP, part, resume=True)
     assert rest.status == "finished"
     assert _history(part) == _history(full.run_dir)
