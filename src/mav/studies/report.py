@@ -18,6 +18,9 @@ Writes ``DIR/report/`` atomically (built in a temporary folder beside it, then r
   from the history (counts divided by the epochs per generation), averaged over seeds (paper Fig. 8).
   Success curves are moving averages of each seed's history, the line the mean over seeds and the
   band the range (min to max) over seeds.
+- ``fig_city_success_vs_density_archNN.png``: static target in generated cities of two or more
+  densities (docs/model.md §11): champion success against density, and the generation-best's
+  crashed epochs.
 - ``fitness/<group>-archNN.png``: fitness curves, one line per run.
 - ``history_long.csv``: every run's history in one long table (one row per run and generation,
   with the run's name, group, scenario, architecture, seed and grid parameters, then every history
@@ -42,7 +45,7 @@ from typing import Any
 
 import numpy as np
 
-from mav.evolver.run import CHAMPION, CONFIG, HISTORY, load_run_config
+from mav.evolver.run import CHAMPION, CITY_HISTORY_COLUMNS, CONFIG, HISTORY, load_run_config
 from mav.shared.config import SCENARIOS, Architecture, Experiment
 from mav.shared.errors import MavError
 from mav.shared.files import atomic_output, atomic_write_text, current_umask, make_dirs, write_error
@@ -104,7 +107,7 @@ def _read_history(path: Path) -> tuple[dict[str, np.ndarray], list[dict[str, str
     if any(None in r or None in r.values() for r in rows):
         raise MavError(f"{path}: ragged rows")
     out = {"generation": np.array([int(r["generation"]) for r in rows])}
-    for c in _HIST_FLOATS:
+    for c in _HIST_FLOATS + [c for c in CITY_HISTORY_COLUMNS if c in rows[0]]:
         out[c] = np.array([float(r[c]) if r[c] != "" else math.nan for r in rows])
     return out, rows
 
@@ -389,6 +392,37 @@ def _fig5_6(arch: int, runs: list[RunData]) -> None:
     ax.set_ylabel("champion validation success (%)")
     ax.set_ylim(0, 105)
     ax.set_title(f"evasive target, architecture {arch} ({len(runs)} runs)", fontsize=10)
+    ax.legend(fontsize=8)
+    return fig
+
+
+def _city_density(r: RunData) -> float | None:
+    city = r.exp.scenario.world.city
+    return None if city is None or city.buildings is not None else float(city.density)
+
+
+def _fig_city(arch: int, runs: list[RunData]) -> Any:
+    """Champion success against the generated city's density (docs/model.md §11), and how often the
+    generation-best crashed over the last tenth of each run (history ``best_crashes`` / epochs)."""
+    by: dict[float, list[RunData]] = {}
+    for r in runs:
+        by.setdefault(_city_density(r), []).append(r)
+    dens = sorted(by)
+    st = [_stats([r.success for r in by[d]]) for d in dens]
+    crash = []
+    for d in dens:
+        late = [np.nanmean(r.history["best_crashes"][-max(1, len(r.history["best_crashes"]) // 10):]) / r.exp.epochs
+                for r in by[d] if "best_crashes" in r.history]
+        crash.append(100 * float(np.mean(late)) if late else math.nan)
+    fig, ax = _figure(6.0, 4.0)
+    ax.errorbar(dens, [100 * s["avg"] for s in st], yerr=[100 * s["se"] for s in st], marker="o", capsize=3,
+                label="champion validation success, mean over seeds ± SE")
+    ax.plot(dens, [100 * s["max"] for s in st], "s--", label="success, max over seeds")
+    ax.plot(dens, crash, "x:", color="tab:red", label="generation-best epochs crashed, last tenth of the run")
+    ax.set_xlabel("city density (chance that a lot holds a building)")
+    ax.set_ylabel("%")
+    ax.set_ylim(0, 105)
+    ax.set_title(f"static target in a generated city, architecture {arch} ({len(runs)} runs)", fontsize=10)
     ax.legend(fontsize=8)
     return fig
 
@@ -782,6 +816,9 @@ def _write_all(tmp: Path, study_dir: Path, runs: list[RunData], missing, fmt: st
             save(_fig5_6_generations(arch, rs), f"fig5_6_success_over_generations_arch{arch:02d}.{fmt}")
         if "team" in kind_figures:
             save(_fig8(arch, rs), f"fig8_team_arch{arch:02d}.{fmt}")
+        in_city = [r for r in rs if _city_density(r) is not None]
+        if len({_city_density(r) for r in in_city}) > 1:
+            save(_fig_city(arch, in_city), f"fig_city_success_vs_density_arch{arch:02d}.{fmt}")
     make_dirs(tmp / "fitness")
     by_group_arch: dict[tuple[str, int], list[RunData]] = {}
     for r in runs:
