@@ -377,16 +377,23 @@ def _fig4(group: str, rows: list[dict[str, Any]]) -> None:
     return fig
 
 
+def _success_against(xs: list[float], successes: list[list[float]], se: str, se_label: str) -> tuple:
+    """A figure of champion success (%) against ``xs``: the mean over seeds with ``se`` error bars
+    (a key of ``_stats``), and the max over seeds."""
+    st = [_stats(v) for v in successes]
+    fig, ax = _figure(6.0, 4.0)
+    ax.errorbar(xs, [100 * s["avg"] for s in st], yerr=[100 * s[se] for s in st], marker="o",
+                capsize=3, label=f"mean over seeds ± {se_label}")
+    ax.plot(xs, [100 * s["max"] for s in st], "s--", label="max over seeds")
+    return fig, ax
+
+
 def _fig5_6(arch: int, runs: list[RunData]) -> None:
     by: dict[float, list[float]] = {}
     for r in runs:
         by.setdefault(float(r.exp.scenario.target_speed_fraction), []).append(r.success)
     speeds = sorted(by)
-    st = [_stats(by[s]) for s in speeds]
-    fig, ax = _figure(6.0, 4.0)
-    ax.errorbar(speeds, [100 * s["avg"] for s in st], yerr=[100 * s["se_paper"] for s in st], marker="o",
-                capsize=3, label="mean over seeds ± SE (std / seeds)")
-    ax.plot(speeds, [100 * s["max"] for s in st], "s--", label="max over seeds")
+    fig, ax = _success_against(speeds, [by[s] for s in speeds], "se_paper", "SE (std / seeds)")
     ax.set_xticks(speeds, [_speed_label(s) for s in speeds])
     ax.set_xlabel("target speed Ts / Ms")
     ax.set_ylabel("champion validation success (%)")
@@ -408,19 +415,15 @@ def _fig_city(arch: int, runs: list[RunData]) -> Any:
     for r in runs:
         by.setdefault(_city_density(r), []).append(r)
     dens = sorted(by)
-    st = [_stats([r.success for r in by[d]]) for d in dens]
     crash = []
     for d in dens:
         late = [np.nanmean(r.history["best_crashes"][-max(1, len(r.history["best_crashes"]) // 10):]) / r.exp.epochs
                 for r in by[d] if "best_crashes" in r.history]
         crash.append(100 * float(np.mean(late)) if late else math.nan)
-    fig, ax = _figure(6.0, 4.0)
-    ax.errorbar(dens, [100 * s["avg"] for s in st], yerr=[100 * s["se"] for s in st], marker="o", capsize=3,
-                label="champion validation success, mean over seeds ± SE")
-    ax.plot(dens, [100 * s["max"] for s in st], "s--", label="success, max over seeds")
+    fig, ax = _success_against(dens, [[r.success for r in by[d]] for d in dens], "se", "SE")
+    ax.set_ylabel("champion validation success; crashed epochs (%)")
     ax.plot(dens, crash, "x:", color="tab:red", label="generation-best epochs crashed, last tenth of the run")
     ax.set_xlabel("city density (chance that a lot holds a building)")
-    ax.set_ylabel("%")
     ax.set_ylim(0, 105)
     ax.set_title(f"static target in a generated city, architecture {arch} ({len(runs)} runs)", fontsize=10)
     ax.legend(fontsize=8)
