@@ -32,6 +32,11 @@ def evasive_file() -> Path:
     return SAVED / "evasive_third_arch5.json"
 
 
+@pytest.fixture(scope="session")
+def city_file() -> Path:
+    return SAVED / "city_arch5.json"
+
+
 @pytest.fixture()
 def run_dir(tmp_path: Path, static_file: Path) -> Path:
     """A run directory as `mav evolve` leaves it (champion.json, bests/gen_NNNNNN.json): the shipped

@@ -22,7 +22,7 @@ from mav.viewer.replay import (
 )
 
 
-@pytest.mark.parametrize("name", ["static_file", "team_file", "evasive_file"])
+@pytest.mark.parametrize("name", ["static_file", "team_file", "evasive_file", "city_file"])
 def test_replay_reproduces_evaluate_outcomes(name, request):
     """Replaying on the same epochs gives evaluate's endings, successes and half-successes."""
     ind = load_individual(request.getfixturevalue(name))
@@ -160,5 +160,5 @@ def test_status_values_are_words_a_reader_understands():
 
     assert ENDING_WORDS == {"still_flying": "flying", "success": "hit the target",
                             "fired_away": "fired away from the target", "left_box": "left the box",
-                            "out_of_energy": "out of energy"}
+                            "out_of_energy": "out of energy", "crashed": "crashed into a building or the ground"}
     assert set(ENDING_WORDS) == set(K.ENDING_NAMES)

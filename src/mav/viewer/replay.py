@@ -41,7 +41,8 @@ OUTCOME_NAMES = ("fail", "half_success", "success")
 OUTCOME_WORDS = {"fail": "failed", "half_success": "half success", "success": "success"}
 """How an epoch's outcome reads in the viewers."""
 ENDING_WORDS = {"still_flying": "flying", "success": "hit the target", "fired_away": "fired away from the target",
-                "left_box": "left the box", "out_of_energy": "out of energy", "crashed": "crashed"}
+                "left_box": "left the box", "out_of_energy": "out of energy",
+                "crashed": "crashed into a building or the ground"}
 """How a MAV's ending (kernel.ENDING_NAMES) reads in the viewers."""
 
 
