@@ -36,7 +36,7 @@ CONFIGS = [
     "[scenario.world]\nsize_z_gu = 100", "[scenario.world.city]\ndensity = 2", "[scenario.world.city]\nrays = []",
     "[scenario.world.city]\nbuildings = [[0, 0, -1, 5, 5]]", "[scenario.world.city]\nbuildings = [[0, 0, 1000, 1500, 590]]",
     "[scenario.world.city]\nfile = '/nonexistent.json'", "[scenario.world.city]\nheight_min_gu = 300",
-    "[scenario]\nkind = 'team'\n[scenario.world.city]\nseed = 1", "[architecture]\nhidden = 1", "[architecture]\ninput = 'analog'",
+    "[scenario]\nkind = 'evasive'\n[scenario.world.city]\nseed = 1", "[architecture]\nhidden = 1", "[architecture]\ninput = 'analog'",
     "[architecture]\nroll = true\npitch = false", "[architecture]\nhidden_units = 0", "[ga]\npopulation = 100000000",
     "[ga]\npopulation = 31", "[ga]\nelitism = 'yes'", "[ga]\nmutation_range = inf", "[ga]\ninit_range = 1e308",
     "[ga]\ninit_range = nan", "[ga]\nmutation_probability = 1.5", "not toml at all [", "x = [" * 2000,

@@ -256,3 +256,37 @@ def test_ray_inputs_read_distance_over_range_and_one_when_clear():
                       (3, [0.0, 1.0, 1.0, 1.0, 0.0])):
         _, rec = simulate(g, sc, Architecture.from_number(n), st_, record=True)
         assert np.allclose(rec.net[0, 0, 0, 4:9], expect)
+
+
+def test_a_team_of_one_in_a_city_flies_as_the_static_target_does():
+    """The team driver senses and crashes as the single-MAV driver: one MAV, the same fields, the
+    team's two inputs (0 for a lone MAV before any hit) given zero weights."""
+    city = City(seed=2, density=0.9)
+    common = dict(world=World(city=city), speed_gu_per_step=2.0, energy_steps=1500, max_rotation_deg=1.0)
+    static = Scenario(**common)
+    team = Scenario(kind="team", team_size=1, **common)
+    arch = Architecture.from_number(3)
+    rng = np.random.default_rng(4)
+    n_out = 3
+    W = rng.uniform(-3, 3, (6, n_out, static.n_inputs))
+    W[:, 2, :] = 0.0  # the end unit ...
+    b = rng.uniform(-1, 1, (6, n_out))
+    b[:, 2] = -1.0  # ... stays off: every epoch ends by crashing, leaving the box or energy
+    g_static = np.concatenate([W.reshape(6, -1), b], axis=1)
+    W_team = np.concatenate([W[:, :, :4], np.zeros((6, n_out, 2)), W[:, :, 4:]], axis=2)
+    g_team = np.concatenate([W_team.reshape(6, -1), b], axis=1)
+    st_ = sample_starts(static, arch, 8, stream(6, 2))
+    a, _ = simulate(g_static, static, arch, st_)
+    t, _ = simulate(g_team, team, arch, st_)
+    np.testing.assert_array_equal(a.ending, t.ending)
+    np.testing.assert_array_equal(a.steps, t.steps)
+    np.testing.assert_array_equal(a.d_end, t.d_end)
+    assert (a.ending == K.CRASHED).any()
+
+
+def test_the_evasive_target_refuses_a_city_in_one_line():
+    from mav.evolver.experiment_options import build_experiment
+
+    assert build_experiment({"scenario": {"kind": "team", "world": {"city": {}}}}).scenario.n_inputs == 6 + 5
+    with pytest.raises(MavError, match="evasive target does not yet flee around buildings"):
+        build_experiment({"scenario": {"kind": "evasive", "world": {"city": {}}}})

@@ -82,7 +82,7 @@ def run_batch(genomes, p, flee_dirs, n_workers, mav_pos0, mav_azimuth0, target_p
                 outcome, length, hits = run_team_episode(
                     genomes[i], p, flee_dirs, mav_pos0[e], mav_azimuth0[e], target_pos0[e],
                     target_seed[e], out_ending[i, e], out_d_start[i, e], out_d_end[i, e], out_steps[i, e],
-                    record, rec_mav[r], rec_net[r], rec_target[r], state, energy, flying, w, target)
+                    record, rec_mav[r], rec_net[r], rec_target[r], state, energy, flying, w, target, city)
             out_outcome[i, e] = outcome
             out_length[i, e] = length
             out_hits[i, e] = hits

@@ -164,7 +164,7 @@ def run_single_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, tar
 @njit(cache=True)
 def run_team_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, target_seed,
                      ending, d_start, d_end, steps, record, rec_mav, rec_net, rec_target,
-                     state, energy, flying, w, target):
+                     state, energy, flying, w, target, city):
     """Run one episode of M MAVs to its end; return (outcome, length, hits).
 
     g (G,); mav_pos0 (M, 3); mav_azimuth0 (M,); target_pos0 (3,). Per-MAV results go to ending,
@@ -172,7 +172,9 @@ def run_team_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, targe
     (M, T+1, n_in + n_out) and rec_target (T+1, N_REC_TARGET) receive row t of each step and the
     row after the last one (``record``). Scratch, reused across episodes: state (M, 12) =
     position, forward, up, right; energy, flying (M,); w (M * W) the networks' inputs, memory,
-    hidden units and activations (``step.scratch_width`` values per MAV); target (3,).
+    hidden units and activations (``step.scratch_width`` values per MAV); target (3,). ``city``:
+    the city tuple of ``kernel.city`` (its meta empty without a city): rays after the team's two
+    inputs, and crashes (docs/model.md §11).
     """
     kind = p.kind
     M = p.team_size
@@ -192,6 +194,8 @@ def run_team_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, targe
     discrete = p.discrete
     tan_db = p.tan_deadband
     diag = p.diagonal_gu
+    in_city = city[0].shape[0] > 0
+    ray_o = 6 if kind == KIND_TEAM else 4  # the rays follow the team's two inputs
     for i in range(3):
         target[i] = target_pos0[i]
     for m in range(M):
@@ -264,6 +268,10 @@ def run_team_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, targe
                             near = 1.0
                             break
                 w[xo + 5] = near
+            if in_city:
+                sense_rays(w, xo + ray_o, state[m, 0], state[m, 1], state[m, 2], state[m, 3], state[m, 4],
+                           state[m, 5], state[m, 6], state[m, 7], state[m, 8], state[m, 9], state[m, 10],
+                           state[m, 11], discrete, city)
             if feedforward:  # written out: see the note in ``step``
                 for k in range(n_out):
                     acc = g[b_out + k]
@@ -303,6 +311,14 @@ def run_team_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, targe
             px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2 = fly(
                 w, ao, p, state[m, 0], state[m, 1], state[m, 2], state[m, 3], state[m, 4], state[m, 5],
                 state[m, 6], state[m, 7], state[m, 8], state[m, 9], state[m, 10], state[m, 11])
+            crashed = False
+            if in_city:  # the whole move against the buildings and the ground (docs/model.md §11)
+                th = cast(state[m, 0], state[m, 1], state[m, 2], f0, f1, f2, p.speed_gu_per_step, city)
+                if th != NO_HIT:
+                    crashed = True
+                    px = state[m, 0] + th * f0
+                    py = state[m, 1] + th * f1
+                    pz = state[m, 2] + th * f2
             state[m, 0] = px
             state[m, 1] = py
             state[m, 2] = pz
@@ -316,7 +332,9 @@ def run_team_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, targe
             state[m, 10] = r1
             state[m, 11] = r2
             energy[m] -= 1
-            if outside_box(px, py, pz, p):
+            if crashed:
+                ending[m] = CRASHED
+            elif outside_box(px, py, pz, p):
                 ending[m] = LEFT_BOX
             elif energy[m] <= 0:
                 ending[m] = OUT_OF_ENERGY
