@@ -166,7 +166,7 @@ def load_study(path: Path | str) -> Study:
 def _check_grid(g: dict[str, Any], where: str) -> None:
     for key in g:
         if key not in _GRID_OWN_KEYS and key not in _GRID_TOP_KEYS:
-            raise MavError(f"{where}: unknown field {key!r} (a grid has architectures, seeds, scenario, "
+            raise MavError(f"{where}: unknown field {key!r} (a grid has architectures, seeds, scenario, city, "
                            f"ga, name and the experiment fields {', '.join(sorted(_GRID_TOP_KEYS))})")
     archs = g.get("architectures")
     if not isinstance(archs, list) or not archs or not all(isinstance(a, int) and not isinstance(a, bool) for a in archs):
