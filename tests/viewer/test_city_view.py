@@ -68,3 +68,27 @@ def test_the_recording_holds_the_buildings_as_boxes(tmp_path):
     b = ind.experiment.scenario.world.buildings()
     np.testing.assert_allclose(half, np.stack([b[:, 2], b[:, 4], b[:, 3]], axis=1) / 2)
     assert any(name.startswith("ray_") for name in replay.input_names)
+
+
+def test_the_html_export_holds_the_city_mesh():
+    """The HTML export is the scene serializer's recording: the city's mesh message is in it."""
+    import contextlib
+    import io
+
+    import viser
+
+    from mav.viewer.html import _free_port
+
+    ind = _city_individual()
+    with contextlib.redirect_stdout(io.StringIO()):
+        server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
+    try:
+        ReplayScene(server.scene, ind.experiment.scenario)
+        ser = server.get_scene_serializer()
+        meshes = [m for _, m in ser._messages if m.get("name") == "/world/city" and m["type"] == "MeshMessage"]
+        assert len(meshes) == 1
+        vertices = ser._binary_buffers[meshes[0]["props"]["vertices"]["__binary_index"]]
+        assert memoryview(vertices).nbytes == 8 * len(ind.experiment.scenario.world.buildings()) * 3 * 4  # float32 xyz
+    finally:
+        with contextlib.redirect_stdout(io.StringIO()):
+            server.stop()
