@@ -15,7 +15,7 @@ import pytest
 
 import mav.envs as E
 from mav.shared import kernel as K
-from mav.shared.evaluate import evaluate_individual, evaluation_starts
+from mav.shared.evaluate import ending_counts, evaluate_individual, evaluation_starts
 from mav.shared.individual import load_individual
 from mav.shared.simulate import simulate
 
@@ -35,11 +35,7 @@ def _kernel(ind, starts):
 def _check_summary(ind, endings, steps, outcomes, fitness_per_epoch, alpha_mean):
     """The env's results give ``mav evaluate``'s figures."""
     ev = evaluate_individual(ind, epochs=EPOCHS, seed=SEED)
-    counts = np.bincount(np.ravel(endings), minlength=len(K.ENDING_NAMES))
-    got = {name: int(c) for name, c in zip(K.ENDING_NAMES, counts, strict=True)}
-    if ev.scenario != "team":
-        got.pop("still_flying")
-    assert got == ev.endings
+    assert ending_counts(np.asarray(endings), ind.experiment.scenario) == ev.endings
     assert int(np.sum(steps)) == ev.agent_steps
     assert [int(o) for o in outcomes] == ev.per_epoch_outcome
     sc, exp = ind.experiment.scenario, ind.experiment

@@ -123,6 +123,18 @@ class Evaluation:
                            ci95=self.ci95, fitness=self.mean_fitness)
 
 
+def ending_counts(ending: np.ndarray, scenario) -> dict[str, int]:
+    """How many MAV epochs ended each way (kernel.ENDING_NAMES), from ending codes of any shape;
+    ``still_flying`` for teams only, ``crashed`` in a city only (docs/model.md §11)."""
+    counts = np.bincount(np.ravel(ending), minlength=len(K.ENDING_NAMES))
+    endings = {name: int(c) for name, c in zip(K.ENDING_NAMES, counts, strict=True)}
+    if scenario.kind != "team":
+        endings.pop("still_flying")
+    if scenario.world.city is None:
+        endings.pop("crashed")
+    return endings
+
+
 def summarise(result: BatchResult, exp: Experiment, row: int = 0, seed: int | None = None) -> Evaluation:
     """The Evaluation of individual ``row`` of a kernel result."""
     outcome = result.outcome[row]
@@ -131,12 +143,7 @@ def summarise(result: BatchResult, exp: Experiment, row: int = 0, seed: int | No
     half = int((outcome == K.HALF_SUCCESS).sum())
     sc = exp.scenario
     fit = float(alpha(result)[row].mean()) + exp.epochs * (sc.success_bonus * succ + sc.half_success_bonus * half) / E
-    counts = np.bincount(result.ending[row].ravel(), minlength=len(K.ENDING_NAMES))
-    endings = {name: int(c) for name, c in zip(K.ENDING_NAMES, counts, strict=True)}
-    if sc.kind != "team":
-        endings.pop("still_flying")
-    if sc.world.city is None:  # only a city has something to crash into (docs/model.md §11)
-        endings.pop("crashed")
+    endings = ending_counts(result.ending[row], sc)
     return Evaluation(scenario=sc.kind, epochs=E, successes=succ, half_successes=half, mean_fitness=fit,
                       endings=endings, agent_steps=int(result.steps[row].sum()), seed=seed,
                       per_epoch_outcome=[int(v) for v in outcome])
