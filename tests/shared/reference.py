@@ -47,23 +47,24 @@ def _inputs(p, f, u, r, target, sc: Scenario, discrete: bool):
 
 def reference_cast(o, d, tmax, buildings):
     """Brute force: the first t in [0, tmax] where o + t d meets the ground (Y = 0) or any building
-    (B, 5: x_min, z_min, size_x, size_z, height; closed boxes), else None."""
+    (B, 5: x_min, z_min, size_x, size_z, height; closed boxes), else None. Every box is tested
+    (slab by slab, all boxes at once)."""
     o, d = np.asarray(o, dtype=float), np.asarray(d, dtype=float)
     hits = []
     if d[1] < 0 and -o[1] / d[1] <= tmax:
         hits.append(-o[1] / d[1])
-    for x, z, sx, sz, h in np.asarray(buildings, dtype=float).reshape(-1, 5):
-        lo, hi = np.array([x, 0.0, z]), np.array([x + sx, h, z + sz])
-        t0, t1 = 0.0, tmax
-        for a in range(3):
-            if d[a] == 0:
-                if not lo[a] <= o[a] <= hi[a]:
-                    t0, t1 = 1.0, 0.0
-                continue
-            ta, tb = sorted(((lo[a] - o[a]) / d[a], (hi[a] - o[a]) / d[a]))
-            t0, t1 = max(t0, ta), min(t1, tb)
-        if t0 <= t1:
-            hits.append(t0)
+    b = np.asarray(buildings, dtype=float).reshape(-1, 5)
+    lo = np.stack([b[:, 0], np.zeros(len(b)), b[:, 1]], axis=1)
+    hi = np.stack([b[:, 0] + b[:, 2], b[:, 4], b[:, 1] + b[:, 3]], axis=1)
+    t0, t1 = np.zeros(len(b)), np.full(len(b), float(tmax))
+    for a in range(3):
+        if d[a] == 0:
+            outside = (o[a] < lo[:, a]) | (o[a] > hi[:, a])
+            t0[outside], t1[outside] = 1.0, 0.0
+            continue
+        ta, tb = (lo[:, a] - o[a]) / d[a], (hi[:, a] - o[a]) / d[a]
+        t0, t1 = np.maximum(t0, np.minimum(ta, tb)), np.minimum(t1, np.maximum(ta, tb))
+    hits += list(t0[t0 <= t1])
     return min(hits) if hits else None
 
 
