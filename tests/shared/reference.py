@@ -96,8 +96,12 @@ def reference_epoch(genome, sc: Scenario, arch: Architecture, mav_pos, azimuth_r
     for t in range(min(steps, sc.energy_steps)):
         if sc.kind == "evasive":
             if detected:
-                cands = [target + sc.target_speed_gu_per_step * d for d in dirs]
-                cands = [c for c in cands if np.all(c >= 0) and np.all(c <= box)]
+                ts = sc.target_speed_gu_per_step
+                cands = [(target + ts * d, d) for d in dirs]
+                cands = [(c, d) for c, d in cands if np.all(c >= 0) and np.all(c <= box)]
+                if sc.world.city is not None:  # nor one the target's move to meets a building or the ground
+                    cands = [(c, d) for c, d in cands if reference_cast(target, d, ts, sc.world.buildings()) is None]
+                cands = [c for c, _ in cands]
                 if cands:
                     target = max(cands, key=lambda c: float(np.sum((c - p) ** 2)))
             if np.linalg.norm(p - target) > sc.detection_radius_gu:

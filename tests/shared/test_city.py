@@ -93,6 +93,15 @@ def test_rays_match_brute_force_in_generated_cities(seed, density, street):
     _check_rays(world, origins, dirs, 200.0)
 
 
+def test_a_face_met_exactly_at_the_end_of_a_ray_or_a_move_is_a_hit():
+    world = _world(((500.0, 500.0, 100.0, 100.0, 300.0),))
+    arrays = city_arrays(world, 2.0)
+    o = np.array([[499.0, 100.0, 550.0], [498.0, 100.0, 550.0]])
+    d = np.array([[1.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    np.testing.assert_array_equal(cast_many(o, d, 1.0, arrays), [1.0, NO_HIT])
+    np.testing.assert_array_equal(cast_many(o, d, 2.0, arrays), [1.0, 2.0])
+
+
 def test_a_move_clipping_a_corner_between_two_steps_is_a_crash_on_that_step():
     # a building whose (x_min, z_min) corner the MAV cuts: both ends of the move are outside it
     world = _world(((100.0, 100.0, 10.0, 10.0, 50.0),))
@@ -285,9 +294,40 @@ def test_a_team_of_one_in_a_city_flies_as_the_static_target_does():
     assert (a.ending == K.CRASHED).any()
 
 
-def test_the_evasive_target_refuses_a_city_in_one_line():
-    from mav.evolver.experiment_options import build_experiment
+def test_an_evasive_target_never_flees_into_a_building():
+    from mav.shared.kernel.params import kernel_params
+    from mav.shared.simulate import flee_directions
 
-    assert build_experiment({"scenario": {"kind": "team", "world": {"city": {}}}}).scenario.n_inputs == 6 + 5
-    with pytest.raises(MavError, match="evasive target does not yet flee around buildings"):
-        build_experiment({"scenario": {"kind": "evasive", "world": {"city": {}}}})
+    world = _world(((500.0, 500.0, 100.0, 100.0, 300.0),))
+    sc = Scenario(kind="evasive", world=world, target_speed_fraction=1.0)
+    arch = Architecture.from_number(5)
+    mav = np.array([[480.0, 100.0, 550.0]])
+    moved = {}
+    for label, city in (("empty", None), ("city", city_arrays(world, sc.speed_gu_per_step))):
+        t = np.array([499.0, 100.0, 550.0])  # 1 GU from the building's x_min face; the MAV on the far side
+        args = (t, mav, 0, flee_directions(False), kernel_params(sc, arch))
+        K.flee(*args) if city is None else K.flee(*args, city)
+        moved[label] = t
+    assert moved["empty"][0] > 500.0  # straight away from the MAV: into the building ...
+    assert clear_points(moved["city"][None], world.buildings(), 0.0).all()  # ... which the city's target avoids
+    assert np.linalg.norm(moved["city"] - [499.0, 100.0, 550.0]) == pytest.approx(2.0)
+
+
+def test_kernel_matches_reference_for_an_evasive_target_in_a_city():
+    from tests.helpers import pursuit_genome
+
+    arch = Architecture.from_number(5)
+    sc = Scenario(kind="evasive", target_speed_fraction=0.5, start_margin_gu=30.0,
+                  world=World(city=City(seed=3, density=0.9)))
+    st_ = sample_starts(sc, arch, 8, stream(8, 2))
+    g = pursuit_genome(arch, sc.n_inputs, fire=False)
+    res, rec = simulate(g, sc, arch, st_, record=True)
+    for e in range(st_.n_epochs):
+        ref_pos, ref_tgt, ref_end = reference_epoch(g, sc, arch, st_.mav_pos[e, 0], st_.mav_azimuth_rad[e, 0],
+                                                    st_.target_pos[e], st_.target_seed[e], 400)
+        assert np.allclose(rec.pos_world[e, 0, : len(ref_pos)], ref_pos, atol=1e-6), e
+        assert np.allclose(rec.target_pos_world[e, : len(ref_tgt)], ref_tgt, atol=1e-6), e
+        if ref_end != "still_flying":
+            assert K.ENDING_NAMES[res.ending[0, e, 0]] == ref_end
+    moved = np.abs(np.diff(rec.target_pos_world[:, :400], axis=1)).sum() > 0
+    assert moved  # the targets did flee

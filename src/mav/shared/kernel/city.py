@@ -152,7 +152,7 @@ def cast(ox, oy, oz, dx, dy, dz, tmax, city):
                 b = cell_items[q]
                 th = ray_box(ox, oy, oz, dx, dy, dz, boxes[b, 0], boxes[b, 1], boxes[b, 2], boxes[b, 3],
                              boxes[b, 4], tlim)
-                if th >= 0.0 and th < tlim:
+                if th >= 0.0 and th < best:  # a hit at exactly tmax counts (closed boxes)
                     tlim = th
                     best = th
         if tlim <= t_out:

@@ -97,7 +97,7 @@ def run_single_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, tar
                 target[0] = tx
                 target[1] = ty
                 target[2] = tz
-                flee(target, state, 0, flee_dirs, p)
+                flee(target, state, 0, flee_dirs, p, city)
                 tx = target[0]
                 ty = target[1]
                 tz = target[2]

@@ -18,6 +18,7 @@ import math
 import numpy as np
 from numba import config, njit
 
+from mav.shared.kernel.city import NO_HIT, cast
 from mav.shared.kernel.intrinsics import sincos
 
 MEM_NONE, MEM_JORDAN, MEM_ELMAN = 0, 1, 2  # mav.shared.network.MEMORY_*
@@ -253,10 +254,12 @@ def dist(pos, m, b):
 
 
 @njit(cache=True, inline="always")
-def flee(target, pos, m, flee_dirs, p):
+def flee(target, pos, m, flee_dirs, p, city=None):
     """Move the target by its speed to the candidate farthest from MAV m (docs/model.md §6.2, step 1).
 
-    flee_dirs (K, 3) unit directions; candidates outside the box are skipped; none left: stay.
+    flee_dirs (K, 3) unit directions; candidates outside the box are skipped; none left: stay. In a
+    city (``city``: the tuple of ``kernel.city``), so is a candidate whose move meets a building
+    or the ground (docs/model.md §11).
     """
     ts = p.target_speed_gu_per_step
     best = -1.0
@@ -268,6 +271,9 @@ def flee(target, pos, m, flee_dirs, p):
         cy = target[1] + ts * flee_dirs[k, 1]
         cz = target[2] + ts * flee_dirs[k, 2]
         if outside_box(cx, cy, cz, p):
+            continue
+        if city is not None and city[0].shape[0] > 0 and cast(
+                target[0], target[1], target[2], flee_dirs[k, 0], flee_dirs[k, 1], flee_dirs[k, 2], ts, city) != NO_HIT:
             continue
         dx = cx - pos[m, 0]
         dy = cy - pos[m, 1]

@@ -270,10 +270,6 @@ def clear_points(points: np.ndarray, b: np.ndarray, clearance: float, radius: fl
 
 def check_room(scenario) -> None:
     """Raise ValueError (one line) when the city leaves no room for starts or targets (docs/model.md §11)."""
-    kind = scenario.kind
-    if kind == "evasive":
-        raise ValueError("a city (world.city) is flown by the static target and the team; the evasive "
-                         "target does not yet flee around buildings (docs/model.md §11)")
     w, city = scenario.world, scenario.world.city
     b = w.buildings()
     if len(b) == 0:
