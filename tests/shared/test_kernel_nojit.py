@@ -40,7 +40,7 @@ def _cases():
         if kind != "team" and n == 5:
             g[1] = pursuit_genome(arch)  # hits the target
         out.append((f"{kind}{n}", g, sc, arch, sample_starts(sc, arch, 3, stream(3, n))))
-    for kind, arch_n in (("static", 5), ("evasive", 5), ("team", 1)):  # the shipped champions: hits
+    for kind, arch_n in (("static", 5), ("evasive", 5), ("team", 1), ("city", 5)):  # the shipped champions: hits
         ind = load_individual(DATA / f"evolved_{kind}_arch{arch_n}.json")
         sc, arch = ind.experiment.scenario, ind.experiment.architecture
         out.append((f"{kind}_champion", ind.genome_array[None, :], sc, arch, sample_starts(sc, arch, 3, stream(4, 0))))
@@ -85,5 +85,5 @@ def test_interpreted_kernel_gives_the_compiled_results(tmp_path):
         assert np.array_equal(interpreted[key], value), key
     # the cases exercise what they are meant to: hits, full-length flights, a fleeing target
     assert compiled["evasive6.length"].max() == 150
-    assert all(compiled[f"{kind}_champion.outcome"].max() == 2 for kind in ("static", "evasive", "team"))
+    assert all(compiled[f"{kind}_champion.outcome"].max() == 2 for kind in ("static", "evasive", "team", "city"))
     assert (compiled["evasive6.rec_target"][:, 1:, :3] != compiled["evasive6.rec_target"][:, :1, :3]).any()
