@@ -1,4 +1,4 @@
-"""A small, readable, slow reference of one single-MAV epoch (docs/model.md §2-§6.2), for tests only.
+"""A small, readable, slow reference of one single-MAV epoch (docs/model.md §2-§6.2, §11), for tests only.
 
 Independent of the kernel's implementation choices: rotations by Rodrigues matrices, angles by
 atan2 with explicit wrapping, the network by ``ReferenceNetwork``. Every reading of the scenario
@@ -53,6 +53,40 @@ def _inputs(p, f, u, r, target, sc: Scenario, discrete: bool):
     return np.array([psi * per_degree, theta * per_degree, phi * per_degree, d / unit]), d, margin
 
 
+def reference_cast(o, d, tmax, buildings):
+    """Brute force: the first t in [0, tmax] where o + t d meets the ground (Y = 0) or any building
+    (B, 5: x_min, z_min, size_x, size_z, height; closed boxes), else None. Every box is tested
+    (slab by slab, all boxes at once)."""
+    o, d = np.asarray(o, dtype=float), np.asarray(d, dtype=float)
+    hits = []
+    if d[1] < 0 and -o[1] / d[1] <= tmax:
+        hits.append(-o[1] / d[1])
+    b = np.asarray(buildings, dtype=float).reshape(-1, 5)
+    lo = np.stack([b[:, 0], np.zeros(len(b)), b[:, 1]], axis=1)
+    hi = np.stack([b[:, 0] + b[:, 2], b[:, 4], b[:, 1] + b[:, 3]], axis=1)
+    t0, t1 = np.zeros(len(b)), np.full(len(b), float(tmax))
+    for a in range(3):
+        if d[a] == 0:
+            outside = (o[a] < lo[:, a]) | (o[a] > hi[:, a])
+            t0[outside], t1[outside] = 1.0, 0.0
+            continue
+        ta, tb = (lo[:, a] - o[a]) / d[a], (hi[:, a] - o[a]) / d[a]
+        t0, t1 = np.maximum(t0, np.minimum(ta, tb)), np.minimum(t1, np.maximum(ta, tb))
+    hits += list(t0[t0 <= t1])
+    return min(hits) if hits else None
+
+
+def _rays(p, f, u, r, sc: Scenario, discrete: bool):
+    city = sc.world.city
+    out = []
+    for az, el in city.rays:
+        a, e = math.radians(az), math.radians(el)
+        d = math.cos(e) * math.cos(a) * f + math.cos(e) * math.sin(a) * r + math.sin(e) * u
+        t = reference_cast(p, d, city.ray_range_gu, sc.world.buildings())
+        out.append((0.0 if t is None else 1.0) if discrete else (1.0 if t is None else t / city.ray_range_gu))
+    return np.array(out)
+
+
 def _rotate(f, u, r, yaw, pitch, roll, sc: Scenario):
     """The three rotations of one step in the scenario's order, each about the axis as the ones
     before it left it; yaw about u or about the world vertical."""
@@ -97,8 +131,12 @@ def reference_epoch(genome, sc: Scenario, arch: Architecture, mav_pos, azimuth_r
     for t in range(min(steps, sc.energy_steps)):
         if sc.kind == "evasive":
             if detected:
-                cands = [target + sc.target_speed_gu_per_step * d for d in dirs]
-                cands = [c for c in cands if np.all(c >= 0) and np.all(c <= box)]
+                ts = sc.target_speed_gu_per_step
+                cands = [(target + ts * d, d) for d in dirs]
+                cands = [(c, d) for c, d in cands if np.all(c >= 0) and np.all(c <= box)]
+                if sc.world.city is not None:  # nor one the target's move to meets a building or the ground
+                    cands = [(c, d) for c, d in cands if reference_cast(target, d, ts, sc.world.buildings()) is None]
+                cands = [c for c, _ in cands]
                 if cands:
                     target = max(cands, key=lambda c: float(np.sum((c - p) ** 2)))
             if np.linalg.norm(p - target) > sc.detection_radius_gu:
@@ -109,6 +147,8 @@ def reference_epoch(genome, sc: Scenario, arch: Architecture, mav_pos, azimuth_r
         x, d, margin = _inputs(p, f, u, r, target, sc, arch.input == "discrete")
         if margins is not None:
             margins.append(margin)
+        if sc.world.city is not None:
+            x = np.concatenate([x, _rays(p, f, u, r, sc, arch.input == "discrete")])
         rot, end = net.step(x)
         if end:
             return np.array(out), np.array(targets), ("success" if d <= sc.target_radius_gu else "fired_away")
@@ -118,6 +158,11 @@ def reference_epoch(genome, sc: Scenario, arch: Architecture, mav_pos, azimuth_r
         if sc.roll_coupling == "shared_limit":
             roll = float(np.clip(roll, -maxrot, maxrot))
         f, u, r = _rotate(f, u, r, yaw, pitch, roll, sc)
+        if sc.world.city is not None:  # the move, as a segment, against the ground and every building
+            th = reference_cast(p, f, sc.speed_gu_per_step, sc.world.buildings())
+            if th is not None:
+                out.append(p + th * f)
+                return np.array(out), np.array(targets), "crashed"
         p = p + sc.speed_gu_per_step * f
         out.append(p.copy())
         if np.any(p < 0) or np.any(p > box):

@@ -49,7 +49,7 @@ def _cases():
         g = np.random.default_rng(100 + n).uniform(-3, 3, (3, genome_length(arch, sc.n_inputs)))
         g[0, -1] = -30.0
         out.append((f"{kind}{n}_readings", g, sc, arch, sample_starts(sc, arch, 3, stream(5, n))))
-    for kind, arch_n in (("static", 5), ("evasive", 5), ("team", 1)):  # the shipped champions: hits
+    for kind, arch_n in (("static", 5), ("evasive", 5), ("team", 1), ("city", 5)):  # the shipped champions: hits
         ind = load_individual(DATA / f"evolved_{kind}_arch{arch_n}.json")
         sc, arch = ind.experiment.scenario, ind.experiment.architecture
         out.append((f"{kind}_champion", ind.genome_array[None, :], sc, arch, sample_starts(sc, arch, 3, stream(4, 0))))
@@ -94,5 +94,5 @@ def test_interpreted_kernel_gives_the_compiled_results(tmp_path):
         assert np.array_equal(interpreted[key], value), key
     # the cases exercise what they are meant to: hits, full-length flights, a fleeing target
     assert compiled["evasive6.length"].max() == 150
-    assert all(compiled[f"{kind}_champion.outcome"].max() == 2 for kind in ("static", "evasive", "team"))
+    assert all(compiled[f"{kind}_champion.outcome"].max() == 2 for kind in ("static", "evasive", "team", "city"))
     assert (compiled["evasive6.rec_target"][:, 1:, :3] != compiled["evasive6.rec_target"][:, :1, :3]).any()

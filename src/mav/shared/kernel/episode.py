@@ -14,6 +14,7 @@ import math
 
 from numba import njit
 
+from mav.shared.kernel.city import NO_HIT, cast, sense_rays
 from mav.shared.kernel.params import KIND_EVASIVE, KIND_TEAM
 from mav.shared.kernel.record import record_mav, record_single, record_target
 from mav.shared.kernel.step import (
@@ -29,8 +30,8 @@ from mav.shared.kernel.step import (
 )
 
 # How a MAV's epoch ended (docs/model.md §5).
-FLYING, HIT, FIRED_AWAY, LEFT_BOX, OUT_OF_ENERGY = 0, 1, 2, 3, 4
-ENDING_NAMES = ("still_flying", "success", "fired_away", "left_box", "out_of_energy")
+FLYING, HIT, FIRED_AWAY, LEFT_BOX, OUT_OF_ENERGY, CRASHED = 0, 1, 2, 3, 4, 5
+ENDING_NAMES = ("still_flying", "success", "fired_away", "left_box", "out_of_energy", "crashed")
 # How an episode ended (docs/model.md §6.3; static and evasive use FAIL and SUCCESS only).
 FAIL, HALF_SUCCESS, SUCCESS = 0, 1, 2
 
@@ -38,12 +39,12 @@ FAIL, HALF_SUCCESS, SUCCESS = 0, 1, 2
 @njit(cache=True)
 def run_single_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, target_seed,
                        ending, d_start, d_end, steps, record, rec_mav, rec_net, rec_target,
-                       state, w, target):
+                       state, w, target, city):
     """One MAV's episode (static and evasive scenarios), its state in locals; returns
     (outcome, length, hits).
 
     Arguments as ``run_team_episode``'s with M = 1; ``state`` (1, 12) and ``target`` (3,) serve the
-    target's flee only.
+    target's flee only. ``city``: the city tuple of ``kernel.city`` (its meta empty without a city).
     """
     kind = p.kind
     n_in = p.n_in
@@ -61,6 +62,8 @@ def run_single_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, tar
     dist_div = p.distance_divisor
     angle_div = p.angle_divisor
     roll_code = p.discrete_roll
+    in_city = city[0].shape[0] > 0  # rays after the four inputs, and crashes (docs/model.md §11)
+    speed = p.speed_gu_per_step
     tx = target_pos0[0]
     ty = target_pos0[1]
     tz = target_pos0[2]
@@ -96,7 +99,7 @@ def run_single_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, tar
                 target[0] = tx
                 target[1] = ty
                 target[2] = tz
-                flee(target, state, 0, flee_dirs, p)
+                flee(target, state, 0, flee_dirs, p, city)
                 tx = target[0]
                 ty = target[1]
                 tz = target[2]
@@ -110,6 +113,8 @@ def run_single_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, tar
         w[1] = x1
         w[2] = x2
         w[3] = x3
+        if in_city:
+            sense_rays(w, 4, px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2, discrete, city)
         if feedforward:  # written out: see the note in ``step``
             for k in range(n_out):
                 acc = g[b_out + k]
@@ -128,10 +133,21 @@ def run_single_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, tar
             n_moves = t
             t += 1
             break
+        ox = px
+        oy = py
+        oz = pz
         px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2 = fly(w, ao, p, px, py, pz, f0, f1, f2, u0, u1, u2,
                                                              r0, r1, r2)
         t += 1
         n_moves = t
+        if in_city:  # the whole move against the buildings and the ground (docs/model.md §11)
+            th = cast(ox, oy, oz, f0, f1, f2, speed, city)
+            if th != NO_HIT:
+                px = ox + th * f0
+                py = oy + th * f1
+                pz = oz + th * f2
+                end = CRASHED
+                break
         if outside_box(px, py, pz, p):
             end = LEFT_BOX
             break
@@ -151,7 +167,7 @@ def run_single_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, tar
 @njit(cache=True)
 def run_team_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, target_seed,
                      ending, d_start, d_end, steps, record, rec_mav, rec_net, rec_target,
-                     state, energy, flying, w, target):
+                     state, energy, flying, w, target, city):
     """Run one episode of M MAVs to its end; return (outcome, length, hits).
 
     g (G,); mav_pos0 (M, 3); mav_azimuth0 (M,); target_pos0 (3,). Per-MAV results go to ending,
@@ -159,7 +175,9 @@ def run_team_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, targe
     (M, T+1, n_in + n_out) and rec_target (T+1, N_REC_TARGET) receive row t of each step and the
     row after the last one (``record``). Scratch, reused across episodes: state (M, 12) =
     position, forward, up, right; energy, flying (M,); w (M * W) the networks' inputs, memory,
-    hidden units and activations (``step.scratch_width`` values per MAV); target (3,).
+    hidden units and activations (``step.scratch_width`` values per MAV); target (3,). ``city``:
+    the city tuple of ``kernel.city`` (its meta empty without a city): rays after the team's two
+    inputs, and crashes (docs/model.md §11).
     """
     kind = p.kind
     M = p.team_size
@@ -181,6 +199,8 @@ def run_team_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, targe
     dist_div = p.distance_divisor
     angle_div = p.angle_divisor
     roll_code = p.discrete_roll
+    in_city = city[0].shape[0] > 0
+    ray_o = 6 if kind == KIND_TEAM else 4  # the rays follow the team's two inputs
     for i in range(3):
         target[i] = target_pos0[i]
     for m in range(M):
@@ -253,6 +273,10 @@ def run_team_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, targe
                             near = 1.0
                             break
                 w[xo + 5] = near
+            if in_city:
+                sense_rays(w, xo + ray_o, state[m, 0], state[m, 1], state[m, 2], state[m, 3], state[m, 4],
+                           state[m, 5], state[m, 6], state[m, 7], state[m, 8], state[m, 9], state[m, 10],
+                           state[m, 11], discrete, city)
             if feedforward:  # written out: see the note in ``step``
                 for k in range(n_out):
                     acc = g[b_out + k]
@@ -292,6 +316,14 @@ def run_team_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, targe
             px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2 = fly(
                 w, ao, p, state[m, 0], state[m, 1], state[m, 2], state[m, 3], state[m, 4], state[m, 5],
                 state[m, 6], state[m, 7], state[m, 8], state[m, 9], state[m, 10], state[m, 11])
+            crashed = False
+            if in_city:  # the whole move against the buildings and the ground (docs/model.md §11)
+                th = cast(state[m, 0], state[m, 1], state[m, 2], f0, f1, f2, p.speed_gu_per_step, city)
+                if th != NO_HIT:
+                    crashed = True
+                    px = state[m, 0] + th * f0
+                    py = state[m, 1] + th * f1
+                    pz = state[m, 2] + th * f2
             state[m, 0] = px
             state[m, 1] = py
             state[m, 2] = pz
@@ -305,7 +337,9 @@ def run_team_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, targe
             state[m, 10] = r1
             state[m, 11] = r2
             energy[m] -= 1
-            if outside_box(px, py, pz, p):
+            if crashed:
+                ending[m] = CRASHED
+            elif outside_box(px, py, pz, p):
                 ending[m] = LEFT_BOX
             elif energy[m] <= 0:
                 ending[m] = OUT_OF_ENERGY
