@@ -1,4 +1,4 @@
-"""A tiny study end to end on a LocalCluster, then `mav report` on it (issue 5)."""
+"""A tiny study end to end on a LocalCluster, then `mav report` on it."""
 
 from __future__ import annotations
 
@@ -264,7 +264,7 @@ def optimisers_dir(tmp_path_factory):
 
 
 def test_report_compares_optimisers_against_episodes(optimisers_dir):
-    """Issue 11: a study of several optimisers gets a table per optimiser and success against episodes."""
+    """A study of several optimisers gets a table per optimiser and success against episodes."""
     from mav.studies.report import (
         OPTIMISER_COLUMNS,
         _fig_optimisers,
