@@ -360,3 +360,15 @@ def test_cli_batch_cluster_without_its_submit_command_is_an_error(tmp_path, monk
     study.write_text('name = "s"\n[experiment]\ngenerations = 1\n[[grid]]\narchitectures = [1]\n')
     r = CliRunner().invoke(app, ["sweep", str(study), "--out", str(tmp_path / "o"), "--cluster", "sge"])
     assert r.exit_code == 2 and "no qsub on this machine" in r.output
+
+
+@pytest.mark.parametrize("path", sorted((Path(__file__).resolve().parents[2] / "studies").glob("*.toml")),
+                         ids=lambda p: p.name)
+def test_every_shipped_study_file_loads_and_plans_valid_runs(path, tmp_path):
+    """The study files the project ships (and its README measures) parse, and every run they plan is
+    a valid experiment, so `mav sweep studies/X.toml` starts."""
+    from mav.studies.sweep import load_study
+
+    plan = load_study(path).plan(tmp_path)
+    assert plan, path.name
+    assert all(p.error is None for p in plan), [(p.name, p.error) for p in plan if p.error][:3]
