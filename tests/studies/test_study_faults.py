@@ -114,7 +114,7 @@ def _no_temporaries(root: Path) -> list[Path]:
     return [p for p in root.rglob("*") if p.name.endswith((".tmp", ".old"))]
 
 
-needs_mount = pytest.mark.skipif(not _can_mount(), reason="mounting a tmpfs needs root")
+needs_mount = pytest.mark.skipif(not _can_mount(), reason="mounting a tmpfs needs root (CI runs as root; the ENOSPC writer tests cover the same paths without it)")
 
 
 @needs_mount

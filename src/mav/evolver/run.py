@@ -61,7 +61,13 @@ from mav.shared.config import Experiment
 from mav.shared.errors import MavError
 from mav.shared.evaluate import GenerationStarts, summarise, validation_starts
 from mav.shared.files import atomic_write_text, file_mode, make_dirs, write_error
-from mav.shared.individual import Individual, load_individual, make_individual, save_individual, upgrade_v1
+from mav.shared.individual import (
+    Individual,
+    load_individual,
+    make_individual,
+    save_individual,
+    upgrade_v1,
+)
 from mav.shared.scenarios import (
     error_loc,
     scenario_v1,

@@ -20,7 +20,6 @@ from pydantic import (
     Field,
     field_serializer,
     field_validator,
-    model_serializer,
     model_validator,
 )
 
@@ -158,6 +157,8 @@ class GA(Frozen):
 class CMAES(Frozen):
     """CMA-ES (Hansen), the reference implementation pycma, through ask/tell (docs/model.md §7)."""
 
+    OMITTED_AT_DEFAULT = ("restart_after",)
+
     name: Literal["cma-es"] = "cma-es"
     """Covariance matrix adaptation evolution strategy."""
     population: int = Field(30, ge=2, le=MAX_POPULATION)
@@ -173,12 +174,6 @@ class CMAES(Frozen):
     from ``mean0`` and ``sigma0`` with fresh noise, the population unchanged (0: never restart).
     The run's champion is kept across restarts (docs/model.md §7.2)."""
 
-    @model_serializer(mode="wrap")
-    def _omit_no_restarts(self, handler: Any) -> Any:
-        doc = handler(self)
-        if isinstance(doc, dict) and not self.restart_after:
-            doc.pop("restart_after", None)  # files and digests of runs without restarts stay as they were
-        return doc
 
 
 class OpenAIES(Frozen):
@@ -251,6 +246,8 @@ class Experiment(Frozen):
     the paper's studies set ``optimizer = {name = "ga"}``. A ``ga`` block without an ``optimizer``
     (the form of files written by mav 0.1) means the paper's GA with those settings.
     """
+
+    OMITTED_AT_DEFAULT = ("stages",)
 
     scenario: ScenarioConfig = StaticScenario()
     """What is flown and how it is scored: a scenario of one kind (mav.shared.scenarios)."""
@@ -348,12 +345,6 @@ class Experiment(Frozen):
                                  f"not {self.genome_length})")
         return self
 
-    @model_serializer(mode="wrap")
-    def _omit_no_stages(self, handler: Any) -> Any:
-        doc = handler(self)
-        if isinstance(doc, dict) and not self.stages:
-            doc.pop("stages", None)  # files of runs without stages stay as they were
-        return doc
 
     def stage_experiment(self, stage: int) -> Experiment:
         """The experiment stage ``stage`` flies: its scenario override applied, no stages of its own.

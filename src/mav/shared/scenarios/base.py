@@ -26,13 +26,31 @@ MAX_ENERGY_STEPS = 1_000_000
 
 
 class Frozen(BaseModel):
-    """Base: immutable, no unknown fields (a typo in a config file is an error)."""
+    """Base: immutable, no unknown fields (a typo in a config file is an error).
+
+    ``OMITTED_AT_DEFAULT`` names fields added after files were first written (a city, the
+    readings, stages, restarts): at their default they are left out of the serialised document, so
+    the files and the digests of configurations that do not use them stay as mav wrote them before.
+    """
 
     model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
+    OMITTED_AT_DEFAULT: ClassVar[tuple[str, ...]] = ()
+
+    @model_serializer(mode="wrap")
+    def _omit_fields_at_default(self, handler: Any) -> Any:
+        doc = handler(self)
+        if isinstance(doc, dict):
+            fields = type(self).model_fields
+            for name in self.OMITTED_AT_DEFAULT:
+                if getattr(self, name) == fields[name].default:
+                    doc.pop(name, None)
+        return doc
 
 
 class World(Frozen):
     """The flight box (docs/model.md §1). Y is up."""
+
+    OMITTED_AT_DEFAULT = ("city",)
 
     size_x_gu: float = Field(1000.0, gt=0, le=MAX_SIZE_GU)
     """Extent of the box along X, from 0."""
@@ -50,14 +68,6 @@ class World(Frozen):
 
             check_in_box(self.buildings(), self.size_x_gu, self.size_y_gu, self.size_z_gu)
         return self
-
-    @model_serializer(mode="wrap")
-    def _without_no_city(self, handler: Any) -> Any:
-        # no city: the world is written as it was before cities, so files and digests stay the same
-        out = handler(self)
-        if self.city is None and isinstance(out, dict):
-            out.pop("city", None)
-        return out
 
     def buildings(self) -> np.ndarray:
         """The city's buildings (B, 5) as [x_min, z_min, size_x, size_z, height] (read-only); (0, 5) without one."""
@@ -118,6 +128,8 @@ class Scenario(Frozen):
     ``Scenario(kind=..., ...)`` and ``Scenario.model_validate`` build the kind's own class
     (``StaticScenario``, ``EvasiveScenario``, ``TeamScenario``); a field of another kind is an error.
     """
+
+    OMITTED_AT_DEFAULT = tuple(READINGS)  # §10.8
 
     kind: str = "static"
     """The scenario kind (``mav.shared.scenarios.SCENARIO_KINDS``)."""
@@ -194,15 +206,6 @@ class Scenario(Frozen):
                     raise ValueError(f"{name} applies only to the {' or '.join(owners[name])} scenario "
                                      f"(this is {cls.spec.kind})")
         return data
-
-    @model_serializer(mode="wrap")
-    def _omit_default_readings(self, handler: Any) -> Any:
-        doc = handler(self)
-        if isinstance(doc, dict):  # files with the default readings stay as they were (§10.8)
-            for name, choices in READINGS.items():
-                if doc.get(name) == choices[0]:
-                    del doc[name]
-        return doc
 
     @model_validator(mode="after")
     def _check_geometry(self) -> Scenario:
