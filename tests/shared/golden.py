@@ -3,7 +3,8 @@
 ``digest(case, scenario)`` runs one case (seeded random genomes, seeded starts) through
 ``mav.shared.simulate.simulate`` with recording, and hashes every result array and the recording.
 The digests in ``tests/shared/test_readings.py`` were computed by this module on the kernel as it
-was before the readings existed; ``python -m tests.shared.golden`` prints them.
+was before the readings existed, and again when the kernel's transcendental functions became its
+own (docs/model.md §12: the results moved by rounding); ``python -m tests.shared.golden`` prints them.
 """
 
 from __future__ import annotations

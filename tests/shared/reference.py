@@ -1,7 +1,9 @@
 """A small, readable, slow reference of one single-MAV epoch (docs/model.md §2-§6.2, §11), for tests only.
 
 Independent of the kernel's implementation choices: rotations by Rodrigues matrices, angles by
-atan2 with explicit wrapping, the network by ``ReferenceNetwork``. Every reading of the scenario
+atan2 with explicit wrapping, the network by ``ReferenceNetwork``. Its sines, cosines, atan2 and
+tanh are the kernel's own (``mav.shared.kernel.fmath``, docs/model.md §12), called interpreted,
+so that the two differ by the order of their arithmetic only. Every reading of the scenario
 (docs/model.md §10.8) is followed, in degrees and words rather than the kernel's codes.
 """
 
@@ -13,6 +15,7 @@ import numpy as np
 
 from mav.shared.config import Architecture, Scenario
 from mav.shared.kernel import epoch_uniform
+from mav.shared.kernel.fmath import atan2, sincos
 from mav.shared.network import ReferenceNetwork, layout
 from mav.shared.simulate import flee_directions
 
@@ -20,7 +23,8 @@ from mav.shared.simulate import flee_directions
 def _rot(axis, angle):
     axis = axis / np.linalg.norm(axis)
     k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    return np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * (k @ k)
+    s, c = sincos(angle)
+    return np.eye(3) + s * k + (1 - c) * (k @ k)
 
 
 def _wrap_deg(a):
@@ -36,10 +40,10 @@ def _inputs(p, f, u, r, target, sc: Scenario, discrete: bool):
         psi = 0.0
     else:
         # angle from fh to th, positive towards the right wing (clockwise seen from above)
-        psi = _wrap_deg(math.degrees(math.atan2(fh[0] * th[2] - fh[2] * th[0], fh @ th)))
-    elev = lambda v: math.degrees(math.atan2(v[1], math.hypot(v[0], v[2])))  # noqa: E731
+        psi = _wrap_deg(math.degrees(atan2(fh[0] * th[2] - fh[2] * th[0], fh @ th)))
+    elev = lambda v: math.degrees(atan2(v[1], math.hypot(v[0], v[2])))  # noqa: E731
     theta = _wrap_deg(elev(t) - elev(f))
-    phi = _wrap_deg(math.degrees(math.atan2(-r[1], u[1])))
+    phi = _wrap_deg(math.degrees(atan2(-r[1], u[1])))
     edges = [180.0] + ([sc.deadband_deg] if discrete else []) + ([45.0] if discrete and sc.discrete_roll == "levels5" else [])
     margin = min(abs(abs(a) - e) for a in (psi, theta, phi) for e in edges)  # to the nearest jump of an input
     if discrete:
@@ -87,10 +91,13 @@ def _rays(p, f, u, r, sc: Scenario, discrete: bool):
     return np.array(out)
 
 
-def _rotate(f, u, r, yaw, pitch, roll, sc: Scenario):
+def _rotate(f, u, r, yaw, pitch, roll, sc: Scenario, arch: Architecture):
     """The three rotations of one step in the scenario's order, each about the axis as the ones
-    before it left it; yaw about u or about the world vertical."""
+    before it left it; yaw about u or about the world vertical; pitch and roll only for an
+    architecture that has them (docs/model.md §12)."""
     for name in sc.rotation_order.split("_"):
+        if (name == "pitch" and not arch.pitch) or (name == "roll" and not arch.roll):
+            continue
         if name == "yaw":
             # positive yaw turns towards r = f x u, i.e. clockwise about u (or about +Y, seen from above)
             if sc.yaw_axis == "world":
@@ -118,7 +125,8 @@ def reference_epoch(genome, sc: Scenario, arch: Architecture, mav_pos, azimuth_r
     """
     net = ReferenceNetwork(genome, layout(arch, sc.n_inputs))
     p = np.array(mav_pos, dtype=float)
-    f = np.array([math.sin(azimuth_rad), 0.0, math.cos(azimuth_rad)])
+    s, c = sincos(azimuth_rad)
+    f = np.array([s, 0.0, c])
     u = np.array([0.0, 1.0, 0.0])
     r = np.cross(f, u)
     target = np.array(target_pos, dtype=float)
@@ -157,7 +165,7 @@ def reference_epoch(genome, sc: Scenario, arch: Architecture, mav_pos, azimuth_r
         roll = (rot[2] * maxrot + sc.yaw_roll_coupling * yaw) if arch.roll else 0.0
         if sc.roll_coupling == "shared_limit":
             roll = float(np.clip(roll, -maxrot, maxrot))
-        f, u, r = _rotate(f, u, r, yaw, pitch, roll, sc)
+        f, u, r = _rotate(f, u, r, yaw, pitch, roll, sc, arch)
         if sc.world.city is not None:  # the move, as a segment, against the ground and every building
             th = reference_cast(p, f, sc.speed_gu_per_step, sc.world.buildings())
             if th is not None:

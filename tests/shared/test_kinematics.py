@@ -9,6 +9,7 @@ import pytest
 
 from mav.shared import kernel as K
 from mav.shared.config import Architecture, Scenario
+from mav.shared.kernel.fmath import sincos
 from mav.shared.simulate import kernel_params, simulate
 from tests.helpers import constant_genome, starts
 
@@ -19,8 +20,8 @@ P_C = kernel_params(SC, Architecture.from_number(6))  # continuous inputs
 
 def level_frame(azimuth_deg: float = 0.0):
     """(fwd, up, right) as (1, 3) arrays for a level MAV heading ``azimuth_deg``."""
-    a = math.radians(azimuth_deg)
-    f = np.array([[math.sin(a), 0.0, math.cos(a)]])
+    s, c = sincos(math.radians(azimuth_deg))  # as the kernel starts a MAV (docs/model.md §12)
+    f = np.array([[s, 0.0, c]])
     u = np.array([[0.0, 1.0, 0.0]])
     r = np.cross(f, u)
     return f, u, r
@@ -60,6 +61,20 @@ def test_positive_roll_lowers_the_right_wing():
     K.rotate(f, u, r, 0, 0.0, 0.0, math.radians(1.0))
     assert r[0, 1] < 0
     assert np.allclose(f[0], [0, 0, 1])  # roll is about the nose
+
+
+def test_a_rotation_is_applied_per_degree_of_freedom_not_per_nonzero_angle():
+    """docs/model.md §12: yaw is always applied (an angle of 0 included: sincos(0) is exactly (0, 1),
+    so it changes nothing); pitch and roll only for an architecture that has them."""
+    for has_pitch, has_roll in ((False, False), (True, False), (True, True)):
+        f, u, r = level_frame(30.0)
+        K.rotate(f, u, r, 0, 0.0, math.radians(5.0), math.radians(5.0), has_pitch, has_roll)
+        assert (f[0, 1] > 0) == has_pitch  # the nose rose only with pitch
+        assert (abs(r[0, 1]) > 1e-3) == has_roll  # the wings banked only with roll
+    f, u, r = level_frame(30.0)
+    f0, u0, r0 = f.copy(), u.copy(), r.copy()
+    K.rotate(f, u, r, 0, 0.0, 0.0, 0.0)
+    assert np.allclose(f, f0, atol=1e-15) and np.allclose(u, u0, atol=1e-15) and np.allclose(r, r0, atol=1e-15)
 
 
 def test_target_to_the_right_gives_a_positive_horizontal_angle():

@@ -7,6 +7,7 @@ import pytest
 
 from mav.shared import kernel as K
 from mav.shared.config import Architecture, Experiment, Scenario
+from mav.shared.kernel.fmath import tanh
 from mav.shared.network import ReferenceNetwork, genome_length, layout, unpack
 from mav.shared.simulate import simulate
 from tests.helpers import starts
@@ -89,7 +90,7 @@ def test_kernel_network_matches_the_reference(n):
         K.network(g, w, 0, 4, 4 + mem.size, 4 + mem.size + h.size, 4, lay.n_rot, lay.n_hidden, lay.memory)
         mem, a = w[4 : 4 + mem.size], w[4 + mem.size + h.size :]
         rot, end = ref.step(x)
-        assert np.allclose(np.tanh(a[: lay.n_rot]), rot, atol=1e-12)
+        assert np.allclose([tanh(v) for v in a[: lay.n_rot]], rot, atol=1e-12)
         assert (a[lay.n_rot] > 0) == end
 
 

@@ -20,7 +20,7 @@ def frame(yaw, pitch, roll):
     f = np.array([0.0, 0.0, 1.0])
     u = np.array([0.0, 1.0, 0.0])
     r = np.cross(f, u)
-    return K.rotate_scalar(*f, *u, *r, yaw, pitch, roll)
+    return K.rotate_scalar(*f, *u, *r, yaw, pitch, roll, True, True)
 
 
 @settings(max_examples=300, deadline=None)

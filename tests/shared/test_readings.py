@@ -31,51 +31,53 @@ ROOT = Path(__file__).resolve().parents[2]
 DEFAULTS = {k: v[0] for k, v in READINGS.items()}
 ALTERNATIVES = [(k, v) for k, choices in READINGS.items() for v in choices[1:]]
 
-# golden.digest of every case and golden.individual_digest of every shipped file, computed on the
-# kernel before the readings existed (commit 60fa2dc): the defaults must give these bits.
+# golden.digest of every case and golden.individual_digest of every shipped file (``python -m
+# tests.shared.golden``): the defaults must give these bits. First computed on the kernel before the
+# readings existed (commit 60fa2dc); computed again when the kernel's sin/cos, tanh and atan2 became
+# its own polynomials (docs/model.md §12), which moved the results by rounding.
 GOLDEN = {
-    "static1": "321eecfe715e3a697b53185b05a85b280005a5d331bd65e43d9e01e0b45535aa",
-    "static2": "fe1bf381ba8689aa228e6cd4e2a3837db20bc174432c2d3631788001cdba4f37",
-    "static3": "c31ba348b52e8bd0dcb90d5c3dc5f761eb437a476834b8ccfd2d68d56008353b",
-    "static4": "ae5732cbc8c01b41a375e75cd01248c735550278e8f08839d8d4a6035aed171c",
-    "static5": "ef21c42fc3a0b1adba4a6cd52e9e0c0f3460c7d2d669af7ce3123e7f9ac2aaee",
-    "static6": "411fc8b20d783263d13ce079ba6e46210273f4ff4015cacea4dd251c958db7ca",
-    "static7": "478aeb45d41d56446b5f58888256072248a4a69ebcd87fd9f3f0bc11acfa584b",
-    "static8": "ce94888fd59a1ae7c0b8ff6dec16d3fbcadd19b0c684aa6f774db05dcd2a2c88",
-    "static9": "93aefb654e8faa5f1506ccb65caa026f44cbe54baddef26eefced0f35663a97a",
-    "static10": "eb62e53a67fe0ed5d59b0716e5b240081937942550e9b15a03badac9c747afd0",
-    "static11": "a7aa14d3461ea059b081eb51f39f241d0271483cd30b78623ce40f768bd511d9",
-    "static12": "0297775cffdebae09ac00c1b650bd9ca1ac3e4e24f1a19c8462f2bc1c9e04752",
-    "static13": "5076d02331c22ba084e7cce79a8045dd261254262dfd79486e9c1a5f4a3ff8df",
-    "static14": "08d382fb247d78b229aaeb894f187431c9833f9a46d01694431d537a6fcc711e",
-    "static15": "acb2403611cbef4e51ccdb8f6dcb07d3f83608b13de886e1d27a3a3a557b6db0",
-    "static16": "188f75a651b1056259889787b6c7a3ff1b9c6d1286b396adb20a2855c960a3cf",
-    "static17": "98dd1e6b3f76d69974a0582553f802c7ea963ddbe49b0edde262475ea6301087",
-    "static18": "edf65ef1f395e5fff35a37cd186b469c24e7d3f743338b91651ad58d5ef2af3f",
-    "static19": "cbf65519c3f09852c574f2dd4a54e5b08acd5a23bca71e06cb2e74acba0c8c6b",
-    "static20": "fb1ea0d0b85e1e930bdb09b9f59672e7f2388df7fb70f01335d5987f12a5a1cd",
-    "static21": "7a75d41e936adb47a82330bd959111b3e0d61eed0b7e32956a402f48d96208ae",
-    "static22": "248afb4600e2b22a8290cd6787dc5a5eebf58c7baadecdf18aa88909e50c97bd",
-    "static23": "6753cdbab60624fb2c22be83202c44dc461843ce28aab0fc434609ef6f4037e6",
-    "static24": "c84ee45fa98a623bd05cf887f6267c5992d5783c04b52871ee26156b30a3b42d",
-    "evasive5": "ef21c42fc3a0b1adba4a6cd52e9e0c0f3460c7d2d669af7ce3123e7f9ac2aaee",
-    "evasive6": "411fc8b20d783263d13ce079ba6e46210273f4ff4015cacea4dd251c958db7ca",
-    "evasive11": "a7aa14d3461ea059b081eb51f39f241d0271483cd30b78623ce40f768bd511d9",
-    "evasive12": "0297775cffdebae09ac00c1b650bd9ca1ac3e4e24f1a19c8462f2bc1c9e04752",
-    "team1": "f2e1db3cba3eba86728c7c2e81cf1c978b98d9ad69baed418bd69dc850f4206e",
-    "team5": "642ea6c196a7075189894cf412c5fac97469a3731017e90d61fa4d35cce5159e",
-    "team6": "2e50436d3f7f1067ca28be4e450e9cebde4975c5663993f93cc1dc15d3738dba",
-    "team12": "c0009eb6137c86f5663d23e44bba899a10febeee50a7eaa51e9a7bb9d80f87d1",
+    "static1": "1b1125197ea9f52f8c5919f323154e290cb447a9305e9f044d9a976dad9773b1",
+    "static2": "d6672e935f16b8f2b9272302a9f0441d23141d528a059e4c979313778ed836b7",
+    "static3": "e8497c56e0cd7e71e58d625ae83362f9f8d25aab61bd2729209b515fc1206b8a",
+    "static4": "b82ff0fa762287732954c0ec4fb4a21a12e5f43a9dbde27e57c991c8b0d1304c",
+    "static5": "c1c6cd73dd572f02f7f4d00d8886942df2c548b97253f459820ffc9b78b09d89",
+    "static6": "f889fde4950b11e1451b58e39e02cac5e60c9ca9480eb38fb71adaeaeb43faf4",
+    "static7": "81533cf7e301a94e0c76ed5fcacd46132ad9cdd4ba9909090a25d3c13e5794b7",
+    "static8": "b9e210d40abbe232b501cd77d51ef05d8a3fb12017af321fafa0188b80bbf9ee",
+    "static9": "20609ad63b9167ed5affdad8e163dd5510ff33f951286c848e44ecc07e2a6461",
+    "static10": "ed450d295107fa5791f0804b61964b2bdf71ad68b18e32a513e125c0004444e5",
+    "static11": "7c3f0ae9d7c2c4f7044a3a7656df57c4bb37ff30a4b36de7e0811cd0f5c1f541",
+    "static12": "4204c1950997cdadacdb766e1b861b6ce60d2c0c867b5e73861f8ea90da9fa6b",
+    "static13": "12e02a3ad2c26bc640e49910b6b46dbcf102db253d57435fb0c31151db4e6a60",
+    "static14": "56cc464687f64b7b06322fa28ea50fa07661fc5f1e241ba111aa01d2ce5d5709",
+    "static15": "36c35a782928ff9f372a23ace05ff667ed7193072002a2e7c2ff04917d835041",
+    "static16": "3747936d13c23202b395ce5c21bfbf386ce325d0f9fc75c036a6d03b33b4eb9c",
+    "static17": "411716c15bf09b74536b135d88ef211e54d49c5d166b19dca70b08ae9e65b004",
+    "static18": "6393eec418af9ba5914d8cc94ca49eda2889145d5f7e1cd6d8d0e9b97e7c4cb5",
+    "static19": "4bad1cc096343ac36c37ffea9b2c7b6bd5217523c54fdf57cc161327fd628e92",
+    "static20": "b0a6e27c6b2e3aafde11992c96cc53581cfd5939ce4bbb43f7daa50aad529aea",
+    "static21": "88b06fb530ec8d30cbd6bb7cf5684b47a534dc354a7e0b5999049af44acf754b",
+    "static22": "6f0f0b484edf0a1d23332b8989f8e7f844a5b85a3a6b3717861c9bddcc351353",
+    "static23": "31dac62bd026cb3b31f06f1a072da35ecda6a381418daceb8a70c9801b8b1965",
+    "static24": "5bfc8588271442e19aaef4d5fd5c0fa8201b3a673088c9a0b951ce6c791aee0f",
+    "evasive5": "c1c6cd73dd572f02f7f4d00d8886942df2c548b97253f459820ffc9b78b09d89",
+    "evasive6": "f889fde4950b11e1451b58e39e02cac5e60c9ca9480eb38fb71adaeaeb43faf4",
+    "evasive11": "7c3f0ae9d7c2c4f7044a3a7656df57c4bb37ff30a4b36de7e0811cd0f5c1f541",
+    "evasive12": "4204c1950997cdadacdb766e1b861b6ce60d2c0c867b5e73861f8ea90da9fa6b",
+    "team1": "1204d2e14f4fe6e429ee560f79cd614a41ade0533b5e94d0a33c2a93136f455a",
+    "team5": "b1f9d60137e0f21c762ea2bf70219316a0a765a1c23d3a30bd1ef99600c6eba4",
+    "team6": "d33ae629ef480fed1c427f53953170730bc48b2079473c80b90d97cc4affaf96",
+    "team12": "17fcc76f6dded1d1ef9d137f668e7f90db091b61ab9859174e92bb8ec7d13829",
 }
 GOLDEN_INDIVIDUALS = {
-    "saved_individuals/evasive_third_arch5.json": "b48f31dd1c43d707dcd9942268b19a78704a475940f873b63614a4748293b538",
+    "saved_individuals/evasive_third_arch5.json": "91f5b8d0c45478254fdaf33f10521d81a106635ba8e174b71f68ba9b2d1f360b",
     "saved_individuals/static_arch1.json": "7d53bc1aa503c5fada0c61e6c47bd1eee26671f13408db665fe97d1dec7c42fd",
-    "saved_individuals/static_arch11.json": "54208239aa7317aa2821c93e1e9c4fb0d375b6ca9ccf6b0c6aa8c03c77401966",
-    "saved_individuals/static_arch5.json": "cef995e2a4fc01ff5c5403fd950b1eafaca726f7db8bb31107d59ce33d5d8a0a",
+    "saved_individuals/static_arch11.json": "d72424310b50208865dca922da28530cdef52733b15e869f2442a9da41d24e2d",
+    "saved_individuals/static_arch5.json": "72d1839d35f102682369f7af010853274d28b51bc0de6a6a49a69fc05459f326",
     "saved_individuals/team_arch1.json": "b077070b5e5647273dd4b28d8b11ee75006490b315075cc83c7934c574c80f7e",
     "saved_individuals/team_arch5_cmaes.json": "790d877905ff98f8e10d68adb2e0c5734419305d264a835e012f6c97a4bdad26",
-    "src/mav/shared/data/evolved_evasive_arch5.json": "b48f31dd1c43d707dcd9942268b19a78704a475940f873b63614a4748293b538",
-    "src/mav/shared/data/evolved_static_arch5.json": "cef995e2a4fc01ff5c5403fd950b1eafaca726f7db8bb31107d59ce33d5d8a0a",
+    "src/mav/shared/data/evolved_evasive_arch5.json": "91f5b8d0c45478254fdaf33f10521d81a106635ba8e174b71f68ba9b2d1f360b",
+    "src/mav/shared/data/evolved_static_arch5.json": "72d1839d35f102682369f7af010853274d28b51bc0de6a6a49a69fc05459f326",
     "src/mav/shared/data/evolved_team_arch1.json": "b077070b5e5647273dd4b28d8b11ee75006490b315075cc83c7934c574c80f7e",
     "src/mav/shared/data/evolved_team_arch5.json": "790d877905ff98f8e10d68adb2e0c5734419305d264a835e012f6c97a4bdad26",
 }
@@ -208,7 +210,7 @@ def test_roll_coupling_shared_limit_leaves_a_sum_within_the_limit_alone():
 def _one_step(order, yaw_deg, pitch_deg, roll_deg, yaw_axis=YAW_BODY, frame=None):
     f, u, r = frame if frame is not None else ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0), (-1.0, 0.0, 0.0))
     out = rotate_reading(*f, *u, *r, math.radians(yaw_deg), math.radians(pitch_deg), math.radians(roll_deg),
-                         order, yaw_axis)
+                         order, yaw_axis, True, True)
     return np.array(out[0:3]), np.array(out[3:6]), np.array(out[6:9])
 
 

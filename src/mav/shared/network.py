@@ -96,8 +96,16 @@ def unpack(genome: np.ndarray, lay: Layout) -> dict[str, np.ndarray]:
     return out
 
 
+def _tanh(v: np.ndarray) -> np.ndarray:
+    """The kernel's tanh (docs/model.md §12) on each element of v."""
+    from mav.shared.kernel.fmath import tanh  # here: the kernel's parameters import this module
+
+    return np.array([tanh(float(x)) for x in v], dtype=np.float64)
+
+
 class ReferenceNetwork:
-    """A plain numpy network, one step at a time: the readable reference of docs/model.md §4.2-§4.3."""
+    """A plain numpy network, one step at a time: the readable reference of docs/model.md §4.2-§4.3
+    (its tanh the kernel's, docs/model.md §12)."""
 
     def __init__(self, genome: np.ndarray, lay: Layout) -> None:
         self.lay = lay
@@ -113,13 +121,13 @@ class ReferenceNetwork:
         lay, p = self.lay, self.p
         z = np.concatenate([np.asarray(x, dtype=np.float64), self.memory])
         if lay.n_hidden:
-            h = np.tanh(p["W1"] @ z + p["b1"])
+            h = _tanh(p["W1"] @ z + p["b1"])
             a = p["W2"] @ h + p["b2"]
             if lay.memory == MEMORY_ELMAN:
                 self.memory = h
         else:
             a = p["W"] @ z + p["b"]
-        rot = np.tanh(a[: lay.n_rot])
+        rot = _tanh(a[: lay.n_rot])
         if lay.memory == MEMORY_JORDAN:
             self.memory = rot
         return rot, bool(a[lay.n_rot] > 0)

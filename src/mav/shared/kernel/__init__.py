@@ -7,8 +7,9 @@ switched on, so what the viewer shows is what evolution measured.
 
 Parts: ``params`` (the model's scalars by name), ``step`` (one MAV's step, inlined into both
 drivers), ``episode`` (the single-MAV and the team drivers), ``batch`` (scheduling, scratch,
-scoring), ``record`` (recording layout and named views), ``intrinsics`` (sincos and atomic add,
-with pure-Python twins for ``NUMBA_DISABLE_JIT=1``), ``city`` (range sensors and crashes, docs/model.md §11), ``cache`` (numba's cache, invalidated by an
+scoring), ``record`` (recording layout and named views), ``fmath`` (sin/cos, tanh and atan2 as
+branch-free polynomials, docs/model.md §12), ``intrinsics`` (the atomic add, with a pure-Python twin
+for ``NUMBA_DISABLE_JIT=1``), ``city`` (range sensors and crashes, docs/model.md §11), ``cache`` (numba's cache, invalidated by an
 edit of any of these files).
 """
 

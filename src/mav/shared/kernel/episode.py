@@ -15,6 +15,7 @@ import math
 from numba import njit
 
 from mav.shared.kernel.city import NO_HIT, cast, sense_rays
+from mav.shared.kernel.fmath import sincos
 from mav.shared.kernel.params import KIND_EVASIVE, KIND_TEAM
 from mav.shared.kernel.record import record_mav, record_single, record_target
 from mav.shared.kernel.step import (
@@ -70,10 +71,8 @@ def run_single_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, tar
     px = mav_pos0[0, 0]
     py = mav_pos0[0, 1]
     pz = mav_pos0[0, 2]
-    az = mav_azimuth0[0]
-    f0 = math.sin(az)
+    f0, f2 = sincos(mav_azimuth0[0])  # heading azimuth a: f = (sin a, 0, cos a)
     f1 = 0.0
-    f2 = math.cos(az)
     u0 = 0.0
     u1 = 1.0
     u2 = 0.0
@@ -204,12 +203,12 @@ def run_team_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, targe
     for i in range(3):
         target[i] = target_pos0[i]
     for m in range(M):
-        az = mav_azimuth0[m]
+        s, c = sincos(mav_azimuth0[m])
         for i in range(3):
             state[m, i] = mav_pos0[m, i]
-        state[m, 3] = math.sin(az)
+        state[m, 3] = s
         state[m, 4] = 0.0
-        state[m, 5] = math.cos(az)
+        state[m, 5] = c
         state[m, 6] = 0.0
         state[m, 7] = 1.0
         state[m, 8] = 0.0

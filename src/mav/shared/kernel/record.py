@@ -8,11 +8,12 @@ the row after the last step holds the final state.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
+
+from mav.shared.kernel.fmath import tanh
 
 R_POS, R_FWD, R_UP, R_ENERGY, R_FLYING, R_DIST = 0, 3, 6, 9, 10, 11
 N_REC_MAV = 12
@@ -93,7 +94,7 @@ def record_single(rec_mav, rec_net, rec_target, t, px, py, pz, f0, f1, f2, u0, u
     for i in range(n_in):
         rec_net[0, t, i] = w[i]
     for k in range(n_rot):
-        rec_net[0, t, n_in + k] = math.tanh(w[ao + k])
+        rec_net[0, t, n_in + k] = tanh(w[ao + k])
     rec_net[0, t, n_in + n_rot] = 1.0 if w[ao + n_rot] > 0.0 else 0.0
     rec_target[t, 0] = tx
     rec_target[t, 1] = ty
@@ -120,5 +121,5 @@ def record_mav(rec_mav, rec_net, m, t, state, e, alive, d, w, xo, ao, n_in, n_ro
     for i in range(n_in):
         rec_net[m, t, i] = w[xo + i]
     for k in range(n_rot):
-        rec_net[m, t, n_in + k] = math.tanh(w[ao + k])
+        rec_net[m, t, n_in + k] = tanh(w[ao + k])
     rec_net[m, t, n_in + n_rot] = 1.0 if w[ao + n_rot] > 0.0 else 0.0

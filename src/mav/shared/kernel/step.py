@@ -23,7 +23,7 @@ import numpy as np
 from numba import config, njit
 
 from mav.shared.kernel.city import NO_HIT, cast
-from mav.shared.kernel.intrinsics import sincos
+from mav.shared.kernel.fmath import atan2, sincos, tanh
 from mav.shared.kernel.params import (
     ORDER_YAW_PITCH_ROLL,
     ROLL_LEVELS5,
@@ -74,13 +74,6 @@ def _sign_deadband(s, c, tan_db):
 
 
 @njit(cache=True, inline="always")
-def _atan2_wrapped(s, c):
-    """atan2 in (-pi, pi]."""
-    a = math.atan2(s, c)
-    return math.pi if a <= -math.pi else a
-
-
-@njit(cache=True, inline="always")
 def _roll_levels5(s, c, tan_db):
     """The discrete roll input in five levels (docs/model.md §3, §10.8): the sign with the dead band,
     halved while the bank is at most 45 degrees (abs(s) <= tan(45) * c)."""
@@ -127,7 +120,7 @@ def sense_scalar(px, py, pz, f0, f1, f2, r1, u1, tx, ty, tz, discrete, tan_db, r
                     1.0 if d <= radius else 0.0, d)
         return (_sign_deadband(ps, pc, tan_db), _sign_deadband(ts, tc, tan_db), _sign_deadband(rs, rc, tan_db),
                 1.0 if d <= radius else 0.0, d)
-    return (_atan2_wrapped(ps, pc) / angle_div, _atan2_wrapped(ts, tc) / angle_div, _atan2_wrapped(rs, rc) / angle_div,
+    return (atan2(ps, pc) / angle_div, atan2(ts, tc) / angle_div, atan2(rs, rc) / angle_div,
             d / dist_div, d)
 
 
@@ -154,7 +147,7 @@ def network(g, w, xo, mo, ho, ao, n_in, n_rot, H, kind):
                 s += g[row + i] * w[xo + i]
             for i in range(n_mem):
                 s += g[row + n_in + i] * w[mo + i]
-            w[ho + j] = math.tanh(s)
+            w[ho + j] = tanh(s)
         if kind == MEM_ELMAN:
             for j in range(H):
                 w[mo + j] = w[ho + j]
@@ -178,7 +171,7 @@ def network(g, w, xo, mo, ho, ao, n_in, n_rot, H, kind):
             w[ao + k] = s
         if kind == MEM_JORDAN:
             for k in range(n_rot):
-                w[mo + k] = math.tanh(w[ao + k])
+                w[mo + k] = tanh(w[ao + k])
 
 
 @njit(cache=True, inline="always")
@@ -198,9 +191,8 @@ def scratch_width(p):
 @njit(cache=True, inline="always")
 def _yaw_body(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw):
     """Yaw about u: the nose towards r (docs/model.md §2)."""
-    if yaw != 0.0:
-        s, c = sincos(yaw)
-        f0, f1, f2, r0, r1, r2 = c * f0 + s * r0, c * f1 + s * r1, c * f2 + s * r2, c * r0 - s * f0, c * r1 - s * f1, c * r2 - s * f2
+    s, c = sincos(yaw)
+    f0, f1, f2, r0, r1, r2 = c * f0 + s * r0, c * f1 + s * r1, c * f2 + s * r2, c * r0 - s * f0, c * r1 - s * f1, c * r2 - s * f2
     return f0, f1, f2, u0, u1, u2, r0, r1, r2
 
 
@@ -208,29 +200,26 @@ def _yaw_body(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw):
 def _yaw_world(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw):
     """Yaw about the world vertical +Y, clockwise seen from above: the body yaw of a level MAV
     (docs/model.md §10.8)."""
-    if yaw != 0.0:
-        s, c = sincos(yaw)
-        f0, f2 = c * f0 - s * f2, c * f2 + s * f0
-        u0, u2 = c * u0 - s * u2, c * u2 + s * u0
-        r0, r2 = c * r0 - s * r2, c * r2 + s * r0
+    s, c = sincos(yaw)
+    f0, f2 = c * f0 - s * f2, c * f2 + s * f0
+    u0, u2 = c * u0 - s * u2, c * u2 + s * u0
+    r0, r2 = c * r0 - s * r2, c * r2 + s * r0
     return f0, f1, f2, u0, u1, u2, r0, r1, r2
 
 
 @njit(cache=True, inline="always")
 def _pitch(f0, f1, f2, u0, u1, u2, r0, r1, r2, pitch):
     """Pitch about r: the nose towards u (docs/model.md §2)."""
-    if pitch != 0.0:
-        s, c = sincos(pitch)
-        f0, f1, f2, u0, u1, u2 = c * f0 + s * u0, c * f1 + s * u1, c * f2 + s * u2, c * u0 - s * f0, c * u1 - s * f1, c * u2 - s * f2
+    s, c = sincos(pitch)
+    f0, f1, f2, u0, u1, u2 = c * f0 + s * u0, c * f1 + s * u1, c * f2 + s * u2, c * u0 - s * f0, c * u1 - s * f1, c * u2 - s * f2
     return f0, f1, f2, u0, u1, u2, r0, r1, r2
 
 
 @njit(cache=True, inline="always")
 def _roll(f0, f1, f2, u0, u1, u2, r0, r1, r2, roll):
     """Roll about f: the right wing down, r towards -u (docs/model.md §2)."""
-    if roll != 0.0:
-        s, c = sincos(roll)
-        r0, r1, r2, u0, u1, u2 = c * r0 - s * u0, c * r1 - s * u1, c * r2 - s * u2, c * u0 + s * r0, c * u1 + s * r1, c * u2 + s * r2
+    s, c = sincos(roll)
+    r0, r1, r2, u0, u1, u2 = c * r0 - s * u0, c * r1 - s * u1, c * r2 - s * u2, c * u0 + s * r0, c * u1 + s * r1, c * u2 + s * r2
     return f0, f1, f2, u0, u1, u2, r0, r1, r2
 
 
@@ -253,16 +242,20 @@ def _orthonormal(f0, f1, f2, u0, u1, u2):
 
 
 @njit(cache=True, inline="always")
-def rotate_scalar(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll):
+def rotate_scalar(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll, has_pitch, has_roll):
     """Yaw about u, then pitch about the new r, then roll about the new f (docs/model.md §2); re-orthonormalise.
 
     Positive yaw turns the nose right, positive pitch raises it, positive roll lowers the right
-    wing. Returns the new (f, u, r) as nine scalars. (The default readings; ``rotate_reading``
-    takes the others.)
+    wing. A rotation is applied when the architecture has that degree of freedom, whatever its
+    angle (docs/model.md §12): yaw always, pitch iff ``has_pitch``, roll iff ``has_roll``.
+    Returns the new (f, u, r) as nine scalars. (The default readings; ``rotate_reading`` takes
+    the others.)
     """
     f0, f1, f2, u0, u1, u2, r0, r1, r2 = _yaw_body(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw)
-    f0, f1, f2, u0, u1, u2, r0, r1, r2 = _pitch(f0, f1, f2, u0, u1, u2, r0, r1, r2, pitch)
-    f0, f1, f2, u0, u1, u2, r0, r1, r2 = _roll(f0, f1, f2, u0, u1, u2, r0, r1, r2, roll)
+    if has_pitch:
+        f0, f1, f2, u0, u1, u2, r0, r1, r2 = _pitch(f0, f1, f2, u0, u1, u2, r0, r1, r2, pitch)
+    if has_roll:
+        f0, f1, f2, u0, u1, u2, r0, r1, r2 = _roll(f0, f1, f2, u0, u1, u2, r0, r1, r2, roll)
     return _orthonormal(f0, f1, f2, u0, u1, u2)
 
 
@@ -280,12 +273,13 @@ def rotation_at(order, k):
 
 
 @njit(cache=True, inline="always")
-def rotate_reading(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll, order, yaw_code):
+def rotate_reading(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll, order, yaw_code, has_pitch, has_roll):
     """``rotate_scalar`` under the rotation-order and yaw-axis readings (docs/model.md §10.8):
     the three rotations in ``order``, yaw about u or (``YAW_WORLD``) about world +Y; each about
-    the axis as the rotations before it left it. The default readings are ``rotate_scalar`` itself."""
+    the axis as the rotations before it left it, pitch and roll only with ``has_pitch`` and
+    ``has_roll``. The default readings are ``rotate_scalar`` itself."""
     if order == ORDER_YAW_PITCH_ROLL and yaw_code != YAW_WORLD:
-        return rotate_scalar(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll)
+        return rotate_scalar(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll, has_pitch, has_roll)
     for k in range(3):
         which = rotation_at(order, k)
         if which == 0:
@@ -294,8 +288,9 @@ def rotate_reading(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll, order, 
             else:
                 f0, f1, f2, u0, u1, u2, r0, r1, r2 = _yaw_body(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw)
         elif which == 1:
-            f0, f1, f2, u0, u1, u2, r0, r1, r2 = _pitch(f0, f1, f2, u0, u1, u2, r0, r1, r2, pitch)
-        else:
+            if has_pitch:
+                f0, f1, f2, u0, u1, u2, r0, r1, r2 = _pitch(f0, f1, f2, u0, u1, u2, r0, r1, r2, pitch)
+        elif has_roll:
             f0, f1, f2, u0, u1, u2, r0, r1, r2 = _roll(f0, f1, f2, u0, u1, u2, r0, r1, r2, roll)
     return _orthonormal(f0, f1, f2, u0, u1, u2)
 
@@ -306,13 +301,13 @@ def fly(w, ao, p, px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2):
 
     Returns the new position, forward, up and right as twelve scalars.
     """
-    yaw_out = math.tanh(w[ao])
+    yaw_out = tanh(w[ao])
     pitch_out = 0.0
     roll_out = 0.0
     if p.pitch:
-        pitch_out = math.tanh(w[ao + 1])
+        pitch_out = tanh(w[ao + 1])
     if p.roll:
-        roll_out = math.tanh(w[ao + 2])
+        roll_out = tanh(w[ao + 2])
     return fly_outputs(yaw_out, pitch_out, roll_out, p, px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2)
 
 
@@ -333,12 +328,13 @@ def fly_outputs(yaw_out, pitch_out, roll_out, p, px, py, pz, f0, f1, f2, u0, u1,
     if p.roll:
         roll = roll_out * maxrot + p.yaw_roll_coupling * yaw
     if p.default_kinematics:  # one test for the three kinematic readings: their own branches cost ~2%
-        f0, f1, f2, u0, u1, u2, r0, r1, r2 = rotate_scalar(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll)
+        f0, f1, f2, u0, u1, u2, r0, r1, r2 = rotate_scalar(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll,
+                                                             p.pitch, p.roll)
     else:
         if p.roll_coupling == ROLL_SHARED_LIMIT:  # the automatic roll shares the limit (docs/model.md §10.8)
             roll = min(max(roll, -maxrot), maxrot)
         f0, f1, f2, u0, u1, u2, r0, r1, r2 = rotate_reading(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll,
-                                                            p.rotation_order, p.yaw_axis)
+                                                            p.rotation_order, p.yaw_axis, p.pitch, p.roll)
     speed = p.speed_gu_per_step
     return px + speed * f0, py + speed * f1, pz + speed * f2, f0, f1, f2, u0, u1, u2, r0, r1, r2
 
@@ -412,8 +408,9 @@ def sense(pos, fwd, up, right, m, target, x, p):
 
 
 @njit(cache=True)
-def rotate(fwd, up, right, m, yaw, pitch, roll):
-    """``rotate_scalar`` for MAV m (rows of (M, 3) arrays), in place."""
+def rotate(fwd, up, right, m, yaw, pitch, roll, has_pitch=True, has_roll=True):
+    """``rotate_scalar`` for MAV m (rows of (M, 3) arrays), in place; an architecture with pitch
+    and roll unless ``has_pitch`` / ``has_roll`` say otherwise."""
     (fwd[m, 0], fwd[m, 1], fwd[m, 2], up[m, 0], up[m, 1], up[m, 2], right[m, 0], right[m, 1],
      right[m, 2]) = rotate_scalar(fwd[m, 0], fwd[m, 1], fwd[m, 2], up[m, 0], up[m, 1], up[m, 2],
-                                  right[m, 0], right[m, 1], right[m, 2], yaw, pitch, roll)
+                                  right[m, 0], right[m, 1], right[m, 2], yaw, pitch, roll, has_pitch, has_roll)

@@ -39,6 +39,7 @@ from mav.shared.kernel.episode import (
     OUT_OF_ENERGY,
     SUCCESS,
 )
+from mav.shared.kernel.fmath import sincos, tanh
 from mav.shared.kernel.params import KIND_EVASIVE, KIND_TEAM
 from mav.shared.kernel.step import (
     epoch_uniform,
@@ -139,12 +140,12 @@ def begin(p, flee_dirs, n, mav_pos0, mav_azimuth0, target_pos0, target_seed, mav
     for m in range(M):
         for k in range(F_N):
             mav[n, m, k] = 0.0
-        az = mav_azimuth0[m]
+        s, c = sincos(mav_azimuth0[m])
         for i in range(3):
             mav[n, m, i] = mav_pos0[m, i]
-        mav[n, m, 3] = math.sin(az)
+        mav[n, m, 3] = s
         mav[n, m, 4] = 0.0
-        mav[n, m, 5] = math.cos(az)
+        mav[n, m, 5] = c
         mav[n, m, 6] = 0.0
         mav[n, m, 7] = 1.0
         mav[n, m, 8] = 0.0
@@ -330,5 +331,5 @@ def run_networks(g, p, obs, w, out):
         else:
             network(g, wb, 0, mo, ho, ao, n_in, n_rot, p.n_hidden, p.memory)
         for k in range(n_rot):
-            out[b, k] = math.tanh(wb[ao + k])
+            out[b, k] = tanh(wb[ao + k])
         out[b, n_rot] = max(-1.0, min(1.0, wb[ao + n_rot]))
