@@ -14,10 +14,13 @@ import math
 import numpy as np
 
 from mav.shared.config import Architecture, Scenario
-from mav.shared.kernel import epoch_uniform
-from mav.shared.kernel.fmath import atan2, sincos
+from mav.shared.kernel import epoch_uniform, fmath
 from mav.shared.network import ReferenceNetwork, layout
 from mav.shared.simulate import flee_directions
+
+# The kernel's sin/cos and atan2 as plain Python (the functions under their njit wrappers): the same bits.
+sincos = getattr(fmath.sincos, "py_func", fmath.sincos)
+atan2 = getattr(fmath.atan2, "py_func", fmath.atan2)
 
 
 def _rot(axis, angle):

@@ -115,8 +115,8 @@ def test_atan2_special_cases():
     assert F.atan2(-1e-10, -1.0) > -math.pi  # just below the negative x axis: near -pi, above it
 
 
-@pytest.mark.xfail(strict=True, reason="fmath.atan2 maps only y = -0.0 to +pi: for -1.1e-16 |x| < y < 0 and "
-                   "x < 0 the angle rounds to -pi and is returned as -pi (the old kernel's _atan2_wrapped "
+@pytest.mark.xfail(strict=True, reason="fmath.atan2 maps only y = -0.0 to +pi: for x < 0 and -2.2e-16 |x| <= y < 0 "
+                   "the angle rounds to -pi and is returned as -pi (the old kernel's _atan2_wrapped "
                    "took it to +pi); to fix in fmath itself, for every path at once")
 def test_atan2_never_returns_minus_pi():
     y = -RNG.uniform(0.0, 1e-17, 1000)  # so close below the negative x axis that the angle rounds to -pi

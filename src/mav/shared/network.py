@@ -98,8 +98,9 @@ def unpack(genome: np.ndarray, lay: Layout) -> dict[str, np.ndarray]:
 
 def _tanh(v: np.ndarray) -> np.ndarray:
     """The kernel's tanh (docs/model.md §12) on each element of v."""
-    from mav.shared.kernel.fmath import tanh  # here: the kernel's parameters import this module
+    from mav.shared.kernel import fmath  # here: the kernel's parameters import this module
 
+    tanh = getattr(fmath.tanh, "py_func", fmath.tanh)  # as plain Python: the same bits
     return np.array([tanh(float(x)) for x in v], dtype=np.float64)
 
 
