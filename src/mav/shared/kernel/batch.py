@@ -18,6 +18,7 @@ from mav.shared.kernel.episode import (
     run_team_episode,
 )
 from mav.shared.kernel.intrinsics import atomic_fetch_add
+from mav.shared.kernel.lanes import run_single_lanes
 from mav.shared.kernel.params import KIND_TEAM
 from mav.shared.kernel.step import scratch_width
 
@@ -51,7 +52,12 @@ def run_batch(genomes, p, flee_dirs, n_workers, mav_pos0, mav_azimuth0, target_p
     n_ep = P * E
     n_workers = min(n_workers, n_ep)
     counter = np.zeros(1, dtype=np.int64)
+    lanes = single and not record and city[0].shape[0] == 0  # the SIMD driver (``lanes``); the same results
     for _w in prange(n_workers):
+        if lanes:
+            run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, target_seed, counter,
+                             out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits)
+            continue
         # Per-worker scratch, written every step, in one buffer padded by 256 bytes on each side so
         # that two threads' scratch never shares a cache line (false sharing halved the 2-thread
         # speed-up).

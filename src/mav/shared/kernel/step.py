@@ -23,7 +23,7 @@ import numpy as np
 from numba import config, njit
 
 from mav.shared.kernel.city import NO_HIT, cast
-from mav.shared.kernel.fmath import atan2, sincos, tanh
+from mav.shared.kernel.fmath import atan2, sincos, sqrt, tanh
 from mav.shared.kernel.params import (
     ORDER_YAW_PITCH_ROLL,
     ROLL_LEVELS5,
@@ -97,10 +97,10 @@ def sense_scalar(px, py, pz, f0, f1, f2, r1, u1, tx, ty, tz, discrete, tan_db, r
     dy = ty - py
     dz = tz - pz
     th2 = dx * dx + dz * dz
-    d = math.sqrt(th2 + dy * dy)
+    d = sqrt(th2 + dy * dy)
     fh2 = f0 * f0 + f2 * f2
-    th = math.sqrt(th2)
-    fh = math.sqrt(fh2)
+    th = sqrt(th2)
+    fh = sqrt(fh2)
     # Psi: from the horizontal projection of f to that of t; positive = target to the right
     if fh2 < 1e-24 or th2 < 1e-24:
         ps = 0.0
@@ -226,7 +226,7 @@ def _roll(f0, f1, f2, u0, u1, u2, r0, r1, r2, roll):
 @njit(cache=True, inline="always")
 def _orthonormal(f0, f1, f2, u0, u1, u2):
     """Gram-Schmidt keeps 15,000 steps free of drift (docs/model.md §2): (f, u, r = f x u)."""
-    n = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
+    n = sqrt(f0 * f0 + f1 * f1 + f2 * f2)
     f0 /= n
     f1 /= n
     f2 /= n
@@ -234,7 +234,7 @@ def _orthonormal(f0, f1, f2, u0, u1, u2):
     u0 -= dot * f0
     u1 -= dot * f1
     u2 -= dot * f2
-    n = math.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+    n = sqrt(u0 * u0 + u1 * u1 + u2 * u2)
     u0 /= n
     u1 /= n
     u2 /= n
@@ -312,29 +312,38 @@ def fly(w, ao, p, px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2):
 
 
 @njit(cache=True, inline="always")
-def fly_outputs(yaw_out, pitch_out, roll_out, p, px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2):
+def fly_outputs(yaw_out, pitch_out, roll_out, p, px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2,
+                default_kinematics=None, has_pitch=None, has_roll=None):
     """Rotate by rotation outputs in [-1, 1] (the networks' tanh units) and move one step (docs/model.md §2).
 
     ``fly``'s second half, shared with the per-step entry point (``stepper``) that takes its
     rotation outputs from outside; outputs of rotations the architecture lacks are ignored.
-    Returns the new position, forward, up and right as twelve scalars.
+    Returns the new position, forward, up and right as twelve scalars. ``default_kinematics``,
+    ``has_pitch``, ``has_roll``: p's fields of those names, which a caller (``lanes``) may pass as
+    constants, so that the branches on them fold away inside its loops.
     """
+    if default_kinematics is None:
+        default_kinematics = p.default_kinematics
+    if has_pitch is None:
+        has_pitch = p.pitch
+    if has_roll is None:
+        has_roll = p.roll
     maxrot = p.max_rotation_rad
     yaw = yaw_out * maxrot
     pitch = 0.0
     roll = 0.0
-    if p.pitch:
+    if has_pitch:
         pitch = pitch_out * maxrot
-    if p.roll:
+    if has_roll:
         roll = roll_out * maxrot + p.yaw_roll_coupling * yaw
-    if p.default_kinematics:  # one test for the three kinematic readings: their own branches cost ~2%
+    if default_kinematics:  # one test for the three kinematic readings: their own branches cost ~2%
         f0, f1, f2, u0, u1, u2, r0, r1, r2 = rotate_scalar(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll,
-                                                             p.pitch, p.roll)
+                                                             has_pitch, has_roll)
     else:
         if p.roll_coupling == ROLL_SHARED_LIMIT:  # the automatic roll shares the limit (docs/model.md §10.8)
             roll = min(max(roll, -maxrot), maxrot)
         f0, f1, f2, u0, u1, u2, r0, r1, r2 = rotate_reading(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll,
-                                                            p.rotation_order, p.yaw_axis, p.pitch, p.roll)
+                                                            p.rotation_order, p.yaw_axis, has_pitch, has_roll)
     speed = p.speed_gu_per_step
     return px + speed * f0, py + speed * f1, pz + speed * f2, f0, f1, f2, u0, u1, u2, r0, r1, r2
 
@@ -351,7 +360,7 @@ def dist(pos, m, b):
     dx = pos[m, 0] - b[0]
     dy = pos[m, 1] - b[1]
     dz = pos[m, 2] - b[2]
-    return math.sqrt(dx * dx + dy * dy + dz * dz)
+    return sqrt(dx * dx + dy * dy + dz * dz)
 
 
 @njit(cache=True, inline="always")

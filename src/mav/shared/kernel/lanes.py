@@ -1,0 +1,346 @@
+"""The single-MAV episodes (static and evasive) on SIMD lanes: ``LANES`` episodes advance together.
+
+Each lane holds one independent episode; every phase of a step (the target's turn, sensing, the
+network, the flight and the checks) is one loop over the lanes that LLVM vectorises, because
+the state lives lane-major (row q of the state is ``S[q * LANES : (q + 1) * LANES]``) and the
+step has no branches that differ between lanes: each lane computes both sides and keeps one.
+A lane whose episode ended takes the next waiting episode from the batch's shared counter, so
+lanes stay full while episodes of very different lengths run (random genomes end at step 1 or
+circle until their energy is spent); when no episode is left, the last lane moves into the freed
+one, and once half the lanes are idle the loops run over the busy lanes only (then without
+vector instructions, at the scalar driver's cost per step).
+
+Every lane computes its episode with the same functions as the scalar driver
+(``episode.run_single_episode``): ``step.sense_scalar``, ``step.fly_outputs``, ``step.flee``'s
+arithmetic, ``fmath``'s sin, cos and tanh (docs/model.md §12), in the same order, and no
+vectoriser may reorder floating-point arithmetic (no fast-math). So an episode comes out
+bit-identical whichever lane, thread or driver runs it; a test holds the two drivers equal on
+every architecture. The lane drivers cover the empty box with the default or any other
+readings, without recording; a city, a team or a replay runs on the scalar drivers.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from mav.shared.kernel.fmath import sincos, sqrt, tanh
+from mav.shared.kernel.intrinsics import atomic_fetch_add
+from mav.shared.kernel.params import KIND_EVASIVE, ROLL_LEVELS5, ROLL_SIGN
+from mav.shared.kernel.step import MEM_ELMAN, MEM_JORDAN, epoch_uniform, fly_outputs, outside_box, sense_scalar
+
+LANES = 16  # episodes in flight per worker: 16 float64 (4 AVX2/AVX-512 registers) per quantity
+# (LLVM vectorises loops of fewer than 16 iterations only where it needs no aliasing checks)
+
+# Rows of a worker's lane state S (each LANES wide).
+PX, PY, PZ, F0, F1, F2, U0, U1, U2, R0, R1, R2 = range(12)
+TX, TY, TZ = 12, 13, 14  # the target
+TT = 15  # moves made (the step index), a float
+DD = 16  # the distance sensed this step
+DET = 17  # the evasive target has detected the MAV (0 / 1)
+BEST, BX, BY, BZ = 18, 19, 20, 21  # the flee's best candidate so far
+END = 22  # how the episode ended this step (episode.FLYING ... ), a float
+YAW, PITCH, ROLL, FIRE = 23, 24, 25, 26  # the rotation outputs (tanh) and the end unit's activation
+N_STATE = 27
+XO = N_STATE  # then the network's rows: inputs, memory, hidden units, activations
+
+
+@njit(cache=True, inline="always")
+def _row(q, l):
+    """Row q, lane l of a lane-major array; unsigned, so that numba adds no wraparound for negative
+    indices (which would hide the index's stride from the vectoriser)."""
+    return np.uint64(q * LANES + l)
+
+
+@njit(cache=True, error_model="numpy")
+def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, target_seed, counter,
+                     out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits):
+    """Run single-MAV episodes from the shared ``counter`` until none is left (one worker).
+
+    Arguments as ``batch.run_batch``'s (outputs (P, E, 1) and (P, E)); each episode writes only its
+    own output slots.
+    """
+    P, G = genomes.shape
+    E = mav_pos0.shape[0]
+    n_ep = P * E
+    n_in = p.n_in
+    n_rot = p.n_rot
+    n_out = n_rot + 1
+    H = p.n_hidden
+    mem_kind = p.memory
+    n_mem = H if (H > 0 and mem_kind == MEM_ELMAN) else (n_rot if (H == 0 and mem_kind == MEM_JORDAN) else 0)
+    cols = n_in + n_mem
+    MO = XO + n_in
+    HO = MO + n_mem
+    AO = HO + H
+    n_rows = AO + n_out
+    S = np.zeros((n_rows + 2) * LANES)  # + 2: the rotation outputs a yaw-only network lacks are read
+    Wt = np.zeros(G * LANES)  # lane l's genome in column l
+    seed = np.zeros(LANES, dtype=np.uint64)
+    lane_k = np.zeros(LANES, dtype=np.int64)
+    evasive = p.kind == KIND_EVASIVE
+    K = flee_dirs.shape[0]
+    ts = p.target_speed_gu_per_step
+    det_r = p.detection_radius_gu
+    det_p = p.detection_probability
+    radius = p.target_radius_gu
+    max_steps = float(p.energy_steps)
+    discrete = p.discrete
+    tan_db = p.tan_deadband
+    dist_div = p.distance_divisor
+    angle_div = p.angle_divisor
+    roll_code = p.discrete_roll
+    if H > 0:
+        b1 = H * cols
+        w2 = b1 + H
+        b2 = w2 + n_out * H
+    else:
+        b1 = 0
+        w2 = 0
+        b2 = n_out * cols
+    nl = 0  # busy lanes: 0 .. nl - 1
+    while nl < LANES:
+        k = atomic_fetch_add(counter, 0, 1)
+        if k >= n_ep:
+            break
+        _start(S, Wt, seed, lane_k, nl, k, genomes, mav_pos0, mav_azimuth0, target_pos0, target_seed, out_d_start,
+               n_rows, G, E)
+        nl += 1
+    while nl > 0:
+        nrun = LANES if 2 * nl > LANES else nl  # idle lanes beyond nl compute harmless garbage
+        # --- the target's turn (docs/model.md §6.2): flee if it has detected the MAV, then detect ---
+        if evasive:
+            for l in range(nrun):
+                S[_row(BEST, l)] = -1.0
+                S[_row(BX, l)] = S[_row(TX, l)]
+                S[_row(BY, l)] = S[_row(TY, l)]
+                S[_row(BZ, l)] = S[_row(TZ, l)]
+            for c in range(K):
+                d0 = flee_dirs[c, 0]
+                d1 = flee_dirs[c, 1]
+                d2 = flee_dirs[c, 2]
+                for l in range(nrun):
+                    cx = S[_row(TX, l)] + ts * d0
+                    cy = S[_row(TY, l)] + ts * d1
+                    cz = S[_row(TZ, l)] + ts * d2
+                    dx = cx - S[_row(PX, l)]
+                    dy = cy - S[_row(PY, l)]
+                    dz = cz - S[_row(PZ, l)]
+                    q2 = dx * dx + dy * dy + dz * dz
+                    take = (not outside_box(cx, cy, cz, p)) and q2 > S[_row(BEST, l)]
+                    S[_row(BEST, l)] = q2 if take else S[_row(BEST, l)]
+                    S[_row(BX, l)] = cx if take else S[_row(BX, l)]
+                    S[_row(BY, l)] = cy if take else S[_row(BY, l)]
+                    S[_row(BZ, l)] = cz if take else S[_row(BZ, l)]
+            for l in range(nrun):
+                det = S[_row(DET, l)] != 0.0
+                tx = S[_row(BX, l)] if det else S[_row(TX, l)]
+                ty = S[_row(BY, l)] if det else S[_row(TY, l)]
+                tz = S[_row(BZ, l)] if det else S[_row(TZ, l)]
+                S[_row(TX, l)] = tx
+                S[_row(TY, l)] = ty
+                S[_row(TZ, l)] = tz
+                px = S[_row(PX, l)]
+                py = S[_row(PY, l)]
+                pz = S[_row(PZ, l)]
+                near = _dist(px, py, pz, tx, ty, tz) <= det_r
+                u = epoch_uniform(seed[l], np.uint64(S[_row(TT, l)]))
+                S[_row(DET, l)] = 1.0 if (near and (det or u < det_p)) else 0.0
+        # --- sense (docs/model.md §3): the encoding's branches taken outside the loop, so that the
+        # inlined ``sense_scalar`` folds to one branch-free body ---
+        if not discrete:
+            for l in range(nrun):
+                _sense(S, l, False, tan_db, radius, dist_div, angle_div, roll_code)
+        elif roll_code == ROLL_LEVELS5:
+            for l in range(nrun):
+                _sense(S, l, True, tan_db, radius, dist_div, angle_div, ROLL_LEVELS5)
+        else:
+            for l in range(nrun):
+                _sense(S, l, True, tan_db, radius, dist_div, angle_div, ROLL_SIGN)
+        # --- think (docs/model.md §4.2-§4.3), in the scalar driver's order of terms ---
+        if H > 0:
+            for j in range(H):
+                for l in range(nrun):
+                    S[_row(HO + j, l)] = Wt[_row(b1 + j, l)]
+                for i in range(n_in):
+                    for l in range(nrun):
+                        S[_row(HO + j, l)] += Wt[_row(j * cols + i, l)] * S[_row(XO + i, l)]
+                for i in range(n_mem):
+                    for l in range(nrun):
+                        S[_row(HO + j, l)] += Wt[_row(j * cols + n_in + i, l)] * S[_row(MO + i, l)]
+                for l in range(nrun):
+                    S[_row(HO + j, l)] = tanh(S[_row(HO + j, l)])
+            if mem_kind == MEM_ELMAN:
+                for j in range(H):
+                    for l in range(nrun):
+                        S[_row(MO + j, l)] = S[_row(HO + j, l)]
+            for k in range(n_out):
+                for l in range(nrun):
+                    S[_row(AO + k, l)] = Wt[_row(b2 + k, l)]
+                for j in range(H):
+                    for l in range(nrun):
+                        S[_row(AO + k, l)] += Wt[_row(w2 + k * H + j, l)] * S[_row(HO + j, l)]
+        else:
+            for k in range(n_out):
+                for l in range(nrun):
+                    S[_row(AO + k, l)] = Wt[_row(b2 + k, l)]
+                for i in range(n_in):
+                    for l in range(nrun):
+                        S[_row(AO + k, l)] += Wt[_row(k * cols + i, l)] * S[_row(XO + i, l)]
+                for i in range(n_mem):
+                    for l in range(nrun):
+                        S[_row(AO + k, l)] += Wt[_row(k * cols + n_in + i, l)] * S[_row(MO + i, l)]
+            if mem_kind == MEM_JORDAN:
+                for k in range(n_rot):
+                    for l in range(nrun):
+                        S[_row(MO + k, l)] = tanh(S[_row(AO + k, l)])
+        # --- the end unit, or rotate, move, spend energy and check (docs/model.md §2, §5) ---
+        # all three rotation outputs, whether the architecture has them or not (``fly_outputs``
+        # ignores those it lacks), for the same reason
+        for l in range(nrun):
+            S[_row(YAW, l)] = tanh(S[_row(AO, l)])
+            S[_row(PITCH, l)] = tanh(S[_row(AO + 1, l)])
+            S[_row(ROLL, l)] = tanh(S[_row(AO + 2, l)])
+            S[_row(FIRE, l)] = S[_row(AO + n_rot, l)]
+        # the branches on the readings and on the degrees of freedom outside the loops, as constants
+        # (``fly_outputs`` folds): a call on one side of a branch keeps a loop from vectorising
+        if not p.default_kinematics:
+            for l in range(nrun):
+                _fly(S, l, p, False, p.pitch, p.roll, radius, max_steps)
+        elif p.roll:
+            for l in range(nrun):
+                _fly(S, l, p, True, True, True, radius, max_steps)
+        elif p.pitch:
+            for l in range(nrun):
+                _fly(S, l, p, True, True, False, radius, max_steps)
+        else:
+            for l in range(nrun):
+                _fly(S, l, p, True, False, False, radius, max_steps)
+        # --- ended lanes: write their results, take the next episode or close the gap ---
+        l = 0
+        while l < nl:
+            end = S[_row(END, l)]
+            if end == 0.0:
+                l += 1
+                continue
+            k = lane_k[l]
+            i = k // E
+            e = k % E
+            px = S[_row(PX, l)]
+            py = S[_row(PY, l)]
+            pz = S[_row(PZ, l)]
+            tx = S[_row(TX, l)]
+            ty = S[_row(TY, l)]
+            tz = S[_row(TZ, l)]
+            n_moves = int(S[_row(TT, l)])
+            out_d_end[i, e, 0] = _dist(px, py, pz, tx, ty, tz)
+            out_ending[i, e, 0] = int(end)
+            out_steps[i, e, 0] = n_moves
+            out_outcome[i, e] = 2 if end == 1.0 else 0  # SUCCESS, FAIL
+            out_length[i, e] = n_moves + 1 if end <= 2.0 else n_moves
+            out_hits[i, e] = 0
+            k = atomic_fetch_add(counter, 0, 1)
+            if k < n_ep:
+                _start(S, Wt, seed, lane_k, l, k, genomes, mav_pos0, mav_azimuth0, target_pos0, target_seed,
+                       out_d_start, n_rows, G, E)
+                l += 1
+            else:
+                nl -= 1
+                if l < nl:  # the last busy lane moves here (its END row too), and is looked at next
+                    for q in range(n_rows):
+                        S[_row(q, l)] = S[_row(q, nl)]
+                    for q in range(G):
+                        Wt[_row(q, l)] = Wt[_row(q, nl)]
+                    seed[l] = seed[nl]
+                    lane_k[l] = lane_k[nl]
+
+
+@njit(cache=True, inline="always")
+def _dist(px, py, pz, tx, ty, tz):
+    """The scalar driver's sqrt((px - tx) ** 2 + ...), its squares written as products (the same
+    bits: numba computes x ** 2 as x * x) so that the loop holds no call."""
+    dx = px - tx
+    dy = py - ty
+    dz = pz - tz
+    return sqrt(dx * dx + dy * dy + dz * dz)
+
+
+@njit(cache=True, inline="always")
+def _sense(S, l, discrete, tan_db, radius, dist_div, angle_div, roll_code):
+    """``sense_scalar`` for lane l: the inputs into the rows at XO, the distance into DD."""
+    x0, x1, x2, x3, d = sense_scalar(
+        S[_row(PX, l)], S[_row(PY, l)], S[_row(PZ, l)], S[_row(F0, l)], S[_row(F1, l)], S[_row(F2, l)],
+        S[_row(R1, l)], S[_row(U1, l)], S[_row(TX, l)], S[_row(TY, l)], S[_row(TZ, l)], discrete, tan_db,
+        radius, dist_div, angle_div, roll_code)
+    S[_row(XO, l)] = x0
+    S[_row(XO + 1, l)] = x1
+    S[_row(XO + 2, l)] = x2
+    S[_row(XO + 3, l)] = x3
+    S[_row(DD, l)] = d
+
+
+@njit(cache=True, inline="always")
+def _fly(S, l, p, default_kinematics, has_pitch, has_roll, radius, max_steps):
+    """Lane l's end unit, or its rotation, move, energy and checks (``run_single_episode``'s order)
+    from the outputs in rows YAW ... FIRE: the ending code into END; a lane that fired keeps its
+    position. (Every row it reads or writes is a constant one: the vectoriser needs no run-time
+    aliasing checks.)"""
+    ox = S[_row(PX, l)]
+    oy = S[_row(PY, l)]
+    oz = S[_row(PZ, l)]
+    px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2 = fly_outputs(
+        S[_row(YAW, l)], S[_row(PITCH, l)], S[_row(ROLL, l)], p, ox, oy, oz, S[_row(F0, l)], S[_row(F1, l)],
+        S[_row(F2, l)], S[_row(U0, l)], S[_row(U1, l)], S[_row(U2, l)], S[_row(R0, l)], S[_row(R1, l)],
+        S[_row(R2, l)], default_kinematics, has_pitch, has_roll)
+    fired = S[_row(FIRE, l)] > 0.0
+    t1 = S[_row(TT, l)] + 1.0
+    hit = 1.0 if S[_row(DD, l)] <= radius else 2.0  # HIT, FIRED_AWAY
+    left = 3.0 if outside_box(px, py, pz, p) else (4.0 if t1 >= max_steps else 0.0)  # LEFT_BOX, OUT_OF_ENERGY
+    end = hit if fired else left
+    S[_row(END, l)] = end
+    S[_row(PX, l)] = ox if fired else px
+    S[_row(PY, l)] = oy if fired else py
+    S[_row(PZ, l)] = oz if fired else pz
+    S[_row(F0, l)] = f0
+    S[_row(F1, l)] = f1
+    S[_row(F2, l)] = f2
+    S[_row(U0, l)] = u0
+    S[_row(U1, l)] = u1
+    S[_row(U2, l)] = u2
+    S[_row(R0, l)] = r0
+    S[_row(R1, l)] = r1
+    S[_row(R2, l)] = r2
+    S[_row(TT, l)] = S[_row(TT, l)] if fired else t1
+
+
+@njit(cache=True, inline="always")
+def _start(S, Wt, seed, lane_k, l, k, genomes, mav_pos0, mav_azimuth0, target_pos0, target_seed, out_d_start,
+           n_rows, G, E):
+    """Lane l takes episode k: (individual k // E, epoch k % E), as ``run_single_episode`` starts it."""
+    i = k // E
+    e = k % E
+    lane_k[l] = k
+    seed[l] = target_seed[e]
+    for q in range(G):
+        Wt[_row(q, l)] = genomes[i, q]
+    for q in range(n_rows):
+        S[_row(q, l)] = 0.0  # memory starts at 0 every epoch (docs/model.md §4.3)
+    px = mav_pos0[e, 0, 0]
+    py = mav_pos0[e, 0, 1]
+    pz = mav_pos0[e, 0, 2]
+    tx = target_pos0[e, 0]
+    ty = target_pos0[e, 1]
+    tz = target_pos0[e, 2]
+    s, c = sincos(mav_azimuth0[e, 0])
+    S[_row(PX, l)] = px
+    S[_row(PY, l)] = py
+    S[_row(PZ, l)] = pz
+    S[_row(F0, l)] = s
+    S[_row(F2, l)] = c
+    S[_row(U1, l)] = 1.0
+    S[_row(R0, l)] = -c  # right = f x up
+    S[_row(R2, l)] = s
+    S[_row(TX, l)] = tx
+    S[_row(TY, l)] = ty
+    S[_row(TZ, l)] = tz
+    out_d_start[i, e, 0] = _dist(px, py, pz, tx, ty, tz)
