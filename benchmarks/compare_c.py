@@ -4,7 +4,8 @@
 
 For each scenario (default: all three in turn), both run the same epochs, timed in process CPU
 time, one thread each, with the scenario's shipped evolved controller and with a population of
-random genomes; the outcomes (every MAV's steps and ending, every episode's outcome) must match
+random genomes (``--arch N``: the random population only, of
+architecture N); the outcomes (every MAV's steps and ending, every episode's outcome) must match
 exactly. Prints agent-steps/s of each (best of the repeats), the ratio numba / C and whether the
 outcomes are identical; exits 1 if any differ. ``--libm`` compiles the C port with libm's sin, cos,
 tanh and atan2 in place of its copy of ``kernel.fmath``, to check it against a kernel from before
@@ -27,6 +28,7 @@ import numpy as np
 
 from mav.evolver.bench import packaged_individual
 from mav.shared import seeding
+from mav.shared.config import Architecture
 from mav.shared.individual import load_individual
 from mav.shared.kernel import kernel_params
 from mav.shared.kernel.params import KIND_CODES
@@ -35,8 +37,8 @@ from mav.shared.simulate import flee_directions, sample_starts, simulate
 HERE = Path(__file__).resolve().parent
 SCENARIOS = ("static", "evasive", "team")
 # epochs of the evolved controller per scenario by default (the random population gets 1/50 of
-# them, at least 4): the three together stay under a minute here
-DEFAULT_EPOCHS = {"static": 2000, "evasive": 1000, "team": 100}
+# them, at least 4): each C run takes some 0.1-0.5 s, the three scenarios together ~20 s
+DEFAULT_EPOCHS = {"static": 5000, "evasive": 5000, "team": 1000}
 
 
 def write_input(path: Path, genomes, exp, starts, repeats: int) -> None:
@@ -72,6 +74,8 @@ def run_scenario(kind: str, exe: Path, tmp: Path, args) -> list[dict]:
     exp = ind.experiment
     if exp.scenario.kind != kind:
         raise SystemExit(f"{args.individual} is a {exp.scenario.kind}-scenario individual, not {kind}")
+    if args.arch:  # the random population only, of another architecture
+        exp = exp.model_copy(update={"architecture": Architecture.from_number(args.arch)})
     check_supported(exp)
     sc, arch = exp.scenario, exp.architecture
     n_epochs = args.epochs or DEFAULT_EPOCHS[kind]
@@ -80,6 +84,8 @@ def run_scenario(kind: str, exe: Path, tmp: Path, args) -> list[dict]:
     cases = {"evolved": (ind.genome_array[None, :], starts),
              "random": (rng.uniform(-10, 10, (30, exp.genome_length)),
                         starts.subset(slice(0, max(4, n_epochs // 50))))}
+    if args.arch:
+        del cases["evolved"]
     rows = []
     for name, (genomes, st) in cases.items():
         inp, out = tmp / f"{kind}-{name}.in", tmp / f"{kind}-{name}.out"
@@ -100,7 +106,7 @@ def run_scenario(kind: str, exe: Path, tmp: Path, args) -> list[dict]:
         c_end = np.frombuffer(raw[4 * n : 5 * n], dtype="i1").reshape(P, E, M)
         c_out = np.frombuffer(raw[5 * n :], dtype="i1").reshape(P, E)
         differ = (c_steps != res.steps).any(axis=2) | (c_end != res.ending).any(axis=2) | (c_out != res.outcome)
-        rows.append({"scenario": kind, "case": name, "individuals": P, "epochs": E, "team_size": M,
+        rows.append({"scenario": kind, "case": name, "architecture": arch.number, "individuals": P, "epochs": E, "team_size": M,
                      "agent_steps": res.agent_steps, "numba_steps_per_s": nb_best, "c_steps_per_s": c_best,
                      "ratio": nb_best / c_best, "identical": not differ.any(),
                      "episodes_differing": int(differ.sum())})
@@ -114,6 +120,8 @@ def main() -> None:
                     + ", ".join(f"{k} {v}" for k, v in DEFAULT_EPOCHS.items()) + ")")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--individual", help="an individual file of the --scenario (default: the shipped one)")
+    ap.add_argument("--arch", type=int, choices=range(1, 25), metavar="1-24",
+                    help="only the random population, of this architecture (covers the other code paths)")
     ap.add_argument("--libm", action="store_true", help="compile the C port with libm's sin/cos/tanh/atan2 (-DLIBM)")
     ap.add_argument("--json", action="store_true", help="print the results as one JSON list")
     args = ap.parse_args()
@@ -137,7 +145,7 @@ def main() -> None:
             for row in run_scenario(kind, exe, Path(tmp), args):
                 rows.append(row)
                 if not args.json:
-                    print(f"{kind:8s} {row['case']:8s} numba {row['numba_steps_per_s'] / 1e6:6.2f} M agent-steps/s   "
+                    print(f"{kind:8s} {row['case']:8s} arch {row['architecture']:2d}  numba {row['numba_steps_per_s'] / 1e6:6.2f} M agent-steps/s   "
                           f"C -O3 {row['c_steps_per_s'] / 1e6:6.2f} M   ratio numba/C {row['ratio']:.2f}   "
                           f"outcomes identical: {row['identical']}"
                           + ("" if row["identical"] else f" ({row['episodes_differing']} episodes differ)"),
