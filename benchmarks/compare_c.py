@@ -123,6 +123,7 @@ def main() -> None:
     ap.add_argument("--arch", type=int, choices=range(1, 25), metavar="1-24",
                     help="only the random population, of this architecture (covers the other code paths)")
     ap.add_argument("--libm", action="store_true", help="compile the C port with libm's sin/cos/tanh/atan2 (-DLIBM)")
+    ap.add_argument("--cflags", default="", help="extra compiler flags, e.g. -march=native (numba compiles for the host CPU)")
     ap.add_argument("--json", action="store_true", help="print the results as one JSON list")
     args = ap.parse_args()
     if args.individual and not args.scenario:
@@ -139,8 +140,8 @@ def main() -> None:
         # -ffp-contract=off: no fused multiply-adds (gcc contracts a * b + c where the target has
         # FMA; numba's LLVM does not without fastmath), so C and numba round every operation alike.
         # libm (-lm) serves floor and sqrt only, unless --libm.
-        subprocess.run([cc, "-O3", "-ffp-contract=off", *(["-DLIBM"] if args.libm else []), "-o", str(exe),
-                        str(HERE / "reference_kernel.c"), "-lm"], check=True)
+        subprocess.run([cc, "-O3", "-ffp-contract=off", *(["-DLIBM"] if args.libm else []), *args.cflags.split(),
+                        "-o", str(exe), str(HERE / "reference_kernel.c"), "-lm"], check=True)
         for kind in [args.scenario] if args.scenario else SCENARIOS:
             for row in run_scenario(kind, exe, Path(tmp), args):
                 rows.append(row)
