@@ -5,8 +5,8 @@
 For each scenario (default: all three in turn), both run the same epochs, timed in process CPU
 time, one thread each, with the scenario's shipped evolved controller and with a population of
 random genomes (``--arch N``: the random population only, of
-architecture N); the outcomes (every MAV's steps and ending, every episode's outcome) must match
-exactly. Prints agent-steps/s of each (best of the repeats), the ratio numba / C and whether the
+architecture N); the outcomes (every MAV's steps, ending and final distance to the target, bit for
+bit, and every episode's outcome) must match exactly. Prints agent-steps/s of each (best of the repeats), the ratio numba / C and whether the
 outcomes are identical; exits 1 if any differ. ``--libm`` compiles the C port with libm's sin, cos,
 tanh and atan2 in place of its copy of ``kernel.fmath``, to check it against a kernel from before
 the switch to fmath.
@@ -102,14 +102,17 @@ def run_scenario(kind: str, exe: Path, tmp: Path, args) -> list[dict]:
         raw = out.read_bytes()
         P, E, M = res.steps.shape
         n = P * E * M
-        c_steps = np.frombuffer(raw[: 4 * n], dtype="<i4").reshape(P, E, M)
-        c_end = np.frombuffer(raw[4 * n : 5 * n], dtype="i1").reshape(P, E, M)
-        c_out = np.frombuffer(raw[5 * n :], dtype="i1").reshape(P, E)
+        c_dist = np.frombuffer(raw[: 8 * n], dtype="<f8").reshape(P, E, M)
+        c_steps = np.frombuffer(raw[8 * n : 12 * n], dtype="<i4").reshape(P, E, M)
+        c_end = np.frombuffer(raw[12 * n : 13 * n], dtype="i1").reshape(P, E, M)
+        c_out = np.frombuffer(raw[13 * n :], dtype="i1").reshape(P, E)
         differ = (c_steps != res.steps).any(axis=2) | (c_end != res.ending).any(axis=2) | (c_out != res.outcome)
+        # the final distances bit for bit: the same trajectories, not merely the same endings
+        dist_differ = (c_dist.view("<i8") != res.d_end.view(np.int64)).any(axis=2)
         rows.append({"scenario": kind, "case": name, "architecture": arch.number, "individuals": P, "epochs": E, "team_size": M,
                      "agent_steps": res.agent_steps, "numba_steps_per_s": nb_best, "c_steps_per_s": c_best,
-                     "ratio": nb_best / c_best, "identical": not differ.any(),
-                     "episodes_differing": int(differ.sum())})
+                     "ratio": nb_best / c_best, "identical": not (differ | dist_differ).any(),
+                     "episodes_differing": int(differ.sum()), "final_distances_differing": int(dist_differ.sum())})
     return rows
 
 
@@ -149,7 +152,8 @@ def main() -> None:
                     print(f"{kind:8s} {row['case']:8s} arch {row['architecture']:2d}  numba {row['numba_steps_per_s'] / 1e6:6.2f} M agent-steps/s   "
                           f"C -O3 {row['c_steps_per_s'] / 1e6:6.2f} M   ratio numba/C {row['ratio']:.2f}   "
                           f"outcomes identical: {row['identical']}"
-                          + ("" if row["identical"] else f" ({row['episodes_differing']} episodes differ)"),
+                          + ("" if row["identical"] else f" ({row['episodes_differing']} episodes' endings and "
+                                                          f"{row['final_distances_differing']} final distances differ)"),
                           flush=True)
     if args.json:
         print(json.dumps(rows, indent=1))

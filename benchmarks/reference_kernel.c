@@ -13,8 +13,8 @@
  * sz, diag, radius, speed, maxrot, coupling, tan_db, angle_div, dist_div, target_speed,
  * detection_radius, detection_probability, teammate_radius], genomes (P*G), flee directions
  * (K*3), mav_pos (E*M*3), azimuth (E*M), target (E*3), uint64 target seeds (E).
- * Output: int32 steps (P*E*M), int8 ending (P*E*M), int8 outcome (P*E); prints the agent-steps,
- * the CPU seconds of the best repeat and agent-steps/s.
+ * Output: float64 final distances to the target (P*E*M), int32 steps (P*E*M), int8 ending (P*E*M),
+ * int8 outcome (P*E); prints the agent-steps, the CPU seconds of the best repeat and agent-steps/s.
  */
 #include <math.h>
 #include <stdint.h>
@@ -316,14 +316,16 @@ static void flee(double *tg, const double *m, const params_t *pr) {
 
 /* ---- episode.py ---- */
 
-/* run_single_episode (static and evasive): one MAV; returns its steps, sets ending and outcome. */
+/* run_single_episode (static and evasive): one MAV; returns its steps, sets ending, outcome and the
+ * final distance to the target. */
 static int32_t single_episode(const double *g, const double *p0, double az, const double *tg0, uint64_t seed,
-                              const params_t *pr, int8_t *ending, int8_t *outcome) {
+                              const params_t *pr, int8_t *ending, int8_t *outcome, double *d_end) {
     double p[3] = {p0[0], p0[1], p0[2]}, tg[3] = {tg0[0], tg0[1], tg0[2]}, f[3], u[3], r[3];
     double x[8] = {0}, mem[16] = {0}, h[16] = {0}, a[8] = {0};
-    int64_t n_rot = pr->n_rot, max_steps = pr->max_steps;
+    int64_t n_rot = pr->n_rot, max_steps = pr->max_steps, n_moves = 0;
     int detected = 0;
     heading(az, f, u, r);
+    *ending = FLYING;
     *outcome = FAIL;
     for (int64_t t = 0; t < max_steps; t++) {
         if (pr->kind == KIND_EVASIVE) { /* the target's turn, before the MAV */
@@ -337,20 +339,23 @@ static int32_t single_episode(const double *g, const double *p0, double az, cons
         if (a[n_rot] > 0.0) { /* the end unit: the epoch ends here, without moving */
             *ending = d <= pr->radius ? HIT : FIRED_AWAY;
             if (*ending == HIT) *outcome = SUCCESS;
-            return (int32_t)t;
+            n_moves = t;
+            break;
         }
         fly(a, p, f, u, r, pr);
-        if (outside_box(p, pr)) { *ending = LEFT_BOX; return (int32_t)(t + 1); }
-        if (t + 1 >= max_steps) { *ending = OUT_OF_ENERGY; return (int32_t)(t + 1); }
+        n_moves = t + 1;
+        if (outside_box(p, pr)) { *ending = LEFT_BOX; break; }
+        if (t + 1 >= max_steps) { *ending = OUT_OF_ENERGY; break; }
     }
-    *ending = OUT_OF_ENERGY; /* max_steps 0 */
-    return 0;
+    double ex = p[0] - tg[0], ey = p[1] - tg[1], ez = p[2] - tg[2];
+    *d_end = sqrt(ex * ex + ey * ey + ez * ez);
+    return (int32_t)n_moves;
 }
 
-/* run_team_episode (team): M MAVs; fills steps and ending (M,), returns the episode's outcome.
+/* run_team_episode (team): M MAVs; fills steps, ending and d_end (M,), returns the episode's outcome.
  * (The driver's evasive branch is not ported: the batch runs evasive episodes as single ones.) */
 static int8_t team_episode(const double *g, const double *p0, const double *az, const double *tg0,
-                           const params_t *pr, int32_t *steps, int8_t *ending) {
+                           const params_t *pr, int32_t *steps, int8_t *ending, double *d_end) {
     int64_t M = pr->M, n_rot = pr->n_rot, max_steps = pr->max_steps;
     double pos[MAX_M][3], f[MAX_M][3], u[MAX_M][3], r[MAX_M][3], tg[3] = {tg0[0], tg0[1], tg0[2]};
     double x[MAX_M][8], mem[MAX_M][16], h[MAX_M][16], a[MAX_M][8];
@@ -388,6 +393,7 @@ static int8_t team_episode(const double *g, const double *p0, const double *az, 
             if (!flying[m]) continue;
             if (a[m][n_rot] > 0.0) {
                 double d = dist3(pos[m], tg);
+                d_end[m] = d;
                 flying[m] = 0;
                 n_flying -= 1;
                 steps[m] = (int32_t)t;
@@ -408,10 +414,13 @@ static int8_t team_episode(const double *g, const double *p0, const double *az, 
             flying[m] = 0;
             n_flying -= 1;
             steps[m] = (int32_t)(t + 1);
+            d_end[m] = dist3(pos[m], tg);
         }
         t += 1;
     }
-    for (int64_t m = 0; m < M; m++) if (flying[m]) steps[m] = (int32_t)t;
+    for (int64_t m = 0; m < M; m++) {
+        if (flying[m]) { steps[m] = (int32_t)t; d_end[m] = dist3(pos[m], tg); }
+    }
     return outcome;
 }
 
@@ -447,6 +456,7 @@ int main(int argc, char **argv) {
     int32_t *steps = calloc(P * E * M, sizeof(int32_t));
     int8_t *ending = calloc(P * E * M, 1);
     int8_t *outcome = calloc(P * E, 1);
+    double *d_end = calloc(P * E * M, sizeof(double));
     double best = 1e300;
     int64_t total = 0;
     for (int64_t rep = 0; rep < repeats; rep++) {
@@ -457,10 +467,10 @@ int main(int argc, char **argv) {
             int64_t i = k / E, e = k % E;
             if (pr.kind == KIND_TEAM) {
                 outcome[k] = team_episode(genomes + i * G, pos + e * M * 3, az + e * M, tg + e * 3, &pr,
-                                          steps + k * M, ending + k * M);
+                                          steps + k * M, ending + k * M, d_end + k * M);
             } else {
                 steps[k] = single_episode(genomes + i * G, pos + e * 3, az[e], tg + e * 3, seeds[e], &pr,
-                                          ending + k, outcome + k);
+                                          ending + k, outcome + k, d_end + k);
             }
             for (int64_t m = 0; m < M; m++) total += steps[k * M + m];
         }
@@ -469,6 +479,7 @@ int main(int argc, char **argv) {
         if (s < best) best = s;
     }
     FILE *out = fopen(argv[2], "wb");
+    fwrite(d_end, sizeof(double), P * E * M, out);
     fwrite(steps, sizeof(int32_t), P * E * M, out);
     fwrite(ending, 1, P * E * M, out);
     fwrite(outcome, 1, P * E, out);
