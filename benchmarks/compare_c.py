@@ -1,15 +1,16 @@
 """Compare the numba kernel's per-core speed with a plain scalar C port compiled with gcc -O3.
 
-    python benchmarks/compare_c.py [--scenario static|evasive|team] [--epochs N] [--repeats 5] [--json]
+    python benchmarks/compare_c.py [--scenario static|evasive|team] [--epochs N] [--repeats 5]
+        [--arch N] [--individual FILE] [--libm] [--cflags FLAGS] [--json]
 
 For each scenario (default: all three in turn), both run the same epochs, timed in process CPU
 time, one thread each, with the scenario's shipped evolved controller and with a population of
-random genomes (``--arch N``: the random population only, of
-architecture N); the outcomes (every MAV's steps, ending and final distance to the target, bit for
-bit, and every episode's outcome) must match exactly. Prints agent-steps/s of each (best of the repeats), the ratio numba / C and whether the
-outcomes are identical; exits 1 if any differ. ``--libm`` compiles the C port with libm's sin, cos,
-tanh and atan2 in place of its copy of ``kernel.fmath``, to check it against a kernel from before
-the switch to fmath.
+random genomes (``--arch N``: the random population only, of architecture N). The outcomes must
+match exactly: every MAV's steps, ending and final distance to the target (bit for bit), and
+every episode's outcome. Prints agent-steps/s of each (best of the repeats), the ratio numba / C
+and whether the outcomes are identical; exits 1 if any differ. ``--libm`` compiles the C port
+with libm's sin, cos, tanh and atan2 in place of its copy of ``kernel.fmath``, to check it
+against a kernel from before the switch to fmath.
 """
 
 from __future__ import annotations
