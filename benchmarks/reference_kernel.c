@@ -157,7 +157,8 @@ static inline double k_atan2(double y, double x) {
     a = upper ? (PIO4 + (a + 0.5 * MOREBITS)) : a;
     a = ay > ax ? (PIO2 - a) + MOREBITS : a;
     a = x < 0.0 ? (PI - a) + 2.0 * MOREBITS : a;
-    return y < 0.0 ? -a : a;
+    a = y < 0.0 ? -a : a;
+    return a <= -PI ? PI : a;  /* a y just below the negative x axis rounds to -pi: take it to +pi */
 }
 #else /* libm's, as the kernel had them before fmath */
 static inline void k_sincos(double x, double *s, double *c) { *s = sin(x); *c = cos(x); }

@@ -9,7 +9,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from numba import njit
@@ -115,9 +114,6 @@ def test_atan2_special_cases():
     assert F.atan2(-1e-10, -1.0) > -math.pi  # just below the negative x axis: near -pi, above it
 
 
-@pytest.mark.xfail(strict=True, reason="fmath.atan2 maps only y = -0.0 to +pi: for x < 0 and -2.2e-16 |x| <= y < 0 "
-                   "the angle rounds to -pi and is returned as -pi (the old kernel's _atan2_wrapped "
-                   "took it to +pi); to fix in fmath itself, for every path at once")
 def test_atan2_never_returns_minus_pi():
     y = -RNG.uniform(0.0, 1e-17, 1000)  # so close below the negative x axis that the angle rounds to -pi
     assert np.all(_atan2_many(y, -np.ones_like(y)) > -math.pi)

@@ -159,8 +159,12 @@ def _check_genomes(genomes: np.ndarray, scenario: Scenario, arch: Architecture) 
 
 
 def simulate(genomes: np.ndarray, scenario: Scenario, arch: Architecture, starts: Starts, *,
-             record: bool = False) -> tuple[BatchResult, Recording | None]:
-    """One batch-kernel call: every genome (P, G) on every epoch of ``starts``."""
+             record: bool = False, lanes: bool = True) -> tuple[BatchResult, Recording | None]:
+    """One batch-kernel call: every genome (P, G) on every epoch of ``starts``.
+
+    ``lanes``: let the kernel run single-MAV episodes on its SIMD lanes where it can (``kernel.lanes``;
+    the same results bit for bit). False keeps it on the scalar drivers, for tests and benchmarks.
+    """
     g = _check_genomes(genomes, scenario, arch)
     p = kernel_params(scenario, arch)
     dirs = _flee_dirs(not arch.pitch)
@@ -191,7 +195,7 @@ def simulate(genomes: np.ndarray, scenario: Scenario, arch: Architecture, starts
     # workers: numba's thread count; episodes are handed out to them dynamically
     K.run_batch(g, p, dirs, numba.get_num_threads(), starts.mav_pos, starts.mav_azimuth_rad, starts.target_pos,
                 starts.target_seed, ending, d_start, d_end, steps, outcome, length, hits,
-                fit, succ, half, best, record, rec_mav, rec_net, rec_target,
+                fit, succ, half, best, record, rec_mav, rec_net, rec_target, lanes,
                 city_arrays(scenario.world, scenario.speed_gu_per_step))
     result = BatchResult(ending, d_start, d_end, steps, outcome, length, hits, fit, succ, half, int(best[0]))
     return result, (Recording(rec_mav, rec_net, rec_target) if record else None)

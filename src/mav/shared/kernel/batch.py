@@ -28,7 +28,7 @@ _PAD = 32  # float64 slots between per-thread scratch arrays (256 bytes)
 @njit(cache=True, parallel=True)
 def run_batch(genomes, p, flee_dirs, n_workers, mav_pos0, mav_azimuth0, target_pos0, target_seed,
               out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits,
-              out_fitness, out_successes, out_half, out_best, record, rec_mav, rec_net, rec_target, city):
+              out_fitness, out_successes, out_half, out_best, record, rec_mav, rec_net, rec_target, lanes, city):
     """Run every (individual, epoch) episode to its end, then score every individual.
 
     genomes (P, G); p the model's ``Params``; flee_dirs (K, 3); mav_pos0 (E, M, 3); mav_azimuth0
@@ -38,7 +38,9 @@ def run_batch(genomes, p, flee_dirs, n_workers, mav_pos0, mav_azimuth0, target_p
     out_best (1,) the index of the best individual (NaN the worst, ties the lower index). With
     ``record``: rec_mav (P*E, M, T+1, N_REC_MAV), rec_net (P*E, M, T+1, n_in + n_out), rec_target
     (P*E, T+1, N_REC_TARGET), else of length 1 on the first axis. ``city``: the tuple of
-    ``kernel.city`` (``city_arrays``, or ``no_city()`` for the empty box).
+    ``kernel.city`` (``city_arrays``, or ``no_city()`` for the empty box). ``lanes``: run single-MAV
+    episodes in the empty box without recording on the SIMD lanes of ``kernel.lanes`` (the same
+    results, bit for bit; False: the scalar drivers for everything).
 
     Scheduling is dynamic: ``n_workers`` workers take the next episode from a shared atomic
     counter, so long and short episodes (evolved controllers fly thousands of steps, half of random
@@ -52,7 +54,7 @@ def run_batch(genomes, p, flee_dirs, n_workers, mav_pos0, mav_azimuth0, target_p
     n_ep = P * E
     n_workers = min(n_workers, n_ep)
     counter = np.zeros(1, dtype=np.int64)
-    lanes = single and not record and city[0].shape[0] == 0  # the SIMD driver (``lanes``); the same results
+    lanes = lanes and single and not record and city[0].shape[0] == 0
     for _w in prange(n_workers):
         if lanes:
             run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, target_seed, counter,

@@ -160,7 +160,8 @@ def atan2(y, x):
     a = (_PIO4 + (a + 0.5 * _MOREBITS)) if upper else a
     a = (_PIO2 - a) + _MOREBITS if ay > ax else a
     a = (_PI - a) + 2.0 * _MOREBITS if x < 0.0 else a
-    return -a if y < 0.0 else a
+    a = -a if y < 0.0 else a
+    return _PI if a <= -_PI else a  # a y just below the negative x axis rounds to -pi: take it to +pi
 
 
 if config.DISABLE_JIT:

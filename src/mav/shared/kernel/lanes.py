@@ -27,7 +27,14 @@ from numba import njit
 from mav.shared.kernel.fmath import sincos, sqrt, tanh
 from mav.shared.kernel.intrinsics import atomic_fetch_add
 from mav.shared.kernel.params import KIND_EVASIVE, ROLL_LEVELS5, ROLL_SIGN
-from mav.shared.kernel.step import MEM_ELMAN, MEM_JORDAN, epoch_uniform, fly_outputs, outside_box, sense_scalar
+from mav.shared.kernel.step import (
+    MEM_ELMAN,
+    MEM_JORDAN,
+    epoch_uniform,
+    fly_outputs,
+    outside_box,
+    sense_scalar,
+)
 
 LANES = 16  # episodes in flight per worker: 16 float64 (4 AVX2/AVX-512 registers) per quantity
 # (LLVM vectorises loops of fewer than 16 iterations only where it needs no aliasing checks)
@@ -46,10 +53,10 @@ XO = N_STATE  # then the network's rows: inputs, memory, hidden units, activatio
 
 
 @njit(cache=True, inline="always")
-def _row(q, l):
-    """Row q, lane l of a lane-major array; unsigned, so that numba adds no wraparound for negative
+def _row(q, ln):
+    """Row q, lane ln of a lane-major array; unsigned, so that numba adds no wraparound for negative
     indices (which would hide the index's stride from the vectoriser)."""
-    return np.uint64(q * LANES + l)
+    return np.uint64(q * LANES + ln)
 
 
 @njit(cache=True, error_model="numpy")
@@ -75,7 +82,7 @@ def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
     AO = HO + H
     n_rows = AO + n_out
     S = np.zeros((n_rows + 2) * LANES)  # + 2: the rotation outputs a yaw-only network lacks are read
-    Wt = np.zeros(G * LANES)  # lane l's genome in column l
+    Wt = np.zeros(G * LANES)  # lane ln's genome in column ln
     seed = np.zeros(LANES, dtype=np.uint64)
     lane_k = np.zeros(LANES, dtype=np.int64)
     evasive = p.kind == KIND_EVASIVE
@@ -110,129 +117,129 @@ def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
         nrun = LANES if 2 * nl > LANES else nl  # idle lanes beyond nl compute harmless garbage
         # --- the target's turn (docs/model.md §6.2): flee if it has detected the MAV, then detect ---
         if evasive:
-            for l in range(nrun):
-                S[_row(BEST, l)] = -1.0
-                S[_row(BX, l)] = S[_row(TX, l)]
-                S[_row(BY, l)] = S[_row(TY, l)]
-                S[_row(BZ, l)] = S[_row(TZ, l)]
+            for ln in range(nrun):
+                S[_row(BEST, ln)] = -1.0
+                S[_row(BX, ln)] = S[_row(TX, ln)]
+                S[_row(BY, ln)] = S[_row(TY, ln)]
+                S[_row(BZ, ln)] = S[_row(TZ, ln)]
             for c in range(K):
                 d0 = flee_dirs[c, 0]
                 d1 = flee_dirs[c, 1]
                 d2 = flee_dirs[c, 2]
-                for l in range(nrun):
-                    cx = S[_row(TX, l)] + ts * d0
-                    cy = S[_row(TY, l)] + ts * d1
-                    cz = S[_row(TZ, l)] + ts * d2
-                    dx = cx - S[_row(PX, l)]
-                    dy = cy - S[_row(PY, l)]
-                    dz = cz - S[_row(PZ, l)]
+                for ln in range(nrun):
+                    cx = S[_row(TX, ln)] + ts * d0
+                    cy = S[_row(TY, ln)] + ts * d1
+                    cz = S[_row(TZ, ln)] + ts * d2
+                    dx = cx - S[_row(PX, ln)]
+                    dy = cy - S[_row(PY, ln)]
+                    dz = cz - S[_row(PZ, ln)]
                     q2 = dx * dx + dy * dy + dz * dz
-                    take = (not outside_box(cx, cy, cz, p)) and q2 > S[_row(BEST, l)]
-                    S[_row(BEST, l)] = q2 if take else S[_row(BEST, l)]
-                    S[_row(BX, l)] = cx if take else S[_row(BX, l)]
-                    S[_row(BY, l)] = cy if take else S[_row(BY, l)]
-                    S[_row(BZ, l)] = cz if take else S[_row(BZ, l)]
-            for l in range(nrun):
-                det = S[_row(DET, l)] != 0.0
-                tx = S[_row(BX, l)] if det else S[_row(TX, l)]
-                ty = S[_row(BY, l)] if det else S[_row(TY, l)]
-                tz = S[_row(BZ, l)] if det else S[_row(TZ, l)]
-                S[_row(TX, l)] = tx
-                S[_row(TY, l)] = ty
-                S[_row(TZ, l)] = tz
-                px = S[_row(PX, l)]
-                py = S[_row(PY, l)]
-                pz = S[_row(PZ, l)]
+                    take = (not outside_box(cx, cy, cz, p)) and q2 > S[_row(BEST, ln)]
+                    S[_row(BEST, ln)] = q2 if take else S[_row(BEST, ln)]
+                    S[_row(BX, ln)] = cx if take else S[_row(BX, ln)]
+                    S[_row(BY, ln)] = cy if take else S[_row(BY, ln)]
+                    S[_row(BZ, ln)] = cz if take else S[_row(BZ, ln)]
+            for ln in range(nrun):
+                det = S[_row(DET, ln)] != 0.0
+                tx = S[_row(BX, ln)] if det else S[_row(TX, ln)]
+                ty = S[_row(BY, ln)] if det else S[_row(TY, ln)]
+                tz = S[_row(BZ, ln)] if det else S[_row(TZ, ln)]
+                S[_row(TX, ln)] = tx
+                S[_row(TY, ln)] = ty
+                S[_row(TZ, ln)] = tz
+                px = S[_row(PX, ln)]
+                py = S[_row(PY, ln)]
+                pz = S[_row(PZ, ln)]
                 near = _dist(px, py, pz, tx, ty, tz) <= det_r
-                u = epoch_uniform(seed[l], np.uint64(S[_row(TT, l)]))
-                S[_row(DET, l)] = 1.0 if (near and (det or u < det_p)) else 0.0
+                u = epoch_uniform(seed[ln], np.uint64(S[_row(TT, ln)]))
+                S[_row(DET, ln)] = 1.0 if (near and (det or u < det_p)) else 0.0
         # --- sense (docs/model.md §3): the encoding's branches taken outside the loop, so that the
         # inlined ``sense_scalar`` folds to one branch-free body ---
         if not discrete:
-            for l in range(nrun):
-                _sense(S, l, False, tan_db, radius, dist_div, angle_div, roll_code)
+            for ln in range(nrun):
+                _sense(S, ln, False, tan_db, radius, dist_div, angle_div, roll_code)
         elif roll_code == ROLL_LEVELS5:
-            for l in range(nrun):
-                _sense(S, l, True, tan_db, radius, dist_div, angle_div, ROLL_LEVELS5)
+            for ln in range(nrun):
+                _sense(S, ln, True, tan_db, radius, dist_div, angle_div, ROLL_LEVELS5)
         else:
-            for l in range(nrun):
-                _sense(S, l, True, tan_db, radius, dist_div, angle_div, ROLL_SIGN)
+            for ln in range(nrun):
+                _sense(S, ln, True, tan_db, radius, dist_div, angle_div, ROLL_SIGN)
         # --- think (docs/model.md §4.2-§4.3), in the scalar driver's order of terms ---
         if H > 0:
             for j in range(H):
-                for l in range(nrun):
-                    S[_row(HO + j, l)] = Wt[_row(b1 + j, l)]
+                for ln in range(nrun):
+                    S[_row(HO + j, ln)] = Wt[_row(b1 + j, ln)]
                 for i in range(n_in):
-                    for l in range(nrun):
-                        S[_row(HO + j, l)] += Wt[_row(j * cols + i, l)] * S[_row(XO + i, l)]
+                    for ln in range(nrun):
+                        S[_row(HO + j, ln)] += Wt[_row(j * cols + i, ln)] * S[_row(XO + i, ln)]
                 for i in range(n_mem):
-                    for l in range(nrun):
-                        S[_row(HO + j, l)] += Wt[_row(j * cols + n_in + i, l)] * S[_row(MO + i, l)]
-                for l in range(nrun):
-                    S[_row(HO + j, l)] = tanh(S[_row(HO + j, l)])
+                    for ln in range(nrun):
+                        S[_row(HO + j, ln)] += Wt[_row(j * cols + n_in + i, ln)] * S[_row(MO + i, ln)]
+                for ln in range(nrun):
+                    S[_row(HO + j, ln)] = tanh(S[_row(HO + j, ln)])
             if mem_kind == MEM_ELMAN:
                 for j in range(H):
-                    for l in range(nrun):
-                        S[_row(MO + j, l)] = S[_row(HO + j, l)]
+                    for ln in range(nrun):
+                        S[_row(MO + j, ln)] = S[_row(HO + j, ln)]
             for k in range(n_out):
-                for l in range(nrun):
-                    S[_row(AO + k, l)] = Wt[_row(b2 + k, l)]
+                for ln in range(nrun):
+                    S[_row(AO + k, ln)] = Wt[_row(b2 + k, ln)]
                 for j in range(H):
-                    for l in range(nrun):
-                        S[_row(AO + k, l)] += Wt[_row(w2 + k * H + j, l)] * S[_row(HO + j, l)]
+                    for ln in range(nrun):
+                        S[_row(AO + k, ln)] += Wt[_row(w2 + k * H + j, ln)] * S[_row(HO + j, ln)]
         else:
             for k in range(n_out):
-                for l in range(nrun):
-                    S[_row(AO + k, l)] = Wt[_row(b2 + k, l)]
+                for ln in range(nrun):
+                    S[_row(AO + k, ln)] = Wt[_row(b2 + k, ln)]
                 for i in range(n_in):
-                    for l in range(nrun):
-                        S[_row(AO + k, l)] += Wt[_row(k * cols + i, l)] * S[_row(XO + i, l)]
+                    for ln in range(nrun):
+                        S[_row(AO + k, ln)] += Wt[_row(k * cols + i, ln)] * S[_row(XO + i, ln)]
                 for i in range(n_mem):
-                    for l in range(nrun):
-                        S[_row(AO + k, l)] += Wt[_row(k * cols + n_in + i, l)] * S[_row(MO + i, l)]
+                    for ln in range(nrun):
+                        S[_row(AO + k, ln)] += Wt[_row(k * cols + n_in + i, ln)] * S[_row(MO + i, ln)]
             if mem_kind == MEM_JORDAN:
                 for k in range(n_rot):
-                    for l in range(nrun):
-                        S[_row(MO + k, l)] = tanh(S[_row(AO + k, l)])
+                    for ln in range(nrun):
+                        S[_row(MO + k, ln)] = tanh(S[_row(AO + k, ln)])
         # --- the end unit, or rotate, move, spend energy and check (docs/model.md §2, §5) ---
         # all three rotation outputs, whether the architecture has them or not (``fly_outputs``
         # ignores those it lacks), for the same reason
-        for l in range(nrun):
-            S[_row(YAW, l)] = tanh(S[_row(AO, l)])
-            S[_row(PITCH, l)] = tanh(S[_row(AO + 1, l)])
-            S[_row(ROLL, l)] = tanh(S[_row(AO + 2, l)])
-            S[_row(FIRE, l)] = S[_row(AO + n_rot, l)]
+        for ln in range(nrun):
+            S[_row(YAW, ln)] = tanh(S[_row(AO, ln)])
+            S[_row(PITCH, ln)] = tanh(S[_row(AO + 1, ln)])
+            S[_row(ROLL, ln)] = tanh(S[_row(AO + 2, ln)])
+            S[_row(FIRE, ln)] = S[_row(AO + n_rot, ln)]
         # the branches on the readings and on the degrees of freedom outside the loops, as constants
         # (``fly_outputs`` folds): a call on one side of a branch keeps a loop from vectorising
         if not p.default_kinematics:
-            for l in range(nrun):
-                _fly(S, l, p, False, p.pitch, p.roll, radius, max_steps)
+            for ln in range(nrun):
+                _fly(S, ln, p, False, p.pitch, p.roll, radius, max_steps)
         elif p.roll:
-            for l in range(nrun):
-                _fly(S, l, p, True, True, True, radius, max_steps)
+            for ln in range(nrun):
+                _fly(S, ln, p, True, True, True, radius, max_steps)
         elif p.pitch:
-            for l in range(nrun):
-                _fly(S, l, p, True, True, False, radius, max_steps)
+            for ln in range(nrun):
+                _fly(S, ln, p, True, True, False, radius, max_steps)
         else:
-            for l in range(nrun):
-                _fly(S, l, p, True, False, False, radius, max_steps)
+            for ln in range(nrun):
+                _fly(S, ln, p, True, False, False, radius, max_steps)
         # --- ended lanes: write their results, take the next episode or close the gap ---
-        l = 0
-        while l < nl:
-            end = S[_row(END, l)]
+        ln = 0
+        while ln < nl:
+            end = S[_row(END, ln)]
             if end == 0.0:
-                l += 1
+                ln += 1
                 continue
-            k = lane_k[l]
+            k = lane_k[ln]
             i = k // E
             e = k % E
-            px = S[_row(PX, l)]
-            py = S[_row(PY, l)]
-            pz = S[_row(PZ, l)]
-            tx = S[_row(TX, l)]
-            ty = S[_row(TY, l)]
-            tz = S[_row(TZ, l)]
-            n_moves = int(S[_row(TT, l)])
+            px = S[_row(PX, ln)]
+            py = S[_row(PY, ln)]
+            pz = S[_row(PZ, ln)]
+            tx = S[_row(TX, ln)]
+            ty = S[_row(TY, ln)]
+            tz = S[_row(TZ, ln)]
+            n_moves = int(S[_row(TT, ln)])
             out_d_end[i, e, 0] = _dist(px, py, pz, tx, ty, tz)
             out_ending[i, e, 0] = int(end)
             out_steps[i, e, 0] = n_moves
@@ -241,18 +248,18 @@ def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
             out_hits[i, e] = 0
             k = atomic_fetch_add(counter, 0, 1)
             if k < n_ep:
-                _start(S, Wt, seed, lane_k, l, k, genomes, mav_pos0, mav_azimuth0, target_pos0, target_seed,
+                _start(S, Wt, seed, lane_k, ln, k, genomes, mav_pos0, mav_azimuth0, target_pos0, target_seed,
                        out_d_start, n_rows, G, E)
-                l += 1
+                ln += 1
             else:
                 nl -= 1
-                if l < nl:  # the last busy lane moves here (its END row too), and is looked at next
+                if ln < nl:  # the last busy lane moves here (its END row too), and is looked at next
                     for q in range(n_rows):
-                        S[_row(q, l)] = S[_row(q, nl)]
+                        S[_row(q, ln)] = S[_row(q, nl)]
                     for q in range(G):
-                        Wt[_row(q, l)] = Wt[_row(q, nl)]
-                    seed[l] = seed[nl]
-                    lane_k[l] = lane_k[nl]
+                        Wt[_row(q, ln)] = Wt[_row(q, nl)]
+                    seed[ln] = seed[nl]
+                    lane_k[ln] = lane_k[nl]
 
 
 @njit(cache=True, inline="always")
@@ -266,65 +273,65 @@ def _dist(px, py, pz, tx, ty, tz):
 
 
 @njit(cache=True, inline="always")
-def _sense(S, l, discrete, tan_db, radius, dist_div, angle_div, roll_code):
-    """``sense_scalar`` for lane l: the inputs into the rows at XO, the distance into DD."""
+def _sense(S, ln, discrete, tan_db, radius, dist_div, angle_div, roll_code):
+    """``sense_scalar`` for lane ln: the inputs into the rows at XO, the distance into DD."""
     x0, x1, x2, x3, d = sense_scalar(
-        S[_row(PX, l)], S[_row(PY, l)], S[_row(PZ, l)], S[_row(F0, l)], S[_row(F1, l)], S[_row(F2, l)],
-        S[_row(R1, l)], S[_row(U1, l)], S[_row(TX, l)], S[_row(TY, l)], S[_row(TZ, l)], discrete, tan_db,
+        S[_row(PX, ln)], S[_row(PY, ln)], S[_row(PZ, ln)], S[_row(F0, ln)], S[_row(F1, ln)], S[_row(F2, ln)],
+        S[_row(R1, ln)], S[_row(U1, ln)], S[_row(TX, ln)], S[_row(TY, ln)], S[_row(TZ, ln)], discrete, tan_db,
         radius, dist_div, angle_div, roll_code)
-    S[_row(XO, l)] = x0
-    S[_row(XO + 1, l)] = x1
-    S[_row(XO + 2, l)] = x2
-    S[_row(XO + 3, l)] = x3
-    S[_row(DD, l)] = d
+    S[_row(XO, ln)] = x0
+    S[_row(XO + 1, ln)] = x1
+    S[_row(XO + 2, ln)] = x2
+    S[_row(XO + 3, ln)] = x3
+    S[_row(DD, ln)] = d
 
 
 @njit(cache=True, inline="always")
-def _fly(S, l, p, default_kinematics, has_pitch, has_roll, radius, max_steps):
-    """Lane l's end unit, or its rotation, move, energy and checks (``run_single_episode``'s order)
+def _fly(S, ln, p, default_kinematics, has_pitch, has_roll, radius, max_steps):
+    """Lane ln's end unit, or its rotation, move, energy and checks (``run_single_episode``'s order)
     from the outputs in rows YAW ... FIRE: the ending code into END; a lane that fired keeps its
     position. (Every row it reads or writes is a constant one: the vectoriser needs no run-time
     aliasing checks.)"""
-    ox = S[_row(PX, l)]
-    oy = S[_row(PY, l)]
-    oz = S[_row(PZ, l)]
+    ox = S[_row(PX, ln)]
+    oy = S[_row(PY, ln)]
+    oz = S[_row(PZ, ln)]
     px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2 = fly_outputs(
-        S[_row(YAW, l)], S[_row(PITCH, l)], S[_row(ROLL, l)], p, ox, oy, oz, S[_row(F0, l)], S[_row(F1, l)],
-        S[_row(F2, l)], S[_row(U0, l)], S[_row(U1, l)], S[_row(U2, l)], S[_row(R0, l)], S[_row(R1, l)],
-        S[_row(R2, l)], default_kinematics, has_pitch, has_roll)
-    fired = S[_row(FIRE, l)] > 0.0
-    t1 = S[_row(TT, l)] + 1.0
-    hit = 1.0 if S[_row(DD, l)] <= radius else 2.0  # HIT, FIRED_AWAY
+        S[_row(YAW, ln)], S[_row(PITCH, ln)], S[_row(ROLL, ln)], p, ox, oy, oz, S[_row(F0, ln)], S[_row(F1, ln)],
+        S[_row(F2, ln)], S[_row(U0, ln)], S[_row(U1, ln)], S[_row(U2, ln)], S[_row(R0, ln)], S[_row(R1, ln)],
+        S[_row(R2, ln)], default_kinematics, has_pitch, has_roll)
+    fired = S[_row(FIRE, ln)] > 0.0
+    t1 = S[_row(TT, ln)] + 1.0
+    hit = 1.0 if S[_row(DD, ln)] <= radius else 2.0  # HIT, FIRED_AWAY
     left = 3.0 if outside_box(px, py, pz, p) else (4.0 if t1 >= max_steps else 0.0)  # LEFT_BOX, OUT_OF_ENERGY
     end = hit if fired else left
-    S[_row(END, l)] = end
-    S[_row(PX, l)] = ox if fired else px
-    S[_row(PY, l)] = oy if fired else py
-    S[_row(PZ, l)] = oz if fired else pz
-    S[_row(F0, l)] = f0
-    S[_row(F1, l)] = f1
-    S[_row(F2, l)] = f2
-    S[_row(U0, l)] = u0
-    S[_row(U1, l)] = u1
-    S[_row(U2, l)] = u2
-    S[_row(R0, l)] = r0
-    S[_row(R1, l)] = r1
-    S[_row(R2, l)] = r2
-    S[_row(TT, l)] = S[_row(TT, l)] if fired else t1
+    S[_row(END, ln)] = end
+    S[_row(PX, ln)] = ox if fired else px
+    S[_row(PY, ln)] = oy if fired else py
+    S[_row(PZ, ln)] = oz if fired else pz
+    S[_row(F0, ln)] = f0
+    S[_row(F1, ln)] = f1
+    S[_row(F2, ln)] = f2
+    S[_row(U0, ln)] = u0
+    S[_row(U1, ln)] = u1
+    S[_row(U2, ln)] = u2
+    S[_row(R0, ln)] = r0
+    S[_row(R1, ln)] = r1
+    S[_row(R2, ln)] = r2
+    S[_row(TT, ln)] = S[_row(TT, ln)] if fired else t1
 
 
 @njit(cache=True, inline="always")
-def _start(S, Wt, seed, lane_k, l, k, genomes, mav_pos0, mav_azimuth0, target_pos0, target_seed, out_d_start,
+def _start(S, Wt, seed, lane_k, ln, k, genomes, mav_pos0, mav_azimuth0, target_pos0, target_seed, out_d_start,
            n_rows, G, E):
-    """Lane l takes episode k: (individual k // E, epoch k % E), as ``run_single_episode`` starts it."""
+    """Lane ln takes episode k: (individual k // E, epoch k % E), as ``run_single_episode`` starts it."""
     i = k // E
     e = k % E
-    lane_k[l] = k
-    seed[l] = target_seed[e]
+    lane_k[ln] = k
+    seed[ln] = target_seed[e]
     for q in range(G):
-        Wt[_row(q, l)] = genomes[i, q]
+        Wt[_row(q, ln)] = genomes[i, q]
     for q in range(n_rows):
-        S[_row(q, l)] = 0.0  # memory starts at 0 every epoch (docs/model.md §4.3)
+        S[_row(q, ln)] = 0.0  # memory starts at 0 every epoch (docs/model.md §4.3)
     px = mav_pos0[e, 0, 0]
     py = mav_pos0[e, 0, 1]
     pz = mav_pos0[e, 0, 2]
@@ -332,15 +339,15 @@ def _start(S, Wt, seed, lane_k, l, k, genomes, mav_pos0, mav_azimuth0, target_po
     ty = target_pos0[e, 1]
     tz = target_pos0[e, 2]
     s, c = sincos(mav_azimuth0[e, 0])
-    S[_row(PX, l)] = px
-    S[_row(PY, l)] = py
-    S[_row(PZ, l)] = pz
-    S[_row(F0, l)] = s
-    S[_row(F2, l)] = c
-    S[_row(U1, l)] = 1.0
-    S[_row(R0, l)] = -c  # right = f x up
-    S[_row(R2, l)] = s
-    S[_row(TX, l)] = tx
-    S[_row(TY, l)] = ty
-    S[_row(TZ, l)] = tz
+    S[_row(PX, ln)] = px
+    S[_row(PY, ln)] = py
+    S[_row(PZ, ln)] = pz
+    S[_row(F0, ln)] = s
+    S[_row(F2, ln)] = c
+    S[_row(U1, ln)] = 1.0
+    S[_row(R0, ln)] = -c  # right = f x up
+    S[_row(R2, ln)] = s
+    S[_row(TX, ln)] = tx
+    S[_row(TY, ln)] = ty
+    S[_row(TZ, ln)] = tz
     out_d_start[i, e, 0] = _dist(px, py, pz, tx, ty, tz)

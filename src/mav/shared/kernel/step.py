@@ -17,8 +17,6 @@ off it on values that do not change within an episode.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import config, njit
 
