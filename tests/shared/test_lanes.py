@@ -45,7 +45,7 @@ def _genomes(arch, sc, n, seed, scale=3.0):
     return g
 
 
-@pytest.mark.parametrize("kind", ["static", "evasive"])
+@pytest.mark.parametrize("kind", ["static", "evasive", "team"])
 def test_every_architecture_on_lanes_equals_the_scalar_driver(kind):
     extra = {"target_speed_fraction": 0.8} if kind == "evasive" else {}
     sc = Scenario(kind=kind, energy_steps=400, **extra)
@@ -55,24 +55,25 @@ def test_every_architecture_on_lanes_equals_the_scalar_driver(kind):
         g = _genomes(arch, sc, 6, n)
         lay = layout(arch, sc.n_inputs)
         if lay.n_hidden == 0 and lay.n_mem == 0 and lay.discrete:
-            g[1] = pursuit_genome(arch)  # flies to the target and fires
+            g[1] = pursuit_genome(arch, sc.n_inputs)  # flies to the target and fires
         res = _same(sc, arch, g, sample_starts(sc, arch, 7, stream(11, n)))
         steps += int(res.steps.sum())
     assert steps > 50_000  # long flights, not only first-step firings
 
 
-def test_pursuers_hit_the_target_on_lanes():
-    sc = Scenario(kind="evasive", target_speed_fraction=0.5)
+@pytest.mark.parametrize("kind", ["evasive", "team"])
+def test_pursuers_hit_the_target_on_lanes(kind):
+    sc = Scenario(kind=kind, **({"target_speed_fraction": 0.5} if kind == "evasive" else {}))
     arch = Architecture.from_number(5)
-    g = np.stack([pursuit_genome(arch)] * 3)
+    g = np.stack([pursuit_genome(arch, sc.n_inputs)] * 3)
     res = _same(sc, arch, g, sample_starts(sc, arch, 40, stream(2, 2)))
-    assert res.successes.sum() > 0
+    assert res.successes.sum() + res.half_successes.sum() > 0
 
 
 def test_the_readings_on_lanes_equal_the_scalar_driver():
     readings = {"roll_coupling": "shared_limit", "rotation_order": "roll_pitch_yaw", "yaw_axis": "world",
                 "discrete_roll": "levels5"}
-    for kind, n, extra in (("static", 5, readings), ("evasive", 6, readings),
+    for kind, n, extra in (("static", 5, readings), ("evasive", 6, readings), ("team", 11, readings),
                            ("static", 11, {"angle_scale": "degrees", "distance_scale": "gu"}),
                            ("static", 17, {"yaw_axis": "world"})):
         sc = Scenario(kind=kind, energy_steps=300, **extra)
@@ -80,9 +81,10 @@ def test_the_readings_on_lanes_equal_the_scalar_driver():
         _same(sc, arch, _genomes(arch, sc, 5, 100 + n), sample_starts(sc, arch, 6, stream(5, n)))
 
 
+@pytest.mark.parametrize("kind", ["static", "team"])
 @pytest.mark.parametrize("n_episodes", [1, 3, LANES - 1, LANES + 1, 5 * LANES + 3])
-def test_batches_smaller_or_larger_than_the_lanes(n_episodes):
-    sc = Scenario(kind="static", energy_steps=600)
+def test_batches_smaller_or_larger_than_the_lanes(n_episodes, kind):
+    sc = Scenario(kind=kind, energy_steps=600)
     arch = Architecture.from_number(23)  # hidden layer and Elman memory
     g = _genomes(arch, sc, n_episodes, n_episodes)
     _same(sc, arch, g, sample_starts(sc, arch, 1, stream(9, n_episodes)))

@@ -18,7 +18,7 @@ from mav.shared.kernel.episode import (
     run_team_episode,
 )
 from mav.shared.kernel.intrinsics import atomic_fetch_add
-from mav.shared.kernel.lanes import run_single_lanes
+from mav.shared.kernel.lanes import run_single_lanes, run_team_lanes
 from mav.shared.kernel.params import KIND_TEAM
 from mav.shared.kernel.step import scratch_width
 
@@ -38,9 +38,9 @@ def run_batch(genomes, p, flee_dirs, n_workers, mav_pos0, mav_azimuth0, target_p
     out_best (1,) the index of the best individual (NaN the worst, ties the lower index). With
     ``record``: rec_mav (P*E, M, T+1, N_REC_MAV), rec_net (P*E, M, T+1, n_in + n_out), rec_target
     (P*E, T+1, N_REC_TARGET), else of length 1 on the first axis. ``city``: the tuple of
-    ``kernel.city`` (``city_arrays``, or ``no_city()`` for the empty box). ``lanes``: run single-MAV
-    episodes in the empty box without recording on the SIMD lanes of ``kernel.lanes`` (the same
-    results, bit for bit; False: the scalar drivers for everything).
+    ``kernel.city`` (``city_arrays``, or ``no_city()`` for the empty box). ``lanes``: run episodes in
+    the empty box without recording on the SIMD lanes of ``kernel.lanes`` (the same results, bit
+    for bit; False: the scalar drivers for everything).
 
     Scheduling is dynamic: ``n_workers`` workers take the next episode from a shared atomic
     counter, so long and short episodes (evolved controllers fly thousands of steps, half of random
@@ -54,11 +54,15 @@ def run_batch(genomes, p, flee_dirs, n_workers, mav_pos0, mav_azimuth0, target_p
     n_ep = P * E
     n_workers = min(n_workers, n_ep)
     counter = np.zeros(1, dtype=np.int64)
-    lanes = lanes and single and not record and city[0].shape[0] == 0
+    lanes = lanes and not record and city[0].shape[0] == 0
     for _w in prange(n_workers):
-        if lanes:
+        if lanes and single:
             run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, target_seed, counter,
                              out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits)
+            continue
+        if lanes:
+            run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter,
+                           out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits)
             continue
         # Per-worker scratch, written every step, in one buffer padded by 256 bytes on each side so
         # that two threads' scratch never shares a cache line (false sharing halved the 2-thread

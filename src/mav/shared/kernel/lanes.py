@@ -48,7 +48,13 @@ DET = 17  # the evasive target has detected the MAV (0 / 1)
 BEST, BX, BY, BZ = 18, 19, 20, 21  # the flee's best candidate so far
 END = 22  # how the episode ended this step (episode.FLYING ... ), a float
 YAW, PITCH, ROLL, FIRE = 23, 24, 25, 26  # the rotation outputs (tanh) and the end unit's activation
-N_STATE = 27
+# The team (``run_team_lanes``): per lane, as in ``run_team_episode``, with MAV m's rows in a block
+# of its own (B_* offsets), copied into the rows above while the step works on it.
+DAMAGED, DAMAGED_AT, HITS, OUTCOME, NFLY = 17, 18, 19, 20, 21  # the target's damage, the episode's count
+MFLY, MEND, MDEND, MSTEPS = 27, 28, 29, 30  # the MAV in the working rows: flying, ending, d_end, steps
+N_STATE = 31
+B_FLY, B_YAW, B_END, B_MEM = 12, 13, 17, 20  # in a MAV's block: state 0-11, then these
+B_ROWS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, MFLY, YAW, PITCH, ROLL, FIRE, MEND, MDEND, MSTEPS)  # block -> rows
 XO = N_STATE  # then the network's rows: inputs, memory, hidden units, activations
 
 
@@ -72,16 +78,11 @@ def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
     n_ep = P * E
     n_in = p.n_in
     n_rot = p.n_rot
-    n_out = n_rot + 1
     H = p.n_hidden
     mem_kind = p.memory
-    n_mem = H if (H > 0 and mem_kind == MEM_ELMAN) else (n_rot if (H == 0 and mem_kind == MEM_JORDAN) else 0)
-    cols = n_in + n_mem
-    MO = XO + n_in
-    HO = MO + n_mem
-    AO = HO + H
-    n_rows = AO + n_out
-    S = np.zeros((n_rows + 2) * LANES)  # + 2: the rotation outputs a yaw-only network lacks are read
+    n_mem, cols, MO, HO, AO, b1, w2, b2, n_rows = _net_layout(p)
+    n_rows += 2  # the rotation outputs a yaw-only network lacks are read
+    S = np.zeros(n_rows * LANES)
     Wt = np.zeros(G * LANES)  # lane ln's genome in column ln
     seed = np.zeros(LANES, dtype=np.uint64)
     lane_k = np.zeros(LANES, dtype=np.int64)
@@ -97,14 +98,6 @@ def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
     dist_div = p.distance_divisor
     angle_div = p.angle_divisor
     roll_code = p.discrete_roll
-    if H > 0:
-        b1 = H * cols
-        w2 = b1 + H
-        b2 = w2 + n_out * H
-    else:
-        b1 = 0
-        w2 = 0
-        b2 = n_out * cols
     nl = 0  # busy lanes: 0 .. nl - 1
     while nl < LANES:
         k = atomic_fetch_add(counter, 0, 1)
@@ -153,62 +146,10 @@ def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
                 near = _dist(px, py, pz, tx, ty, tz) <= det_r
                 u = epoch_uniform(seed[ln], np.uint64(S[_row(TT, ln)]))
                 S[_row(DET, ln)] = 1.0 if (near and (det or u < det_p)) else 0.0
-        # --- sense (docs/model.md §3): the encoding's branches taken outside the loop, so that the
-        # inlined ``sense_scalar`` folds to one branch-free body ---
-        if not discrete:
-            for ln in range(nrun):
-                _sense(S, ln, False, tan_db, radius, dist_div, angle_div, roll_code)
-        elif roll_code == ROLL_LEVELS5:
-            for ln in range(nrun):
-                _sense(S, ln, True, tan_db, radius, dist_div, angle_div, ROLL_LEVELS5)
-        else:
-            for ln in range(nrun):
-                _sense(S, ln, True, tan_db, radius, dist_div, angle_div, ROLL_SIGN)
-        # --- think (docs/model.md §4.2-§4.3), in the scalar driver's order of terms ---
-        if H > 0:
-            for j in range(H):
-                for ln in range(nrun):
-                    S[_row(HO + j, ln)] = Wt[_row(b1 + j, ln)]
-                for i in range(n_in):
-                    for ln in range(nrun):
-                        S[_row(HO + j, ln)] += Wt[_row(j * cols + i, ln)] * S[_row(XO + i, ln)]
-                for i in range(n_mem):
-                    for ln in range(nrun):
-                        S[_row(HO + j, ln)] += Wt[_row(j * cols + n_in + i, ln)] * S[_row(MO + i, ln)]
-                for ln in range(nrun):
-                    S[_row(HO + j, ln)] = tanh(S[_row(HO + j, ln)])
-            if mem_kind == MEM_ELMAN:
-                for j in range(H):
-                    for ln in range(nrun):
-                        S[_row(MO + j, ln)] = S[_row(HO + j, ln)]
-            for k in range(n_out):
-                for ln in range(nrun):
-                    S[_row(AO + k, ln)] = Wt[_row(b2 + k, ln)]
-                for j in range(H):
-                    for ln in range(nrun):
-                        S[_row(AO + k, ln)] += Wt[_row(w2 + k * H + j, ln)] * S[_row(HO + j, ln)]
-        else:
-            for k in range(n_out):
-                for ln in range(nrun):
-                    S[_row(AO + k, ln)] = Wt[_row(b2 + k, ln)]
-                for i in range(n_in):
-                    for ln in range(nrun):
-                        S[_row(AO + k, ln)] += Wt[_row(k * cols + i, ln)] * S[_row(XO + i, ln)]
-                for i in range(n_mem):
-                    for ln in range(nrun):
-                        S[_row(AO + k, ln)] += Wt[_row(k * cols + n_in + i, ln)] * S[_row(MO + i, ln)]
-            if mem_kind == MEM_JORDAN:
-                for k in range(n_rot):
-                    for ln in range(nrun):
-                        S[_row(MO + k, ln)] = tanh(S[_row(AO + k, ln)])
+        _sense_all(S, nrun, discrete, tan_db, radius, dist_div, angle_div, roll_code)  # (docs/model.md §3)
+        _think(S, Wt, nrun, n_in, n_rot, H, mem_kind, n_mem, cols, MO, HO, AO, b1, w2, b2)  # (docs/model.md §4.2-§4.3)
         # --- the end unit, or rotate, move, spend energy and check (docs/model.md §2, §5) ---
-        # all three rotation outputs, whether the architecture has them or not (``fly_outputs``
-        # ignores those it lacks), for the same reason
-        for ln in range(nrun):
-            S[_row(YAW, ln)] = tanh(S[_row(AO, ln)])
-            S[_row(PITCH, ln)] = tanh(S[_row(AO + 1, ln)])
-            S[_row(ROLL, ln)] = tanh(S[_row(AO + 2, ln)])
-            S[_row(FIRE, ln)] = S[_row(AO + n_rot, ln)]
+        _outputs(S, nrun, AO, n_rot)
         # the branches on the readings and on the degrees of freedom outside the loops, as constants
         # (``fly_outputs`` folds): a call on one side of a branch keeps a loop from vectorising
         if not p.default_kinematics:
@@ -254,12 +195,114 @@ def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
             else:
                 nl -= 1
                 if ln < nl:  # the last busy lane moves here (its END row too), and is looked at next
-                    for q in range(n_rows):
-                        S[_row(q, ln)] = S[_row(q, nl)]
-                    for q in range(G):
-                        Wt[_row(q, ln)] = Wt[_row(q, nl)]
-                    seed[ln] = seed[nl]
-                    lane_k[ln] = lane_k[nl]
+                    _move_lane(S, Wt, seed, lane_k, nl, ln, n_rows, G)
+
+
+@njit(cache=True, inline="always")
+def _net_layout(p):
+    """The network's rows after XO and where its genes start (docs/model.md §4.4): (n_mem, cols, MO,
+    HO, AO, b1, w2, b2, n_rows), n_rows the rows up to the last activation."""
+    n_in = p.n_in
+    n_rot = p.n_rot
+    n_out = n_rot + 1
+    H = p.n_hidden
+    mem_kind = p.memory
+    n_mem = H if (H > 0 and mem_kind == MEM_ELMAN) else (n_rot if (H == 0 and mem_kind == MEM_JORDAN) else 0)
+    cols = n_in + n_mem
+    MO = XO + n_in
+    HO = MO + n_mem
+    AO = HO + H
+    if H > 0:
+        b1 = H * cols
+        w2 = b1 + H
+        b2 = w2 + n_out * H
+    else:
+        b1 = 0
+        w2 = 0
+        b2 = n_out * cols
+    return n_mem, cols, MO, HO, AO, b1, w2, b2, AO + n_out
+
+
+@njit(cache=True, inline="always")
+def _sense_all(S, nrun, discrete, tan_db, radius, dist_div, angle_div, roll_code):
+    """``sense_scalar`` on lanes 0 .. nrun - 1 (rows PX ... TZ) into the rows at XO and DD: the
+    encoding's branches taken outside the loop, so that the inlined ``sense_scalar`` folds to one
+    branch-free body."""
+    if not discrete:
+        for ln in range(nrun):
+            _sense(S, ln, False, tan_db, radius, dist_div, angle_div, roll_code)
+    elif roll_code == ROLL_LEVELS5:
+        for ln in range(nrun):
+            _sense(S, ln, True, tan_db, radius, dist_div, angle_div, ROLL_LEVELS5)
+    else:
+        for ln in range(nrun):
+            _sense(S, ln, True, tan_db, radius, dist_div, angle_div, ROLL_SIGN)
+
+
+@njit(cache=True, inline="always")
+def _think(S, Wt, nrun, n_in, n_rot, H, mem_kind, n_mem, cols, MO, HO, AO, b1, w2, b2):
+    """The network (docs/model.md §4.2-§4.3) on lanes 0 .. nrun - 1, in the scalar driver's order of
+    terms: inputs at XO, memory at MO (updated), hidden units at HO, activations at AO."""
+    n_out = n_rot + 1
+    if H > 0:
+        for j in range(H):
+            for ln in range(nrun):
+                S[_row(HO + j, ln)] = Wt[_row(b1 + j, ln)]
+            for i in range(n_in):
+                for ln in range(nrun):
+                    S[_row(HO + j, ln)] += Wt[_row(j * cols + i, ln)] * S[_row(XO + i, ln)]
+            for i in range(n_mem):
+                for ln in range(nrun):
+                    S[_row(HO + j, ln)] += Wt[_row(j * cols + n_in + i, ln)] * S[_row(MO + i, ln)]
+            for ln in range(nrun):
+                S[_row(HO + j, ln)] = tanh(S[_row(HO + j, ln)])
+        if mem_kind == MEM_ELMAN:
+            for j in range(H):
+                for ln in range(nrun):
+                    S[_row(MO + j, ln)] = S[_row(HO + j, ln)]
+        for k in range(n_out):
+            for ln in range(nrun):
+                S[_row(AO + k, ln)] = Wt[_row(b2 + k, ln)]
+            for j in range(H):
+                for ln in range(nrun):
+                    S[_row(AO + k, ln)] += Wt[_row(w2 + k * H + j, ln)] * S[_row(HO + j, ln)]
+    else:
+        for k in range(n_out):
+            for ln in range(nrun):
+                S[_row(AO + k, ln)] = Wt[_row(b2 + k, ln)]
+            for i in range(n_in):
+                for ln in range(nrun):
+                    S[_row(AO + k, ln)] += Wt[_row(k * cols + i, ln)] * S[_row(XO + i, ln)]
+            for i in range(n_mem):
+                for ln in range(nrun):
+                    S[_row(AO + k, ln)] += Wt[_row(k * cols + n_in + i, ln)] * S[_row(MO + i, ln)]
+        if mem_kind == MEM_JORDAN:
+            for k in range(n_rot):
+                for ln in range(nrun):
+                    S[_row(MO + k, ln)] = tanh(S[_row(AO + k, ln)])
+
+
+@njit(cache=True, inline="always")
+def _outputs(S, nrun, AO, n_rot):
+    """The rotation outputs (tanh) into rows YAW, PITCH, ROLL and the end unit's activation into FIRE."""
+    # all three rotation outputs, whether the architecture has them or not (``fly_outputs``
+    # ignores those it lacks), for the same reason
+    for ln in range(nrun):
+        S[_row(YAW, ln)] = tanh(S[_row(AO, ln)])
+        S[_row(PITCH, ln)] = tanh(S[_row(AO + 1, ln)])
+        S[_row(ROLL, ln)] = tanh(S[_row(AO + 2, ln)])
+        S[_row(FIRE, ln)] = S[_row(AO + n_rot, ln)]
+
+
+@njit(cache=True, inline="always")
+def _move_lane(S, Wt, seed, lane_k, src, dst, n_rows, G):
+    """Lane src's episode moves to lane dst (every row, its genome, seed and episode index)."""
+    for q in range(n_rows):
+        S[_row(q, dst)] = S[_row(q, src)]
+    for q in range(G):
+        Wt[_row(q, dst)] = Wt[_row(q, src)]
+    seed[dst] = seed[src]
+    lane_k[dst] = lane_k[src]
 
 
 @njit(cache=True, inline="always")
@@ -351,3 +394,228 @@ def _start(S, Wt, seed, lane_k, ln, k, genomes, mav_pos0, mav_azimuth0, target_p
     S[_row(TY, ln)] = ty
     S[_row(TZ, ln)] = tz
     out_d_start[i, e, 0] = _dist(px, py, pz, tx, ty, tz)
+
+
+@njit(cache=True, error_model="numpy")
+def run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter,
+                   out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits):
+    """Run team episodes (docs/model.md §6.3) from the shared ``counter`` until none is left (one worker).
+
+    ``run_team_episode``'s steps in its order: the target's damage wears off; every flying MAV
+    senses (its four inputs, the damage, a teammate near) and thinks on the state at the start of
+    the step; then, MAV by MAV, the end unit (a hit damages the target, a second hit within the
+    damage window succeeds) or a rotation, a move and the checks. The MAVs' loops run over MAV m
+    outside and the lanes inside, on m's rows copied into the working rows. Arguments as
+    ``batch.run_batch``'s.
+    """
+    P, G = genomes.shape
+    E = mav_pos0.shape[0]
+    M = p.team_size
+    n_ep = P * E
+    n_in = p.n_in
+    n_rot = p.n_rot
+    H = p.n_hidden
+    mem_kind = p.memory
+    n_mem, cols, MO, HO, AO, b1, w2, b2, n_rows = _net_layout(p)
+    MB = n_rows + 2  # the MAVs' blocks; + 2: the rotation outputs a yaw-only network lacks are read
+    MW = B_MEM + n_mem
+    n_rows = MB + M * MW
+    S = np.zeros(n_rows * LANES)
+    Wt = np.zeros(G * LANES)
+    seed = np.zeros(LANES, dtype=np.uint64)  # unused: the team's target does not flee
+    lane_k = np.zeros(LANES, dtype=np.int64)
+    radius = p.target_radius_gu
+    team_r = p.teammate_radius_gu
+    damage_steps = float(p.damage_duration_steps)
+    max_steps = float(p.energy_steps)
+    discrete = p.discrete
+    tan_db = p.tan_deadband
+    dist_div = p.distance_divisor
+    angle_div = p.angle_divisor
+    roll_code = p.discrete_roll
+    nl = 0
+    while nl < LANES:
+        k = atomic_fetch_add(counter, 0, 1)
+        if k >= n_ep:
+            break
+        _start_team(S, Wt, lane_k, nl, k, genomes, mav_pos0, mav_azimuth0, target_pos0, out_d_start, n_rows, G, E,
+                    M, MB, MW)
+        nl += 1
+    while nl > 0:
+        nrun = LANES if 2 * nl > LANES else nl
+        for ln in range(nrun):  # the target's turn: the damage wears off (docs/model.md §6.3)
+            dmg = S[_row(DAMAGED, ln)]
+            S[_row(DAMAGED, ln)] = 0.0 if (dmg != 0.0 and S[_row(TT, ln)] - S[_row(DAMAGED_AT, ln)] >= damage_steps) else dmg
+        # --- 1. sense and 2. think, every MAV on the state at the start of the step ---
+        for m in range(M):
+            b = MB + m * MW
+            for q in range(12):
+                _copy_row(S, b + q, q, nrun)
+            for q in range(n_mem):
+                _copy_row(S, b + B_MEM + q, MO + q, nrun)
+            _sense_all(S, nrun, discrete, tan_db, radius, dist_div, angle_div, roll_code)
+            for ln in range(nrun):
+                S[_row(XO + 4, ln)] = 1.0 if S[_row(DAMAGED, ln)] != 0.0 else 0.0
+                S[_row(XO + 5, ln)] = 0.0
+            for q in range(M):
+                if q == m:
+                    continue
+                bq = MB + q * MW
+                for ln in range(nrun):
+                    d = _dist(S[_row(PX, ln)], S[_row(PY, ln)], S[_row(PZ, ln)], S[_row(bq, ln)], S[_row(bq + 1, ln)],
+                              S[_row(bq + 2, ln)])
+                    near = S[_row(bq + B_FLY, ln)] != 0.0 and d <= team_r
+                    S[_row(XO + 5, ln)] = 1.0 if near else S[_row(XO + 5, ln)]
+            _think(S, Wt, nrun, n_in, n_rot, H, mem_kind, n_mem, cols, MO, HO, AO, b1, w2, b2)
+            _outputs(S, nrun, AO, n_rot)
+            for q in range(4):
+                _copy_row(S, YAW + q, b + B_YAW + q, nrun)
+            for q in range(n_mem):
+                _copy_row(S, MO + q, b + B_MEM + q, nrun)
+        # --- the end unit, in MAV order; then 3. rotate, 4. move, 5. energy, 6. checks ---
+        for m in range(M):
+            b = MB + m * MW
+            for q in range(B_MEM):
+                _copy_row(S, b + q, B_ROWS[q], nrun)
+            if not p.default_kinematics:
+                for ln in range(nrun):
+                    _team_act(S, ln, p, False, p.pitch, p.roll, radius, max_steps)
+            elif p.roll:
+                for ln in range(nrun):
+                    _team_act(S, ln, p, True, True, True, radius, max_steps)
+            elif p.pitch:
+                for ln in range(nrun):
+                    _team_act(S, ln, p, True, True, False, radius, max_steps)
+            else:
+                for ln in range(nrun):
+                    _team_act(S, ln, p, True, False, False, radius, max_steps)
+            for q in range(B_MEM):
+                _copy_row(S, B_ROWS[q], b + q, nrun)
+        for ln in range(nrun):  # the episode goes on while a MAV flies, energy is left, no success
+            t1 = S[_row(TT, ln)] + 1.0
+            S[_row(TT, ln)] = t1
+            over = t1 >= max_steps or S[_row(NFLY, ln)] == 0.0 or S[_row(OUTCOME, ln)] == 2.0
+            S[_row(END, ln)] = 1.0 if over else 0.0
+        ln = 0
+        while ln < nl:
+            if S[_row(END, ln)] == 0.0:
+                ln += 1
+                continue
+            k = lane_k[ln]
+            i = k // E
+            e = k % E
+            t = S[_row(TT, ln)]
+            for m in range(M):
+                b = MB + m * MW
+                if S[_row(b + B_FLY, ln)] != 0.0:  # still flying: it moved on every step (docs/model.md §6.3)
+                    out_ending[i, e, m] = 0
+                    out_steps[i, e, m] = int(t)
+                    out_d_end[i, e, m] = _dist(S[_row(b, ln)], S[_row(b + 1, ln)], S[_row(b + 2, ln)],
+                                               S[_row(TX, ln)], S[_row(TY, ln)], S[_row(TZ, ln)])
+                else:
+                    out_ending[i, e, m] = int(S[_row(b + B_END, ln)])
+                    out_steps[i, e, m] = int(S[_row(b + B_END + 2, ln)])
+                    out_d_end[i, e, m] = S[_row(b + B_END + 1, ln)]
+            out_outcome[i, e] = int(S[_row(OUTCOME, ln)])
+            out_length[i, e] = int(t)
+            out_hits[i, e] = int(S[_row(HITS, ln)])
+            k = atomic_fetch_add(counter, 0, 1)
+            if k < n_ep:
+                _start_team(S, Wt, lane_k, ln, k, genomes, mav_pos0, mav_azimuth0, target_pos0, out_d_start, n_rows,
+                            G, E, M, MB, MW)
+                ln += 1
+            else:
+                nl -= 1
+                if ln < nl:
+                    _move_lane(S, Wt, seed, lane_k, nl, ln, n_rows, G)
+
+
+@njit(cache=True, inline="always")
+def _copy_row(S, src, dst, nrun):
+    for ln in range(nrun):
+        S[_row(dst, ln)] = S[_row(src, ln)]
+
+
+@njit(cache=True, inline="always")
+def _team_act(S, ln, p, default_kinematics, has_pitch, has_roll, radius, max_steps):
+    """One MAV of lane ln's team, in the working rows, as ``run_team_episode``'s second loop: the end
+    unit (a hit damages the target or, damaged, succeeds) or a rotation, a move and the checks."""
+    flying = S[_row(MFLY, ln)] != 0.0
+    fired = flying and S[_row(FIRE, ln)] > 0.0
+    ox = S[_row(PX, ln)]
+    oy = S[_row(PY, ln)]
+    oz = S[_row(PZ, ln)]
+    tx = S[_row(TX, ln)]
+    ty = S[_row(TY, ln)]
+    tz = S[_row(TZ, ln)]
+    d = _dist(ox, oy, oz, tx, ty, tz)
+    hit = fired and d <= radius
+    damaged = S[_row(DAMAGED, ln)] != 0.0
+    S[_row(OUTCOME, ln)] = (2.0 if damaged else 1.0) if hit else S[_row(OUTCOME, ln)]  # SUCCESS, HALF_SUCCESS
+    S[_row(DAMAGED_AT, ln)] = S[_row(TT, ln)] if (hit and not damaged) else S[_row(DAMAGED_AT, ln)]
+    S[_row(DAMAGED, ln)] = 1.0 if hit else S[_row(DAMAGED, ln)]
+    S[_row(HITS, ln)] = S[_row(HITS, ln)] + 1.0 if hit else S[_row(HITS, ln)]
+    px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2 = fly_outputs(
+        S[_row(YAW, ln)], S[_row(PITCH, ln)], S[_row(ROLL, ln)], p, ox, oy, oz, S[_row(F0, ln)], S[_row(F1, ln)],
+        S[_row(F2, ln)], S[_row(U0, ln)], S[_row(U1, ln)], S[_row(U2, ln)], S[_row(R0, ln)], S[_row(R1, ln)],
+        S[_row(R2, ln)], default_kinematics, has_pitch, has_roll)
+    moved = flying and not fired
+    t1 = S[_row(TT, ln)] + 1.0
+    left = moved and outside_box(px, py, pz, p)
+    spent = moved and t1 >= max_steps  # a unit of energy per move, every step since the start
+    stop = fired or left or spent
+    code = (1.0 if hit else 2.0) if fired else (3.0 if left else 4.0)  # HIT, FIRED_AWAY, LEFT_BOX, OUT_OF_ENERGY
+    d_new = _dist(px, py, pz, tx, ty, tz)
+    S[_row(MEND, ln)] = code if stop else S[_row(MEND, ln)]
+    S[_row(MDEND, ln)] = (d if fired else d_new) if stop else S[_row(MDEND, ln)]
+    S[_row(MSTEPS, ln)] = (S[_row(TT, ln)] if fired else t1) if stop else S[_row(MSTEPS, ln)]
+    S[_row(MFLY, ln)] = 0.0 if stop else S[_row(MFLY, ln)]
+    S[_row(NFLY, ln)] = S[_row(NFLY, ln)] - 1.0 if stop else S[_row(NFLY, ln)]
+    S[_row(PX, ln)] = px if moved else ox
+    S[_row(PY, ln)] = py if moved else oy
+    S[_row(PZ, ln)] = pz if moved else oz
+    S[_row(F0, ln)] = f0 if moved else S[_row(F0, ln)]
+    S[_row(F1, ln)] = f1 if moved else S[_row(F1, ln)]
+    S[_row(F2, ln)] = f2 if moved else S[_row(F2, ln)]
+    S[_row(U0, ln)] = u0 if moved else S[_row(U0, ln)]
+    S[_row(U1, ln)] = u1 if moved else S[_row(U1, ln)]
+    S[_row(U2, ln)] = u2 if moved else S[_row(U2, ln)]
+    S[_row(R0, ln)] = r0 if moved else S[_row(R0, ln)]
+    S[_row(R1, ln)] = r1 if moved else S[_row(R1, ln)]
+    S[_row(R2, ln)] = r2 if moved else S[_row(R2, ln)]
+
+
+@njit(cache=True, inline="always")
+def _start_team(S, Wt, lane_k, ln, k, genomes, mav_pos0, mav_azimuth0, target_pos0, out_d_start, n_rows, G, E, M,
+                MB, MW):
+    """Lane ln takes team episode k, as ``run_team_episode`` starts it."""
+    i = k // E
+    e = k % E
+    lane_k[ln] = k
+    for q in range(G):
+        Wt[_row(q, ln)] = genomes[i, q]
+    for q in range(n_rows):
+        S[_row(q, ln)] = 0.0  # memory starts at 0 every epoch (docs/model.md §4.3)
+    tx = target_pos0[e, 0]
+    ty = target_pos0[e, 1]
+    tz = target_pos0[e, 2]
+    S[_row(TX, ln)] = tx
+    S[_row(TY, ln)] = ty
+    S[_row(TZ, ln)] = tz
+    S[_row(NFLY, ln)] = M
+    for m in range(M):
+        b = MB + m * MW
+        px = mav_pos0[e, m, 0]
+        py = mav_pos0[e, m, 1]
+        pz = mav_pos0[e, m, 2]
+        s, c = sincos(mav_azimuth0[e, m])
+        S[_row(b, ln)] = px
+        S[_row(b + 1, ln)] = py
+        S[_row(b + 2, ln)] = pz
+        S[_row(b + F0, ln)] = s
+        S[_row(b + F2, ln)] = c
+        S[_row(b + U1, ln)] = 1.0
+        S[_row(b + R0, ln)] = -c  # right = f x up
+        S[_row(b + R2, ln)] = s
+        S[_row(b + B_FLY, ln)] = 1.0
+        out_d_start[i, e, m] = _dist(px, py, pz, tx, ty, tz)
