@@ -19,7 +19,7 @@ from mav.shared.kernel.episode import (
 )
 from mav.shared.kernel.intrinsics import atomic_fetch_add
 from mav.shared.kernel.lanes import run_single_lanes, run_team_lanes
-from mav.shared.kernel.params import KIND_TEAM
+from mav.shared.kernel.params import KIND_TEAM, ROLL_SIGN
 from mav.shared.kernel.step import scratch_width
 
 _PAD = 32  # float64 slots between per-thread scratch arrays (256 bytes)
@@ -54,7 +54,7 @@ def run_batch(genomes, p, flee_dirs, n_workers, mav_pos0, mav_azimuth0, target_p
     n_ep = P * E
     n_workers = min(n_workers, n_ep)
     counter = np.zeros(1, dtype=np.int64)
-    lanes = lanes and not record and city[0].shape[0] == 0
+    lanes = lanes and not record and city[0].shape[0] == 0 and p.default_kinematics and p.discrete_roll == ROLL_SIGN
     for _w in prange(n_workers):
         if lanes and single:
             run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, target_seed, counter,

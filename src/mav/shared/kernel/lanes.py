@@ -11,12 +11,14 @@ one, and once half the lanes are idle the loops run over the busy lanes only (th
 vector instructions, at the scalar driver's cost per step).
 
 Every lane computes its episode with the same functions as the scalar driver
-(``episode.run_single_episode``): ``step.sense_scalar``, ``step.fly_outputs``, ``step.flee``'s
+(``episode.run_single_episode``): ``step.sense_scalar``, ``step.fly_default`` (``fly_outputs`` under the default readings), ``step.flee``'s
 arithmetic, ``fmath``'s sin, cos and tanh (docs/model.md §12), in the same order, and no
 vectoriser may reorder floating-point arithmetic (no fast-math). So an episode comes out
 bit-identical whichever lane, thread or driver runs it; a test holds the two drivers equal on
-every architecture. The lane drivers cover the empty box with the default or any other
-readings, without recording; a city, a team or a replay runs on the scalar drivers.
+every architecture. The lane drivers cover the empty box with the default readings of the
+kinematics and of the discrete roll (the input scales are free), without recording; a city, the
+other readings (docs/model.md §10.8) and replays run on the scalar drivers: each variant the lanes
+carry is compiled code of its own, and the compile time grows with them.
 """
 
 from __future__ import annotations
@@ -26,12 +28,12 @@ from numba import njit
 
 from mav.shared.kernel.fmath import sincos, sqrt, tanh
 from mav.shared.kernel.intrinsics import atomic_fetch_add
-from mav.shared.kernel.params import KIND_EVASIVE, ROLL_LEVELS5, ROLL_SIGN
+from mav.shared.kernel.params import KIND_EVASIVE, ROLL_SIGN
 from mav.shared.kernel.step import (
     MEM_ELMAN,
     MEM_JORDAN,
     epoch_uniform,
-    fly_outputs,
+    fly_default,
     outside_box,
     sense_scalar,
 )
@@ -151,19 +153,16 @@ def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
         # --- the end unit, or rotate, move, spend energy and check (docs/model.md §2, §5) ---
         _outputs(S, nrun, AO, n_rot)
         # the branches on the readings and on the degrees of freedom outside the loops, as constants
-        # (``fly_outputs`` folds): a call on one side of a branch keeps a loop from vectorising
-        if not p.default_kinematics:
+        # (``fly_default`` folds): a call on one side of a branch keeps a loop from vectorising
+        if p.roll:
             for ln in range(nrun):
-                _fly(S, ln, p, False, p.pitch, p.roll, radius, max_steps)
-        elif p.roll:
-            for ln in range(nrun):
-                _fly(S, ln, p, True, True, True, radius, max_steps)
+                _fly(S, ln, p, True, True, radius, max_steps)
         elif p.pitch:
             for ln in range(nrun):
-                _fly(S, ln, p, True, True, False, radius, max_steps)
+                _fly(S, ln, p, True, False, radius, max_steps)
         else:
             for ln in range(nrun):
-                _fly(S, ln, p, True, False, False, radius, max_steps)
+                _fly(S, ln, p, False, False, radius, max_steps)
         # --- ended lanes: write their results, take the next episode or close the gap ---
         ln = 0
         while ln < nl:
@@ -228,15 +227,12 @@ def _sense_all(S, nrun, discrete, tan_db, radius, dist_div, angle_div, roll_code
     """``sense_scalar`` on lanes 0 .. nrun - 1 (rows PX ... TZ) into the rows at XO and DD: the
     encoding's branches taken outside the loop, so that the inlined ``sense_scalar`` folds to one
     branch-free body."""
-    if not discrete:
-        for ln in range(nrun):
-            _sense(S, ln, False, tan_db, radius, dist_div, angle_div, roll_code)
-    elif roll_code == ROLL_LEVELS5:
-        for ln in range(nrun):
-            _sense(S, ln, True, tan_db, radius, dist_div, angle_div, ROLL_LEVELS5)
-    else:
+    if discrete:
         for ln in range(nrun):
             _sense(S, ln, True, tan_db, radius, dist_div, angle_div, ROLL_SIGN)
+    else:
+        for ln in range(nrun):
+            _sense(S, ln, False, tan_db, radius, dist_div, angle_div, ROLL_SIGN)
 
 
 @njit(cache=True, inline="always")
@@ -330,7 +326,7 @@ def _sense(S, ln, discrete, tan_db, radius, dist_div, angle_div, roll_code):
 
 
 @njit(cache=True, inline="always")
-def _fly(S, ln, p, default_kinematics, has_pitch, has_roll, radius, max_steps):
+def _fly(S, ln, p, has_pitch, has_roll, radius, max_steps):
     """Lane ln's end unit, or its rotation, move, energy and checks (``run_single_episode``'s order)
     from the outputs in rows YAW ... FIRE: the ending code into END; a lane that fired keeps its
     position. (Every row it reads or writes is a constant one: the vectoriser needs no run-time
@@ -338,10 +334,10 @@ def _fly(S, ln, p, default_kinematics, has_pitch, has_roll, radius, max_steps):
     ox = S[_row(PX, ln)]
     oy = S[_row(PY, ln)]
     oz = S[_row(PZ, ln)]
-    px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2 = fly_outputs(
+    px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2 = fly_default(
         S[_row(YAW, ln)], S[_row(PITCH, ln)], S[_row(ROLL, ln)], p, ox, oy, oz, S[_row(F0, ln)], S[_row(F1, ln)],
         S[_row(F2, ln)], S[_row(U0, ln)], S[_row(U1, ln)], S[_row(U2, ln)], S[_row(R0, ln)], S[_row(R1, ln)],
-        S[_row(R2, ln)], default_kinematics, has_pitch, has_roll)
+        S[_row(R2, ln)], has_pitch, has_roll)
     fired = S[_row(FIRE, ln)] > 0.0
     t1 = S[_row(TT, ln)] + 1.0
     hit = 1.0 if S[_row(DD, ln)] <= radius else 2.0  # HIT, FIRED_AWAY
@@ -477,18 +473,15 @@ def run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter,
             b = MB + m * MW
             for q in range(B_MEM):
                 _copy_row(S, b + q, B_ROWS[q], nrun)
-            if not p.default_kinematics:
+            if p.roll:
                 for ln in range(nrun):
-                    _team_act(S, ln, p, False, p.pitch, p.roll, radius, max_steps)
-            elif p.roll:
-                for ln in range(nrun):
-                    _team_act(S, ln, p, True, True, True, radius, max_steps)
+                    _team_act(S, ln, p, True, True, radius, max_steps)
             elif p.pitch:
                 for ln in range(nrun):
-                    _team_act(S, ln, p, True, True, False, radius, max_steps)
+                    _team_act(S, ln, p, True, False, radius, max_steps)
             else:
                 for ln in range(nrun):
-                    _team_act(S, ln, p, True, False, False, radius, max_steps)
+                    _team_act(S, ln, p, False, False, radius, max_steps)
             for q in range(B_MEM):
                 _copy_row(S, B_ROWS[q], b + q, nrun)
         for ln in range(nrun):  # the episode goes on while a MAV flies, energy is left, no success
@@ -537,7 +530,7 @@ def _copy_row(S, src, dst, nrun):
 
 
 @njit(cache=True, inline="always")
-def _team_act(S, ln, p, default_kinematics, has_pitch, has_roll, radius, max_steps):
+def _team_act(S, ln, p, has_pitch, has_roll, radius, max_steps):
     """One MAV of lane ln's team, in the working rows, as ``run_team_episode``'s second loop: the end
     unit (a hit damages the target or, damaged, succeeds) or a rotation, a move and the checks."""
     flying = S[_row(MFLY, ln)] != 0.0
@@ -555,10 +548,10 @@ def _team_act(S, ln, p, default_kinematics, has_pitch, has_roll, radius, max_ste
     S[_row(DAMAGED_AT, ln)] = S[_row(TT, ln)] if (hit and not damaged) else S[_row(DAMAGED_AT, ln)]
     S[_row(DAMAGED, ln)] = 1.0 if hit else S[_row(DAMAGED, ln)]
     S[_row(HITS, ln)] = S[_row(HITS, ln)] + 1.0 if hit else S[_row(HITS, ln)]
-    px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2 = fly_outputs(
+    px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2 = fly_default(
         S[_row(YAW, ln)], S[_row(PITCH, ln)], S[_row(ROLL, ln)], p, ox, oy, oz, S[_row(F0, ln)], S[_row(F1, ln)],
         S[_row(F2, ln)], S[_row(U0, ln)], S[_row(U1, ln)], S[_row(U2, ln)], S[_row(R0, ln)], S[_row(R1, ln)],
-        S[_row(R2, ln)], default_kinematics, has_pitch, has_roll)
+        S[_row(R2, ln)], has_pitch, has_roll)
     moved = flying and not fired
     t1 = S[_row(TT, ln)] + 1.0
     left = moved and outside_box(px, py, pz, p)

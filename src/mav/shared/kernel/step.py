@@ -310,22 +310,30 @@ def fly(w, ao, p, px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2):
 
 
 @njit(cache=True, inline="always")
-def fly_outputs(yaw_out, pitch_out, roll_out, p, px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2,
-                default_kinematics=None, has_pitch=None, has_roll=None):
+def fly_outputs(yaw_out, pitch_out, roll_out, p, px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2):
     """Rotate by rotation outputs in [-1, 1] (the networks' tanh units) and move one step (docs/model.md §2).
 
     ``fly``'s second half, shared with the per-step entry point (``stepper``) that takes its
     rotation outputs from outside; outputs of rotations the architecture lacks are ignored.
-    Returns the new position, forward, up and right as twelve scalars. ``default_kinematics``,
-    ``has_pitch``, ``has_roll``: p's fields of those names, which a caller (``lanes``) may pass as
-    constants, so that the branches on them fold away inside its loops.
+    Returns the new position, forward, up and right as twelve scalars.
     """
-    if default_kinematics is None:
-        default_kinematics = p.default_kinematics
-    if has_pitch is None:
-        has_pitch = p.pitch
-    if has_roll is None:
-        has_roll = p.roll
+    if p.default_kinematics:  # one test for the three kinematic readings: their own branches cost ~2%
+        return fly_default(yaw_out, pitch_out, roll_out, p, px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2,
+                           p.pitch, p.roll)
+    maxrot = p.max_rotation_rad
+    yaw, pitch, roll = rotation_angles(yaw_out, pitch_out, roll_out, p, p.pitch, p.roll)
+    if p.roll_coupling == ROLL_SHARED_LIMIT:  # the automatic roll shares the limit (docs/model.md §10.8)
+        roll = min(max(roll, -maxrot), maxrot)
+    f0, f1, f2, u0, u1, u2, r0, r1, r2 = rotate_reading(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll,
+                                                        p.rotation_order, p.yaw_axis, p.pitch, p.roll)
+    speed = p.speed_gu_per_step
+    return px + speed * f0, py + speed * f1, pz + speed * f2, f0, f1, f2, u0, u1, u2, r0, r1, r2
+
+
+@njit(cache=True, inline="always")
+def rotation_angles(yaw_out, pitch_out, roll_out, p, has_pitch, has_roll):
+    """The rotation outputs in [-1, 1] as angles (radians): each times the limit, the roll plus the
+    automatic roll of the yaw (docs/model.md §2); 0 for a rotation the architecture lacks."""
     maxrot = p.max_rotation_rad
     yaw = yaw_out * maxrot
     pitch = 0.0
@@ -334,14 +342,17 @@ def fly_outputs(yaw_out, pitch_out, roll_out, p, px, py, pz, f0, f1, f2, u0, u1,
         pitch = pitch_out * maxrot
     if has_roll:
         roll = roll_out * maxrot + p.yaw_roll_coupling * yaw
-    if default_kinematics:  # one test for the three kinematic readings: their own branches cost ~2%
-        f0, f1, f2, u0, u1, u2, r0, r1, r2 = rotate_scalar(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll,
-                                                             has_pitch, has_roll)
-    else:
-        if p.roll_coupling == ROLL_SHARED_LIMIT:  # the automatic roll shares the limit (docs/model.md §10.8)
-            roll = min(max(roll, -maxrot), maxrot)
-        f0, f1, f2, u0, u1, u2, r0, r1, r2 = rotate_reading(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll,
-                                                            p.rotation_order, p.yaw_axis, has_pitch, has_roll)
+    return yaw, pitch, roll
+
+
+@njit(cache=True, inline="always")
+def fly_default(yaw_out, pitch_out, roll_out, p, px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2, has_pitch, has_roll):
+    """``fly_outputs`` under the default kinematic readings, with the architecture's degrees of
+    freedom passed in (``p.pitch``, ``p.roll``): the SIMD lanes (``lanes``) pass them as constants,
+    so that the branches on them fold away inside their loops."""
+    yaw, pitch, roll = rotation_angles(yaw_out, pitch_out, roll_out, p, has_pitch, has_roll)
+    f0, f1, f2, u0, u1, u2, r0, r1, r2 = rotate_scalar(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll,
+                                                         has_pitch, has_roll)
     speed = p.speed_gu_per_step
     return px + speed * f0, py + speed * f1, pz + speed * f2, f0, f1, f2, u0, u1, u2, r0, r1, r2
 
