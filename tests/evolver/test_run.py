@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -15,7 +16,7 @@ import numpy as np
 import pytest
 
 from mav.evolver.run import evolve
-from mav.shared.config import Architecture, Experiment, Scenario
+from mav.shared.config import GA, Architecture, Experiment, Scenario
 from mav.shared.evaluate import evaluate, generation_starts, validation_starts
 from mav.shared.individual import load_individual
 
@@ -46,6 +47,23 @@ def test_same_seed_same_history_with_1_and_2_threads(tmp_path):
     assert a.champion.genome == b.champion.genome
     c = evolve(EXP.model_copy(update={"seed": 1}), tmp_path / "other")
     assert history(c.run_dir) != history(a.run_dir)
+
+
+def test_an_interpreted_run_has_the_compiled_history(tmp_path):
+    """With NUMBA_DISABLE_JIT=1 (every kernel function plain Python, the lanes included) a tiny run
+    writes the compiled run's history and champion, byte for byte (wall time aside)."""
+    exp = Experiment(architecture=Architecture.from_number(11), generations=3, epochs=4, optimizer=GA(population=12, parents=2, offspring_per_parent=5, immigrants=2),
+                     validate_every=3, validation_epochs=8, scenario=Scenario(kind="static", energy_steps=120))
+    compiled = evolve(exp, tmp_path / "compiled")
+    code = ("import sys; from mav.evolver.run import evolve; from mav.shared.config import Experiment; "
+            "exp = Experiment.model_validate_json(sys.argv[1]); evolve(exp, sys.argv[2])")
+    env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
+    subprocess.run([sys.executable, "-c", code, exp.model_dump_json(), str(tmp_path / "interpreted")],
+                   check=True, env=env, timeout=600)
+    assert history(tmp_path / "interpreted") == history(compiled.run_dir)
+    assert len(history(compiled.run_dir)) == 3
+    assert ((tmp_path / "interpreted" / "champion.json").read_text()
+            == (compiled.run_dir / "champion.json").read_text())
 
 
 def test_interrupted_and_resumed_equals_uninterrupted(tmp_path):
