@@ -85,6 +85,8 @@ def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
     n_mem, cols, MO, HO, AO, b1, w2, b2, n_rows = _net_layout(p)
     n_rows += 2  # the rotation outputs a yaw-only network lacks are read
     S = np.zeros(n_rows * LANES)
+    for ln in range(LANES):
+        _idle_frame(S, ln, 0)
     Wt = np.zeros(G * LANES)  # lane ln's genome in column ln
     seed = np.zeros(LANES, dtype=np.uint64)
     lane_k = np.zeros(LANES, dtype=np.int64)
@@ -417,6 +419,10 @@ def run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter,
     MW = B_MEM + n_mem
     n_rows = MB + M * MW
     S = np.zeros(n_rows * LANES)
+    for ln in range(LANES):
+        _idle_frame(S, ln, 0)
+        for m in range(M):
+            _idle_frame(S, ln, MB + m * MW)
     Wt = np.zeros(G * LANES)
     seed = np.zeros(LANES, dtype=np.uint64)  # unused: the team's target does not flee
     lane_k = np.zeros(LANES, dtype=np.int64)
@@ -521,6 +527,16 @@ def run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter,
                 nl -= 1
                 if ln < nl:
                     _move_lane(S, Wt, seed, lane_k, nl, ln, n_rows, G)
+
+
+@njit(cache=True, inline="always")
+def _idle_frame(S, ln, b):
+    """A level frame in rows b + F0 ... b + R2 of lane ln, for a lane that never gets an episode: it
+    computes along with the others, and a frame of zeros would divide 0 by 0 (harmless compiled,
+    a warning interpreted)."""
+    S[_row(b + F2, ln)] = 1.0
+    S[_row(b + U1, ln)] = 1.0
+    S[_row(b + R0, ln)] = -1.0
 
 
 @njit(cache=True, inline="always")
