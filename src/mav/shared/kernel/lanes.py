@@ -83,7 +83,6 @@ def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
     H = p.n_hidden
     mem_kind = p.memory
     n_mem, cols, MO, HO, AO, b1, w2, b2, n_rows = _net_layout(p)
-    n_rows += 2  # the rotation outputs a yaw-only network lacks are read
     S = np.zeros(n_rows * LANES)
     for ln in range(LANES):
         _idle_frame(S, ln, 0)
@@ -282,14 +281,27 @@ def _think(S, Wt, nrun, n_in, n_rot, H, mem_kind, n_mem, cols, MO, HO, AO, b1, w
 
 @njit(cache=True, inline="always")
 def _outputs(S, nrun, AO, n_rot):
-    """The rotation outputs (tanh) into rows YAW, PITCH, ROLL and the end unit's activation into FIRE."""
-    # all three rotation outputs, whether the architecture has them or not (``fly_outputs``
-    # ignores those it lacks), for the same reason
-    for ln in range(nrun):
-        S[_row(YAW, ln)] = tanh(S[_row(AO, ln)])
-        S[_row(PITCH, ln)] = tanh(S[_row(AO + 1, ln)])
-        S[_row(ROLL, ln)] = tanh(S[_row(AO + 2, ln)])
-        S[_row(FIRE, ln)] = S[_row(AO + n_rot, ln)]
+    """The rotation outputs (tanh) into rows YAW, PITCH, ROLL and the end unit's activation into FIRE.
+
+    Only the outputs the architecture has, in one loop per architecture's count (a tanh on one
+    side of a branch inside the loop would keep it from vectorising; three loops instead of one
+    ran the 3-output architectures 25% slower); ``fly_default`` reads PITCH and ROLL only for an
+    architecture that has them."""
+    if n_rot == 3:
+        for ln in range(nrun):
+            S[_row(YAW, ln)] = tanh(S[_row(AO, ln)])
+            S[_row(PITCH, ln)] = tanh(S[_row(AO + 1, ln)])
+            S[_row(ROLL, ln)] = tanh(S[_row(AO + 2, ln)])
+            S[_row(FIRE, ln)] = S[_row(AO + 3, ln)]
+    elif n_rot == 2:
+        for ln in range(nrun):
+            S[_row(YAW, ln)] = tanh(S[_row(AO, ln)])
+            S[_row(PITCH, ln)] = tanh(S[_row(AO + 1, ln)])
+            S[_row(FIRE, ln)] = S[_row(AO + 2, ln)]
+    else:
+        for ln in range(nrun):
+            S[_row(YAW, ln)] = tanh(S[_row(AO, ln)])
+            S[_row(FIRE, ln)] = S[_row(AO + 1, ln)]
 
 
 @njit(cache=True, inline="always")
@@ -415,7 +427,7 @@ def run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter,
     H = p.n_hidden
     mem_kind = p.memory
     n_mem, cols, MO, HO, AO, b1, w2, b2, n_rows = _net_layout(p)
-    MB = n_rows + 2  # the MAVs' blocks; + 2: the rotation outputs a yaw-only network lacks are read
+    MB = n_rows  # the MAVs' blocks
     MW = B_MEM + n_mem
     n_rows = MB + M * MW
     S = np.zeros(n_rows * LANES)
