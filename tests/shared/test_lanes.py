@@ -108,9 +108,12 @@ def test_uneven_lengths_and_two_threads():
 
 def test_the_lane_driver_itself_runs_the_episodes():
     """``run_single_lanes`` called directly (not through ``run_batch``'s choice of driver) fills
-    every episode's outputs with the scalar driver's values."""
+    every episode's outputs but the last few, which ``finish_single_lanes`` completes, with the
+    scalar driver's values."""
     from mav.shared.kernel import kernel_params
-    from mav.shared.kernel.lanes import run_single_lanes
+    from mav.shared.kernel.city import no_city
+    from mav.shared.kernel.lanes import TAIL, finish_single_lanes, run_single_lanes
+    from mav.shared.kernel.step import scratch_width
     from mav.shared.simulate import flee_directions
 
     sc = Scenario(kind="evasive", energy_steps=500, target_speed_fraction=0.7)
@@ -121,7 +124,33 @@ def test_the_lane_driver_itself_runs_the_episodes():
     P, E = g.shape[0], starts.n_epochs
     out = [np.full((P, E, 1), -1, np.int8), np.zeros((P, E, 1)), np.zeros((P, E, 1)), np.zeros((P, E, 1), np.int32),
            np.full((P, E), -1, np.int8), np.zeros((P, E), np.int32), np.ones((P, E), np.int32)]
-    run_single_lanes(g, kernel_params(sc, arch), flee_directions(not arch.pitch), starts.mav_pos,
-                     starts.mav_azimuth_rad, starts.target_pos, starts.target_seed, np.zeros(1, np.int64), *out)
+    p = kernel_params(sc, arch)
+    dirs = flee_directions(not arch.pitch)
+    S, seed, lane_k, nl = run_single_lanes(g, p, dirs, starts.mav_pos, starts.mav_azimuth_rad, starts.target_pos,
+                                           starts.target_seed, np.zeros(1, np.int64), *out)
+    assert 0 < nl <= TAIL and (out[4] == -1).sum() == nl  # the last episodes left to the scalar driver
+    rec = (np.zeros((1, 1, 5)), np.zeros((1, 1, 5)), np.zeros((1, 5)))  # unused: no recording
+    scratch = (np.zeros((1, 12)), np.zeros(scratch_width(p)), np.zeros(3))
+    finish_single_lanes(S, seed, lane_k, nl, g, p, dirs, E, out[0], out[2], out[3], out[4], out[5], out[6], False,
+                        *rec, *scratch, no_city())
     for name, arr in zip(("ending", "d_start", "d_end", "steps", "outcome", "length", "hits"), out, strict=True):
         assert np.array_equal(arr, getattr(ref, name)), name
+
+
+@pytest.mark.parametrize("kind", ["evasive", "team"])
+def test_the_scalar_driver_finishes_the_last_episodes_from_where_the_lanes_are(kind):
+    """Of TAIL + 2 episodes (one thread), the lanes fly all until two have ended, then leave the TAIL
+    others, mid-flight, to the scalar driver (``episode.single_steps``, ``team_steps``): the target's
+    detection and flight, the team's damage, hits and stopped MAVs, and the networks' memory carry
+    over, so every output is the scalar driver's from the start."""
+    from mav.evolver.bench import packaged_individual
+    from mav.shared.kernel.lanes import TAIL
+
+    ind = packaged_individual(kind)
+    sc, arch = ind.experiment.scenario, ind.experiment.architecture
+    starts = sample_starts(sc, arch, TAIL + 2, stream(5, 1))
+    lane = _same(sc, arch, ind.genome_array[None, :], starts, threads=1)
+    lengths = np.sort(lane.length.ravel())
+    assert 0 < lengths[1] < lengths[2]  # the last TAIL were still flying when the second ended
+    if kind == "team":
+        assert lane.hits.sum() > 0 and (lane.ending[0] == 0).any()  # hits, and MAVs that flew to the end

@@ -18,7 +18,12 @@ from mav.shared.kernel.episode import (
     run_team_episode,
 )
 from mav.shared.kernel.intrinsics import atomic_fetch_add
-from mav.shared.kernel.lanes import run_single_lanes, run_team_lanes
+from mav.shared.kernel.lanes import (
+    finish_single_lanes,
+    finish_team_lanes,
+    run_single_lanes,
+    run_team_lanes,
+)
 from mav.shared.kernel.params import KIND_TEAM, ROLL_SIGN
 from mav.shared.kernel.step import scratch_width
 
@@ -56,14 +61,6 @@ def run_batch(genomes, p, flee_dirs, n_workers, mav_pos0, mav_azimuth0, target_p
     counter = np.zeros(1, dtype=np.int64)
     lanes = lanes and not record and city[0].shape[0] == 0 and p.default_kinematics and p.discrete_roll == ROLL_SIGN
     for _w in prange(n_workers):
-        if lanes and single:
-            run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, target_seed, counter,
-                             out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits)
-            continue
-        if lanes:
-            run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter,
-                           out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits)
-            continue
         # Per-worker scratch, written every step, in one buffer padded by 256 bytes on each side so
         # that two threads' scratch never shares a cache line (false sharing halved the 2-thread
         # speed-up).
@@ -78,6 +75,21 @@ def run_batch(genomes, p, flee_dirs, n_workers, mav_pos0, mav_azimuth0, target_p
         o += 3 + _PAD
         energy = buf[o : o + M]  # whole numbers of steps, kept as floats
         flying = np.zeros(M + 16 * _PAD, dtype=np.bool_)[8 * _PAD : 8 * _PAD + M]
+        if lanes and single:  # then the scalar driver finishes the last few episodes (``lanes.TAIL``)
+            S, seed, lane_k, nl = run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
+                                                   target_seed, counter, out_ending, out_d_start, out_d_end,
+                                                   out_steps, out_outcome, out_length, out_hits)
+            finish_single_lanes(S, seed, lane_k, nl, genomes, p, flee_dirs, E, out_ending, out_d_end, out_steps,
+                                out_outcome, out_length, out_hits, record, rec_mav[0], rec_net[0], rec_target[0],
+                                state, w, target, city)
+            continue
+        if lanes:
+            S, seed, lane_k, nl = run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter, out_ending,
+                                                 out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits)
+            finish_team_lanes(S, seed, lane_k, nl, genomes, p, flee_dirs, E, out_ending, out_d_end, out_steps,
+                              out_outcome, out_length, out_hits, record, rec_mav[0], rec_net[0], rec_target[0],
+                              state, energy, flying, w, target, city)
+            continue
         while True:
             k = atomic_fetch_add(counter, 0, 1)
             if k >= n_ep:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 from mav.shared.kernel.city import NO_HIT, cast, sense_rays
@@ -47,6 +48,37 @@ def run_single_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, tar
     Arguments as ``run_team_episode``'s with M = 1; ``state`` (1, 12) and ``target`` (3,) serve the
     target's flee only. ``city``: the city tuple of ``kernel.city`` (its meta empty without a city).
     """
+    tx = target_pos0[0]
+    ty = target_pos0[1]
+    tz = target_pos0[2]
+    px = mav_pos0[0, 0]
+    py = mav_pos0[0, 1]
+    pz = mav_pos0[0, 2]
+    f0, f2 = sincos(mav_azimuth0[0])  # heading azimuth a: f = (sin a, 0, cos a)
+    f1 = 0.0
+    u0 = 0.0
+    u1 = 1.0
+    u2 = 0.0
+    r0 = -f2  # right = f x up
+    r1 = 0.0
+    r2 = f0
+    for i in range(w.shape[0]):
+        w[i] = 0.0  # memory starts at 0 every epoch (docs/model.md §4.3)
+    d_start[0] = math.sqrt((px - tx) ** 2 + (py - ty) ** 2 + (pz - tz) ** 2)
+    # the step and flags as typed values, not literals: a literal would compile a copy of the steps of
+    # their own beside the one the lanes call (``kernel.lanes``)
+    return single_steps(g, p, flee_dirs, target_seed, ending, d_end, steps, record, rec_mav, rec_net, rec_target,
+                        state, w, target, city, np.int64(0), px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2, tx, ty, tz,
+                        np.bool_(False))
+
+
+@njit(cache=True)
+def single_steps(g, p, flee_dirs, target_seed, ending, d_end, steps, record, rec_mav, rec_net, rec_target,
+                 state, w, target, city, t, px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2, tx, ty, tz, detected):
+    """A single-MAV episode from the start of step t to its end: the MAV at (px, py, pz) with the
+    frame (f, u, r), the target at (tx, ty, tz) and whether it has ``detected`` the MAV, the
+    network's memory in ``w`` (at ``scratch_offsets``). ``run_single_episode`` calls it at step 0;
+    the lanes (``kernel.lanes``) hand it their last episodes. Returns (outcome, length, hits)."""
     kind = p.kind
     n_in = p.n_in
     n_rot = p.n_rot
@@ -65,30 +97,9 @@ def run_single_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, tar
     roll_code = p.discrete_roll
     in_city = city[0].shape[0] > 0  # rays after the four inputs, and crashes (docs/model.md §11)
     speed = p.speed_gu_per_step
-    tx = target_pos0[0]
-    ty = target_pos0[1]
-    tz = target_pos0[2]
-    px = mav_pos0[0, 0]
-    py = mav_pos0[0, 1]
-    pz = mav_pos0[0, 2]
-    f0, f2 = sincos(mav_azimuth0[0])  # heading azimuth a: f = (sin a, 0, cos a)
-    f1 = 0.0
-    u0 = 0.0
-    u1 = 1.0
-    u2 = 0.0
-    r0 = -f2  # right = f x up
-    r1 = 0.0
-    r2 = f0
-    for i in range(w.shape[0]):
-        w[i] = 0.0  # memory starts at 0 every epoch (docs/model.md §4.3)
-    d0 = math.sqrt((px - tx) ** 2 + (py - ty) ** 2 + (pz - tz) ** 2)
-    d_start[0] = d0
     end = FLYING
     outcome = FAIL
-    detected = False
-    t = 0
-    n_moves = 0
-    d = d0
+    n_moves = t
     while t < max_steps:
         if kind == KIND_EVASIVE:  # the target's turn, before the MAV (docs/model.md §6.2)
             if detected:
@@ -178,28 +189,8 @@ def run_team_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, targe
     the city tuple of ``kernel.city`` (its meta empty without a city): rays after the team's two
     inputs, and crashes (docs/model.md §11).
     """
-    kind = p.kind
     M = p.team_size
-    n_in = p.n_in
-    n_rot = p.n_rot
-    W = scratch_width(p)
     max_steps = p.energy_steps
-    damage_steps = p.damage_duration_steps
-    radius = p.target_radius_gu
-    team_r = p.teammate_radius_gu
-    _, _, ao0 = scratch_offsets(p, 0)  # activations' offset within a MAV's block of w
-    H = p.n_hidden
-    mem_kind = p.memory
-    feedforward = p.feedforward
-    n_out = n_rot + 1
-    b_out = n_out * n_in  # where the biases start, for the feedforward case (docs/model.md §4.4)
-    discrete = p.discrete
-    tan_db = p.tan_deadband
-    dist_div = p.distance_divisor
-    angle_div = p.angle_divisor
-    roll_code = p.discrete_roll
-    in_city = city[0].shape[0] > 0
-    ray_o = 6 if kind == KIND_TEAM else 4  # the rays follow the team's two inputs
     for i in range(3):
         target[i] = target_pos0[i]
     for m in range(M):
@@ -223,13 +214,42 @@ def run_team_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, targe
         steps[m] = 0
     for i in range(w.shape[0]):
         w[i] = 0.0  # memory starts at 0 every epoch (docs/model.md §4.3)
-    detected = False
-    damaged = False
-    damaged_at = 0
-    hits = 0
-    outcome = FAIL
-    n_flying = M
-    t = 0
+    return team_steps(g, p, flee_dirs, target_seed, ending, d_end, steps, record, rec_mav, rec_net, rec_target,
+                      state, energy, flying, w, target, city, np.int64(0), np.bool_(False), np.bool_(False),
+                      np.int64(0), np.int64(0), np.int64(FAIL), M)
+
+
+@njit(cache=True)
+def team_steps(g, p, flee_dirs, target_seed, ending, d_end, steps, record, rec_mav, rec_net, rec_target,
+               state, energy, flying, w, target, city, t, detected, damaged, damaged_at, hits, outcome, n_flying):
+    """An episode of M MAVs from the start of step t to its end: the MAVs in ``state``, ``energy``,
+    ``flying`` and their networks' memory in ``w``, the target in ``target``; ``detected``,
+    ``damaged`` (since step ``damaged_at``), the ``hits`` so far, the ``outcome`` so far and the
+    MAVs still flying (``n_flying``); ``ending``, ``d_end`` and ``steps`` hold the stopped MAVs'.
+    ``run_team_episode`` calls it at step 0; the lanes (``kernel.lanes``) hand it their last
+    episodes. Returns (outcome, length, hits)."""
+    kind = p.kind
+    M = p.team_size
+    n_in = p.n_in
+    n_rot = p.n_rot
+    W = scratch_width(p)
+    max_steps = p.energy_steps
+    damage_steps = p.damage_duration_steps
+    radius = p.target_radius_gu
+    team_r = p.teammate_radius_gu
+    _, _, ao0 = scratch_offsets(p, 0)  # activations' offset within a MAV's block of w
+    H = p.n_hidden
+    mem_kind = p.memory
+    feedforward = p.feedforward
+    n_out = n_rot + 1
+    b_out = n_out * n_in  # where the biases start, for the feedforward case (docs/model.md §4.4)
+    discrete = p.discrete
+    tan_db = p.tan_deadband
+    dist_div = p.distance_divisor
+    angle_div = p.angle_divisor
+    roll_code = p.discrete_roll
+    in_city = city[0].shape[0] > 0
+    ray_o = 6 if kind == KIND_TEAM else 4  # the rays follow the team's two inputs
     while t < max_steps and n_flying > 0 and outcome != SUCCESS:
         # --- the target's turn (docs/model.md §6.2 / 6.3), before the MAVs ---
         if kind == KIND_EVASIVE:

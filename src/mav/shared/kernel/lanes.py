@@ -1,4 +1,5 @@
-"""The single-MAV episodes (static and evasive) on SIMD lanes: ``LANES`` episodes advance together.
+"""Episodes on SIMD lanes (static and evasive: ``run_single_lanes``; the team: ``run_team_lanes``):
+``LANES`` episodes advance together.
 
 Each lane holds one independent episode; every phase of a step (the target's turn, sensing, the
 network, the flight and the checks) is one loop over the lanes that LLVM vectorises, because
@@ -7,8 +8,10 @@ step has no branches that differ between lanes: each lane computes both sides an
 A lane whose episode ended takes the next waiting episode from the batch's shared counter, so
 lanes stay full while episodes of very different lengths run (random genomes end at step 1 or
 circle until their energy is spent); when no episode is left, the last lane moves into the freed
-one, and once half the lanes are idle the loops run over the busy lanes only (then without
-vector instructions, at the scalar driver's cost per step).
+one, the loops run over the busy lanes only (rounded up to a vector's width), and the last
+``TAIL`` episodes go on to the scalar driver from where they are (``finish_single_lanes``,
+``finish_team_lanes``). A step skips what no busy lane needs: the flee's candidates while no
+target has detected its MAV, a team member's steps once it has stopped in every lane.
 
 Every lane computes its episode with the same functions as the scalar driver
 (``episode.run_single_episode``): ``step.sense_scalar``, ``step.fly_default`` (``fly_outputs`` under the default readings), ``step.flee``'s
@@ -26,6 +29,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from mav.shared.kernel.episode import single_steps, team_steps
 from mav.shared.kernel.fmath import sincos, sqrt, tanh
 from mav.shared.kernel.intrinsics import atomic_fetch_add
 from mav.shared.kernel.params import KIND_EVASIVE, ROLL_SIGN
@@ -35,11 +39,16 @@ from mav.shared.kernel.step import (
     epoch_uniform,
     fly_default,
     outside_box,
+    scratch_offsets,
+    scratch_width,
     sense_scalar,
 )
 
 LANES = 16  # episodes in flight per worker: 16 float64 (4 AVX2/AVX-512 registers) per quantity
 # (LLVM vectorises loops of fewer than 16 iterations only where it needs no aliasing checks)
+TAIL = 2  # once no episode is left and this many lanes or fewer are busy, the scalar driver
+# finishes their episodes from where they are (``episode.single_steps``, ``team_steps``): one or
+# two lanes' loops run at 0.5-0.9x the scalar driver's speed (measured), four at 1.4-2.8x
 
 # Rows of a worker's lane state S (each LANES wide).
 PX, PY, PZ, F0, F1, F2, U0, U1, U2, R0, R1, R2 = range(12)
@@ -50,14 +59,26 @@ DET = 17  # the evasive target has detected the MAV (0 / 1)
 BEST, BX, BY, BZ = 18, 19, 20, 21  # the flee's best candidate so far
 END = 22  # how the episode ended this step (episode.FLYING ... ), a float
 YAW, PITCH, ROLL, FIRE = 23, 24, 25, 26  # the rotation outputs (tanh) and the end unit's activation
-# The team (``run_team_lanes``): per lane, as in ``run_team_episode``, with MAV m's rows in a block
-# of its own (B_* offsets), copied into the rows above while the step works on it.
+# The team (``run_team_lanes``): per lane, as in ``run_team_episode``, the target's rows above (its
+# damage in the rows the flee uses alone) and MAV m's rows in a block of its own: sensing and the
+# network read and write the block in place; the flight works on the block copied into working rows
+# (MFLY, MEND, ...), because a loop that writes rows at a run-time offset does not vectorise.
 DAMAGED, DAMAGED_AT, HITS, OUTCOME, NFLY = 17, 18, 19, 20, 21  # the target's damage, the episode's count
 MFLY, MEND, MDEND, MSTEPS = 27, 28, 29, 30  # the MAV in the working rows: flying, ending, d_end, steps
-N_STATE = 31
-B_FLY, B_YAW, B_END, B_MEM = 12, 13, 17, 20  # in a MAV's block: state 0-11, then these
+# in a MAV's block, after its state (rows 0-11): flying; the outputs YAW, PITCH, ROLL, FIRE; how, where
+# (d_end) and after how many steps it stopped; its network's memory
+B_FLY, B_YAW, B_END, B_DEND, B_STEPS, B_MEM = 12, 13, 17, 18, 19, 20
 B_ROWS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, MFLY, YAW, PITCH, ROLL, FIRE, MEND, MDEND, MSTEPS)  # block -> rows
+N_STATE = 31
 XO = N_STATE  # then the network's rows: inputs, memory, hidden units, activations
+
+
+@njit(cache=True, inline="always")
+def _lanes_to_run(nl):
+    """The lanes the loops run over when nl are busy: nl rounded up to a multiple of 4 (a vector of
+    float64; the lanes beyond nl compute harmless garbage), because a loop's remainder runs without
+    vector instructions: four lanes run 1.4-2.8x faster than three (measured)."""
+    return min(LANES, (nl + 3) // 4 * 4)
 
 
 @njit(cache=True, inline="always")
@@ -73,7 +94,8 @@ def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
     """Run single-MAV episodes from the shared ``counter`` until none is left (one worker).
 
     Arguments as ``batch.run_batch``'s (outputs (P, E, 1) and (P, E)); each episode writes only its
-    own output slots.
+    own output slots. Returns (S, seed, lane_k, nl): the lanes' state and the nl episodes left
+    for ``finish_single_lanes`` (``TAIL``; nl is 0 when none is).
     """
     P, G = genomes.shape
     E = mav_pos0.shape[0]
@@ -102,39 +124,42 @@ def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
     angle_div = p.angle_divisor
     roll_code = p.discrete_roll
     nl = 0  # busy lanes: 0 .. nl - 1
+    left = True  # episodes may be left in the batch
     while nl < LANES:
         k = atomic_fetch_add(counter, 0, 1)
         if k >= n_ep:
+            left = False
             break
         _start(S, Wt, seed, lane_k, nl, k, genomes, mav_pos0, mav_azimuth0, target_pos0, target_seed, out_d_start,
                n_rows, G, E)
         nl += 1
     while nl > 0:
-        nrun = LANES if 2 * nl > LANES else nl  # idle lanes beyond nl compute harmless garbage
+        nrun = _lanes_to_run(nl)
         # --- the target's turn (docs/model.md §6.2): flee if it has detected the MAV, then detect ---
         if evasive:
-            for ln in range(nrun):
-                S[_row(BEST, ln)] = -1.0
-                S[_row(BX, ln)] = S[_row(TX, ln)]
-                S[_row(BY, ln)] = S[_row(TY, ln)]
-                S[_row(BZ, ln)] = S[_row(TZ, ln)]
-            for c in range(K):
-                d0 = flee_dirs[c, 0]
-                d1 = flee_dirs[c, 1]
-                d2 = flee_dirs[c, 2]
+            if _any_set(S, DET, nl):  # the flee's candidates, if any busy lane's target has detected its MAV
                 for ln in range(nrun):
-                    cx = S[_row(TX, ln)] + ts * d0
-                    cy = S[_row(TY, ln)] + ts * d1
-                    cz = S[_row(TZ, ln)] + ts * d2
-                    dx = cx - S[_row(PX, ln)]
-                    dy = cy - S[_row(PY, ln)]
-                    dz = cz - S[_row(PZ, ln)]
-                    q2 = dx * dx + dy * dy + dz * dz
-                    take = (not outside_box(cx, cy, cz, p)) and q2 > S[_row(BEST, ln)]
-                    S[_row(BEST, ln)] = q2 if take else S[_row(BEST, ln)]
-                    S[_row(BX, ln)] = cx if take else S[_row(BX, ln)]
-                    S[_row(BY, ln)] = cy if take else S[_row(BY, ln)]
-                    S[_row(BZ, ln)] = cz if take else S[_row(BZ, ln)]
+                    S[_row(BEST, ln)] = -1.0
+                    S[_row(BX, ln)] = S[_row(TX, ln)]
+                    S[_row(BY, ln)] = S[_row(TY, ln)]
+                    S[_row(BZ, ln)] = S[_row(TZ, ln)]
+                for c in range(K):
+                    d0 = flee_dirs[c, 0]
+                    d1 = flee_dirs[c, 1]
+                    d2 = flee_dirs[c, 2]
+                    for ln in range(nrun):
+                        cx = S[_row(TX, ln)] + ts * d0
+                        cy = S[_row(TY, ln)] + ts * d1
+                        cz = S[_row(TZ, ln)] + ts * d2
+                        dx = cx - S[_row(PX, ln)]
+                        dy = cy - S[_row(PY, ln)]
+                        dz = cz - S[_row(PZ, ln)]
+                        q2 = dx * dx + dy * dy + dz * dz
+                        take = (not outside_box(cx, cy, cz, p)) and q2 > S[_row(BEST, ln)]
+                        S[_row(BEST, ln)] = q2 if take else S[_row(BEST, ln)]
+                        S[_row(BX, ln)] = cx if take else S[_row(BX, ln)]
+                        S[_row(BY, ln)] = cy if take else S[_row(BY, ln)]
+                        S[_row(BZ, ln)] = cz if take else S[_row(BZ, ln)]
             for ln in range(nrun):
                 det = S[_row(DET, ln)] != 0.0
                 tx = S[_row(BX, ln)] if det else S[_row(TX, ln)]
@@ -149,10 +174,10 @@ def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
                 near = _dist(px, py, pz, tx, ty, tz) <= det_r
                 u = epoch_uniform(seed[ln], np.uint64(S[_row(TT, ln)]))
                 S[_row(DET, ln)] = 1.0 if (near and (det or u < det_p)) else 0.0
-        _sense_all(S, nrun, discrete, tan_db, radius, dist_div, angle_div, roll_code)  # (docs/model.md §3)
+        _sense_all(S, nrun, 0, discrete, tan_db, radius, dist_div, angle_div, roll_code)  # (docs/model.md §3)
         _think(S, Wt, nrun, n_in, n_rot, H, mem_kind, n_mem, cols, MO, HO, AO, b1, w2, b2)  # (docs/model.md §4.2-§4.3)
         # --- the end unit, or rotate, move, spend energy and check (docs/model.md §2, §5) ---
-        _outputs(S, nrun, AO, n_rot)
+        _outputs(S, nrun, AO, n_rot, YAW)
         # the branches on the readings and on the degrees of freedom outside the loops, as constants
         # (``fly_default`` folds): a call on one side of a branch keeps a loop from vectorising
         if p.roll:
@@ -193,9 +218,13 @@ def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
                        out_d_start, n_rows, G, E)
                 ln += 1
             else:
+                left = False
                 nl -= 1
                 if ln < nl:  # the last busy lane moves here (its END row too), and is looked at next
                     _move_lane(S, Wt, seed, lane_k, nl, ln, n_rows, G)
+        if not left and nl <= TAIL:  # the last few episodes: the caller hands them to the scalar driver
+            break
+    return S, seed, lane_k, nl
 
 
 @njit(cache=True, inline="always")
@@ -224,16 +253,16 @@ def _net_layout(p):
 
 
 @njit(cache=True, inline="always")
-def _sense_all(S, nrun, discrete, tan_db, radius, dist_div, angle_div, roll_code):
-    """``sense_scalar`` on lanes 0 .. nrun - 1 (rows PX ... TZ) into the rows at XO and DD: the
-    encoding's branches taken outside the loop, so that the inlined ``sense_scalar`` folds to one
-    branch-free body."""
+def _sense_all(S, nrun, b, discrete, tan_db, radius, dist_div, angle_div, roll_code):
+    """``sense_scalar`` on lanes 0 .. nrun - 1 (the MAV's rows b + PX ... b + R2, the target's TX ...
+    TZ) into the rows at XO and DD: the encoding's branches taken outside the loop, so that the
+    inlined ``sense_scalar`` folds to one branch-free body."""
     if discrete:
         for ln in range(nrun):
-            _sense(S, ln, True, tan_db, radius, dist_div, angle_div, ROLL_SIGN)
+            _sense(S, ln, b, True, tan_db, radius, dist_div, angle_div, ROLL_SIGN)
     else:
         for ln in range(nrun):
-            _sense(S, ln, False, tan_db, radius, dist_div, angle_div, ROLL_SIGN)
+            _sense(S, ln, b, False, tan_db, radius, dist_div, angle_div, ROLL_SIGN)
 
 
 @njit(cache=True, inline="always")
@@ -280,8 +309,9 @@ def _think(S, Wt, nrun, n_in, n_rot, H, mem_kind, n_mem, cols, MO, HO, AO, b1, w
 
 
 @njit(cache=True, inline="always")
-def _outputs(S, nrun, AO, n_rot):
-    """The rotation outputs (tanh) into rows YAW, PITCH, ROLL and the end unit's activation into FIRE.
+def _outputs(S, nrun, AO, n_rot, yo):
+    """The rotation outputs (tanh) into rows yo, yo + 1, yo + 2 (yaw, pitch, roll) and the end unit's
+    activation into row yo + 3 (rows YAW ... FIRE of the single driver, a MAV's block's in the team).
 
     Only the outputs the architecture has, in one loop per architecture's count (a tanh on one
     side of a branch inside the loop would keep it from vectorising; three loops instead of one
@@ -289,19 +319,19 @@ def _outputs(S, nrun, AO, n_rot):
     architecture that has them."""
     if n_rot == 3:
         for ln in range(nrun):
-            S[_row(YAW, ln)] = tanh(S[_row(AO, ln)])
-            S[_row(PITCH, ln)] = tanh(S[_row(AO + 1, ln)])
-            S[_row(ROLL, ln)] = tanh(S[_row(AO + 2, ln)])
-            S[_row(FIRE, ln)] = S[_row(AO + 3, ln)]
+            S[_row(yo, ln)] = tanh(S[_row(AO, ln)])
+            S[_row(yo + 1, ln)] = tanh(S[_row(AO + 1, ln)])
+            S[_row(yo + 2, ln)] = tanh(S[_row(AO + 2, ln)])
+            S[_row(yo + 3, ln)] = S[_row(AO + 3, ln)]
     elif n_rot == 2:
         for ln in range(nrun):
-            S[_row(YAW, ln)] = tanh(S[_row(AO, ln)])
-            S[_row(PITCH, ln)] = tanh(S[_row(AO + 1, ln)])
-            S[_row(FIRE, ln)] = S[_row(AO + 2, ln)]
+            S[_row(yo, ln)] = tanh(S[_row(AO, ln)])
+            S[_row(yo + 1, ln)] = tanh(S[_row(AO + 1, ln)])
+            S[_row(yo + 3, ln)] = S[_row(AO + 2, ln)]
     else:
         for ln in range(nrun):
-            S[_row(YAW, ln)] = tanh(S[_row(AO, ln)])
-            S[_row(FIRE, ln)] = S[_row(AO + 1, ln)]
+            S[_row(yo, ln)] = tanh(S[_row(AO, ln)])
+            S[_row(yo + 3, ln)] = S[_row(AO + 1, ln)]
 
 
 @njit(cache=True, inline="always")
@@ -326,12 +356,13 @@ def _dist(px, py, pz, tx, ty, tz):
 
 
 @njit(cache=True, inline="always")
-def _sense(S, ln, discrete, tan_db, radius, dist_div, angle_div, roll_code):
-    """``sense_scalar`` for lane ln: the inputs into the rows at XO, the distance into DD."""
+def _sense(S, ln, b, discrete, tan_db, radius, dist_div, angle_div, roll_code):
+    """``sense_scalar`` for lane ln, the MAV in rows b + PX ... b + R2: the inputs into the rows at XO,
+    the distance into DD."""
     x0, x1, x2, x3, d = sense_scalar(
-        S[_row(PX, ln)], S[_row(PY, ln)], S[_row(PZ, ln)], S[_row(F0, ln)], S[_row(F1, ln)], S[_row(F2, ln)],
-        S[_row(R1, ln)], S[_row(U1, ln)], S[_row(TX, ln)], S[_row(TY, ln)], S[_row(TZ, ln)], discrete, tan_db,
-        radius, dist_div, angle_div, roll_code)
+        S[_row(b + PX, ln)], S[_row(b + PY, ln)], S[_row(b + PZ, ln)], S[_row(b + F0, ln)], S[_row(b + F1, ln)],
+        S[_row(b + F2, ln)], S[_row(b + R1, ln)], S[_row(b + U1, ln)], S[_row(TX, ln)], S[_row(TY, ln)],
+        S[_row(TZ, ln)], discrete, tan_db, radius, dist_div, angle_div, roll_code)
     S[_row(XO, ln)] = x0
     S[_row(XO + 1, ln)] = x1
     S[_row(XO + 2, ln)] = x2
@@ -415,8 +446,9 @@ def run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter,
     senses (its four inputs, the damage, a teammate near) and thinks on the state at the start of
     the step; then, MAV by MAV, the end unit (a hit damages the target, a second hit within the
     damage window succeeds) or a rotation, a move and the checks. The MAVs' loops run over MAV m
-    outside and the lanes inside, on m's rows copied into the working rows. Arguments as
-    ``batch.run_batch``'s.
+    outside and the lanes inside: sensing and the network on m's block of rows, the flight on the
+    block copied into the working rows. Arguments as ``batch.run_batch``'s; returns as
+    ``run_single_lanes``, for ``finish_team_lanes``.
     """
     P, G = genomes.shape
     E = mav_pos0.shape[0]
@@ -436,7 +468,7 @@ def run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter,
         for m in range(M):
             _idle_frame(S, ln, MB + m * MW)
     Wt = np.zeros(G * LANES)
-    seed = np.zeros(LANES, dtype=np.uint64)  # unused: the team's target does not flee
+    seed = np.zeros(LANES, dtype=np.uint64)  # the team's target does not flee: its seed is unused
     lane_k = np.zeros(LANES, dtype=np.int64)
     radius = p.target_radius_gu
     team_r = p.teammate_radius_gu
@@ -448,26 +480,26 @@ def run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter,
     angle_div = p.angle_divisor
     roll_code = p.discrete_roll
     nl = 0
+    left = True
     while nl < LANES:
         k = atomic_fetch_add(counter, 0, 1)
         if k >= n_ep:
+            left = False
             break
         _start_team(S, Wt, lane_k, nl, k, genomes, mav_pos0, mav_azimuth0, target_pos0, out_d_start, n_rows, G, E,
                     M, MB, MW)
         nl += 1
     while nl > 0:
-        nrun = LANES if 2 * nl > LANES else nl
+        nrun = _lanes_to_run(nl)
         for ln in range(nrun):  # the target's turn: the damage wears off (docs/model.md §6.3)
             dmg = S[_row(DAMAGED, ln)]
             S[_row(DAMAGED, ln)] = 0.0 if (dmg != 0.0 and S[_row(TT, ln)] - S[_row(DAMAGED_AT, ln)] >= damage_steps) else dmg
         # --- 1. sense and 2. think, every MAV on the state at the start of the step ---
         for m in range(M):
             b = MB + m * MW
-            for q in range(12):
-                _copy_row(S, b + q, q, nrun)
-            for q in range(n_mem):
-                _copy_row(S, b + B_MEM + q, MO + q, nrun)
-            _sense_all(S, nrun, discrete, tan_db, radius, dist_div, angle_div, roll_code)
+            if not _any_set(S, b + B_FLY, nl):  # no busy lane has this MAV flying: its outputs go unused
+                continue
+            _sense_all(S, nrun, b, discrete, tan_db, radius, dist_div, angle_div, roll_code)
             for ln in range(nrun):
                 S[_row(XO + 4, ln)] = 1.0 if S[_row(DAMAGED, ln)] != 0.0 else 0.0
                 S[_row(XO + 5, ln)] = 0.0
@@ -476,19 +508,17 @@ def run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter,
                     continue
                 bq = MB + q * MW
                 for ln in range(nrun):
-                    d = _dist(S[_row(PX, ln)], S[_row(PY, ln)], S[_row(PZ, ln)], S[_row(bq, ln)], S[_row(bq + 1, ln)],
+                    d = _dist(S[_row(b, ln)], S[_row(b + 1, ln)], S[_row(b + 2, ln)], S[_row(bq, ln)], S[_row(bq + 1, ln)],
                               S[_row(bq + 2, ln)])
                     near = S[_row(bq + B_FLY, ln)] != 0.0 and d <= team_r
                     S[_row(XO + 5, ln)] = 1.0 if near else S[_row(XO + 5, ln)]
-            _think(S, Wt, nrun, n_in, n_rot, H, mem_kind, n_mem, cols, MO, HO, AO, b1, w2, b2)
-            _outputs(S, nrun, AO, n_rot)
-            for q in range(4):
-                _copy_row(S, YAW + q, b + B_YAW + q, nrun)
-            for q in range(n_mem):
-                _copy_row(S, MO + q, b + B_MEM + q, nrun)
+            _think(S, Wt, nrun, n_in, n_rot, H, mem_kind, n_mem, cols, b + B_MEM, HO, AO, b1, w2, b2)
+            _outputs(S, nrun, AO, n_rot, b + B_YAW)
         # --- the end unit, in MAV order; then 3. rotate, 4. move, 5. energy, 6. checks ---
         for m in range(M):
             b = MB + m * MW
+            if not _any_set(S, b + B_FLY, nl):
+                continue
             for q in range(B_MEM):
                 _copy_row(S, b + q, B_ROWS[q], nrun)
             if p.roll:
@@ -525,8 +555,8 @@ def run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter,
                                                S[_row(TX, ln)], S[_row(TY, ln)], S[_row(TZ, ln)])
                 else:
                     out_ending[i, e, m] = int(S[_row(b + B_END, ln)])
-                    out_steps[i, e, m] = int(S[_row(b + B_END + 2, ln)])
-                    out_d_end[i, e, m] = S[_row(b + B_END + 1, ln)]
+                    out_steps[i, e, m] = int(S[_row(b + B_STEPS, ln)])
+                    out_d_end[i, e, m] = S[_row(b + B_DEND, ln)]
             out_outcome[i, e] = int(S[_row(OUTCOME, ln)])
             out_length[i, e] = int(t)
             out_hits[i, e] = int(S[_row(HITS, ln)])
@@ -536,9 +566,13 @@ def run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter,
                             G, E, M, MB, MW)
                 ln += 1
             else:
+                left = False
                 nl -= 1
                 if ln < nl:
                     _move_lane(S, Wt, seed, lane_k, nl, ln, n_rows, G)
+        if not left and nl <= TAIL:  # the last few episodes: the caller hands them to the scalar driver
+            break
+    return S, seed, lane_k, nl
 
 
 @njit(cache=True, inline="always")
@@ -555,6 +589,15 @@ def _idle_frame(S, ln, b):
 def _copy_row(S, src, dst, nrun):
     for ln in range(nrun):
         S[_row(dst, ln)] = S[_row(src, ln)]
+
+
+@njit(cache=True, inline="always")
+def _any_set(S, q, nl):
+    """Whether row q is non-zero in any of lanes 0 .. nl - 1."""
+    for ln in range(nl):
+        if S[_row(q, ln)] != 0.0:
+            return True
+    return False
 
 
 @njit(cache=True, inline="always")
@@ -640,3 +683,71 @@ def _start_team(S, Wt, lane_k, ln, k, genomes, mav_pos0, mav_azimuth0, target_po
         S[_row(b + R2, ln)] = s
         S[_row(b + B_FLY, ln)] = 1.0
         out_d_start[i, e, m] = _dist(px, py, pz, tx, ty, tz)
+
+
+@njit(cache=True, inline="always")
+def finish_single_lanes(S, seed, lane_k, nl, genomes, p, flee_dirs, E, out_ending, out_d_end, out_steps, out_outcome,
+                        out_length, out_hits, record, rec_mav, rec_net, rec_target, state, w, target, city):
+    """The scalar driver (``episode.single_steps``) finishes the episodes of lanes 0 .. nl - 1 that
+    ``run_single_lanes`` left (``TAIL``), each from the start of its next step: ``run_batch`` calls
+    it with ``run_single_episode``'s scratch, so that the scalar steps are compiled code only once."""
+    n_mem, _, MO, _, _, _, _, _, _ = _net_layout(p)
+    mo, _, _ = scratch_offsets(p, 0)
+    for ln in range(nl):
+        k = lane_k[ln]
+        i = k // E
+        e = k % E
+        for q in range(n_mem):
+            w[mo + q] = S[_row(MO + q, ln)]
+        outcome, length, hits = single_steps(
+            genomes[i], p, flee_dirs, seed[ln], out_ending[i, e], out_d_end[i, e], out_steps[i, e], record,
+            rec_mav, rec_net, rec_target, state, w, target, city, int(S[_row(TT, ln)]), S[_row(PX, ln)],
+            S[_row(PY, ln)], S[_row(PZ, ln)], S[_row(F0, ln)], S[_row(F1, ln)], S[_row(F2, ln)],
+            S[_row(U0, ln)], S[_row(U1, ln)], S[_row(U2, ln)], S[_row(R0, ln)], S[_row(R1, ln)],
+            S[_row(R2, ln)], S[_row(TX, ln)], S[_row(TY, ln)], S[_row(TZ, ln)], S[_row(DET, ln)] != 0.0)
+        out_outcome[i, e] = outcome
+        out_length[i, e] = length
+        out_hits[i, e] = hits
+
+
+@njit(cache=True, inline="always")
+def finish_team_lanes(S, seed, lane_k, nl, genomes, p, flee_dirs, E, out_ending, out_d_end, out_steps, out_outcome,
+                      out_length, out_hits, record, rec_mav, rec_net, rec_target, state, energy, flying, w, target,
+                      city):
+    """The scalar driver (``episode.team_steps``) finishes the episodes of lanes 0 .. nl - 1 that
+    ``run_team_lanes`` left (``TAIL``), each from the start of its next step (as
+    ``finish_single_lanes``)."""
+    M = p.team_size
+    max_steps = float(p.energy_steps)
+    n_mem, _, _, _, _, _, _, _, MB = _net_layout(p)
+    MW = B_MEM + n_mem
+    W = scratch_width(p)
+    for ln in range(nl):
+        k = lane_k[ln]
+        i = k // E
+        e = k % E
+        t = S[_row(TT, ln)]
+        for m in range(M):
+            b = MB + m * MW
+            for q in range(12):
+                state[m, q] = S[_row(b + q, ln)]
+            up = S[_row(b + B_FLY, ln)] != 0.0
+            flying[m] = up
+            energy[m] = max_steps - t  # a unit per move, and a flying MAV moved on every step
+            out_ending[i, e, m] = 0 if up else int(S[_row(b + B_END, ln)])  # FLYING
+            out_steps[i, e, m] = int(S[_row(b + B_STEPS, ln)])
+            out_d_end[i, e, m] = S[_row(b + B_DEND, ln)]
+            mo, _, _ = scratch_offsets(p, m * W)
+            for q in range(n_mem):
+                w[mo + q] = S[_row(b + B_MEM + q, ln)]
+        target[0] = S[_row(TX, ln)]
+        target[1] = S[_row(TY, ln)]
+        target[2] = S[_row(TZ, ln)]
+        outcome, length, hits = team_steps(
+            genomes[i], p, flee_dirs, seed[ln], out_ending[i, e], out_d_end[i, e], out_steps[i, e], record,
+            rec_mav, rec_net, rec_target, state, energy, flying, w, target, city, int(t), np.bool_(False),
+            S[_row(DAMAGED, ln)] != 0.0, int(S[_row(DAMAGED_AT, ln)]), int(S[_row(HITS, ln)]),
+            int(S[_row(OUTCOME, ln)]), int(S[_row(NFLY, ln)]))
+        out_outcome[i, e] = outcome
+        out_length[i, e] = length
+        out_hits[i, e] = hits
