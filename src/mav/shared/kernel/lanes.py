@@ -500,18 +500,25 @@ def run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter,
             if not _any_set(S, b + B_FLY, nl):  # no busy lane has this MAV flying: its outputs go unused
                 continue
             _sense_all(S, nrun, b, discrete, tan_db, radius, dist_div, angle_div, roll_code)
-            for ln in range(nrun):
-                S[_row(XO + 4, ln)] = 1.0 if S[_row(DAMAGED, ln)] != 0.0 else 0.0
-                S[_row(XO + 5, ln)] = 0.0
-            for q in range(M):
-                if q == m:
-                    continue
-                bq = MB + q * MW
+            if M == 4:  # the paper's team: the damage and the three teammates in one loop
+                o1 = MB + ((m + 1) % 4) * MW
+                o2 = MB + ((m + 2) % 4) * MW
+                o3 = MB + ((m + 3) % 4) * MW
                 for ln in range(nrun):
-                    d = _dist(S[_row(b, ln)], S[_row(b + 1, ln)], S[_row(b + 2, ln)], S[_row(bq, ln)], S[_row(bq + 1, ln)],
-                              S[_row(bq + 2, ln)])
-                    near = S[_row(bq + B_FLY, ln)] != 0.0 and d <= team_r
-                    S[_row(XO + 5, ln)] = 1.0 if near else S[_row(XO + 5, ln)]
+                    S[_row(XO + 4, ln)] = 1.0 if S[_row(DAMAGED, ln)] != 0.0 else 0.0
+                    near = (_near(S, ln, b, o1, team_r) | _near(S, ln, b, o2, team_r)) | _near(S, ln, b, o3, team_r)
+                    S[_row(XO + 5, ln)] = 1.0 if near else 0.0
+            else:
+                for ln in range(nrun):
+                    S[_row(XO + 4, ln)] = 1.0 if S[_row(DAMAGED, ln)] != 0.0 else 0.0
+                    S[_row(XO + 5, ln)] = 0.0
+                for q in range(M):
+                    if q == m:
+                        continue
+                    bq = MB + q * MW
+                    for ln in range(nrun):
+                        near = _near(S, ln, b, bq, team_r)
+                        S[_row(XO + 5, ln)] = 1.0 if near else S[_row(XO + 5, ln)]
             _think(S, Wt, nrun, n_in, n_rot, H, mem_kind, n_mem, cols, b + B_MEM, HO, AO, b1, w2, b2)
             _outputs(S, nrun, AO, n_rot, b + B_YAW)
         # --- the end unit, in MAV order; then 3. rotate, 4. move, 5. energy, 6. checks ---
@@ -531,7 +538,8 @@ def run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter,
                 for ln in range(nrun):
                     _team_act(S, ln, p, False, False, radius, max_steps)
             for q in range(B_MEM):
-                _copy_row(S, B_ROWS[q], b + q, nrun)
+                if q < B_YAW or q > B_YAW + 3:  # the flight leaves the outputs as they are
+                    _copy_row(S, B_ROWS[q], b + q, nrun)
         for ln in range(nrun):  # the episode goes on while a MAV flies, energy is left, no success
             t1 = S[_row(TT, ln)] + 1.0
             S[_row(TT, ln)] = t1
@@ -589,6 +597,15 @@ def _idle_frame(S, ln, b):
 def _copy_row(S, src, dst, nrun):
     for ln in range(nrun):
         S[_row(dst, ln)] = S[_row(src, ln)]
+
+
+@njit(cache=True, inline="always")
+def _near(S, ln, b, bq, team_r):
+    """Whether lane ln's MAV in block b has the one in block bq, flying, within ``team_r``
+    (``run_team_episode``'s teammate input: the distance from b to bq)."""
+    d = _dist(S[_row(b, ln)], S[_row(b + 1, ln)], S[_row(b + 2, ln)], S[_row(bq, ln)], S[_row(bq + 1, ln)],
+              S[_row(bq + 2, ln)])
+    return (S[_row(bq + B_FLY, ln)] != 0.0) & (d <= team_r)
 
 
 @njit(cache=True, inline="always")
