@@ -122,7 +122,6 @@ def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
     tan_db = p.tan_deadband
     dist_div = p.distance_divisor
     angle_div = p.angle_divisor
-    roll_code = p.discrete_roll
     nl = 0  # busy lanes: 0 .. nl - 1
     left = True  # episodes may be left in the batch
     while nl < LANES:
@@ -174,7 +173,7 @@ def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
                 near = _dist(px, py, pz, tx, ty, tz) <= det_r
                 u = epoch_uniform(seed[ln], np.uint64(S[_row(TT, ln)]))
                 S[_row(DET, ln)] = 1.0 if (near and (det or u < det_p)) else 0.0
-        _sense_all(S, nrun, 0, discrete, tan_db, radius, dist_div, angle_div, roll_code)  # (docs/model.md §3)
+        _sense_all(S, nrun, 0, discrete, tan_db, radius, dist_div, angle_div)  # (docs/model.md §3)
         _think(S, Wt, nrun, n_in, n_rot, H, mem_kind, n_mem, cols, MO, HO, AO, b1, w2, b2)  # (docs/model.md §4.2-§4.3)
         # --- the end unit, or rotate, move, spend energy and check (docs/model.md §2, §5) ---
         _outputs(S, nrun, AO, n_rot, YAW)
@@ -253,10 +252,11 @@ def _net_layout(p):
 
 
 @njit(cache=True, inline="always")
-def _sense_all(S, nrun, b, discrete, tan_db, radius, dist_div, angle_div, roll_code):
+def _sense_all(S, nrun, b, discrete, tan_db, radius, dist_div, angle_div):
     """``sense_scalar`` on lanes 0 .. nrun - 1 (the MAV's rows b + PX ... b + R2, the target's TX ...
     TZ) into the rows at XO and DD: the encoding's branches taken outside the loop, so that the
-    inlined ``sense_scalar`` folds to one branch-free body."""
+    inlined ``sense_scalar`` folds to one branch-free body (the lanes carry the default discrete
+    roll reading only)."""
     if discrete:
         for ln in range(nrun):
             _sense(S, ln, b, True, tan_db, radius, dist_div, angle_div, ROLL_SIGN)
@@ -478,7 +478,7 @@ def run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter,
     tan_db = p.tan_deadband
     dist_div = p.distance_divisor
     angle_div = p.angle_divisor
-    roll_code = p.discrete_roll
+    active = np.zeros(M, dtype=np.bool_)  # this step: MAV m flies in some busy lane
     nl = 0
     left = True
     while nl < LANES:
@@ -497,9 +497,10 @@ def run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter,
         # --- 1. sense and 2. think, every MAV on the state at the start of the step ---
         for m in range(M):
             b = MB + m * MW
-            if not _any_set(S, b + B_FLY, nl):  # no busy lane has this MAV flying: its outputs go unused
+            active[m] = _any_set(S, b + B_FLY, nl)  # (only m's own flight below changes its row)
+            if not active[m]:  # no busy lane has this MAV flying: its outputs go unused
                 continue
-            _sense_all(S, nrun, b, discrete, tan_db, radius, dist_div, angle_div, roll_code)
+            _sense_all(S, nrun, b, discrete, tan_db, radius, dist_div, angle_div)
             if M == 4:  # the paper's team: the damage and the three teammates in one loop
                 o1 = MB + ((m + 1) % 4) * MW
                 o2 = MB + ((m + 2) % 4) * MW
@@ -524,7 +525,7 @@ def run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter,
         # --- the end unit, in MAV order; then 3. rotate, 4. move, 5. energy, 6. checks ---
         for m in range(M):
             b = MB + m * MW
-            if not _any_set(S, b + B_FLY, nl):
+            if not active[m]:
                 continue
             for q in range(B_MEM):
                 _copy_row(S, b + q, B_ROWS[q], nrun)
