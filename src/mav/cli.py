@@ -92,8 +92,11 @@ for _info in app.registered_commands:  # every command reports user errors as on
 
 
 def main() -> None:
-    """Console entry point (``mav`` and ``python -m mav``)."""
-    app(prog_name="mav")
+    """Console entry point (``mav`` and ``python -m mav``): every command says when the kernel compiles."""
+    from numba.core import event
+
+    with event.install_listener("numba:compile", evolver_cli.NOTICE):
+        app(prog_name="mav")
 
 
 if __name__ == "__main__":

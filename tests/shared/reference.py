@@ -181,3 +181,87 @@ def reference_epoch(genome, sc: Scenario, arch: Architecture, mav_pos, azimuth_r
         if t + 1 >= sc.energy_steps:
             return np.array(out), np.array(targets), "out_of_energy"
     return np.array(out), np.array(targets), "still_flying"
+
+
+def reference_team_epoch(genome, sc: Scenario, arch: Architecture, mav_pos, azimuth_rad, target_pos, steps):
+    """A team epoch (docs/model.md §6.3) of the first ``steps`` steps or until it ends.
+
+    Returns (positions (M, T+1, 3), the MAVs still flying per row (M, T+1), endings (M,) as names,
+    the outcome ("fail", "half_success", "success"), hits, steps the epoch ran). Each step: the
+    target's damage wears off after ``damage_duration_steps``; every flying MAV senses the target,
+    whether it is damaged, and whether a flying teammate is within ``teammate_radius_gu``, on the
+    state at the start of the step; then, in MAV order, a MAV whose end unit fires stops (a hit
+    within the target's radius damages the target, or, damaged, succeeds), the others rotate, move
+    and spend a unit of energy. The epoch ends when it succeeds, no MAV flies or energy is spent.
+    """
+    M = sc.team_size
+    nets = [ReferenceNetwork(genome, layout(arch, sc.n_inputs)) for _ in range(M)]
+    box = np.array([sc.world.size_x_gu, sc.world.size_y_gu, sc.world.size_z_gu])
+    maxrot = math.radians(sc.max_rotation_deg)
+    target = np.array(target_pos, dtype=float)
+    pos, frames = [], []
+    for m in range(M):
+        s, c = sincos(azimuth_rad[m])
+        f = np.array([s, 0.0, c])
+        u = np.array([0.0, 1.0, 0.0])
+        pos.append(np.array(mav_pos[m], dtype=float))
+        frames.append((f, u, np.cross(f, u)))
+    flying = [True] * M
+    ending = ["still_flying"] * M
+    track = [[p.copy()] for p in pos]
+    alive = [[True] for _ in range(M)]
+    damaged_at = None
+    outcome, hits, t = "fail", 0, 0
+    while t < min(steps, sc.energy_steps) and any(flying) and outcome != "success":
+        if damaged_at is not None and t - damaged_at >= sc.damage_duration_steps:
+            damaged_at = None
+        outputs = {}
+        for m in range(M):
+            if not flying[m]:
+                continue
+            x, _, _ = _inputs(pos[m], *frames[m], target, sc, arch.input == "discrete")
+            near = any(flying[q] and q != m and np.linalg.norm(pos[m] - pos[q]) <= sc.teammate_radius_gu
+                       for q in range(M))
+            x = np.concatenate([x, [1.0 if damaged_at is not None else 0.0, 1.0 if near else 0.0]])
+            if sc.world.city is not None:
+                x = np.concatenate([x, _rays(pos[m], *frames[m], sc, arch.input == "discrete")])
+            outputs[m] = nets[m].step(x)
+        for m in range(M):
+            if not flying[m]:
+                continue
+            rot, end = outputs[m]
+            if end:
+                flying[m] = False
+                if np.linalg.norm(pos[m] - target) <= sc.target_radius_gu:
+                    ending[m] = "success"
+                    hits += 1
+                    if damaged_at is not None:
+                        outcome = "success"
+                    else:
+                        damaged_at, outcome = t, "half_success"
+                else:
+                    ending[m] = "fired_away"
+                continue
+            yaw = rot[0] * maxrot
+            pitch = rot[1] * maxrot if arch.pitch else 0.0
+            roll = (rot[2] * maxrot + sc.yaw_roll_coupling * yaw) if arch.roll else 0.0
+            if sc.roll_coupling == "shared_limit":
+                roll = float(np.clip(roll, -maxrot, maxrot))
+            frames[m] = _rotate(*frames[m], yaw, pitch, roll, sc, arch)
+            f = frames[m][0]
+            if sc.world.city is not None:
+                th = reference_cast(pos[m], f, sc.speed_gu_per_step, sc.world.buildings())
+                if th is not None:
+                    pos[m] = pos[m] + th * f
+                    flying[m], ending[m] = False, "crashed"
+                    continue
+            pos[m] = pos[m] + sc.speed_gu_per_step * f
+            if np.any(pos[m] < 0) or np.any(pos[m] > box):
+                flying[m], ending[m] = False, "left_box"
+            elif t + 1 >= sc.energy_steps:
+                flying[m], ending[m] = False, "out_of_energy"
+        t += 1
+        for m in range(M):
+            track[m].append(pos[m].copy())
+            alive[m].append(flying[m])
+    return np.array(track), np.array(alive), ending, outcome, hits, t

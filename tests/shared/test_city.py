@@ -179,10 +179,10 @@ def test_generated_city_is_a_pure_function_of_its_seed():
     assert 40 <= len(a) <= 140  # the default quarter: 5 x 7 blocks of up to 4 buildings
 
 
-def test_no_city_passes_empty_arrays_and_the_inputs_stay_four():
+def test_no_city_passes_none_and_the_inputs_stay_four():
     sc = Scenario()
     assert sc.n_inputs == 4 and sc.n_rays == 0
-    assert city_arrays(sc.world, 2.0)[0].shape == (0,)
+    assert city_arrays(sc.world, 2.0) is None  # the kernel's city code is compiled only for a city
     assert Scenario(world=World(city=City())).n_inputs == 9
 
 

@@ -9,8 +9,11 @@ from mav.shared.kernel import cache
 
 
 def test_every_cached_kernel_function_carries_the_package_stamp():
-    """run_batch compiles step.py's code into itself: its cache must know step.py's content."""
-    for f in (K.run_batch, K.run_single_episode, K.run_team_episode, K.score, K.sense, K.rotate):
+    """An entry point compiles step.py's code into itself: its cache must know step.py's content."""
+    from mav.shared.kernel import batch
+
+    for f in (batch.batch_single_lanes, batch.batch_team_lanes, batch.batch_single, batch.batch_team,
+              K.run_single_episode, K.run_team_episode, K.score, K.sense, K.rotate):
         locator = f._cache._impl.locator
         assert isinstance(locator, cache.PackageCacheLocator), f
         assert locator.get_source_stamp()[1] == cache.package_stamp()

@@ -73,9 +73,9 @@ def _dump(path: str) -> None:
     """Subprocess side: run the cases interpreted and save the results."""
     from numba import config
 
-    from mav.shared.kernel import run_batch
+    from mav.shared.kernel.batch import batch_single_lanes
 
-    assert config.DISABLE_JIT and not hasattr(run_batch, "py_func"), "the kernel is still compiled"
+    assert config.DISABLE_JIT and not hasattr(batch_single_lanes, "py_func"), "the kernel is still compiled"
     np.savez(path, **_results())
 
 

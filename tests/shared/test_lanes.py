@@ -111,7 +111,6 @@ def test_the_lane_driver_itself_runs_the_episodes():
     every episode's outputs but the last few, which ``finish_single_lanes`` completes, with the
     scalar driver's values."""
     from mav.shared.kernel import kernel_params
-    from mav.shared.kernel.city import no_city
     from mav.shared.kernel.lanes import TAIL, finish_single_lanes, run_single_lanes
     from mav.shared.kernel.step import scratch_width
     from mav.shared.simulate import flee_directions
@@ -129,10 +128,8 @@ def test_the_lane_driver_itself_runs_the_episodes():
     S, seed, lane_k, nl = run_single_lanes(g, p, dirs, starts.mav_pos, starts.mav_azimuth_rad, starts.target_pos,
                                            starts.target_seed, np.zeros(1, np.int64), *out)
     assert 0 < nl <= TAIL and (out[4] == -1).sum() == nl  # the last episodes left to the scalar driver
-    rec = (np.zeros((1, 1, 5)), np.zeros((1, 1, 5)), np.zeros((1, 5)))  # unused: no recording
     scratch = (np.zeros((1, 12)), np.zeros(scratch_width(p)), np.zeros(3))
-    finish_single_lanes(S, seed, lane_k, nl, g, p, dirs, E, out[0], out[2], out[3], out[4], out[5], out[6], False,
-                        *rec, *scratch, no_city())
+    finish_single_lanes(S, seed, lane_k, nl, g, p, dirs, E, out[0], out[2], out[3], out[4], out[5], out[6], *scratch)
     for name, arr in zip(("ending", "d_start", "d_end", "steps", "outcome", "length", "hits"), out, strict=True):
         assert np.array_equal(arr, getattr(ref, name)), name
 

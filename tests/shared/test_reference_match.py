@@ -61,3 +61,56 @@ def test_kernel_matches_reference_on_pursuit(kind, n):
     arch = Architecture.from_number(n)
     sc = Scenario(kind=kind, **({"target_speed_fraction": 0.5} if kind == "evasive" else {}))
     _compare(sc, arch, pursuit_genome(arch)[None, :])
+
+
+OUTCOMES = {"fail": K.FAIL, "half_success": K.HALF_SUCCESS, "success": K.SUCCESS}
+
+
+def _compare_team(sc, arch, genomes, n_epochs=5, seed=3):
+    """The kernel's team flights (recorded, and on the lanes without recording) against the
+    reference's: every flying MAV's position at every step, the endings, the outcome, the hits and
+    the epoch's length. Returns the MAV-steps compared and the hits."""
+    from tests.shared.reference import reference_team_epoch
+
+    st = sample_starts(sc, arch, n_epochs, stream(seed, 4))
+    res, rec = simulate(genomes, sc, arch, st, record=True)
+    lanes, _ = simulate(genomes, sc, arch, st)
+    for f in ("ending", "d_end", "steps", "outcome", "length", "hits", "fitness"):
+        assert np.array_equal(getattr(res, f), getattr(lanes, f)), f
+    E, compared, hits = st.n_epochs, 0, 0
+    for p in range(genomes.shape[0]):
+        for e in range(E):
+            track, alive, endings, outcome, ref_hits, length = reference_team_epoch(
+                genomes[p], sc, arch, st.mav_pos[e], st.mav_azimuth_rad[e], st.target_pos[e], sc.energy_steps)
+            k = p * E + e
+            assert res.length[p, e] == length, (p, e)
+            for m in range(sc.team_size):
+                rows = np.flatnonzero(alive[m])
+                assert np.allclose(rec.pos_world[k, m, rows], track[m, rows], atol=1e-6), (p, e, m)
+                assert np.allclose(rec.pos_world[k, m, length], track[m, length], atol=1e-6), (p, e, m)
+                compared += rows.size
+            assert [K.ENDING_NAMES[c] for c in res.ending[p, e]] == endings, (p, e)
+            assert res.outcome[p, e] == OUTCOMES[outcome] and res.hits[p, e] == ref_hits, (p, e)
+            hits += ref_hits
+    return compared, hits
+
+
+@pytest.mark.parametrize("n", [1, 5, 11, 17])
+def test_team_kernel_matches_the_team_reference(n):
+    """The team (docs/model.md §6.3) against its own reference: random genomes that fly long, and
+    pursuers that hit, so the damage window, second hits and stopped teammates are all met."""
+    arch = Architecture.from_number(n)
+    sc = Scenario(kind="team", energy_steps=150)
+    g = np.random.default_rng(n).uniform(-3, 3, (3, genome_length(arch, sc.n_inputs)))
+    g[:2, -1] = -30.0  # two whose end unit stays quiet: flights to the box's edge or the energy's end
+    compared, _ = _compare_team(sc, arch, g)
+    assert compared > 1000
+
+
+@pytest.mark.parametrize("n", [1, 5])
+def test_team_pursuers_match_the_team_reference(n):
+    arch = Architecture.from_number(n)
+    sc = Scenario(kind="team", energy_steps=400, damage_duration_steps=30)
+    g = pursuit_genome(arch, sc.n_inputs)[None, :]
+    _, hits = _compare_team(sc, arch, g, n_epochs=12)
+    assert hits > 0

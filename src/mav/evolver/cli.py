@@ -27,8 +27,18 @@ from mav.evolver.run import Progress as GenProgress
 from mav.evolver.stop import StopFlag
 from mav.shared.config import MAX_VALIDATION_EPOCHS, SCENARIO_KINDS, check_memory, check_work
 from mav.shared.errors import MavError
+from mav.shared.warm import CompileNotice
 
 console = Console(stderr=True, soft_wrap=True)  # log lines never break mid-path
+
+
+def _notice(line: str) -> None:
+    if NOTICE.enabled:
+        console.print(line, highlight=False, markup=False)
+
+
+NOTICE = CompileNotice(_notice)
+"""Says on stderr when the kernel compiles (``mav.cli.main`` listens with it for every command)."""
 out_console = Console(soft_wrap=True)
 
 
@@ -116,6 +126,8 @@ def evolve_command(
 ) -> None:
     """Evolve controllers (docs/model.md §7) and save the champion as a self-describing JSON file."""
     set_threads(threads)
+    if quiet:
+        NOTICE.enabled = False
     overrides = dict(
         arch_factors={"pitch": pitch, "roll": roll, "hidden": hidden, "memory": memory, "input": _value(input)},
         scenario={"kind": _value(scenario), "target_speed_fraction": target_speed},
@@ -348,9 +360,37 @@ def bench_command(
         sys.stdout.write(json.dumps(report) + "\n")
 
 
+def warm_command(
+    paths: Annotated[str | None, typer.Option(metavar="LIST", help="Comma-separated paths to compile (default: all; see the list below).")] = None,
+    threads: Annotated[int | None, typer.Option(metavar="N", help="Kernel threads (default: all cores).")] = None,
+) -> None:
+    """Compile every path of the kernel ahead, for batch jobs, clusters and CI (docs/model.md §12).
+
+    A run compiles the paths it uses the first time it uses them, and numba caches them
+    (NUMBA_CACHE_DIR, else __pycache__ beside the sources); `mav warm` pays that wait up front. A
+    path already cached loads in well under a second. Paths: single-lanes, team-lanes, single,
+    team, single-record, team-record, single-city, team-city, single-city-record,
+    team-city-record, env.
+    """
+    from mav.shared.warm import PATHS, warm
+
+    set_threads(threads)
+    names = None
+    if paths is not None:
+        names = [s.strip() for s in paths.split(",") if s.strip()]
+        known = [p.name for p in PATHS]
+        for n in names:
+            if n not in known:
+                raise MavError(f"unknown path {n!r}: choose {', '.join(known)}")
+    t = time.perf_counter()
+    took = warm(names, log=lambda s: console.print(s, highlight=False, markup=False))
+    console.print(f"mav warm: {len(took)} paths ready in {time.perf_counter() - t:.1f} s", highlight=False)
+
+
 def register(app: typer.Typer) -> None:
     """Add the evolver's commands to the root app."""
     app.command("evolve")(evolve_command)
     app.command("evaluate")(evaluate_command)
     app.command("bench")(bench_command)
+    app.command("warm")(warm_command)
 

@@ -182,23 +182,17 @@ def simulate(genomes: np.ndarray, scenario: Scenario, arch: Architecture, starts
     succ = np.zeros(P, dtype=np.int32)
     half = np.zeros(P, dtype=np.int32)
     best = np.zeros(1, dtype=np.int64)
-    n_net = p.n_in + p.n_rot + 1
+    rec = None
     if record:
         T1 = scenario.energy_steps + 1
-        rec_mav = np.zeros((P * E, M, T1, K.N_REC_MAV))
-        rec_net = np.zeros((P * E, M, T1, n_net))
-        rec_target = np.zeros((P * E, T1, K.N_REC_TARGET))
-    else:
-        rec_mav = np.zeros((1, M, 1, K.N_REC_MAV))
-        rec_net = np.zeros((1, M, 1, n_net))
-        rec_target = np.zeros((1, 1, K.N_REC_TARGET))
+        rec = (np.zeros((P * E, M, T1, K.N_REC_MAV)), np.zeros((P * E, M, T1, p.n_in + p.n_rot + 1)),
+               np.zeros((P * E, T1, K.N_REC_TARGET)))
     # workers: numba's thread count; episodes are handed out to them dynamically
     K.run_batch(g, p, dirs, numba.get_num_threads(), starts.mav_pos, starts.mav_azimuth_rad, starts.target_pos,
                 starts.target_seed, ending, d_start, d_end, steps, outcome, length, hits,
-                fit, succ, half, best, record, rec_mav, rec_net, rec_target, lanes,
-                city_arrays(scenario.world, scenario.speed_gu_per_step))
+                fit, succ, half, best, rec, city_arrays(scenario.world, scenario.speed_gu_per_step), lanes)
     result = BatchResult(ending, d_start, d_end, steps, outcome, length, hits, fit, succ, half, int(best[0]))
-    return result, (Recording(rec_mav, rec_net, rec_target) if record else None)
+    return result, (Recording(*rec) if rec is not None else None)
 
 
 def alpha(result: BatchResult) -> np.ndarray:

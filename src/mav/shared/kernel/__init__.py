@@ -17,20 +17,7 @@ from mav.shared.kernel import cache  # noqa: F401 -- first: registers the cache 
 
 # isort: split
 from mav.shared.kernel.batch import best_index, run_batch, score
-from mav.shared.kernel.episode import (
-    CRASHED,
-    ENDING_NAMES,
-    FAIL,
-    FIRED_AWAY,
-    FLYING,
-    HALF_SUCCESS,
-    HIT,
-    LEFT_BOX,
-    OUT_OF_ENERGY,
-    SUCCESS,
-    run_single_episode,
-    run_team_episode,
-)
+from mav.shared.kernel.episode import run_single_episode, run_team_episode
 from mav.shared.kernel.params import (
     KIND_CODES,
     KIND_EVASIVE,
@@ -49,6 +36,18 @@ from mav.shared.kernel.record import (
     R_POS,
     R_UP,
     Recording,
+)
+from mav.shared.kernel.rules import (
+    CRASHED,
+    ENDING_NAMES,
+    FAIL,
+    FIRED_AWAY,
+    FLYING,
+    HALF_SUCCESS,
+    HIT,
+    LEFT_BOX,
+    OUT_OF_ENERGY,
+    SUCCESS,
 )
 from mav.shared.kernel.step import (
     MEM_ELMAN,

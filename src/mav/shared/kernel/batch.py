@@ -1,4 +1,12 @@
-"""The batch: every (individual x epoch) episode of a generation in one compiled call, then scoring.
+"""The batch: every (individual x epoch) episode of a generation, then scoring.
+
+``run_batch`` picks one of four compiled entry points by what the batch needs: the single-MAV or
+the team episodes, on the SIMD lanes (``kernel.lanes``) or on the scalar drivers (``episode``),
+the latter with or without recording and a city. Each entry point is compiled the first time a
+run uses it, and cached: the main job (the static target on the lanes) compiles its own path
+only, not the team's, the recording's or the city's. Recording and the city travel as None or as
+tuples of arrays, two types to numba, so the scalar drivers' code for them is compiled only into
+the specialisations that have them (``mav warm`` compiles every path ahead: ``kernel.warm``).
 
 Shapes use one alphabet: P individuals, E epochs, M MAVs in a team, T steps, G genes.
 """
@@ -8,15 +16,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from mav.shared.kernel.episode import (
-    CRASHED,
-    HALF_SUCCESS,
-    LEFT_BOX,
-    OUT_OF_ENERGY,
-    SUCCESS,
-    run_single_episode,
-    run_team_episode,
-)
+from mav.shared.kernel.episode import run_single_episode, run_team_episode
 from mav.shared.kernel.intrinsics import atomic_fetch_add
 from mav.shared.kernel.lanes import (
     finish_single_lanes,
@@ -25,93 +25,154 @@ from mav.shared.kernel.lanes import (
     run_team_lanes,
 )
 from mav.shared.kernel.params import KIND_TEAM, ROLL_SIGN
+from mav.shared.kernel.rules import HALF_SUCCESS, SUCCESS, counts_alpha
 from mav.shared.kernel.step import scratch_width
 
 _PAD = 32  # float64 slots between per-thread scratch arrays (256 bytes)
 
 
-@njit(cache=True, parallel=True)
 def run_batch(genomes, p, flee_dirs, n_workers, mav_pos0, mav_azimuth0, target_pos0, target_seed,
               out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits,
-              out_fitness, out_successes, out_half, out_best, record, rec_mav, rec_net, rec_target, lanes, city):
+              out_fitness, out_successes, out_half, out_best, rec=None, city=None, lanes=True):
     """Run every (individual, epoch) episode to its end, then score every individual.
 
     genomes (P, G); p the model's ``Params``; flee_dirs (K, 3); mav_pos0 (E, M, 3); mav_azimuth0
     (E, M) radians; target_pos0 (E, 3); target_seed (E,) uint64. Outputs: out_ending, out_d_start,
     out_d_end, out_steps (P, E, M); out_outcome, out_length, out_hits (P, E); out_fitness
     (equation 1 or 2), out_successes and out_half (successful and half-successful epochs) (P,);
-    out_best (1,) the index of the best individual (NaN the worst, ties the lower index). With
-    ``record``: rec_mav (P*E, M, T+1, N_REC_MAV), rec_net (P*E, M, T+1, n_in + n_out), rec_target
-    (P*E, T+1, N_REC_TARGET), else of length 1 on the first axis. ``city``: the tuple of
-    ``kernel.city`` (``city_arrays``, or ``no_city()`` for the empty box). ``lanes``: run episodes in
-    the empty box without recording on the SIMD lanes of ``kernel.lanes`` (the same results, bit
-    for bit; False: the scalar drivers for everything).
+    out_best (1,) the index of the best individual (NaN the worst, ties the lower index). ``rec``:
+    None, or (rec_mav (P*E, M, T+1, N_REC_MAV), rec_net (P*E, M, T+1, n_in + n_out), rec_target
+    (P*E, T+1, N_REC_TARGET)). ``city``: None, or the tuple of ``kernel.city.city_arrays``.
+    ``lanes``: run episodes in the empty box without recording on the SIMD lanes of
+    ``kernel.lanes`` (the same results, bit for bit; False: the scalar drivers for everything).
 
     Scheduling is dynamic: ``n_workers`` workers take the next episode from a shared atomic
     counter, so long and short episodes (evolved controllers fly thousands of steps, half of random
     ones fire at once) balance across threads. Each episode writes only its own slots, so the
     results do not depend on the thread count.
     """
+    n_workers = max(1, min(n_workers, genomes.shape[0] * mav_pos0.shape[0]))
+    single = p.kind != KIND_TEAM  # the scenario switch: one MAV in locals, or a team in rows
+    outs = (out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits)
+    starts = (mav_pos0, mav_azimuth0, target_pos0, target_seed)
+    if lanes and rec is None and city is None and p.default_kinematics and p.discrete_roll == ROLL_SIGN:
+        (batch_single_lanes if single else batch_team_lanes)(genomes, p, flee_dirs, n_workers, *starts, *outs)
+    else:
+        (batch_single if single else batch_team)(genomes, p, flee_dirs, n_workers, *starts, *outs, rec, city)
+    score(out_ending, out_d_start, out_d_end, out_outcome, p, out_fitness, out_successes, out_half)
+    out_best[0] = best_index(out_fitness)
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def _scratch(p):
+    """One worker's scratch, written every step, in one buffer padded by 256 bytes on each side so
+    that two threads' scratch never shares a cache line (false sharing halved the 2-thread
+    speed-up): state (M, 12), w (M * W), target (3,), energy (M,), flying (M,)."""
+    M = p.team_size
+    n_w = M * scratch_width(p)  # per MAV: inputs, memory, hidden, activations
+    buf = np.zeros(_PAD + M * 12 + _PAD + n_w + _PAD + 3 + _PAD + 2 * M + _PAD)
+    o = _PAD
+    state = buf[o : o + M * 12].reshape((M, 12))
+    o += M * 12 + _PAD
+    w = buf[o : o + n_w]
+    o += n_w + _PAD
+    target = buf[o : o + 3]
+    o += 3 + _PAD
+    energy = buf[o : o + M]  # whole numbers of steps, kept as floats
+    flying = np.zeros(M + 16 * _PAD, dtype=np.bool_)[8 * _PAD : 8 * _PAD + M]
+    return state, w, target, energy, flying
+
+
+@njit(cache=True, parallel=True)
+def batch_single_lanes(genomes, p, flee_dirs, n_workers, mav_pos0, mav_azimuth0, target_pos0, target_seed,
+                       out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits):
+    """``run_batch``'s single-MAV episodes on the lanes; the scalar driver finishes each worker's last
+    few (``lanes.TAIL``)."""
+    E = mav_pos0.shape[0]
+    counter = np.zeros(1, dtype=np.int64)
+    for _w in prange(n_workers):
+        state, w, target, _, _ = _scratch(p)
+        S, seed, lane_k, nl = run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
+                                               target_seed, counter, out_ending, out_d_start, out_d_end,
+                                               out_steps, out_outcome, out_length, out_hits)
+        finish_single_lanes(S, seed, lane_k, nl, genomes, p, flee_dirs, E, out_ending, out_d_end, out_steps,
+                            out_outcome, out_length, out_hits, state, w, target)
+
+
+@njit(cache=True, parallel=True)
+def batch_team_lanes(genomes, p, flee_dirs, n_workers, mav_pos0, mav_azimuth0, target_pos0, target_seed,
+                     out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits):
+    """``run_batch``'s team episodes on the lanes; the scalar driver finishes each worker's last few."""
+    E = mav_pos0.shape[0]
+    counter = np.zeros(1, dtype=np.int64)
+    for _w in prange(n_workers):
+        state, w, target, energy, flying = _scratch(p)
+        S, _, lane_k, nl = run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter, out_ending,
+                                          out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits)
+        finish_team_lanes(S, lane_k, nl, genomes, p, E, out_ending, out_d_end, out_steps, out_outcome, out_length,
+                          out_hits, state, energy, flying, w, target)
+
+
+@njit(cache=True, parallel=True)
+def batch_single(genomes, p, flee_dirs, n_workers, mav_pos0, mav_azimuth0, target_pos0, target_seed,
+                 out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits, rec, city):
+    """``run_batch``'s single-MAV episodes on the scalar driver, recorded or not, in a city or not."""
     P = genomes.shape[0]
     E = mav_pos0.shape[0]
-    M = p.team_size
-    single = p.kind != KIND_TEAM  # the scenario switch: one MAV in locals, or a team in rows
     n_ep = P * E
-    n_workers = min(n_workers, n_ep)
     counter = np.zeros(1, dtype=np.int64)
-    lanes = lanes and not record and city[0].shape[0] == 0 and p.default_kinematics and p.discrete_roll == ROLL_SIGN
     for _w in prange(n_workers):
-        # Per-worker scratch, written every step, in one buffer padded by 256 bytes on each side so
-        # that two threads' scratch never shares a cache line (false sharing halved the 2-thread
-        # speed-up).
-        n_w = M * scratch_width(p)  # per MAV: inputs, memory, hidden, activations
-        buf = np.zeros(_PAD + M * 12 + _PAD + n_w + _PAD + 3 + _PAD + 2 * M + _PAD)
-        o = _PAD
-        state = buf[o : o + M * 12].reshape((M, 12))
-        o += M * 12 + _PAD
-        w = buf[o : o + n_w]
-        o += n_w + _PAD
-        target = buf[o : o + 3]
-        o += 3 + _PAD
-        energy = buf[o : o + M]  # whole numbers of steps, kept as floats
-        flying = np.zeros(M + 16 * _PAD, dtype=np.bool_)[8 * _PAD : 8 * _PAD + M]
-        if lanes and single:  # then the scalar driver finishes the last few episodes (``lanes.TAIL``)
-            S, seed, lane_k, nl = run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
-                                                   target_seed, counter, out_ending, out_d_start, out_d_end,
-                                                   out_steps, out_outcome, out_length, out_hits)
-            finish_single_lanes(S, seed, lane_k, nl, genomes, p, flee_dirs, E, out_ending, out_d_end, out_steps,
-                                out_outcome, out_length, out_hits, record, rec_mav[0], rec_net[0], rec_target[0],
-                                state, w, target, city)
-            continue
-        if lanes:
-            S, seed, lane_k, nl = run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter, out_ending,
-                                                 out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits)
-            finish_team_lanes(S, seed, lane_k, nl, genomes, p, flee_dirs, E, out_ending, out_d_end, out_steps,
-                              out_outcome, out_length, out_hits, record, rec_mav[0], rec_net[0], rec_target[0],
-                              state, energy, flying, w, target, city)
-            continue
+        state, w, target, _, _ = _scratch(p)
         while True:
             k = atomic_fetch_add(counter, 0, 1)
             if k >= n_ep:
                 break
             i = k // E
             e = k % E
-            r = k if record else 0
-            if single:
+            if rec is None:
                 outcome, length, hits = run_single_episode(
-                    genomes[i], p, flee_dirs, mav_pos0[e], mav_azimuth0[e], target_pos0[e],
-                    target_seed[e], out_ending[i, e], out_d_start[i, e], out_d_end[i, e], out_steps[i, e],
-                    record, rec_mav[r], rec_net[r], rec_target[r], state, w, target, city)
+                    genomes[i], p, flee_dirs, mav_pos0[e], mav_azimuth0[e], target_pos0[e], target_seed[e],
+                    out_ending[i, e], out_d_start[i, e], out_d_end[i, e], out_steps[i, e], None, state, w, target,
+                    city)
             else:
-                outcome, length, hits = run_team_episode(
-                    genomes[i], p, flee_dirs, mav_pos0[e], mav_azimuth0[e], target_pos0[e],
-                    target_seed[e], out_ending[i, e], out_d_start[i, e], out_d_end[i, e], out_steps[i, e],
-                    record, rec_mav[r], rec_net[r], rec_target[r], state, energy, flying, w, target, city)
+                outcome, length, hits = run_single_episode(
+                    genomes[i], p, flee_dirs, mav_pos0[e], mav_azimuth0[e], target_pos0[e], target_seed[e],
+                    out_ending[i, e], out_d_start[i, e], out_d_end[i, e], out_steps[i, e],
+                    (rec[0][k], rec[1][k], rec[2][k]), state, w, target, city)
             out_outcome[i, e] = outcome
             out_length[i, e] = length
             out_hits[i, e] = hits
-    score(out_ending, out_d_start, out_d_end, out_outcome, p, out_fitness, out_successes, out_half)
-    out_best[0] = best_index(out_fitness)
+
+
+@njit(cache=True, parallel=True)
+def batch_team(genomes, p, flee_dirs, n_workers, mav_pos0, mav_azimuth0, target_pos0, target_seed,
+               out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits, rec, city):
+    """``run_batch``'s team episodes on the scalar driver, recorded or not, in a city or not."""
+    P = genomes.shape[0]
+    E = mav_pos0.shape[0]
+    n_ep = P * E
+    counter = np.zeros(1, dtype=np.int64)
+    for _w in prange(n_workers):
+        state, w, target, energy, flying = _scratch(p)
+        while True:
+            k = atomic_fetch_add(counter, 0, 1)
+            if k >= n_ep:
+                break
+            i = k // E
+            e = k % E
+            if rec is None:
+                outcome, length, hits = run_team_episode(
+                    genomes[i], p, flee_dirs, mav_pos0[e], mav_azimuth0[e], target_pos0[e], target_seed[e],
+                    out_ending[i, e], out_d_start[i, e], out_d_end[i, e], out_steps[i, e], None, state, energy,
+                    flying, w, target, city)
+            else:
+                outcome, length, hits = run_team_episode(
+                    genomes[i], p, flee_dirs, mav_pos0[e], mav_azimuth0[e], target_pos0[e], target_seed[e],
+                    out_ending[i, e], out_d_start[i, e], out_d_end[i, e], out_steps[i, e],
+                    (rec[0][k], rec[1][k], rec[2][k]), state, energy, flying, w, target, city)
+            out_outcome[i, e] = outcome
+            out_length[i, e] = length
+            out_hits[i, e] = hits
 
 
 @njit(cache=True)
@@ -138,8 +199,7 @@ def score(ending, d_start, d_end, outcome, p, out_fitness, out_successes, out_ha
         half = 0
         for e in range(E):
             for m in range(M):
-                en = ending[i, e, m]
-                if en != LEFT_BOX and en != OUT_OF_ENERGY and en != CRASHED:
+                if counts_alpha(ending[i, e, m]):
                     acc += d_start[i, e, m] - d_end[i, e, m]
             if outcome[i, e] == SUCCESS:
                 succ += 1

@@ -11,7 +11,7 @@ it sees no building at all, in one comparison. The cost per ray thus grows with 
 crosses and the buildings that share them, not with the number of buildings in the city.
 
 The arrays travel as one tuple, ``city = (meta, rays, boxes, cell_start, cell_items, cell_h)``:
-meta (cell side, nx, nz, ray range) or empty without a city; rays (K, 3) body-frame coefficients
+meta (cell side, nx, nz, ray range); rays (K, 3) body-frame coefficients
 (forward, right, up); boxes (B, 5) x0, z0, x1, z1, height; cell_h (nx * nz, 2) the tallest
 building in the cell and within reach of it. A hit is a point of a closed box (a face touched
 counts) or of the ground (Y = 0) at distance t along a unit direction, 0 <= t <= the reach asked.
@@ -31,18 +31,14 @@ MAX_CELLS = 1 << 22
 """Most cells of the grid; a larger world gets larger cells (the results do not change)."""
 
 
-def no_city() -> tuple:
-    """The city tuple of a world without one (typed as a real one: the kernel compiles once)."""
-    return (np.zeros(0), np.zeros((0, 3)), np.zeros((0, 5)), np.zeros(1, dtype=np.int64),
-            np.zeros(0, dtype=np.int64), np.zeros((0, 2)))
-
-
 @lru_cache(maxsize=16)
-def city_arrays(world, speed_gu_per_step: float) -> tuple:
-    """The kernel's city tuple for ``world`` (``scenarios.base.World``) and a MAV of this speed."""
+def city_arrays(world, speed_gu_per_step: float) -> tuple | None:
+    """The kernel's city tuple for ``world`` (``scenarios.base.World``) and a MAV of this speed; None
+    for the empty box (a type of its own to numba: the drivers' city code is compiled only into
+    the specialisations that have a city)."""
     city = world.city
     if city is None:
-        return no_city()
+        return None
     b5 = world.buildings()
     boxes = np.stack([b5[:, 0], b5[:, 1], b5[:, 0] + b5[:, 2], b5[:, 1] + b5[:, 3], b5[:, 4]], axis=1)
     c = float(city.cell_gu)
@@ -80,7 +76,7 @@ def city_arrays(world, speed_gu_per_step: float) -> tuple:
     return out
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _slab(o, d, lo, hi, tn, tf):
     """[tn, tf] cut to the t where o + t d lies in [lo, hi] along one axis (empty: tn > tf)."""
     if d != 0.0:
@@ -94,7 +90,7 @@ def _slab(o, d, lo, hi, tn, tf):
     return tn, tf
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def ray_box(ox, oy, oz, dx, dy, dz, x0, z0, x1, z1, h, tmax):
     """The smallest t in [0, tmax] with o + t d in the closed box [x0, x1] x [0, h] x [z0, z1], or NO_HIT."""
     tn, tf = _slab(ox, dx, x0, x1, 0.0, tmax)
@@ -107,7 +103,7 @@ def ray_box(ox, oy, oz, dx, dy, dz, x0, z0, x1, z1, h, tmax):
     return tn if tn <= tf else NO_HIT
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _dda_axis(o, d, i, c):
     """One axis of the grid walk from cell i: (step, t between cell edges, t of the next edge)."""
     if d > 0.0:
@@ -117,7 +113,7 @@ def _dda_axis(o, d, i, c):
     return 0, _FAR, _FAR
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def cast(ox, oy, oz, dx, dy, dz, tmax, city):
     """The first hit of the ray o + t d (d a unit vector), 0 <= t <= tmax: the t of the nearest
     building face or the ground, or NO_HIT."""
@@ -172,7 +168,7 @@ def cast(ox, oy, oz, dx, dy, dz, tmax, city):
     return best if best <= tmax else NO_HIT
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def sense_rays(w, xo, px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2, discrete, city):
     """The range inputs (docs/model.md §11) into w[xo:xo + K]: continuous, the distance over the
     range (1: nothing in range); discrete, 1 when a face or the ground is within range, else 0."""

@@ -17,8 +17,29 @@ from numba import njit
 
 from mav.shared.kernel.city import NO_HIT, cast, sense_rays
 from mav.shared.kernel.fmath import sincos
-from mav.shared.kernel.params import KIND_EVASIVE, KIND_TEAM
+from mav.shared.kernel.params import KIND_EVASIVE
 from mav.shared.kernel.record import record_mav, record_single, record_target
+from mav.shared.kernel.rules import (
+    CRASHED,
+    ENDING_NAMES,
+    FAIL,
+    FIRED_AWAY,
+    FLYING,
+    HALF_SUCCESS,
+    HIT,
+    LEFT_BOX,
+    OUT_OF_ENERGY,
+    SUCCESS,
+    damage_wears_off,
+    detects,
+    episode_goes_on,
+    fire_ending,
+    hit_outcome,
+    move_ending,
+    out_of_energy,
+    single_length,
+    single_outcome,
+)
 from mav.shared.kernel.step import (
     dist,
     epoch_uniform,
@@ -31,22 +52,19 @@ from mav.shared.kernel.step import (
     sense_scalar,
 )
 
-# How a MAV's epoch ended (docs/model.md §5).
-FLYING, HIT, FIRED_AWAY, LEFT_BOX, OUT_OF_ENERGY, CRASHED = 0, 1, 2, 3, 4, 5
-ENDING_NAMES = ("still_flying", "success", "fired_away", "left_box", "out_of_energy", "crashed")
-# How an episode ended (docs/model.md §6.3; static and evasive use FAIL and SUCCESS only).
-FAIL, HALF_SUCCESS, SUCCESS = 0, 1, 2
+__all__ = ["CRASHED", "ENDING_NAMES", "FAIL", "FIRED_AWAY", "FLYING", "HALF_SUCCESS", "HIT", "LEFT_BOX",
+           "OUT_OF_ENERGY", "SUCCESS", "run_single_episode", "run_team_episode", "single_steps", "team_steps"]
 
 
 @njit(cache=True)
 def run_single_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, target_seed,
-                       ending, d_start, d_end, steps, record, rec_mav, rec_net, rec_target,
-                       state, w, target, city):
+                       ending, d_start, d_end, steps, rec, state, w, target, city):
     """One MAV's episode (static and evasive scenarios), its state in locals; returns
     (outcome, length, hits).
 
     Arguments as ``run_team_episode``'s with M = 1; ``state`` (1, 12) and ``target`` (3,) serve the
-    target's flee only. ``city``: the city tuple of ``kernel.city`` (its meta empty without a city).
+    target's flee only. ``rec`` and ``city`` are None or tuples (see ``run_team_episode``): each
+    combination is a specialisation of its own, compiled when first used.
     """
     tx = target_pos0[0]
     ty = target_pos0[1]
@@ -67,14 +85,13 @@ def run_single_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, tar
     d_start[0] = math.sqrt((px - tx) ** 2 + (py - ty) ** 2 + (pz - tz) ** 2)
     # the step and flags as typed values, not literals: a literal would compile a copy of the steps of
     # their own beside the one the lanes call (``kernel.lanes``)
-    return single_steps(g, p, flee_dirs, target_seed, ending, d_end, steps, record, rec_mav, rec_net, rec_target,
-                        state, w, target, city, np.int64(0), px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2, tx, ty, tz,
-                        np.bool_(False))
+    return single_steps(g, p, flee_dirs, target_seed, ending, d_end, steps, rec, state, w, target, city, np.int64(0),
+                        px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2, tx, ty, tz, np.bool_(False))
 
 
 @njit(cache=True)
-def single_steps(g, p, flee_dirs, target_seed, ending, d_end, steps, record, rec_mav, rec_net, rec_target,
-                 state, w, target, city, t, px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2, tx, ty, tz, detected):
+def single_steps(g, p, flee_dirs, target_seed, ending, d_end, steps, rec, state, w, target, city, t,
+                 px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2, tx, ty, tz, detected):
     """A single-MAV episode from the start of step t to its end: the MAV at (px, py, pz) with the
     frame (f, u, r), the target at (tx, ty, tz) and whether it has ``detected`` the MAV, the
     network's memory in ``w`` (at ``scratch_offsets``). ``run_single_episode`` calls it at step 0;
@@ -95,10 +112,8 @@ def single_steps(g, p, flee_dirs, target_seed, ending, d_end, steps, record, rec
     dist_div = p.distance_divisor
     angle_div = p.angle_divisor
     roll_code = p.discrete_roll
-    in_city = city[0].shape[0] > 0  # rays after the four inputs, and crashes (docs/model.md §11)
     speed = p.speed_gu_per_step
     end = FLYING
-    outcome = FAIL
     n_moves = t
     while t < max_steps:
         if kind == KIND_EVASIVE:  # the target's turn, before the MAV (docs/model.md §6.2)
@@ -113,17 +128,15 @@ def single_steps(g, p, flee_dirs, target_seed, ending, d_end, steps, record, rec
                 tx = target[0]
                 ty = target[1]
                 tz = target[2]
-            if math.sqrt((px - tx) ** 2 + (py - ty) ** 2 + (pz - tz) ** 2) > p.detection_radius_gu:
-                detected = False
-            elif not detected:
-                detected = epoch_uniform(target_seed, t) < p.detection_probability
+            detected = detects(math.sqrt((px - tx) ** 2 + (py - ty) ** 2 + (pz - tz) ** 2), p.detection_radius_gu,
+                               detected, epoch_uniform(target_seed, t), p.detection_probability)
         x0, x1, x2, x3, d = sense_scalar(px, py, pz, f0, f1, f2, r1, u1, tx, ty, tz, discrete, tan_db, radius,
                                          dist_div, angle_div, roll_code)
         w[0] = x0
         w[1] = x1
         w[2] = x2
         w[3] = x3
-        if in_city:
+        if city is not None:  # rays after the four inputs (docs/model.md §11)
             sense_rays(w, 4, px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2, discrete, city)
         if feedforward:  # written out: see the note in ``step``
             for k in range(n_out):
@@ -133,15 +146,12 @@ def single_steps(g, p, flee_dirs, target_seed, ending, d_end, steps, record, rec
                 w[ao + k] = acc
         else:
             network(g, w, 0, mo, ho, ao, n_in, n_rot, H, mem_kind)
-        if record:
-            record_single(rec_mav, rec_net, rec_target, t, px, py, pz, f0, f1, f2, u0, u1, u2,
+        if rec is not None:
+            record_single(rec[0], rec[1], rec[2], t, px, py, pz, f0, f1, f2, u0, u1, u2,
                           max_steps - t, True, d, w, ao, n_in, n_rot, tx, ty, tz, detected)
         if w[ao + n_rot] > 0.0:  # the end unit: the epoch ends here, without moving (docs/model.md §2)
-            end = HIT if d <= radius else FIRED_AWAY
-            if end == HIT:
-                outcome = SUCCESS
+            end = fire_ending(d, radius)
             n_moves = t
-            t += 1
             break
         ox = px
         oy = py
@@ -150,44 +160,42 @@ def single_steps(g, p, flee_dirs, target_seed, ending, d_end, steps, record, rec
                                                              r0, r1, r2)
         t += 1
         n_moves = t
-        if in_city:  # the whole move against the buildings and the ground (docs/model.md §11)
+        crashed = False
+        if city is not None:  # the whole move against the buildings and the ground (docs/model.md §11)
             th = cast(ox, oy, oz, f0, f1, f2, speed, city)
             if th != NO_HIT:
                 px = ox + th * f0
                 py = oy + th * f1
                 pz = oz + th * f2
-                end = CRASHED
-                break
-        if outside_box(px, py, pz, p):
-            end = LEFT_BOX
+                crashed = True
+        end = move_ending(crashed, outside_box(px, py, pz, p), out_of_energy(t, max_steps))
+        if end != FLYING:
             break
-        if t >= max_steps:  # energy spent: one unit per step
-            end = OUT_OF_ENERGY
-            break
+    length = single_length(n_moves, end)
     d_end[0] = math.sqrt((px - tx) ** 2 + (py - ty) ** 2 + (pz - tz) ** 2)
     ending[0] = end
     steps[0] = n_moves
-    if record:
-        record_single(rec_mav, rec_net, rec_target, t, px, py, pz, f0, f1, f2, u0, u1, u2,
+    if rec is not None:
+        record_single(rec[0], rec[1], rec[2], length, px, py, pz, f0, f1, f2, u0, u1, u2,
                       max_steps - n_moves, False, d_end[0], w, ao, n_in, n_rot, tx, ty, tz, detected)
-        rec_net[0, t, :] = 0.0
-    return outcome, t, 0
+        rec[1][0, length, :] = 0.0
+    return single_outcome(end), length, 0
 
 
 @njit(cache=True)
 def run_team_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, target_seed,
-                     ending, d_start, d_end, steps, record, rec_mav, rec_net, rec_target,
-                     state, energy, flying, w, target, city):
+                     ending, d_start, d_end, steps, rec, state, energy, flying, w, target, city):
     """Run one episode of M MAVs to its end; return (outcome, length, hits).
 
     g (G,); mav_pos0 (M, 3); mav_azimuth0 (M,); target_pos0 (3,). Per-MAV results go to ending,
-    d_start, d_end, steps (M,). With ``record``, rec_mav (M, T+1, N_REC_MAV), rec_net
-    (M, T+1, n_in + n_out) and rec_target (T+1, N_REC_TARGET) receive row t of each step and the
-    row after the last one (``record``). Scratch, reused across episodes: state (M, 12) =
+    d_start, d_end, steps (M,). ``rec``: None, or (rec_mav (M, T+1, N_REC_MAV), rec_net
+    (M, T+1, n_in + n_out), rec_target (T+1, N_REC_TARGET)), which receive row t of each step and
+    the row after the last one (``record``). Scratch, reused across episodes: state (M, 12) =
     position, forward, up, right; energy, flying (M,); w (M * W) the networks' inputs, memory,
     hidden units and activations (``step.scratch_width`` values per MAV); target (3,). ``city``:
-    the city tuple of ``kernel.city`` (its meta empty without a city): rays after the team's two
-    inputs, and crashes (docs/model.md §11).
+    None, or the city tuple of ``kernel.city``: rays after the team's two inputs, and crashes
+    (docs/model.md §11). None and a tuple are two types to numba: the code that recording or a
+    city needs is compiled only into the specialisations that have them.
     """
     M = p.team_size
     max_steps = p.energy_steps
@@ -214,21 +222,19 @@ def run_team_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, targe
         steps[m] = 0
     for i in range(w.shape[0]):
         w[i] = 0.0  # memory starts at 0 every epoch (docs/model.md §4.3)
-    return team_steps(g, p, flee_dirs, target_seed, ending, d_end, steps, record, rec_mav, rec_net, rec_target,
-                      state, energy, flying, w, target, city, np.int64(0), np.bool_(False), np.bool_(False),
-                      np.int64(0), np.int64(0), np.int64(FAIL), M)
+    return team_steps(g, p, ending, d_end, steps, rec, state, energy, flying, w, target, city, np.int64(0),
+                      np.bool_(False), np.int64(0), np.int64(0), np.int64(FAIL), M)
 
 
 @njit(cache=True)
-def team_steps(g, p, flee_dirs, target_seed, ending, d_end, steps, record, rec_mav, rec_net, rec_target,
-               state, energy, flying, w, target, city, t, detected, damaged, damaged_at, hits, outcome, n_flying):
-    """An episode of M MAVs from the start of step t to its end: the MAVs in ``state``, ``energy``,
-    ``flying`` and their networks' memory in ``w``, the target in ``target``; ``detected``,
-    ``damaged`` (since step ``damaged_at``), the ``hits`` so far, the ``outcome`` so far and the
-    MAVs still flying (``n_flying``); ``ending``, ``d_end`` and ``steps`` hold the stopped MAVs'.
-    ``run_team_episode`` calls it at step 0; the lanes (``kernel.lanes``) hand it their last
-    episodes. Returns (outcome, length, hits)."""
-    kind = p.kind
+def team_steps(g, p, ending, d_end, steps, rec, state, energy, flying, w, target, city, t, damaged, damaged_at,
+               hits, outcome, n_flying):
+    """An episode of M MAVs (the team scenario, docs/model.md §6.3) from the start of step t to its
+    end: the MAVs in ``state``, ``energy``, ``flying`` and their networks' memory in ``w``, the
+    target in ``target``; ``damaged`` (since step ``damaged_at``), the ``hits`` so far, the
+    ``outcome`` so far and the MAVs still flying (``n_flying``); ``ending``, ``d_end`` and ``steps``
+    hold the stopped MAVs'. ``run_team_episode`` calls it at step 0; the lanes (``kernel.lanes``)
+    hand it their last episodes. Returns (outcome, length, hits)."""
     M = p.team_size
     n_in = p.n_in
     n_rot = p.n_rot
@@ -248,22 +254,12 @@ def team_steps(g, p, flee_dirs, target_seed, ending, d_end, steps, record, rec_m
     dist_div = p.distance_divisor
     angle_div = p.angle_divisor
     roll_code = p.discrete_roll
-    in_city = city[0].shape[0] > 0
-    ray_o = 6 if kind == KIND_TEAM else 4  # the rays follow the team's two inputs
-    while t < max_steps and n_flying > 0 and outcome != SUCCESS:
-        # --- the target's turn (docs/model.md §6.2 / 6.3), before the MAVs ---
-        if kind == KIND_EVASIVE:
-            if detected:
-                flee(target, state, 0, flee_dirs, p)
-            if dist(state, 0, target) > p.detection_radius_gu:
-                detected = False
-            elif not detected:
-                detected = epoch_uniform(target_seed, t) < p.detection_probability
-        elif kind == KIND_TEAM:
-            if damaged and t - damaged_at >= damage_steps:
-                damaged = False
-        if record:
-            record_target(rec_target, t, target, detected or damaged)
+    while episode_goes_on(t, max_steps, n_flying, outcome):
+        # --- the target's turn (docs/model.md §6.3), before the MAVs: the damage wears off ---
+        if damage_wears_off(damaged, t, damaged_at, damage_steps):
+            damaged = False
+        if rec is not None:
+            record_target(rec[2], t, target, damaged)
         tx = target[0]
         ty = target[1]
         tz = target[2]
@@ -280,20 +276,19 @@ def team_steps(g, p, flee_dirs, target_seed, ending, d_end, steps, record, rec_m
             w[xo + 1] = x1
             w[xo + 2] = x2
             w[xo + 3] = x3
-            if kind == KIND_TEAM:  # the team's two inputs (docs/model.md §3)
-                w[xo + 4] = 1.0 if damaged else 0.0
-                near = 0.0
-                for q in range(M):
-                    if q != m and flying[q]:
-                        ddx = state[m, 0] - state[q, 0]
-                        ddy = state[m, 1] - state[q, 1]
-                        ddz = state[m, 2] - state[q, 2]
-                        if math.sqrt(ddx * ddx + ddy * ddy + ddz * ddz) <= team_r:
-                            near = 1.0
-                            break
-                w[xo + 5] = near
-            if in_city:
-                sense_rays(w, xo + ray_o, state[m, 0], state[m, 1], state[m, 2], state[m, 3], state[m, 4],
+            w[xo + 4] = 1.0 if damaged else 0.0  # the team's two inputs (docs/model.md §3)
+            near = 0.0
+            for q in range(M):
+                if q != m and flying[q]:
+                    ddx = state[m, 0] - state[q, 0]
+                    ddy = state[m, 1] - state[q, 1]
+                    ddz = state[m, 2] - state[q, 2]
+                    if math.sqrt(ddx * ddx + ddy * ddy + ddz * ddz) <= team_r:
+                        near = 1.0
+                        break
+            w[xo + 5] = near
+            if city is not None:  # rays after the team's two inputs (docs/model.md §11)
+                sense_rays(w, xo + 6, state[m, 0], state[m, 1], state[m, 2], state[m, 3], state[m, 4],
                            state[m, 5], state[m, 6], state[m, 7], state[m, 8], state[m, 9], state[m, 10],
                            state[m, 11], discrete, city)
             if feedforward:  # written out: see the note in ``step``
@@ -304,8 +299,8 @@ def team_steps(g, p, flee_dirs, target_seed, ending, d_end, steps, record, rec_m
                     w[ao + k] = acc
             else:
                 network(g, w, xo, mo, ho, ao, n_in, n_rot, H, mem_kind)
-            if record:
-                record_mav(rec_mav, rec_net, m, t, state, energy[m], True, d, w, xo, ao, n_in, n_rot)
+            if rec is not None:
+                record_mav(rec[0], rec[1], m, t, state, energy[m], True, d, w, xo, ao, n_in, n_rot)
         # --- the end unit, in MAV order; then 3. rotate, 4. move, 5. energy, 6. checks (docs/model.md §2, §5) ---
         for m in range(M):
             if not flying[m]:
@@ -317,26 +312,19 @@ def team_steps(g, p, flee_dirs, target_seed, ending, d_end, steps, record, rec_m
                 flying[m] = False
                 n_flying -= 1
                 steps[m] = t
-                if d <= radius:
-                    ending[m] = HIT
-                    if kind == KIND_TEAM:
-                        hits += 1
-                        if damaged:
-                            outcome = SUCCESS
-                        else:
-                            damaged = True
-                            damaged_at = t
-                            outcome = HALF_SUCCESS
-                    else:
-                        outcome = SUCCESS
-                else:
-                    ending[m] = FIRED_AWAY
+                ending[m] = fire_ending(d, radius)
+                if ending[m] == HIT:
+                    hits += 1
+                    outcome = hit_outcome(True, damaged)
+                    if not damaged:
+                        damaged = True
+                        damaged_at = t
                 continue
             px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2 = fly(
                 w, ao, p, state[m, 0], state[m, 1], state[m, 2], state[m, 3], state[m, 4], state[m, 5],
                 state[m, 6], state[m, 7], state[m, 8], state[m, 9], state[m, 10], state[m, 11])
             crashed = False
-            if in_city:  # the whole move against the buildings and the ground (docs/model.md §11)
+            if city is not None:  # the whole move against the buildings and the ground (docs/model.md §11)
                 th = cast(state[m, 0], state[m, 1], state[m, 2], f0, f1, f2, p.speed_gu_per_step, city)
                 if th != NO_HIT:
                     crashed = True
@@ -356,14 +344,10 @@ def team_steps(g, p, flee_dirs, target_seed, ending, d_end, steps, record, rec_m
             state[m, 10] = r1
             state[m, 11] = r2
             energy[m] -= 1
-            if crashed:
-                ending[m] = CRASHED
-            elif outside_box(px, py, pz, p):
-                ending[m] = LEFT_BOX
-            elif energy[m] <= 0:
-                ending[m] = OUT_OF_ENERGY
-            else:
+            end = move_ending(crashed, outside_box(px, py, pz, p), out_of_energy(t + 1, max_steps))
+            if end == FLYING:
                 continue
+            ending[m] = end
             flying[m] = False
             n_flying -= 1
             steps[m] = t + 1
@@ -376,11 +360,11 @@ def team_steps(g, p, flee_dirs, target_seed, ending, d_end, steps, record, rec_m
         if flying[m]:
             steps[m] = t
             d_end[m] = dist(state, m, target)
-    if record:
-        record_target(rec_target, t, target, detected or damaged)
+    if rec is not None:
+        record_target(rec[2], t, target, damaged)
         for m in range(M):
-            record_mav(rec_mav, rec_net, m, t, state, energy[m], flying[m], dist(state, m, target),
+            record_mav(rec[0], rec[1], m, t, state, energy[m], flying[m], dist(state, m, target),
                        w, m * W, m * W + ao0, n_in, n_rot)
             if not flying[m]:
-                rec_net[m, t, :] = 0.0
+                rec[1][m, t, :] = 0.0
     return outcome, t, hits

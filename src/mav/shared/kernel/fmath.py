@@ -43,7 +43,7 @@ _C5 = 2.08757232129817482790e-09
 _C6 = -1.13596475577881948265e-11
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def sincos(x):
     """(sin x, cos x) for |x| < 1.6e6."""
     q = np.floor(x * _TWO_OVER_PI + 0.5)
@@ -69,7 +69,7 @@ _LN2_LO = 1.90821492927058770002e-10
 _INV_LN2 = 1.44269504088896338700e00
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _pow2(k):
     """2**k for a whole k in [0, 63], exactly, by binary powers (no bit casts, no table)."""
     p = 1.0
@@ -82,7 +82,7 @@ def _pow2(k):
     return p
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _exp_small(y):
     """e**y for 0 <= y <= 40."""
     k = np.floor(y * _INV_LN2 + 0.5)
@@ -113,7 +113,7 @@ _TQ1 = 2.23548839060100448583e03
 _TQ2 = 4.84406305325125486048e03
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def tanh(x):
     """tanh x (NaN gives NaN)."""
     a = abs(x)
@@ -142,7 +142,7 @@ _PI = 3.14159265358979323846e00
 _MOREBITS = 6.123233995736765886130e-17  # pi/2 - _PIO2
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def atan2(y, x):
     """The angle of (x, y) in (-pi, pi]: atan2 with -pi taken to pi (the sensors' convention,
     docs/model.md §3), and 0 at the origin."""
@@ -185,7 +185,7 @@ else:
 
         return sig, codegen
 
-    @njit(cache=True, inline="always")
+    @njit(cache=True, forceinline=True, error_model="numpy")
     def sqrt(x):
         """The correctly rounded square root, as LLVM's sqrt intrinsic: unlike libm's (which may
         set errno) it vectorises."""

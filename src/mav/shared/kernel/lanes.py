@@ -33,6 +33,19 @@ from mav.shared.kernel.episode import single_steps, team_steps
 from mav.shared.kernel.fmath import sincos, sqrt, tanh
 from mav.shared.kernel.intrinsics import atomic_fetch_add
 from mav.shared.kernel.params import KIND_EVASIVE, ROLL_SIGN
+from mav.shared.kernel.rules import (
+    FLYING,
+    HIT,
+    damage_wears_off,
+    detects,
+    episode_goes_on,
+    fire_ending,
+    hit_outcome,
+    move_ending,
+    out_of_energy,
+    single_length,
+    single_outcome,
+)
 from mav.shared.kernel.step import (
     MEM_ELMAN,
     MEM_JORDAN,
@@ -73,7 +86,7 @@ N_STATE = 31
 XO = N_STATE  # then the network's rows: inputs, memory, hidden units, activations
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _lanes_to_run(nl):
     """The lanes the loops run over when nl are busy: nl rounded up to a multiple of 4 (a vector of
     float64; the lanes beyond nl compute harmless garbage), because a loop's remainder runs without
@@ -81,7 +94,7 @@ def _lanes_to_run(nl):
     return min(LANES, (nl + 3) // 4 * 4)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _row(q, ln):
     """Row q, lane ln of a lane-major array; unsigned, so that numba adds no wraparound for negative
     indices (which would hide the index's stride from the vectoriser)."""
@@ -170,9 +183,8 @@ def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
                 px = S[_row(PX, ln)]
                 py = S[_row(PY, ln)]
                 pz = S[_row(PZ, ln)]
-                near = _dist(px, py, pz, tx, ty, tz) <= det_r
                 u = epoch_uniform(seed[ln], np.uint64(S[_row(TT, ln)]))
-                S[_row(DET, ln)] = 1.0 if (near and (det or u < det_p)) else 0.0
+                S[_row(DET, ln)] = 1.0 if detects(_dist(px, py, pz, tx, ty, tz), det_r, det, u, det_p) else 0.0
         _sense_all(S, nrun, 0, discrete, tan_db, radius, dist_div, angle_div)  # (docs/model.md §3)
         _think(S, Wt, nrun, n_in, n_rot, H, mem_kind, n_mem, cols, MO, HO, AO, b1, w2, b2)  # (docs/model.md §4.2-§4.3)
         # --- the end unit, or rotate, move, spend energy and check (docs/model.md §2, §5) ---
@@ -205,11 +217,12 @@ def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
             ty = S[_row(TY, ln)]
             tz = S[_row(TZ, ln)]
             n_moves = int(S[_row(TT, ln)])
+            code = int(end)
             out_d_end[i, e, 0] = _dist(px, py, pz, tx, ty, tz)
-            out_ending[i, e, 0] = int(end)
+            out_ending[i, e, 0] = code
             out_steps[i, e, 0] = n_moves
-            out_outcome[i, e] = 2 if end == 1.0 else 0  # SUCCESS, FAIL
-            out_length[i, e] = n_moves + 1 if end <= 2.0 else n_moves
+            out_outcome[i, e] = single_outcome(code)
+            out_length[i, e] = single_length(n_moves, code)
             out_hits[i, e] = 0
             k = atomic_fetch_add(counter, 0, 1)
             if k < n_ep:
@@ -226,7 +239,7 @@ def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
     return S, seed, lane_k, nl
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _net_layout(p):
     """The network's rows after XO and where its genes start (docs/model.md §4.4): (n_mem, cols, MO,
     HO, AO, b1, w2, b2, n_rows), n_rows the rows up to the last activation."""
@@ -251,7 +264,7 @@ def _net_layout(p):
     return n_mem, cols, MO, HO, AO, b1, w2, b2, AO + n_out
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _sense_all(S, nrun, b, discrete, tan_db, radius, dist_div, angle_div):
     """``sense_scalar`` on lanes 0 .. nrun - 1 (the MAV's rows b + PX ... b + R2, the target's TX ...
     TZ) into the rows at XO and DD: the encoding's branches taken outside the loop, so that the
@@ -265,7 +278,7 @@ def _sense_all(S, nrun, b, discrete, tan_db, radius, dist_div, angle_div):
             _sense(S, ln, b, False, tan_db, radius, dist_div, angle_div, ROLL_SIGN)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _think(S, Wt, nrun, n_in, n_rot, H, mem_kind, n_mem, cols, MO, HO, AO, b1, w2, b2):
     """The network (docs/model.md §4.2-§4.3) on lanes 0 .. nrun - 1, in the scalar driver's order of
     terms: inputs at XO, memory at MO (updated), hidden units at HO, activations at AO."""
@@ -308,7 +321,7 @@ def _think(S, Wt, nrun, n_in, n_rot, H, mem_kind, n_mem, cols, MO, HO, AO, b1, w
                     S[_row(MO + k, ln)] = tanh(S[_row(AO + k, ln)])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _outputs(S, nrun, AO, n_rot, yo):
     """The rotation outputs (tanh) into rows yo, yo + 1, yo + 2 (yaw, pitch, roll) and the end unit's
     activation into row yo + 3 (rows YAW ... FIRE of the single driver, a MAV's block's in the team).
@@ -334,7 +347,7 @@ def _outputs(S, nrun, AO, n_rot, yo):
             S[_row(yo + 3, ln)] = S[_row(AO + 1, ln)]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _move_lane(S, Wt, seed, lane_k, src, dst, n_rows, G):
     """Lane src's episode moves to lane dst (every row, its genome, seed and episode index)."""
     for q in range(n_rows):
@@ -345,7 +358,7 @@ def _move_lane(S, Wt, seed, lane_k, src, dst, n_rows, G):
     lane_k[dst] = lane_k[src]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _dist(px, py, pz, tx, ty, tz):
     """The scalar driver's sqrt((px - tx) ** 2 + ...), its squares written as products (the same
     bits: numba computes x ** 2 as x * x) so that the loop holds no call."""
@@ -355,7 +368,7 @@ def _dist(px, py, pz, tx, ty, tz):
     return sqrt(dx * dx + dy * dy + dz * dz)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _sense(S, ln, b, discrete, tan_db, radius, dist_div, angle_div, roll_code):
     """``sense_scalar`` for lane ln, the MAV in rows b + PX ... b + R2: the inputs into the rows at XO,
     the distance into DD."""
@@ -370,7 +383,7 @@ def _sense(S, ln, b, discrete, tan_db, radius, dist_div, angle_div, roll_code):
     S[_row(DD, ln)] = d
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _fly(S, ln, p, has_pitch, has_roll, radius, max_steps):
     """Lane ln's end unit, or its rotation, move, energy and checks (``run_single_episode``'s order)
     from the outputs in rows YAW ... FIRE: the ending code into END; a lane that fired keeps its
@@ -385,10 +398,9 @@ def _fly(S, ln, p, has_pitch, has_roll, radius, max_steps):
         S[_row(R2, ln)], has_pitch, has_roll)
     fired = S[_row(FIRE, ln)] > 0.0
     t1 = S[_row(TT, ln)] + 1.0
-    hit = 1.0 if S[_row(DD, ln)] <= radius else 2.0  # HIT, FIRED_AWAY
-    left = 3.0 if outside_box(px, py, pz, p) else (4.0 if t1 >= max_steps else 0.0)  # LEFT_BOX, OUT_OF_ENERGY
-    end = hit if fired else left
-    S[_row(END, ln)] = end
+    end = fire_ending(S[_row(DD, ln)], radius) if fired else move_ending(False, outside_box(px, py, pz, p),
+                                                                         out_of_energy(t1, max_steps))
+    S[_row(END, ln)] = float(end)
     S[_row(PX, ln)] = ox if fired else px
     S[_row(PY, ln)] = oy if fired else py
     S[_row(PZ, ln)] = oz if fired else pz
@@ -404,7 +416,7 @@ def _fly(S, ln, p, has_pitch, has_roll, radius, max_steps):
     S[_row(TT, ln)] = S[_row(TT, ln)] if fired else t1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _start(S, Wt, seed, lane_k, ln, k, genomes, mav_pos0, mav_azimuth0, target_pos0, target_seed, out_d_start,
            n_rows, G, E):
     """Lane ln takes episode k: (individual k // E, epoch k % E), as ``run_single_episode`` starts it."""
@@ -493,7 +505,8 @@ def run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter,
         nrun = _lanes_to_run(nl)
         for ln in range(nrun):  # the target's turn: the damage wears off (docs/model.md §6.3)
             dmg = S[_row(DAMAGED, ln)]
-            S[_row(DAMAGED, ln)] = 0.0 if (dmg != 0.0 and S[_row(TT, ln)] - S[_row(DAMAGED_AT, ln)] >= damage_steps) else dmg
+            off = damage_wears_off(dmg != 0.0, S[_row(TT, ln)], S[_row(DAMAGED_AT, ln)], damage_steps)
+            S[_row(DAMAGED, ln)] = 0.0 if off else dmg
         # --- 1. sense and 2. think, every MAV on the state at the start of the step ---
         for m in range(M):
             b = MB + m * MW
@@ -544,8 +557,8 @@ def run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter,
         for ln in range(nrun):  # the episode goes on while a MAV flies, energy is left, no success
             t1 = S[_row(TT, ln)] + 1.0
             S[_row(TT, ln)] = t1
-            over = t1 >= max_steps or S[_row(NFLY, ln)] == 0.0 or S[_row(OUTCOME, ln)] == 2.0
-            S[_row(END, ln)] = 1.0 if over else 0.0
+            on = episode_goes_on(t1, max_steps, S[_row(NFLY, ln)], S[_row(OUTCOME, ln)])
+            S[_row(END, ln)] = 0.0 if on else 1.0
         ln = 0
         while ln < nl:
             if S[_row(END, ln)] == 0.0:
@@ -584,7 +597,7 @@ def run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter,
     return S, seed, lane_k, nl
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _idle_frame(S, ln, b):
     """A level frame in rows b + F0 ... b + R2 of lane ln, for a lane that never gets an episode: it
     computes along with the others, and a frame of zeros would divide 0 by 0 (harmless compiled,
@@ -594,13 +607,13 @@ def _idle_frame(S, ln, b):
     S[_row(b + R0, ln)] = -1.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _copy_row(S, src, dst, nrun):
     for ln in range(nrun):
         S[_row(dst, ln)] = S[_row(src, ln)]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _near(S, ln, b, bq, team_r):
     """Whether lane ln's MAV in block b has the one in block bq, flying, within ``team_r``
     (``run_team_episode``'s teammate input: the distance from b to bq)."""
@@ -609,7 +622,7 @@ def _near(S, ln, b, bq, team_r):
     return (S[_row(bq + B_FLY, ln)] != 0.0) & (d <= team_r)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _any_set(S, q, nl):
     """Whether row q is non-zero in any of lanes 0 .. nl - 1."""
     for ln in range(nl):
@@ -618,7 +631,7 @@ def _any_set(S, q, nl):
     return False
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _team_act(S, ln, p, has_pitch, has_roll, radius, max_steps):
     """One MAV of lane ln's team, in the working rows, as ``run_team_episode``'s second loop: the end
     unit (a hit damages the target or, damaged, succeeds) or a rotation, a move and the checks."""
@@ -631,9 +644,9 @@ def _team_act(S, ln, p, has_pitch, has_roll, radius, max_steps):
     ty = S[_row(TY, ln)]
     tz = S[_row(TZ, ln)]
     d = _dist(ox, oy, oz, tx, ty, tz)
-    hit = fired and d <= radius
+    hit = fired and fire_ending(d, radius) == HIT
     damaged = S[_row(DAMAGED, ln)] != 0.0
-    S[_row(OUTCOME, ln)] = (2.0 if damaged else 1.0) if hit else S[_row(OUTCOME, ln)]  # SUCCESS, HALF_SUCCESS
+    S[_row(OUTCOME, ln)] = float(hit_outcome(True, damaged)) if hit else S[_row(OUTCOME, ln)]
     S[_row(DAMAGED_AT, ln)] = S[_row(TT, ln)] if (hit and not damaged) else S[_row(DAMAGED_AT, ln)]
     S[_row(DAMAGED, ln)] = 1.0 if hit else S[_row(DAMAGED, ln)]
     S[_row(HITS, ln)] = S[_row(HITS, ln)] + 1.0 if hit else S[_row(HITS, ln)]
@@ -643,12 +656,12 @@ def _team_act(S, ln, p, has_pitch, has_roll, radius, max_steps):
         S[_row(R2, ln)], has_pitch, has_roll)
     moved = flying and not fired
     t1 = S[_row(TT, ln)] + 1.0
-    left = moved and outside_box(px, py, pz, p)
-    spent = moved and t1 >= max_steps  # a unit of energy per move, every step since the start
-    stop = fired or left or spent
-    code = (1.0 if hit else 2.0) if fired else (3.0 if left else 4.0)  # HIT, FIRED_AWAY, LEFT_BOX, OUT_OF_ENERGY
+    # a unit of energy per move, and a flying MAV moved on every step since the start
+    code = fire_ending(d, radius) if fired else move_ending(False, outside_box(px, py, pz, p),
+                                                            out_of_energy(t1, max_steps))
+    stop = flying and code != FLYING
     d_new = _dist(px, py, pz, tx, ty, tz)
-    S[_row(MEND, ln)] = code if stop else S[_row(MEND, ln)]
+    S[_row(MEND, ln)] = float(code) if stop else S[_row(MEND, ln)]
     S[_row(MDEND, ln)] = (d if fired else d_new) if stop else S[_row(MDEND, ln)]
     S[_row(MSTEPS, ln)] = (S[_row(TT, ln)] if fired else t1) if stop else S[_row(MSTEPS, ln)]
     S[_row(MFLY, ln)] = 0.0 if stop else S[_row(MFLY, ln)]
@@ -667,7 +680,7 @@ def _team_act(S, ln, p, has_pitch, has_roll, radius, max_steps):
     S[_row(R2, ln)] = r2 if moved else S[_row(R2, ln)]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _start_team(S, Wt, lane_k, ln, k, genomes, mav_pos0, mav_azimuth0, target_pos0, out_d_start, n_rows, G, E, M,
                 MB, MW):
     """Lane ln takes team episode k, as ``run_team_episode`` starts it."""
@@ -703,9 +716,9 @@ def _start_team(S, Wt, lane_k, ln, k, genomes, mav_pos0, mav_azimuth0, target_po
         out_d_start[i, e, m] = _dist(px, py, pz, tx, ty, tz)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def finish_single_lanes(S, seed, lane_k, nl, genomes, p, flee_dirs, E, out_ending, out_d_end, out_steps, out_outcome,
-                        out_length, out_hits, record, rec_mav, rec_net, rec_target, state, w, target, city):
+                        out_length, out_hits, state, w, target):
     """The scalar driver (``episode.single_steps``) finishes the episodes of lanes 0 .. nl - 1 that
     ``run_single_lanes`` left (``TAIL``), each from the start of its next step: ``run_batch`` calls
     it with ``run_single_episode``'s scratch, so that the scalar steps are compiled code only once."""
@@ -718,8 +731,8 @@ def finish_single_lanes(S, seed, lane_k, nl, genomes, p, flee_dirs, E, out_endin
         for q in range(n_mem):
             w[mo + q] = S[_row(MO + q, ln)]
         outcome, length, hits = single_steps(
-            genomes[i], p, flee_dirs, seed[ln], out_ending[i, e], out_d_end[i, e], out_steps[i, e], record,
-            rec_mav, rec_net, rec_target, state, w, target, city, int(S[_row(TT, ln)]), S[_row(PX, ln)],
+            genomes[i], p, flee_dirs, seed[ln], out_ending[i, e], out_d_end[i, e], out_steps[i, e], None,
+            state, w, target, None, int(S[_row(TT, ln)]), S[_row(PX, ln)],
             S[_row(PY, ln)], S[_row(PZ, ln)], S[_row(F0, ln)], S[_row(F1, ln)], S[_row(F2, ln)],
             S[_row(U0, ln)], S[_row(U1, ln)], S[_row(U2, ln)], S[_row(R0, ln)], S[_row(R1, ln)],
             S[_row(R2, ln)], S[_row(TX, ln)], S[_row(TY, ln)], S[_row(TZ, ln)], S[_row(DET, ln)] != 0.0)
@@ -728,10 +741,9 @@ def finish_single_lanes(S, seed, lane_k, nl, genomes, p, flee_dirs, E, out_endin
         out_hits[i, e] = hits
 
 
-@njit(cache=True, inline="always")
-def finish_team_lanes(S, seed, lane_k, nl, genomes, p, flee_dirs, E, out_ending, out_d_end, out_steps, out_outcome,
-                      out_length, out_hits, record, rec_mav, rec_net, rec_target, state, energy, flying, w, target,
-                      city):
+@njit(cache=True, forceinline=True, error_model="numpy")
+def finish_team_lanes(S, lane_k, nl, genomes, p, E, out_ending, out_d_end, out_steps, out_outcome, out_length,
+                      out_hits, state, energy, flying, w, target):
     """The scalar driver (``episode.team_steps``) finishes the episodes of lanes 0 .. nl - 1 that
     ``run_team_lanes`` left (``TAIL``), each from the start of its next step (as
     ``finish_single_lanes``)."""
@@ -762,9 +774,8 @@ def finish_team_lanes(S, seed, lane_k, nl, genomes, p, flee_dirs, E, out_ending,
         target[1] = S[_row(TY, ln)]
         target[2] = S[_row(TZ, ln)]
         outcome, length, hits = team_steps(
-            genomes[i], p, flee_dirs, seed[ln], out_ending[i, e], out_d_end[i, e], out_steps[i, e], record,
-            rec_mav, rec_net, rec_target, state, energy, flying, w, target, city, int(t), np.bool_(False),
-            S[_row(DAMAGED, ln)] != 0.0, int(S[_row(DAMAGED_AT, ln)]), int(S[_row(HITS, ln)]),
+            genomes[i], p, out_ending[i, e], out_d_end[i, e], out_steps[i, e], None, state, energy, flying, w,
+            target, None, int(t), S[_row(DAMAGED, ln)] != 0.0, int(S[_row(DAMAGED_AT, ln)]), int(S[_row(HITS, ln)]),
             int(S[_row(OUTCOME, ln)]), int(S[_row(NFLY, ln)]))
         out_outcome[i, e] = outcome
         out_length[i, e] = length

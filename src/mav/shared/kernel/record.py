@@ -102,7 +102,7 @@ def record_single(rec_mav, rec_net, rec_target, t, px, py, pz, f0, f1, f2, u0, u
     rec_target[t, 3] = 1.0 if detected else 0.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def record_target(rec_target, t, target, state):
     """Row t of the target's recording."""
     for i in range(3):
@@ -110,7 +110,7 @@ def record_target(rec_target, t, target, state):
     rec_target[t, 3] = 1.0 if state else 0.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def record_mav(rec_mav, rec_net, m, t, state, e, alive, d, w, xo, ao, n_in, n_rot):
     """Row t of MAV m's recording, from its row of the team driver's state."""
     for i in range(9):  # position, forward, up

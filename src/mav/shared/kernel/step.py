@@ -36,7 +36,7 @@ _MIX1 = np.uint64(0xBF58476D1CE4E5B9)
 _MIX2 = np.uint64(0x94D049BB133111EB)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def epoch_uniform(seed, step):
     """Uniform [0, 1) for ``step`` of an epoch's own target stream (splitmix64 of seed and step)."""
     z = seed + (np.uint64(step) + np.uint64(1)) * _GOLDEN
@@ -58,7 +58,7 @@ if config.DISABLE_JIT:
         return float(z >> 11) * (1.0 / 9007199254740992.0)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _sign_deadband(s, c, tan_db):
     """sign(atan2(s, c)), 0 when abs(atan2(s, c)) <= deadband (tan_db = tan(deadband) < inf)."""
     if c > 0.0 and abs(s) <= tan_db * c:
@@ -71,7 +71,7 @@ def _sign_deadband(s, c, tan_db):
     return 1.0 if c < 0.0 else 0.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _roll_levels5(s, c, tan_db):
     """The discrete roll input in five levels (docs/model.md §3, §10.8): the sign with the dead band,
     halved while the bank is at most 45 degrees (abs(s) <= tan(45) * c)."""
@@ -81,7 +81,7 @@ def _roll_levels5(s, c, tan_db):
     return v
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def sense_scalar(px, py, pz, f0, f1, f2, r1, u1, tx, ty, tz, discrete, tan_db, radius, dist_div,
                  angle_div, roll_code):
     """The four sensor inputs of docs/model.md §3 and the distance: (x0, x1, x2, x3, d).
@@ -122,7 +122,7 @@ def sense_scalar(px, py, pz, f0, f1, f2, r1, u1, tx, ty, tz, discrete, tan_db, r
             d / dist_div, d)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def network(g, w, xo, mo, ho, ao, n_in, n_rot, H, kind):
     """docs/model.md §4.2-§4.3 for one MAV: fill w[ao:ao + n_out] with activations, update memory in place.
 
@@ -172,7 +172,7 @@ def network(g, w, xo, mo, ho, ao, n_in, n_rot, H, kind):
                 w[mo + k] = tanh(w[ao + k])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def scratch_offsets(p, xo):
     """Offsets in w of one MAV's (inputs, memory, hidden units, activations), its block at xo."""
     mo = xo + p.n_in
@@ -180,13 +180,13 @@ def scratch_offsets(p, xo):
     return mo, ho, ho + max(p.n_hidden, 1)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def scratch_width(p):
     """Values of w per MAV: inputs, memory, hidden units, activations."""
     return p.n_in + max(p.n_hidden, p.n_rot) + max(p.n_hidden, 1) + p.n_rot + 1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _yaw_body(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw):
     """Yaw about u: the nose towards r (docs/model.md §2)."""
     s, c = sincos(yaw)
@@ -194,7 +194,7 @@ def _yaw_body(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw):
     return f0, f1, f2, u0, u1, u2, r0, r1, r2
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _yaw_world(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw):
     """Yaw about the world vertical +Y, clockwise seen from above: the body yaw of a level MAV
     (docs/model.md §10.8)."""
@@ -205,7 +205,7 @@ def _yaw_world(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw):
     return f0, f1, f2, u0, u1, u2, r0, r1, r2
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _pitch(f0, f1, f2, u0, u1, u2, r0, r1, r2, pitch):
     """Pitch about r: the nose towards u (docs/model.md §2)."""
     s, c = sincos(pitch)
@@ -213,7 +213,7 @@ def _pitch(f0, f1, f2, u0, u1, u2, r0, r1, r2, pitch):
     return f0, f1, f2, u0, u1, u2, r0, r1, r2
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _roll(f0, f1, f2, u0, u1, u2, r0, r1, r2, roll):
     """Roll about f: the right wing down, r towards -u (docs/model.md §2)."""
     s, c = sincos(roll)
@@ -221,7 +221,7 @@ def _roll(f0, f1, f2, u0, u1, u2, r0, r1, r2, roll):
     return f0, f1, f2, u0, u1, u2, r0, r1, r2
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _orthonormal(f0, f1, f2, u0, u1, u2):
     """Gram-Schmidt keeps 15,000 steps free of drift (docs/model.md §2): (f, u, r = f x u)."""
     n = sqrt(f0 * f0 + f1 * f1 + f2 * f2)
@@ -239,7 +239,7 @@ def _orthonormal(f0, f1, f2, u0, u1, u2):
     return f0, f1, f2, u0, u1, u2, f1 * u2 - f2 * u1, f2 * u0 - f0 * u2, f0 * u1 - f1 * u0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def rotate_scalar(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll, has_pitch, has_roll):
     """Yaw about u, then pitch about the new r, then roll about the new f (docs/model.md §2); re-orthonormalise.
 
@@ -257,7 +257,7 @@ def rotate_scalar(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll, has_pitc
     return _orthonormal(f0, f1, f2, u0, u1, u2)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def rotation_at(order, k):
     """Which rotation (0 yaw, 1 pitch, 2 roll) comes k-th (0-2) in rotation order ``order``: the
     index of the order in READINGS["rotation_order"], the six permutations in lexicographic order
@@ -270,7 +270,7 @@ def rotation_at(order, k):
     return lo if (k == 1) == (order % 2 == 0) else hi
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def rotate_reading(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll, order, yaw_code, has_pitch, has_roll):
     """``rotate_scalar`` under the rotation-order and yaw-axis readings (docs/model.md §10.8):
     the three rotations in ``order``, yaw about u or (``YAW_WORLD``) about world +Y; each about
@@ -293,7 +293,7 @@ def rotate_reading(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll, order, 
     return _orthonormal(f0, f1, f2, u0, u1, u2)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def fly(w, ao, p, px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2):
     """Rotate by the network's outputs w[ao:ao + n_rot] and move one step (docs/model.md §2).
 
@@ -309,7 +309,7 @@ def fly(w, ao, p, px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2):
     return fly_outputs(yaw_out, pitch_out, roll_out, p, px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def fly_outputs(yaw_out, pitch_out, roll_out, p, px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2):
     """Rotate by rotation outputs in [-1, 1] (the networks' tanh units) and move one step (docs/model.md §2).
 
@@ -330,7 +330,7 @@ def fly_outputs(yaw_out, pitch_out, roll_out, p, px, py, pz, f0, f1, f2, u0, u1,
     return px + speed * f0, py + speed * f1, pz + speed * f2, f0, f1, f2, u0, u1, u2, r0, r1, r2
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def rotation_angles(yaw_out, pitch_out, roll_out, p, has_pitch, has_roll):
     """The rotation outputs in [-1, 1] as angles (radians): each times the limit, the roll plus the
     automatic roll of the yaw (docs/model.md §2); 0 for a rotation the architecture lacks."""
@@ -345,7 +345,7 @@ def rotation_angles(yaw_out, pitch_out, roll_out, p, has_pitch, has_roll):
     return yaw, pitch, roll
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def fly_default(yaw_out, pitch_out, roll_out, p, px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2, has_pitch, has_roll):
     """``fly_outputs`` under the default kinematic readings, with the architecture's degrees of
     freedom passed in (``p.pitch``, ``p.roll``): the SIMD lanes (``lanes``) pass them as constants,
@@ -357,13 +357,13 @@ def fly_default(yaw_out, pitch_out, roll_out, p, px, py, pz, f0, f1, f2, u0, u1,
     return px + speed * f0, py + speed * f1, pz + speed * f2, f0, f1, f2, u0, u1, u2, r0, r1, r2
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def outside_box(px, py, pz, p):
     """Whether the point left the world box (docs/model.md §5)."""
     return px < 0.0 or px > p.size_x_gu or py < 0.0 or py > p.size_y_gu or pz < 0.0 or pz > p.size_z_gu
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def dist(pos, m, b):
     """Distance from pos[m] (a row of an (M, 3+) array) to the point b (3,)."""
     dx = pos[m, 0] - b[0]
@@ -372,13 +372,13 @@ def dist(pos, m, b):
     return sqrt(dx * dx + dy * dy + dz * dz)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def flee(target, pos, m, flee_dirs, p, city=None):
     """Move the target by its speed to the candidate farthest from MAV m (docs/model.md §6.2, step 1).
 
     flee_dirs (K, 3) unit directions; candidates outside the box are skipped; none left: stay. In a
-    city (``city``: the tuple of ``kernel.city``), so is a candidate whose move meets a building
-    or the ground (docs/model.md §11).
+    city (``city``: None or the tuple of ``kernel.city``), so is a candidate whose move meets a
+    building or the ground (docs/model.md §11).
     """
     ts = p.target_speed_gu_per_step
     best = -1.0
@@ -391,7 +391,7 @@ def flee(target, pos, m, flee_dirs, p, city=None):
         cz = target[2] + ts * flee_dirs[k, 2]
         if outside_box(cx, cy, cz, p):
             continue
-        if city is not None and city[0].shape[0] > 0 and cast(
+        if city is not None and cast(
                 target[0], target[1], target[2], flee_dirs[k, 0], flee_dirs[k, 1], flee_dirs[k, 2], ts, city) != NO_HIT:
             continue
         dx = cx - pos[m, 0]

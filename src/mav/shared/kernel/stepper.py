@@ -29,18 +29,23 @@ import math
 
 from numba import njit
 
-from mav.shared.kernel.episode import (
+from mav.shared.kernel.fmath import sincos, tanh
+from mav.shared.kernel.params import KIND_EVASIVE, KIND_TEAM
+from mav.shared.kernel.rules import (
     FAIL,
-    FIRED_AWAY,
     FLYING,
     HALF_SUCCESS,
     HIT,
-    LEFT_BOX,
-    OUT_OF_ENERGY,
     SUCCESS,
+    counts_alpha,
+    damage_wears_off,
+    detects,
+    episode_goes_on,
+    fire_ending,
+    hit_outcome,
+    move_ending,
+    out_of_energy,
 )
-from mav.shared.kernel.fmath import sincos, tanh
-from mav.shared.kernel.params import KIND_EVASIVE, KIND_TEAM
 from mav.shared.kernel.step import (
     epoch_uniform,
     flee,
@@ -63,7 +68,7 @@ E_TARGET, E_FITNESS = 0, 3
 E_N = 4
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _dist(px, py, pz, tx, ty, tz):
     """``step.dist`` on scalars (an inlined helper taking arrays costs reference counts per call)."""
     dx = px - tx
@@ -72,7 +77,7 @@ def _dist(px, py, pz, tx, ty, tz):
     return math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _sense(p, n, mav, ep, status, obs):
     """Sensor inputs (docs/model.md §3) of every MAV that flies or ended on this call into obs[n]."""
     M = p.team_size
@@ -108,19 +113,18 @@ def _sense(p, n, mav, ep, status, obs):
             obs[n, m, 5] = near
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _target_turn(p, flee_dirs, n, mav, ep, status, seed):
     """The target's turn of step status[n, S_T], before the MAVs (docs/model.md §6.2 / 6.3)."""
     t = status[n, S_T]
     if p.kind == KIND_EVASIVE:
         if status[n, S_DETECTED] != 0:
             flee(ep[n], mav[n], 0, flee_dirs, p)  # ep[n, :3] is the target, mav[n, :, :3] the positions
-        if _dist(mav[n, 0, 0], mav[n, 0, 1], mav[n, 0, 2], ep[n, 0], ep[n, 1], ep[n, 2]) > p.detection_radius_gu:
-            status[n, S_DETECTED] = 0
-        elif status[n, S_DETECTED] == 0:
-            status[n, S_DETECTED] = 1 if epoch_uniform(seed[n], t) < p.detection_probability else 0
+        d = _dist(mav[n, 0, 0], mav[n, 0, 1], mav[n, 0, 2], ep[n, 0], ep[n, 1], ep[n, 2])
+        status[n, S_DETECTED] = 1 if detects(d, p.detection_radius_gu, status[n, S_DETECTED] != 0,
+                                             epoch_uniform(seed[n], t), p.detection_probability) else 0
     elif p.kind == KIND_TEAM:
-        if status[n, S_DAMAGED] != 0 and t - status[n, S_DAMAGED_AT] >= p.damage_duration_steps:
+        if damage_wears_off(status[n, S_DAMAGED] != 0, t, status[n, S_DAMAGED_AT], p.damage_duration_steps):
             status[n, S_DAMAGED] = 0
 
 
@@ -163,7 +167,7 @@ def begin(p, flee_dirs, n, mav_pos0, mav_azimuth0, target_pos0, target_seed, mav
     _sense(p, n, mav, ep, status, obs)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _end_part(mav, n, m, status, ending):
     """MAV m of episode n stops flying with ``ending``."""
     mav[n, m, F_FLYING] = 0.0
@@ -172,7 +176,7 @@ def _end_part(mav, n, m, status, ending):
     status[n, S_N_FLYING] -= 1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def advance(p, flee_dirs, n, actions, mav, ep, status, seed, obs):
     """Advance episode n one step with actions[n] (N, M, n_rot + 1): rotation outputs, then the end unit.
 
@@ -196,23 +200,21 @@ def advance(p, flee_dirs, n, actions, mav, ep, status, seed, obs):
             d = mav[n, m, F_D_SENSED] if single else _dist(mav[n, m, 0], mav[n, m, 1], mav[n, m, 2], ep[n, 0], ep[n, 1], ep[n, 2])
             mav[n, m, F_D_END] = _dist(mav[n, m, 0], mav[n, m, 1], mav[n, m, 2], ep[n, 0], ep[n, 1], ep[n, 2])
             mav[n, m, F_STEPS] = t
-            if d <= radius:
-                _end_part(mav, n, m, status, HIT)
-                if single:
-                    status[n, S_OUTCOME] = SUCCESS
-                else:
+            end = fire_ending(d, radius)
+            _end_part(mav, n, m, status, end)
+            if end == HIT:
+                damaged = status[n, S_DAMAGED] != 0
+                before = status[n, S_OUTCOME]
+                status[n, S_OUTCOME] = hit_outcome(not single, damaged)
+                if not single:
                     status[n, S_HITS] += 1
-                    if status[n, S_DAMAGED] != 0:
-                        status[n, S_OUTCOME] = SUCCESS
+                    if damaged:
                         mav[n, m, F_REWARD] += p.success_bonus - half_b
                     else:
                         status[n, S_DAMAGED] = 1
                         status[n, S_DAMAGED_AT] = t
-                        if status[n, S_OUTCOME] == FAIL:  # a hit after the damage wore off pays nothing more
+                        if before == FAIL:  # a hit after the damage wore off pays nothing more
                             mav[n, m, F_REWARD] += half_b
-                        status[n, S_OUTCOME] = HALF_SUCCESS
-            else:
-                _end_part(mav, n, m, status, FIRED_AWAY)
             continue
         yaw_out = actions[n, m, 0]
         pitch_out = actions[n, m, 1] if p.pitch else 0.0
@@ -234,16 +236,15 @@ def advance(p, flee_dirs, n, actions, mav, ep, status, seed, obs):
         mav[n, m, 11] = r2
         mav[n, m, F_ENERGY] -= 1.0
         mav[n, m, F_STEPS] = t + 1
-        if outside_box(px, py, pz, p):
-            _end_part(mav, n, m, status, LEFT_BOX)
-        elif mav[n, m, F_ENERGY] <= 0.0:
-            _end_part(mav, n, m, status, OUT_OF_ENERGY)
-        else:
+        # a unit of energy per move, and a flying MAV moved on every step since the start
+        end = move_ending(False, outside_box(px, py, pz, p), out_of_energy(t + 1, p.energy_steps))
+        if end == FLYING:
             continue
+        _end_part(mav, n, m, status, end)
         mav[n, m, F_D_END] = _dist(mav[n, m, 0], mav[n, m, 1], mav[n, m, 2], ep[n, 0], ep[n, 1], ep[n, 2])
     t += 1
     status[n, S_T] = t
-    done = not (t < p.energy_steps and status[n, S_N_FLYING] > 0 and status[n, S_OUTCOME] != SUCCESS)
+    done = not episode_goes_on(t, p.energy_steps, status[n, S_N_FLYING], status[n, S_OUTCOME])
     if done:
         status[n, S_DONE] = 1
         for m in range(M):
@@ -254,21 +255,19 @@ def advance(p, flee_dirs, n, actions, mav, ep, status, seed, obs):
         _target_turn(p, flee_dirs, n, mav, ep, status, seed)
     # each MAV's share of <alpha> when its part ends (docs/model.md §6.3; alpha = 0 after leaving the box or energy)
     for m in range(M):
-        en = mav[n, m, F_ENDING]
-        if mav[n, m, F_ENDED] != 0.0 and en != LEFT_BOX and en != OUT_OF_ENERGY:
+        if mav[n, m, F_ENDED] != 0.0 and counts_alpha(mav[n, m, F_ENDING]):
             mav[n, m, F_REWARD] += (mav[n, m, F_D_START] - mav[n, m, F_D_END]) / M
     _sense(p, n, mav, ep, status, obs)
     return done
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def episode_fitness(p, n, mav, status):
     """Equation 1 or 2 of episode n as one epoch, computed as ``batch.score`` computes it."""
     M = p.team_size
     acc = 0.0
     for m in range(M):
-        en = mav[n, m, F_ENDING]
-        if en != LEFT_BOX and en != OUT_OF_ENERGY:
+        if counts_alpha(mav[n, m, F_ENDING]):
             acc += mav[n, m, F_D_START] - mav[n, m, F_D_END]
     succ = 1 if status[n, S_OUTCOME] == SUCCESS else 0
     half = 1 if status[n, S_OUTCOME] == HALF_SUCCESS else 0

@@ -1,0 +1,124 @@
+"""The kernel's compile, said while it happens, and done ahead (``mav warm``).
+
+numba compiles each of the kernel's entry points (``kernel.batch``) the first time a run uses it
+and caches the machine code (``NUMBA_CACHE_DIR``, else ``__pycache__`` beside the sources); a
+later run loads it in well under a second. ``CompileNotice`` prints one line when a compile starts
+(which path, and why: the first run on this machine, or the kernel changed since its last
+compile here) and one when it ends, with its duration. ``warm`` runs every path once on a tiny
+batch, so that batch jobs, clusters and CI pay the compile up front (docs/model.md §12).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numba.core import event
+
+__all__ = ["PATHS", "CompileNotice", "compile_notice", "warm"]
+
+
+def _reason(dispatcher) -> str:
+    """Why numba compiles ``dispatcher``: no cache index of it yet, or one from another kernel."""
+    try:
+        index = dispatcher._cache._cache_file._index_path
+    except AttributeError:  # not a cached function
+        return "not cached"
+    if os.path.exists(index):
+        return "the kernel changed since its last compile here, or this path is new"
+    return "first run on this machine"
+
+
+class CompileNotice(event.Listener):
+    """Says when numba compiles one of mav's functions, and how long it took (outermost compiles only)."""
+
+    def __init__(self, log: Callable[[str], None]):
+        self.log = log
+        self.enabled = True  # the log function may read it (``mav evolve --quiet``)
+        self.depth = 0
+        self.t0 = 0.0
+
+    def on_start(self, ev):
+        self.depth += 1
+        if self.depth > 1:
+            return
+        fn = ev.data["dispatcher"].py_func
+        if not fn.__module__.startswith("mav."):
+            return
+        self.t0 = time.perf_counter()
+        self.log(f"compiling the kernel: {fn.__qualname__} ({_reason(ev.data['dispatcher'])}; "
+                 "cached for later runs, `mav warm` compiles every path ahead) ...")
+
+    def on_end(self, ev):
+        self.depth -= 1
+        if self.depth == 0 and ev.data["dispatcher"].py_func.__module__.startswith("mav."):
+            self.log(f"compiled {ev.data['dispatcher'].py_func.__qualname__} in {time.perf_counter() - self.t0:.1f} s")
+
+
+def compile_notice(log: Callable[[str], None]):
+    """A context manager: ``CompileNotice(log)`` listens while it is open."""
+    return event.install_listener("numba:compile", CompileNotice(log))
+
+
+@dataclass(frozen=True)
+class _Path:
+    name: str
+    what: str
+    kind: str = "static"
+    lanes: bool = True
+    record: bool = False
+    city: bool = False
+
+
+PATHS = (
+    _Path("single-lanes", "static and evasive targets on the SIMD lanes (evolution, mav evaluate)"),
+    _Path("team-lanes", "the team on the SIMD lanes", kind="team"),
+    _Path("single", "static and evasive targets on the scalar driver (the non-default readings)", lanes=False),
+    _Path("team", "the team on the scalar driver (the non-default readings)", kind="team", lanes=False),
+    _Path("single-record", "replays of one MAV (mav view, mav record)", record=True),
+    _Path("team-record", "replays of a team", kind="team", record=True),
+    _Path("single-city", "one MAV in a city (docs/model.md §11)", city=True),
+    _Path("team-city", "a team in a city", kind="team", city=True),
+    _Path("single-city-record", "replays of one MAV in a city", record=True, city=True),
+    _Path("team-city-record", "replays of a team in a city", kind="team", record=True, city=True),
+    _Path("env", "the per-step entry point of the Gymnasium and PettingZoo envs (mav.envs)"),
+)
+"""Every path a run may compile: each an entry point of ``kernel.batch`` (or the envs' stepper)
+with one combination of argument types."""
+
+
+def run_path(path: _Path) -> None:
+    """Run ``path`` once on a tiny batch (what compiles it, or loads it from the cache)."""
+    from mav.shared.config import Architecture, Scenario
+    from mav.shared.network import genome_length
+    from mav.shared.scenarios.base import World
+    from mav.shared.scenarios.city import City
+    from mav.shared.seeding import stream
+    from mav.shared.simulate import sample_starts, simulate
+
+    if path.name == "env":
+        from mav.envs import MavVectorEnv
+
+        env = MavVectorEnv("static", 2)
+        env.reset(seed=0)
+        env.step(np.zeros(env.action_space.shape))
+        return
+    sc = Scenario(kind=path.kind, energy_steps=20, **({"world": World(city=City())} if path.city else {}))
+    arch = Architecture.from_number(1 if path.kind == "team" else 5)
+    g = stream(0, 0).uniform(-1.0, 1.0, (2, genome_length(arch, sc.n_inputs)))
+    simulate(g, sc, arch, sample_starts(sc, arch, 2, stream(0, 1)), record=path.record, lanes=path.lanes)
+
+
+def warm(names: list[str] | None = None, log: Callable[[str], None] = print) -> dict[str, float]:
+    """Compile (or load from the cache) every path in ``names`` (default: all); seconds per path."""
+    chosen = [p for p in PATHS if names is None or p.name in names]
+    took = {}
+    for path in chosen:
+        t = time.perf_counter()
+        run_path(path)
+        took[path.name] = time.perf_counter() - t
+        log(f"{path.name:19s} {took[path.name]:6.1f} s  {path.what}")
+    return took
