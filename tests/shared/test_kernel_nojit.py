@@ -73,9 +73,9 @@ def _dump(path: str) -> None:
     """Subprocess side: run the cases interpreted and save the results."""
     from numba import config
 
-    from mav.shared.kernel.batch import batch_single_lanes
+    from mav.shared.kernel.batch import lanes_entry
 
-    assert config.DISABLE_JIT and not hasattr(batch_single_lanes, "py_func"), "the kernel is still compiled"
+    assert config.DISABLE_JIT and not hasattr(lanes_entry(True, 0), "py_func"), "the kernel is still compiled"
     np.savez(path, **_results())
 
 

@@ -368,9 +368,10 @@ def warm_command(
 
     A run compiles the paths it uses the first time it uses them, and numba caches them
     (NUMBA_CACHE_DIR, else __pycache__ beside the sources); `mav warm` pays that wait up front. A
-    path already cached loads in well under a second. Paths: single-lanes, team-lanes, single,
-    team, single-record, team-record, single-city, team-city, single-city-record,
-    team-city-record, env.
+    path already cached loads in well under a second. Paths: single-lanes, team-lanes,
+    single-city, team-city, single-record, team-record, single-city-record, team-city-record,
+    single, team, env (the default readings; another reading compiles its own lanes path the
+    first time it runs).
     """
     from mav.shared.warm import PATHS, warm
 

@@ -2,15 +2,16 @@
 
 numba compiles each of the kernel's entry points (``kernel.batch``) the first time a run uses it
 and caches the machine code (``NUMBA_CACHE_DIR``, else ``__pycache__`` beside the sources); a
-later run loads it in well under a second. ``CompileNotice`` prints one line when a compile starts
-(which path, and why: the first run on this machine, or the kernel changed since its last
-compile here) and one when it ends, with its duration. ``warm`` runs every path once on a tiny
+later run loads it in well under a second. ``CompileNotice`` prints one line once a compile has run for a
+second (which entry point, and why: the first run on this machine, or the kernel changed since
+its last compile here) and one when it ends, with its duration. ``warm`` runs every path once on a tiny
 batch, so that batch jobs, clusters and CI pay the compile up front (docs/model.md §12).
 """
 
 from __future__ import annotations
 
 import os
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -33,28 +34,45 @@ def _reason(dispatcher) -> str:
 
 
 class CompileNotice(event.Listener):
-    """Says when numba compiles one of mav's functions, and how long it took (outermost compiles only)."""
+    """Says when numba compiles one of mav's functions for longer than ``after`` seconds, and how
+    long it took (outermost compiles only: a compile of a callee is part of its caller's). Short
+    compiles (a helper loaded from the cache, an entry point of a few seconds) stay silent."""
 
-    def __init__(self, log: Callable[[str], None]):
+    def __init__(self, log: Callable[[str], None], after: float = 1.0):
         self.log = log
+        self.after = after
         self.enabled = True  # the log function may read it (``mav evolve --quiet``)
         self.depth = 0
         self.t0 = 0.0
+        self.timer: threading.Timer | None = None
+        self.said = False
+
+    def _say(self, name: str, reason: str) -> None:
+        self.said = True
+        self.log(f"compiling the kernel: {name} ({reason}; cached for later runs, "
+                 "`mav warm` compiles every path ahead) ...")
 
     def on_start(self, ev):
         self.depth += 1
         if self.depth > 1:
             return
-        fn = ev.data["dispatcher"].py_func
-        if not fn.__module__.startswith("mav."):
+        disp = ev.data["dispatcher"]
+        if not disp.py_func.__module__.startswith("mav."):
             return
         self.t0 = time.perf_counter()
-        self.log(f"compiling the kernel: {fn.__qualname__} ({_reason(ev.data['dispatcher'])}; "
-                 "cached for later runs, `mav warm` compiles every path ahead) ...")
+        self.said = False
+        self.timer = threading.Timer(self.after, self._say, (disp.py_func.__qualname__, _reason(disp)))
+        self.timer.daemon = True
+        self.timer.start()
 
     def on_end(self, ev):
         self.depth -= 1
-        if self.depth == 0 and ev.data["dispatcher"].py_func.__module__.startswith("mav."):
+        if self.depth > 0 or self.timer is None:
+            return
+        self.timer.cancel()
+        self.timer.join()
+        self.timer = None
+        if self.said:
             self.log(f"compiled {ev.data['dispatcher'].py_func.__qualname__} in {time.perf_counter() - self.t0:.1f} s")
 
 
@@ -74,20 +92,21 @@ class _Path:
 
 
 PATHS = (
-    _Path("single-lanes", "static and evasive targets on the SIMD lanes (evolution, mav evaluate)"),
+    _Path("single-lanes", "one MAV (static and evasive targets) on the SIMD lanes: evolution, mav evaluate"),
     _Path("team-lanes", "the team on the SIMD lanes", kind="team"),
-    _Path("single", "static and evasive targets on the scalar driver (the non-default readings)", lanes=False),
-    _Path("team", "the team on the scalar driver (the non-default readings)", kind="team", lanes=False),
-    _Path("single-record", "replays of one MAV (mav view, mav record)", record=True),
+    _Path("single-city", "one MAV in a city (docs/model.md §11), on the lanes", city=True),
+    _Path("team-city", "a team in a city, on the lanes", kind="team", city=True),
+    _Path("single-record", "replays of one MAV: mav view, mav record (the scalar driver)", record=True),
     _Path("team-record", "replays of a team", kind="team", record=True),
-    _Path("single-city", "one MAV in a city (docs/model.md §11)", city=True),
-    _Path("team-city", "a team in a city", kind="team", city=True),
     _Path("single-city-record", "replays of one MAV in a city", record=True, city=True),
     _Path("team-city-record", "replays of a team in a city", kind="team", record=True, city=True),
+    _Path("single", "one MAV on the scalar driver without recording (simulate(lanes=False): tests)", lanes=False),
+    _Path("team", "the team on the scalar driver without recording (tests)", kind="team", lanes=False),
     _Path("env", "the per-step entry point of the Gymnasium and PettingZoo envs (mav.envs)"),
 )
 """Every path a run may compile: each an entry point of ``kernel.batch`` (or the envs' stepper)
-with one combination of argument types."""
+with one combination of argument types, under the default readings; a run under another reading
+(docs/model.md §10.8) compiles its own lanes entry point the first time (``batch.lanes_entry``)."""
 
 
 def run_path(path: _Path) -> None:

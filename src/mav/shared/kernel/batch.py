@@ -13,6 +13,8 @@ Shapes use one alphabet: P individuals, E epochs, M MAVs in a team, T steps, G g
 
 from __future__ import annotations
 
+from functools import cache
+
 import numpy as np
 from numba import njit, prange
 
@@ -21,10 +23,11 @@ from mav.shared.kernel.intrinsics import atomic_fetch_add
 from mav.shared.kernel.lanes import (
     finish_single_lanes,
     finish_team_lanes,
+    kin_code,
     run_single_lanes,
     run_team_lanes,
 )
-from mav.shared.kernel.params import KIND_TEAM, ROLL_SIGN
+from mav.shared.kernel.params import KIND_TEAM
 from mav.shared.kernel.rules import HALF_SUCCESS, SUCCESS, counts_alpha
 from mav.shared.kernel.step import scratch_width
 
@@ -55,8 +58,8 @@ def run_batch(genomes, p, flee_dirs, n_workers, mav_pos0, mav_azimuth0, target_p
     single = p.kind != KIND_TEAM  # the scenario switch: one MAV in locals, or a team in rows
     outs = (out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits)
     starts = (mav_pos0, mav_azimuth0, target_pos0, target_seed)
-    if lanes and rec is None and city is None and p.default_kinematics and p.discrete_roll == ROLL_SIGN:
-        (batch_single_lanes if single else batch_team_lanes)(genomes, p, flee_dirs, n_workers, *starts, *outs)
+    if lanes and rec is None:
+        lanes_entry(single, kin_code(p))(genomes, p, flee_dirs, n_workers, *starts, *outs, city)
     else:
         (batch_single if single else batch_team)(genomes, p, flee_dirs, n_workers, *starts, *outs, rec, city)
     score(out_ending, out_d_start, out_d_end, out_outcome, p, out_fitness, out_successes, out_half)
@@ -83,34 +86,47 @@ def _scratch(p):
     return state, w, target, energy, flying
 
 
-@njit(cache=True, parallel=True)
-def batch_single_lanes(genomes, p, flee_dirs, n_workers, mav_pos0, mav_azimuth0, target_pos0, target_seed,
-                       out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits):
-    """``run_batch``'s single-MAV episodes on the lanes; the scalar driver finishes each worker's last
-    few (``lanes.TAIL``)."""
-    E = mav_pos0.shape[0]
-    counter = np.zeros(1, dtype=np.int64)
-    for _w in prange(n_workers):
-        state, w, target, _, _ = _scratch(p)
-        S, seed, lane_k, nl = run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
-                                               target_seed, counter, out_ending, out_d_start, out_d_end,
-                                               out_steps, out_outcome, out_length, out_hits)
-        finish_single_lanes(S, seed, lane_k, nl, genomes, p, flee_dirs, E, out_ending, out_d_end, out_steps,
-                            out_outcome, out_length, out_hits, state, w, target)
+@cache
+def lanes_entry(single: bool, kin: int):
+    """The lanes' entry point for single-MAV (``single``) or team episodes under the readings ``kin``
+    (``lanes.kin_code``): a function of its own per combination, ``kin`` a constant in it (numba
+    freezes a closure's values), so the readings' branches fold away in the lanes' loops and each
+    reading a run uses is compiled, and cached, the first time it is used (numba keys a closure's
+    cache entry by its values)."""
+    if single:
+        @njit(cache=True, parallel=True)
+        def batch_single_lanes(genomes, p, flee_dirs, n_workers, mav_pos0, mav_azimuth0, target_pos0, target_seed,
+                               out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits,
+                               city):
+            """``run_batch``'s single-MAV episodes on the lanes; the scalar driver finishes each worker's
+            last few (``lanes.TAIL``)."""
+            E = mav_pos0.shape[0]
+            counter = np.zeros(1, dtype=np.int64)
+            for _w in prange(n_workers):
+                state, w, target, _, _ = _scratch(p)
+                S, seed, lane_k, nl = run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
+                                                       target_seed, counter, out_ending, out_d_start, out_d_end,
+                                                       out_steps, out_outcome, out_length, out_hits, kin, city)
+                finish_single_lanes(S, seed, lane_k, nl, genomes, p, flee_dirs, E, out_ending, out_d_end, out_steps,
+                                    out_outcome, out_length, out_hits, state, w, target, city)
 
+        return batch_single_lanes
 
-@njit(cache=True, parallel=True)
-def batch_team_lanes(genomes, p, flee_dirs, n_workers, mav_pos0, mav_azimuth0, target_pos0, target_seed,
-                     out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits):
-    """``run_batch``'s team episodes on the lanes; the scalar driver finishes each worker's last few."""
-    E = mav_pos0.shape[0]
-    counter = np.zeros(1, dtype=np.int64)
-    for _w in prange(n_workers):
-        state, w, target, energy, flying = _scratch(p)
-        S, _, lane_k, nl = run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter, out_ending,
-                                          out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits)
-        finish_team_lanes(S, lane_k, nl, genomes, p, E, out_ending, out_d_end, out_steps, out_outcome, out_length,
-                          out_hits, state, energy, flying, w, target)
+    @njit(cache=True, parallel=True)
+    def batch_team_lanes(genomes, p, flee_dirs, n_workers, mav_pos0, mav_azimuth0, target_pos0, target_seed,
+                         out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits, city):
+        """``run_batch``'s team episodes on the lanes; the scalar driver finishes each worker's last few."""
+        E = mav_pos0.shape[0]
+        counter = np.zeros(1, dtype=np.int64)
+        for _w in prange(n_workers):
+            state, w, target, energy, flying = _scratch(p)
+            S, _, lane_k, nl = run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter, out_ending,
+                                              out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits,
+                                              kin, city)
+            finish_team_lanes(S, lane_k, nl, genomes, p, E, out_ending, out_d_end, out_steps, out_outcome,
+                              out_length, out_hits, state, energy, flying, w, target, city)
+
+    return batch_team_lanes
 
 
 @njit(cache=True, parallel=True)

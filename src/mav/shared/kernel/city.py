@@ -180,10 +180,17 @@ def sense_rays(w, xo, px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2, discrete, 
         e = rays[k, 2]
         t = cast(px, py, pz, a * f0 + b * r0 + e * u0, a * f1 + b * r1 + e * u1, a * f2 + b * r2 + e * u2,
                  rng, city)
-        if discrete:
-            w[xo + k] = 0.0 if t < 0.0 else 1.0
-        else:
-            w[xo + k] = 1.0 if t < 0.0 else t / rng
+        w[xo + k] = ray_input(t, rng, discrete)
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def ray_input(t, rng, discrete):
+    """A range sensor's input from its ray's first hit t (NO_HIT: nothing within the range ``rng``),
+    docs/model.md §11: continuous, the distance over the range (1: nothing in range); discrete, 1
+    when a face or the ground is within range, else 0."""
+    if discrete:
+        return 0.0 if t < 0.0 else 1.0
+    return 1.0 if t < 0.0 else t / rng
 
 
 @njit(cache=True)

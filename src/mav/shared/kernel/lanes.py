@@ -14,14 +14,18 @@ one, the loops run over the busy lanes only (rounded up to a vector's width), an
 target has detected its MAV, a team member's steps once it has stopped in every lane.
 
 Every lane computes its episode with the same functions as the scalar driver
-(``episode.run_single_episode``): ``step.sense_scalar``, ``step.fly_default`` (``fly_outputs`` under the default readings), ``step.flee``'s
-arithmetic, ``fmath``'s sin, cos and tanh (docs/model.md §12), in the same order, and no
-vectoriser may reorder floating-point arithmetic (no fast-math). So an episode comes out
-bit-identical whichever lane, thread or driver runs it; a test holds the two drivers equal on
-every architecture. The lane drivers cover the empty box with the default readings of the
-kinematics and of the discrete roll (the input scales are free), without recording; a city, the
-other readings (docs/model.md §10.8) and replays run on the scalar drivers: each variant the lanes
-carry is compiled code of its own, and the compile time grows with them.
+(``episode.single_steps``): ``step.sense_scalar``, ``step.fly_default`` and ``step.fly_reading``
+(``fly_outputs`` under the default readings and the others), ``step.flee``'s arithmetic, the
+rules of ``rules`` (the endings, energy, hits, the damage window, the episode's end),
+``city.cast`` and ``city.ray_input`` in a city, ``fmath``'s sin, cos and tanh (docs/model.md §12),
+in the same order, and no vectoriser may reorder floating-point arithmetic (no fast-math). So an
+episode comes out bit-identical whichever lane, thread or driver runs it; tests hold the drivers
+equal on every architecture, reading and scenario. The readings (docs/model.md §10.8) arrive as
+one constant of the entry point (``kin``, see ``batch.lanes_entry``), so their branches fold
+away inside the loops; in a city (``city`` a tuple, not None) the range sensors and the crash
+test of each move run lane by lane after the vectorised phases (a ray's walk through the grid
+does not vectorise), and the rest of the step stays on the vectors. Replays (recording) run on
+the scalar drivers.
 """
 
 from __future__ import annotations
@@ -29,11 +33,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from mav.shared.kernel.city import NO_HIT, cast, ray_input
 from mav.shared.kernel.episode import single_steps, team_steps
 from mav.shared.kernel.fmath import sincos, sqrt, tanh
 from mav.shared.kernel.intrinsics import atomic_fetch_add
-from mav.shared.kernel.params import KIND_EVASIVE, ROLL_SIGN
+from mav.shared.kernel.params import KIND_EVASIVE
 from mav.shared.kernel.rules import (
+    CRASHED,
     FLYING,
     HIT,
     damage_wears_off,
@@ -51,6 +57,7 @@ from mav.shared.kernel.step import (
     MEM_JORDAN,
     epoch_uniform,
     fly_default,
+    fly_reading,
     outside_box,
     scratch_offsets,
     scratch_width,
@@ -82,7 +89,8 @@ MFLY, MEND, MDEND, MSTEPS = 27, 28, 29, 30  # the MAV in the working rows: flyin
 # (d_end) and after how many steps it stopped; its network's memory
 B_FLY, B_YAW, B_END, B_DEND, B_STEPS, B_MEM = 12, 13, 17, 18, 19, 20
 B_ROWS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, MFLY, YAW, PITCH, ROLL, FIRE, MEND, MDEND, MSTEPS)  # block -> rows
-N_STATE = 31
+OPX, OPY, OPZ, MMOVED = 31, 32, 33, 34  # the position before this step's move; the team's MAV moved
+N_STATE = 35
 XO = N_STATE  # then the network's rows: inputs, memory, hidden units, activations
 
 
@@ -103,7 +111,7 @@ def _row(q, ln):
 
 @njit(cache=True, error_model="numpy")
 def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, target_seed, counter,
-                     out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits):
+                     out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits, kin, city):
     """Run single-MAV episodes from the shared ``counter`` until none is left (one worker).
 
     Arguments as ``batch.run_batch``'s (outputs (P, E, 1) and (P, E)); each episode writes only its
@@ -168,6 +176,9 @@ def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
                         dz = cz - S[_row(PZ, ln)]
                         q2 = dx * dx + dy * dy + dz * dz
                         take = (not outside_box(cx, cy, cz, p)) and q2 > S[_row(BEST, ln)]
+                        if city is not None:  # nor a move that meets a building or the ground (docs/model.md §11)
+                            take = take and cast(S[_row(TX, ln)], S[_row(TY, ln)], S[_row(TZ, ln)], d0, d1, d2, ts,
+                                                 city) == NO_HIT
                         S[_row(BEST, ln)] = q2 if take else S[_row(BEST, ln)]
                         S[_row(BX, ln)] = cx if take else S[_row(BX, ln)]
                         S[_row(BY, ln)] = cy if take else S[_row(BY, ln)]
@@ -185,7 +196,10 @@ def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
                 pz = S[_row(PZ, ln)]
                 u = epoch_uniform(seed[ln], np.uint64(S[_row(TT, ln)]))
                 S[_row(DET, ln)] = 1.0 if detects(_dist(px, py, pz, tx, ty, tz), det_r, det, u, det_p) else 0.0
-        _sense_all(S, nrun, 0, discrete, tan_db, radius, dist_div, angle_div)  # (docs/model.md §3)
+        _sense_all(S, nrun, 0, discrete, tan_db, radius, dist_div, angle_div, kin)  # (docs/model.md §3)
+        if city is not None:  # the range sensors after the four inputs (docs/model.md §11)
+            for ln in range(nl):
+                _sense_rays_lane(S, ln, 0, XO + 4, discrete, city)
         _think(S, Wt, nrun, n_in, n_rot, H, mem_kind, n_mem, cols, MO, HO, AO, b1, w2, b2)  # (docs/model.md §4.2-§4.3)
         # --- the end unit, or rotate, move, spend energy and check (docs/model.md §2, §5) ---
         _outputs(S, nrun, AO, n_rot, YAW)
@@ -193,13 +207,17 @@ def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
         # (``fly_default`` folds): a call on one side of a branch keeps a loop from vectorising
         if p.roll:
             for ln in range(nrun):
-                _fly(S, ln, p, True, True, radius, max_steps)
+                _fly(S, ln, p, True, True, radius, max_steps, kin)
         elif p.pitch:
             for ln in range(nrun):
-                _fly(S, ln, p, True, False, radius, max_steps)
+                _fly(S, ln, p, True, False, radius, max_steps, kin)
         else:
             for ln in range(nrun):
-                _fly(S, ln, p, False, False, radius, max_steps)
+                _fly(S, ln, p, False, False, radius, max_steps, kin)
+        if city is not None:  # the whole move against the buildings and the ground (docs/model.md §11)
+            for ln in range(nl):
+                if S[_row(FIRE, ln)] <= 0.0 and _crash(S, ln, p.speed_gu_per_step, city):
+                    S[_row(END, ln)] = float(CRASHED)
         # --- ended lanes: write their results, take the next episode or close the gap ---
         ln = 0
         while ln < nl:
@@ -265,17 +283,18 @@ def _net_layout(p):
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
-def _sense_all(S, nrun, b, discrete, tan_db, radius, dist_div, angle_div):
+def _sense_all(S, nrun, b, discrete, tan_db, radius, dist_div, angle_div, kin):
     """``sense_scalar`` on lanes 0 .. nrun - 1 (the MAV's rows b + PX ... b + R2, the target's TX ...
-    TZ) into the rows at XO and DD: the encoding's branches taken outside the loop, so that the
-    inlined ``sense_scalar`` folds to one branch-free body (the lanes carry the default discrete
-    roll reading only)."""
+    TZ) into the rows at XO and DD: the encoding's branches taken outside the loop, and the discrete
+    roll reading a constant of the entry point (``kin``), so that the inlined ``sense_scalar``
+    folds to one branch-free body."""
+    roll_code = kin_roll(kin)
     if discrete:
         for ln in range(nrun):
-            _sense(S, ln, b, True, tan_db, radius, dist_div, angle_div, ROLL_SIGN)
+            _sense(S, ln, b, True, tan_db, radius, dist_div, angle_div, roll_code)
     else:
         for ln in range(nrun):
-            _sense(S, ln, b, False, tan_db, radius, dist_div, angle_div, ROLL_SIGN)
+            _sense(S, ln, b, False, tan_db, radius, dist_div, angle_div, roll_code)
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
@@ -384,7 +403,7 @@ def _sense(S, ln, b, discrete, tan_db, radius, dist_div, angle_div, roll_code):
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
-def _fly(S, ln, p, has_pitch, has_roll, radius, max_steps):
+def _fly(S, ln, p, has_pitch, has_roll, radius, max_steps, kin):
     """Lane ln's end unit, or its rotation, move, energy and checks (``run_single_episode``'s order)
     from the outputs in rows YAW ... FIRE: the ending code into END; a lane that fired keeps its
     position. (Every row it reads or writes is a constant one: the vectoriser needs no run-time
@@ -392,15 +411,15 @@ def _fly(S, ln, p, has_pitch, has_roll, radius, max_steps):
     ox = S[_row(PX, ln)]
     oy = S[_row(PY, ln)]
     oz = S[_row(PZ, ln)]
-    px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2 = fly_default(
-        S[_row(YAW, ln)], S[_row(PITCH, ln)], S[_row(ROLL, ln)], p, ox, oy, oz, S[_row(F0, ln)], S[_row(F1, ln)],
-        S[_row(F2, ln)], S[_row(U0, ln)], S[_row(U1, ln)], S[_row(U2, ln)], S[_row(R0, ln)], S[_row(R1, ln)],
-        S[_row(R2, ln)], has_pitch, has_roll)
+    px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2 = _fly_kin(S, ln, p, ox, oy, oz, has_pitch, has_roll, kin)
     fired = S[_row(FIRE, ln)] > 0.0
     t1 = S[_row(TT, ln)] + 1.0
     end = fire_ending(S[_row(DD, ln)], radius) if fired else move_ending(False, outside_box(px, py, pz, p),
                                                                          out_of_energy(t1, max_steps))
     S[_row(END, ln)] = float(end)
+    S[_row(OPX, ln)] = ox
+    S[_row(OPY, ln)] = oy
+    S[_row(OPZ, ln)] = oz
     S[_row(PX, ln)] = ox if fired else px
     S[_row(PY, ln)] = oy if fired else py
     S[_row(PZ, ln)] = oz if fired else pz
@@ -414,6 +433,87 @@ def _fly(S, ln, p, has_pitch, has_roll, radius, max_steps):
     S[_row(R1, ln)] = r1
     S[_row(R2, ln)] = r2
     S[_row(TT, ln)] = S[_row(TT, ln)] if fired else t1
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def _sense_rays_lane(S, ln, b, ro, discrete, city):
+    """``city.sense_rays`` for lane ln, the MAV in rows b + PX ... b + R2: the range inputs into rows
+    ro, ro + 1, ... (a ray's walk through the grid does not vectorise: lane by lane)."""
+    rays = city[1]
+    rng = city[0][3]
+    px = S[_row(b + PX, ln)]
+    py = S[_row(b + PY, ln)]
+    pz = S[_row(b + PZ, ln)]
+    f0 = S[_row(b + F0, ln)]
+    f1 = S[_row(b + F1, ln)]
+    f2 = S[_row(b + F2, ln)]
+    u0 = S[_row(b + U0, ln)]
+    u1 = S[_row(b + U1, ln)]
+    u2 = S[_row(b + U2, ln)]
+    r0 = S[_row(b + R0, ln)]
+    r1 = S[_row(b + R1, ln)]
+    r2 = S[_row(b + R2, ln)]
+    for k in range(rays.shape[0]):
+        a = rays[k, 0]
+        c = rays[k, 1]
+        e = rays[k, 2]
+        t = cast(px, py, pz, a * f0 + c * r0 + e * u0, a * f1 + c * r1 + e * u1, a * f2 + c * r2 + e * u2, rng, city)
+        S[_row(ro + k, ln)] = ray_input(t, rng, discrete)
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def _crash(S, ln, speed, city):
+    """Whether lane ln's move, from rows OPX ... OPZ along its new forward (rows F0 ... F2), met a
+    building or the ground (docs/model.md §11); if so the MAV stops where it met it (rows PX ... PZ)."""
+    ox = S[_row(OPX, ln)]
+    oy = S[_row(OPY, ln)]
+    oz = S[_row(OPZ, ln)]
+    f0 = S[_row(F0, ln)]
+    f1 = S[_row(F1, ln)]
+    f2 = S[_row(F2, ln)]
+    th = cast(ox, oy, oz, f0, f1, f2, speed, city)
+    if th == NO_HIT:
+        return False
+    S[_row(PX, ln)] = ox + th * f0
+    S[_row(PY, ln)] = oy + th * f1
+    S[_row(PZ, ln)] = oz + th * f2
+    return True
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def kin_roll(kin):
+    """The discrete roll reading of the code ``kin`` (``batch.lanes_entry``)."""
+    return kin % 2
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def kin_kinematics(kin):
+    """The rotation order, yaw axis and roll coupling of the code ``kin``: (order, yaw, coupling)."""
+    k = kin // 2
+    return k // 4, (k // 2) % 2, k % 2
+
+
+def kin_code(p) -> int:
+    """The readings the lanes take as constants (docs/model.md §10.8), in one int: the rotation order,
+    the yaw axis, the roll coupling and the discrete roll, 0 for the defaults."""
+    return ((p.rotation_order * 2 + p.yaw_axis) * 2 + p.roll_coupling) * 2 + p.discrete_roll
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def _fly_kin(S, ln, p, ox, oy, oz, has_pitch, has_roll, kin):
+    """``step.fly_outputs`` for lane ln from the outputs in rows YAW, PITCH, ROLL and its frame, the
+    kinematic readings from the constant ``kin``: the branch between the default and the others
+    folds away in the lanes' loops."""
+    order, yaw_code, coupling = kin_kinematics(kin)
+    if order == 0 and yaw_code == 0 and coupling == 0:
+        return fly_default(
+            S[_row(YAW, ln)], S[_row(PITCH, ln)], S[_row(ROLL, ln)], p, ox, oy, oz, S[_row(F0, ln)], S[_row(F1, ln)],
+            S[_row(F2, ln)], S[_row(U0, ln)], S[_row(U1, ln)], S[_row(U2, ln)], S[_row(R0, ln)], S[_row(R1, ln)],
+            S[_row(R2, ln)], has_pitch, has_roll)
+    return fly_reading(
+        S[_row(YAW, ln)], S[_row(PITCH, ln)], S[_row(ROLL, ln)], p, ox, oy, oz, S[_row(F0, ln)], S[_row(F1, ln)],
+        S[_row(F2, ln)], S[_row(U0, ln)], S[_row(U1, ln)], S[_row(U2, ln)], S[_row(R0, ln)], S[_row(R1, ln)],
+        S[_row(R2, ln)], has_pitch, has_roll, order, yaw_code, coupling)
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
@@ -451,7 +551,7 @@ def _start(S, Wt, seed, lane_k, ln, k, genomes, mav_pos0, mav_azimuth0, target_p
 
 @njit(cache=True, error_model="numpy")
 def run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter,
-                   out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits):
+                   out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits, kin, city):
     """Run team episodes (docs/model.md §6.3) from the shared ``counter`` until none is left (one worker).
 
     ``run_team_episode``'s steps in its order: the target's damage wears off; every flying MAV
@@ -513,7 +613,7 @@ def run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter,
             active[m] = _any_set(S, b + B_FLY, nl)  # (only m's own flight below changes its row)
             if not active[m]:  # no busy lane has this MAV flying: its outputs go unused
                 continue
-            _sense_all(S, nrun, b, discrete, tan_db, radius, dist_div, angle_div)
+            _sense_all(S, nrun, b, discrete, tan_db, radius, dist_div, angle_div, kin)
             if M == 4:  # the paper's team: the damage and the three teammates in one loop
                 o1 = MB + ((m + 1) % 4) * MW
                 o2 = MB + ((m + 2) % 4) * MW
@@ -533,6 +633,9 @@ def run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter,
                     for ln in range(nrun):
                         near = _near(S, ln, b, bq, team_r)
                         S[_row(XO + 5, ln)] = 1.0 if near else S[_row(XO + 5, ln)]
+            if city is not None:  # the range sensors after the team's two inputs (docs/model.md §11)
+                for ln in range(nl):
+                    _sense_rays_lane(S, ln, b, XO + 6, discrete, city)
             _think(S, Wt, nrun, n_in, n_rot, H, mem_kind, n_mem, cols, b + B_MEM, HO, AO, b1, w2, b2)
             _outputs(S, nrun, AO, n_rot, b + B_YAW)
         # --- the end unit, in MAV order; then 3. rotate, 4. move, 5. energy, 6. checks ---
@@ -544,13 +647,23 @@ def run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter,
                 _copy_row(S, b + q, B_ROWS[q], nrun)
             if p.roll:
                 for ln in range(nrun):
-                    _team_act(S, ln, p, True, True, radius, max_steps)
+                    _team_act(S, ln, p, True, True, radius, max_steps, kin)
             elif p.pitch:
                 for ln in range(nrun):
-                    _team_act(S, ln, p, True, False, radius, max_steps)
+                    _team_act(S, ln, p, True, False, radius, max_steps, kin)
             else:
                 for ln in range(nrun):
-                    _team_act(S, ln, p, False, False, radius, max_steps)
+                    _team_act(S, ln, p, False, False, radius, max_steps, kin)
+            if city is not None:  # the whole move against the buildings and the ground (docs/model.md §11)
+                for ln in range(nl):
+                    if S[_row(MMOVED, ln)] != 0.0 and _crash(S, ln, p.speed_gu_per_step, city):
+                        if S[_row(MFLY, ln)] != 0.0:  # the move ended its flight only now
+                            S[_row(MFLY, ln)] = 0.0
+                            S[_row(NFLY, ln)] = S[_row(NFLY, ln)] - 1.0
+                            S[_row(MSTEPS, ln)] = S[_row(TT, ln)] + 1.0
+                        S[_row(MEND, ln)] = float(CRASHED)
+                        S[_row(MDEND, ln)] = _dist(S[_row(PX, ln)], S[_row(PY, ln)], S[_row(PZ, ln)], S[_row(TX, ln)],
+                                                   S[_row(TY, ln)], S[_row(TZ, ln)])
             for q in range(B_MEM):
                 if q < B_YAW or q > B_YAW + 3:  # the flight leaves the outputs as they are
                     _copy_row(S, B_ROWS[q], b + q, nrun)
@@ -632,7 +745,7 @@ def _any_set(S, q, nl):
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
-def _team_act(S, ln, p, has_pitch, has_roll, radius, max_steps):
+def _team_act(S, ln, p, has_pitch, has_roll, radius, max_steps, kin):
     """One MAV of lane ln's team, in the working rows, as ``run_team_episode``'s second loop: the end
     unit (a hit damages the target or, damaged, succeeds) or a rotation, a move and the checks."""
     flying = S[_row(MFLY, ln)] != 0.0
@@ -650,11 +763,12 @@ def _team_act(S, ln, p, has_pitch, has_roll, radius, max_steps):
     S[_row(DAMAGED_AT, ln)] = S[_row(TT, ln)] if (hit and not damaged) else S[_row(DAMAGED_AT, ln)]
     S[_row(DAMAGED, ln)] = 1.0 if hit else S[_row(DAMAGED, ln)]
     S[_row(HITS, ln)] = S[_row(HITS, ln)] + 1.0 if hit else S[_row(HITS, ln)]
-    px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2 = fly_default(
-        S[_row(YAW, ln)], S[_row(PITCH, ln)], S[_row(ROLL, ln)], p, ox, oy, oz, S[_row(F0, ln)], S[_row(F1, ln)],
-        S[_row(F2, ln)], S[_row(U0, ln)], S[_row(U1, ln)], S[_row(U2, ln)], S[_row(R0, ln)], S[_row(R1, ln)],
-        S[_row(R2, ln)], has_pitch, has_roll)
+    px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2 = _fly_kin(S, ln, p, ox, oy, oz, has_pitch, has_roll, kin)
     moved = flying and not fired
+    S[_row(MMOVED, ln)] = 1.0 if moved else 0.0
+    S[_row(OPX, ln)] = ox
+    S[_row(OPY, ln)] = oy
+    S[_row(OPZ, ln)] = oz
     t1 = S[_row(TT, ln)] + 1.0
     # a unit of energy per move, and a flying MAV moved on every step since the start
     code = fire_ending(d, radius) if fired else move_ending(False, outside_box(px, py, pz, p),
@@ -718,7 +832,7 @@ def _start_team(S, Wt, lane_k, ln, k, genomes, mav_pos0, mav_azimuth0, target_po
 
 @njit(cache=True, forceinline=True, error_model="numpy")
 def finish_single_lanes(S, seed, lane_k, nl, genomes, p, flee_dirs, E, out_ending, out_d_end, out_steps, out_outcome,
-                        out_length, out_hits, state, w, target):
+                        out_length, out_hits, state, w, target, city):
     """The scalar driver (``episode.single_steps``) finishes the episodes of lanes 0 .. nl - 1 that
     ``run_single_lanes`` left (``TAIL``), each from the start of its next step: ``run_batch`` calls
     it with ``run_single_episode``'s scratch, so that the scalar steps are compiled code only once."""
@@ -732,7 +846,7 @@ def finish_single_lanes(S, seed, lane_k, nl, genomes, p, flee_dirs, E, out_endin
             w[mo + q] = S[_row(MO + q, ln)]
         outcome, length, hits = single_steps(
             genomes[i], p, flee_dirs, seed[ln], out_ending[i, e], out_d_end[i, e], out_steps[i, e], None,
-            state, w, target, None, int(S[_row(TT, ln)]), S[_row(PX, ln)],
+            state, w, target, city, int(S[_row(TT, ln)]), S[_row(PX, ln)],
             S[_row(PY, ln)], S[_row(PZ, ln)], S[_row(F0, ln)], S[_row(F1, ln)], S[_row(F2, ln)],
             S[_row(U0, ln)], S[_row(U1, ln)], S[_row(U2, ln)], S[_row(R0, ln)], S[_row(R1, ln)],
             S[_row(R2, ln)], S[_row(TX, ln)], S[_row(TY, ln)], S[_row(TZ, ln)], S[_row(DET, ln)] != 0.0)
@@ -743,7 +857,7 @@ def finish_single_lanes(S, seed, lane_k, nl, genomes, p, flee_dirs, E, out_endin
 
 @njit(cache=True, forceinline=True, error_model="numpy")
 def finish_team_lanes(S, lane_k, nl, genomes, p, E, out_ending, out_d_end, out_steps, out_outcome, out_length,
-                      out_hits, state, energy, flying, w, target):
+                      out_hits, state, energy, flying, w, target, city):
     """The scalar driver (``episode.team_steps``) finishes the episodes of lanes 0 .. nl - 1 that
     ``run_team_lanes`` left (``TAIL``), each from the start of its next step (as
     ``finish_single_lanes``)."""
@@ -775,7 +889,7 @@ def finish_team_lanes(S, lane_k, nl, genomes, p, E, out_ending, out_d_end, out_s
         target[2] = S[_row(TZ, ln)]
         outcome, length, hits = team_steps(
             genomes[i], p, out_ending[i, e], out_d_end[i, e], out_steps[i, e], None, state, energy, flying, w,
-            target, None, int(t), S[_row(DAMAGED, ln)] != 0.0, int(S[_row(DAMAGED_AT, ln)]), int(S[_row(HITS, ln)]),
+            target, city, int(t), S[_row(DAMAGED, ln)] != 0.0, int(S[_row(DAMAGED_AT, ln)]), int(S[_row(HITS, ln)]),
             int(S[_row(OUTCOME, ln)]), int(S[_row(NFLY, ln)]))
         out_outcome[i, e] = outcome
         out_length[i, e] = length

@@ -320,12 +320,22 @@ def fly_outputs(yaw_out, pitch_out, roll_out, p, px, py, pz, f0, f1, f2, u0, u1,
     if p.default_kinematics:  # one test for the three kinematic readings: their own branches cost ~2%
         return fly_default(yaw_out, pitch_out, roll_out, p, px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2,
                            p.pitch, p.roll)
+    return fly_reading(yaw_out, pitch_out, roll_out, p, px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2, p.pitch,
+                       p.roll, p.rotation_order, p.yaw_axis, p.roll_coupling)
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def fly_reading(yaw_out, pitch_out, roll_out, p, px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2, has_pitch, has_roll,
+                order, yaw_code, coupling):
+    """``fly_outputs`` under the kinematic readings ``order``, ``yaw_code`` and ``coupling``
+    (docs/model.md §10.8), passed in: the lanes pass them as constants, so that their branches
+    fold away inside the lanes' loops."""
     maxrot = p.max_rotation_rad
-    yaw, pitch, roll = rotation_angles(yaw_out, pitch_out, roll_out, p, p.pitch, p.roll)
-    if p.roll_coupling == ROLL_SHARED_LIMIT:  # the automatic roll shares the limit (docs/model.md §10.8)
+    yaw, pitch, roll = rotation_angles(yaw_out, pitch_out, roll_out, p, has_pitch, has_roll)
+    if coupling == ROLL_SHARED_LIMIT:  # the automatic roll shares the limit (docs/model.md §10.8)
         roll = min(max(roll, -maxrot), maxrot)
     f0, f1, f2, u0, u1, u2, r0, r1, r2 = rotate_reading(f0, f1, f2, u0, u1, u2, r0, r1, r2, yaw, pitch, roll,
-                                                        p.rotation_order, p.yaw_axis, p.pitch, p.roll)
+                                                        order, yaw_code, has_pitch, has_roll)
     speed = p.speed_gu_per_step
     return px + speed * f0, py + speed * f1, pz + speed * f2, f0, f1, f2, u0, u1, u2, r0, r1, r2
 
