@@ -25,7 +25,7 @@ import tempfile
 import time
 
 PATHS = ("static", "evasive", "team", "static-scalar", "team-scalar", "record", "record-team", "city",
-         "reading", "env")
+         "team-city", "reading", "env")
 
 
 def _run_path(name: str) -> None:
@@ -44,14 +44,26 @@ def _run_path(name: str) -> None:
         env.step(np.zeros(env.action_space.shape))
         return
     kind = {"static-scalar": "static", "team-scalar": "team", "record": "static", "record-team": "team",
-            "reading": "static"}.get(name, name)
+            "reading": "static", "team-city": "team"}.get(name, name)
     ind = packaged_individual(kind)
     exp = ind.experiment
     sc, arch = exp.scenario, exp.architecture
+    if name == "team-city":
+        from mav.shared.scenarios.base import World
+        from mav.shared.scenarios.city import City
+
+        sc = sc.model_copy(update={"world": World(city=City())})  # a team in the default city: two more inputs
+        sc = type(sc).model_validate(sc.model_dump())
+        ind = None
     if name == "reading":
         sc = sc.model_copy(update={"yaw_axis": "world"})
     starts = sample_starts(sc, arch, 4, seeding.stream(1, 0))
-    g = np.tile(ind.genome_array, (2, 1))
+    if ind is None:
+        from mav.shared.network import genome_length
+
+        g = seeding.stream(1, 1).uniform(-1.0, 1.0, (2, genome_length(arch, sc.n_inputs)))
+    else:
+        g = np.tile(ind.genome_array, (2, 1))
     simulate(g, sc, arch, starts, record=name.startswith("record"), lanes=not name.endswith("scalar"))
 
 

@@ -1,16 +1,21 @@
 """The batch kernel: every (individual x epoch) episode of a generation in one compiled call.
 
-One numba function (``batch.run_batch``) runs all episodes to their ends (docs/model.md §2-§6): it senses,
-runs the network, rotates, moves, spends energy and checks the end conditions of each MAV of each
-episode, for the static, evasive and team scenarios alike. Replays call it with recording
-switched on, so what the viewer shows is what evolution measured.
+``batch.run_batch`` runs all episodes to their ends (docs/model.md §2-§6): it senses, runs the
+network, rotates, moves, spends energy and checks the end conditions of each MAV of each episode,
+for the static, evasive and team scenarios alike, through one of its entry points (one MAV or the
+team, on the SIMD lanes or the scalar drivers, recorded or not, in a city or not), each compiled
+the first time a run uses it. Replays call it with recording switched on, so what the viewer
+shows is what evolution measured.
 
-Parts: ``params`` (the model's scalars by name), ``step`` (one MAV's step, inlined into both
-drivers), ``episode`` (the single-MAV and the team drivers), ``batch`` (scheduling, scratch,
-scoring), ``record`` (recording layout and named views), ``fmath`` (sin/cos, tanh and atan2 as
-branch-free polynomials, docs/model.md §12), ``intrinsics`` (the atomic add, with a pure-Python twin
-for ``NUMBA_DISABLE_JIT=1``), ``city`` (range sensors and crashes, docs/model.md §11), ``cache`` (numba's cache, invalidated by an
-edit of any of these files).
+Parts: ``params`` (the model's scalars by name), ``rules`` (the rules of an episode: endings,
+energy, hits, the damage window, the episode's end, detection; one function each), ``step`` (one
+MAV's step), ``episode`` (the single-MAV and the team scalar drivers), ``lanes`` (the same
+episodes on SIMD lanes), ``batch`` (entry points, scheduling, scratch, scoring), ``record``
+(recording layout and named views), ``stepper`` (the envs' per-step entry point), ``fmath``
+(sin/cos, tanh and atan2 as branch-free polynomials, docs/model.md §12), ``intrinsics`` (the
+atomic add, with a pure-Python twin for ``NUMBA_DISABLE_JIT=1``), ``city`` (range sensors and
+crashes, docs/model.md §11), ``cache`` (numba's cache, invalidated by an edit of any of these
+files). Helpers are ``forceinline``: LLVM inlines them, numba compiles each once.
 """
 
 from mav.shared.kernel import cache  # noqa: F401 -- first: registers the cache locator before any njit

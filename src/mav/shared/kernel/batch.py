@@ -13,10 +13,11 @@ Shapes use one alphabet: P individuals, E epochs, M MAVs in a team, T steps, G g
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from functools import cache
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from mav.shared.kernel.episode import run_single_episode, run_team_episode
 from mav.shared.kernel.intrinsics import atomic_fetch_add
@@ -46,24 +47,45 @@ def run_batch(genomes, p, flee_dirs, n_workers, mav_pos0, mav_azimuth0, target_p
     out_best (1,) the index of the best individual (NaN the worst, ties the lower index). ``rec``:
     None, or (rec_mav (P*E, M, T+1, N_REC_MAV), rec_net (P*E, M, T+1, n_in + n_out), rec_target
     (P*E, T+1, N_REC_TARGET)). ``city``: None, or the tuple of ``kernel.city.city_arrays``.
-    ``lanes``: run episodes in the empty box without recording on the SIMD lanes of
-    ``kernel.lanes`` (the same results, bit for bit; False: the scalar drivers for everything).
+    ``lanes``: run episodes without recording on the SIMD lanes of ``kernel.lanes`` (the same
+    results, bit for bit; False: the scalar drivers for everything).
 
-    Scheduling is dynamic: ``n_workers`` workers take the next episode from a shared atomic
-    counter, so long and short episodes (evolved controllers fly thousands of steps, half of random
-    ones fire at once) balance across threads. Each episode writes only its own slots, so the
-    results do not depend on the thread count.
+    Scheduling is dynamic: ``n_workers`` workers (threads, each in a compiled function that
+    releases the GIL) take the next episode from a shared atomic counter, so long and short
+    episodes (evolved controllers fly thousands of steps, half of random ones fire at once) balance
+    across threads. Each episode writes only its own slots, so the results do not depend on the
+    thread count. (Threads of Python's own rather than numba's ``prange``: a parallel loop costs a
+    compile of its own, 8 of the main job's 32 seconds.)
     """
     n_workers = max(1, min(n_workers, genomes.shape[0] * mav_pos0.shape[0]))
     single = p.kind != KIND_TEAM  # the scenario switch: one MAV in locals, or a team in rows
-    outs = (out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits)
-    starts = (mav_pos0, mav_azimuth0, target_pos0, target_seed)
+    counter = np.zeros(1, dtype=np.int64)
+    args = (genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, target_seed, counter,
+            out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits)
     if lanes and rec is None:
-        lanes_entry(single, kin_code(p))(genomes, p, flee_dirs, n_workers, *starts, *outs, city)
+        _in_threads(lanes_entry(single, kin_code(p)), (*args, city), n_workers)
     else:
-        (batch_single if single else batch_team)(genomes, p, flee_dirs, n_workers, *starts, *outs, rec, city)
+        _in_threads(worker_single if single else worker_team, (*args, rec, city), n_workers)
     score(out_ending, out_d_start, out_d_end, out_outcome, p, out_fitness, out_successes, out_half)
     out_best[0] = best_index(out_fitness)
+
+
+_POOL: list = []  # one thread pool per process, grown to the largest worker count asked
+
+
+def _in_threads(worker, args, n_workers):
+    """``worker(*args)`` on ``n_workers`` threads at once (this one among them), until each returns."""
+    if n_workers == 1:
+        worker(*args)
+        return
+    if not _POOL or _POOL[0]._max_workers < n_workers - 1:
+        _POOL[:] = [ThreadPoolExecutor(max_workers=n_workers - 1, thread_name_prefix="mav-kernel")]
+    futures = [_POOL[0].submit(worker, *args) for _ in range(n_workers - 1)]
+    try:
+        worker(*args)
+    finally:
+        for f in futures:
+            f.result()
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
@@ -88,107 +110,98 @@ def _scratch(p):
 
 @cache
 def lanes_entry(single: bool, kin: int):
-    """The lanes' entry point for single-MAV (``single``) or team episodes under the readings ``kin``
+    """The lanes' worker for single-MAV (``single``) or team episodes under the readings ``kin``
     (``lanes.kin_code``): a function of its own per combination, ``kin`` a constant in it (numba
     freezes a closure's values), so the readings' branches fold away in the lanes' loops and each
     reading a run uses is compiled, and cached, the first time it is used (numba keys a closure's
-    cache entry by its values)."""
+    cache entry by its values). One worker runs episodes from the shared ``counter`` on its lanes
+    until none is left; the scalar driver finishes its last few (``lanes.TAIL``)."""
     if single:
-        @njit(cache=True, parallel=True)
-        def batch_single_lanes(genomes, p, flee_dirs, n_workers, mav_pos0, mav_azimuth0, target_pos0, target_seed,
-                               out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits,
-                               city):
-            """``run_batch``'s single-MAV episodes on the lanes; the scalar driver finishes each worker's
-            last few (``lanes.TAIL``)."""
+        @njit(cache=True, nogil=True)
+        def worker_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, target_seed, counter,
+                                out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits,
+                                city):
             E = mav_pos0.shape[0]
-            counter = np.zeros(1, dtype=np.int64)
-            for _w in prange(n_workers):
-                state, w, target, _, _ = _scratch(p)
-                S, seed, lane_k, nl = run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
-                                                       target_seed, counter, out_ending, out_d_start, out_d_end,
-                                                       out_steps, out_outcome, out_length, out_hits, kin, city)
-                finish_single_lanes(S, seed, lane_k, nl, genomes, p, flee_dirs, E, out_ending, out_d_end, out_steps,
-                                    out_outcome, out_length, out_hits, state, w, target, city)
+            state, w, target, _, _ = _scratch(p)
+            S, seed, lane_k, nl = run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
+                                                   target_seed, counter, out_ending, out_d_start, out_d_end,
+                                                   out_steps, out_outcome, out_length, out_hits, np.int64(kin), city)
+            finish_single_lanes(S, seed, lane_k, nl, genomes, p, flee_dirs, E, out_ending, out_d_end, out_steps,
+                                out_outcome, out_length, out_hits, state, w, target, city)
 
-        return batch_single_lanes
+        return worker_single_lanes
 
-    @njit(cache=True, parallel=True)
-    def batch_team_lanes(genomes, p, flee_dirs, n_workers, mav_pos0, mav_azimuth0, target_pos0, target_seed,
-                         out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits, city):
-        """``run_batch``'s team episodes on the lanes; the scalar driver finishes each worker's last few."""
+    @njit(cache=True, nogil=True)
+    def worker_team_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, target_seed, counter,
+                          out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits, city):
         E = mav_pos0.shape[0]
-        counter = np.zeros(1, dtype=np.int64)
-        for _w in prange(n_workers):
-            state, w, target, energy, flying = _scratch(p)
-            S, _, lane_k, nl = run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter, out_ending,
-                                              out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits,
-                                              kin, city)
-            finish_team_lanes(S, lane_k, nl, genomes, p, E, out_ending, out_d_end, out_steps, out_outcome,
-                              out_length, out_hits, state, energy, flying, w, target, city)
-
-    return batch_team_lanes
-
-
-@njit(cache=True, parallel=True)
-def batch_single(genomes, p, flee_dirs, n_workers, mav_pos0, mav_azimuth0, target_pos0, target_seed,
-                 out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits, rec, city):
-    """``run_batch``'s single-MAV episodes on the scalar driver, recorded or not, in a city or not."""
-    P = genomes.shape[0]
-    E = mav_pos0.shape[0]
-    n_ep = P * E
-    counter = np.zeros(1, dtype=np.int64)
-    for _w in prange(n_workers):
-        state, w, target, _, _ = _scratch(p)
-        while True:
-            k = atomic_fetch_add(counter, 0, 1)
-            if k >= n_ep:
-                break
-            i = k // E
-            e = k % E
-            if rec is None:
-                outcome, length, hits = run_single_episode(
-                    genomes[i], p, flee_dirs, mav_pos0[e], mav_azimuth0[e], target_pos0[e], target_seed[e],
-                    out_ending[i, e], out_d_start[i, e], out_d_end[i, e], out_steps[i, e], None, state, w, target,
-                    city)
-            else:
-                outcome, length, hits = run_single_episode(
-                    genomes[i], p, flee_dirs, mav_pos0[e], mav_azimuth0[e], target_pos0[e], target_seed[e],
-                    out_ending[i, e], out_d_start[i, e], out_d_end[i, e], out_steps[i, e],
-                    (rec[0][k], rec[1][k], rec[2][k]), state, w, target, city)
-            out_outcome[i, e] = outcome
-            out_length[i, e] = length
-            out_hits[i, e] = hits
-
-
-@njit(cache=True, parallel=True)
-def batch_team(genomes, p, flee_dirs, n_workers, mav_pos0, mav_azimuth0, target_pos0, target_seed,
-               out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits, rec, city):
-    """``run_batch``'s team episodes on the scalar driver, recorded or not, in a city or not."""
-    P = genomes.shape[0]
-    E = mav_pos0.shape[0]
-    n_ep = P * E
-    counter = np.zeros(1, dtype=np.int64)
-    for _w in prange(n_workers):
         state, w, target, energy, flying = _scratch(p)
-        while True:
-            k = atomic_fetch_add(counter, 0, 1)
-            if k >= n_ep:
-                break
-            i = k // E
-            e = k % E
-            if rec is None:
-                outcome, length, hits = run_team_episode(
-                    genomes[i], p, flee_dirs, mav_pos0[e], mav_azimuth0[e], target_pos0[e], target_seed[e],
-                    out_ending[i, e], out_d_start[i, e], out_d_end[i, e], out_steps[i, e], None, state, energy,
-                    flying, w, target, city)
-            else:
-                outcome, length, hits = run_team_episode(
-                    genomes[i], p, flee_dirs, mav_pos0[e], mav_azimuth0[e], target_pos0[e], target_seed[e],
-                    out_ending[i, e], out_d_start[i, e], out_d_end[i, e], out_steps[i, e],
-                    (rec[0][k], rec[1][k], rec[2][k]), state, energy, flying, w, target, city)
-            out_outcome[i, e] = outcome
-            out_length[i, e] = length
-            out_hits[i, e] = hits
+        S, _, lane_k, nl = run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter, out_ending,
+                                          out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits,
+                                          np.int64(kin), city)
+        finish_team_lanes(S, lane_k, nl, genomes, p, E, out_ending, out_d_end, out_steps, out_outcome,
+                          out_length, out_hits, state, energy, flying, w, target, city)
+
+    return worker_team_lanes
+
+
+@njit(cache=True, nogil=True)
+def worker_single(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, target_seed, counter,
+                  out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits, rec, city):
+    """One worker of ``run_batch``'s single-MAV episodes on the scalar driver, recorded or not, in a
+    city or not: episodes from the shared ``counter`` until none is left."""
+    P = genomes.shape[0]
+    E = mav_pos0.shape[0]
+    n_ep = P * E
+    state, w, target, _, _ = _scratch(p)
+    while True:
+        k = atomic_fetch_add(counter, 0, 1)
+        if k >= n_ep:
+            break
+        i = k // E
+        e = k % E
+        if rec is None:
+            outcome, length, hits = run_single_episode(
+                genomes[i], p, flee_dirs, mav_pos0[e], mav_azimuth0[e], target_pos0[e], target_seed[e],
+                out_ending[i, e], out_d_start[i, e], out_d_end[i, e], out_steps[i, e], None, state, w, target, city)
+        else:
+            outcome, length, hits = run_single_episode(
+                genomes[i], p, flee_dirs, mav_pos0[e], mav_azimuth0[e], target_pos0[e], target_seed[e],
+                out_ending[i, e], out_d_start[i, e], out_d_end[i, e], out_steps[i, e],
+                (rec[0][k], rec[1][k], rec[2][k]), state, w, target, city)
+        out_outcome[i, e] = outcome
+        out_length[i, e] = length
+        out_hits[i, e] = hits
+
+
+@njit(cache=True, nogil=True)
+def worker_team(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, target_seed, counter,
+                out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits, rec, city):
+    """One worker of ``run_batch``'s team episodes on the scalar driver, recorded or not, in a city
+    or not."""
+    P = genomes.shape[0]
+    E = mav_pos0.shape[0]
+    n_ep = P * E
+    state, w, target, energy, flying = _scratch(p)
+    while True:
+        k = atomic_fetch_add(counter, 0, 1)
+        if k >= n_ep:
+            break
+        i = k // E
+        e = k % E
+        if rec is None:
+            outcome, length, hits = run_team_episode(
+                genomes[i], p, flee_dirs, mav_pos0[e], mav_azimuth0[e], target_pos0[e], target_seed[e],
+                out_ending[i, e], out_d_start[i, e], out_d_end[i, e], out_steps[i, e], None, state, energy,
+                flying, w, target, city)
+        else:
+            outcome, length, hits = run_team_episode(
+                genomes[i], p, flee_dirs, mav_pos0[e], mav_azimuth0[e], target_pos0[e], target_seed[e],
+                out_ending[i, e], out_d_start[i, e], out_d_end[i, e], out_steps[i, e],
+                (rec[0][k], rec[1][k], rec[2][k]), state, energy, flying, w, target, city)
+        out_outcome[i, e] = outcome
+        out_length[i, e] = length
+        out_hits[i, e] = hits
 
 
 @njit(cache=True)

@@ -64,6 +64,10 @@ from mav.shared.kernel.step import (
     sense_scalar,
 )
 
+# Constants passed to the helpers as typed values, not literals: a literal argument makes numba compile
+# a specialisation of the helper (and of every helper it passes it on to) per value, where LLVM folds
+# the constant after inlining all the same.
+_T, _F, _ZERO = np.bool_(True), np.bool_(False), np.int64(0)
 LANES = 16  # episodes in flight per worker: 16 float64 (4 AVX2/AVX-512 registers) per quantity
 # (LLVM vectorises loops of fewer than 16 iterations only where it needs no aliasing checks)
 TAIL = 2  # once no episode is left and this many lanes or fewer are busy, the scalar driver
@@ -102,7 +106,7 @@ def _lanes_to_run(nl):
     return min(LANES, (nl + 3) // 4 * 4)
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@njit("uint64(int64, int64)", cache=True, forceinline=True, error_model="numpy")
 def _row(q, ln):
     """Row q, lane ln of a lane-major array; unsigned, so that numba adds no wraparound for negative
     indices (which would hide the index's stride from the vectoriser)."""
@@ -196,10 +200,10 @@ def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
                 pz = S[_row(PZ, ln)]
                 u = epoch_uniform(seed[ln], np.uint64(S[_row(TT, ln)]))
                 S[_row(DET, ln)] = 1.0 if detects(_dist(px, py, pz, tx, ty, tz), det_r, det, u, det_p) else 0.0
-        _sense_all(S, nrun, 0, discrete, tan_db, radius, dist_div, angle_div, kin)  # (docs/model.md §3)
+        _sense_all(S, nrun, _ZERO, discrete, tan_db, radius, dist_div, angle_div, kin)  # (docs/model.md §3)
         if city is not None:  # the range sensors after the four inputs (docs/model.md §11)
             for ln in range(nl):
-                _sense_rays_lane(S, ln, 0, XO + 4, discrete, city)
+                _sense_rays_lane(S, ln, _ZERO, XO + 4, discrete, city)
         _think(S, Wt, nrun, n_in, n_rot, H, mem_kind, n_mem, cols, MO, HO, AO, b1, w2, b2)  # (docs/model.md §4.2-§4.3)
         # --- the end unit, or rotate, move, spend energy and check (docs/model.md §2, §5) ---
         _outputs(S, nrun, AO, n_rot, YAW)
@@ -207,13 +211,13 @@ def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
         # (``fly_default`` folds): a call on one side of a branch keeps a loop from vectorising
         if p.roll:
             for ln in range(nrun):
-                _fly(S, ln, p, True, True, radius, max_steps, kin)
+                _fly(S, ln, p, _T, _T, radius, max_steps, kin)
         elif p.pitch:
             for ln in range(nrun):
-                _fly(S, ln, p, True, False, radius, max_steps, kin)
+                _fly(S, ln, p, _T, _F, radius, max_steps, kin)
         else:
             for ln in range(nrun):
-                _fly(S, ln, p, False, False, radius, max_steps, kin)
+                _fly(S, ln, p, _F, _F, radius, max_steps, kin)
         if city is not None:  # the whole move against the buildings and the ground (docs/model.md §11)
             for ln in range(nl):
                 if S[_row(FIRE, ln)] <= 0.0 and _crash(S, ln, p.speed_gu_per_step, city):
@@ -291,10 +295,10 @@ def _sense_all(S, nrun, b, discrete, tan_db, radius, dist_div, angle_div, kin):
     roll_code = kin_roll(kin)
     if discrete:
         for ln in range(nrun):
-            _sense(S, ln, b, True, tan_db, radius, dist_div, angle_div, roll_code)
+            _sense(S, ln, b, _T, tan_db, radius, dist_div, angle_div, roll_code)
     else:
         for ln in range(nrun):
-            _sense(S, ln, b, False, tan_db, radius, dist_div, angle_div, roll_code)
+            _sense(S, ln, b, _F, tan_db, radius, dist_div, angle_div, roll_code)
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
@@ -647,13 +651,13 @@ def run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter,
                 _copy_row(S, b + q, B_ROWS[q], nrun)
             if p.roll:
                 for ln in range(nrun):
-                    _team_act(S, ln, p, True, True, radius, max_steps, kin)
+                    _team_act(S, ln, p, _T, _T, radius, max_steps, kin)
             elif p.pitch:
                 for ln in range(nrun):
-                    _team_act(S, ln, p, True, False, radius, max_steps, kin)
+                    _team_act(S, ln, p, _T, _F, radius, max_steps, kin)
             else:
                 for ln in range(nrun):
-                    _team_act(S, ln, p, False, False, radius, max_steps, kin)
+                    _team_act(S, ln, p, _F, _F, radius, max_steps, kin)
             if city is not None:  # the whole move against the buildings and the ground (docs/model.md §11)
                 for ln in range(nl):
                     if S[_row(MMOVED, ln)] != 0.0 and _crash(S, ln, p.speed_gu_per_step, city):

@@ -3,8 +3,9 @@
 ``sense_scalar`` gives the sensor inputs (docs/model.md §3), ``network`` the activations (docs/model.md §4.2-§4.3),
 ``fly`` turns the rotation outputs into yaw, pitch and roll, rotates the frame and moves (docs/model.md §2),
 ``outside_box`` is the box check of docs/model.md §5. The single-MAV driver calls them on state in locals,
-the team driver on state in rows of an (M, 12) array; ``inline="always"`` puts the same code in
-both, so either keeps its state in registers. (The feedforward network, one matrix product, is
+the team driver on state in rows of an (M, 12) array, the lanes on rows of lanes; each helper is
+``forceinline`` (LLVM inlines it at every call, numba compiles it once), so every driver keeps its
+state in registers. (The feedforward network, one matrix product, is
 written out in each driver: as an inlined function, its loop ran the whole kernel 6-8% slower.)
 
 Frames: world Y is up; each MAV carries forward f, up u and right r = f x u (docs/model.md §2).
