@@ -49,8 +49,8 @@ class CompileNotice(event.Listener):
 
     def _say(self, name: str, reason: str) -> None:
         self.said = True
-        self.log(f"compiling the kernel: {name} ({reason}; cached for later runs, "
-                 "`mav warm` compiles every path ahead) ...")
+        later = "" if reason == "not cached" else "; cached for later runs, `mav warm` compiles every path ahead"
+        self.log(f"compiling the kernel: {name} ({reason}{later}) ...")
 
     def on_start(self, ev):
         self.depth += 1
@@ -61,7 +61,7 @@ class CompileNotice(event.Listener):
             return
         self.t0 = time.perf_counter()
         self.said = False
-        self.timer = threading.Timer(self.after, self._say, (disp.py_func.__qualname__, _reason(disp)))
+        self.timer = threading.Timer(self.after, self._say, (disp.py_func.__name__, _reason(disp)))
         self.timer.daemon = True
         self.timer.start()
 
@@ -73,7 +73,7 @@ class CompileNotice(event.Listener):
         self.timer.join()
         self.timer = None
         if self.said:
-            self.log(f"compiled {ev.data['dispatcher'].py_func.__qualname__} in {time.perf_counter() - self.t0:.1f} s")
+            self.log(f"compiled {ev.data['dispatcher'].py_func.__name__} in {time.perf_counter() - self.t0:.1f} s")
 
 
 def compile_notice(log: Callable[[str], None]):

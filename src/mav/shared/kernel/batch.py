@@ -125,7 +125,7 @@ def lanes_entry(single: bool, kin: int):
             state, w, target, _, _ = _scratch(p)
             S, seed, lane_k, nl = run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
                                                    target_seed, counter, out_ending, out_d_start, out_d_end,
-                                                   out_steps, out_outcome, out_length, out_hits, np.int64(kin), city)
+                                                   out_steps, out_outcome, out_length, out_hits, kin, city)
             finish_single_lanes(S, seed, lane_k, nl, genomes, p, flee_dirs, E, out_ending, out_d_end, out_steps,
                                 out_outcome, out_length, out_hits, state, w, target, city)
 
@@ -138,7 +138,7 @@ def lanes_entry(single: bool, kin: int):
         state, w, target, energy, flying = _scratch(p)
         S, _, lane_k, nl = run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter, out_ending,
                                           out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits,
-                                          np.int64(kin), city)
+                                          kin, city)
         finish_team_lanes(S, lane_k, nl, genomes, p, E, out_ending, out_d_end, out_steps, out_outcome,
                           out_length, out_hits, state, energy, flying, w, target, city)
 

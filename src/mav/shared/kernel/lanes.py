@@ -56,6 +56,7 @@ from mav.shared.kernel.step import (
     MEM_ELMAN,
     MEM_JORDAN,
     epoch_uniform,
+    flee_candidate,
     fly_default,
     fly_reading,
     outside_box,
@@ -64,10 +65,6 @@ from mav.shared.kernel.step import (
     sense_scalar,
 )
 
-# Constants passed to the helpers as typed values, not literals: a literal argument makes numba compile
-# a specialisation of the helper (and of every helper it passes it on to) per value, where LLVM folds
-# the constant after inlining all the same.
-_T, _F, _ZERO = np.bool_(True), np.bool_(False), np.int64(0)
 LANES = 16  # episodes in flight per worker: 16 float64 (4 AVX2/AVX-512 registers) per quantity
 # (LLVM vectorises loops of fewer than 16 iterations only where it needs no aliasing checks)
 TAIL = 2  # once no episode is left and this many lanes or fewer are busy, the scalar driver
@@ -172,14 +169,10 @@ def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
                     d1 = flee_dirs[c, 1]
                     d2 = flee_dirs[c, 2]
                     for ln in range(nrun):
-                        cx = S[_row(TX, ln)] + ts * d0
-                        cy = S[_row(TY, ln)] + ts * d1
-                        cz = S[_row(TZ, ln)] + ts * d2
-                        dx = cx - S[_row(PX, ln)]
-                        dy = cy - S[_row(PY, ln)]
-                        dz = cz - S[_row(PZ, ln)]
-                        q2 = dx * dx + dy * dy + dz * dz
-                        take = (not outside_box(cx, cy, cz, p)) and q2 > S[_row(BEST, ln)]
+                        cx, cy, cz, q2, inside = flee_candidate(S[_row(TX, ln)], S[_row(TY, ln)], S[_row(TZ, ln)],
+                                                                d0, d1, d2, ts, S[_row(PX, ln)], S[_row(PY, ln)],
+                                                                S[_row(PZ, ln)], p)
+                        take = inside and q2 > S[_row(BEST, ln)]
                         if city is not None:  # nor a move that meets a building or the ground (docs/model.md §11)
                             take = take and cast(S[_row(TX, ln)], S[_row(TY, ln)], S[_row(TZ, ln)], d0, d1, d2, ts,
                                                  city) == NO_HIT
@@ -200,10 +193,10 @@ def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
                 pz = S[_row(PZ, ln)]
                 u = epoch_uniform(seed[ln], np.uint64(S[_row(TT, ln)]))
                 S[_row(DET, ln)] = 1.0 if detects(_dist(px, py, pz, tx, ty, tz), det_r, det, u, det_p) else 0.0
-        _sense_all(S, nrun, _ZERO, discrete, tan_db, radius, dist_div, angle_div, kin)  # (docs/model.md §3)
+        _sense_all(S, nrun, 0, discrete, tan_db, radius, dist_div, angle_div, kin)  # (docs/model.md §3)
         if city is not None:  # the range sensors after the four inputs (docs/model.md §11)
             for ln in range(nl):
-                _sense_rays_lane(S, ln, _ZERO, XO + 4, discrete, city)
+                _sense_rays_lane(S, ln, 0, XO + 4, discrete, city)
         _think(S, Wt, nrun, n_in, n_rot, H, mem_kind, n_mem, cols, MO, HO, AO, b1, w2, b2)  # (docs/model.md §4.2-§4.3)
         # --- the end unit, or rotate, move, spend energy and check (docs/model.md §2, §5) ---
         _outputs(S, nrun, AO, n_rot, YAW)
@@ -211,13 +204,13 @@ def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
         # (``fly_default`` folds): a call on one side of a branch keeps a loop from vectorising
         if p.roll:
             for ln in range(nrun):
-                _fly(S, ln, p, _T, _T, radius, max_steps, kin)
+                _fly(S, ln, p, True, True, radius, max_steps, kin)
         elif p.pitch:
             for ln in range(nrun):
-                _fly(S, ln, p, _T, _F, radius, max_steps, kin)
+                _fly(S, ln, p, True, False, radius, max_steps, kin)
         else:
             for ln in range(nrun):
-                _fly(S, ln, p, _F, _F, radius, max_steps, kin)
+                _fly(S, ln, p, False, False, radius, max_steps, kin)
         if city is not None:  # the whole move against the buildings and the ground (docs/model.md §11)
             for ln in range(nl):
                 if S[_row(FIRE, ln)] <= 0.0 and _crash(S, ln, p.speed_gu_per_step, city):
@@ -295,10 +288,10 @@ def _sense_all(S, nrun, b, discrete, tan_db, radius, dist_div, angle_div, kin):
     roll_code = kin_roll(kin)
     if discrete:
         for ln in range(nrun):
-            _sense(S, ln, b, _T, tan_db, radius, dist_div, angle_div, roll_code)
+            _sense(S, ln, b, True, tan_db, radius, dist_div, angle_div, roll_code)
     else:
         for ln in range(nrun):
-            _sense(S, ln, b, _F, tan_db, radius, dist_div, angle_div, roll_code)
+            _sense(S, ln, b, False, tan_db, radius, dist_div, angle_div, roll_code)
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
@@ -508,8 +501,7 @@ def _fly_kin(S, ln, p, ox, oy, oz, has_pitch, has_roll, kin):
     """``step.fly_outputs`` for lane ln from the outputs in rows YAW, PITCH, ROLL and its frame, the
     kinematic readings from the constant ``kin``: the branch between the default and the others
     folds away in the lanes' loops."""
-    order, yaw_code, coupling = kin_kinematics(kin)
-    if order == 0 and yaw_code == 0 and coupling == 0:
+    if kin < 2:  # the default kinematics (on ``kin`` itself: numba prunes the other branch for a literal)
         return fly_default(
             S[_row(YAW, ln)], S[_row(PITCH, ln)], S[_row(ROLL, ln)], p, ox, oy, oz, S[_row(F0, ln)], S[_row(F1, ln)],
             S[_row(F2, ln)], S[_row(U0, ln)], S[_row(U1, ln)], S[_row(U2, ln)], S[_row(R0, ln)], S[_row(R1, ln)],
@@ -517,7 +509,7 @@ def _fly_kin(S, ln, p, ox, oy, oz, has_pitch, has_roll, kin):
     return fly_reading(
         S[_row(YAW, ln)], S[_row(PITCH, ln)], S[_row(ROLL, ln)], p, ox, oy, oz, S[_row(F0, ln)], S[_row(F1, ln)],
         S[_row(F2, ln)], S[_row(U0, ln)], S[_row(U1, ln)], S[_row(U2, ln)], S[_row(R0, ln)], S[_row(R1, ln)],
-        S[_row(R2, ln)], has_pitch, has_roll, order, yaw_code, coupling)
+        S[_row(R2, ln)], has_pitch, has_roll, *kin_kinematics(kin))
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
@@ -651,13 +643,13 @@ def run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter,
                 _copy_row(S, b + q, B_ROWS[q], nrun)
             if p.roll:
                 for ln in range(nrun):
-                    _team_act(S, ln, p, _T, _T, radius, max_steps, kin)
+                    _team_act(S, ln, p, True, True, radius, max_steps, kin)
             elif p.pitch:
                 for ln in range(nrun):
-                    _team_act(S, ln, p, _T, _F, radius, max_steps, kin)
+                    _team_act(S, ln, p, True, False, radius, max_steps, kin)
             else:
                 for ln in range(nrun):
-                    _team_act(S, ln, p, _F, _F, radius, max_steps, kin)
+                    _team_act(S, ln, p, False, False, radius, max_steps, kin)
             if city is not None:  # the whole move against the buildings and the ground (docs/model.md §11)
                 for ln in range(nl):
                     if S[_row(MMOVED, ln)] != 0.0 and _crash(S, ln, p.speed_gu_per_step, city):

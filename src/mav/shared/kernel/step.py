@@ -384,6 +384,20 @@ def dist(pos, m, b):
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
+def flee_candidate(tx, ty, tz, d0, d1, d2, ts, px, py, pz, p):
+    """One flee candidate of the target at (tx, ty, tz) (docs/model.md §6.2): a move of ``ts`` along
+    (d0, d1, d2); returns the point, its squared distance to the MAV at (px, py, pz) and whether it
+    is inside the box. (``flee`` and the lanes' flee, one candidate for many lanes, both call it.)"""
+    cx = tx + ts * d0
+    cy = ty + ts * d1
+    cz = tz + ts * d2
+    dx = cx - px
+    dy = cy - py
+    dz = cz - pz
+    return cx, cy, cz, dx * dx + dy * dy + dz * dz, not outside_box(cx, cy, cz, p)
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
 def flee(target, pos, m, flee_dirs, p, city=None):
     """Move the target by its speed to the candidate farthest from MAV m (docs/model.md §6.2, step 1).
 
@@ -397,18 +411,13 @@ def flee(target, pos, m, flee_dirs, p, city=None):
     by = target[1]
     bz = target[2]
     for k in range(flee_dirs.shape[0]):
-        cx = target[0] + ts * flee_dirs[k, 0]
-        cy = target[1] + ts * flee_dirs[k, 1]
-        cz = target[2] + ts * flee_dirs[k, 2]
-        if outside_box(cx, cy, cz, p):
+        cx, cy, cz, d2, inside = flee_candidate(target[0], target[1], target[2], flee_dirs[k, 0], flee_dirs[k, 1],
+                                                flee_dirs[k, 2], ts, pos[m, 0], pos[m, 1], pos[m, 2], p)
+        if not inside:
             continue
         if city is not None and cast(
                 target[0], target[1], target[2], flee_dirs[k, 0], flee_dirs[k, 1], flee_dirs[k, 2], ts, city) != NO_HIT:
             continue
-        dx = cx - pos[m, 0]
-        dy = cy - pos[m, 1]
-        dz = cz - pos[m, 2]
-        d2 = dx * dx + dy * dy + dz * dz
         if d2 > best:
             best = d2
             bx = cx
