@@ -66,7 +66,13 @@ def run_batch(genomes, p, flee_dirs, n_workers, mav_pos0, mav_azimuth0, target_p
         _in_threads(lanes_entry(single, kin_code(p)), (*args, city), n_workers)
     else:
         _in_threads(worker_single if single else worker_team, (*args, rec, city), n_workers)
-    score(out_ending, out_d_start, out_d_end, out_outcome, p, out_fitness, out_successes, out_half)
+    score_batch(out_ending, out_d_start, out_d_end, out_outcome, p, out_fitness, out_successes, out_half, out_best)
+
+
+@njit(cache=True)
+def score_batch(ending, d_start, d_end, outcome, p, out_fitness, out_successes, out_half, out_best):
+    """``score``, then the best individual into out_best[0]: one call from ``run_batch``."""
+    score(ending, d_start, d_end, outcome, p, out_fitness, out_successes, out_half)
     out_best[0] = best_index(out_fitness)
 
 
