@@ -17,7 +17,6 @@ import json
 import time
 
 import numba
-import numpy as np
 
 from mav.shared import seeding
 from mav.shared.config import Architecture, Scenario
