@@ -2,8 +2,8 @@
 
 numba compiles each of the kernel's entry points (``kernel.batch``) the first time a run uses it
 and caches the machine code (``NUMBA_CACHE_DIR``, else ``__pycache__`` beside the sources); a
-later run loads it in well under a second. ``CompileNotice`` prints one line once a compile has run for a
-second (which entry point, and why: the first run on this machine, or the kernel changed since
+later run loads it in well under a second. ``CompileNotice`` prints one line once a compile has run for two
+seconds (which entry point, and why: the first run on this machine, or the kernel changed since
 its last compile here) and one when it ends, with its duration. ``warm`` runs every path once on a tiny
 batch, so that batch jobs, clusters and CI pay the compile up front (docs/model.md §12).
 """
@@ -38,7 +38,7 @@ class CompileNotice(event.Listener):
     long it took (outermost compiles only: a compile of a callee is part of its caller's). Short
     compiles (a helper loaded from the cache, an entry point of a few seconds) stay silent."""
 
-    def __init__(self, log: Callable[[str], None], after: float = 1.0):
+    def __init__(self, log: Callable[[str], None], after: float = 2.0):
         self.log = log
         self.after = after
         self.enabled = True  # the log function may read it (``mav evolve --quiet``)
