@@ -64,13 +64,14 @@ def _stepper(g, sc, arch, starts):
     return mav[:, :, S.F_ENDING].astype(int), mav[:, :, S.F_STEPS].astype(int), status[:, S.S_OUTCOME]
 
 
-def _check(kind, n, gseed, energy, reading, city, genomes=2, epochs=4):
+def _check(kind, n, gseed, energy, reading, city, genomes=3, epochs=8):
     sc = Scenario(kind=kind, energy_steps=energy, **reading,
                   **({"target_speed_fraction": 0.6} if kind == "evasive" else {}),
                   **({"world": World(city=City(seed=gseed % 3)), "start_margin_gu": 30.0} if city else {}))
     arch = Architecture.from_number(n)
     g = np.random.default_rng(gseed).uniform(-3, 3, (genomes, genome_length(arch, sc.n_inputs)))
-    g[0, -1] = -30.0  # one whose end unit stays quiet: flights to the box's edge, a crash or the energy's end
+    g[:2, -1] = -30.0  # two whose end unit stays quiet: flights to the box's edge, a crash or the energy's end
+    # (24 episodes on 16 lanes: most long flights end on the lanes, the last TAIL on the scalar driver)
     starts = sample_starts(sc, arch, epochs, stream(gseed, 7))
     lanes, _ = simulate(g, sc, arch, starts)
     scalar, _ = simulate(g, sc, arch, starts, lanes=False)
@@ -89,9 +90,10 @@ def _check(kind, n, gseed, energy, reading, city, genomes=2, epochs=4):
                 assert lanes.outcome[i, e] == OUTCOMES[outcome] and lanes.hits[i, e] == hits
                 assert lanes.length[i, e] == length
             else:
-                _, _, end = reference_epoch(g[i], sc, arch, starts.mav_pos[e, 0], starts.mav_azimuth_rad[e, 0],
-                                            starts.target_pos[e], starts.target_seed[e], energy)
+                pos, _, end = reference_epoch(g[i], sc, arch, starts.mav_pos[e, 0], starts.mav_azimuth_rad[e, 0],
+                                              starts.target_pos[e], starts.target_seed[e], energy)
                 assert K.ENDING_NAMES[lanes.ending[i, e, 0]] == end, (i, e)
+                assert lanes.steps[i, e, 0] == len(pos) - 1, (i, e)  # the moves made
     return lanes
 
 
@@ -112,7 +114,7 @@ def test_every_ending_is_met_by_every_driver(kind):
 
     seen = set()
     for n, city, energy in ((5, False, 60), (5, True, 150), (1, False, 300), (3, True, 300)):
-        res = _check(kind, n, 17 + n, energy, {}, city, genomes=3, epochs=6)
+        res = _check(kind, n, 17 + n, energy, {}, city)
         seen |= set(res.ending.ravel().tolist())
         arch = Architecture.from_number(n)
         sc = Scenario(kind=kind, energy_steps=energy, **({"target_speed_fraction": 0.3} if kind == "evasive" else {}))
