@@ -60,8 +60,11 @@ def run_batch(genomes, p, flee_dirs, n_workers, mav_pos0, mav_azimuth0, target_p
     n_workers = max(1, min(n_workers, genomes.shape[0] * mav_pos0.shape[0]))
     single = p.kind != KIND_TEAM  # the scenario switch: one MAV in locals, or a team in rows
     counter = np.zeros(1, dtype=np.int64)
-    args = (genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, target_seed, counter,
-            out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits)
+    outs = (out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits)
+    if single:
+        args = (genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, target_seed, counter, *outs)
+    else:  # the team's target does not flee: no flee directions, no target stream
+        args = (genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter, *outs)
     if lanes and rec is None:
         _in_threads(lanes_entry(single, kin_code(p)), (*args, city), n_workers)
     else:
@@ -138,8 +141,8 @@ def lanes_entry(single: bool, kin: int):
         return worker_single_lanes
 
     @njit(cache=True, nogil=True)
-    def worker_team_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, target_seed, counter,
-                          out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits, city):
+    def worker_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter, out_ending, out_d_start,
+                          out_d_end, out_steps, out_outcome, out_length, out_hits, city):
         E = mav_pos0.shape[0]
         state, w, target, energy, flying = _scratch(p)
         S, _, lane_k, nl = run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter, out_ending,
@@ -156,9 +159,8 @@ def worker_single(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, ta
                   out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits, rec, city):
     """One worker of ``run_batch``'s single-MAV episodes on the scalar driver, recorded or not, in a
     city or not: episodes from the shared ``counter`` until none is left."""
-    P = genomes.shape[0]
     E = mav_pos0.shape[0]
-    n_ep = P * E
+    n_ep = genomes.shape[0] * E
     state, w, target, _, _ = _scratch(p)
     while True:
         k = atomic_fetch_add(counter, 0, 1)
@@ -166,28 +168,23 @@ def worker_single(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, ta
             break
         i = k // E
         e = k % E
-        if rec is None:
-            outcome, length, hits = run_single_episode(
+        if rec is None:  # (None and a tuple are two types: a ternary of them does not compile)
+            out_outcome[i, e], out_length[i, e], out_hits[i, e] = run_single_episode(
                 genomes[i], p, flee_dirs, mav_pos0[e], mav_azimuth0[e], target_pos0[e], target_seed[e],
                 out_ending[i, e], out_d_start[i, e], out_d_end[i, e], out_steps[i, e], None, state, w, target, city)
         else:
-            outcome, length, hits = run_single_episode(
+            out_outcome[i, e], out_length[i, e], out_hits[i, e] = run_single_episode(
                 genomes[i], p, flee_dirs, mav_pos0[e], mav_azimuth0[e], target_pos0[e], target_seed[e],
                 out_ending[i, e], out_d_start[i, e], out_d_end[i, e], out_steps[i, e],
                 (rec[0][k], rec[1][k], rec[2][k]), state, w, target, city)
-        out_outcome[i, e] = outcome
-        out_length[i, e] = length
-        out_hits[i, e] = hits
 
 
 @njit(cache=True, nogil=True)
-def worker_team(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, target_seed, counter,
+def worker_team(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter,
                 out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits, rec, city):
-    """One worker of ``run_batch``'s team episodes on the scalar driver, recorded or not, in a city
-    or not."""
-    P = genomes.shape[0]
+    """One worker of ``run_batch``'s team episodes on the scalar driver (as ``worker_single``)."""
     E = mav_pos0.shape[0]
-    n_ep = P * E
+    n_ep = genomes.shape[0] * E
     state, w, target, energy, flying = _scratch(p)
     while True:
         k = atomic_fetch_add(counter, 0, 1)
@@ -196,18 +193,14 @@ def worker_team(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, targ
         i = k // E
         e = k % E
         if rec is None:
-            outcome, length, hits = run_team_episode(
-                genomes[i], p, flee_dirs, mav_pos0[e], mav_azimuth0[e], target_pos0[e], target_seed[e],
-                out_ending[i, e], out_d_start[i, e], out_d_end[i, e], out_steps[i, e], None, state, energy,
-                flying, w, target, city)
+            out_outcome[i, e], out_length[i, e], out_hits[i, e] = run_team_episode(
+                genomes[i], p, mav_pos0[e], mav_azimuth0[e], target_pos0[e], out_ending[i, e], out_d_start[i, e],
+                out_d_end[i, e], out_steps[i, e], None, state, energy, flying, w, target, city)
         else:
-            outcome, length, hits = run_team_episode(
-                genomes[i], p, flee_dirs, mav_pos0[e], mav_azimuth0[e], target_pos0[e], target_seed[e],
-                out_ending[i, e], out_d_start[i, e], out_d_end[i, e], out_steps[i, e],
-                (rec[0][k], rec[1][k], rec[2][k]), state, energy, flying, w, target, city)
-        out_outcome[i, e] = outcome
-        out_length[i, e] = length
-        out_hits[i, e] = hits
+            out_outcome[i, e], out_length[i, e], out_hits[i, e] = run_team_episode(
+                genomes[i], p, mav_pos0[e], mav_azimuth0[e], target_pos0[e], out_ending[i, e], out_d_start[i, e],
+                out_d_end[i, e], out_steps[i, e], (rec[0][k], rec[1][k], rec[2][k]), state, energy, flying, w,
+                target, city)
 
 
 @njit(cache=True)

@@ -20,16 +20,9 @@ from mav.shared.kernel.fmath import sincos
 from mav.shared.kernel.params import KIND_EVASIVE
 from mav.shared.kernel.record import record_mav, record_single, record_target
 from mav.shared.kernel.rules import (
-    CRASHED,
-    ENDING_NAMES,
     FAIL,
-    FIRED_AWAY,
     FLYING,
-    HALF_SUCCESS,
     HIT,
-    LEFT_BOX,
-    OUT_OF_ENERGY,
-    SUCCESS,
     damage_wears_off,
     detects,
     episode_goes_on,
@@ -52,8 +45,7 @@ from mav.shared.kernel.step import (
     sense_scalar,
 )
 
-__all__ = ["CRASHED", "ENDING_NAMES", "FAIL", "FIRED_AWAY", "FLYING", "HALF_SUCCESS", "HIT", "LEFT_BOX",
-           "OUT_OF_ENERGY", "SUCCESS", "run_single_episode", "run_team_episode", "single_steps", "team_steps"]
+__all__ = ["run_single_episode", "run_team_episode", "single_steps", "team_steps"]
 
 
 @njit(cache=True)
@@ -183,8 +175,8 @@ def single_steps(g, p, flee_dirs, target_seed, ending, d_end, steps, rec, state,
 
 
 @njit(cache=True)
-def run_team_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, target_seed,
-                     ending, d_start, d_end, steps, rec, state, energy, flying, w, target, city):
+def run_team_episode(g, p, mav_pos0, mav_azimuth0, target_pos0, ending, d_start, d_end, steps, rec, state, energy,
+                     flying, w, target, city):
     """Run one episode of M MAVs to its end; return (outcome, length, hits).
 
     g (G,); mav_pos0 (M, 3); mav_azimuth0 (M,); target_pos0 (3,). Per-MAV results go to ending,

@@ -204,13 +204,13 @@ def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
         # (``fly_default`` folds): a call on one side of a branch keeps a loop from vectorising
         if p.roll:
             for ln in range(nrun):
-                _fly(S, ln, p, True, True, radius, max_steps, kin)
+                _fly(S, ln, p, True, True, radius, max_steps, kin, city)
         elif p.pitch:
             for ln in range(nrun):
-                _fly(S, ln, p, True, False, radius, max_steps, kin)
+                _fly(S, ln, p, True, False, radius, max_steps, kin, city)
         else:
             for ln in range(nrun):
-                _fly(S, ln, p, False, False, radius, max_steps, kin)
+                _fly(S, ln, p, False, False, radius, max_steps, kin, city)
         if city is not None:  # the whole move against the buildings and the ground (docs/model.md §11)
             for ln in range(nl):
                 if S[_row(FIRE, ln)] <= 0.0 and _crash(S, ln, p.speed_gu_per_step, city):
@@ -400,7 +400,7 @@ def _sense(S, ln, b, discrete, tan_db, radius, dist_div, angle_div, roll_code):
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
-def _fly(S, ln, p, has_pitch, has_roll, radius, max_steps, kin):
+def _fly(S, ln, p, has_pitch, has_roll, radius, max_steps, kin, city):
     """Lane ln's end unit, or its rotation, move, energy and checks (``run_single_episode``'s order)
     from the outputs in rows YAW ... FIRE: the ending code into END; a lane that fired keeps its
     position. (Every row it reads or writes is a constant one: the vectoriser needs no run-time
@@ -414,9 +414,10 @@ def _fly(S, ln, p, has_pitch, has_roll, radius, max_steps, kin):
     end = fire_ending(S[_row(DD, ln)], radius) if fired else move_ending(False, outside_box(px, py, pz, p),
                                                                          out_of_energy(t1, max_steps))
     S[_row(END, ln)] = float(end)
-    S[_row(OPX, ln)] = ox
-    S[_row(OPY, ln)] = oy
-    S[_row(OPZ, ln)] = oz
+    if city is not None:  # where the move started, for its crash test (pruned in the empty box)
+        S[_row(OPX, ln)] = ox
+        S[_row(OPY, ln)] = oy
+        S[_row(OPZ, ln)] = oz
     S[_row(PX, ln)] = ox if fired else px
     S[_row(PY, ln)] = oy if fired else py
     S[_row(PZ, ln)] = oz if fired else pz
@@ -643,13 +644,13 @@ def run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter,
                 _copy_row(S, b + q, B_ROWS[q], nrun)
             if p.roll:
                 for ln in range(nrun):
-                    _team_act(S, ln, p, True, True, radius, max_steps, kin)
+                    _team_act(S, ln, p, True, True, radius, max_steps, kin, city)
             elif p.pitch:
                 for ln in range(nrun):
-                    _team_act(S, ln, p, True, False, radius, max_steps, kin)
+                    _team_act(S, ln, p, True, False, radius, max_steps, kin, city)
             else:
                 for ln in range(nrun):
-                    _team_act(S, ln, p, False, False, radius, max_steps, kin)
+                    _team_act(S, ln, p, False, False, radius, max_steps, kin, city)
             if city is not None:  # the whole move against the buildings and the ground (docs/model.md §11)
                 for ln in range(nl):
                     if S[_row(MMOVED, ln)] != 0.0 and _crash(S, ln, p.speed_gu_per_step, city):
@@ -741,7 +742,7 @@ def _any_set(S, q, nl):
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
-def _team_act(S, ln, p, has_pitch, has_roll, radius, max_steps, kin):
+def _team_act(S, ln, p, has_pitch, has_roll, radius, max_steps, kin, city):
     """One MAV of lane ln's team, in the working rows, as ``run_team_episode``'s second loop: the end
     unit (a hit damages the target or, damaged, succeeds) or a rotation, a move and the checks."""
     flying = S[_row(MFLY, ln)] != 0.0
@@ -761,10 +762,11 @@ def _team_act(S, ln, p, has_pitch, has_roll, radius, max_steps, kin):
     S[_row(HITS, ln)] = S[_row(HITS, ln)] + 1.0 if hit else S[_row(HITS, ln)]
     px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2 = _fly_kin(S, ln, p, ox, oy, oz, has_pitch, has_roll, kin)
     moved = flying and not fired
-    S[_row(MMOVED, ln)] = 1.0 if moved else 0.0
-    S[_row(OPX, ln)] = ox
-    S[_row(OPY, ln)] = oy
-    S[_row(OPZ, ln)] = oz
+    if city is not None:  # whether and from where it moved, for the crash test (pruned in the empty box)
+        S[_row(MMOVED, ln)] = 1.0 if moved else 0.0
+        S[_row(OPX, ln)] = ox
+        S[_row(OPY, ln)] = oy
+        S[_row(OPZ, ln)] = oz
     t1 = S[_row(TT, ln)] + 1.0
     # a unit of energy per move, and a flying MAV moved on every step since the start
     code = fire_ending(d, radius) if fired else move_ending(False, outside_box(px, py, pz, p),
