@@ -5,15 +5,17 @@ lists the buildings whose footprint touches it (``cell_start``/``cell_items``, c
 and the height of its tallest one. A ray (or a MAV's move) walks the cells it crosses in order
 (2D DDA) and tests the listed boxes exactly (slab test); a cell whose tallest building is below
 the ray's lowest point in that cell is skipped, and the walk stops once a hit lies before the
-cell's exit. Each cell also holds the tallest building within ``reach`` of it (the ray range or
-the move, whichever is longer): a MAV above that height with a ray that does not descend below
-it sees no building at all, in one comparison. The cost per ray thus grows with the cells a ray
+cell's exit. Each cell also holds, for each quadrant of directions (+x+z, +x-z, -x+z, -x-z), the
+tallest building within ``reach`` cells of it on that side (the ray range or the move, whichever
+is longer): every cell a ray from this cell can reach in its quadrant. A ray whose lowest point
+lies above that height sees no building at all, in one comparison, at its start and again at each
+cell it enters (the rest of the ray, from there). The cost per ray thus grows with the cells a ray
 crosses and the buildings that share them, not with the number of buildings in the city.
 
 The arrays travel as one tuple, ``city = (meta, rays, boxes, cell_start, cell_items, cell_h)``:
 meta (cell side, nx, nz, ray range); rays (K, 3) body-frame coefficients
-(forward, right, up); boxes (B, 5) x0, z0, x1, z1, height; cell_h (nx * nz, 2) the tallest
-building in the cell and within reach of it. A hit is a point of a closed box (a face touched
+(forward, right, up); boxes (B, 5) x0, z0, x1, z1, height; cell_h (nx * nz, 5) the tallest
+building in the cell, then the tallest within reach of it in each quadrant (``quadrant``). A hit is a point of a closed box (a face touched
 counts) or of the ground (Y = 0) at distance t along a unit direction, 0 <= t <= the reach asked.
 """
 
@@ -56,24 +58,53 @@ def city_arrays(world, speed_gu_per_step: float) -> tuple | None:
                 lists[i * nz + j].append(k)
                 hmax[i, j] = max(hmax[i, j], h)
     reach = math.ceil(max(city.ray_range_gu, speed_gu_per_step) / c) + 1  # + 1: a point on a cell's edge
-    near = hmax.copy()
-    for axis in (0, 1):  # a square window of 2 reach + 1 cells, as two running maxima
-        grown = near.copy()
-        for s in range(1, reach + 1):
-            lo, hi = [slice(None)] * 2, [slice(None)] * 2
-            lo[axis], hi[axis] = slice(s, None), slice(None, -s)
-            grown[tuple(lo)] = np.maximum(grown[tuple(lo)], near[tuple(hi)])
-            grown[tuple(hi)] = np.maximum(grown[tuple(hi)], near[tuple(lo)])
-        near = grown
+    # a ray (or a move) from a point of cell (i, j) going +x and +z stays in i..i + reach, j..j + reach
+    sides = [_reach_max(_reach_max(hmax, 0, sx, reach), 1, sz, reach) for sx, sz in _QUADRANTS]
     start = np.zeros(nx * nz + 1, dtype=np.int64)
     start[1:] = np.cumsum([len(v) for v in lists])
     items = np.array([k for v in lists for k in v], dtype=np.int64)
-    cell_h = np.stack([hmax.ravel(), near.ravel()], axis=1)
+    cell_h = np.stack([hmax.ravel()] + [q.ravel() for q in sides], axis=1)
     meta = np.array([c, nx, nz, city.ray_range_gu], dtype=np.float64)
     out = (meta, city.ray_directions(), boxes, start, items, cell_h)
     for a in out:
         a.setflags(write=False)
     return out
+
+
+_QUADRANTS = ((1, 1), (1, -1), (-1, 1), (-1, -1))
+"""The signs of (x, z) of the four quadrants of directions, in ``quadrant``'s order."""
+
+
+def _reach_max(h, axis: int, sign: int, reach: int) -> np.ndarray:
+    """out[c] = the tallest of h over the cells c, c + sign, ..., c + sign * reach along ``axis``
+    (those inside the grid): a running maximum by doubling, log2(reach) passes."""
+    n = h.shape[axis]
+    w = min(reach, n - 1) + 1  # the window's length
+    a = h if sign > 0 else np.flip(h, axis)
+    p, length = a, 1
+    while 2 * length <= w:
+        p = np.maximum(p, _ahead(p, length, axis))
+        length *= 2
+    out = np.maximum(p, _ahead(p, w - length, axis))
+    return out if sign > 0 else np.ascontiguousarray(np.flip(out, axis))
+
+
+def _ahead(a, s: int, axis: int) -> np.ndarray:
+    """b[i] = a[i + s] along ``axis``; 0 (no building) past the end."""
+    b = np.zeros_like(a)
+    n = a.shape[axis]
+    if s < n:
+        src, dst = [slice(None)] * 2, [slice(None)] * 2
+        src[axis], dst[axis] = slice(s, None), slice(None, n - s)
+        b[tuple(dst)] = a[tuple(src)]
+    return b
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def quadrant(dx, dz):
+    """The column of ``cell_h`` for a ray of direction (dx, ., dz): 1 + its quadrant (``_QUADRANTS``;
+    a zero component counts as positive: the ray then stays in its cell's row or column)."""
+    return 1 + (2 if dx < 0.0 else 0) + (1 if dz < 0.0 else 0)
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
@@ -114,9 +145,24 @@ def _dda_axis(o, d, i, c):
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
+def cell_of(ox, oz, city):
+    """The grid cell (i, j) of the point (ox, ., oz): ``cast_from``'s start, shared by rays from one point."""
+    meta = city[0]
+    c = meta[0]
+    return min(max(int(ox / c), 0), int(meta[1]) - 1), min(max(int(oz / c), 0), int(meta[2]) - 1)
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
 def cast(ox, oy, oz, dx, dy, dz, tmax, city):
     """The first hit of the ray o + t d (d a unit vector), 0 <= t <= tmax: the t of the nearest
     building face or the ground, or NO_HIT."""
+    i, j = cell_of(ox, oz, city)
+    return cast_from(ox, oy, oz, i, j, dx, dy, dz, tmax, city)
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def cast_from(ox, oy, oz, i, j, dx, dy, dz, tmax, city):
+    """``cast`` of a ray from the point o of cell (i, j) (``cell_of``)."""
     meta = city[0]
     boxes = city[2]
     cell_start = city[3]
@@ -131,10 +177,10 @@ def cast(ox, oy, oz, dx, dy, dz, tmax, city):
     c = meta[0]
     nx = int(meta[1])
     nz = int(meta[2])
-    i = min(max(int(ox / c), 0), nx - 1)
-    j = min(max(int(oz / c), 0), nz - 1)
-    if oy + min(dy, 0.0) * tlim > cell_h[i * nz + j, 1]:
-        return best if best <= tmax else NO_HIT  # no building within reach reaches this low
+    side = quadrant(dx, dz)
+    y_end = oy + dy * tlim  # the ray's end, or its nearest hit so far
+    if min(oy, y_end) > cell_h[i * nz + j, side]:
+        return best if best <= tmax else NO_HIT  # no building within reach on its side reaches this low
     si, tdx, tx = _dda_axis(ox, dx, i, c)
     sj, tdz, tz = _dda_axis(oz, dz, j, c)
     t_in = 0.0
@@ -151,6 +197,7 @@ def cast(ox, oy, oz, dx, dy, dz, tmax, city):
                 if th >= 0.0 and th < best:  # a hit at exactly tmax counts (closed boxes)
                     tlim = th
                     best = th
+                    y_end = oy + dy * tlim
         if tlim <= t_out:
             break
         if tx < tz:
@@ -165,6 +212,8 @@ def cast(ox, oy, oz, dx, dy, dz, tmax, city):
             tz += tdz
             if j < 0 or j >= nz:
                 break
+        if min(oy + dy * t_in, y_end) > cell_h[i * nz + j, side]:
+            break  # the rest of the ray passes above everything it can reach from this cell
     return best if best <= tmax else NO_HIT
 
 
@@ -174,12 +223,13 @@ def sense_rays(w, xo, px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2, discrete, 
     range (1: nothing in range); discrete, 1 when a face or the ground is within range, else 0."""
     rays = city[1]
     rng = city[0][3]
+    i, j = cell_of(px, pz, city)
     for k in range(rays.shape[0]):
         a = rays[k, 0]
         b = rays[k, 1]
         e = rays[k, 2]
-        t = cast(px, py, pz, a * f0 + b * r0 + e * u0, a * f1 + b * r1 + e * u1, a * f2 + b * r2 + e * u2,
-                 rng, city)
+        t = cast_from(px, py, pz, i, j, a * f0 + b * r0 + e * u0, a * f1 + b * r1 + e * u1,
+                      a * f2 + b * r2 + e * u2, rng, city)
         w[xo + k] = ray_input(t, rng, discrete)
 
 
