@@ -13,7 +13,6 @@ Shapes use one alphabet: P individuals, E epochs, M MAVs in a team, T steps, G g
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
 from functools import cache
 
 import numpy as np
@@ -29,6 +28,7 @@ from mav.shared.kernel.lanes import (
     run_team_lanes,
 )
 from mav.shared.kernel.params import KIND_TEAM
+from mav.shared.kernel.pool import COUNTER_SLOTS, DONE, pool_for
 from mav.shared.kernel.rules import HALF_SUCCESS, SUCCESS, counts_alpha
 from mav.shared.kernel.step import scratch_width
 
@@ -54,21 +54,29 @@ def run_batch(genomes, p, flee_dirs, n_workers, mav_pos0, mav_azimuth0, target_p
     releases the GIL) take the next episode from a shared atomic counter, so long and short
     episodes (evolved controllers fly thousands of steps, half of random ones fire at once) balance
     across threads. Each episode writes only its own slots, so the results do not depend on the
-    thread count. (Threads of Python's own rather than numba's ``prange``: a parallel loop costs a
-    compile of its own, 8 of the main job's 32 seconds.)
+    thread count. (Threads of ``kernel.pool`` rather than numba's ``prange``: a parallel loop costs
+    a compile of its own, 8 of the main job's 32 seconds.)
     """
     n_workers = max(1, min(n_workers, genomes.shape[0] * mav_pos0.shape[0]))
     single = p.kind != KIND_TEAM  # the scenario switch: one MAV in locals, or a team in rows
-    counter = np.zeros(1, dtype=np.int64)
+    pool = pool_for(n_workers) if n_workers > 1 else None  # None: one worker, this thread
+    counter = pool.counter if pool is not None else np.zeros(COUNTER_SLOTS, dtype=np.int64)
     outs = (out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits)
     if single:
         args = (genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, target_seed, counter, *outs)
     else:  # the team's target does not flee: no flee directions, no target stream
         args = (genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter, *outs)
     if lanes and rec is None:
-        _in_threads(lanes_entry(single, kin_code(p)), (*args, city), n_workers)
+        worker, args = lanes_entry(single, kin_code(p)), (*args, city)
     else:
-        _in_threads(worker_single if single else worker_team, (*args, rec, city), n_workers)
+        worker, args = (worker_single if single else worker_team), (*args, rec, city)
+    if pool is None:
+        worker(*args)
+    else:
+        try:
+            pool.run(worker, args)
+        finally:
+            pool.lock.release()
     score_batch(out_ending, out_d_start, out_d_end, out_outcome, p, out_fitness, out_successes, out_half, out_best)
 
 
@@ -77,24 +85,6 @@ def score_batch(ending, d_start, d_end, outcome, p, out_fitness, out_successes, 
     """``score``, then the best individual into out_best[0]: one call from ``run_batch``."""
     score(ending, d_start, d_end, outcome, p, out_fitness, out_successes, out_half)
     out_best[0] = best_index(out_fitness)
-
-
-_POOL: list = []  # one thread pool per process, grown to the largest worker count asked
-
-
-def _in_threads(worker, args, n_workers):
-    """``worker(*args)`` on ``n_workers`` threads at once (this one among them), until each returns."""
-    if n_workers == 1:
-        worker(*args)
-        return
-    if not _POOL or _POOL[0]._max_workers < n_workers - 1:
-        _POOL[:] = [ThreadPoolExecutor(max_workers=n_workers - 1, thread_name_prefix="mav-kernel")]
-    futures = [_POOL[0].submit(worker, *args) for _ in range(n_workers - 1)]
-    try:
-        worker(*args)
-    finally:
-        for f in futures:
-            f.result()
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
@@ -137,6 +127,7 @@ def lanes_entry(single: bool, kin: int):
                                                    out_steps, out_outcome, out_length, out_hits, kin, city)
             finish_single_lanes(S, seed, lane_k, nl, genomes, p, flee_dirs, E, out_ending, out_d_end, out_steps,
                                 out_outcome, out_length, out_hits, state, w, target, city)
+            atomic_fetch_add(counter, DONE, 1)  # the last act: kernel.pool
 
         return worker_single_lanes
 
@@ -150,6 +141,7 @@ def lanes_entry(single: bool, kin: int):
                                           kin, city)
         finish_team_lanes(S, lane_k, nl, genomes, p, E, out_ending, out_d_end, out_steps, out_outcome,
                           out_length, out_hits, state, energy, flying, w, target, city)
+        atomic_fetch_add(counter, DONE, 1)
 
     return worker_team_lanes
 
@@ -177,6 +169,7 @@ def worker_single(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, ta
                 genomes[i], p, flee_dirs, mav_pos0[e], mav_azimuth0[e], target_pos0[e], target_seed[e],
                 out_ending[i, e], out_d_start[i, e], out_d_end[i, e], out_steps[i, e],
                 (rec[0][k], rec[1][k], rec[2][k]), state, w, target, city)
+    atomic_fetch_add(counter, DONE, 1)
 
 
 @njit(cache=True, nogil=True)
@@ -201,6 +194,7 @@ def worker_team(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter,
                 genomes[i], p, mav_pos0[e], mav_azimuth0[e], target_pos0[e], out_ending[i, e], out_d_start[i, e],
                 out_d_end[i, e], out_steps[i, e], (rec[0][k], rec[1][k], rec[2][k]), state, energy, flying, w,
                 target, city)
+    atomic_fetch_add(counter, DONE, 1)
 
 
 @njit(cache=True)
