@@ -4,9 +4,11 @@
 the team episodes, on the SIMD lanes (``kernel.lanes``) or on the scalar drivers (``episode``),
 the latter with or without recording and a city. Each entry point is compiled the first time a
 run uses it, and cached: the main job (the static target on the lanes) compiles its own path
-only, not the team's, the recording's or the city's. Recording and the city travel as None or as
-tuples of arrays, two types to numba, so the scalar drivers' code for them is compiled only into
-the specialisations that have them (``mav warm`` compiles every path ahead: ``kernel.warm``).
+only, not the team's or the city's. The city travels as None or as a tuple of arrays, two types to
+numba, so the drivers' city code is compiled only into the specialisations that have one; the
+recording is always a tuple of arrays, with no step rows when nothing is recorded
+(``record.no_recording``), so that the scalar drivers recording and not are one specialisation
+(``mav warm`` compiles every path ahead: ``kernel.warm``).
 
 Shapes use one alphabet: P individuals, E epochs, M MAVs in a team, T steps, G genes.
 """
@@ -29,6 +31,7 @@ from mav.shared.kernel.lanes import (
 )
 from mav.shared.kernel.params import KIND_TEAM
 from mav.shared.kernel.pool import COUNTER_SLOTS, DONE, pool_for
+from mav.shared.kernel.record import episode_rec, no_recording
 from mav.shared.kernel.rules import HALF_SUCCESS, SUCCESS, counts_alpha
 from mav.shared.kernel.step import scratch_width
 
@@ -68,7 +71,8 @@ def run_batch(genomes, p, flee_dirs, n_workers, mav_pos0, mav_azimuth0, target_p
         args = (genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter, *outs)
     if lanes and rec is None:
         worker, args = lanes_entry(single, kin_code(p)), (*args, city)
-    else:
+    else:  # recording or not, one specialisation of the scalar drivers (``record.recording``)
+        rec = no_recording(p.team_size) if rec is None else rec
         worker, args = (worker_single if single else worker_team), (*args, rec, city)
     if pool is None:
         worker(*args)
@@ -149,8 +153,9 @@ def lanes_entry(single: bool, kin: int):
 @njit(cache=True, nogil=True)
 def worker_single(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, target_seed, counter,
                   out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits, rec, city):
-    """One worker of ``run_batch``'s single-MAV episodes on the scalar driver, recorded or not, in a
-    city or not: episodes from the shared ``counter`` until none is left."""
+    """One worker of ``run_batch``'s single-MAV episodes on the scalar driver, recorded or not
+    (``rec`` of ``record.no_recording``: the same compiled code), in a city or not: episodes from
+    the shared ``counter`` until none is left."""
     E = mav_pos0.shape[0]
     n_ep = genomes.shape[0] * E
     state, w, target, _, _ = _scratch(p)
@@ -160,15 +165,10 @@ def worker_single(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, ta
             break
         i = k // E
         e = k % E
-        if rec is None:  # (None and a tuple are two types: a ternary of them does not compile)
-            out_outcome[i, e], out_length[i, e], out_hits[i, e] = run_single_episode(
-                genomes[i], p, flee_dirs, mav_pos0[e], mav_azimuth0[e], target_pos0[e], target_seed[e],
-                out_ending[i, e], out_d_start[i, e], out_d_end[i, e], out_steps[i, e], None, state, w, target, city)
-        else:
-            out_outcome[i, e], out_length[i, e], out_hits[i, e] = run_single_episode(
-                genomes[i], p, flee_dirs, mav_pos0[e], mav_azimuth0[e], target_pos0[e], target_seed[e],
-                out_ending[i, e], out_d_start[i, e], out_d_end[i, e], out_steps[i, e],
-                (rec[0][k], rec[1][k], rec[2][k]), state, w, target, city)
+        out_outcome[i, e], out_length[i, e], out_hits[i, e] = run_single_episode(
+            genomes[i], p, flee_dirs, mav_pos0[e], mav_azimuth0[e], target_pos0[e], target_seed[e],
+            out_ending[i, e], out_d_start[i, e], out_d_end[i, e], out_steps[i, e], episode_rec(rec, k), state, w,
+            target, city)
     atomic_fetch_add(counter, DONE, 1)
 
 
@@ -185,15 +185,9 @@ def worker_team(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter,
             break
         i = k // E
         e = k % E
-        if rec is None:
-            out_outcome[i, e], out_length[i, e], out_hits[i, e] = run_team_episode(
-                genomes[i], p, mav_pos0[e], mav_azimuth0[e], target_pos0[e], out_ending[i, e], out_d_start[i, e],
-                out_d_end[i, e], out_steps[i, e], None, state, energy, flying, w, target, city)
-        else:
-            out_outcome[i, e], out_length[i, e], out_hits[i, e] = run_team_episode(
-                genomes[i], p, mav_pos0[e], mav_azimuth0[e], target_pos0[e], out_ending[i, e], out_d_start[i, e],
-                out_d_end[i, e], out_steps[i, e], (rec[0][k], rec[1][k], rec[2][k]), state, energy, flying, w,
-                target, city)
+        out_outcome[i, e], out_length[i, e], out_hits[i, e] = run_team_episode(
+            genomes[i], p, mav_pos0[e], mav_azimuth0[e], target_pos0[e], out_ending[i, e], out_d_start[i, e],
+            out_d_end[i, e], out_steps[i, e], episode_rec(rec, k), state, energy, flying, w, target, city)
     atomic_fetch_add(counter, DONE, 1)
 
 

@@ -18,7 +18,7 @@ from numba import njit
 from mav.shared.kernel.city import NO_HIT, cast, sense_rays
 from mav.shared.kernel.fmath import sincos
 from mav.shared.kernel.params import KIND_EVASIVE
-from mav.shared.kernel.record import record_mav, record_single, record_target
+from mav.shared.kernel.record import record_mav, record_single, record_target, recording
 from mav.shared.kernel.rules import (
     FAIL,
     FLYING,
@@ -138,7 +138,7 @@ def single_steps(g, p, flee_dirs, target_seed, ending, d_end, steps, rec, state,
                 w[ao + k] = acc
         else:
             network(g, w, 0, mo, ho, ao, n_in, n_rot, H, mem_kind)
-        if rec is not None:
+        if recording(rec):
             record_single(rec[0], rec[1], rec[2], t, px, py, pz, f0, f1, f2, u0, u1, u2,
                           max_steps - t, True, d, w, ao, n_in, n_rot, tx, ty, tz, detected)
         if w[ao + n_rot] > 0.0:  # the end unit: the epoch ends here, without moving (docs/model.md §2)
@@ -167,7 +167,7 @@ def single_steps(g, p, flee_dirs, target_seed, ending, d_end, steps, rec, state,
     d_end[0] = math.sqrt((px - tx) ** 2 + (py - ty) ** 2 + (pz - tz) ** 2)
     ending[0] = end
     steps[0] = n_moves
-    if rec is not None:
+    if recording(rec):
         record_single(rec[0], rec[1], rec[2], length, px, py, pz, f0, f1, f2, u0, u1, u2,
                       max_steps - n_moves, False, d_end[0], w, ao, n_in, n_rot, tx, ty, tz, detected)
         rec[1][0, length, :] = 0.0
@@ -250,7 +250,7 @@ def team_steps(g, p, ending, d_end, steps, rec, state, energy, flying, w, target
         # --- the target's turn (docs/model.md §6.3), before the MAVs: the damage wears off ---
         if damage_wears_off(damaged, t, damaged_at, damage_steps):
             damaged = False
-        if rec is not None:
+        if recording(rec):
             record_target(rec[2], t, target, damaged)
         tx = target[0]
         ty = target[1]
@@ -291,7 +291,7 @@ def team_steps(g, p, ending, d_end, steps, rec, state, energy, flying, w, target
                     w[ao + k] = acc
             else:
                 network(g, w, xo, mo, ho, ao, n_in, n_rot, H, mem_kind)
-            if rec is not None:
+            if recording(rec):
                 record_mav(rec[0], rec[1], m, t, state, energy[m], True, d, w, xo, ao, n_in, n_rot)
         # --- the end unit, in MAV order; then 3. rotate, 4. move, 5. energy, 6. checks (docs/model.md §2, §5) ---
         for m in range(M):
@@ -352,7 +352,7 @@ def team_steps(g, p, ending, d_end, steps, rec, state, energy, flying, w, target
         if flying[m]:
             steps[m] = t
             d_end[m] = dist(state, m, target)
-    if rec is not None:
+    if recording(rec):
         record_target(rec[2], t, target, damaged)
         for m in range(M):
             record_mav(rec[0], rec[1], m, t, state, energy[m], flying[m], dist(state, m, target),

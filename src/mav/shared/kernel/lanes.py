@@ -38,6 +38,7 @@ from mav.shared.kernel.episode import single_steps, team_steps
 from mav.shared.kernel.fmath import sincos, sqrt, tanh
 from mav.shared.kernel.intrinsics import atomic_fetch_add
 from mav.shared.kernel.params import KIND_EVASIVE
+from mav.shared.kernel.record import no_episode_recording
 from mav.shared.kernel.rules import (
     CRASHED,
     FLYING,
@@ -838,6 +839,7 @@ def finish_single_lanes(S, seed, lane_k, nl, genomes, p, flee_dirs, E, out_endin
     it with ``run_single_episode``'s scratch, so that the scalar steps are compiled code only once."""
     n_mem, _, MO, _, _, _, _, _, _ = _net_layout(p)
     mo, _, _ = scratch_offsets(p, 0)
+    norec = no_episode_recording(1)
     for ln in range(nl):
         k = lane_k[ln]
         i = k // E
@@ -845,7 +847,7 @@ def finish_single_lanes(S, seed, lane_k, nl, genomes, p, flee_dirs, E, out_endin
         for q in range(n_mem):
             w[mo + q] = S[_row(MO + q, ln)]
         outcome, length, hits = single_steps(
-            genomes[i], p, flee_dirs, seed[ln], out_ending[i, e], out_d_end[i, e], out_steps[i, e], None,
+            genomes[i], p, flee_dirs, seed[ln], out_ending[i, e], out_d_end[i, e], out_steps[i, e], norec,
             state, w, target, city, int(S[_row(TT, ln)]), S[_row(PX, ln)],
             S[_row(PY, ln)], S[_row(PZ, ln)], S[_row(F0, ln)], S[_row(F1, ln)], S[_row(F2, ln)],
             S[_row(U0, ln)], S[_row(U1, ln)], S[_row(U2, ln)], S[_row(R0, ln)], S[_row(R1, ln)],
@@ -866,6 +868,7 @@ def finish_team_lanes(S, lane_k, nl, genomes, p, E, out_ending, out_d_end, out_s
     n_mem, _, _, _, _, _, _, _, MB = _net_layout(p)
     MW = B_MEM + n_mem
     W = scratch_width(p)
+    norec = no_episode_recording(M)
     for ln in range(nl):
         k = lane_k[ln]
         i = k // E
@@ -888,7 +891,7 @@ def finish_team_lanes(S, lane_k, nl, genomes, p, E, out_ending, out_d_end, out_s
         target[1] = S[_row(TY, ln)]
         target[2] = S[_row(TZ, ln)]
         outcome, length, hits = team_steps(
-            genomes[i], p, out_ending[i, e], out_d_end[i, e], out_steps[i, e], None, state, energy, flying, w,
+            genomes[i], p, out_ending[i, e], out_d_end[i, e], out_steps[i, e], norec, state, energy, flying, w,
             target, city, int(t), S[_row(DAMAGED, ln)] != 0.0, int(S[_row(DAMAGED_AT, ln)]), int(S[_row(HITS, ln)]),
             int(S[_row(OUTCOME, ln)]), int(S[_row(NFLY, ln)]))
         out_outcome[i, e] = outcome

@@ -75,6 +75,32 @@ class Recording:
         return self.target[..., 3] > 0.5
 
 
+def no_recording(team_size: int) -> tuple:
+    """What ``run_batch`` passes as ``rec`` when nothing is recorded: arrays of the recording's
+    types with no step rows (and one episode), so that the scalar drivers with and without
+    recording are one compiled specialisation (``recording`` tells them apart at run time)."""
+    return (np.zeros((1, team_size, 0, N_REC_MAV)), np.zeros((1, team_size, 0, 0)), np.zeros((1, 0, N_REC_TARGET)))
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def no_episode_recording(team_size):
+    """One episode's ``no_recording`` (the lanes' tail): rows of no steps."""
+    return (np.zeros((team_size, 0, N_REC_MAV)), np.zeros((team_size, 0, 0)), np.zeros((0, N_REC_TARGET)))
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def recording(rec):
+    """Whether an episode's ``rec`` tuple records (it has step rows)."""
+    return rec[2].shape[0] > 0
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def episode_rec(rec, k):
+    """Episode k's part of a batch's ``rec`` (its only one when nothing is recorded)."""
+    kk = k if rec[2].shape[1] > 0 else 0
+    return rec[0][kk], rec[1][kk], rec[2][kk]
+
+
 @njit(cache=True)
 def record_single(rec_mav, rec_net, rec_target, t, px, py, pz, f0, f1, f2, u0, u1, u2, e, alive, d,
                   w, ao, n_in, n_rot, tx, ty, tz, detected):
