@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 
@@ -158,3 +159,100 @@ def test_every_recording_gets_a_fresh_id(team_recording, tmp_path):
     again = write_rrd(replay, tmp_path / "again.rrd")
     ids = [r.recording_id for p in (path, again) for r in rr.chunk.RrdReader(p).recordings()]
     assert len(ids) == 2 and ids[0] != ids[1]
+
+
+def _rerun(args: list[str], home) -> str:
+    """Rerun's own CLI on a file (HOME isolated: it writes settings there on first use)."""
+    exe = shutil.which("rerun")
+    assert exe is not None, "the rerun CLI ships with rerun-sdk"
+    env = dict(os.environ, HOME=str(home), XDG_CONFIG_HOME=str(home / ".config"), XDG_DATA_HOME=str(home / ".local"))
+    p = subprocess.run([exe, *args], env=env, capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0, p.stderr
+    return p.stdout
+
+
+def test_the_blueprint_is_the_active_one_so_rerun_opens_on_the_epoch_tabs(team_recording, tmp_path):
+    """The file activates mav's blueprint (and makes it the default): Rerun's viewer shows the tabs
+    "epoch 1..N" instead of its own heuristic layout. Read back from the file with `rerun rrd print`,
+    Rerun's decoder (the Python reader lists the blueprint store but not its activation)."""
+    replay, path = team_recording
+    [bp] = rr.chunk.RrdReader(path).blueprints()
+    commands = re.findall(r"BlueprintActivationCommand\(StoreId\(Blueprint, \"([^\"]+)\", \"([^\"]+)\"\), "
+                          r"make_active: (\w+), make_default: (\w+)\)", _rerun(["rrd", "print", str(path)], tmp_path))
+    assert commands == [(bp.application_id, bp.recording_id, "true", "true")], commands
+    tabs = [_static_blueprint(path, e)["ContainerBlueprint:display_name"][0]
+            for e in _blueprint_entities(path, "ContainerBlueprint:display_name")]
+    assert sorted(tabs) == [f"epoch {ep.index + 1}" for ep in replay.epochs]
+
+
+def _blueprint_entities(path, component: str) -> list[str]:
+    reader = rr.chunk.RrdReader(path)
+    [bp] = reader.blueprints()
+    return sorted({c.entity_path for c in reader.stream(store=bp)
+                   if component in c.to_record_batch().schema.names})
+
+
+def _static_blueprint(path, entity: str) -> dict:
+    """The blueprint components of one entity of the blueprint store, by name: the row's values
+    (a list: one value for most components, every query of a view's contents)."""
+    reader = rr.chunk.RrdReader(path)
+    [bp] = reader.blueprints()
+    out = {}
+    for c in reader.stream(store=bp):
+        if c.entity_path == entity:
+            rb = c.to_record_batch()
+            out.update({n: rb.column(n).to_pylist()[0] for n in rb.schema.names if ":" in n})
+    return out
+
+
+def _flight_eyes(path) -> dict[int, dict]:
+    """Epoch index -> the EyeControls3D of that epoch's 3D "flight" view, from the blueprint store."""
+    eyes = {}
+    for entity in _blueprint_entities(path, "EyeControls3D:position"):
+        view = entity.rsplit("/", 1)[0]
+        assert _static_blueprint(path, view)["ViewBlueprint:display_name"] == ["flight"]
+        query = _static_blueprint(path, f"{view}/ViewContents")["ViewContents:query"]
+        [epoch] = {int(m) for q in query for m in re.findall(r"/epoch_(\d+)/", q)}
+        eyes[epoch - 1] = {k: v[0] for k, v in _static_blueprint(path, entity).items()}
+    return eyes
+
+
+def test_each_3d_view_starts_at_its_epochs_overview_not_at_the_whole_box(static_file, tmp_path):
+    """The eye of each epoch's 3D view is the live viewer's overview of that epoch (looking at the
+    centre of its flight, Y up, from the same side), moved back for Rerun's 55-degree field of view:
+    the whole flight and its target are in a square view, they fill a good part of it, and the eye is
+    far closer than one that frames the whole box."""
+    from mav.viewer.app import flight_bounds, overview_camera
+    from mav.viewer.rrd import RERUN_FOV_RAD
+    from mav.viewer.scene import SCENE_PER_GU
+
+    ind = load_individual(static_file)
+    replay = Replay.build(ind, choose_starts(ind.experiment, epochs=4))
+    path = write_rrd(replay, tmp_path / "static.rrd")
+    eyes = _flight_eyes(path)
+    assert sorted(eyes) == [0, 1, 2, 3]
+    sc = ind.experiment.scenario
+    box_pos, box_look = overview_camera(sc)
+    box_distance = np.linalg.norm(box_pos - box_look) / SCENE_PER_GU
+    tan_half = np.tan(RERUN_FOV_RAD / 2)
+    for ep in replay.epochs:
+        eye = eyes[ep.index]
+        pos, look = np.array(eye["EyeControls3D:position"]), np.array(eye["EyeControls3D:look_target"])
+        assert eye["EyeControls3D:eye_up"] == [0.0, 1.0, 0.0]
+        lo, hi = flight_bounds(sc, [ep])
+        np.testing.assert_allclose(look, (lo + hi) / 2, rtol=1e-5)
+        viser_pos, viser_look = overview_camera(sc, [ep])
+        side = (viser_pos - viser_look) / np.linalg.norm(viser_pos - viser_look)
+        np.testing.assert_allclose((pos - look) / np.linalg.norm(pos - look), side, atol=1e-5)
+        assert np.linalg.norm(pos - look) < 0.6 * box_distance
+        fwd = (look - pos) / np.linalg.norm(look - pos)
+        right = np.cross(fwd, [0.0, 1.0, 0.0])
+        right /= np.linalg.norm(right)
+        up = np.cross(right, fwd)
+        pts = np.concatenate([ep.pos_world.reshape(-1, 3), ep.target_pos_world])
+        v = pts[np.all(np.isfinite(pts), axis=1)] - pos
+        depth = v @ fwd
+        assert np.all(depth > 0)
+        spread = np.maximum(np.abs(v @ right), np.abs(v @ up)) / depth  # tan of the angle off the view axis
+        assert spread.max() <= tan_half, (ep.index, spread.max(), tan_half)  # in the view
+        assert spread.max() >= 0.5 * tan_half, (ep.index, spread.max())  # and not a speck in it

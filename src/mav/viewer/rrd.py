@@ -21,7 +21,8 @@ Paths grow with time: each step's segment is logged at that step and the bluepri
 the time range from the start to the cursor, so at step t the path flown so far is drawn, not the
 future one. The run's metadata (architecture, seed, generation, fitness, validation, the whole
 configuration as JSON) are recording properties (``__properties/run``); every recording has a
-fresh id.
+fresh id. The blueprint (a tab per epoch, each 3D view framed like the live viewer's overview) is
+sent active, so Rerun opens on it rather than on its own heuristic layout.
 
 Rerun quaternions are xyzw: ``quat_xyzw`` is the one conversion from the replay's wxyz.
 """
@@ -38,12 +39,14 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from mav.shared.errors import MavError
+from mav.viewer.app import CAMERA_FOV_RAD, overview_camera
 from mav.viewer.files import atomic_write_bytes
-from mav.viewer.replay import Replay
+from mav.viewer.replay import EpochReplay, Replay
 from mav.viewer.scene import (
     BOX_COLOR,
     CITY_COLOR,
     MAV_COLORS,
+    SCENE_PER_GU,
     START_COLOR,
     TARGET_ALERT_COLOR,
     TARGET_COLOR,
@@ -53,6 +56,10 @@ from mav.viewer.scene import (
 )
 
 TIMELINE = "step"
+RERUN_FOV_RAD = np.deg2rad(55.0)
+"""Vertical field of view of Rerun's 3D eye (its default, ``Eye::DEFAULT_FOV_Y`` in re_view_spatial)."""
+
+
 def run_properties(replay: Replay) -> rr.AnyValues:
     """The replayed individual's metadata, as one set of recording properties."""
     ind = replay.individual
@@ -163,9 +170,20 @@ SO_FAR = rrb.VisibleTimeRange(TIMELINE, start=rrb.TimeRangeBoundary.infinite(),
 """The 3D views show everything logged from the start to the cursor: the paths flown so far."""
 
 
+def flight_eye(replay: Replay, ep: EpochReplay) -> rrb.EyeControls3D:
+    """The eye of epoch ``ep``'s 3D view: the live viewer's overview of that epoch
+    (``mav.viewer.app.overview_camera``) in GU, moved back along its line of sight so that the
+    flight fills Rerun's narrower field of view as it fills viser's; orbiting its centre, Y up."""
+    pos, look = overview_camera(replay.experiment.scenario, [ep])
+    pos, look = pos / SCENE_PER_GU, look / SCENE_PER_GU
+    pos = look + (pos - look) * np.sin(CAMERA_FOV_RAD / 2) / np.sin(RERUN_FOV_RAD / 2)
+    return rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=pos.tolist(), look_target=look.tolist(),
+                             eye_up=[0.0, 1.0, 0.0])
+
+
 def blueprint(replay: Replay) -> rrb.Blueprint:
-    """One tab per epoch: the 3D scene (world and that epoch only), its distance, inputs and outputs
-    over the steps, and how it ended."""
+    """One tab per epoch: the 3D scene (world and that epoch only) seen from that epoch's overview
+    (``flight_eye``), its distance, inputs and outputs over the steps, and how it ended."""
     tabs = []
     for ep in replay.epochs:
         root = epoch_path(ep.index)
@@ -173,7 +191,7 @@ def blueprint(replay: Replay) -> rrb.Blueprint:
             rrb.Spatial3DView(origin="/", contents=["/world/**", f"/{root}/**",
                                                     f"- /{root}/distance/**", f"- /{root}/inputs/**",
                                                     f"- /{root}/outputs/**"], name="flight",
-                              time_ranges=[SO_FAR]),
+                              time_ranges=[SO_FAR], eye_controls=flight_eye(replay, ep)),
             rrb.Vertical(
                 rrb.TimeSeriesView(origin=f"/{root}/distance", name="distance (GU)"),
                 rrb.TimeSeriesView(origin=f"/{root}/outputs", name="outputs"),
@@ -195,7 +213,8 @@ def recording_bytes(replay: Replay, *, mav_scale: float = 8.0) -> bytes:
     rec.send_recording_name(f"{replay.label or 'individual'}: seed {ind.experiment.seed}, "
                             f"generation {ind.generation}")
     rec.send_property("run", run_properties(replay))
-    rec.send_blueprint(blueprint(replay), make_active=False, make_default=True)
+    # active: the viewer opens on mav's tabs, not on its own heuristic layout (default: what a reset returns to)
+    rec.send_blueprint(blueprint(replay), make_active=True, make_default=True)
     log_replay(rec, replay, mav_scale=mav_scale)
     rec.flush()
     data = mem.drain_as_bytes()
