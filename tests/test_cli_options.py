@@ -84,6 +84,32 @@ def test_help_lists_choices_in_panels_without_typer_type_noise():
             assert noise not in h, f"{cmd}: {noise}\n{h}"
 
 
+def _commands(cmd, path=()):
+    """Every command of the typer tree, as (argv prefix, click command), the root first."""
+    yield list(path), cmd
+    for name, sub in getattr(cmd, "commands", {}).items():
+        yield from _commands(sub, (*path, name))
+
+
+def test_every_help_text_of_every_command_survives_rich_markup():
+    """Each option's and argument's help, and each paragraph of each command's description, shows
+    in its --help word for word: rich takes ``[word]`` for a markup tag and swallows it unless it
+    is escaped (``\\[optimizer]`` shows as ``[optimizer]``)."""
+    import typer
+
+    checked = brackets = 0
+    for path, cmd in _commands(typer.main.get_command(app)):
+        out = runner.invoke(app, [*path, "--help"], terminal_width=200, env={"COLUMNS": "200"}).output
+        shown = re.sub(r"[\s│]+", " ", out)  # the text without rich's line breaks and panel borders
+        texts = [getattr(p, "help", None) for p in cmd.params] + (cmd.help or "").split("\n\n")
+        for text in filter(None, texts):
+            want = re.sub(r"\s+", " ", text.replace("\\[", "[")).strip()
+            assert want in shown, f"mav {' '.join(path)} --help lost part of: {want!r}\n{out}"
+            checked += 1
+            brackets += want.count("[")
+    assert checked > 80 and brackets >= 2, (checked, brackets)
+
+
 def test_version_completion_and_python_dash_m():
     from mav import __version__
 
