@@ -64,6 +64,25 @@ def test_evaluate_reports_rates_intervals_and_endings(champion):
     assert f"{100 * v['success_rate']:.1f}%" in r2.stdout
 
 
+@pytest.mark.parametrize(("name", "world"), [
+    ("city_arch5.json", "static scenario in a city (generated, seed 0, density 0.6; 5 rays), arch 5"),
+    ("city_quarter_arch10.json", "static scenario in the business quarter (5 rays), arch 10"),
+    ("static_arch5.json", "static scenario, arch 5"),
+])
+def test_evaluate_and_the_viewer_title_say_the_world_the_champion_flies_in(name, world):
+    """A city champion is not described as a plain "static scenario": mav evaluate's header line and
+    the replay's summary (the viewer's title, mav view --html and mav record's line) name its city."""
+    from mav.shared.individual import load_individual
+    from mav.viewer.replay import Replay, choose_starts
+
+    path = Path(__file__).resolve().parents[1] / "saved_individuals" / name
+    r = runner.invoke(app, ["evaluate", str(path), "--epochs", "2"])
+    assert r.exit_code == 0, r.output
+    assert r.stdout.splitlines()[0].startswith(f"{path}: {world}: "), r.stdout
+    ind = load_individual(path)
+    assert Replay.build(ind, choose_starts(ind.experiment, epochs=1)).summary().startswith(f"{world}: ")
+
+
 def test_malformed_json(tmp_path, champion):
     bad = tmp_path / "bad.json"
     bad.write_text(champion.read_text()[:200])

@@ -331,3 +331,19 @@ def test_kernel_matches_reference_for_an_evasive_target_in_a_city():
             assert K.ENDING_NAMES[res.ending[0, e, 0]] == ref_end
     moved = np.abs(np.diff(rec.target_pos_world[:, :400], axis=1)).sum() > 0
     assert moved  # the targets did flee
+
+
+def test_a_scenario_describes_its_world_a_generated_city_a_shipped_layout_a_file_or_given_buildings(tmp_path):
+    """One description for every command's header and the viewer's title: the kind, and the city
+    it is flown in (how it was made, and the MAV's range sensors)."""
+    assert Scenario().describe() == "static scenario"
+    gen = Scenario(world=World(city=City(seed=3, density=0.45)))
+    assert gen.describe() == "static scenario in a city (generated, seed 3, density 0.45; 5 rays)"
+    quarter = Scenario(kind="team", world=World(city=City(file="business_quarter")))
+    assert quarter.describe() == "team scenario in the business quarter (5 rays)"
+    layout = tmp_path / "blocks.json"
+    layout.write_text(json.dumps({"format": "mav-city", "buildings": [[100, 100, 50, 50, 80], [300, 300, 40, 40, 60]]}))
+    from_file = Scenario(kind="evasive", world=World(city=City(file=str(layout), rays=((0.0, 0.0),))))
+    assert from_file.describe() == "evasive scenario in a city from blocks.json (2 buildings; 1 ray)"
+    given_b = Scenario(world=World(city=City(buildings=((100.0, 100.0, 50.0, 50.0, 80.0),))))
+    assert given_b.describe() == "static scenario in a city of 1 building (5 rays)"

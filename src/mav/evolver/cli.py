@@ -11,6 +11,7 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Column
 
@@ -176,7 +177,7 @@ def evolve_command(
         from mav.evolver.rerun_log import FitnessLog
 
         rr_log = FitnessLog(rrd, exp)
-    console.print(f"[bold]mav evolve[/]: {exp.scenario.kind} scenario, {exp.architecture.describe()}, "
+    console.print(f"[bold]mav evolve[/]: {escape(exp.scenario.describe())}, {exp.architecture.describe()}, "
                   f"optimiser {exp.optimizer.name}, seed {exp.seed}, {exp.generations} generations")
     t0 = time.perf_counter()
     plain = not quiet and not console.is_terminal  # a log file, nohup, CI: plain lines instead of a bar
@@ -320,7 +321,8 @@ def evaluate_command(
         return
     lo, hi = d["ci95"]
     where = "the run's validation set" if d["epoch_set"] == "validation" else f"seed {ev.seed}"
-    out_console.print(f"{path}: {ind.experiment.scenario.kind} scenario, {ind.experiment.architecture.describe()}")
+    out_console.print(f"{path}: {ind.experiment.scenario.describe()}, {ind.experiment.architecture.describe()}",
+                      markup=False)
     out_console.print(f"epochs: {ev.epochs} ({where})")
     out_console.print(f"success rate: {100 * ev.success_rate:.1f}% (95% CI {100 * lo:.1f}-{100 * hi:.1f}%)")
     if ev.scenario == "team":

@@ -77,7 +77,7 @@ class FitnessLog:
         exp = self.exp
         rec = rr.RecordingStream("mav_evolve", recording_id=self.recording_id)
         mem = rec.memory_recording()
-        rec.send_recording_name(f"{exp.scenario.kind} {exp.architecture.describe()} seed {exp.seed}")
+        rec.send_recording_name(f"{exp.scenario.describe()}, {exp.architecture.describe()}, seed {exp.seed}")
         rec.send_property("run", rr.AnyValues(
             scenario=exp.scenario.kind, architecture=exp.architecture.describe(),
             architecture_number=exp.architecture.number or 0, seed=exp.seed,

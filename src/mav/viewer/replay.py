@@ -255,7 +255,7 @@ class Replay:
         exp = self.experiment
         n = len(self.epochs)
         half = f", {self.half_successes} half" if exp.scenario.kind == "team" else ""
-        return (f"{exp.scenario.kind} scenario, {exp.architecture.describe()}, generation "
+        return (f"{exp.scenario.describe()}, {exp.architecture.describe()}, generation "
                 f"{self.individual.generation}: {self.successes}/{n} epochs successful{half}")
 
     @classmethod

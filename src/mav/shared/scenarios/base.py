@@ -225,6 +225,12 @@ class Scenario(Frozen):
             check_room(self)
         return self
 
+    def describe(self) -> str:
+        """What is flown, where, in a few words for people: "static scenario", "team scenario in the
+        business quarter (5 rays)" (every command's header line and the viewer's title say it)."""
+        city = self.world.city
+        return f"{self.kind} scenario" + ("" if city is None else f" in {city.describe()}")
+
     @property
     def n_inputs(self) -> int:
         """Sensor inputs per MAV: the four of §3, the kind's own, then one per ray of the city (§11)."""

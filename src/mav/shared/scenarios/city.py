@@ -123,6 +123,19 @@ class City(BaseModel):
             return np.array(self.buildings, dtype=np.float64).reshape(-1, 5)
         return generate_buildings(self, size_x_gu, size_z_gu)
 
+    def describe(self) -> str:
+        """A few words for people: "a city (generated, seed 0, density 0.6; 5 rays)", "the business
+        quarter (5 rays)", "a city from my_city.json (12 buildings; 3 rays)"."""
+        rays = f"{len(self.rays)} ray{'' if len(self.rays) == 1 else 's'}"
+        if self.file in SHIPPED_LAYOUTS:
+            return f"the {self.file.replace('_', ' ')} ({rays})"
+        if self.buildings is None:
+            return f"a city (generated, seed {self.seed}, density {self.density:g}; {rays})"
+        n = f"{len(self.buildings)} building{'' if len(self.buildings) == 1 else 's'}"
+        if self.file is not None:
+            return f"a city from {Path(self.file).name} ({n}; {rays})"
+        return f"a city of {n} ({rays})"
+
     def ray_directions(self) -> np.ndarray:
         """The rays (K, 3) as body-frame coefficients (forward, right, up) of unit vectors."""
         out = np.empty((len(self.rays), 3))
