@@ -10,6 +10,7 @@ import shutil
 import stat
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -149,6 +150,80 @@ def test_the_progress_bar_shows_the_time_left_at_80_columns(width):
     c.print(bar.make_tasks_table(bar.tasks))
     line = c.export_text()
     assert "gen 37/300" in line and re.search(r"-:--:--|\d+:\d\d:\d\d", line), line
+
+
+def _progress(g: int, seconds: float, steps: int = 100_000):
+    from mav.evolver.run import Progress
+
+    return Progress(g, 300, 1000.0, 4, None, steps, seconds, seconds, False)
+
+
+class _CompileClock:
+    """A stand-in for ``CompileNotice.compiled_s``: compile seconds so far, advanced by the test."""
+
+    def __init__(self) -> None:
+        self.s = 0.0
+
+    def __call__(self) -> float:
+        return self.s
+
+
+@pytest.mark.parametrize("listening", [True, False])
+def test_progress_rates_and_time_left_leave_out_the_compile(listening):
+    """A cold first generation (300 s, 299 s of it compiling), then 20 generations/s: the rate and the
+    time left read 20 gen/s from generation 1 on, with or without the compile listener (the process's
+    first generation is not counted); a compile in a later generation (a city's validation) is taken
+    out of that generation's time."""
+    clock = _CompileClock()
+    rates = evolver_cli._Rates(clock if listening else (lambda: 0.0))
+    assert rates.text() == "-" and rates.seconds_left(299) == "-:--:--"
+    clock.s += 299.0
+    rates.add(_progress(0, 300.0))
+    assert rates.text() == "-" and rates.seconds_left(299) == "-:--:--"
+    for g in range(1, 25):
+        rates.add(_progress(g, 0.05))
+    assert rates.text() == "20.0 gen/s, 2.00M steps/s"
+    assert rates.seconds_left(200) == "0:00:10"
+    clock.s += 39.95  # generation 25 validates in a city: a new path compiles
+    rates.add(_progress(25, 40.0))
+    if listening:
+        assert rates.text() == "20.0 gen/s, 2.00M steps/s" and rates.seconds_left(200) == "0:00:10"
+    assert rates.seconds_left(0) == "0:00:00"
+
+
+def test_after_a_resume_the_first_generation_of_the_process_is_not_counted():
+    """Resumed at generation 150: that generation loads the kernel (4 s here) and is left out."""
+    rates = evolver_cli._Rates()
+    rates.add(_progress(150, 4.0))
+    for g in range(151, 161):
+        rates.add(_progress(g, 0.1))
+    assert rates.text() == "10.0 gen/s, 1.00M steps/s" and rates.seconds_left(140) == "0:00:14"
+
+
+def test_the_compile_notice_counts_the_seconds_spent_compiling():
+    """``CompileNotice.compiled_s``, what the rates subtract: outermost compiles only, any function."""
+    import numba
+    from numba.core import event
+
+    from mav.shared.warm import CompileNotice
+
+    notice = CompileNotice(lambda line: None, after=30.0)
+
+    @numba.njit
+    def outer(x):
+        return inner(x) + 1
+
+    @numba.njit
+    def inner(x):
+        return x * 2
+
+    with event.install_listener("numba:compile", notice):
+        t0 = time.perf_counter()
+        outer(3)
+        took = time.perf_counter() - t0
+        before = notice.compiled_s
+        outer(4)  # compiled: no compile
+    assert 0 < before <= took and notice.compiled_s == before
 
 
 def test_with_umask_022_run_files_are_0644(tmp_path):

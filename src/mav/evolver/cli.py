@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import sys
 import time
+from collections.abc import Callable
 from enum import Enum, StrEnum
 from pathlib import Path
 from typing import Annotated
@@ -183,7 +184,7 @@ def evolve_command(
     plain = not quiet and not console.is_terminal  # a log file, nohup, CI: plain lines instead of a bar
     with _progress_bar(exp.generations, quiet or plain) as bar:
         task = bar.add_task("evolve", total=exp.generations, best="-", succ="-", champ="-", rate="-")
-        rates = _Rates()
+        rates = _Rates(lambda: NOTICE.compiled_s)
         last_line = [time.perf_counter()]
         shown_stage = [-1]
 
@@ -216,22 +217,42 @@ def evolve_command(
 
 
 class _Rates:
-    """Generations/s and agent-steps/s over the last few seconds."""
+    """Generations/s and agent-steps/s over the last ``WINDOW`` generations, the compiles left out.
 
-    def __init__(self) -> None:
+    The first generation a process runs (generation 0, or the first after a resume) is not counted:
+    it loads the kernel from numba's cache or compiles it. A later generation that compiles a path of
+    its own (a city's first validation, a stage's new scenario) counts without the seconds the
+    compile took, read from ``compiled_s`` (``CompileNotice.compiled_s``: total compile seconds so far).
+    """
+
+    WINDOW = 200
+
+    def __init__(self, compiled_s: Callable[[], float] = lambda: 0.0) -> None:
         self.samples: list[tuple[float, int]] = []
+        self._compiled_s = compiled_s
+        self._compiled_before = compiled_s()
+        self._first = True
 
     def add(self, p: GenProgress) -> None:
-        self.samples.append((p.generation_s, p.agent_steps))
-        self.samples = self.samples[-200:]
+        now = self._compiled_s()
+        compiling, self._compiled_before = now - self._compiled_before, now
+        if self._first:  # the kernel's load or compile
+            self._first = False
+            return
+        self.samples.append((max(p.generation_s - compiling, 0.0), p.agent_steps))
+        self.samples = self.samples[-self.WINDOW:]
 
     def text(self) -> str:
+        if not self.samples:
+            return "-"
         secs = sum(s for s, _ in self.samples) or 1e-9
         steps = sum(n for _, n in self.samples)
         return f"{len(self.samples) / secs:.1f} gen/s, {steps / secs / 1e6:.2f}M steps/s"
 
     def seconds_left(self, generations: int) -> str:
         """The time ``generations`` more generations take at the recent rate, as H:MM:SS."""
+        if generations > 0 and not self.samples:
+            return "-:--:--"
         secs = sum(s for s, _ in self.samples)
         left = round(generations * secs / max(1, len(self.samples)))
         return f"{left // 3600}:{left // 60 % 60:02d}:{left % 60:02d}"

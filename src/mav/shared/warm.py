@@ -46,6 +46,10 @@ class CompileNotice(event.Listener):
         self.t0 = 0.0
         self.timer: threading.Timer | None = None
         self.said = False
+        self.compiled_s = 0.0
+        """Seconds spent in outermost compiles since it was made, mav's and others' (the progress
+        rates of ``mav evolve`` leave them out)."""
+        self._t_outer = 0.0
 
     def _say(self, name: str, reason: str) -> None:
         self.said = True
@@ -56,6 +60,7 @@ class CompileNotice(event.Listener):
         self.depth += 1
         if self.depth > 1:
             return
+        self._t_outer = time.perf_counter()
         disp = ev.data["dispatcher"]
         if not disp.py_func.__module__.startswith("mav."):
             return
@@ -67,7 +72,10 @@ class CompileNotice(event.Listener):
 
     def on_end(self, ev):
         self.depth -= 1
-        if self.depth > 0 or self.timer is None:
+        if self.depth > 0:
+            return
+        self.compiled_s += time.perf_counter() - self._t_outer
+        if self.timer is None:
             return
         self.timer.cancel()
         self.timer.join()
