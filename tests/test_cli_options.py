@@ -226,6 +226,83 @@ def test_the_compile_notice_counts_the_seconds_spent_compiling():
     assert 0 < before <= took and notice.compiled_s == before
 
 
+def _main(monkeypatch, capsys, *args: str) -> tuple[int, str]:
+    """``mav ARGS`` through the console entry point (with its compile and wait listeners): the exit
+    code and what went to stderr."""
+    from mav.cli import main
+
+    monkeypatch.setattr(sys, "argv", ["mav", *args])
+    try:
+        main()
+        code = 0
+    except SystemExit as e:
+        code = e.code or 0
+    return code, capsys.readouterr().err
+
+
+def _slowed(monkeypatch, module, name: str, seconds: float) -> None:
+    real = getattr(module, name)
+
+    def slow(*args, **kwargs):
+        time.sleep(seconds)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(module, name, slow)
+
+
+def test_a_long_evaluation_and_a_long_validation_say_what_they_are(monkeypatch, capsys, tmp_path):
+    """mav evaluate and mav evolve print one line when the evaluation or the champion's validation
+    lasts past the threshold (a fake slow kernel call here, the threshold lowered); none under --quiet."""
+    import mav.evolver.run as run
+    import mav.shared.evaluate as evaluate
+    from mav.shared import waits
+
+    monkeypatch.setattr(waits, "AFTER_S", 0.05)
+    monkeypatch.setattr(evolver_cli.NOTICE, "enabled", True)
+    _slowed(monkeypatch, evaluate, "evaluate", 0.4)
+    champion = Path(__file__).resolve().parents[1] / "saved_individuals" / "static_arch5.json"
+    code, err = _main(monkeypatch, capsys, "evaluate", str(champion), "--epochs", "5")
+    assert code == 0 and "evaluating on 5 fresh epochs (seed 0) ...\n" in err, err
+    _slowed(monkeypatch, run, "simulate", 0.2)
+    tiny = ["--generations", "1", "--validation-epochs", "10", "--population", "4"]
+    code, err = _main(monkeypatch, capsys, "evolve", *tiny, "--out", str(tmp_path / "a"))
+    assert code == 0 and "validating generation 0's best on 10 epochs ...\n" in err, err
+    code, err = _main(monkeypatch, capsys, "evolve", *tiny, "--quiet", "--out", str(tmp_path / "b"))
+    assert code == 0 and "validating" not in err, err
+
+
+def test_a_slow_dask_start_says_what_it_waits_for(monkeypatch, capsys, tmp_path):
+    """mav sweep says it is connecting to (or starting) the Dask cluster when that takes long (a fake
+    scheduler that answers after 0.4 s and refuses here); not under --quiet."""
+    import distributed
+
+    from mav.shared import waits
+
+    monkeypatch.setattr(waits, "AFTER_S", 0.05)
+    monkeypatch.setattr(evolver_cli.NOTICE, "enabled", True)
+
+    def refusing_client(*args, **kwargs):
+        time.sleep(0.4)
+        raise OSError("connection refused")
+
+    monkeypatch.setattr(distributed, "Client", refusing_client)
+    study = tmp_path / "s.toml"
+    study.write_text('name = "s"\n[experiment]\ngenerations = 2\n[[grid]]\narchitectures = [1]\nseeds = 1\n')
+    for quiet in (False, True):
+        args = ["sweep", str(study), "--scheduler", "tcp://127.0.0.1:9", "--out", str(tmp_path / f"o{quiet}")]
+        code, err = _main(monkeypatch, capsys, *args, *(["--quiet"] if quiet else []))
+        assert code == 2 and "cannot connect to the scheduler" in err, err
+        assert ("connecting to the Dask scheduler tcp://127.0.0.1:9 ...\n" in err) is not quiet, err
+
+
+def test_what_a_dask_start_waits_for_in_words():
+    from mav.studies.cli import _starting
+
+    assert _starting(None, None, 2, 1) == "starting the Dask cluster (2 local workers)"
+    assert _starting(None, "slurm", None, 3) == "starting a Dask scheduler for 3 SLURM jobs"
+    assert _starting("tcp://h:8786", None, None, 1) == "connecting to the Dask scheduler tcp://h:8786"
+
+
 def test_with_umask_022_run_files_are_0644(tmp_path):
     mav = shutil.which("mav")
     run = tmp_path / "run"

@@ -92,10 +92,13 @@ for _info in app.registered_commands:  # every command reports user errors as on
 
 
 def main() -> None:
-    """Console entry point (``mav`` and ``python -m mav``): every command says when the kernel compiles."""
+    """Console entry point (``mav`` and ``python -m mav``): every command says when the kernel
+    compiles, and what it waits for when a wait lasts over two seconds (``mav.shared.waits``)."""
     from numba.core import event
 
-    with event.install_listener("numba:compile", evolver_cli.NOTICE):
+    from mav.shared import waits
+
+    with event.install_listener("numba:compile", evolver_cli.NOTICE), waits.listen(evolver_cli.notice):
         app(prog_name="mav")
 
 

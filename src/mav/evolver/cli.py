@@ -34,13 +34,15 @@ from mav.shared.warm import CompileNotice
 console = Console(stderr=True, soft_wrap=True)  # log lines never break mid-path
 
 
-def _notice(line: str) -> None:
+def notice(line: str) -> None:
+    """A line about a wait (the kernel's compile, ``mav.shared.waits``), on stderr unless quiet."""
     if NOTICE.enabled:
         console.print(line, highlight=False, markup=False)
 
 
-NOTICE = CompileNotice(_notice)
-"""Says on stderr when the kernel compiles (``mav.cli.main`` listens with it for every command)."""
+NOTICE = CompileNotice(notice)
+"""Says on stderr when the kernel compiles (``mav.cli.main`` listens with it for every command);
+``NOTICE.enabled = False`` (``--quiet``) silences it and the lines of long waits."""
 out_console = Console(soft_wrap=True)
 
 

@@ -75,6 +75,7 @@ from mav.shared.scenarios import (
     without_default_readings,
 )
 from mav.shared.simulate import Starts, simulate
+from mav.shared.waits import long_wait
 
 CONFIG, HISTORY, CHAMPION, CHECKPOINT, BESTS = "config.json", "history.csv", "champion.json", "checkpoint.json", "bests"
 LOCK = ".mav-run.lock"  # the same file the sweep's RunLock uses
@@ -798,7 +799,8 @@ def _run(exp: Experiment, run_dir: Path, ck: _Resume | None, opt: Optimizer, sta
             validated = _validated(exp, stage, g)
             if validated:
                 t_k = time.perf_counter()
-                vres, _ = simulate(pop[best], sc, arch, task.val_starts)
+                with long_wait(f"validating generation {g}'s best on {task.val_starts.n_epochs:,} epochs"):
+                    vres, _ = simulate(pop[best], sc, arch, task.val_starts)
                 k_s += time.perf_counter() - t_k
                 steps += vres.agent_steps
                 val = summarise(vres, task.exp)

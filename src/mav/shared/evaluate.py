@@ -21,6 +21,7 @@ from mav.shared.config import Experiment
 from mav.shared.individual import Individual, Measurement
 from mav.shared.simulate import BatchResult, Starts, alpha, sample_starts, simulate
 from mav.shared.stats import wilson_interval
+from mav.shared.waits import long_wait
 
 
 class GenerationStarts:
@@ -160,7 +161,9 @@ def evaluate_individual(ind: Individual, *, epochs: int | None = None, seed: int
     None, else on ``epochs`` fresh epochs from ``seed`` (default 0)."""
     exp = ind.experiment
     if epochs is None and seed is None:
-        return evaluate(ind.genome_array, exp, validation_starts(exp))
+        with long_wait(f"evaluating on the run's validation set ({exp.validation_epochs:,} epochs)"):
+            return evaluate(ind.genome_array, exp, validation_starts(exp))
     n = epochs if epochs is not None else exp.validation_epochs
     s = seed if seed is not None else 0
-    return evaluate(ind.genome_array, exp, evaluation_starts(exp, epochs=n, seed=s), seed=s)
+    with long_wait(f"evaluating on {n:,} fresh epochs (seed {s})"):
+        return evaluate(ind.genome_array, exp, evaluation_starts(exp, epochs=n, seed=s), seed=s)

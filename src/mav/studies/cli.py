@@ -16,9 +16,11 @@ from rich.live import Live
 from rich.table import Table
 from rich.text import Text
 
+from mav.evolver.cli import NOTICE
 from mav.evolver.stop import StopFlag
 from mav.shared.errors import MavError
 from mav.shared.files import make_dirs
+from mav.shared.waits import long_wait
 from mav.studies.sweep import (
     MANIFEST,
     STUDY_COPY,
@@ -108,6 +110,16 @@ def _client_for(scheduler: str | None, cluster: str | None, workers: int | None,
     return Client(cl), cl, f"local, {n} single-threaded worker{'' if n == 1 else 's'}"
 
 
+def _starting(scheduler: str | None, cluster: str | None, workers: int | None, jobs: int) -> str:
+    """What ``_client_for`` waits for, in words."""
+    if scheduler is not None:
+        return f"connecting to the Dask scheduler {scheduler}"
+    if cluster is not None:
+        return f"starting a Dask scheduler for {_plural(jobs, cluster.upper() + ' job')}"
+    n = workers or os.cpu_count() or 1
+    return f"starting the Dask cluster ({_plural(n, 'local worker')})"
+
+
 def _check_out_dir(out_dir: Path) -> None:
     """--out must be a study directory, or a new or empty folder (never '.' or a home folder)."""
     if out_dir.exists() and not out_dir.is_dir():
@@ -148,6 +160,8 @@ def sweep_command(
 ) -> None:
     """Run every combination of a study grid, each as its own run directory (resumable)."""
     study = load_study(study_file)
+    if quiet:
+        NOTICE.enabled = False  # no line for a long wait either
     out_dir = out if out is not None else Path("runs") / study.name
     if scheduler is not None and cluster is not None:
         raise MavError("--scheduler and --cluster exclude each other")
@@ -182,7 +196,8 @@ def sweep_command(
 
     def connect(n_todo: int) -> tuple[Any, str]:
         console.print(f"[bold]mav sweep[/] {study.name}: {len(plan)} runs, {n_todo} to run, into {out_dir}")
-        opened["client"], opened["cluster"], desc = _client_for(scheduler, cluster, workers, jq, jobs, False, out_dir)
+        with long_wait(_starting(scheduler, cluster, workers, jobs)):
+            opened["client"], opened["cluster"], desc = _client_for(scheduler, cluster, workers, jq, jobs, False, out_dir)
         console.print(f"cluster: {desc}")
         return opened["client"], desc
 

@@ -54,6 +54,7 @@ from mav.shared.config import SCENARIOS, Architecture, Experiment
 from mav.shared.errors import MavError
 from mav.shared.files import atomic_output, atomic_write_text, current_umask, make_dirs, write_error
 from mav.shared.individual import load_individual
+from mav.shared.waits import long_wait
 from mav.studies.sweep import MANIFEST, axis_token, load_manifest
 
 FORMATS = ("png", "pdf", "svg")
@@ -786,7 +787,8 @@ def build_report(study_dir: Path | str, *, fmt: str = "png", dpi: int = 200,
         raise write_error(final, e) from None
     try:
         os.chmod(tmp, 0o777 & ~current_umask())
-        files = _write_all(tmp, study_dir, runs, missing, fmt, dpi, claims_file)
+        with long_wait(f"writing the report of {len(runs)} runs: tables, the claims checked, figures"):
+            files = _write_all(tmp, study_dir, runs, missing, fmt, dpi, claims_file)
         old = None
         if final.exists():
             old = study_dir / f".{REPORT}-{uuid.uuid4().hex[:8]}.old"

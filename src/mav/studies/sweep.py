@@ -55,6 +55,7 @@ from mav.shared.errors import MavError
 from mav.shared.files import atomic_write_text, make_dirs, read_user_file, write_error
 from mav.shared.individual import load_individual
 from mav.shared.scenarios.city import City
+from mav.shared.waits import long_wait
 
 MANIFEST = "study.json"
 STUDY_COPY = "study.toml"
@@ -782,7 +783,9 @@ class _Sweep:
             # one worker compiles (or loads) the kernel first; the others then load numba's cache
             # instead of all compiling it cold at once (they share NUMBA_CACHE_DIR or the source tree)
             try:
-                self.session["warm_up_s"] = self.client.submit(warm_task, pure=False).result()["seconds"]
+                with long_wait("loading the kernel on one worker (it compiles there if it is not cached yet; "
+                               "the other workers then load it)"):
+                    self.session["warm_up_s"] = self.client.submit(warm_task, pure=False).result()["seconds"]
             except Exception as e:
                 self.session["warm_up_error"] = f"{type(e).__name__}: {e}"
         for i, p in enumerate(self.todo):
