@@ -1,10 +1,15 @@
 """Suite-wide: the time numba spent compiling during the run, in the closing summary (the compile's
-share of a run; ``mav warm`` before the tests moves most of it out)."""
+share of a run; ``mav warm`` before the tests moves most of it out); and tests that start a process
+share the test run's compiled kernel (``_share_the_kernel``)."""
 
 from __future__ import annotations
 
+import os
+import re
+import subprocess
 import time
 
+import pytest
 from numba.core import event
 
 
@@ -34,3 +39,59 @@ event.register("numba:compile", _CLOCK)
 def pytest_terminal_summary(terminalreporter):
     terminalreporter.write_line(f"numba compiled {_CLOCK.count} functions for {_CLOCK.total:.1f} s in this process "
                                 "(subprocesses not counted)")
+
+
+# ----------------------------------------------------------------------------- processes
+
+_RUNS_MAV = re.compile(r"\bmav\b")
+_CACHE = os.environ.get("NUMBA_CACHE_DIR")
+"""The test run's numba cache (None: ``__pycache__`` beside the sources)."""
+_kernel_ready = False
+
+
+def _share_the_kernel(args, env) -> None:
+    """Before a test starts a process that runs mav (``mav ...``, ``python -m mav.cli ...``,
+    ``python -c "from mav..."``): every path of the kernel compiled in this process, or loaded from
+    numba's cache (half a second once ``mav warm`` has run), so that the process loads it from the
+    same cache (``NUMBA_CACHE_DIR`` as the test run has it, else ``__pycache__`` beside the sources)
+    instead of compiling it cold under the test's timeout. The process may not point numba at
+    another cache (an empty one compiles cold: minutes on a busy 2-core machine)."""
+    text = args if isinstance(args, (str, bytes)) else " ".join(map(str, args))
+    if not _RUNS_MAV.search(str(text)):
+        return
+    env = os.environ if env is None else env
+    if env.get("NUMBA_DISABLE_JIT") != "1":
+        assert env.get("NUMBA_CACHE_DIR") == _CACHE, (
+            "a test that starts a process shares the test run's compiled kernel: leave NUMBA_CACHE_DIR "
+            f"as the test run has it ({_CACHE!r}), not {env.get('NUMBA_CACHE_DIR')!r}")
+    compile_the_kernel()
+
+
+def compile_the_kernel() -> None:
+    """Every path of the kernel (``mav warm``'s) compiled in this process or loaded from the cache, once."""
+    global _kernel_ready
+    if not _kernel_ready:
+        from mav.shared.warm import warm
+
+        warm(None, log=lambda line: None)
+        _kernel_ready = True
+
+
+@pytest.fixture
+def compiled_kernel() -> None:
+    """For a test that times a command in this process: the compile happens before, untimed."""
+    compile_the_kernel()
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _processes_share_the_kernel():
+    """Every ``subprocess.Popen`` (``subprocess.run`` too) of the suite goes through ``_share_the_kernel``."""
+    original = subprocess.Popen.__init__
+
+    def popen_init(self, args, *rest, **kwargs):
+        _share_the_kernel(args, kwargs.get("env"))
+        original(self, args, *rest, **kwargs)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(subprocess.Popen, "__init__", popen_init)
+        yield

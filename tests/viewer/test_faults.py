@@ -81,9 +81,11 @@ def _leftovers(folder: Path) -> list[str]:
 
 @pytest.mark.parametrize("how", ["tmpfs", "patched"])
 @pytest.mark.parametrize("command", ["record", "html"])
-def test_a_full_disk_is_one_line_non_zero_exit_and_no_temporary(command, how, static_file, tmp_path, monkeypatch):
+def test_a_full_disk_is_one_line_non_zero_exit_and_no_temporary(command, how, static_file, tmp_path, monkeypatch,
+                                                                 compiled_kernel):
     """Both ways of filling the disk run in CI: a real small file system (as root), and a writer that
-    raises ENOSPC (always; also the fallback when mounting is not allowed)."""
+    raises ENOSPC (always; also the fallback when mounting is not allowed). The time limit is the
+    command's own (the kernel compiled before it)."""
     if how == "patched":
         folder = tmp_path / "small"
         folder.mkdir()
@@ -114,13 +116,13 @@ def test_record_on_a_full_disk_in_a_real_process_ends_and_ctrl_c_stops_it(static
         pytest.skip("cannot mount a tmpfs here (not root); the patched writer covers the full disk")
     try:
         cmd = [sys.executable, "-m", "mav.cli", "record", str(static_file), "--epochs", "4", "-o", str(folder / "x.rrd")]
-        env = dict(os.environ, NUMBA_CACHE_DIR=os.environ.get("NUMBA_CACHE_DIR", str(tmp_path / "nc")))
-        p = subprocess.run(cmd, capture_output=True, text=True, timeout=180, env=env)
+        # the test run's numba cache, which the suite fills before a process starts (tests/conftest.py)
+        p = subprocess.run(cmd, capture_output=True, text=True, timeout=180)
         assert p.returncode == 2, p.stderr
         assert "no space left on device" in p.stderr + p.stdout and "Traceback" not in p.stderr
         assert _leftovers(folder) == []
         q = subprocess.Popen([*cmd[:-1], str(folder / "y.rrd"), "--epochs", "64", "--seed", "1"],
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         time.sleep(3.0)
         q.send_signal(signal.SIGINT)
         try:
