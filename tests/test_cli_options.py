@@ -10,6 +10,7 @@ import shutil
 import stat
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -84,6 +85,32 @@ def test_help_lists_choices_in_panels_without_typer_type_noise():
             assert noise not in h, f"{cmd}: {noise}\n{h}"
 
 
+def _commands(cmd, path=()):
+    """Every command of the typer tree, as (argv prefix, click command), the root first."""
+    yield list(path), cmd
+    for name, sub in getattr(cmd, "commands", {}).items():
+        yield from _commands(sub, (*path, name))
+
+
+def test_every_help_text_of_every_command_survives_rich_markup():
+    """Each option's and argument's help, and each paragraph of each command's description, shows
+    in its --help word for word: rich takes ``[word]`` for a markup tag and swallows it unless it
+    is escaped (``\\[optimizer]`` shows as ``[optimizer]``)."""
+    import typer
+
+    checked = brackets = 0
+    for path, cmd in _commands(typer.main.get_command(app)):
+        out = runner.invoke(app, [*path, "--help"], terminal_width=200, env={"COLUMNS": "200"}).output
+        shown = re.sub(r"[\s│]+", " ", out)  # the text without rich's line breaks and panel borders
+        texts = [getattr(p, "help", None) for p in cmd.params] + (cmd.help or "").split("\n\n")
+        for text in filter(None, texts):
+            want = re.sub(r"\s+", " ", text.replace("\\[", "[")).strip()
+            assert want in shown, f"mav {' '.join(path)} --help lost part of: {want!r}\n{out}"
+            checked += 1
+            brackets += want.count("[")
+    assert checked > 80 and brackets >= 2, (checked, brackets)
+
+
 def test_version_completion_and_python_dash_m():
     from mav import __version__
 
@@ -123,6 +150,157 @@ def test_the_progress_bar_shows_the_time_left_at_80_columns(width):
     c.print(bar.make_tasks_table(bar.tasks))
     line = c.export_text()
     assert "gen 37/300" in line and re.search(r"-:--:--|\d+:\d\d:\d\d", line), line
+
+
+def _progress(g: int, seconds: float, steps: int = 100_000):
+    from mav.evolver.run import Progress
+
+    return Progress(g, 300, 1000.0, 4, None, steps, seconds, seconds, False)
+
+
+class _CompileClock:
+    """A stand-in for ``CompileNotice.compiled_s``: compile seconds so far, advanced by the test."""
+
+    def __init__(self) -> None:
+        self.s = 0.0
+
+    def __call__(self) -> float:
+        return self.s
+
+
+@pytest.mark.parametrize("listening", [True, False])
+def test_progress_rates_and_time_left_leave_out_the_compile(listening):
+    """A cold first generation (300 s, 299 s of it compiling), then 20 generations/s: the rate and the
+    time left read 20 gen/s from generation 1 on, with or without the compile listener (the process's
+    first generation is not counted); a compile in a later generation (a city's validation) is taken
+    out of that generation's time."""
+    clock = _CompileClock()
+    rates = evolver_cli._Rates(clock if listening else (lambda: 0.0))
+    assert rates.text() == "-" and rates.seconds_left(299) == "-:--:--"
+    clock.s += 299.0
+    rates.add(_progress(0, 300.0))
+    assert rates.text() == "-" and rates.seconds_left(299) == "-:--:--"
+    for g in range(1, 25):
+        rates.add(_progress(g, 0.05))
+    assert rates.text() == "20.0 gen/s, 2.00M steps/s"
+    assert rates.seconds_left(200) == "0:00:10"
+    clock.s += 39.95  # generation 25 validates in a city: a new path compiles
+    rates.add(_progress(25, 40.0))
+    if listening:
+        assert rates.text() == "20.0 gen/s, 2.00M steps/s" and rates.seconds_left(200) == "0:00:10"
+    assert rates.seconds_left(0) == "0:00:00"
+
+
+def test_after_a_resume_the_first_generation_of_the_process_is_not_counted():
+    """Resumed at generation 150: that generation loads the kernel (4 s here) and is left out."""
+    rates = evolver_cli._Rates()
+    rates.add(_progress(150, 4.0))
+    for g in range(151, 161):
+        rates.add(_progress(g, 0.1))
+    assert rates.text() == "10.0 gen/s, 1.00M steps/s" and rates.seconds_left(140) == "0:00:14"
+
+
+def test_the_compile_notice_counts_the_seconds_spent_compiling():
+    """``CompileNotice.compiled_s``, what the rates subtract: outermost compiles only, any function."""
+    import numba
+    from numba.core import event
+
+    from mav.shared.warm import CompileNotice
+
+    notice = CompileNotice(lambda line: None, after=30.0)
+
+    @numba.njit
+    def outer(x):
+        return inner(x) + 1
+
+    @numba.njit
+    def inner(x):
+        return x * 2
+
+    with event.install_listener("numba:compile", notice):
+        t0 = time.perf_counter()
+        outer(3)
+        took = time.perf_counter() - t0
+        before = notice.compiled_s
+        outer(4)  # compiled: no compile
+    assert 0 < before <= took and notice.compiled_s == before
+
+
+def _main(monkeypatch, capsys, *args: str) -> tuple[int, str]:
+    """``mav ARGS`` through the console entry point (with its compile and wait listeners): the exit
+    code and what went to stderr."""
+    from mav.cli import main
+
+    monkeypatch.setattr(sys, "argv", ["mav", *args])
+    try:
+        main()
+        code = 0
+    except SystemExit as e:
+        code = e.code or 0
+    return code, capsys.readouterr().err
+
+
+def _slowed(monkeypatch, module, name: str, seconds: float) -> None:
+    real = getattr(module, name)
+
+    def slow(*args, **kwargs):
+        time.sleep(seconds)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(module, name, slow)
+
+
+def test_a_long_evaluation_and_a_long_validation_say_what_they_are(monkeypatch, capsys, tmp_path):
+    """mav evaluate and mav evolve print one line when the evaluation or the champion's validation
+    lasts past the threshold (a fake slow kernel call here, the threshold lowered); none under --quiet."""
+    import mav.evolver.run as run
+    import mav.shared.evaluate as evaluate
+    from mav.shared import waits
+
+    monkeypatch.setattr(waits, "AFTER_S", 0.05)
+    monkeypatch.setattr(evolver_cli.NOTICE, "enabled", True)
+    _slowed(monkeypatch, evaluate, "evaluate", 0.4)
+    champion = Path(__file__).resolve().parents[1] / "saved_individuals" / "static_arch5.json"
+    code, err = _main(monkeypatch, capsys, "evaluate", str(champion), "--epochs", "5")
+    assert code == 0 and "evaluating on 5 fresh epochs (seed 0) ...\n" in err, err
+    _slowed(monkeypatch, run, "simulate", 0.2)
+    tiny = ["--generations", "1", "--validation-epochs", "10", "--population", "4"]
+    code, err = _main(monkeypatch, capsys, "evolve", *tiny, "--out", str(tmp_path / "a"))
+    assert code == 0 and "validating generation 0's best on 10 epochs ...\n" in err, err
+    code, err = _main(monkeypatch, capsys, "evolve", *tiny, "--quiet", "--out", str(tmp_path / "b"))
+    assert code == 0 and "validating" not in err, err
+
+
+def test_a_slow_dask_start_says_what_it_waits_for(monkeypatch, capsys, tmp_path):
+    """mav sweep says it is connecting to (or starting) the Dask cluster when that takes long (a fake
+    scheduler that answers after 0.4 s and refuses here); not under --quiet."""
+    import distributed
+
+    from mav.shared import waits
+
+    monkeypatch.setattr(waits, "AFTER_S", 0.05)
+    monkeypatch.setattr(evolver_cli.NOTICE, "enabled", True)
+
+    def refusing_client(*args, **kwargs):
+        time.sleep(0.4)
+        raise OSError("connection refused")
+
+    monkeypatch.setattr(distributed, "Client", refusing_client)
+    study = tmp_path / "s.toml"
+    study.write_text('name = "s"\n[experiment]\ngenerations = 2\n[[grid]]\narchitectures = [1]\nseeds = 1\n')
+    for quiet in (False, True):
+        args = ["sweep", str(study), "--scheduler", "tcp://127.0.0.1:9", "--out", str(tmp_path / f"o{quiet}")]
+        code, err = _main(monkeypatch, capsys, *args, *(["--quiet"] if quiet else []))
+        assert code == 2 and "cannot connect to the scheduler" in err, err
+        assert ("connecting to the Dask scheduler tcp://127.0.0.1:9 ...\n" in err) is not quiet, err
+
+
+def test_what_a_dask_start_waits_for_in_words():
+    from mav.studies.cli import _starting
+
+    assert _starting(None, None, 2, 1) == "starting the Dask cluster (2 local workers)"
+    assert _starting(None, "slurm", None, 3) == "starting a Dask scheduler for 3 SLURM jobs"
+    assert _starting("tcp://h:8786", None, None, 1) == "connecting to the Dask scheduler tcp://h:8786"
 
 
 def test_with_umask_022_run_files_are_0644(tmp_path):

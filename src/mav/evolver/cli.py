@@ -5,12 +5,14 @@ from __future__ import annotations
 import json
 import sys
 import time
+from collections.abc import Callable
 from enum import Enum, StrEnum
 from pathlib import Path
 from typing import Annotated
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Column
 
@@ -32,13 +34,15 @@ from mav.shared.warm import CompileNotice
 console = Console(stderr=True, soft_wrap=True)  # log lines never break mid-path
 
 
-def _notice(line: str) -> None:
+def notice(line: str) -> None:
+    """A line about a wait (the kernel's compile, ``mav.shared.waits``), on stderr unless quiet."""
     if NOTICE.enabled:
         console.print(line, highlight=False, markup=False)
 
 
-NOTICE = CompileNotice(_notice)
-"""Says on stderr when the kernel compiles (``mav.cli.main`` listens with it for every command)."""
+NOTICE = CompileNotice(notice)
+"""Says on stderr when the kernel compiles (``mav.cli.main`` listens with it for every command);
+``NOTICE.enabled = False`` (``--quiet``) silences it and the lines of long waits."""
 out_console = Console(soft_wrap=True)
 
 
@@ -98,11 +102,11 @@ def evolve_command(
     input: Annotated[InputChoice | None, typer.Option("--input", help="Factor: sensor encoding (docs/model.md §3).", rich_help_panel=ARCH)] = None,
     scenario: Annotated[ScenarioChoice | None, typer.Option(help="The task (docs/model.md §6); default static.", rich_help_panel=SCEN)] = None,
     target_speed: Annotated[float | None, typer.Option(metavar="FRACTION", help="Evasive only: target speed as a fraction of the MAV's (0.2).", rich_help_panel=SCEN)] = None,
-    city: Annotated[bool, typer.Option("--city", help="Fly in a generated city with range sensors (docs/model.md §11); [scenario.world.city] in --config sets every field.", rich_help_panel=SCEN)] = False,
+    city: Annotated[bool, typer.Option("--city", help="Fly in a generated city with range sensors (docs/model.md §11); \\[scenario.world.city] in --config sets every field.", rich_help_panel=SCEN)] = False,
     city_file: Annotated[str | None, typer.Option(metavar="FILE|NAME", help="A city layout file (JSON boxes), or business_quarter, the shipped one (docs/model.md §11).", rich_help_panel=SCEN)] = None,
     city_seed: Annotated[int | None, typer.Option(metavar="S", help="Seed of the generated city (0).", rich_help_panel=SCEN)] = None,
     city_density: Annotated[float | None, typer.Option(metavar="P", help="Chance that a lot of the generated city holds a building (0.6).", rich_help_panel=SCEN)] = None,
-    optimizer: Annotated[OptimizerChoice | None, typer.Option(help="The optimiser: CMA-ES (default), OpenAI-ES, or the paper's GA; settings in --config's [optimizer].", rich_help_panel=GA_PANEL)] = None,
+    optimizer: Annotated[OptimizerChoice | None, typer.Option(help="The optimiser: CMA-ES (default), OpenAI-ES, or the paper's GA; settings in --config's \\[optimizer].", rich_help_panel=GA_PANEL)] = None,
     population: Annotated[int | None, typer.Option(metavar="N", help="GA or CMA-ES population (default 30).", rich_help_panel=GA_PANEL)] = None,
     parents: Annotated[int | None, typer.Option(metavar="N", help="GA only: parents (default 5).", rich_help_panel=GA_PANEL)] = None,
     offspring: Annotated[int | None, typer.Option(metavar="N", help="GA only: offspring per parent (default 5).", rich_help_panel=GA_PANEL)] = None,
@@ -176,13 +180,13 @@ def evolve_command(
         from mav.evolver.rerun_log import FitnessLog
 
         rr_log = FitnessLog(rrd, exp)
-    console.print(f"[bold]mav evolve[/]: {exp.scenario.kind} scenario, {exp.architecture.describe()}, "
+    console.print(f"[bold]mav evolve[/]: {escape(exp.scenario.describe())}, {exp.architecture.describe()}, "
                   f"optimiser {exp.optimizer.name}, seed {exp.seed}, {exp.generations} generations")
     t0 = time.perf_counter()
     plain = not quiet and not console.is_terminal  # a log file, nohup, CI: plain lines instead of a bar
     with _progress_bar(exp.generations, quiet or plain) as bar:
         task = bar.add_task("evolve", total=exp.generations, best="-", succ="-", champ="-", rate="-")
-        rates = _Rates()
+        rates = _Rates(lambda: NOTICE.compiled_s)
         last_line = [time.perf_counter()]
         shown_stage = [-1]
 
@@ -215,22 +219,42 @@ def evolve_command(
 
 
 class _Rates:
-    """Generations/s and agent-steps/s over the last few seconds."""
+    """Generations/s and agent-steps/s over the last ``WINDOW`` generations, the compiles left out.
 
-    def __init__(self) -> None:
+    The first generation a process runs (generation 0, or the first after a resume) is not counted:
+    it loads the kernel from numba's cache or compiles it. A later generation that compiles a path of
+    its own (a city's first validation, a stage's new scenario) counts without the seconds the
+    compile took, read from ``compiled_s`` (``CompileNotice.compiled_s``: total compile seconds so far).
+    """
+
+    WINDOW = 200
+
+    def __init__(self, compiled_s: Callable[[], float] = lambda: 0.0) -> None:
         self.samples: list[tuple[float, int]] = []
+        self._compiled_s = compiled_s
+        self._compiled_before = compiled_s()
+        self._first = True
 
     def add(self, p: GenProgress) -> None:
-        self.samples.append((p.generation_s, p.agent_steps))
-        self.samples = self.samples[-200:]
+        now = self._compiled_s()
+        compiling, self._compiled_before = now - self._compiled_before, now
+        if self._first:  # the kernel's load or compile
+            self._first = False
+            return
+        self.samples.append((max(p.generation_s - compiling, 0.0), p.agent_steps))
+        self.samples = self.samples[-self.WINDOW:]
 
     def text(self) -> str:
+        if not self.samples:
+            return "-"
         secs = sum(s for s, _ in self.samples) or 1e-9
         steps = sum(n for _, n in self.samples)
         return f"{len(self.samples) / secs:.1f} gen/s, {steps / secs / 1e6:.2f}M steps/s"
 
     def seconds_left(self, generations: int) -> str:
         """The time ``generations`` more generations take at the recent rate, as H:MM:SS."""
+        if generations > 0 and not self.samples:
+            return "-:--:--"
         secs = sum(s for s, _ in self.samples)
         left = round(generations * secs / max(1, len(self.samples)))
         return f"{left // 3600}:{left // 60 % 60:02d}:{left % 60:02d}"
@@ -320,7 +344,8 @@ def evaluate_command(
         return
     lo, hi = d["ci95"]
     where = "the run's validation set" if d["epoch_set"] == "validation" else f"seed {ev.seed}"
-    out_console.print(f"{path}: {ind.experiment.scenario.kind} scenario, {ind.experiment.architecture.describe()}")
+    out_console.print(f"{path}: {ind.experiment.scenario.describe()}, {ind.experiment.architecture.describe()}",
+                      markup=False)
     out_console.print(f"epochs: {ev.epochs} ({where})")
     out_console.print(f"success rate: {100 * ev.success_rate:.1f}% (95% CI {100 * lo:.1f}-{100 * hi:.1f}%)")
     if ev.scenario == "team":
