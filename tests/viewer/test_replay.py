@@ -162,3 +162,69 @@ def test_status_values_are_words_a_reader_understands():
                             "fired_away": "fired away from the target", "left_box": "left the box",
                             "out_of_energy": "out of energy", "crashed": "crashed into a building or the ground"}
     assert set(ENDING_WORDS) == set(K.ENDING_NAMES)
+
+
+def test_ended_at_is_the_first_step_a_mav_no_longer_flies(team_file, static_file):
+    """The viewers' one step numbering (docs/model.md §10.4): a MAV that fired its end unit ends one
+    step after its last move (that step made no move), one that left the box or crashed ends at its
+    last move; a MAV still flying ends with the epoch."""
+    from mav.evolver.experiment_options import build_experiment
+    from mav.shared.individual import make_individual
+
+    exp = build_experiment({"scenario": {"world": {"city": {"file": "business_quarter"}}}, "validation_epochs": 8})
+    bad = make_individual(exp, np.random.default_rng(1).uniform(-1, 1, exp.genome_length))
+    replays = [Replay.build(load_individual(f), choose_starts(load_individual(f).experiment, epochs=3))
+               for f in (team_file, static_file)] + [Replay.build(bad, choose_starts(exp, epochs=8))]
+    seen = set()
+    for replay in replays:
+        for ep in replay.epochs:
+            for m in range(ep.n_mavs):
+                name, moves, k = ep.ending_name(m), int(ep.end_step[m]), int(ep.ended_at[m])
+                seen.add(name)
+                want = {"success": moves + 1, "fired_away": moves + 1, "still_flying": ep.length}.get(name, moves)
+                assert k == want, (name, moves, k)
+                assert ep.flying[m, :k].all() and not ep.flying[m, k:].any() or name == "still_flying"
+    assert {"success", "still_flying"} <= seen and seen & {"left_box", "crashed"}
+
+
+def test_steps_are_counted_in_words_with_the_right_number():
+    from mav.viewer.replay import steps_text
+
+    assert (steps_text(1), steps_text(0), steps_text(286)) == ("1 step", "0 steps", "286 steps")
+
+
+def test_input_meanings_follow_the_encoding_and_the_scenario():
+    """D13: each input's hint comes from the model's definitions (docs/model.md §3, §6.3, §11.3) with
+    this experiment's encoding and values, one per input name, for every scenario kind."""
+    from mav.shared.config import Architecture, Experiment, Scenario
+    from mav.shared.scenarios import SCENARIOS
+    from mav.viewer.replay import input_meanings, input_names, output_meanings, output_names
+
+    def experiment(arch: int, **scenario) -> Experiment:
+        return Experiment(scenario=Scenario(**scenario), architecture=Architecture.from_number(arch))
+
+    city = {"world": {"city": {"file": "business_quarter"}}}
+    for kind in SCENARIOS:
+        for arch in (5, 10):
+            exp = experiment(arch, kind=kind, **city)
+            assert len(input_meanings(exp)) == len(input_names(exp))
+            assert len(output_meanings(exp)) == len(output_names(exp))
+    exp = experiment(5, **city)
+    discrete = dict(zip(input_names(exp), input_meanings(exp), strict=True))
+    assert "target is to the right" in discrete["psi"] and "its sign, -1, 0 or +1, 0 within ±1°" in discrete["psi"]
+    assert "docs/model.md §3" in discrete["psi"]
+    assert "1 inside the target (within 15 GU), else 0" in discrete["distance"]
+    assert discrete["ray_-60_0"] == ("range sensor at azimuth -60° (+: towards the right wing), elevation 0°; "
+                                     "reads 1 when a building or the ground is within 200 GU, else 0 "
+                                     "(docs/model.md §11.3)")
+    exp = experiment(10, **city)
+    continuous = dict(zip(input_names(exp), input_meanings(exp), strict=True))
+    assert "the angle / 180°" in continuous["theta"]
+    assert "the distance / the box diagonal (1900 GU)" in continuous["distance"]
+    assert continuous["ray_30_0"].endswith("reads distance to the nearest building or the ground / 200 GU, "
+                                           "1 = nothing within range (docs/model.md §11.3)")
+    team = experiment(1, kind="team", teammate_radius_gu=45)
+    meaning = dict(zip(input_names(team), input_meanings(team), strict=True))
+    assert "within 45 GU" in meaning["teammate_near"] and "200 steps" in meaning["damaged"]
+    out = dict(zip(output_names(team), output_meanings(team), strict=True))
+    assert "times 3° per step; positive turns the nose to the right" in out["yaw"]

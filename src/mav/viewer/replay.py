@@ -6,7 +6,13 @@ with ``record=True``, the very kernel evolution used, and cuts its recording int
 arrays, so the three outputs show the same flights.
 
 Shapes use the shared alphabet: E epochs, M MAVs in a team, T steps of one epoch (rows 0..T).
-Row t is the state at the start of step t; the last row is the state after the epoch ended.
+
+Step numbering, the same in every viewer text (docs/model.md §10.4): row t, "step t", is the state
+after t steps of the epoch; step 0 is the start and step T, the epoch's length, its end. The network's
+inputs and outputs recorded in row t are what it sensed in that state and decided for the next step.
+A MAV's flight ends "at step k" (``EpochReplay.ended_at``) when row k is the first in which it no
+longer flies: the step in which its end unit fired, or in which it left the box, crashed or ran out
+of energy. So a single MAV that hits the target "after 286 steps" hits it "at step 286".
 Frames: world Y up; forward f, up u, right r = f x u (docs/model.md §2). The aircraft's body frame, for
 drawing, is x = forward, y = up, z = right, so ``world_from_body`` has columns (f, u, r).
 """
@@ -46,6 +52,11 @@ ENDING_WORDS = {"still_flying": "flying", "success": "hit the target", "fired_aw
 """How a MAV's ending (kernel.ENDING_NAMES) reads in the viewers."""
 
 
+def steps_text(n: int) -> str:
+    """'1 step', '286 steps'."""
+    return f"{n} step" if n == 1 else f"{n} steps"
+
+
 def input_names(exp: Experiment) -> list[str]:
     """Names of the network's sensor inputs (docs/model.md §3, §6.3, §11.3: ray_AZ_EL in degrees)."""
     city = exp.scenario.world.city
@@ -57,6 +68,74 @@ def output_names(exp: Experiment) -> list[str]:
     """Names of the network's outputs: rotations (tanh), then the end unit (docs/model.md §4.1)."""
     arch = exp.architecture
     return ["yaw"] + (["pitch"] if arch.pitch else []) + (["roll"] if arch.roll else []) + ["end"]
+
+
+# What each sensor of docs/model.md §3 measures; how it reads depends on the encoding (below).
+_SENSOR_WORDS = {
+    "psi": "horizontal angle from the nose to the target, positive when the target is to the right",
+    "theta": "vertical angle from the nose to the target, positive when the target is above the nose",
+    "phi": "bank angle of the aircraft, positive when the right wing is down",
+    "distance": "distance to the target's centre",
+}
+_ANGLE_SCALE_WORDS = {"fraction_of_pi": "the angle / 180°", "radians": "the angle in radians",
+                      "degrees": "the angle in degrees"}
+
+
+def _angle_reading(sc, name: str, discrete: bool) -> str:
+    """How an angle input reads (docs/model.md §3, §10.8)."""
+    if not discrete:
+        return _ANGLE_SCALE_WORDS[sc.angle_scale]
+    band = f"0 within ±{sc.deadband_deg:g}°"
+    if name == "phi" and sc.discrete_roll == "levels5":
+        from mav.shared.scenarios.base import LEVELS5_BOUND_DEG
+
+        return f"-1, -0.5, 0, +0.5 or +1 (±1 beyond {LEVELS5_BOUND_DEG:g}° of bank), {band}"
+    return f"its sign, -1, 0 or +1, {band}"
+
+
+def _distance_reading(sc, discrete: bool) -> str:
+    """How the distance input reads (docs/model.md §3, §10.8)."""
+    r = sc.target_radius_gu
+    if discrete:
+        return f"1 inside the target (within {r:g} GU), else 0"
+    return {"diagonal": f"the distance / the box diagonal ({sc.world.diagonal_gu:.0f} GU)",
+            "gu": "the distance in GU", "target_radius": f"the distance / the target radius ({r:g} GU)"}[sc.distance_scale]
+
+
+def input_meanings(exp: Experiment) -> list[str]:
+    """One line per input of ``input_names``, in the same order: what it measures and how it reads,
+    with this experiment's encoding and values, citing docs/model.md (§3, the scenario's own inputs
+    from its registry row, §11.3 for the city's rays)."""
+    sc, discrete = exp.scenario, exp.architecture.input == "discrete"
+    out = [f"{_SENSOR_WORDS[n]}; reads {_angle_reading(sc, n, discrete)} (docs/model.md §3)"
+           for n in ("psi", "theta", "phi")]
+    out.append(f"{_SENSOR_WORDS['distance']}; reads {_distance_reading(sc, discrete)} (docs/model.md §3)")
+    fields = {k: getattr(sc, k) for k in type(sc).model_fields}
+    out += [text.format(**fields) for text in sc.spec.extra_input_meanings]
+    city = sc.world.city
+    for az, el in city.rays if city is not None else ():
+        where = f"range sensor at azimuth {az:g}° (+: towards the right wing), elevation {el:g}°"
+        if discrete:
+            reads = f"1 when a building or the ground is within {city.ray_range_gu:g} GU, else 0"
+        else:
+            reads = (f"distance to the nearest building or the ground / {city.ray_range_gu:g} GU, "
+                     "1 = nothing within range")
+        out.append(f"{where}; reads {reads} (docs/model.md §11.3)")
+    return out
+
+
+_ROTATION_SIGNS = {"yaw": "positive turns the nose to the right", "pitch": "positive raises the nose",
+                   "roll": "positive lowers the right wing"}
+
+
+def output_meanings(exp: Experiment) -> list[str]:
+    """One line per output of ``output_names``: what it does (docs/model.md §2, §4)."""
+    sc = exp.scenario
+    out = [f"{n} in [-1, 1] (tanh), times {sc.max_rotation_deg:g}° per step; {_ROTATION_SIGNS[n]} "
+           "(docs/model.md §2)" for n in output_names(exp)[:-1]]
+    out.append("the end unit: 1 ends the MAV's flight in this step, a hit when it is within "
+               f"{sc.target_radius_gu:g} GU of the target's centre (docs/model.md §2, §4)")
+    return out
 
 
 def world_from_body(fwd: np.ndarray, up: np.ndarray) -> np.ndarray:
@@ -135,6 +214,17 @@ class EpochReplay:
         return self.length + 1
 
     @cached_property
+    def ended_at(self) -> np.ndarray:
+        """The step at which each MAV's flight ended (M,): the first row in which it no longer flies
+        (the step its end unit fired in, or its last move); the epoch's length for a MAV still flying."""
+        out = np.full(self.n_mavs, self.length, dtype=np.int64)
+        for m in range(self.n_mavs):
+            rows = np.flatnonzero(~self.flying[m])
+            if rows.size:
+                out[m] = int(rows[0])
+        return out
+
+    @cached_property
     def quat_wxyz(self) -> np.ndarray:
         """Attitude of every MAV at every row as world_from_body quaternions (M, T+1, 4), w first."""
         return quat_wxyz_from_frame(self.fwd_world, self.up_world)
@@ -158,8 +248,12 @@ class EpochReplay:
 
     def status(self, m: int, t: int) -> str:
         """MAV m at row t in words: 'flying', or how it ended once it has ('hit the target', ...)."""
-        return "flying" if t < self.end_step[m] or (
+        return "flying" if t < self.ended_at[m] or (
             self.ending[m] == K.FLYING) else self.ending_words(m)
+
+    def thinks(self, m: int, t: int) -> bool:
+        """MAV m's network ran in row t (it was still flying: its inputs and outputs are recorded)."""
+        return bool(t < self.ended_at[m])
 
     def target_moves(self) -> bool:
         """The target's centre changes during the epoch (evasive scenario)."""
@@ -250,13 +344,26 @@ class Replay:
         counts = np.bincount(self.result.ending[0].ravel(), minlength=len(K.ENDING_NAMES))
         return {name: int(c) for name, c in zip(K.ENDING_NAMES, counts, strict=True)}
 
+    def description(self) -> str:
+        """What was replayed: scenario, architecture, generation."""
+        exp = self.experiment
+        return f"{exp.scenario.kind} scenario, {exp.architecture.describe()}, generation {self.individual.generation}"
+
+    def outcome_clauses(self) -> list[str]:
+        """How it went: '4/4 epochs successful' and, for a team, '0 half-successes'."""
+        out = [f"{self.successes}/{len(self.epochs)} epochs successful"]
+        if self.experiment.scenario.kind == "team":
+            h = self.half_successes
+            out.append(f"{h} half-success" + ("" if h == 1 else "es"))
+        return out
+
     def summary(self) -> str:
         """One line: what was replayed and how it went."""
-        exp = self.experiment
-        n = len(self.epochs)
-        half = f", {self.half_successes} half" if exp.scenario.kind == "team" else ""
-        return (f"{exp.scenario.kind} scenario, {exp.architecture.describe()}, generation "
-                f"{self.individual.generation}: {self.successes}/{n} epochs successful{half}")
+        return f"{self.description()}: {', '.join(self.outcome_clauses())}"
+
+    def first_success(self) -> int:
+        """Index of the first successful epoch (the viewers open on it); 0 when none succeeded."""
+        return next((i for i, ep in enumerate(self.epochs) if ep.outcome == K.SUCCESS), 0)
 
     @classmethod
     def build(cls, individual: Individual, starts: Starts, *, label: str = "") -> Replay:

@@ -39,7 +39,7 @@ import rerun.blueprint as rrb
 
 from mav.shared.errors import MavError
 from mav.viewer.files import atomic_write_bytes
-from mav.viewer.replay import Replay
+from mav.viewer.replay import Replay, steps_text
 from mav.viewer.scene import (
     BOX_COLOR,
     CITY_COLOR,
@@ -153,9 +153,9 @@ def log_replay(rec: rr.RecordingStream, replay: Replay, *, mav_scale: float = 8.
                     static=True)
             rec.send_columns(f"{root}/target_path", indexes=[steps], columns=rr.LineStrips3D.columns(
                 strips=_segments(ep.target_pos_world)))
-        endings = ", ".join(f"MAV {m + 1}: {ep.ending_name(m)} at step {ep.end_step[m]}" for m in range(ep.n_mavs))
+        endings = ", ".join(f"MAV {m + 1}: {ep.ending_name(m)} at step {ep.ended_at[m]}" for m in range(ep.n_mavs))
         rec.log(f"{root}/summary", rr.TextDocument(
-            f"epoch {ep.index + 1}: {ep.outcome_name} after {ep.length} steps\n{endings}"), static=True)
+            f"epoch {ep.index + 1}: {ep.outcome_name} after {steps_text(ep.length)}\n{endings}"), static=True)
 
 
 SO_FAR = rrb.VisibleTimeRange(TIMELINE, start=rrb.TimeRangeBoundary.infinite(),

@@ -110,6 +110,9 @@ class ScenarioSpec:
     """Its code in the kernel (``mav.shared.kernel.params.KIND_*``)."""
     extra_inputs: tuple[str, ...] = ()
     """Sensor inputs it adds to the four of every MAV (§3), in network order."""
+    extra_input_meanings: tuple[str, ...] = ()
+    """What each of ``extra_inputs`` measures, for people (the viewer's hints); ``{field}`` is
+    replaced by the scenario's value of that field."""
     title: str = ""
     """A few words for people: "static target"."""
     target_state: str | None = None

@@ -69,6 +69,12 @@ class TeamScenario(Scenario):
 
 
 SPEC = ScenarioSpec(kind="team", config=TeamScenario, kernel_code=KERNEL_CODE, title="team of MAVs",
-                    extra_inputs=("damaged", "teammate_near"), target_state="damaged", target_alert="damaged",
+                    extra_inputs=("damaged", "teammate_near"),
+                    extra_input_meanings=(
+                        "1 while the target is damaged (a MAV hit it, and {damage_duration_steps} steps have not "
+                        "passed since), else 0 (docs/model.md §6.3)",
+                        "1 when another MAV still flying is within {teammate_radius_gu:g} GU, else 0 "
+                        "(docs/model.md §6.3)"),
+                    target_state="damaged", target_alert="damaged",
                     champion_file="evolved_team_arch1.json", report_figures=("team",))
 TeamScenario.spec = SPEC
