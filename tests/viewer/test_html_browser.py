@@ -126,7 +126,8 @@ async def _watch(ws_url: str, deadline: float) -> dict:
 @pytest.mark.slow
 def test_html_replay_plays_without_a_server_with_a_hud_in_steps_and_epoch_buttons(chromium, static_file, tmp_path):
     """The page plays from file:// with no server; the HUD (screen space, not over the target) counts
-    steps; its epoch buttons jump the player; the flight fills a sensible share of the screenshot."""
+    steps; its epoch buttons jump the player; the camera moves to each epoch's overview, so the flight
+    fills a good share of the screenshot."""
     import shutil
 
     ind = load_individual(static_file)
@@ -151,4 +152,6 @@ def test_html_replay_plays_without_a_server_with_a_hud_in_steps_and_epoch_button
     masks = [tuple(int(v) for v in got["hud_rect"]), (0, h - 70, img.shape[1], h)]  # the HUD, the player
     share = subject_box_share(got["start"], img, masks)
     print(f"HTML export: flight's bounding box {share:.3f} of the frame; {path.stat().st_size / 1e6:.2f} MB")
-    assert share > 0.05, f"the flights cover only {share:.3f} of the frame"
+    # each epoch's own overview (the live viewer's camera): about 0.6; the camera that framed every
+    # epoch at once, nearly the whole box, gave about 0.13
+    assert share > 0.3, f"the flights cover only {share:.3f} of the frame"

@@ -9,6 +9,10 @@ screen-space heads-up display (epoch, step, each MAV's distance and status, how 
 and one button per epoch that jumps the player to it (paused there, as any seek in viser's player). It reads the player's clock and maps it to
 (epoch, step) with a table of frame times embedded as JSON (numbers and mav's own words only, no
 user string); the player's seconds field is replaced by the step. Nothing is drawn over the target.
+
+The camera is the live viewer's overview (``camera.overview_camera``), framed for a window without
+the panel: the page opens on the first epoch's, and the recording moves the camera to each epoch's
+overview where that epoch starts (a seek or a loop replays those moves, as every recorded message).
 """
 
 from __future__ import annotations
@@ -22,11 +26,13 @@ from pathlib import Path
 
 import numpy as np
 import viser
+from viser import _messages
 
-from mav.viewer.app import legend_text, overview_camera
+from mav.viewer.app import legend_text
+from mav.viewer.camera import HTML_WINDOW, overview_camera
 from mav.viewer.files import write_text_atomic
-from mav.viewer.replay import ENDING_WORDS, Replay
-from mav.viewer.scene import DEFAULT_SCALE, ReplayScene
+from mav.viewer.replay import ENDING_WORDS, Replay, steps_text
+from mav.viewer.scene import DEFAULT_SCALE, DEFAULT_SPEED, ReplayScene
 
 FPS = 30.0
 MAX_FRAMES_PER_EPOCH = 900
@@ -103,7 +109,7 @@ HUD_SCRIPT = r"""
     btns.forEach((b, k) => b.classList.toggle("mav-on", k === e));
     const lines = [];
     for (let m = 0; m < ep.n_mavs; m++) {
-      const flying = step < ep.end_step[m] || ep.ending[m] === "flying";
+      const flying = step < ep.ended_at[m] || ep.ending[m] === "flying";
       lines.push("MAV " + (m + 1) + ": " + D.frames.dist[i][m] + " GU, " + (flying ? "flying" : ep.ending[m]));
     }
     if (step === ep.length) lines.push("epoch ended: " + ep.outcome);
@@ -129,13 +135,26 @@ def _plain_legend(scenario) -> str:
     return text.strip()
 
 
-def replay_html(replay: Replay, *, speed: float = 200.0, mav_scale: float = DEFAULT_SCALE) -> str:
+def record_camera(rec, position: np.ndarray, look_at: np.ndarray) -> None:
+    """Move the player's camera at the recording's current time.
+
+    viser 1.1.1 (pinned) has no public call for it: a client's camera is not recorded, and the
+    initial camera moves nobody once the page is open; the serializer records the same messages a
+    server sends a client's camera (``CameraHandle.position``, ``.look_at``), which the player applies.
+    """
+    rec._insert_message(_messages.SetCameraLookAtMessage(tuple(float(v) for v in look_at)))
+    rec._insert_message(_messages.SetCameraPositionMessage(tuple(float(v) for v in position)))
+
+
+def replay_html(replay: Replay, *, speed: float = DEFAULT_SPEED, mav_scale: float = DEFAULT_SCALE) -> str:
     """The HTML text of a replay of every epoch of ``replay``, at ``speed`` steps per second."""
     with contextlib.redirect_stdout(io.StringIO()):  # viser prints a banner even when not verbose
         server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
     try:
         exp = replay.experiment
-        pos, look = overview_camera(exp.scenario, replay.epochs)
+        cameras = [overview_camera(exp.scenario, [ep], window=HTML_WINDOW, mav_scale=mav_scale)
+                   for ep in replay.epochs]
+        pos, look = cameras[0]
         server.initial_camera.position, server.initial_camera.look_at = tuple(pos), tuple(look)
         scene = ReplayScene(server.scene, exp.scenario, mav_scale=mav_scale)
         scene.set_epoch(replay.epochs[0])
@@ -146,6 +165,7 @@ def replay_html(replay: Replay, *, speed: float = 200.0, mav_scale: float = DEFA
         for i, ep in enumerate(replay.epochs):
             if i > 0:
                 scene.set_epoch(ep)
+            record_camera(rec, *cameras[i])
             stride = max(1, math.ceil(speed / FPS), math.ceil(ep.length / MAX_FRAMES_PER_EPOCH))
             dt = stride / speed if speed > 0 else 1.0 / FPS
             steps = list(range(0, ep.length, stride)) + [ep.length]
@@ -170,10 +190,10 @@ def replay_html(replay: Replay, *, speed: float = 200.0, mav_scale: float = DEFA
 def epoch_info(ep, *, start: float) -> dict:
     """What the HUD needs of one epoch (numbers and mav's words only)."""
     return {"start": round(start, 4), "length": ep.length, "n_mavs": ep.n_mavs,
-            "end_step": [int(s) for s in ep.end_step],
+            "ended_at": [int(s) for s in ep.ended_at],
             "ending": [ENDING_WORDS[ep.ending_name(m)] for m in range(ep.n_mavs)],
             "outcome": ep.outcome_words,
-            "label": f"{ep.outcome_words} after {ep.length} steps"}
+            "label": f"{ep.outcome_words} after {steps_text(ep.length)}"}
 
 
 def add_hud(page: str, hud: dict) -> str:

@@ -42,6 +42,9 @@ SERIES_COLORS = ((40, 110, 230), (230, 120, 20), (30, 160, 70), (200, 40, 60), (
 """Colours of the network's inputs and of its outputs in charts, by position in their list."""
 DEFAULT_SCALE = 20.0
 """Default drawing scale of the aircraft: 70 GU long, readable in the overview of a 1000 GU box."""
+DEFAULT_SPEED = 50
+"""Default playback speed of the live viewer and the HTML export, steps per second: a typical
+300-step epoch plays in 6 s."""
 SCENE_PER_GU = 0.01
 """Scene units per GU: the world box is 10 x 6 x 15 scene units. viser's defaults (camera near 0.01
 and far 1000, and ``get_render``'s fixed far plane of 1000) are made for scenes of this size."""
