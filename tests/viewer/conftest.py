@@ -114,3 +114,72 @@ def chromium():
         p.wait(timeout=10)
     for d in dirs:
         shutil.rmtree(d, ignore_errors=True)
+
+
+def devtools_page_ws(port: int, deadline: float) -> str:
+    """The DevTools websocket address of the first page of a chromium started with
+    ``--remote-debugging-port=port``."""
+    import json
+    import time
+    import urllib.request
+
+    while time.monotonic() < deadline:
+        try:
+            with urllib.request.urlopen(f"http://127.0.0.1:{port}/json", timeout=2) as r:
+                pages = [t for t in json.load(r) if t.get("type") == "page"]
+            if pages:
+                return pages[0]["webSocketDebuggerUrl"]
+        except OSError:
+            pass
+        time.sleep(0.2)
+    raise AssertionError("chromium's DevTools endpoint did not come up")
+
+
+class DevTools:
+    """The DevTools protocol on one page: ``await call(method, **params)``, ``await value(js)``
+    (a JS expression returning a JSON string, decoded), ``await screenshot()`` (RGB array)."""
+
+    def __init__(self, ws) -> None:
+        self.ws, self.n = ws, 0
+
+    async def call(self, method: str, **params) -> dict:
+        import json
+
+        self.n += 1
+        await self.ws.send(json.dumps({"id": self.n, "method": method, "params": params}))
+        while True:
+            msg = json.loads(await self.ws.recv())
+            if msg.get("id") == self.n:
+                return msg.get("result", {})
+
+    async def value(self, expr: str):
+        import json
+
+        r = await self.call("Runtime.evaluate", expression=expr, returnByValue=True)
+        v = r.get("result", {}).get("value")
+        return None if v is None else json.loads(v)
+
+    async def screenshot(self):
+        import base64
+        import io
+
+        import numpy as np
+        from PIL import Image
+
+        shot = await self.call("Page.captureScreenshot", format="png")
+        return np.asarray(Image.open(io.BytesIO(base64.b64decode(shot["data"]))).convert("RGB"))
+
+
+def run_devtools(port: int, body, *, timeout_s: float = 90.0):
+    """Connect to the page of the chromium on DevTools ``port`` and run ``await body(DevTools)``."""
+    import asyncio
+    import time
+
+    import websockets
+
+    async def main():
+        url = devtools_page_ws(port, time.monotonic() + timeout_s)
+        async with websockets.connect(url, max_size=2**28) as ws:
+            return await asyncio.wait_for(body(DevTools(ws)), timeout_s)
+
+    return asyncio.run(main())

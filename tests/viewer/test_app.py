@@ -38,7 +38,7 @@ def test_step_slider_poses_the_scene_and_fills_the_panel(server, static_file):
     assert f"{ep.dist_gu[0, t]:.1f}" in text
     for name in ("psi", "theta", "phi", "distance", "yaw", "pitch", "roll", "end"):
         assert name in text
-    assert f"ended: **{ep.outcome_name}**" in text
+    assert f"ended: <b>{ep.outcome_words}</b>" in text
 
 
 def test_epoch_choice_play_and_camera(server, team_file):
@@ -51,11 +51,11 @@ def test_epoch_choice_play_and_camera(server, team_file):
     app.epoch_dd.value = app.epoch_dd.options[2]
     assert len(server.scene._handle_from_node_name) == n_nodes  # switching epochs leaks no nodes
     app.toggle_play()
-    app.tick(0.5)  # 0.5 s at the default 200 steps/s
-    assert app.scene.step == min(100, app.epoch.length)
+    app.tick(0.5)  # 0.5 s at the default 50 steps/s
+    assert app.scene.step == min(25, app.epoch.length)
     app.toggle_play()
     app.tick(1.0)
-    assert app.scene.step == min(100, app.epoch.length)  # paused
+    assert app.scene.step == min(25, app.epoch.length)  # paused
     app.camera_dd.value = "follow MAV 2"
     assert app._followed() == 1
     assert "MAV 2" in app.out_plot.title
@@ -148,26 +148,15 @@ def test_charts_have_steps_on_x_and_a_marker_at_the_current_step(server, static_
         np.testing.assert_array_equal(plot.data[0], np.arange(app.epoch.n_steps))
 
 
-def test_overview_camera_frames_the_flights_not_the_whole_box(server, static_file):
-    """The overview looks at the centre of the epochs' paths, from a distance set by their extent."""
-    import numpy as np
-
-    from mav.viewer.app import flight_bounds, overview_camera
-    from mav.viewer.scene import SCENE_PER_GU
+def test_the_page_opens_on_the_overview_of_the_epoch_shown_first(server, static_file):
+    """The initial camera is the shared overview (camera.py) of the first epoch shown, for a typical
+    window until a browser reports its own."""
+    from mav.viewer.camera import overview_camera
 
     app = ViewerApp(server, open_source(static_file), epochs=2)
-    sc = app.replay.experiment.scenario
-    lo, hi = flight_bounds(sc, app.replay.epochs)
-    pos, look = overview_camera(sc, app.replay.epochs)
-    np.testing.assert_allclose(look, (lo + hi) / 2 * SCENE_PER_GU)
-    box_pos, _ = overview_camera(sc)
-    flight_extent = np.linalg.norm(hi - lo)
-    box_extent = np.linalg.norm(np.array([sc.world.size_x_gu, sc.world.size_y_gu, sc.world.size_z_gu]))
-    ratio = np.linalg.norm(pos - look) / np.linalg.norm(box_pos - overview_camera(sc)[1])
-    assert ratio == pytest.approx(max(flight_extent, 0) / box_extent, rel=0.05)
-    # the page opens on the overview of the first epoch; choosing "overview" frames the current one
-    first = overview_camera(sc, app.replay.epochs[:1])[1]
-    assert tuple(server.initial_camera.look_at) == pytest.approx(tuple(first))
+    pos, look = overview_camera(app.replay.experiment.scenario, [app.epoch], mav_scale=app.scene.mav_scale)
+    assert tuple(server.initial_camera.look_at) == pytest.approx(tuple(look))
+    assert tuple(server.initial_camera.position) == pytest.approx(tuple(pos))
 
 
 def test_legend_explains_the_markers(server, team_file):
@@ -175,3 +164,121 @@ def test_legend_explains_the_markers(server, team_file):
     text = app.legend.content
     for words in ("start", "target", "damaged", "shadow", "drop lines", "one colour per MAV"):
         assert words in text
+
+
+def test_default_playback_speed_is_50_steps_per_second(server, static_file):
+    """A 300-step epoch plays in 6 s by default (200 steps/s ended it in 1.5 s); the control stays."""
+    import inspect
+
+    from mav.viewer import app as app_module
+    from mav.viewer.cli import view_command
+    from mav.viewer.html import replay_html
+
+    app = ViewerApp(server, open_source(static_file), epochs=1)
+    assert app.speed_dd.value == "50" and "200" in app.speed_dd.options
+    assert inspect.signature(view_command).parameters["speed"].default == 50
+    assert inspect.signature(app_module.serve).parameters["speed"].default == 50
+    assert inspect.signature(replay_html).parameters["speed"].default == 50
+    app.toggle_play()
+    app.tick(1.0)
+    assert app.scene.step == 50
+
+
+def test_distance_chart_has_a_fixed_y_range_from_the_epochs_distances(server, team_file):
+    """The 'now' marker is NaN but at one step, which breaks uPlot's automatic y-range (the chart
+    went blank at every step but 0): the chart's range is set from the epoch's distances instead."""
+    import numpy as np
+
+    app = ViewerApp(server, open_source(team_file), epochs=3)
+    for e in range(3):
+        app.epoch_dd.value = app.epoch_dd.options[e]
+        app.step_slider.value = app.epoch.length // 2
+        y = app.dist_plot.scales["y"]
+        top = float(np.nanmax(app.epoch.dist_gu))
+        assert y["auto"] is False and y["range"][0] == 0.0
+        assert top <= y["range"][1] <= 1.1 * top
+        assert app.dist_plot.scales["x"]["time"] is False
+
+
+def test_team_panel_has_spaced_columns_coloured_mav_headers_and_unbroken_counts(server, team_file):
+    """D7: every cell is padded and unbreakable (no "MAV 2MAV 3", no "+1.000-0.972"); each MAV's
+    header carries its path colour; "0 half-successes" is written out and kept on one line."""
+    import re
+
+    from mav.viewer.app import _rgb_css
+    from mav.viewer.scene import MAV_COLORS
+
+    app = ViewerApp(server, open_source(team_file), epochs=2)
+    app.step_slider.value = app.epoch.length // 2
+    text = app.panel.content
+    for m in range(4):
+        assert f'<span style="color:{_rgb_css(MAV_COLORS[m])}">■</span>&nbsp;MAV&nbsp;{m + 1}</th>' in text
+    cells = re.findall(r'<t[dh] style="([^"]*)"', text)
+    assert cells and all("padding:1px 6px" in c for c in cells)
+    numbers = re.findall(r'<td style="([^"]*)">[+-]\d\.\d{3}</td>', text)
+    assert numbers and all("white-space:nowrap" in c for c in numbers)
+    assert '<span style="white-space:nowrap">0 half\\-successes</span>' in app.title.content
+    assert app.replay.summary().endswith("2/2 epochs successful, 0 half-successes")
+
+
+def test_a_champion_whose_first_epoch_fails_opens_on_its_first_success(server):
+    """D8: city_quarter_arch10's first validation epoch fires away at once; the viewer opens on
+    epoch 2, says why, and the list still offers every epoch with its outcome."""
+    from tests.viewer.conftest import SAVED
+
+    app = ViewerApp(server, open_source(SAVED / "city_quarter_arch10.json"))
+    assert app.epoch.index == 1 and app.epoch_dd.value == app.epoch_dd.options[1]
+    assert app.epoch_dd.options[0] == "1: failed (fired away from the target) after 1 step"
+    assert app.epoch_dd.options[1].startswith("2: success after ")
+    assert app.epoch_note.visible
+    assert "Opened on epoch 2, the first successful one" in app.epoch_note.content
+    assert "after 1 step" in app.epoch_note.content
+    assert app.step_slider.max == app.epoch.length
+    app.epoch_dd.value = app.epoch_dd.options[0]
+    assert "fired away from the target at step 1" in app.panel.content
+
+
+def test_every_text_counts_steps_the_same_way(server, static_file, team_file):
+    """D8: step t is the state after t steps. A MAV that fires in the epoch's last step is flying
+    at step N - 1 (its end unit at +1) and has hit at step N: "Step N / N", "hit the target at
+    step N", "after N steps" agree (they said 286 / 286 against "at step 285")."""
+    app = ViewerApp(server, open_source(static_file), epochs=1)
+    ep = app.epoch
+    N = ep.length
+    assert app.epoch_dd.value.endswith(f"after {N} steps")
+    app.step_slider.value = N
+    text = app.panel.content
+    assert f"Step {N} / {N}" in text and f"MAV 1 hit the target at step {N})" in text
+    assert app.scene.status_line(N).startswith(f"epoch 1  step {N}/{N}")
+    app.step_slider.value = N - 1
+    assert ep.status(0, N - 1) == "flying" and ep.thinks(0, N - 1)
+    assert "+1.000</td></tr></table>" in app.panel.content  # out: end, the last row, fires
+    # a team: every MAV's ending step is the first step at which it is no longer flying
+    team = ViewerApp(server, open_source(team_file), epochs=1)
+    tep = team.epoch
+    team.step_slider.value = tep.length
+    for m in range(tep.n_mavs):
+        k = int(tep.ended_at[m])
+        if tep.ending_name(m) == "still_flying":
+            assert f"MAV {m + 1} still flying" in team.panel.content and k == tep.length
+            continue
+        assert f"MAV {m + 1} {tep.ending_words(m)} at step {k}" in team.panel.content
+        assert tep.status(m, k - 1) == "flying" and tep.status(m, k) == tep.ending_words(m)
+
+
+def test_inputs_and_outputs_carry_their_meaning_as_hints(server, team_file):
+    """D13: each input and output name in the panel has a tooltip with its meaning, and the folder
+    "What the inputs and outputs mean" lists them all."""
+    import html as html_module
+
+    from mav.viewer.replay import input_meanings, output_meanings
+
+    app = ViewerApp(server, open_source(team_file), epochs=1)
+    exp = app.replay.experiment
+    text = app.panel.content
+    pairs = list(zip(app.replay.input_names, input_meanings(exp), strict=True))
+    pairs += list(zip(app.replay.output_names, output_meanings(exp), strict=True))
+    for name, meaning in pairs:
+        assert f'title="{html_module.escape(f"{name}: {meaning}", quote=True)}"' in text
+        assert html_module.escape(meaning) in app.meanings.content
+    assert "teammate_near" in app.meanings.content and "within 60 GU" in app.meanings.content

@@ -17,9 +17,10 @@ import numpy as np
 import pytest
 import viser
 
-from mav.viewer.app import ViewerApp, overview_camera
+from mav.viewer.app import ViewerApp
+from mav.viewer.camera import overview_camera
 from mav.viewer.replay import open_source
-from tests.viewer.conftest import free_port
+from tests.viewer.conftest import free_port, run_devtools
 
 H, W = 360, 480
 
@@ -32,18 +33,18 @@ def drawn_share(img: np.ndarray) -> float:
     return float((img[..., 3] > 0).mean())
 
 
-def subject_box_share(img: np.ndarray) -> float:
-    """Share of the frame covered by the bounding box (5th-95th percentile of rows and columns) of
-    the coloured pixels: paths, aircraft, target, start. The box, the grid and the drop lines are
-    grey, and the percentiles ignore the few pixels of the axes marker at the origin."""
-    rgb = img[..., :3].astype(int)
-    colored = (img[..., 3] > 0) & ((rgb.max(axis=-1) - rgb.min(axis=-1)) > 60)
-    ys, xs = np.nonzero(colored)
+def subject_box_share(start: np.ndarray, end: np.ndarray) -> float:
+    """Share of the frame covered by the bounding box (1st-99th percentile of rows and columns) of
+    what the flight draws: the pixels that differ between two renders from one camera at the epoch's
+    first and last step (the path, its shadow and drop lines, the aircraft's two places); the box,
+    the grid, the city and the axes marker are the same in both."""
+    changed = np.abs(start.astype(int) - end.astype(int)).sum(axis=-1) > 30
+    ys, xs = np.nonzero(changed)
     if len(ys) < 20:
         return 0.0
-    y0, y1 = np.percentile(ys, [5, 95])
-    x0, x1 = np.percentile(xs, [5, 95])
-    return float((y1 - y0 + 1) * (x1 - x0 + 1) / (img.shape[0] * img.shape[1]))
+    y0, y1 = np.percentile(ys, [1, 99])
+    x0, x1 = np.percentile(xs, [1, 99])
+    return float((y1 - y0 + 1) * (x1 - x0 + 1) / changed.size)
 
 
 def save_screen(img: np.ndarray, path: Path) -> None:
@@ -94,34 +95,184 @@ def test_scene_renders_in_chromium_and_follows_the_step_slider(chromium, static_
 
 @pytest.mark.slow
 def test_overview_camera_frames_the_flight_in_a_screenshot(chromium, static_file, tmp_path):
-    """The overview fills a good share of the frame with the flight (the old whole-box view left it a
-    speck); the screenshot is saved (tmp dir, and /tmp/mav-screens/ for a person to look at)."""
+    """The overview fills a good share of the window's free part (left of the panel) with the flight
+    (the old whole-box view left it a speck); the screenshot is saved (tmp dir, and /tmp/mav-screens/
+    for a person to look at)."""
+    import asyncio
+
+    from mav.viewer.camera import PANEL_PX
+
     with contextlib.redirect_stdout(io.StringIO()):
         server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
     try:
         app = ViewerApp(server, open_source(static_file), epochs=1)
-        app.step_slider.value = app.epoch.length  # the whole flight drawn
-        connected = threading.Event()
-        clients = []
-        server.on_client_connect(lambda c: (clients.append(c), connected.set()))
-        chromium(f"http://127.0.0.1:{server.get_port()}")
-        assert connected.wait(60), "chromium did not connect to the viewer"
-        client = clients[0]
-        app.camera_dd.value = "overview"
-        time.sleep(2.0)
-        framed = client.get_render(H, W, transport_format="png", timeout=30)
-        save_screen(framed, tmp_path / "overview.png")
-        # the same scene from a camera that frames the whole box (what the overview used to be)
-        pos, look = overview_camera(app.replay.experiment.scenario)
-        with client.atomic():
-            client.camera.position, client.camera.look_at = tuple(2.0 * pos - look), tuple(look)
-        time.sleep(1.5)
-        far = client.get_render(H, W, transport_format="png", timeout=30)
-        save_screen(far, tmp_path / "whole-box.png")
-        near_share, far_share = subject_box_share(framed), subject_box_share(far)
-        print(f"flight's bounding box: {near_share:.3f} of the frame (whole box: {far_share:.3f})")
-        assert near_share > 0.08, f"the flight covers only {near_share:.3f} of the frame"
+        port, clients, connected = _viewer_in_chromium(chromium, server, 1440, 900)
+        h, w = 450, 720  # the window's shape, at half its size
+
+        async def body(dt):
+            await _set_viewport(dt, 1440, 900)
+            assert await asyncio.to_thread(connected.wait, 60), "chromium did not connect to the viewer"
+            client = clients[0]
+            for _ in range(40):  # until the browser reports the emulated window's shape
+                if abs(client.camera.aspect - 1.6) < 0.01:
+                    break
+                await asyncio.sleep(0.25)
+            app.camera_dd.value = "overview"
+            # the same scene from a camera that frames the whole box (what the overview used to be)
+            box_pos, box_look = overview_camera(app.replay.experiment.scenario)
+            renders = {}
+            for name in ("overview", "whole-box"):
+                if name == "whole-box":
+                    with client.atomic():
+                        client.camera.position, client.camera.look_at = tuple(box_pos), tuple(box_look)
+                for t in (0, app.epoch.length):
+                    app.step_slider.value = t
+                    await asyncio.sleep(1.5)
+                    renders[name, t] = await asyncio.to_thread(client.get_render, h, w, transport_format="png",
+                                                               timeout=30)
+            return renders
+
+        renders = run_devtools(port, body)
+        end = app.epoch.length
+        save_screen(renders["overview", end], tmp_path / "overview.png")
+        save_screen(renders["whole-box", end], tmp_path / "whole-box.png")
+        free = round(w * (1 - PANEL_PX / 1440))  # the part of the render the panel leaves free
+        near_share, far_share = (subject_box_share(renders[name, 0][:, :free], renders[name, end][:, :free])
+                                 for name in ("overview", "whole-box"))
+        print(f"flight's bounding box: {near_share:.3f} of the free frame (whole box: {far_share:.3f})")
+        assert near_share > 0.25, f"the flight covers only {near_share:.3f} of the frame"
         assert near_share > 3 * far_share
+    finally:
+        with contextlib.redirect_stdout(io.StringIO()):
+            server.stop()
+
+
+def _viewer_in_chromium(chromium, server, width: int, height: int):
+    """Open the viewer in headless Chromium with a ``width`` x ``height`` viewport (DevTools port
+    returned); the first client and its connection event."""
+    from tests.viewer.conftest import free_port
+
+    connected = threading.Event()
+    clients = []
+    server.on_client_connect(lambda c: (clients.append(c), connected.set()))
+    port = free_port()
+    chromium(f"http://127.0.0.1:{server.get_port()}", f"--window-size={width},{height + 200}",
+             f"--remote-debugging-port={port}")
+    return port, clients, connected
+
+
+async def _set_viewport(dt, width: int, height: int) -> None:
+    await dt.call("Emulation.setDeviceMetricsOverride", width=width, height=height, deviceScaleFactor=1,
+                  mobile=False)
+
+
+_CHARTS = """JSON.stringify(Object.values(window.__viserTestpoints?.uplots ?? {}).map(({chart: u}) => {
+  const c = u.ctx.canvas, img = u.ctx.getImageData(0, 0, c.width, c.height).data;
+  let curve = 0;  // pixels of MAV 1's colour, rgb(40, 110, 230)
+  for (let i = 0; i < img.length; i += 4)
+    if (Math.abs(img[i] - 40) < 45 && Math.abs(img[i + 1] - 110) < 45 && Math.abs(img[i + 2] - 230) < 45
+        && img[i + 3] > 128) curve++;
+  return {title: u.root.querySelector('.u-title')?.textContent ?? '', y: [u.scales.y.min, u.scales.y.max],
+          curve: curve};
+}))"""
+
+
+@pytest.mark.slow
+def test_distance_chart_draws_its_curve_at_later_steps(chromium, static_file):
+    """D3: uPlot's automatic y-range broke on the NaN-filled 'now' marker, so the distance chart lost
+    its curve and y-ticks at every step but 0. Read from the page: the chart's y-scale (uPlot's own,
+    through viser's test point) covers the distances, and the canvas holds the curve's colour."""
+    import asyncio
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    try:
+        app = ViewerApp(server, open_source(static_file), epochs=1)
+        port, _, connected = _viewer_in_chromium(chromium, server, 1440, 900)
+        top = float(np.nanmax(app.epoch.dist_gu))
+
+        async def body(dt):
+            await _set_viewport(dt, 1440, 900)
+            assert await asyncio.to_thread(connected.wait, 60), "chromium did not connect to the viewer"
+            seen = {}
+            for t in (0, 120, app.epoch.length):
+                app.step_slider.value = t
+                chart = None
+                for _ in range(40):  # until the chart has redrawn with its curve (or 20 s)
+                    await asyncio.sleep(0.5)
+                    charts = await dt.value(_CHARTS) or []
+                    chart = next((c for c in charts if c["title"].startswith("distance")), None)
+                    if chart and chart["y"][0] is not None and chart["curve"] > 50:
+                        break
+                seen[t] = chart
+            return seen
+
+        seen = run_devtools(port, body)
+        print({t: (c["y"], c["curve"]) for t, c in seen.items() if c})
+        for t, chart in seen.items():
+            assert chart is not None, "no distance chart in the page"
+            y0, y1 = chart["y"]
+            assert y0 is not None and y1 is not None, f"step {t}: the chart has no y-range {chart['y']}"
+            assert y0 <= 0.0 and top <= y1 <= 1.2 * top, (t, chart["y"], top)
+            assert chart["curve"] > 50, f"step {t}: the curve is not drawn ({chart['curve']} pixels)"
+    finally:
+        with contextlib.redirect_stdout(io.StringIO()):
+            server.stop()
+
+
+def _orange(img: np.ndarray) -> np.ndarray:
+    """Pixels of the target's colour, rgb(245, 170, 0), lit or shaded."""
+    r, g, b = (img[..., i].astype(float) for i in range(3))
+    return (r > 120) & (g > 0.55 * r) & (g < 0.82 * r) & (b < 0.35 * r)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("width, height", [(1440, 900), (1440, 1600)])
+def test_city_overview_shows_the_target_whole_and_left_of_the_panel(chromium, city_file, tmp_path, width, height):
+    """D9: at the end of city_arch5's first epoch the target and aircraft sat half out of the frame at
+    the top, and a tall window cut the target off on the left. In the browser's own render of the
+    overview: the target is drawn where the camera's projection puts it, clear of every edge and of
+    the control panel."""
+    import asyncio
+
+    from mav.viewer.camera import PANEL_PX, project
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    try:
+        app = ViewerApp(server, open_source(city_file), epochs=1)
+        app.step_slider.value = app.epoch.length
+        port, clients, connected = _viewer_in_chromium(chromium, server, width, height)
+
+        async def body(dt):
+            await _set_viewport(dt, width, height)
+            assert await asyncio.to_thread(connected.wait, 60), "chromium did not connect to the viewer"
+            cam = clients[0].camera
+            for _ in range(40):  # until the browser reports the emulated window's shape
+                if abs(cam.aspect - width / height) < 0.01:
+                    break
+                await asyncio.sleep(0.25)
+            app.camera_dd.value = "overview"  # framed for that window
+            await dt.value("JSON.stringify(document.querySelectorAll('.mantine-Notification-closeButton')"
+                           ".forEach(b => b.click()))")  # the software-rendering notice
+            await asyncio.sleep(4.0)
+            return await dt.screenshot(), cam.position.copy(), cam.look_at.copy()
+
+        img, pos, look = run_devtools(port, body)
+        save_screen(img, tmp_path / f"city-overview-{width}x{height}.png")
+        H_px, W_px = img.shape[:2]
+        assert (W_px, H_px) == (width, height)
+        (x, y), = project(app.epoch.target_pos_world[-1][None], pos, look, aspect=width / height)
+        want = np.array([(x + 1) / 2 * width, (1 - y) / 2 * height])
+        mask = _orange(img)
+        mask[:, width - PANEL_PX :] = False  # the panel (its charts have orange series)
+        mask[height - 80 :, :80] = False  # viser's orientation gizmo (a yellow centre)
+        ys, xs = np.nonzero(mask)
+        assert len(xs) > 30, f"the target is not in the picture ({len(xs)} pixels)"
+        got = np.array([xs.mean(), ys.mean()])
+        assert np.linalg.norm(got - want) < 0.04 * width, (got, want)
+        assert xs.min() > 2 and ys.min() > 2 and ys.max() < height - 3, "the target touches an edge"
+        assert xs.max() < width - PANEL_PX - 2, "the target is under the control panel"
     finally:
         with contextlib.redirect_stdout(io.StringIO()):
             server.stop()

@@ -9,6 +9,7 @@ import errno
 import io
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -228,7 +229,9 @@ def test_file_and_directory_names_reach_the_gui_escaped(run_dir, tmp_path):
             viewer = ViewerApp(server, open_source(path), epochs=1)
             assert HOSTILE not in viewer.legend.content
             for text in (viewer.title.content, viewer.panel.content):
-                assert "<img" not in text and "<" not in text.replace("&lt;", ""), text
+                # only the viewer's own markup: a name never opens a tag
+                tags = set(re.findall(r"<\s*/?\s*([A-Za-z][A-Za-z0-9]*)", text))
+                assert tags <= {"span", "div", "b", "table", "tr", "td", "th", "br"}, (tags, text)
             assert "&lt;img src=x onerror=alert" in viewer.title.content
         finally:
             with contextlib.redirect_stdout(io.StringIO()):

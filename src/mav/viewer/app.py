@@ -1,10 +1,11 @@
 """`mav view FILE`: the live browser viewer (viser), built on ``Replay`` and ``ReplayScene``.
 
 Controls: which individual (for a run directory: the champion and the best of every saved
-generation), which epoch, play/pause, speed, a step slider, the camera (free, overview, or following
-a MAV), the aircraft's drawing scale. A panel shows the step, each MAV's distance, energy, status and
-its network's inputs and outputs, and how the epoch ended; two uPlot charts show distance and
-outputs over the epoch.
+generation), which epoch (it opens on the first successful one), play/pause, speed, a step slider,
+the camera (free, overview, or following a MAV), the aircraft's drawing scale. A panel shows the
+step, each MAV's distance, energy, status and its network's inputs and outputs (each with a hint of
+what it means), and how the epoch ended; two uPlot charts show distance and outputs over the epoch.
+Steps are numbered as in ``replay`` (docs/model.md §10.4): step t is the state after t steps.
 
 Threading: viser runs GUI callbacks on its thread pool while ``ViewerApp.run`` plays on the
 calling thread; every change of what is shown goes through ``_lock``.
@@ -33,11 +34,21 @@ import viser.uplot as uplot
 
 from mav.shared import kernel as K
 from mav.shared.errors import MavError
-from mav.viewer.replay import EpochReplay, Replay, Source, choose_starts, open_source
+from mav.viewer.camera import LIVE_WINDOW, PANEL_PX, Window, overview_camera
+from mav.viewer.replay import (
+    Replay,
+    Source,
+    choose_starts,
+    input_meanings,
+    open_source,
+    output_meanings,
+    steps_text,
+)
 from mav.viewer.scene import (
     AIRCRAFT_LENGTH_GU,
     BOX_COLOR,
     DEFAULT_SCALE,
+    DEFAULT_SPEED,
     MAV_COLORS,
     SCENE_PER_GU,
     SHADOW_COLOR,
@@ -55,9 +66,12 @@ SPEEDS = (10, 25, 50, 100, 200, 400, 800, 1600)
 """Offered playback speeds, steps per second."""
 PLOT_EVERY_S = 0.2
 """While playing, the charts' current-step marker moves at most this often (each move resends the data)."""
-CAMERA_FOV_RAD = 75.0 * np.pi / 180.0
-"""viser's default vertical field of view."""
+MIN_PANEL_SHARE = 0.25
+"""The panel's share of the width assumed at least: a browser reports its canvas in device pixels,
+which a high-density screen doubles against the panel's CSS pixels."""
 _FREE, _OVERVIEW = "free", "overview"
+_CELL = "padding:1px 6px;white-space:nowrap"
+_NUM = _CELL + ";text-align:right;font-variant-numeric:tabular-nums"
 _MD_SPECIAL = re.compile(r"([\\`*_{}\[\]()#+\-.!|~>])")
 
 
@@ -71,34 +85,34 @@ def _rgb_css(rgb: tuple[int, int, int]) -> str:
     return f"rgb({rgb[0]}, {rgb[1]}, {rgb[2]})"
 
 
-def flight_bounds(scenario, epochs: list[EpochReplay] | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """(low, high) corners in GU of what an overview must show: every MAV's path, the target's and
-    the floor under them; the whole box when no epochs are given."""
-    w = scenario.world
-    if not epochs:
-        return np.zeros(3), np.array([w.size_x_gu, w.size_y_gu, w.size_z_gu])
-    pts = [ep.pos_world.reshape(-1, 3) for ep in epochs] + [ep.target_pos_world for ep in epochs]
-    pts = np.concatenate(pts)
-    pts = pts[np.all(np.isfinite(pts), axis=1)]
-    if not len(pts):
-        return flight_bounds(scenario)
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    lo[1] = min(lo[1], 0.0)  # the floor (and the drop lines to it) belong in the picture
-    r = scenario.target_radius_gu
-    return lo - r, hi + r
+def _rgba_css(rgb: tuple[int, int, int], alpha: float) -> str:
+    return f"rgba({rgb[0]}, {rgb[1]}, {rgb[2]}, {alpha:g})"
 
 
-def overview_camera(scenario, epochs: list[EpochReplay] | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """(position, look_at) in scene units of a camera above a corner that frames the flights of
-    ``epochs`` (their paths' bounds; the whole box without epochs), looking at their centre."""
-    lo, hi = flight_bounds(scenario, epochs)
-    centre = (lo + hi) / 2
-    radius = max(0.5 * float(np.linalg.norm(hi - lo)), 8.0 * AIRCRAFT_LENGTH_GU)
-    direction = np.array([-0.55, 0.6, -0.58])
-    direction /= np.linalg.norm(direction)
-    # the bounding sphere fits the vertical field of view; the GUI panel takes part of the width
-    distance = 0.85 * radius / np.sin(CAMERA_FOV_RAD / 2)  # the sphere is loose around a flat flight
-    return (centre + distance * direction) * SCENE_PER_GU, centre * SCENE_PER_GU
+def client_window(client: viser.ClientHandle) -> Window:
+    """The window a connected browser reports (its canvas), with the control panel on the right."""
+    w, h = float(client.camera.image_width), float(client.camera.image_height)
+    if w <= 0 or h <= 0:
+        return LIVE_WINDOW
+    return Window(width_px=w, height_px=h, right_px=max(PANEL_PX, MIN_PANEL_SHARE * w))
+
+
+def _hint(text: str, hint: str) -> str:
+    """HTML: ``text`` with ``hint`` as its tooltip, dotted-underlined so it invites a hover."""
+    return (f'<span title="{html.escape(hint, quote=True)}" style="text-decoration:underline dotted;'
+            f'cursor:help">{html.escape(text)}</span>')
+
+
+def meanings_html(replay: Replay) -> str:
+    """HTML: what each input and output of the network means (docs/model.md §3, §4, §11.3)."""
+    exp = replay.experiment
+    items = [("in", n, t) for n, t in zip(replay.input_names, input_meanings(exp), strict=True)]
+    items += [("out", n, t) for n, t in zip(replay.output_names, output_meanings(exp), strict=True)]
+    enc = exp.architecture.input
+    lines = [f"<b>{kind}: {html.escape(n)}</b>: {html.escape(t)}" for kind, n, t in items]
+    return (f'<div style="font-size:0.85em;line-height:1.35">Inputs as this {enc}-input network reads '
+            "them, outputs as it acts; a dash in the panel: the MAV no longer flies.<br>"
+            + "<br>".join(lines) + "</div>")
 
 
 def legend_text(scenario) -> str:
@@ -128,7 +142,7 @@ class ViewerApp:
     """The GUI and playback of one viser server showing a Source's replays."""
 
     def __init__(self, server: viser.ViserServer, source: Source, *, epochs: int | None = None,
-                 seed: int | None = None, speed: int = 200, mav_scale: float = DEFAULT_SCALE,
+                 seed: int | None = None, speed: int = DEFAULT_SPEED, mav_scale: float = DEFAULT_SCALE,
                  replay: Replay | None = None) -> None:
         self.server = server
         self.source = source
@@ -144,11 +158,14 @@ class ViewerApp:
         exp = self.replay.experiment
         self.scene = ReplayScene(server.scene, exp.scenario, mav_scale=mav_scale)
         self._plot_time = 0.0
-        cam_pos, cam_look = overview_camera(exp.scenario, self.replay.epochs[:1])  # the epoch shown first
+        first = self.replay.first_success()
+        # the epoch shown first, framed for a typical window until a browser reports its own
+        cam_pos, cam_look = overview_camera(exp.scenario, self.replay.epochs[first : first + 1], mav_scale=mav_scale)
         ic = server.initial_camera
         ic.position, ic.look_at = tuple(cam_pos), tuple(cam_look)
-        self._build_gui(speed, mav_scale)
-        self._select_epoch(0)
+        self._build_gui(speed, mav_scale, first)
+        self._select_epoch(first)
+        server.on_client_connect(self._on_connect)
 
     # --- data ---
     def _replay_for(self, label: str) -> Replay:
@@ -162,7 +179,7 @@ class ViewerApp:
         return self.scene.epoch
 
     # --- GUI ---
-    def _build_gui(self, speed: int, mav_scale: float) -> None:
+    def _build_gui(self, speed: int, mav_scale: float, first: int) -> None:
         gui = self.server.gui
         gui.configure_theme(control_width="large")
         self.title = gui.add_markdown("")
@@ -171,21 +188,30 @@ class ViewerApp:
                                               visible=len(labels) > 1)
         self.reload_btn = gui.add_button("Look for new generations", icon=viser.Icon.REFRESH,
                                          visible=self.source.is_run)
-        self.epoch_dd = gui.add_dropdown("Epoch", self._epoch_options())
+        self.epoch_dd = gui.add_dropdown("Epoch", self._epoch_options(),
+                                         initial_value=self._epoch_options()[first])
+        self.epoch_note = gui.add_markdown("", visible=False)
         self.play_btn = gui.add_button("Play", icon=viser.Icon.PLAYER_PLAY)
-        self.step_slider = gui.add_slider("Step", min=0, max=max(1, self.replay.epochs[0].length), step=1,
-                                          initial_value=0)
+        self.step_slider = gui.add_slider(
+            "Step", min=0, max=max(1, self.replay.epochs[first].length), step=1, initial_value=0,
+            hint="Step t is the state after t steps of the epoch: 0 is the start, the last its end "
+                 "(docs/model.md §10.4).")
         speed = min(SPEEDS, key=lambda s: abs(s - speed))
-        self.speed_dd = gui.add_dropdown("Steps/s", [str(s) for s in SPEEDS], initial_value=str(speed))
+        self.speed_dd = gui.add_dropdown("Steps/s", [str(s) for s in SPEEDS], initial_value=str(speed),
+                                         hint="Playback speed, simulation steps per second.")
         self.camera_dd = gui.add_dropdown("Camera", self._camera_options())
         self.scale_slider = gui.add_slider("Aircraft scale", min=1.0, max=30.0, step=1.0,
                                            initial_value=float(mav_scale))
-        self.panel = gui.add_markdown("")
-        # x is the step, not Unix time (uPlot's default); a marker shows the current step
-        self.dist_plot = gui.add_uplot(*self._dist_plot_data(), title="distance to target (GU)",
-                                       aspect=1.6, scales={"x": {"time": False}, "y": {"auto": True}},
+        self.panel = gui.add_html("")
+        with gui.add_folder("What the inputs and outputs mean", expand_by_default=False):
+            self.meanings = gui.add_html(meanings_html(self.replay))
+        # x is the step, not Unix time (uPlot's default); a marker shows the current step. The marker
+        # series is NaN but at one step, which breaks uPlot's automatic y-range: both charts have a fixed one.
+        ep = self.replay.epochs[first]
+        self.dist_plot = gui.add_uplot(*self._dist_plot_data(ep), title="distance to target (GU)",
+                                       aspect=1.6, scales=self._dist_scales(ep),
                                        axes=({"label": "step"}, {"label": "GU"}))
-        self.out_plot = gui.add_uplot(*self._out_plot_data(0), title="MAV 1: outputs", aspect=1.6,
+        self.out_plot = gui.add_uplot(*self._out_plot_data(0, ep), title="MAV 1: outputs", aspect=1.6,
                                       scales={"x": {"time": False},
                                               "y": {"auto": False, "range": (-1.05, 1.05)}},
                                       axes=({"label": "step"}, {}))
@@ -203,8 +229,22 @@ class ViewerApp:
         out = []
         for ep in self.replay.epochs:
             how = f" ({ep.ending_words(0)})" if ep.n_mavs == 1 and ep.outcome != K.SUCCESS else ""
-            out.append(f"{ep.index + 1}: {ep.outcome_words}{how} after {ep.length} steps")
+            out.append(f"{ep.index + 1}: {ep.outcome_words}{how} after {steps_text(ep.length)}")
         return out
+
+    def _epoch_note(self) -> str:
+        """Markdown: why the viewer opened on a later epoch than the first ('' when it did not)."""
+        first = self.replay.first_success()
+        if first == 0:
+            return ""
+        if first == 1:
+            ep = self.replay.epochs[0]
+            how = f" ({ep.ending_words(0)})" if ep.n_mavs == 1 else ""
+            earlier = f"epoch 1 {ep.outcome_words}{how} after {steps_text(ep.length)}"
+        else:
+            earlier = f"epochs 1 to {first} did not succeed"
+        return md_text(f"Opened on epoch {first + 1}, the first successful one: {earlier}. "
+                       "The Epoch list has every epoch.")
 
     def _camera_options(self) -> list[str]:
         M = self.replay.experiment.scenario.team_size
@@ -222,8 +262,15 @@ class ViewerApp:
         return uplot.Series(label="now", stroke="rgb(0, 0, 0)", width=0,
                             points={"show": True, "size": 9, "stroke": "rgb(0, 0, 0)", "fill": "rgb(255, 255, 255)"})
 
-    def _dist_plot_data(self):
-        ep = self.scene.epoch if self.scene.epoch is not None else self.replay.epochs[0]
+    @staticmethod
+    def _dist_scales(ep) -> dict:
+        """The distance chart's scales: steps on x, and 0 to a little above the epoch's largest distance."""
+        d = ep.dist_gu[np.isfinite(ep.dist_gu)]
+        top = max(1.0, 1.05 * float(d.max())) if d.size else 1.0
+        return {"x": {"time": False}, "y": {"auto": False, "range": (0.0, top)}}
+
+    def _dist_plot_data(self, ep=None):
+        ep = ep if ep is not None else self.scene.epoch
         x = np.arange(ep.n_steps, dtype=np.float64)
         data = (x, *[ep.dist_gu[m] for m in range(ep.n_mavs)], self._step_marker(ep.dist_gu[0]))
         series = (uplot.Series(label="step"),) + tuple(
@@ -231,14 +278,15 @@ class ViewerApp:
             for m in range(ep.n_mavs)) + (self._marker_series(),)
         return data, series
 
-    def _out_plot_data(self, m: int):
-        ep = self.scene.epoch if self.scene.epoch is not None else self.replay.epochs[0]
+    def _out_plot_data(self, m: int, ep=None):
+        ep = ep if ep is not None else self.scene.epoch
         n_in = len(self.replay.input_names)
         x = np.arange(ep.n_steps, dtype=np.float64)
         names = self.replay.output_names
         data = (x, *[ep.net[m, :, n_in + k] for k in range(len(names))], self._step_marker(ep.net[m, :, n_in]))
         series = (uplot.Series(label="step"),) + tuple(
-            uplot.Series(label=n, stroke=_rgb_css(series_color(k)), width=1.2)
+            uplot.Series(label=n, stroke=_rgba_css(series_color(k), 0.3), width=1.0,
+                         points={"show": True, "size": 3, "width": 0, "fill": _rgb_css(series_color(k))})
             for k, n in enumerate(names)) + (self._marker_series(),)
         return data, series
 
@@ -260,9 +308,11 @@ class ViewerApp:
         with self._lock:
             self.playing = False
             self.replay = self._replay_for(label)
+            self.meanings.content = meanings_html(self.replay)
+            first = self.replay.first_success()
             self.epoch_dd.options = self._epoch_options()
-            self.epoch_dd.value = self._epoch_options()[0]
-            self._select_epoch(0)
+            self.epoch_dd.value = self._epoch_options()[first]
+            self._select_epoch(first)
 
     def reload_source(self) -> None:
         """Re-read the run directory's saved generations (a run that is still evolving adds more)."""
@@ -281,11 +331,17 @@ class ViewerApp:
             self._set_play_label()
             ep = self.replay.epochs[e]
             self.scene.set_epoch(ep)
-            if hasattr(self, "camera_dd") and self.camera_dd.value == _OVERVIEW:
+            if self.camera_dd.value == _OVERVIEW:
                 self._overview()
             self.step_slider.max = max(1, ep.length)
+            self.dist_plot.scales = self._dist_scales(ep)
+            # the outcome's clauses do not break inside ("0 half-successes" stays on one line)
+            clauses = ", ".join(f'<span style="white-space:nowrap">{md_text(c)}</span>'
+                                for c in self.replay.outcome_clauses())
             self.title.content = (f"**{md_text(self.source.path.name)}**: {md_text(self.replay.label)}  \n"
-                                  f"{md_text(self.replay.summary())}")
+                                  f"{md_text(self.replay.description())}: {clauses}")
+            note = self._epoch_note()
+            self.epoch_note.content, self.epoch_note.visible = note, bool(note)
             if int(self.step_slider.value) != 0:
                 self.step_slider.value = 0  # runs show_step(0)
             else:
@@ -321,13 +377,23 @@ class ViewerApp:
                 self._overview()
             self._follow()
 
+    def _on_connect(self, client: viser.ClientHandle) -> None:
+        """A new browser: frame the overview for its window (the initial camera assumed one)."""
+        with self._lock:
+            if self._followed() is None:
+                self._frame_overview(client)
+
+    def _frame_overview(self, client: viser.ClientHandle) -> None:
+        pos, look = overview_camera(self.replay.experiment.scenario, [self.scene.epoch],
+                                    window=client_window(client), mav_scale=self.scene.mav_scale)
+        with client.atomic():
+            client.camera.position = tuple(pos)
+            client.camera.look_at = tuple(look)
+
     def _overview(self) -> None:
-        """Point every client's camera at the overview of the current epoch."""
-        pos, look = overview_camera(self.replay.experiment.scenario, [self.scene.epoch])
+        """Point every client's camera at the overview of the current epoch, framed for its window."""
         for client in self.server.get_clients().values():
-            with client.atomic():
-                client.camera.position = tuple(pos)
-                client.camera.look_at = tuple(look)
+            self._frame_overview(client)
 
     def _follow(self) -> None:
         m = self._followed()
@@ -353,29 +419,37 @@ class ViewerApp:
             self._follow()
 
     def panel_text(self) -> str:
-        """Markdown: step, and per MAV distance, energy, status, inputs and outputs; the epoch's end."""
+        """HTML: step, and per MAV distance, energy, status, inputs and outputs (each name with its
+        meaning as a tooltip); how the epoch ended."""
         ep, t = self.scene.epoch, self.scene.step
         M = ep.n_mavs
+        exp = self.replay.experiment
         n_in = len(self.replay.input_names)
-        head = "| | " + " | ".join(f"MAV {m + 1}" for m in range(M)) + " |\n|---|" + "---|" * M + "\n"
-        rows = [("distance (GU)", [f"{ep.dist_gu[m, t]:.1f}" for m in range(M)]),
-                ("energy", [f"{ep.energy[m, t]:.0f}" for m in range(M)]),
-                ("status", [ep.status(m, t) for m in range(M)])]
-        # the network runs while a MAV flies (and in the step its end unit fires); after that: a dash
-        thinks = [t < ep.end_step[m] or (t == ep.end_step[m] and ep.ending[m] in (K.HIT, K.FIRED_AWAY))
-                  or ep.ending[m] == K.FLYING for m in range(M)]
-        for i, name in enumerate(self.replay.input_names):
-            rows.append((f"in: {name}", [f"{ep.net[m, t, i]:+.3f}" if thinks[m] else "–" for m in range(M)]))
-        for k, name in enumerate(self.replay.output_names):
-            rows.append((f"out: {name}", [f"{ep.net[m, t, n_in + k]:+.3f}" if thinks[m] else "–"
-                                          for m in range(M)]))
-        table = head + "".join(f"| {a} | " + " | ".join(v) + " |\n" for a, v in rows)
-        state = self.replay.experiment.scenario.spec.target_state
+        thinks = [ep.thinks(m, t) for m in range(M)]
+
+        def net(i: int) -> list[str]:
+            return [f"{ep.net[m, t, i]:+.3f}" if thinks[m] else "–" for m in range(M)]
+
+        rows = [("distance (GU)", [f"{ep.dist_gu[m, t]:.1f}" for m in range(M)], _NUM),
+                ("energy", [f"{ep.energy[m, t]:.0f}" for m in range(M)], _NUM),
+                ("status", [html.escape(ep.status(m, t)) for m in range(M)], "padding:1px 6px;text-align:right")]
+        for i, (name, meaning) in enumerate(zip(self.replay.input_names, input_meanings(exp), strict=True)):
+            rows.append((_hint(f"in: {name}", f"{name}: {meaning}"), net(i), _NUM))
+        for k, (name, meaning) in enumerate(zip(self.replay.output_names, output_meanings(exp), strict=True)):
+            rows.append((_hint(f"out: {name}", f"{name}: {meaning}"), net(n_in + k), _NUM))
+        head = "".join(f'<th style="{_NUM}"><span style="color:{_rgb_css(MAV_COLORS[m % len(MAV_COLORS)])}">'
+                       f"■</span>&nbsp;MAV&nbsp;{m + 1}</th>" for m in range(M))
+        body = "".join(f'<tr><td style="{_CELL}">{label}</td>' + "".join(f'<td style="{style}">{v}</td>' for v in vals)
+                       + "</tr>" for label, vals, style in rows)
+        table = (f'<table style="border-collapse:collapse;font-size:0.85em;margin:4px 0">'
+                 f'<tr><th style="{_CELL}"></th>{head}</tr>{body}</table>')
+        state = exp.scenario.spec.target_state
         tgt = f", target {state}: {'yes' if ep.target_state[t] else 'no'}" if state else ""
-        endings = ", ".join(f"MAV {m + 1} {ep.ending_words(m)} at step {ep.end_step[m]}"
+        endings = ", ".join(f"MAV {m + 1} {ep.ending_words(m)} at step {ep.ended_at[m]}"
                             if ep.ending[m] != K.FLYING else f"MAV {m + 1} still flying" for m in range(M))
-        return (f"**Step {t} / {ep.length}**{tgt}\n\n{table}\n"
-                f"Epoch {ep.index + 1} ended: **{ep.outcome_words}** ({endings})")
+        return (f'<div style="padding:0 0.6em"><div><b>Step {t} / {ep.length}</b>{html.escape(tgt)}</div>{table}'
+                f"<div>Epoch {ep.index + 1} ended: <b>{html.escape(ep.outcome_words)}</b> "
+                f"({html.escape(endings)})</div></div>")
 
     # --- playback ---
     def tick(self, dt: float) -> None:
@@ -438,7 +512,8 @@ def find_port(host: str, port: int, *, tries: int = 100) -> int:
 
 
 def serve(source: Source, *, host: str = "127.0.0.1", port: int = 8080, open_browser: bool = True,
-          epochs: int | None = None, seed: int | None = None, speed: int = 200, mav_scale: float = DEFAULT_SCALE,
+          epochs: int | None = None, seed: int | None = None, speed: int = DEFAULT_SPEED,
+          mav_scale: float = DEFAULT_SCALE,
           echo: Callable[[str], None] = print) -> None:
     """Run the viewer until Ctrl-C or SIGTERM; prints the address (the next free port if busy)."""
     logging.getLogger("websockets.server").addFilter(_NoHandshakeNoise())

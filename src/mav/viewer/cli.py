@@ -15,7 +15,7 @@ import typer
 
 from mav.shared.errors import MavError
 from mav.viewer.replay import Replay, Source, choose_starts, generation_label, open_source
-from mav.viewer.scene import DEFAULT_SCALE
+from mav.viewer.scene import DEFAULT_SCALE, DEFAULT_SPEED
 
 FileArg = Annotated[Path, typer.Argument(
     help="An individual file (champion.json) or a run directory (its champion and bests/).")]
@@ -85,7 +85,7 @@ def view_command(
     host: Annotated[str, typer.Option(help="Address to bind (default 127.0.0.1: this machine only); an address of every interface exposes the viewer to the network.")] = "127.0.0.1",
     port: Annotated[int, typer.Option(help="Port; when busy, the next free one is used and printed.")] = 8080,
     browser: Annotated[bool, typer.Option("--browser/--no-browser", help="Open the page in a browser.")] = True,
-    speed: Annotated[int, typer.Option(help="Playback speed, steps per second.")] = 200,
+    speed: Annotated[int, typer.Option(help="Playback speed, steps per second.")] = DEFAULT_SPEED,
     scale: ScaleOpt = DEFAULT_SCALE,
 ) -> None:
     """Replay an individual in a browser 3D view (or write it as one HTML file)."""
