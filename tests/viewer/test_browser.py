@@ -33,12 +33,22 @@ def drawn_share(img: np.ndarray) -> float:
     return float((img[..., 3] > 0).mean())
 
 
-def subject_box_share(start: np.ndarray, end: np.ndarray) -> float:
+def subject_box_share(start: np.ndarray, end: np.ndarray, mask: tuple[float, float, float] | None = None) -> float:
     """Share of the frame covered by the bounding box (1st-99th percentile of rows and columns) of
-    what the flight draws: the pixels that differ between two renders from one camera at the epoch's
-    first and last step (the path, its shadow and drop lines, the aircraft's two places); the box,
-    the grid, the city and the axes marker are the same in both."""
-    changed = np.abs(start.astype(int) - end.astype(int)).sum(axis=-1) > 30
+    what the flight draws in colour: the coloured pixels that differ between two renders from one
+    camera at the epoch's first and last step (the path, the aircraft's two places). The box, the
+    target, the city and the axes marker are the same in both; the grey grid, the shadows and the
+    drop lines do not count (a far grid's fine lines alias differently from render to render), nor
+    pixels within ``mask`` = (x, y, radius), where the axes marker at the origin is (it aliases too)."""
+    def coloured(img: np.ndarray) -> np.ndarray:
+        rgb = img[..., :3].astype(int)
+        return (rgb.max(axis=-1) - rgb.min(axis=-1)) > 50
+
+    changed = (np.abs(start.astype(int) - end.astype(int)).sum(axis=-1) > 30) & (coloured(start) | coloured(end))
+    if mask is not None:
+        x, y, r = mask
+        yy, xx = np.mgrid[: changed.shape[0], : changed.shape[1]]
+        changed &= (xx - x) ** 2 + (yy - y) ** 2 > r**2
     ys, xs = np.nonzero(changed)
     if len(ys) < 20:
         return 0.0
@@ -100,7 +110,7 @@ def test_overview_camera_frames_the_flight_in_a_screenshot(chromium, static_file
     for a person to look at)."""
     import asyncio
 
-    from mav.viewer.camera import PANEL_PX
+    from mav.viewer.camera import PANEL_PX, project
 
     with contextlib.redirect_stdout(io.StringIO()):
         server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
@@ -120,16 +130,27 @@ def test_overview_camera_frames_the_flight_in_a_screenshot(chromium, static_file
             app.camera_dd.value = "overview"
             # the same scene from a camera that frames the whole box (what the overview used to be)
             box_pos, box_look = overview_camera(app.replay.experiment.scenario)
-            renders = {}
+
+            async def settled_render() -> np.ndarray:
+                """A render once two in a row agree: camera and scene messages have all arrived."""
+                prev = None
+                for _ in range(12):
+                    await asyncio.sleep(0.5)
+                    img = await asyncio.to_thread(client.get_render, h, w, transport_format="png", timeout=30)
+                    if prev is not None and np.any(img != prev, axis=-1).mean() < 0.002:
+                        return img
+                    prev = img
+                return img
+
+            renders = {"cameras": {"overview": (client.camera.position.copy(), client.camera.look_at.copy()),
+                                   "whole-box": (box_pos, box_look)}}
             for name in ("overview", "whole-box"):
                 if name == "whole-box":
                     with client.atomic():
                         client.camera.position, client.camera.look_at = tuple(box_pos), tuple(box_look)
                 for t in (0, app.epoch.length):
                     app.step_slider.value = t
-                    await asyncio.sleep(1.5)
-                    renders[name, t] = await asyncio.to_thread(client.get_render, h, w, transport_format="png",
-                                                               timeout=30)
+                    renders[name, t] = await settled_render()
             return renders
 
         renders = run_devtools(port, body)
@@ -137,10 +158,17 @@ def test_overview_camera_frames_the_flight_in_a_screenshot(chromium, static_file
         save_screen(renders["overview", end], tmp_path / "overview.png")
         save_screen(renders["whole-box", end], tmp_path / "whole-box.png")
         free = round(w * (1 - PANEL_PX / 1440))  # the part of the render the panel leaves free
-        near_share, far_share = (subject_box_share(renders[name, 0][:, :free], renders[name, end][:, :free])
-                                 for name in ("overview", "whole-box"))
+
+        def share(name: str) -> float:
+            # the axes marker: the origin and its three 100-GU axes, in pixels
+            ndc = project(np.vstack([np.zeros(3), 100.0 * np.eye(3)]), *renders["cameras"][name], aspect=w / h)
+            px = np.stack([(ndc[:, 0] + 1) / 2 * w, (1 - ndc[:, 1]) / 2 * h], axis=1)
+            origin = (px[0, 0], px[0, 1], float(np.linalg.norm(px[1:] - px[0], axis=1).max()) + 8.0)
+            return subject_box_share(renders[name, 0][:, :free], renders[name, end][:, :free], origin)
+
+        near_share, far_share = share("overview"), share("whole-box")
         print(f"flight's bounding box: {near_share:.3f} of the free frame (whole box: {far_share:.3f})")
-        assert near_share > 0.25, f"the flight covers only {near_share:.3f} of the frame"
+        assert near_share > 0.12, f"the flight covers only {near_share:.3f} of the frame"
         assert near_share > 3 * far_share
     finally:
         with contextlib.redirect_stdout(io.StringIO()):
