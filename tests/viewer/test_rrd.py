@@ -218,12 +218,12 @@ def _flight_eyes(path) -> dict[int, dict]:
 
 
 def test_each_3d_view_starts_at_its_epochs_overview_not_at_the_whole_box(static_file, tmp_path):
-    """The eye of each epoch's 3D view is the live viewer's overview of that epoch (looking at the
-    centre of its flight, Y up, from the same side), moved back for Rerun's 55-degree field of view:
-    the whole flight and its target are in a square view, they fill a good part of it, and the eye is
-    far closer than one that frames the whole box."""
-    from mav.viewer.app import flight_bounds, overview_camera
-    from mav.viewer.rrd import RERUN_FOV_RAD
+    """The eye of each epoch's 3D view is the live viewer's overview of that epoch, framed for Rerun's
+    55-degree field of view in a square view (``mav.viewer.camera``): the whole flight and its target
+    are in the view, they fill a good part of it, and the eye is far closer than one that frames the
+    whole box; Y up."""
+    from mav.viewer.camera import overview_camera, project
+    from mav.viewer.rrd import RERUN_FOV_RAD, RERUN_VIEW
     from mav.viewer.scene import SCENE_PER_GU
 
     ind = load_individual(static_file)
@@ -232,27 +232,15 @@ def test_each_3d_view_starts_at_its_epochs_overview_not_at_the_whole_box(static_
     eyes = _flight_eyes(path)
     assert sorted(eyes) == [0, 1, 2, 3]
     sc = ind.experiment.scenario
-    box_pos, box_look = overview_camera(sc)
+    box_pos, box_look = overview_camera(sc, window=RERUN_VIEW, fov_rad=RERUN_FOV_RAD)
     box_distance = np.linalg.norm(box_pos - box_look) / SCENE_PER_GU
-    tan_half = np.tan(RERUN_FOV_RAD / 2)
     for ep in replay.epochs:
         eye = eyes[ep.index]
         pos, look = np.array(eye["EyeControls3D:position"]), np.array(eye["EyeControls3D:look_target"])
         assert eye["EyeControls3D:eye_up"] == [0.0, 1.0, 0.0]
-        lo, hi = flight_bounds(sc, [ep])
-        np.testing.assert_allclose(look, (lo + hi) / 2, rtol=1e-5)
-        viser_pos, viser_look = overview_camera(sc, [ep])
-        side = (viser_pos - viser_look) / np.linalg.norm(viser_pos - viser_look)
-        np.testing.assert_allclose((pos - look) / np.linalg.norm(pos - look), side, atol=1e-5)
         assert np.linalg.norm(pos - look) < 0.6 * box_distance
-        fwd = (look - pos) / np.linalg.norm(look - pos)
-        right = np.cross(fwd, [0.0, 1.0, 0.0])
-        right /= np.linalg.norm(right)
-        up = np.cross(right, fwd)
         pts = np.concatenate([ep.pos_world.reshape(-1, 3), ep.target_pos_world])
-        v = pts[np.all(np.isfinite(pts), axis=1)] - pos
-        depth = v @ fwd
-        assert np.all(depth > 0)
-        spread = np.maximum(np.abs(v @ right), np.abs(v @ up)) / depth  # tan of the angle off the view axis
-        assert spread.max() <= tan_half, (ep.index, spread.max(), tan_half)  # in the view
-        assert spread.max() >= 0.5 * tan_half, (ep.index, spread.max())  # and not a speck in it
+        pts = pts[np.all(np.isfinite(pts), axis=1)]
+        ndc = project(pts, pos * SCENE_PER_GU, look * SCENE_PER_GU, aspect=1.0, fov_rad=RERUN_FOV_RAD)
+        assert np.abs(ndc).max() <= 1.0, (ep.index, np.abs(ndc).max())  # in the view
+        assert np.abs(ndc).max() >= 0.5, (ep.index, np.abs(ndc).max())  # and not a speck in it

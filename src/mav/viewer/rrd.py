@@ -39,9 +39,9 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from mav.shared.errors import MavError
-from mav.viewer.app import CAMERA_FOV_RAD, overview_camera
+from mav.viewer.camera import Window, overview_camera
 from mav.viewer.files import atomic_write_bytes
-from mav.viewer.replay import EpochReplay, Replay
+from mav.viewer.replay import EpochReplay, Replay, steps_text
 from mav.viewer.scene import (
     BOX_COLOR,
     CITY_COLOR,
@@ -160,10 +160,13 @@ def log_replay(rec: rr.RecordingStream, replay: Replay, *, mav_scale: float = 8.
                     static=True)
             rec.send_columns(f"{root}/target_path", indexes=[steps], columns=rr.LineStrips3D.columns(
                 strips=_segments(ep.target_pos_world)))
-        endings = ", ".join(f"MAV {m + 1}: {ep.ending_name(m)} at step {ep.end_step[m]}" for m in range(ep.n_mavs))
+        endings = ", ".join(f"MAV {m + 1}: {ep.ending_name(m)} at step {ep.ended_at[m]}" for m in range(ep.n_mavs))
         rec.log(f"{root}/summary", rr.TextDocument(
-            f"epoch {ep.index + 1}: {ep.outcome_name} after {ep.length} steps\n{endings}"), static=True)
+            f"epoch {ep.index + 1}: {ep.outcome_name} after {steps_text(ep.length)}\n{endings}"), static=True)
 
+
+RERUN_VIEW = Window(width_px=900.0, height_px=900.0, right_px=0.0)
+"""The window an epoch's 3D view is framed for: square, uncovered."""
 
 SO_FAR = rrb.VisibleTimeRange(TIMELINE, start=rrb.TimeRangeBoundary.infinite(),
                               end=rrb.TimeRangeBoundary.cursor_relative())
@@ -172,11 +175,11 @@ SO_FAR = rrb.VisibleTimeRange(TIMELINE, start=rrb.TimeRangeBoundary.infinite(),
 
 def flight_eye(replay: Replay, ep: EpochReplay) -> rrb.EyeControls3D:
     """The eye of epoch ``ep``'s 3D view: the live viewer's overview of that epoch
-    (``mav.viewer.app.overview_camera``) in GU, moved back along its line of sight so that the
-    flight fills Rerun's narrower field of view as it fills viser's; orbiting its centre, Y up."""
-    pos, look = overview_camera(replay.experiment.scenario, [ep])
+    (``mav.viewer.camera.overview_camera``) in GU, framed for Rerun's field of view in a square
+    view with nothing covering it (the blueprint's 3D view is about as wide as high); orbiting
+    its centre, Y up."""
+    pos, look = overview_camera(replay.experiment.scenario, [ep], window=RERUN_VIEW, fov_rad=RERUN_FOV_RAD)
     pos, look = pos / SCENE_PER_GU, look / SCENE_PER_GU
-    pos = look + (pos - look) * np.sin(CAMERA_FOV_RAD / 2) / np.sin(RERUN_FOV_RAD / 2)
     return rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=pos.tolist(), look_target=look.tolist(),
                              eye_up=[0.0, 1.0, 0.0])
 
