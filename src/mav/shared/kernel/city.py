@@ -161,6 +161,25 @@ def cast(ox, oy, oz, dx, dy, dz, tmax, city):
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
+def reach_top(i, j, city):
+    """The tallest building within reach of cell (i, j) on any side: a ray from above it that does
+    not descend meets nothing (``sense_ray``)."""
+    cell_h = city[5]
+    k = i * int(city[0][2]) + j
+    return max(max(cell_h[k, 1], cell_h[k, 2]), max(cell_h[k, 3], cell_h[k, 4]))
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def sense_ray(ox, oy, oz, i, j, top, dx, dy, dz, tmax, city):
+    """``cast_from`` for a range sensor of a MAV in cell (i, j) under ``top`` (``reach_top``, the
+    same for all its rays): a ray that does not descend from above ``top`` meets nothing, known in
+    one comparison (what ``cast_from`` would find, a few steps later)."""
+    if dy >= 0.0 and oy > top:
+        return NO_HIT
+    return cast_from(ox, oy, oz, i, j, dx, dy, dz, tmax, city)
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
 def cast_from(ox, oy, oz, i, j, dx, dy, dz, tmax, city):
     """``cast`` of a ray from the point o of cell (i, j) (``cell_of``)."""
     meta = city[0]
@@ -224,11 +243,12 @@ def sense_rays(w, xo, px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2, discrete, 
     rays = city[1]
     rng = city[0][3]
     i, j = cell_of(px, pz, city)
+    top = reach_top(i, j, city)
     for k in range(rays.shape[0]):
         a = rays[k, 0]
         b = rays[k, 1]
         e = rays[k, 2]
-        t = cast_from(px, py, pz, i, j, a * f0 + b * r0 + e * u0, a * f1 + b * r1 + e * u1,
+        t = sense_ray(px, py, pz, i, j, top, a * f0 + b * r0 + e * u0, a * f1 + b * r1 + e * u1,
                       a * f2 + b * r2 + e * u2, rng, city)
         w[xo + k] = ray_input(t, rng, discrete)
 

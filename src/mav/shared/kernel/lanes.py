@@ -33,7 +33,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from mav.shared.kernel.city import NO_HIT, cast, cast_from, cell_of, ray_input
+from mav.shared.kernel.city import NO_HIT, cast, cell_of, ray_input, reach_top, sense_ray
 from mav.shared.kernel.episode import single_steps, team_steps
 from mav.shared.kernel.fmath import sincos, sqrt, tanh
 from mav.shared.kernel.intrinsics import atomic_fetch_add
@@ -453,11 +453,12 @@ def _sense_rays_lane(S, ln, b, ro, discrete, city):
     r1 = S[_row(b + R1, ln)]
     r2 = S[_row(b + R2, ln)]
     i, j = cell_of(px, pz, city)
+    top = reach_top(i, j, city)
     for k in range(rays.shape[0]):
         a = rays[k, 0]
         c = rays[k, 1]
         e = rays[k, 2]
-        t = cast_from(px, py, pz, i, j, a * f0 + c * r0 + e * u0, a * f1 + c * r1 + e * u1,
+        t = sense_ray(px, py, pz, i, j, top, a * f0 + c * r0 + e * u0, a * f1 + c * r1 + e * u1,
                       a * f2 + c * r2 + e * u2, rng, city)
         S[_row(ro + k, ln)] = ray_input(t, rng, discrete)
 
