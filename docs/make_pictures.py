@@ -100,10 +100,15 @@ class Browser:
     def open(self, url: str) -> None:
         self.call("Page.navigate", url=url)
 
-    def screenshot(self) -> bytes:
+    def screenshot(self, scroll_to: str | None = None) -> bytes:
+        """The page as PNG bytes; ``scroll_to``: a CSS selector the control panel scrolls to first."""
         # viser's "software WebGL rendering" toast (SwiftShader) is this machine's, not the page's
         self.call("Runtime.evaluate", expression="document.querySelectorAll('.mantine-Notification-root')"
                                                    ".forEach(n => n.remove())")
+        if scroll_to is not None:
+            self.call("Runtime.evaluate", expression=f"document.querySelector({json.dumps(scroll_to)})"
+                                                       "?.scrollIntoView({block: 'center'})")
+            time.sleep(0.5)
         return b64decode(self.call("Page.captureScreenshot", format="png")["data"])
 
     def close(self) -> None:
@@ -115,7 +120,7 @@ class Browser:
 
 
 def viewer_picture(browser: Browser, champion: Path, out: Path, *, epoch: int | None, step_share: float,
-                   camera: str) -> None:
+                   camera: str, scroll_to: str | None = None) -> None:
     """A screenshot of ``mav view champion`` at ``step_share`` of ``epoch`` (None: the viewer's first)."""
     import viser
 
@@ -137,7 +142,7 @@ def viewer_picture(browser: Browser, champion: Path, out: Path, *, epoch: int | 
         app.camera_dd.value = camera
         app.step_slider.value = round(step_share * app.epoch.length)
         time.sleep(3.0)  # the scene, the charts and the camera settle
-        small_png(browser.screenshot(), out)
+        small_png(browser.screenshot(scroll_to), out)
     finally:
         with contextlib.redirect_stdout(io.StringIO()):
             server.stop()
@@ -170,7 +175,7 @@ def main() -> None:
         try:
             if "flight" in only:
                 viewer_picture(browser, SAVED / "static_arch5.json", args.out / "flight.png", epoch=None,
-                               step_share=0.7, camera="overview")
+                               step_share=0.7, camera="overview", scroll_to=".uplot")
             if "city" in only:
                 viewer_picture(browser, SAVED / "city_quarter_arch10.json", args.out / "city.png", epoch=None,
                                step_share=1.0, camera="overview")
