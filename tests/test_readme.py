@@ -130,3 +130,17 @@ def test_saved_individuals_are_listed_and_load():
         v = ind.validation
         assert f"{100 * v.success_rate:.1f}%" in readme  # the README states the stored figure
         assert evaluate_individual(ind).success_rate == v.success_rate  # which re-evaluates exactly
+
+
+def test_the_readme_says_what_the_test_command_costs_and_what_ci_adds():
+    """A newcomer reads how long the suite takes, that chromium is optional for the browser tests
+    and how to install it, and exactly what `.ci/run` sets beyond the README's command."""
+    setup = README[README.index("## Set-up"):README.index("## Commands")]
+    assert re.search(r"takes about \d+ minutes", setup)
+    assert "apt-get install -y chromium" in setup and "optional" in setup
+    ci = (ROOT / ".ci" / "run").read_text()
+    exported = set(re.findall(r"^export (\w+)=", ci, flags=re.M)) - {"DEBIAN_FRONTEND"}
+    assert exported == {"MAV_REQUIRE_BROWSER", "NUMBA_CACHE_DIR"}
+    for name in exported:
+        assert f"`{name}" in setup, name
+    assert "installs chromium when it is missing" in setup and "apt-get install" in ci
