@@ -27,12 +27,13 @@ import threading
 import numpy as np
 from numba import config, njit
 
-from mav.shared.kernel.intrinsics import atomic_fetch_add
+from mav.shared.kernel.intrinsics import atomic_fetch_add, atomic_load, spin_pause
 
 EPISODES, JOB, DONE, IDLE = 0, 8, 16, 24  # slots of the counter, a cache line apart
 COUNTER_SLOTS = 32
-IDLE_SPINS = 1 << 21
-"""Spins (an atomic read each, about 2-5 ms here) before a helper sleeps or the caller waits."""
+IDLE_SPINS = 1 << 16
+"""Spins (an atomic read and the CPU's pause hint each, about 2-3 ms here) before a helper sleeps
+or the caller waits."""
 
 
 @njit(cache=True, nogil=True)
@@ -41,8 +42,9 @@ def _await_job(counter, job, spins):
     (the job's caller is in its worker); False after ``spins`` reads."""
     atomic_fetch_add(counter, IDLE, 1)
     for _ in range(spins):
-        if atomic_fetch_add(counter, JOB, 0) == job and atomic_fetch_add(counter, EPISODES, 0) >= 1:
+        if atomic_load(counter, JOB) == job and atomic_load(counter, EPISODES) >= 1:
             return True
+        spin_pause()
     return False
 
 
@@ -50,13 +52,15 @@ def _await_job(counter, job, spins):
 def _await_done(counter, n, idle, spins):
     """Spin until counter[DONE] >= n, then until counter[IDLE] >= idle; False after ``spins`` reads."""
     for _ in range(spins):
-        if atomic_fetch_add(counter, DONE, 0) >= n:
+        if atomic_load(counter, DONE) >= n:
             break
+        spin_pause()
     else:
         return False
     for _ in range(spins):
-        if atomic_fetch_add(counter, IDLE, 0) >= idle:
+        if atomic_load(counter, IDLE) >= idle:
             break
+        spin_pause()
     return True
 
 
