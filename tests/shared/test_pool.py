@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from mav.shared.config import Architecture, Scenario
-from mav.shared.kernel.pool import DONE, EPISODES, Pool, mark_done
+from mav.shared.kernel.pool import _POOLS, DONE, EPISODES, Pool, mark_done
 from mav.shared.network import genome_length
 from mav.shared.seeding import stream
 from mav.shared.simulate import sample_starts, simulate
@@ -29,25 +29,27 @@ def _results(batch):
     return res.ending, res.steps, res.d_end, res.fitness
 
 
-@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs two threads")
-def test_two_threads_equal_one_over_many_calls_spinning_and_after_sleeping():
+@pytest.fixture
+def workers(monkeypatch):
+    """``workers(n)``: the batch's worker count, as ``simulate`` reads it from numba, whatever the
+    machine's cores (the pool's threads are Python's own: one core runs them too, in turn)."""
+    return lambda n: monkeypatch.setattr(numba, "get_num_threads", lambda: n)
+
+
+def test_two_threads_equal_one_over_many_calls_spinning_and_after_sleeping(workers):
     batches = [_batch(n, e, s) for s, (n, e) in enumerate([(1, 1), (2, 1), (3, 7), (40, 5), (1, 64)])]
-    old = numba.get_num_threads()
-    try:
-        numba.set_num_threads(1)
-        want = [_results(b) for b in batches]
-        numba.set_num_threads(2)
-        for r in range(3):
-            for b, w in zip(batches, want, strict=True):
-                for got, exp in zip(_results(b), w, strict=True):
-                    np.testing.assert_array_equal(got, exp)
-            time.sleep(0.05 if r == 0 else 0.0)  # longer than the helpers' spin: they sleep, then wake
-    finally:
-        numba.set_num_threads(old)
+    workers(1)
+    want = [_results(b) for b in batches]
+    workers(2)
+    for r in range(3):
+        for b, w in zip(batches, want, strict=True):
+            for got, exp in zip(_results(b), w, strict=True):
+                np.testing.assert_array_equal(got, exp)
+        time.sleep(0.05 if r == 0 else 0.0)  # longer than the helpers' spin: they sleep, then wake
+    assert _POOLS[2].job_number >= 3 * (len(batches) - 1)  # on the pool (a 1-episode batch runs alone)
 
 
-@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs two threads")
-def test_two_callers_at_once_each_get_their_own_results():
+def test_two_callers_at_once_each_get_their_own_results(workers):
     batches = [_batch(30, 6, s) for s in (10, 11)]
     want = [_results(b) for b in batches]
     got: list = [None, None]
@@ -62,16 +64,12 @@ def test_two_callers_at_once_each_get_their_own_results():
         except BaseException as e:  # surfaced below
             errors.append(e)
 
-    old = numba.get_num_threads()
-    numba.set_num_threads(2)
-    try:
-        threads = [threading.Thread(target=call, args=(i,)) for i in (0, 1)]
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join(60)
-    finally:
-        numba.set_num_threads(old)
+    workers(2)
+    threads = [threading.Thread(target=call, args=(i,)) for i in (0, 1)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(60)
     assert not errors, errors
 
 

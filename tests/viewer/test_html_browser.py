@@ -8,35 +8,17 @@ seconds each under SwiftShader, so the playing is checked on the clock, not on p
 from __future__ import annotations
 
 import asyncio
-import base64
-import io
-import json
 import time
-import urllib.request
 from pathlib import Path
 
 import numpy as np
 import pytest
-import websockets
 from PIL import Image
 
 from mav.shared.individual import load_individual
 from mav.viewer.html import write_html
 from mav.viewer.replay import Replay, choose_starts
-from tests.viewer.conftest import free_port
-
-
-def _page_ws(port: int, deadline: float) -> str:
-    while time.monotonic() < deadline:
-        try:
-            with urllib.request.urlopen(f"http://127.0.0.1:{port}/json", timeout=2) as r:
-                pages = [t for t in json.load(r) if t.get("type") == "page"]
-            if pages:
-                return pages[0]["webSocketDebuggerUrl"]
-        except OSError:
-            pass
-        time.sleep(0.2)
-    raise AssertionError("chromium's DevTools endpoint did not come up")
+from tests.viewer.conftest import DevTools, free_port, run_devtools
 
 
 def _area(img: np.ndarray) -> np.ndarray:
@@ -76,51 +58,29 @@ def subject_box_share(start: np.ndarray, end: np.ndarray, masks: list[tuple[int,
     return float((y1 - y0 + 1) * (x1 - x0 + 1) / colored.size)
 
 
-async def _watch(ws_url: str, deadline: float) -> dict:
+async def _watch(dt: DevTools, deadline: float) -> dict:
     """Poll the player's clock (the playback bar's time field) until it has advanced twice and passed
     1.5 s; read the HUD; press the HUD's "epoch 2" button and read it again; take a screenshot."""
-    async with websockets.connect(ws_url, max_size=2**28) as ws:
-        n = 0
-
-        async def call(method: str, **params) -> dict:
-            nonlocal n
-            n += 1
-            await ws.send(json.dumps({"id": n, "method": method, "params": params}))
-            while True:
-                msg = json.loads(await ws.recv())
-                if msg.get("id") == n:
-                    return msg["result"]
-
-        async def value(expr: str):
-            r = await call("Runtime.evaluate", expression=expr, returnByValue=True)
-            return json.loads(r["result"]["value"])
-
-        clock: list[float] = []
-        # three distinct readings, the last past 1.5 s: the page has faded in and is playing
-        while time.monotonic() < deadline and (len(set(clock)) < 3 or clock[-1] < 1.5):
-            canvas, values = await value(_PROBE)
-            times = [v for v in values if v is not None and np.isfinite(v)]
-            if canvas and times and times[0] > 0:
-                clock.append(times[0])
-            await asyncio.sleep(0.3)
-        hud_before, _ = await value(_HUD)
-        await call("Runtime.evaluate", expression="document.querySelectorAll('#mav-hud button')[1].click()")
-        await asyncio.sleep(1.5)
-        hud_after, _ = await value(_HUD)
-
-        async def screenshot() -> np.ndarray:
-            shot = await call("Page.captureScreenshot", format="png")
-            return np.asarray(Image.open(io.BytesIO(base64.b64decode(shot["data"]))).convert("RGB"))
-
-        start = await screenshot()
-        # the last frame of epoch 2 (the player stays paused after a seek): the whole flight drawn
-        await call("Runtime.evaluate", expression="mavHud.seek(mavHud.data.frames.t.at(-1) + 0.01)")
-        await asyncio.sleep(2.0)
-        hud_end, hud_rect = await value(_HUD)
-        img = await screenshot()
-        return {"start": start, "clock": clock, "hud_before": hud_before, "hud_after": hud_after, "hud_end": hud_end,
-                "hud_rect": hud_rect,
-                "img": img}
+    clock: list[float] = []
+    # three distinct readings, the last past 1.5 s: the page has faded in and is playing
+    while time.monotonic() < deadline and (len(set(clock)) < 3 or clock[-1] < 1.5):
+        canvas, values = await dt.value(_PROBE)
+        times = [v for v in values if v is not None and np.isfinite(v)]
+        if canvas and times and times[0] > 0:
+            clock.append(times[0])
+        await asyncio.sleep(0.3)
+    hud_before, _ = await dt.value(_HUD)
+    await dt.call("Runtime.evaluate", expression="document.querySelectorAll('#mav-hud button')[1].click()")
+    await asyncio.sleep(1.5)
+    hud_after, _ = await dt.value(_HUD)
+    start = await dt.screenshot()
+    # the last frame of epoch 2 (the player stays paused after a seek): the whole flight drawn
+    await dt.call("Runtime.evaluate", expression="mavHud.seek(mavHud.data.frames.t.at(-1) + 0.01)")
+    await asyncio.sleep(2.0)
+    hud_end, hud_rect = await dt.value(_HUD)
+    img = await dt.screenshot()
+    return {"start": start, "clock": clock, "hud_before": hud_before, "hud_after": hud_after, "hud_end": hud_end,
+            "hud_rect": hud_rect, "img": img}
 
 
 @pytest.mark.slow
@@ -136,8 +96,7 @@ def test_html_replay_plays_without_a_server_with_a_hud_in_steps_and_epoch_button
     port = free_port()
     chromium(path.as_uri(), f"--remote-debugging-port={port}")
     deadline = time.monotonic() + 90
-    ws_url = _page_ws(port, deadline)
-    got = asyncio.run(_watch(ws_url, deadline))
+    got = run_devtools(port, lambda dt: _watch(dt, deadline), timeout_s=120)
     clock, img = got["clock"], got["img"]
     assert len(set(clock)) >= 3, f"the player's clock did not run: {clock}"
     assert _drawn(_area(img)) > 0.01, f"only {_drawn(_area(img)):.4f} of the 3D area drawn"

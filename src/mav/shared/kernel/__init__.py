@@ -10,10 +10,11 @@ shows is what evolution measured.
 Parts: ``params`` (the model's scalars by name), ``rules`` (the rules of an episode: endings,
 energy, hits, the damage window, the episode's end, detection; one function each), ``step`` (one
 MAV's step), ``episode`` (the single-MAV and the team scalar drivers), ``lanes`` (the same
-episodes on SIMD lanes), ``batch`` (entry points, scheduling, scratch, scoring), ``record``
+episodes on SIMD lanes), ``batch`` (entry points, scratch, scoring), ``pool`` (the batch's
+threads, which wait for a job in compiled code), ``record``
 (recording layout and named views), ``stepper`` (the envs' per-step entry point), ``fmath``
 (sin/cos, tanh and atan2 as branch-free polynomials, docs/model.md §12), ``intrinsics`` (the
-atomic add, with a pure-Python twin for ``NUMBA_DISABLE_JIT=1``), ``city`` (range sensors and
+atomic add and load and the spin-wait hint, with pure-Python twins for ``NUMBA_DISABLE_JIT=1``), ``city`` (range sensors and
 crashes, docs/model.md §11), ``cache`` (numba's cache, invalidated by an edit of any of these
 files). Helpers are ``forceinline``: LLVM inlines them, numba compiles each once.
 """
