@@ -6,18 +6,14 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import io
-import json
 import threading
-import time
 
 import pytest
 import viser
-import websockets
 
 from mav.viewer.app import ViewerApp
 from mav.viewer.replay import open_source
-from tests.viewer.conftest import free_port
-from tests.viewer.test_html_browser import _page_ws
+from tests.viewer.conftest import free_port, run_devtools
 
 NAME = '<img src=x onerror="document.body.dataset.pwned=1">'
 
@@ -25,22 +21,15 @@ _PROBE = ("JSON.stringify([document.querySelectorAll('img[src=\"x\"]').length, "
           "document.body.dataset.pwned || null, document.body.innerText.includes('<img src=x')])")
 
 
-async def _probe(ws_url: str, deadline: float) -> list:
-    async with websockets.connect(ws_url, max_size=2**28) as ws:
-        n, last = 0, None
-        while time.monotonic() < deadline:
-            n += 1
-            await ws.send(json.dumps({"id": n, "method": "Runtime.evaluate",
-                                      "params": {"expression": _PROBE, "returnByValue": True}}))
-            while True:
-                msg = json.loads(await ws.recv())
-                if msg.get("id") == n:
-                    break
-            last = json.loads(msg["result"]["result"]["value"])
-            if last[2]:  # the title has been rendered
-                return last
-            await asyncio.sleep(0.5)
-        return last
+async def _probe(page) -> list | None:
+    """Poll the page until the title is rendered; the last probe's values."""
+    last = None
+    for _ in range(120):
+        last = await page.value(_PROBE)
+        if last[2]:  # the title has been rendered
+            return last
+        await asyncio.sleep(0.5)
+    return last
 
 
 @pytest.mark.slow
@@ -55,10 +44,8 @@ def test_a_hostile_file_name_shows_as_text_in_the_browser(chromium, static_file,
         server.on_client_connect(lambda c: connected.set())
         port = free_port()
         chromium(f"http://127.0.0.1:{server.get_port()}", f"--remote-debugging-port={port}")
-        deadline = time.monotonic() + 60
-        ws_url = _page_ws(port, deadline)
+        images, pwned, shown = run_devtools(port, _probe, timeout_s=60)
         assert connected.wait(60)
-        images, pwned, shown = asyncio.run(_probe(ws_url, deadline))
         assert shown, "the file name never appeared as text"
         assert images == 0 and pwned is None
     finally:
