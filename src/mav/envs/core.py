@@ -21,7 +21,7 @@ from mav.shared.config import Architecture, Scenario
 from mav.shared.errors import MavError, one_line
 from mav.shared.kernel import stepper as S
 from mav.shared.kernel.params import angle_divisor, distance_divisor
-from mav.shared.simulate import Starts, flee_directions, sample_starts
+from mav.shared.simulate import Starts, flee_directions, kernel_array, sample_starts
 
 SCENARIO_FIELDS: tuple[str, ...] = tuple(f for f in ALL_SCENARIO_FIELDS if f != "kind")
 START_OPTIONS = ("starts", "epoch", "mav_pos", "mav_azimuth_rad", "target_pos", "target_seed")
@@ -218,8 +218,7 @@ class EpisodeBatch:
 
     def begin(self, n: int, pos, az, tgt, seed) -> None:
         """Start episode ``n`` from one start condition and sense its first step."""
-        S.begin(self.params, self.flee_dirs, n, np.ascontiguousarray(pos, dtype=np.float64),
-                np.ascontiguousarray(az, dtype=np.float64), np.ascontiguousarray(tgt, dtype=np.float64),
+        S.begin(self.params, self.flee_dirs, n, kernel_array(pos), kernel_array(az), kernel_array(tgt),
                 np.uint64(seed), self.mav, self.ep, self.status, self.seed, self.obs)
 
     def step(self, actions: np.ndarray, *, autoreset: bool = False) -> int:

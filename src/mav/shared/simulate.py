@@ -148,8 +148,19 @@ class BatchResult:
         return int(self.steps.sum())
 
 
+def kernel_array(a, dtype=np.float64) -> np.ndarray:
+    """``a`` as a C-contiguous, writable array of ``dtype``, copied only when it is not one already.
+
+    numba types a read-only array (what ``np.asarray`` of a JAX array, ``np.frombuffer`` or a
+    read-only memmap give) and every other dtype or layout apart: each would compile a second
+    specialisation of the kernel, minutes on a cold cache, for the same results.
+    """
+    a = np.ascontiguousarray(a, dtype=dtype)
+    return a if a.flags.writeable else a.copy()
+
+
 def _check_genomes(genomes: np.ndarray, scenario: Scenario, arch: Architecture) -> np.ndarray:
-    g = np.ascontiguousarray(genomes, dtype=np.float64)
+    g = kernel_array(genomes)
     if g.ndim == 1:
         g = g[None, :]
     need = layout(arch, scenario.n_inputs).genome_length
@@ -188,8 +199,8 @@ def simulate(genomes: np.ndarray, scenario: Scenario, arch: Architecture, starts
         rec = (np.zeros((P * E, M, T1, K.N_REC_MAV)), np.zeros((P * E, M, T1, p.n_in + p.n_rot + 1)),
                np.zeros((P * E, T1, K.N_REC_TARGET)))
     # workers: numba's thread count; episodes are handed out to them dynamically
-    K.run_batch(g, p, dirs, numba.get_num_threads(), starts.mav_pos, starts.mav_azimuth_rad, starts.target_pos,
-                starts.target_seed, ending, d_start, d_end, steps, outcome, length, hits,
+    K.run_batch(g, p, dirs, numba.get_num_threads(), kernel_array(starts.mav_pos), kernel_array(starts.mav_azimuth_rad),
+                kernel_array(starts.target_pos), kernel_array(starts.target_seed, np.uint64), ending, d_start, d_end, steps, outcome, length, hits,
                 fit, succ, half, best, rec, city_arrays(scenario.world, scenario.speed_gu_per_step), lanes)
     result = BatchResult(ending, d_start, d_end, steps, outcome, length, hits, fit, succ, half, int(best[0]))
     return result, (Recording(*rec) if rec is not None else None)
