@@ -33,6 +33,8 @@ def _as_format_1(run_dir: Path, *, checkpoint: bool = True) -> None:
         ck = json.loads((run_dir / "checkpoint.json").read_text())
         assert ck["config_sha256"] != config_digest(config)
         ck["config_sha256"] = config_digest(config)
+        ck["version"] = 4  # the last checkpoint format without a digest of its own contents
+        del ck["sha256"]
         ck["champion"]["version"] = 1  # the champion it embeds, in format 1 too
         ck["champion"]["experiment"]["scenario"] = scenario_v1(ck["champion"]["experiment"]["scenario"])
         (run_dir / "checkpoint.json").write_text(json.dumps(ck))

@@ -61,7 +61,7 @@ def test_a_staged_run_switches_when_its_rule_says_and_the_history_names_stage_an
     # every stage validates at its first generation, so each has a champion at once
     assert all(h[g]["validation_success_rate"] != "" for g in (0, 4, s2))
     ck = json.loads((full.run_dir / "checkpoint.json").read_text())
-    assert ck["version"] == 4 and ck["stage"] == {"index": 2, "held": 0, "start_generation": s2,
+    assert ck["version"] == 5 and ck["stage"] == {"index": 2, "held": 0, "start_generation": s2,
                                                    "starts": [0, 4, s2]}
 
 

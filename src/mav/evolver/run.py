@@ -47,6 +47,7 @@ import math
 import os
 import socket
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -94,7 +95,8 @@ INT_COLUMNS = frozenset({"generation", "best_successes", "best_half_successes", 
                          "best_crashes"})
 STR_COLUMNS = frozenset({"optimizer"})
 CHECKPOINT_FORMAT = "mav-checkpoint"
-CHECKPOINT_VERSION = 4
+CHECKPOINT_VERSION = 5
+"""5: the checkpoint carries the sha256 of its own contents; 4: stages; 3: the optimiser; 1-2: the GA."""
 HistoryRow = dict[str, int | float | str | None]
 """One generation of the history: ints for counts and the stage, floats, the optimiser's name, None
 where the value is empty."""
@@ -461,7 +463,15 @@ def _write_checkpoint(run_dir: Path, exp: Experiment, opt: Optimizer, state: Any
                   "starts": list(stage.starts)},
         "rng": "every stream is derived from (seed, purpose, generation): nothing else to store",
     }
+    doc["sha256"] = _checkpoint_digest(doc)
     atomic_write_text(run_dir / CHECKPOINT, json.dumps(doc))
+
+
+def _checkpoint_digest(doc: dict) -> str:
+    """The sha256 of a checkpoint's contents but its own ``sha256`` (canonical JSON: sorted keys;
+    Python's floats round-trip through JSON exactly, so a read gives the digest it was written with)."""
+    body = {k: v for k, v in doc.items() if k != "sha256"}
+    return hashlib.sha256(json.dumps(body, sort_keys=True, allow_nan=True).encode()).hexdigest()
 
 
 def _number(doc: dict, key: str, path: Path, *, integer: bool = False) -> float:
@@ -484,7 +494,7 @@ def _read_checkpoint(run_dir: Path, exp: Experiment, stored: Experiment) -> _Res
     if not isinstance(doc, dict) or doc.get("format") != CHECKPOINT_FORMAT:
         raise MavError(f"{path}: not a mav checkpoint")
     version = doc.get("version")
-    if version not in (1, 2, 3, CHECKPOINT_VERSION):
+    if version not in (1, 2, 3, 4, CHECKPOINT_VERSION):
         raise MavError(f"{path}: checkpoint version {version!r} is not supported")
     g = int(_number(doc, "generation", path, integer=True))
     if g < 1 or g > stored.generations:
@@ -503,7 +513,43 @@ def _read_checkpoint(run_dir: Path, exp: Experiment, stored: Experiment) -> _Res
     name = "ga" if version < 3 else exp.optimizer.name
     history_text, history = _read_history(run_dir, rows, old_header=version < 4, optimizer=name,
                                           columns=history_columns(exp))
+    _check_against_history(state, champion, history, path, run_dir / HISTORY)
+    # last, so that the checks above name what is wrong where they can
+    if version >= 5 and doc.get("sha256") != _checkpoint_digest(doc):
+        raise MavError(f"{path}: damaged (its contents do not match the sha256 it was written with: edited or "
+                       f"corrupted; `mav evolve --overwrite` starts the run again)")
     return _Resume(state, champion, history_text, history, float(wall_s), float(kernel_s), agent_steps, stage)
+
+
+def _check_against_history(state: Any, champion: Individual, history: list[HistoryRow], path: Path,
+                           hist_path: Path) -> None:
+    """What a checkpoint says that the history also says must agree: every told fitness (CMA-ES
+    keeps them) gives its generation's best, mean and worst fitness, and the champion its
+    generation's best fitness and validated success rate (the history writes them from the same
+    float64s, in repr: equal bit for bit)."""
+    for g, row in enumerate(getattr(state, "told", None) or ()):
+        f = np.asarray(row, dtype=np.float64)
+        told = (f[K.best_index(f)], f.mean(), f.min())
+        if not np.isfinite(told[1]):  # as the loop reduces a generation with NaN fitness
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)  # an all-NaN generation: NaN
+                told = (told[0], np.nanmean(f), np.nanmin(f))
+        kept = tuple(history[g][k] for k in ("best_fitness", "mean_fitness", "worst_fitness"))
+        if not all(_same(a, b) for a, b in zip(told, kept, strict=True)):
+            raise MavError(f"{path}: damaged (the told fitness of generation {g} does not give the best, mean "
+                           f"and worst fitness of {hist_path})")
+    row = history[champion.generation]
+    if not ((champion.fitness is None or _same(champion.fitness, row["best_fitness"]))
+            and _same(champion.validation.success_rate, row["validation_success_rate"])):
+        raise MavError(f"{path}: damaged (its champion's fitness or validated success rate is not what "
+                       f"{hist_path} records for generation {champion.generation})")
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Equal floats, NaN equal to NaN (a history cell of None is no figure)."""
+    if a is None or b is None:
+        return a is b
+    return float(a) == float(b) or (math.isnan(float(a)) and math.isnan(float(b)))
 
 
 def _checkpoint_stage(doc: dict, version: int, g: int, path: Path, exp: Experiment) -> StageState:
@@ -666,6 +712,24 @@ def _load_resume(run_dir: Path, exp: Experiment) -> _Resume | None:
     return ck
 
 
+_CHECKED: dict[tuple, _Resume] = {}
+"""The last resume that ``resume_point`` checked, for ``evolve`` to take (a CMA-ES state is rebuilt by
+replaying every generation, a minute for architecture 24 at 1,000 generations: once is enough)."""
+
+
+def _resume_key(run_dir: Path, exp: Experiment) -> tuple:
+    """What a checked resume depends on: the experiment and the identity of the run's files (an
+    atomic write gives a file a new inode, so any rewrite after the check changes the key)."""
+    def ident(name: str) -> tuple | None:
+        try:
+            st = (run_dir / name).stat()
+        except OSError:
+            return None
+        return st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns
+    return (str(run_dir.resolve()), config_digest(exp), exp.generations,
+            *(ident(n) for n in (CONFIG, CHECKPOINT, HISTORY)))
+
+
 def resume_point(run_dir: Path | str, exp: Experiment) -> int:
     """Check a run directory for resuming ``exp``; the generations done (0: nothing checkpointed).
 
@@ -677,7 +741,11 @@ def resume_point(run_dir: Path | str, exp: Experiment) -> int:
     if holder is not None:
         raise MavError(f"{run_dir} is in use by another mav process (pid {holder.get('pid')} "
                        f"on {holder.get('host')}): wait for it to end or stop it")
+    key = _resume_key(run_dir, exp)
     ck = _load_resume(run_dir, exp)
+    _CHECKED.clear()
+    if ck is not None:
+        _CHECKED[key] = ck  # for the ``evolve`` that follows (its own checks of the directory run again)
     done = 0 if ck is None else ck.state.generation
     if done < exp.generations and not os.access(run_dir, os.W_OK):
         reason = "read-only file system" if _read_only(run_dir) else "permission denied"
@@ -736,7 +804,7 @@ def evolve(exp: Experiment, out: Path | str | None = None, *, resume: bool = Fal
         if overwrite:
             _clear_run(run_dir)
         elif resume and (run_dir / CONFIG).exists():
-            ck = _load_resume(run_dir, exp)
+            ck = _CHECKED.pop(_resume_key(run_dir, exp), None) or _load_resume(run_dir, exp)
             if ck is None:  # a run killed before its first checkpoint: start it again
                 _clear_run(run_dir)
             elif ck.state.generation >= exp.generations:
