@@ -56,3 +56,17 @@ def test_an_env_reset_from_read_only_starts_runs_on_the_same_specialisation():
     again, _ = env.reset(options={k: _read_only(v) for k, v in opts.items()})
     assert list(S.begin.signatures) == before
     np.testing.assert_array_equal(again, obs)
+
+
+def test_the_empty_box_and_a_city_are_the_lanes_worker_s_only_two_specialisations():
+    """After static, city and read-only calls, the lanes' worker of architecture 5 has one signature
+    per world: the empty box's (city None) and the city's (its tuple of read-only arrays). They
+    differ by design (issue 21: the main job compiles no city code); nothing else varies."""
+    for file in ("static_arch5.json", "city_arch5.json"):
+        ind = load_individual(f"saved_individuals/{file}")
+        sc, arch = ind.experiment.scenario, ind.experiment.architecture
+        g = _read_only(np.asarray(ind.genome, dtype=np.float64)[None, :])
+        simulate(g, sc, arch, sample_starts(sc, arch, 2, np.random.default_rng(2)))
+    worker = batch.lanes_entry(True, lanes.kin_code(K.kernel_params(sc, arch)))
+    assert len({sig[:-1] for sig in worker.signatures}) == 1, worker.signatures
+    assert len(worker.signatures) == 2, worker.signatures
