@@ -226,6 +226,55 @@ def test_malformed_city_files_are_one_line_errors(text, words, tmp_path):
         _exp({"file": str(tmp_path / "missing.json")})
 
 
+@pytest.mark.parametrize("world, city", [
+    ({"size_x_gu": 1e6, "size_z_gu": 1e6}, {"seed": 1}),  # 25 M blocks: validation used to hang
+    ({}, {"block_size_gu": 1.0, "street_width_gu": 0.0}),  # 6 M lots: used to ask for 18.6 GiB
+    ({}, {"block_size_gu": 5e-324, "street_width_gu": 0.0}),  # more blocks than a float counts
+    ({}, {"block_size_gu": 30.0, "street_width_gu": 0.0, "lots_per_side": 4}),  # 33 x 50 x 16 lots
+])
+def test_a_generated_city_too_big_to_bound_is_one_line_before_anything_is_generated(world, city, monkeypatch):
+    """docs/model.md §11.1: a grid whose lots could hold more than 5,000 buildings is refused from
+    its fields alone, naming them, without generating a single block."""
+    import mav.shared.scenarios.city as C
+
+    def never(*a, **k):
+        raise AssertionError("generated")
+
+    monkeypatch.setattr(C, "generate_buildings", never)
+    from mav.evolver.experiment_options import build_experiment
+
+    with pytest.raises(MavError) as e:
+        build_experiment({"scenario": {"world": {**world, "city": city}}})
+    text = str(e.value)
+    assert "\n" not in text and "at most 5000" in text and "block_size_gu" in text and "lots_per_side" in text
+
+
+def test_the_largest_generated_city_within_the_bound_still_loads():
+    """5,000 lots exactly (50 x 25 blocks of 2 x 2) is allowed: the bound is on lots, not below it."""
+    from mav.evolver.experiment_options import build_experiment
+    from mav.shared.scenarios.city import check_grid
+
+    city = {"block_size_gu": 20.0, "street_width_gu": 0.0, "density": 0.0}
+    exp = build_experiment({"scenario": {"world": {"size_z_gu": 500.0, "city": city}}})
+    assert check_grid(exp.scenario.world.city, 1000.0, 500.0) == (50, 25)
+    with pytest.raises(MavError, match="could hold 5200 buildings"):  # one row of blocks more
+        build_experiment({"scenario": {"world": {"size_z_gu": 520.0, "city": city}}})
+
+
+def test_a_shared_champion_with_a_huge_generated_city_is_one_line_in_evaluate(tmp_path):
+    """The same bound holds for the city of an individual file (mav evaluate, mav view)."""
+    from pathlib import Path
+
+    from mav.shared.individual import load_individual
+
+    d = json.loads((Path(__file__).resolve().parents[2] / "saved_individuals" / "city_arch5.json").read_text())
+    d["experiment"]["scenario"]["world"]["city"].update(block_size_gu=1.0, street_width_gu=0.0)
+    path = tmp_path / "ind.json"
+    path.write_text(json.dumps(d))
+    with pytest.raises(MavError, match=r"ind.json: .*could hold 6e\+06 buildings, at most 5000"):
+        load_individual(path)
+
+
 def test_a_city_without_room_for_starts_is_a_one_line_error():
     with pytest.raises(MavError, match="no room for starts"):
         _exp({"buildings": [[0, 0, 1000, 1500, 590]]})

@@ -64,8 +64,10 @@ class World(Frozen):
     @model_validator(mode="after")
     def _city_in_box(self) -> World:
         if self.city is not None:
-            from mav.shared.scenarios.city import check_in_box
+            from mav.shared.scenarios.city import check_grid, check_in_box
 
+            if self.city.buildings is None:
+                check_grid(self.city, self.size_x_gu, self.size_z_gu)  # before generating (§11.1)
             check_in_box(self.buildings(), self.size_x_gu, self.size_y_gu, self.size_z_gu)
         return self
 

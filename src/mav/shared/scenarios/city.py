@@ -223,6 +223,27 @@ def parse_layout(text: str, source: str) -> tuple[Building, ...]:
     return b  # type: ignore[return-value]
 
 
+def _blocks_along(size_gu: float, city: City) -> float:
+    """Blocks that fit along one side of the box (a float: it may be astronomically large)."""
+    if size_gu <= city.street_width_gu:
+        return 0.0
+    return (size_gu - city.street_width_gu) // (city.block_size_gu + city.street_width_gu)
+
+
+def check_grid(city: City, size_x_gu: float, size_z_gu: float) -> tuple[int, int]:
+    """The blocks (along X, along Z) of a generated city, counted without generating it; a grid
+    whose lots could hold more than MAX_BUILDINGS buildings is a one-line ValueError (docs/model.md §11.1)."""
+    nbx, nbz = _blocks_along(size_x_gu, city), _blocks_along(size_z_gu, city)
+    lots = nbx * nbz * city.lots_per_side**2 if nbx and nbz else 0.0  # inf x 0 would be nan
+    if lots > MAX_BUILDINGS:
+        raise ValueError(
+            f"city: a generated city of {nbx:.4g} x {nbz:.4g} blocks of {city.lots_per_side} x "
+            f"{city.lots_per_side} lots could hold {lots:.4g} buildings, at most {MAX_BUILDINGS}: raise "
+            f"block_size_gu or street_width_gu, or lower lots_per_side, world.size_x_gu or world.size_z_gu "
+            f"(docs/model.md §11.1)")
+    return int(nbx), int(nbz)
+
+
 def generate_buildings(city: City, size_x_gu: float, size_z_gu: float) -> np.ndarray:
     """The buildings (B, 5) of a generated city (docs/model.md §11.1), a pure function of its fields.
 
@@ -231,10 +252,9 @@ def generate_buildings(city: City, size_x_gu: float, size_z_gu: float) -> np.nda
     uniform for the plaza; then per lot (row-major) one for whether it is built, two for the
     footprint, two for the position in the lot, one for the height.
     """
+    nbx, nbz = check_grid(city, size_x_gu, size_z_gu)
     rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(city.seed, spawn_key=(11,))))
     pitch = city.block_size_gu + city.street_width_gu
-    nbx = int((size_x_gu - city.street_width_gu) // pitch) if size_x_gu > city.street_width_gu else 0
-    nbz = int((size_z_gu - city.street_width_gu) // pitch) if size_z_gu > city.street_width_gu else 0
     ox = (size_x_gu - nbx * pitch + city.street_width_gu) / 2
     oz = (size_z_gu - nbz * pitch + city.street_width_gu) / 2
     L = city.lots_per_side
