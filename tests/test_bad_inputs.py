@@ -133,3 +133,94 @@ def _clean(args):
     lines = [ln for ln in r.output.strip().splitlines() if ln.strip()]
     usage_box = lines and lines[0].startswith("Usage:")
     assert usage_box or (len(lines) == 1 and lines[0].startswith("error: ")), r.output
+
+
+def _special(tmp_path: Path, kind: str, name: str, size: int = 0) -> Path:
+    """A path of ``kind``: a FIFO (unblocked after a while by a writer, so that a reader that
+    blocks on it fails the test instead of hanging it), /dev/zero, a directory, or a sparse file
+    of ``size`` bytes (nothing is written: a size check must come before the read)."""
+    import os
+    import threading
+    import time
+
+    path = tmp_path / name
+    if kind == "fifo":
+        os.mkfifo(path)
+
+        def unblock():
+            time.sleep(8)
+            try:  # ENXIO when no reader waits: the fifo was refused without opening it
+                fd = os.open(path, os.O_WRONLY | os.O_NONBLOCK)
+            except OSError:
+                return
+            os.write(fd, b"{}")
+            os.close(fd)
+
+        threading.Thread(target=unblock, daemon=True).start()
+    elif kind == "dev_zero":
+        return Path("/dev/zero")
+    elif kind == "directory":
+        path.mkdir()
+    else:
+        with open(path, "wb") as f:
+            f.truncate(size)
+    return path
+
+
+SPECIAL = [("fifo", "not a regular file (a FIFO)"), ("dev_zero", "not a regular file (a device)"),
+           ("directory", "is a directory"), ("big", "larger than mav reads")]
+
+
+@pytest.mark.parametrize("kind, words", SPECIAL, ids=[k for k, _ in SPECIAL])
+@pytest.mark.parametrize("reader, big", [("--city-file", 5 * 2**20), ("--config", 17 * 2**20),
+                                         ("evaluate", 1025 * 2**20), ("sweep", 17 * 2**20)])
+def test_a_special_or_oversized_file_is_refused_in_one_line_before_it_is_read(tmp_path, kind, words, reader, big):
+    """Audit defect 3: layout files, configs, individual files and study files must be regular
+    files of a bounded size (mav.shared.files.MAX_*_BYTES); a FIFO never blocks, /dev/zero is not read."""
+    path = _special(tmp_path, kind, {"--city-file": "c.json", "--config": "e.toml", "evaluate": "i.json",
+                                     "sweep": "s.toml"}[reader], big)
+    args = {"--city-file": ["evolve", "--city-file", str(path), "--out", str(tmp_path / "run")],
+            "--config": ["evolve", "--config", str(path), "--out", str(tmp_path / "run")],
+            "evaluate": ["evaluate", str(path)],
+            "sweep": ["sweep", str(path), "--dry-run", "--out", str(tmp_path / "run")]}[reader]
+    if kind == "directory" and reader == "evaluate":
+        return  # a folder is a run directory there (its own error, in OPTIONS)
+    r = runner.invoke(app, args)
+    assert r.exit_code == 2 and words in r.output and len(r.output.strip().splitlines()) == 1, r.output
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize("kind", ["fifo", "dev_zero", "missing"])
+def test_an_individual_file_naming_a_layout_file_without_its_buildings_is_one_line(tmp_path, kind):
+    """An individual file carries its city (a champion replays without its layout file): a
+    ``file`` without ``buildings`` is refused without touching the file it names."""
+    d = json.loads(STATIC.with_name("evolved_city_arch5.json").read_text())
+    city = d["experiment"]["scenario"]["world"]["city"]
+    city.update(file=str(_special(tmp_path, kind, "lay.json") if kind != "missing" else tmp_path / "no.json"),
+                buildings=None)
+    f = tmp_path / "ind.json"
+    f.write_text(json.dumps(d))
+    for args in (["evaluate", str(f)], ["view", str(f), "--html", str(tmp_path / "v.html")]):
+        r = runner.invoke(app, args)
+        assert r.exit_code == 2 and "without its buildings" in r.output, r.output
+    assert not (tmp_path / "v.html").exists()
+
+
+@pytest.mark.parametrize("name", ["config.json", "checkpoint.json"])
+def test_a_fifo_in_place_of_a_run_file_is_one_line_not_a_hang(tmp_path, name):
+    """Run files (config, checkpoint, history) are read with the same regular-file check."""
+    from mav.evolver.run import load_run_config
+    from mav.shared.config import Experiment
+    from mav.shared.errors import MavError
+    from mav.studies.sweep import run_state
+
+    exp = Experiment(generations=2)
+    (tmp_path / "config.json").write_text(exp.model_dump_json())
+    (tmp_path / name).unlink(missing_ok=True)
+    _special(tmp_path, "fifo", name)
+    if name == "config.json":
+        with pytest.raises(MavError, match="not a regular file"):
+            load_run_config(tmp_path)
+    else:
+        state, _, why = run_state(tmp_path, exp)
+        assert state == "conflict" and "not a regular file" in why

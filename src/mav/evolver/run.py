@@ -60,7 +60,14 @@ from mav.shared import kernel as K
 from mav.shared.config import Experiment
 from mav.shared.errors import MavError
 from mav.shared.evaluate import GenerationStarts, summarise, validation_starts
-from mav.shared.files import atomic_write_text, file_mode, make_dirs, write_error
+from mav.shared.files import (
+    MAX_RUN_FILE_BYTES,
+    atomic_write_text,
+    file_mode,
+    make_dirs,
+    read_regular_text,
+    write_error,
+)
 from mav.shared.individual import (
     Individual,
     load_individual,
@@ -332,7 +339,7 @@ def default_run_dir(exp: Experiment, root: Path = Path("runs")) -> Path:
 def _read_own(path: Path, what: str) -> str:
     """The text of a file of the run; damage is a one-line MavError naming it."""
     try:
-        return path.read_text(encoding="utf-8")
+        return read_regular_text(path, MAX_RUN_FILE_BYTES)
     except FileNotFoundError:
         raise MavError(f"{path}: missing ({what})") from None
     except IsADirectoryError:

@@ -32,8 +32,8 @@ def one_line_errors(func):
     return wrapper
 
 
-def read_user_file(path) -> str:
+def read_user_file(path, **limits) -> str:
     """The text of a file the user named (see :func:`mav.shared.files.read_user_file`)."""
     from mav.shared.files import read_user_file as _read
 
-    return _read(path)
+    return _read(path, **limits)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import errno
 import os
+import stat
 import tempfile
 import threading
 from collections.abc import Iterator
@@ -109,11 +110,53 @@ def make_dirs(path: Path | str) -> Path:
     return path
 
 
-def read_user_file(path: Path | str) -> str:
-    """The text of a file the user named; a missing or unreadable one is a one-line MavError."""
+MB = 2**20
+MAX_LAYOUT_BYTES = 4 * MB
+"""Largest city layout file: 5,000 buildings, the most a city holds, take well under 1 MB."""
+MAX_CONFIG_BYTES = 16 * MB
+"""Largest experiment config, study file or claims file (a ``config.json`` with a 5,000-building
+city embedded is under 1 MB)."""
+MAX_INDIVIDUAL_BYTES = 1024 * MB
+"""Largest individual file: far above any genome (100 MB files replay), below what /dev/zero fills."""
+MAX_RUN_FILE_BYTES = 4096 * MB
+"""Largest file of a run directory or a study manifest: a checkpoint and a history grow with the
+generations (a CMA-ES checkpoint: about 3 MB per 5,000 generations of 30)."""
+
+
+def _check_regular(path: Path, st: os.stat_result, max_bytes: int) -> None:
+    if stat.S_ISDIR(st.st_mode):
+        raise MavError(f"{path}: is a directory, not a file")
+    if not stat.S_ISREG(st.st_mode):
+        kind = ("a FIFO" if stat.S_ISFIFO(st.st_mode) else "a socket" if stat.S_ISSOCK(st.st_mode)
+                else "a device")
+        raise MavError(f"{path}: not a regular file ({kind}); mav reads only ordinary files")
+    if st.st_size > max_bytes:
+        raise MavError(f"{path}: {st.st_size / MB:,.1f} MB, larger than mav reads for this file "
+                       f"(at most {max_bytes // MB:,} MB)")
+
+
+def read_regular_text(path: Path | str, max_bytes: int) -> str:
+    """The UTF-8 text (universal newlines, as ``read_text`` gives) of the regular file ``path`` of
+    at most ``max_bytes``; a FIFO, a device, a directory or a larger file is a one-line MavError
+    before anything is read (a FIFO never blocks: it is refused from ``stat``, and the file is
+    opened non-blocking and checked again). Other failures (no such file, no permission, not UTF-8) propagate as OSError or UnicodeDecodeError."""
+    path = Path(path)
+    _check_regular(path, os.stat(path), max_bytes)
+    fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0))
+    with os.fdopen(fd, "rb") as f:  # closes fd
+        _check_regular(path, os.fstat(fd), max_bytes)  # replaced between stat and open
+        data = f.read(max_bytes + 1)
+    if len(data) > max_bytes:
+        raise MavError(f"{path}: grew beyond {max_bytes // MB:,} MB while it was read")
+    return data.decode("utf-8").replace("\r\n", "\n").replace("\r", "\n")
+
+
+def read_user_file(path: Path | str, *, max_bytes: int = MAX_CONFIG_BYTES) -> str:
+    """The text of a file the user named; a missing, unreadable, special or oversized one
+    (``max_bytes``: one of the ``MAX_*_BYTES`` above) is a one-line MavError."""
     path = Path(path)
     try:
-        return path.read_text(encoding="utf-8")
+        return read_regular_text(path, max_bytes)
     except FileNotFoundError:
         raise MavError(f"{path}: no such file") from None
     except IsADirectoryError:

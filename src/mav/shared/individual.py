@@ -22,7 +22,7 @@ from pydantic import Field, ValidationError, model_validator
 
 from mav.shared.config import Experiment, Frozen
 from mav.shared.errors import MavError, loc_part, read_user_file
-from mav.shared.files import atomic_write_text, json_document  # noqa: F401  (re-exported for callers)
+from mav.shared.files import MAX_INDIVIDUAL_BYTES, atomic_write_text, json_document  # noqa: F401  (re-exported)
 from mav.shared.scenarios import error_loc, upgrade_scenario_v1
 from mav.shared.version import __version__
 
@@ -125,12 +125,32 @@ def parse_individual(text: str, source: str = "<string>") -> Individual:
     if data.get("version") not in READS or type(data.get("version")) is not int:
         raise MavError(f"{source}: individual file version {data.get('version')!r} is not supported "
                        f"(this mav reads versions {', '.join(map(str, READS))})")
+    _check_embedded_city(data, source)
     if data["version"] == 1:
         text = json.dumps(upgrade_v1(data))
     try:  # strict: "1.5" is not a gene, true is not a count; JSON's NaN/Infinity are errors
         return Individual.model_validate_json(text, strict=True)
     except ValidationError as e:
         raise MavError(f"{source}: {_one_line(e)}") from None
+
+
+def _check_embedded_city(data: dict, source: str) -> None:
+    """An individual file carries its city's buildings (docs/model.md §11.1): a layout ``file``
+    without them is an error, never a file read (a shared champion naming /dev/zero or a FIFO)."""
+    exp = data.get("experiment")
+    if not isinstance(exp, dict):
+        return  # validation names it
+    scenarios = [("experiment.scenario", exp.get("scenario"))]
+    stages = exp.get("stages")
+    if isinstance(stages, list):
+        scenarios += [(f"experiment.stages.{i}.scenario", st.get("scenario"))
+                      for i, st in enumerate(stages) if isinstance(st, dict)]
+    for where, sc in scenarios:
+        world = sc.get("world") if isinstance(sc, dict) else None
+        city = world.get("city") if isinstance(world, dict) else None
+        if isinstance(city, dict) and city.get("file") is not None and city.get("buildings") is None:
+            raise MavError(f"{source}: {where}.world.city names the layout file {city['file']!r} without its "
+                           f"buildings: an individual file carries them (docs/model.md §11.1)")
 
 
 def upgrade_v1(doc: dict) -> dict:
@@ -144,13 +164,13 @@ def upgrade_v1(doc: dict) -> dict:
 
 def load_individual(path: Path | str) -> Individual:
     """Read an individual file (docs/model.md §9.2), of format 2 or 1."""
-    return parse_individual(read_user_file(path), str(path))
+    return parse_individual(read_user_file(path, max_bytes=MAX_INDIVIDUAL_BYTES), str(path))
 
 
 def upgrade_file(path: Path | str) -> bool:
     """Rewrite an individual file in format 2 (values unchanged); True when its bytes changed."""
     path = Path(path)
-    old = read_user_file(path)
+    old = read_user_file(path, max_bytes=MAX_INDIVIDUAL_BYTES)
     new = parse_individual(old, str(path)).model_dump_json(indent=1) + "\n"
     if new == old:
         return False

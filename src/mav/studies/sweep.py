@@ -52,7 +52,14 @@ from mav.evolver.experiment_options import build_experiment
 from mav.evolver.run import BESTS, CHAMPION, CHECKPOINT, CONFIG, HISTORY, evolve, load_run_config
 from mav.shared.config import CMAES, GA, SCENARIO_FIELDS, Experiment, OpenAIES
 from mav.shared.errors import MavError
-from mav.shared.files import atomic_write_text, make_dirs, read_user_file, write_error
+from mav.shared.files import (
+    MAX_RUN_FILE_BYTES,
+    atomic_write_text,
+    make_dirs,
+    read_regular_text,
+    read_user_file,
+    write_error,
+)
 from mav.shared.individual import load_individual
 from mav.shared.scenarios.city import City
 from mav.shared.waits import long_wait
@@ -307,10 +314,12 @@ def run_state(run_dir: Path, exp: Experiment) -> tuple[str, int, str | None]:
         return "conflict", 0, (f"{run_dir} holds a run of another configuration: move it away or "
                                f"rename the study's run")
     try:
-        ck = json.loads((run_dir / CHECKPOINT).read_text())
+        ck = json.loads(read_regular_text(run_dir / CHECKPOINT, MAX_RUN_FILE_BYTES))
         done = int(ck["generation"])
     except FileNotFoundError:
         return "restart", 0, None
+    except MavError as e:  # a FIFO or a device in its place, or far too large
+        return "conflict", 0, f"{e}; move the run away"
     except (OSError, ValueError, KeyError, TypeError, RecursionError) as e:
         # a damaged checkpoint is not "never checkpointed": never clear such a run, say what is wrong
         return "conflict", 0, f"{run_dir / CHECKPOINT}: damaged ({type(e).__name__}); move the run away"
@@ -577,7 +586,7 @@ def _read_manifest(out: Path) -> dict[str, Any] | None:
     if not path.exists() and not path.is_symlink():
         return None
     try:
-        doc = json.loads(read_user_file(path))
+        doc = json.loads(read_user_file(path, max_bytes=MAX_RUN_FILE_BYTES))
     except MavError as e:
         raise MavError(f"{path}: damaged ({str(e).removeprefix(f'{path}: ')})") from None
     except (ValueError, RecursionError) as e:

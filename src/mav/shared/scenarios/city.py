@@ -185,10 +185,10 @@ def read_layout(name: str) -> tuple[Building, ...]:
     if name in SHIPPED_LAYOUTS:
         return _shipped(name)
     from mav.shared.errors import MavError
-    from mav.shared.files import read_user_file
+    from mav.shared.files import MAX_LAYOUT_BYTES, read_user_file
 
     try:
-        text = read_user_file(Path(name))
+        text = read_user_file(Path(name), max_bytes=MAX_LAYOUT_BYTES)
     except MavError as e:
         raise ValueError(f"city file {e}") from None
     return parse_layout(text, name)
