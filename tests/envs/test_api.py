@@ -168,3 +168,81 @@ def test_render_mode_rerun_returns_the_recording():
     data = env.render()
     assert data[:4] == b"RRF2" and len(data) > 1000
     env.close()
+
+
+def test_team_env_seeds_and_actions_are_checked_as_the_gymnasium_envs_do():
+    """Audit defect 11: a bad seed is gymnasium's error, actions that are not a dict an EnvOptionError
+    (not numpy's or SeedSequence's exceptions); a valid seed gives the stream it gave before."""
+    team = E.MavTeamEnv(arch=1)
+    for seed, words in ((-1, "greater or equal to zero"), (1.5, "python integer")):
+        with pytest.raises(gymnasium.error.Error, match=words):
+            team.reset(seed=seed)
+    obs, _ = team.reset(seed=7)
+    again = E.MavTeamEnv(arch=1)
+    again._rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(7)))  # the stream of before
+    assert all((obs[a] == again.reset()[0][a]).all() for a in obs)
+    for bad in (None, [np.zeros(2)] * 4, np.zeros((4, 2))):
+        with pytest.raises(EnvOptionError, match="actions must be a dict of agent -> action"):
+            team.step(bad)
+
+
+@pytest.mark.parametrize("option, value", [("epoch", "x"), ("epoch", 1.9), ("epoch", True),
+                                           ("target_seed", 1.5), ("target_seed", "3"), ("target_seed", -1)])
+def test_a_reset_option_that_counts_must_be_an_integer(option, value):
+    """``epoch`` 1.9 is not epoch 1, nor ``target_seed`` 1.5 seed 1: each is one EnvOptionError."""
+    from mav.shared.simulate import sample_starts
+
+    env = E.MavEnv(arch=5)
+    st = sample_starts(env.scenario, env.arch, 3, np.random.default_rng(0))
+    given = {"starts": st} if option == "epoch" else {
+        "mav_pos": st.mav_pos[0], "mav_azimuth_rad": st.mav_azimuth_rad[0], "target_pos": st.target_pos[0]}
+    with pytest.raises(EnvOptionError, match=f"reset option {option} must be an integer"):
+        env.reset(options={**given, option: value})
+    env.reset(options={**given, option: np.int64(1)})  # numpy integers count
+
+
+@pytest.mark.parametrize("action", [["0.5", "0.5", "0", "1"], [True, 0, 0, 0], [0.5 + 1j, 0, 0, 0],
+                                    np.array([1, 0, 0, 0], dtype=complex), np.array([1, 0, 0, 1], dtype=bool)])
+def test_actions_must_be_real_numbers(action):
+    """Audit defect 14: numeric strings, booleans and complex numbers are not actions (the imaginary
+    part used to be dropped); ints and floats are."""
+    env = E.MavEnv(arch=5)
+    env.reset(seed=0)
+    with pytest.raises(EnvOptionError, match="must be real numbers"):
+        env.step(action)
+    vec = E.MavVectorEnv("static", 2, arch=5)
+    vec.reset(seed=0)
+    with pytest.raises(EnvOptionError, match="must be real numbers"):
+        vec.step([action, action])
+    env.step([1, 0, 0, -1])
+
+
+def test_batch_sizes_are_bounded_before_anything_is_allocated():
+    """``num_envs`` and ``ChampionPolicy(batch=)`` are integers from 1 to MAX_NUM_ENVS (a billion
+    envs asked for 29.8 GiB; batch=-1 was numpy's negative dimensions)."""
+    from pathlib import Path
+
+    from mav.envs.core import MAX_NUM_ENVS
+    from mav.envs.policy import ChampionPolicy
+
+    champion = Path(__file__).resolve().parents[2] / "saved_individuals" / "static_arch5.json"
+    for n in (0, -1, 10**9, MAX_NUM_ENVS + 1, True, 2.0):
+        with pytest.raises(EnvOptionError, match="num_envs must be an integer from 1 to 1,000,000"):
+            E.MavVectorEnv("static", n)
+        with pytest.raises(EnvOptionError, match="batch must be an integer from 1 to 1,000,000"):
+            ChampionPolicy(champion, batch=n)
+    assert ChampionPolicy(champion, batch=3).batch == 3
+
+
+def test_pydantic_errors_in_env_options_are_one_line():
+    """Defect 16: EnvOptionError from a scenario option holds no literal newline escapes."""
+    with pytest.raises(EnvOptionError) as e:
+        E.MavEnv(arch=5, world={"size_x_gu": float("nan")})
+    text = str(e.value)
+    assert "\\n" not in text and "\n" not in text and "world.size_x_gu" in text and "finite" in text
+
+
+@pytest.mark.parametrize("scale", [float("nan"), float("inf"), "1.0", True, 1 + 0j])
+def test_distance_shaping_needs_a_finite_real_scale(scale):
+    with pytest.raises(EnvOptionError, match="finite real number"):
+        E.DistanceShaping(E.MavEnv(arch=5), scale=scale)

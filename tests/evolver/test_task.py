@@ -49,7 +49,7 @@ def test_task_of_a_stage_flies_its_scenario():
 
 @pytest.mark.parametrize(("genomes", "needle"), [
     (np.zeros(3), "shape \\(P, "), (np.zeros((2, 3)), "shape \\(P, "), (np.zeros((0, 1)), "shape \\(P, "),
-    ([["a"]], "array of numbers"), ("nan", "NaN"),
+    ([["a"]], "must be real numbers"), ("nan", "NaN"),
 ])
 def test_wrong_shapes_and_nan_genes_are_one_line_errors(genomes, needle):
     task = Task(EXP)
@@ -62,6 +62,19 @@ def test_wrong_shapes_and_nan_genes_are_one_line_errors(genomes, needle):
         task.evaluate(np.zeros((1, task.n_genes)), generation=-1)
     with pytest.raises(MavError, match="a genome must have shape"):
         task.validate(np.zeros((1, task.n_genes)))
+
+
+@pytest.mark.parametrize("gene", ["1.5", True, 0.5 + 1j, np.complex128(1), np.bool_(True)])
+def test_genes_must_be_real_numbers(gene):
+    """Audit defect 14: a numeric string, a boolean or a complex gene (its imaginary part used to be
+    dropped) is one line, in a list or in an array of that dtype; ints and floats are genes."""
+    task = Task(EXP)
+    row = [0.0] * (task.n_genes - 1)
+    for genomes in ([[gene, *row]], np.full((1, task.n_genes), gene)):
+        with pytest.raises(MavError, match="genomes must be real numbers") as e:
+            task.evaluate(genomes)
+        assert "\n" not in str(e.value)
+    assert task.evaluate([[1, *row]]).fitness.shape == (1,)
 
 
 def test_the_readme_example_with_pycma_runs_on_a_tiny_budget(capsys):

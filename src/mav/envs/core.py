@@ -18,7 +18,8 @@ from pydantic import ValidationError
 from mav.shared import kernel as K
 from mav.shared.config import SCENARIO_FIELDS as ALL_SCENARIO_FIELDS
 from mav.shared.config import Architecture, Scenario
-from mav.shared.errors import MavError, one_line
+from mav.shared.errors import MavError, real_array
+from mav.shared.individual import validation_line
 from mav.shared.kernel import stepper as S
 from mav.shared.kernel.params import angle_divisor, distance_divisor
 from mav.shared.simulate import Starts, flee_directions, sample_starts
@@ -26,6 +27,23 @@ from mav.shared.simulate import Starts, flee_directions, sample_starts
 SCENARIO_FIELDS: tuple[str, ...] = tuple(f for f in ALL_SCENARIO_FIELDS if f != "kind")
 START_OPTIONS = ("starts", "epoch", "mav_pos", "mav_azimuth_rad", "target_pos", "target_seed")
 OUTCOME_NAMES = ("fail", "half_success", "success")
+MAX_NUM_ENVS = 1_000_000
+"""Most episodes of one vector env (and rows of a ``ChampionPolicy``): about 2 GB at the bound."""
+BYTES_PER_ENV = 2048
+"""An upper estimate of one episode's memory in a vector env (state, observations, pooled starts)."""
+
+
+def check_batch(n: Any, what: str) -> int:
+    """``n`` episodes (or policy rows) as an int from 1 to MAX_NUM_ENVS that fits in the machine's memory."""
+    from mav.shared.config import available_memory_bytes
+
+    if not isinstance(n, (int, np.integer)) or isinstance(n, (bool, np.bool_)) or not 1 <= n <= MAX_NUM_ENVS:
+        raise EnvOptionError(f"{what} must be an integer from 1 to {MAX_NUM_ENVS:,}, not {n!r}")
+    have = available_memory_bytes()
+    if have is not None and int(n) * BYTES_PER_ENV > have:
+        raise EnvOptionError(f"{what} {n:,} would need about {int(n) * BYTES_PER_ENV / 2**30:.1f} GiB; "
+                             f"{have / 2**30:.1f} GiB is available")
+    return int(n)
 
 
 class EnvOptionError(MavError, ValueError):
@@ -52,7 +70,7 @@ def make_scenario(kind: str, scenario: Scenario | dict | None = None, **fields: 
     try:
         sc = Scenario.model_validate(data)
     except ValidationError as e:
-        raise EnvOptionError(f"bad scenario option: {one_line(e)}") from None
+        raise EnvOptionError(f"bad scenario option: {validation_line(e)}") from None
     if sc.world.city is not None:
         raise EnvOptionError("the envs fly the empty box: a city (world.city, docs/model.md §11) is for "
                              "mav evolve and mav evaluate")
@@ -69,7 +87,7 @@ def make_architecture(arch: int | Architecture | dict) -> Architecture:
         if isinstance(arch, (int, np.integer)) and not isinstance(arch, bool):
             return Architecture.from_number(int(arch))
     except (ValidationError, ValueError) as e:
-        raise EnvOptionError(f"bad architecture: {one_line(e)}") from None
+        raise EnvOptionError(f"bad architecture: {validation_line(e) if isinstance(e, ValidationError) else e}") from None
     raise EnvOptionError(f"arch must be a number 1-24, an Architecture or a dict, not {arch!r}")
 
 
@@ -115,11 +133,9 @@ def action_space(arch: Architecture) -> gymnasium.spaces.Box:
 
 
 def check_actions(actions: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
-    """``actions`` as float64 of ``shape``, rotation outputs clipped to [-1, 1]; NaN or a wrong shape: an error."""
-    try:
-        a = np.array(actions, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise EnvOptionError(f"{what}: action must be numbers of shape {shape}, got {actions!r}") from None
+    """``actions`` as float64 of ``shape``, rotation outputs clipped to [-1, 1]; NaN, a wrong shape or
+    anything but real numbers (a string, a boolean, a complex number): an error."""
+    a = real_array(actions, f"{what}: an action", EnvOptionError)
     if a.shape != shape:
         raise EnvOptionError(f"{what}: action has shape {a.shape}, this env needs {shape} "
                              f"(rotation outputs then the end unit)")
@@ -152,7 +168,7 @@ def start_from_options(options: dict | None, scenario: Scenario, *, strict: bool
         st = options["starts"]
         if not isinstance(st, Starts):
             raise EnvOptionError("reset option 'starts' must be a mav.shared.simulate.Starts")
-        e = int(options.get("epoch", 0))
+        e = _integer(options.get("epoch", 0), "epoch")
         if not 0 <= e < st.n_epochs:
             raise EnvOptionError(f"reset option epoch {e} out of range: the starts have {st.n_epochs} epochs")
         pos, az, tgt, seed = st.mav_pos[e], st.mav_azimuth_rad[e], st.target_pos[e], st.target_seed[e]
@@ -175,11 +191,17 @@ def start_from_options(options: dict | None, scenario: Scenario, *, strict: bool
             raise EnvOptionError(f"reset option {name} must lie in the world box [0, {size.tolist()}]")
     if not np.isfinite(az).all():
         raise EnvOptionError("reset option mav_azimuth_rad must be finite")
-    try:
-        seed = np.uint64(int(seed))
-    except (TypeError, ValueError, OverflowError):
-        raise EnvOptionError(f"reset option target_seed must be an integer in [0, 2**64), not {seed!r}") from None
-    return pos, az, tgt, seed
+    seed = _integer(seed, "target_seed")
+    if not 0 <= seed < 2**64:
+        raise EnvOptionError(f"reset option target_seed must be an integer in [0, 2**64), not {seed}")
+    return pos, az, tgt, np.uint64(seed)
+
+
+def _integer(v: Any, name: str) -> int:
+    """A reset option that counts: an int (not a bool, a float such as 1.9, or a string)."""
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)):
+        raise EnvOptionError(f"reset option {name} must be an integer, not {v!r}")
+    return int(v)
 
 
 class EpisodeBatch:

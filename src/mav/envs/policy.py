@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mav.envs.core import check_batch
 from mav.shared.individual import Individual, load_individual
 from mav.shared.kernel import kernel_params
 from mav.shared.kernel.step import scratch_width
@@ -22,12 +23,13 @@ class ChampionPolicy:
     """The network of a saved individual, for B MAVs at a time (B episodes, or the agents of a team)."""
 
     def __init__(self, individual: Individual | str | Path, batch: int = 1) -> None:
+        check_batch(batch, "batch")
         ind = individual if isinstance(individual, Individual) else load_individual(individual)
         self.individual = ind
         exp = ind.experiment
         self.params = kernel_params(exp.scenario, exp.architecture)
         self.genome = np.ascontiguousarray(ind.genome_array, dtype=np.float64)
-        self.batch = batch
+        self.batch = int(batch)
         self._w = np.zeros((batch, scratch_width(self.params)))
         self._out = np.zeros((batch, self.params.n_rot + 1))
 

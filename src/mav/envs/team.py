@@ -36,8 +36,10 @@ as ``MavEnv.reset``, starts of M MAVs; an unknown reset option is a warning here
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
+import gymnasium
 import numpy as np
 from pettingzoo import ParallelEnv
 
@@ -88,8 +90,8 @@ class MavTeamEnv(ParallelEnv):
         return self.action_spaces[agent]
 
     def reset(self, seed: int | None = None, options: dict | None = None):
-        if seed is not None or self._rng is None:
-            self._rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed)))
+        if seed is not None or self._rng is None:  # gymnasium's checks: a non-negative int (the same stream)
+            self._rng, _ = gymnasium.utils.seeding.np_random(seed)
         b = self._batch
         start = start_from_options(options, self.scenario, strict=False)
         if start is None:
@@ -104,6 +106,9 @@ class MavTeamEnv(ParallelEnv):
         b = self._batch
         if not self.agents or b.status[0, S_DONE]:
             raise EnvOptionError("step() before reset() or after the episode ended: call reset()")
+        if not isinstance(actions, Mapping):
+            raise EnvOptionError(f"actions must be a dict of agent -> action for the live agents {self.agents}, "
+                                 f"not {type(actions).__name__}")
         missing = [a for a in self.agents if a not in actions]
         extra = [a for a in actions if a not in self._index or a not in self.agents]
         if missing or extra:

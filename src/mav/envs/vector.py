@@ -9,7 +9,8 @@ fresh start (drawn from the env's ``np_random``), ignoring that env's action and
 ``infos``: ``ending`` (N,) codes of ``mav.shared.kernel.ENDING_NAMES``, ``distance`` (N,) GU,
 ``steps`` (N,); ``fitness`` (N,) with its mask ``_fitness`` on the step an episode ended.
 ``reset(options={"starts": starts})``: the episodes of ``starts`` (E >= N epochs) in order, env n
-the n-th; the autoresets then take the epochs after the N-th, then fresh ones.
+the n-th; the autoresets then take the epochs after the N-th, then fresh ones. ``num_envs`` is at
+most ``MAX_NUM_ENVS`` (1,000,000) and must fit in the machine's free memory.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from mav.envs.core import (
     action_names,
     action_space,
     check_actions,
+    check_batch,
     make_architecture,
     make_scenario,
     observation_names,
@@ -48,8 +50,7 @@ class MavVectorEnv(VectorEnv):
             raise EnvOptionError(f"the vector env runs the static or evasive scenario, not {kind!r}")
         if render_mode is not None:
             raise EnvOptionError(f"render_mode {render_mode!r} is not supported (choose None)")
-        if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise EnvOptionError(f"num_envs must be a positive integer, not {num_envs!r}")
+        num_envs = check_batch(num_envs, "num_envs")
         self.kind = kind
         self.render_mode = None
         self.scenario = make_scenario(kind, scenario, **fields)

@@ -9,7 +9,12 @@ are optimal (Ng, Harada and Russell 1999); the shaped return is the fitness plus
 
 from __future__ import annotations
 
+import math
+
 import gymnasium
+import numpy as np
+
+from mav.envs.core import EnvOptionError
 
 
 class DistanceShaping(gymnasium.Wrapper):
@@ -17,6 +22,9 @@ class DistanceShaping(gymnasium.Wrapper):
 
     def __init__(self, env: gymnasium.Env, scale: float = 1.0) -> None:
         super().__init__(env)
+        if isinstance(scale, (bool, np.bool_)) or not isinstance(scale, (int, float, np.integer, np.floating)) \
+                or not math.isfinite(scale):
+            raise EnvOptionError(f"DistanceShaping scale must be a finite real number, not {scale!r}")
         self.scale = float(scale)
         self._d = 0.0
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from mav.shared import kernel as K
 from mav.shared.config import Experiment
-from mav.shared.errors import MavError
+from mav.shared.errors import MavError, real_array
 from mav.shared.evaluate import Evaluation, GenerationStarts, summarise, validation_starts
 from mav.shared.simulate import simulate
 
@@ -72,10 +72,7 @@ class Task:
         return self.experiment.population
 
     def _genomes(self, genomes, *, one: bool = False) -> np.ndarray:
-        try:
-            x = np.asarray(genomes, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise MavError("genomes must be an array of numbers") from None
+        x = real_array(genomes, "genomes")  # a string, a boolean or a complex gene is an error
         G = self.n_genes
         if one:
             if x.shape != (G,):

@@ -32,6 +32,35 @@ def one_line_errors(func):
     return wrapper
 
 
+def real_array(values, what: str, error: type[MavError] = MavError):
+    """``values`` as a float64 array, refusing what is not real numbers: strings (even "1.5"),
+    booleans, complex numbers (their imaginary part would be dropped) and other objects are a MavError."""
+    import numpy as np
+
+    def refuse(kind: str) -> MavError:
+        return error(f"{what} must be real numbers (int or float), not {kind}")
+
+    if isinstance(values, (list, tuple)) or np.isscalar(values):
+        try:
+            a = np.array(values, dtype=object)
+        except (TypeError, ValueError):
+            raise refuse("a ragged sequence") from None
+        for v in a.flat:
+            if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
+                raise refuse(f"{type(v).__name__} {v!r}"[:80])
+    else:
+        try:
+            a = np.asarray(values)
+        except (TypeError, ValueError):
+            raise refuse(type(values).__name__) from None
+        if a.dtype.kind not in "iuf":
+            raise refuse(f"an array of {a.dtype}")
+    try:
+        return a.astype(np.float64)
+    except (TypeError, ValueError, OverflowError):
+        raise refuse("numbers beyond float64") from None
+
+
 def read_user_file(path, **limits) -> str:
     """The text of a file the user named (see :func:`mav.shared.files.read_user_file`)."""
     from mav.shared.files import read_user_file as _read

@@ -111,7 +111,8 @@ def save_individual(individual: Individual, path: Path | str) -> Path:
     return path
 
 
-def _one_line(err: ValidationError) -> str:
+def validation_line(err: ValidationError) -> str:
+    """The first problem of a pydantic error as one line (``where: what``), and how many more."""
     e = err.errors()[0]
     where = ".".join(loc_part(p) for p in error_loc(e["loc"])) or "document"
     msg = " ".join(e["msg"].removeprefix("Value error, ").split())
@@ -131,7 +132,7 @@ def parse_individual(text: str, source: str = "<string>") -> Individual:
     try:  # strict: "1.5" is not a gene, true is not a count; JSON's NaN/Infinity are errors
         return Individual.model_validate_json(text, strict=True)
     except ValidationError as e:
-        raise MavError(f"{source}: {_one_line(e)}") from None
+        raise MavError(f"{source}: {validation_line(e)}") from None
 
 
 def _check_embedded_city(data: dict, source: str) -> None:
