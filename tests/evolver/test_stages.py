@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -151,3 +152,17 @@ def test_the_viewer_lists_the_generation_bests_by_stage(full):
     labels = list(open_source(full.run_dir).choices)
     assert labels[:3] == ["champion", "generation 0 (stage 0)", "generation 3 (stage 0)"]
     assert "generation 4 (stage 1)" in labels and labels[-1] == "generation 13 (stage 2)"
+
+
+@pytest.mark.parametrize("impossible", [1, None], ids=["stage1", "final"])
+def test_a_stage_whose_starts_cannot_be_drawn_is_an_error_before_anything_is_written(tmp_path, impossible):
+    """Audit defect 6: every stage's start and validation draws, and the final scenario's, are
+    checked before the run directory exists (the run used to fail when it reached the stage)."""
+    far, near = {"min_start_distance_gu": 1e6}, {"min_start_distance_gu": 100.0}
+    exp = Experiment(generations=6, epochs=1, validation_epochs=2, scenario=Scenario(**(
+        far if impossible is None else near)), stages=[
+        {"scenario": far if impossible == i else near, "generations": 2} for i in range(2)])
+    where = "scenario (the final stage)" if impossible is None else f"stages.{impossible}"
+    with pytest.raises(MavError, match=rf"^{re.escape(where)}: min_start_distance_gu 1000000.0 cannot be met"):
+        evolve(exp, tmp_path / "run")
+    assert not (tmp_path / "run").exists()

@@ -185,6 +185,19 @@ class _StageTasks:
         self.exp = exp
         self._tasks: dict[int, _StageTask] = {}
 
+    def check_starts(self) -> None:
+        """Draw every stage's first epochs and validation set (the final scenario's too), so that a
+        stage whose starts cannot be drawn is an error before anything is written, not when the run
+        reaches it; stage 0 is drawn last and stays cached for generation 0."""
+        for index in reversed(range(len(self.exp.stages) + 1)):
+            try:
+                self.get(index).epochs_of.get(0)
+            except MavError as e:
+                if not self.exp.stages:
+                    raise
+                where = f"stages.{index}" if index < len(self.exp.stages) else "scenario (the final stage)"
+                raise MavError(f"{where}: {e}") from None
+
     def get(self, index: int) -> _StageTask:
         if index not in self._tasks:
             e = self.exp.stage_experiment(index)
@@ -722,7 +735,7 @@ def evolve(exp: Experiment, out: Path | str | None = None, *, resume: bool = Fal
     opt = make_optimizer(exp.optimizer)
     state0 = opt.init(exp.genome_length, exp.seed)
     tasks = _StageTasks(exp)
-    tasks.get(0).epochs_of.get(0)
+    tasks.check_starts()
     if run_dir.exists() and not run_dir.is_dir():
         raise MavError(f"{run_dir}: a file, not a run directory")
     if not (resume or overwrite):
