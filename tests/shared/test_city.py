@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -263,8 +264,6 @@ def test_the_largest_generated_city_within_the_bound_still_loads():
 
 def test_a_shared_champion_with_a_huge_generated_city_is_one_line_in_evaluate(tmp_path):
     """The same bound holds for the city of an individual file (mav evaluate, mav view)."""
-    from pathlib import Path
-
     from mav.shared.individual import load_individual
 
     d = json.loads((Path(__file__).resolve().parents[2] / "saved_individuals" / "city_arch5.json").read_text())
@@ -396,3 +395,51 @@ def test_a_scenario_describes_its_world_a_generated_city_a_shipped_layout_a_file
     assert from_file.describe() == "evasive scenario in a city from blocks.json (2 buildings; 1 ray)"
     given_b = Scenario(world=World(city=City(buildings=((100.0, 100.0, 50.0, 50.0, 80.0),))))
     assert given_b.describe() == "static scenario in a city of 1 building (5 rays)"
+
+
+def _layout(path, buildings=((300.0, 300.0, 80.0, 80.0, 200.0),)):
+    path.write_text(json.dumps({"format": "mav-city", "buildings": [list(b) for b in buildings]}))
+    return path
+
+
+def test_a_layout_file_is_named_from_the_config_files_folder_and_config_json_replays(tmp_path, monkeypatch):
+    """Audit defect 14: ``file = "city.json"`` beside ``sub/exp.toml`` was read from the working
+    directory; now from the config's folder, stored absolute, so config.json loads from anywhere."""
+    from mav.evolver.experiment_options import build_experiment, read_config_file
+
+    sub = tmp_path / "sub"
+    sub.mkdir()
+    _layout(sub / "city.json")
+    (sub / "exp.toml").write_text('[scenario.world.city]\nfile = "city.json"\n')
+    (tmp_path / "elsewhere").mkdir()
+    monkeypatch.chdir(tmp_path / "elsewhere")
+    exp = build_experiment(read_config_file(Path("../sub/exp.toml")))
+    assert exp.scenario.world.city.file == str(sub / "city.json")
+    assert exp.scenario.world.city.buildings == ((300.0, 300.0, 80.0, 80.0, 200.0),)
+    (tmp_path / "run").mkdir()
+    cfg = tmp_path / "run" / "config.json"
+    cfg.write_text(exp.model_dump_json())
+    assert build_experiment(read_config_file(cfg)) == exp  # file and buildings agree: a replay
+
+
+def test_city_file_on_the_command_line_is_named_from_the_working_directory(tmp_path, monkeypatch):
+    from mav.evolver.experiment_options import build_experiment
+
+    _layout(tmp_path / "mine.json")
+    monkeypatch.chdir(tmp_path)
+    exp = build_experiment(None, city={"on": True, "file": "mine.json"})
+    assert exp.scenario.world.city.file == str(tmp_path / "mine.json")
+
+
+@pytest.mark.parametrize("file, words", [("no-such-layout.json", "no such file"),
+                                         ("other.json", "the file holds other buildings")])
+def test_a_layout_file_beside_other_buildings_is_an_error_not_ignored(tmp_path, file, words):
+    """Audit defect 14: a ``file`` beside ``buildings`` was ignored and kept its name in config.json."""
+    from mav.evolver.experiment_options import build_experiment, read_config_file
+
+    _layout(tmp_path / "other.json", ((500.0, 700.0, 60.0, 90.0, 150.0),))
+    (tmp_path / "exp.toml").write_text(f'[scenario.world.city]\nfile = "{file}"\n'
+                                       'buildings = [[300, 300, 80, 80, 200]]\n')
+    with pytest.raises(MavError) as e:
+        build_experiment(read_config_file(tmp_path / "exp.toml"))
+    assert words in str(e.value) and "name one or the other" in str(e.value) and "\n" not in str(e.value)

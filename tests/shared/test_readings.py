@@ -502,3 +502,31 @@ def test_the_vector_env_flies_a_reading_as_the_kernel_does(n, readings):
     np.testing.assert_array_equal(ending, res.ending[0, :, 0])
     np.testing.assert_array_equal(steps, res.steps[0, :, 0])
     assert steps.sum() > epochs * 50
+
+
+@pytest.mark.parametrize("arch, reading, unused", [
+    (5, {"angle_scale": "radians"}, ("angle_scale",)), (5, {"distance_scale": "gu"}, ("distance_scale",)),
+    (6, {"discrete_roll": "levels5"}, ("discrete_roll",)), (6, {"angle_scale": "radians"}, ()),
+    (5, {"discrete_roll": "levels5"}, ()), (5, {"roll_coupling": "shared_limit"}, ()),
+])
+def test_a_reading_the_architecture_does_not_read_is_named_and_mav_evolve_warns(arch, reading, unused, tmp_path):
+    """Audit defect 14 (docs/model.md §10.8): the continuous scales on a discrete architecture and
+    discrete_roll on a continuous one change nothing; they stay allowed (studies/readings.toml runs
+    every architecture under each reading) and mav evolve says so in one warning line."""
+    from typer.testing import CliRunner
+
+    from mav.cli import app
+
+    exp = build_experiment({"scenario": reading}, arch=arch)
+    assert exp.unused_readings == unused
+    staged = build_experiment({"stages": [{"scenario": reading, "generations": 1}]}, arch=arch)
+    assert staged.unused_readings == unused  # a stage's reading counts too
+    cfg = tmp_path / "exp.toml"
+    cfg.write_text("generations = 1\nepochs = 1\nvalidation_epochs = 2\n[scenario]\n"
+                   + "".join(f'{k} = "{v}"\n' for k, v in reading.items()))
+    r = CliRunner().invoke(app, ["evolve", "--config", str(cfg), "--arch", str(arch), "--out", str(tmp_path / "r"),
+                                 "--quiet"])
+    assert r.exit_code == 0, r.output
+    warned = [ln for ln in r.output.splitlines() if ln.startswith("warning: ")]
+    assert warned == [f"warning: {n} does not affect {exp.architecture.input} input (docs/model.md §10.8): "
+                      f"this run flies as with its default" for n in unused]

@@ -537,3 +537,54 @@ def test_a_garbage_lock_is_held_while_fresh_and_stale_when_old(tmp_path, content
     os.utime(tmp_path / LOCK, (old, old))
     with RunLock(tmp_path, wait_s=0.0, stale_s=60):
         assert json.loads((tmp_path / LOCK).read_text())["pid"] == os.getpid()
+
+
+def test_a_kind_axis_names_each_run_by_the_kind_it_flies(tmp_path):
+    """Audit defect 14: the evasive run of a kind axis was named and recorded as static."""
+    from mav.studies.sweep import load_study
+
+    toml = tmp_path / "k.toml"
+    toml.write_text('name = "k"\n[experiment]\ngenerations = 2\n[[grid]]\narchitectures = [5]\n'
+                    'scenario = { kind = ["static", "evasive"] }\n'
+                    '[[grid]]\nname = "g"\narchitectures = [5]\nscenario = { kind = ["team"] }\n')
+    plan = load_study(toml).plan(tmp_path / "out")
+    got = [(p.name, p.params["scenario"], p.params["group"], p.experiment.scenario.kind) for p in plan]
+    assert got == [("static-arch05-seed000", "static", "static", "static"),
+                   ("evasive-arch05-seed000", "evasive", "evasive", "evasive"),
+                   ("g-kindteam-arch05-seed000", "team", "g", "team")]
+
+
+@pytest.mark.parametrize("optimizer", ['optimizer = { name = "cma-es", sigma0 = 1.0 }', 'optimizer = "openai-es"'])
+def test_a_grids_ga_table_never_replaces_another_optimiser(optimizer):
+    """Audit defect 14: a grid's ga = {...} replaced an [experiment] optimizer that is not the GA;
+    now an error, as in a config file. With no optimiser named, or the GA's, ga sets the GA."""
+    study = (f'name = "g"\n[experiment]\ngenerations = 2\n{optimizer}\n[[grid]]\narchitectures = [5]\n'
+             'ga = { mutation_probability = [0.1, 0.2] }\n')
+    with pytest.raises(MavError, match=r"grid 1: ga = \{\.\.\.\} sets the GA's settings, but the optimiser is"):
+        parse_study(study)
+    for fine in ('optimizer = { name = "ga" }', 'ga = { population = 30 }', ""):
+        plan = parse_study(study.replace(optimizer, fine)).plan("/tmp/unused")
+        assert {p.experiment.optimizer.name for p in plan} == {"ga"}
+        assert [p.experiment.optimizer.mutation_probability for p in plan] == [0.1, 0.2]
+
+
+def test_a_studys_layout_files_are_named_from_the_study_files_folder(tmp_path, monkeypatch):
+    """Audit defect 14: a layout file in a study was read from the working directory; now from the
+    study file's folder (base experiment and grid axis alike), stored absolute, names unchanged."""
+    from mav.studies.sweep import load_study
+
+    sub = tmp_path / "sub"
+    (sub / "cities").mkdir(parents=True)
+    for name, b in (("a", [300, 300, 80, 80, 200]), ("b", [500, 700, 60, 90, 150])):
+        (sub / "cities" / f"{name}.json").write_text(json.dumps({"format": "mav-city", "buildings": [b]}))
+    (sub / "s.toml").write_text(
+        'name = "c"\n[experiment]\ngenerations = 2\nscenario = { world = { city = { file = "cities/a.json" } } }\n'
+        '[[grid]]\narchitectures = [5]\n'
+        '[[grid]]\nname = "axis"\narchitectures = [5]\ncity = { file = ["cities/a.json", "cities/b.json"] }\n')
+    monkeypatch.chdir(tmp_path)  # not the study's folder
+    plan = load_study("sub/s.toml").plan(tmp_path / "out")
+    assert [p.error for p in plan] == [None] * 3
+    files = [p.experiment.scenario.world.city.file for p in plan]
+    assert files == [str(sub / "cities" / "a.json")] * 2 + [str(sub / "cities" / "b.json")]
+    assert [p.experiment.scenario.world.city.buildings[0][0] for p in plan] == [300, 300, 500]
+    assert plan[2].name == "axis-filecities_b.json-arch05-seed000" and plan[2].params["file"] == "cities/b.json"

@@ -170,6 +170,9 @@ def evolve_command(
         base = read_config_file(config) if config is not None else None
         exp = build_experiment(base, arch=arch, **overrides)
         check_memory(exp)
+        for name in exp.unused_readings:  # allowed, but it may not be what was meant
+            console.print(f"warning: {name} does not affect {exp.architecture.input} input (docs/model.md "
+                          f"§10.8): this run flies as with its default", markup=False, highlight=False)
         _check_rrd(rrd)
         run_dir = out if out is not None else default_run_dir(exp)
         prepare_run_dir(run_dir)

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import json
+import os
 import tomllib
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from pydantic import ValidationError
 
 from mav.shared.config import (
@@ -31,8 +33,63 @@ def validation_message(err: ValidationError) -> str:
     return f"{where}: {msg}" if where else msg
 
 
+def resolve_city(city: Any, folder: Path | None, where: str = "scenario.world.city") -> Any:
+    """A city table as the user wrote it, its layout ``file`` resolved against ``folder`` (the folder
+    of the config or study file that names it; None: the working directory, for ``--city-file``)
+    and stored absolute, so that ``config.json`` replays from anywhere (docs/model.md §11.1).
+
+    A ``file`` beside ``buildings`` must hold those buildings (a resolved ``config.json`` given
+    back as ``--config``); otherwise one of the two would be ignored, and that is an error.
+    """
+    if not isinstance(city, dict) or not isinstance(city.get("file"), str):
+        return city
+    from mav.shared.scenarios.city import SHIPPED_LAYOUTS, read_layout
+
+    name = city["file"]
+    if name not in SHIPPED_LAYOUTS:
+        path = Path(name)
+        city = {**city, "file": os.path.abspath(path if path.is_absolute() else (folder or Path.cwd()) / path)}
+    given = city.get("buildings")
+    if given is not None:
+        try:
+            same = _same_buildings(read_layout(city["file"]), given)
+        except ValueError as e:
+            raise MavError(f"{where}: file and buildings are both given, and {e}: name one or the other") from None
+        if not same:
+            raise MavError(f"{where}: file {name} and buildings are both given, and the file holds other "
+                           f"buildings: name one or the other (docs/model.md §11.1)")
+    return city
+
+
+def _same_buildings(a: Any, b: Any) -> bool:
+    try:
+        return np.array_equal(np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64))
+    except (TypeError, ValueError):
+        return False  # validation names what is wrong with the given buildings
+
+
+def resolve_cities(doc: Any, folder: Path | None) -> Any:
+    """An experiment table with the city of its scenario and of each stage resolved (:func:`resolve_city`)."""
+    if not isinstance(doc, dict):
+        return doc
+    doc = dict(doc)
+
+    def scenario(sc: Any, where: str) -> Any:
+        world = sc.get("world") if isinstance(sc, dict) else None
+        if not isinstance(world, dict) or "city" not in world:
+            return sc
+        return {**sc, "world": {**world, "city": resolve_city(world["city"], folder, f"{where}.world.city")}}
+
+    if "scenario" in doc:
+        doc["scenario"] = scenario(doc["scenario"], "scenario")
+    if isinstance(doc.get("stages"), list):
+        doc["stages"] = [{**st, "scenario": scenario(st["scenario"], f"stages.{i}.scenario")}
+                         if isinstance(st, dict) and "scenario" in st else st for i, st in enumerate(doc["stages"])]
+    return doc
+
+
 def read_config_file(path: Path) -> dict[str, Any]:
-    """A TOML (or JSON) experiment file as a dict."""
+    """A TOML (or JSON) experiment file as a dict, its layout files resolved against its folder."""
     text = read_user_file(path)
     try:
         data = json.loads(text) if path.suffix == ".json" else tomllib.loads(text)
@@ -42,7 +99,10 @@ def read_config_file(path: Path) -> dict[str, Any]:
         raise MavError(f"{path}: nested too deeply to be an experiment") from None
     if not isinstance(data, dict):
         raise MavError(f"{path}: expected a table of experiment fields")
-    return data
+    try:
+        return resolve_cities(data, Path(path).parent)
+    except MavError as e:
+        raise MavError(f"{path}: {e}") from None
 
 
 def _only(owners: tuple[str, ...]) -> str:
@@ -137,7 +197,7 @@ def build_experiment(base: dict[str, Any] | None = None, *, arch: int | None = N
         old_city = world.get("city") if isinstance(world.get("city"), dict) else {}
         if "file" in city_over:
             old_city = {k: v for k, v in old_city.items() if k != "buildings"}  # the new file's, not the old
-        world["city"] = {**old_city, **{k: v for k, v in city_over.items() if k != "on"}}
+        world["city"] = resolve_city({**old_city, **{k: v for k, v in city_over.items() if k != "on"}}, None)
         sc["world"] = world
         data["scenario"] = sc
     check_scenario_fields(data, given)

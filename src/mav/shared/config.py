@@ -376,6 +376,16 @@ class Experiment(Frozen):
         return genomes + generation + epochs * per_epoch
 
     @property
+    def unused_readings(self) -> tuple[str, ...]:
+        """Readings set away from their default (here or in a stage) that change nothing for this
+        architecture (docs/model.md §10.8): ``angle_scale`` and ``distance_scale`` read only the
+        continuous inputs, ``discrete_roll`` only the discrete ones. They are allowed (a study of a
+        reading runs every architecture, and those it does not affect repeat the default's runs)."""
+        names = ("angle_scale", "distance_scale") if self.architecture.input == "discrete" else ("discrete_roll",)
+        scenarios = [self.scenario] + [self.stage_experiment(i).scenario for i in range(len(self.stages))]
+        return tuple(n for n in names if any(getattr(sc, n) != type(sc).model_fields[n].default for sc in scenarios))
+
+    @property
     def genome_length(self) -> int:
         """Genes per individual for this architecture and scenario (docs/model.md §4.4)."""
         from mav.shared.network import genome_length

@@ -48,7 +48,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mav.evolver.experiment_options import build_experiment
+from mav.evolver.experiment_options import build_experiment, resolve_cities, resolve_city
 from mav.evolver.run import BESTS, CHAMPION, CHECKPOINT, CONFIG, HISTORY, evolve, load_run_config
 from mav.shared.config import CMAES, GA, SCENARIO_FIELDS, Experiment, OpenAIES
 from mav.shared.errors import MavError
@@ -113,6 +113,8 @@ class Study:
     base: dict[str, Any]
     grids: list[dict[str, Any]]
     source_text: str = ""
+    folder: Path | None = None
+    """The study file's folder: its layout files are named relative to it (None: the working directory)."""
 
     def plan(self, out_dir: Path | str) -> list[RunPlan]:
         """Every run of the study, in grid order (axes, then architecture, then seed)."""
@@ -120,7 +122,7 @@ class Study:
         runs: list[RunPlan] = []
         seen: dict[str, int] = {}
         for gi, grid in enumerate(self.grids):
-            for run in _expand_grid(self.base, grid, gi, out):
+            for run in _expand_grid(self.base, grid, gi, out, self.folder):
                 if run.name in seen and seen[run.name] == gi:
                     raise MavError(f"study {self.name}: two runs of grid {gi + 1} would be named {run.name!r} "
                                    f"(two values of an axis that differ only in punctuation)")
@@ -132,8 +134,11 @@ class Study:
         return runs
 
 
-def parse_study(text: str, source: str = "<study>") -> Study:
-    """Parse and check a study document; a problem is a MavError of one line naming ``source``."""
+def parse_study(text: str, source: str = "<study>", folder: Path | None = None) -> Study:
+    """Parse and check a study document; a problem is a MavError of one line naming ``source``.
+
+    Layout files are named relative to ``folder``, the study file's (None: the working directory).
+    """
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
@@ -151,6 +156,7 @@ def parse_study(text: str, source: str = "<study>") -> Study:
     if not isinstance(base, dict):
         raise MavError(f"{source}: [experiment] must be a table of experiment fields")
     try:
+        base = resolve_cities(base, folder)
         build_experiment(base)
     except MavError as e:
         raise MavError(f"{source}: [experiment] {e}") from None
@@ -162,16 +168,33 @@ def parse_study(text: str, source: str = "<study>") -> Study:
     total = 0
     for i, g in enumerate(grids):
         _check_grid(g, f"{source}: grid {i + 1}")
+        _check_ga(base, g, f"{source}: grid {i + 1}")
         total += grid_size(g)
         if total > MAX_RUNS:
             raise MavError(f"{source}: the study has more than {MAX_RUNS:,} runs (grid {i + 1} brings it to "
                            f"{total:,}): split it into several studies")
-    return Study(name, description, base, grids, text)
+    return Study(name, description, base, grids, text, folder)
 
 
 def load_study(path: Path | str) -> Study:
     """Read a study file (TOML)."""
-    return parse_study(read_user_file(path), str(path))
+    return parse_study(read_user_file(path), str(path), Path(path).parent)
+
+
+def _check_ga(base: dict[str, Any], g: dict[str, Any], where: str) -> None:
+    """A grid's ``ga`` table sets the GA's settings: an error when the run's optimiser is another,
+    as a ``ga`` block beside ``optimizer`` is in a config file (it used to replace the optimiser)."""
+    if not g.get("ga"):
+        return
+    opt = g.get("optimizer", {}).get("name") if isinstance(g.get("optimizer"), dict) else None
+    if opt is None:
+        opt = base.get("optimizer")
+        opt = opt.get("name", "cma-es") if isinstance(opt, dict) else opt
+    names = opt if isinstance(opt, list) else [opt]
+    other = [n for n in names if n is not None and n != "ga"]
+    if other:
+        raise MavError(f"{where}: ga = {{...}} sets the GA's settings, but the optimiser is {other[0]}: give "
+                       f"them in optimizer = {{name = \"ga\", ...}}, or the other optimiser's in optimizer")
 
 
 def _check_grid(g: dict[str, Any], where: str) -> None:
@@ -256,8 +279,13 @@ def _axis_tokens(key: str, values: list[Any]) -> list[str]:
     return [axis_token(key, v, 17) for v in values]
 
 
-def _expand_grid(base: dict[str, Any], g: dict[str, Any], gi: int, out: Path) -> list[RunPlan]:
-    """The runs of one grid: the cartesian product of its list-valued fields, archs and seeds."""
+def _expand_grid(base: dict[str, Any], g: dict[str, Any], gi: int, out: Path,
+                 folder: Path | None = None) -> list[RunPlan]:
+    """The runs of one grid: the cartesian product of its list-valued fields, archs and seeds.
+
+    A ``kind`` axis names each run by the kind it flies (``evasive-arch05-seed000``, its group and
+    ``params["scenario"]`` the kind), unless the grid has a ``name``, which keeps the kind's token.
+    """
     seeds = list(range(g.get("seeds", 1))) if isinstance(g.get("seeds", 1), int) else list(g["seeds"])
     axes: list[tuple[str, str, list[Any]]] = []  # (section, field, values)
     fixed: dict[str, dict[str, Any]] = {"scenario": {}, "ga": {}, "optimizer": {}, "city": {}, "top": {}}
@@ -267,26 +295,29 @@ def _expand_grid(base: dict[str, Any], g: dict[str, Any], gi: int, out: Path) ->
     for k in sorted(_GRID_TOP_KEYS & set(g)):
         v = g[k]
         (axes.append(("top", k, v)) if isinstance(v, list) else fixed["top"].__setitem__(k, v))
-    kind = {**base.get("scenario", {}), **fixed["scenario"]}.get("kind", "static")
-    prefix = g.get("name") or (kind if isinstance(kind, str) else f"grid{gi + 1}")
+    base_kind = {**base.get("scenario", {}), **fixed["scenario"]}.get("kind", "static")
     token_of = [dict(zip(map(repr, vals), _axis_tokens(k, vals), strict=True)) for _, k, vals in axes]
     runs = []
     for combo in itertools.product(*(vals for _, _, vals in axes)):
         over = {section: dict(v) for section, v in fixed.items()}
+        kind = dict(zip([(s, k) for s, k, _ in axes], combo, strict=True)).get(("scenario", "kind"), base_kind)
+        prefix = g.get("name") or (kind if isinstance(kind, str) else f"grid{gi + 1}")
         params: dict[str, Any] = {"grid": gi + 1, "group": prefix, "scenario": kind}
         tokens = []
         for (section, k, _), v, tok in zip(axes, combo, token_of, strict=True):
             over[section][k] = v
             params["optimizer" if (section, k) == ("optimizer", "name") else k] = v
-            tokens.append(tok[repr(v)])
+            if (section, k) != ("scenario", "kind") or g.get("name"):  # the prefix says the kind
+                tokens.append(tok[repr(v)])
         for arch in g["architectures"]:
             for seed in seeds:
                 name = "-".join([prefix, *tokens, f"arch{arch:02d}", f"seed{seed:03d}"])
                 p = {**params, "architecture": arch, "seed": seed}
-                try:
-                    exp = build_experiment(base, arch=arch, scenario=over["scenario"], ga=over["ga"],
-                                           optimizer=over["optimizer"], city=over["city"], seed=seed,
-                                           **over["top"])
+                try:  # layout files named relative to the study file
+                    scenario = resolve_cities({"scenario": over["scenario"]}, folder)["scenario"]
+                    exp = build_experiment(base, arch=arch, scenario=scenario, ga=over["ga"],
+                                           optimizer=over["optimizer"], city=resolve_city(over["city"], folder, "city"),
+                                           seed=seed, **over["top"])
                     runs.append(RunPlan(name, out / name, p, exp))
                 except MavError as e:
                     runs.append(RunPlan(name, out / name, p, None, f"invalid configuration: {e}"))
