@@ -349,8 +349,9 @@ def run_state(run_dir: Path, exp: Experiment) -> tuple[str, int, str | None]:
         done = int(ck["generation"])
     except FileNotFoundError:
         return "restart", 0, None
-    except MavError as e:  # a FIFO or a device in its place, or far too large
-        return "conflict", 0, f"{e}; move the run away"
+    except MavError as e:  # a folder, a FIFO or a device in its place, or far too large
+        why = str(e).removeprefix(f"{run_dir / CHECKPOINT}: ")
+        return "conflict", 0, f"{run_dir / CHECKPOINT}: damaged ({why}); move the run away"
     except (OSError, ValueError, KeyError, TypeError, RecursionError) as e:
         # a damaged checkpoint is not "never checkpointed": never clear such a run, say what is wrong
         return "conflict", 0, f"{run_dir / CHECKPOINT}: damaged ({type(e).__name__}); move the run away"
