@@ -61,7 +61,14 @@ from mav.shared import kernel as K
 from mav.shared.config import Experiment
 from mav.shared.errors import MavError
 from mav.shared.evaluate import GenerationStarts, summarise, validation_starts
-from mav.shared.files import atomic_write_text, file_mode, make_dirs, write_error
+from mav.shared.files import (
+    MAX_RUN_FILE_BYTES,
+    atomic_write_text,
+    file_mode,
+    make_dirs,
+    read_regular_text,
+    write_error,
+)
 from mav.shared.individual import (
     Individual,
     load_individual,
@@ -179,6 +186,19 @@ class _StageTasks:
     def __init__(self, exp: Experiment) -> None:
         self.exp = exp
         self._tasks: dict[int, _StageTask] = {}
+
+    def check_starts(self) -> None:
+        """Draw every stage's first epochs and validation set (the final scenario's too), so that a
+        stage whose starts cannot be drawn is an error before anything is written, not when the run
+        reaches it; stage 0 is drawn last and stays cached for generation 0."""
+        for index in reversed(range(len(self.exp.stages) + 1)):
+            try:
+                self.get(index).epochs_of.get(0)
+            except MavError as e:
+                if not self.exp.stages:
+                    raise
+                where = f"stages.{index}" if index < len(self.exp.stages) else "scenario (the final stage)"
+                raise MavError(f"{where}: {e}") from None
 
     def get(self, index: int) -> _StageTask:
         if index not in self._tasks:
@@ -334,7 +354,7 @@ def default_run_dir(exp: Experiment, root: Path = Path("runs")) -> Path:
 def _read_own(path: Path, what: str) -> str:
     """The text of a file of the run; damage is a one-line MavError naming it."""
     try:
-        return path.read_text(encoding="utf-8")
+        return read_regular_text(path, MAX_RUN_FILE_BYTES)
     except FileNotFoundError:
         raise MavError(f"{path}: missing ({what})") from None
     except IsADirectoryError:
@@ -783,7 +803,7 @@ def evolve(exp: Experiment, out: Path | str | None = None, *, resume: bool = Fal
     opt = make_optimizer(exp.optimizer)
     state0 = opt.init(exp.genome_length, exp.seed)
     tasks = _StageTasks(exp)
-    tasks.get(0).epochs_of.get(0)
+    tasks.check_starts()
     if run_dir.exists() and not run_dir.is_dir():
         raise MavError(f"{run_dir}: a file, not a run directory")
     if not (resume or overwrite):
