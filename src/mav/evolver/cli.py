@@ -162,10 +162,10 @@ def evolve_command(
         done = resume_point(run_dir, exp)  # damaged files, a shrinking --generations, a held lock
         if done >= exp.generations:
             console.print(f"{run_dir} is finished ({done} generations). To extend it: "
-                          f"mav evolve --resume {run_dir} --generations N, with N above {done}")
+                          f"mav evolve --resume {run_dir} --generations N, with N above {done}", markup=False)
             return
         if done == 0:
-            console.print(f"{run_dir} has no checkpoint yet: the run starts again from generation 0")
+            console.print(f"{run_dir} has no checkpoint yet: the run starts again from generation 0", markup=False)
     else:
         base = read_config_file(config) if config is not None else None
         exp = build_experiment(base, arch=arch, **overrides)
@@ -196,7 +196,7 @@ def evolve_command(
                 shown_stage[0] = p.stage
                 name = p.stage_label if p.stage_label.startswith("stage") else f"stage {p.stage} ({p.stage_label})"
                 console.print(f"{name}, {p.stage + 1} of {p.stages}, from generation {p.generation}",
-                              soft_wrap=True, highlight=False)
+                              soft_wrap=True, highlight=False, markup=False)  # a label is the user's text
             champ = "-" if p.champion_success_rate is None else f"{100 * p.champion_success_rate:.1f}%"
             fields = dict(best=f"{p.best_fitness:.1f}", succ=f"{p.best_successes}/{exp.epochs}", champ=champ,
                           rate=rates.text())
@@ -292,7 +292,7 @@ def _report(result, exp, secs: float, flag: StopFlag) -> None:
     if result.status == "interrupted":
         console.print(f"[yellow]stopped by {flag.signal_name or 'request'}[/] after "
                       f"{result.generations_done} generations; checkpoint written.")
-        console.print(f"continue with: mav evolve --resume {result.run_dir}")
+        console.print(f"continue with: mav evolve --resume {result.run_dir}", markup=False)
     else:
         console.print(f"finished {result.generations_done} generations in {secs:.1f} s")
     if champ is not None:
@@ -301,10 +301,9 @@ def _report(result, exp, secs: float, flag: StopFlag) -> None:
                       f"{100 * v.success_rate:.1f}% (95% CI {100 * v.ci95[0]:.1f}-{100 * v.ci95[1]:.1f}%) "
                       f"on {v.epochs} epochs")
     path = result.run_dir / CHAMPION
-    out_console.print(f"champion: {path}")
-    out_console.print(f"  inspect: mav evaluate {path} --epochs 1000")
-    out_console.print(f"  watch:   mav view {path}")
-    out_console.print(f"  record:  mav record {path} -o flight.rrd")
+    for line in (f"champion: {path}", f"  inspect: mav evaluate {path} --epochs 1000",
+                 f"  watch:   mav view {path}", f"  record:  mav record {path} -o flight.rrd"):
+        out_console.print(line, markup=False)  # a path is the user's text, not markup
     if result.status == "interrupted":
         raise typer.Exit(130)
 

@@ -12,7 +12,7 @@ per generation and cut back to the checkpoint on resume:
     bests/gen_NNNNNN.json   the generation-best of every validated generation (for the viewer)
     checkpoint.json  everything the rest of the run depends on: the optimiser's state, generation, the
                      champion as of that generation, history length, a digest of the configuration
-    .mav-run.lock    held (pid, host) while a process writes the run
+    .mav-run.lock    held (host, pid, the process's start time) while a process writes the run
 
 Incremental evolution (``experiment.stages``): stage i < len(stages) flies the experiment with
 stage i's scenario override (``Experiment.stage_experiment(i)``), the last stage the experiment's own
@@ -45,6 +45,7 @@ import io
 import json
 import math
 import os
+import re
 import socket
 import time
 from collections.abc import Callable
@@ -188,6 +189,48 @@ class _StageTasks:
 # ----------------------------------------------------------------------------- the lock
 
 
+def process_start(pid: int) -> int | None:
+    """When process ``pid`` started, in clock ticks since boot (``/proc/PID/stat`` field 22); None
+    where it cannot be read (no such process, no /proc)."""
+    try:
+        stat = Path(f"/proc/{int(pid)}/stat").read_text(encoding="ascii", errors="replace")
+        return int(stat[stat.rindex(")") + 2:].split()[19])  # fields 3.. follow the command's ")"
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def lock_record() -> dict:
+    """What a lock file holds: this host, this process and its start time (so that a pid reused by
+    an unrelated process after a reboot or on a copied run directory is not taken for the owner)."""
+    return {"host": socket.gethostname(), "pid": os.getpid(), "start": process_start(os.getpid()),
+            "since": time.time()}
+
+
+def lock_owner_alive(doc: dict, pid: int) -> dict | None:
+    """``doc`` (a lock of this host naming the other process ``pid``) if its owner may still run,
+    else None. A live pid whose start time differs from the lock's is another process (None); where
+    that cannot be told (a lock without ``start``, written by mav before it stored one, or no
+    /proc), the holder is marked ``unsure`` so that the message can say which file to delete."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return None
+    except PermissionError:
+        pass
+    stored, now = doc.get("start"), process_start(pid)
+    if isinstance(stored, int) and not isinstance(stored, bool) and now is not None:
+        return doc if stored == now else None
+    return {**doc, "unsure": True}
+
+
+def in_use_error(run_dir: Path, holder: dict) -> MavError:
+    """The one line for a run directory held by another process (``holder``, from the lock)."""
+    hint = (f"; if no mav process runs it (a copied run directory, a reboot), delete {Path(run_dir) / LOCK}"
+            if holder.get("unsure") else "")
+    return MavError(f"{run_dir} is in use by another mav process (pid {holder.get('pid')} "
+                    f"on {holder.get('host')}): wait for it to end or stop it{hint}")
+
+
 class RunDirLock:
     """An O_EXCL lock file with host and pid, so two processes never write one run.
 
@@ -220,13 +263,7 @@ class RunDirLock:
         if doc.get("host") == self.me["host"]:
             if pid == self.me["pid"]:
                 return None
-            try:
-                os.kill(pid, 0)
-            except ProcessLookupError:
-                return None
-            except PermissionError:
-                pass
-            return doc
+            return lock_owner_alive(doc, pid)
         return doc if age < self.stale_s else None
 
     def acquire(self) -> RunDirLock:
@@ -238,8 +275,7 @@ class RunDirLock:
                     return self
                 holder = self.holder()
                 if holder is not None:
-                    raise MavError(f"{self.run_dir} is in use by another mav process (pid {holder.get('pid')} "
-                                   f"on {holder.get('host')}): wait for it to end or stop it") from None
+                    raise in_use_error(self.run_dir, holder) from None
                 try:
                     self.path.unlink(missing_ok=True)  # stale: take it over
                 except OSError as e:
@@ -250,7 +286,7 @@ class RunDirLock:
                                f"{(e.strerror or str(e)).lower()}") from None
             try:
                 with os.fdopen(fd, "w") as f:
-                    f.write(json.dumps({**self.me, "since": time.time()}))
+                    f.write(json.dumps(lock_record()))
             except OSError as e:
                 self.path.unlink(missing_ok=True)
                 raise write_error(self.path, e) from None
@@ -410,6 +446,18 @@ def _remove_temporaries(run_dir: Path) -> None:
         pass  # harmless leftovers; a read-only directory fails on its first write anyway
 
 
+_BEST_NAME = re.compile(r"gen_([0-9]{6,})\.json")
+
+
+def saved_bests(run_dir: Path) -> list[tuple[int, Path]]:
+    """(generation, path) of the generation-bests mav wrote in ``run_dir/bests/`` (``gen_NNNNNN.json``):
+    a file of another name there (``gen_notes.json``) is the user's, and a run never deletes it."""
+    bests = Path(run_dir) / BESTS
+    if not bests.is_dir():
+        return []
+    return sorted((int(m.group(1)), f) for f in bests.iterdir() if (m := _BEST_NAME.fullmatch(f.name)))
+
+
 def _clear_run(run_dir: Path) -> None:
     """Remove the files a run writes (never anything else in the directory)."""
     try:
@@ -418,10 +466,8 @@ def _clear_run(run_dir: Path) -> None:
             if p.is_dir():
                 raise MavError(f"{p}: is a directory, not a file of the run")
             p.unlink(missing_ok=True)
-        bests = run_dir / BESTS
-        if bests.is_dir():
-            for f in bests.glob("gen_*.json"):
-                f.unlink()
+        for _, f in saved_bests(run_dir):
+            f.unlink()
     except OSError as e:
         raise MavError(f"cannot clear the run directory {run_dir}: {(e.strerror or str(e)).lower()}") from None
 
@@ -675,8 +721,7 @@ def resume_point(run_dir: Path | str, exp: Experiment) -> int:
     run_dir = Path(run_dir)
     holder = RunDirLock(run_dir).holder() if run_dir.is_dir() else None
     if holder is not None:
-        raise MavError(f"{run_dir} is in use by another mav process (pid {holder.get('pid')} "
-                       f"on {holder.get('host')}): wait for it to end or stop it")
+        raise in_use_error(run_dir, holder)
     ck = _load_resume(run_dir, exp)
     done = 0 if ck is None else ck.state.generation
     if done < exp.generations and not os.access(run_dir, os.W_OK):
@@ -765,8 +810,8 @@ def _run(exp: Experiment, run_dir: Path, ck: _Resume | None, opt: Optimizer, sta
         wall0, kernel_s, agent_steps = ck.wall_s, ck.kernel_s, ck.agent_steps
         save_individual(champion, run_dir / CHAMPION)  # the champion as of the checkpoint
         try:
-            for f in (run_dir / BESTS).glob("gen_*.json"):  # bests written after the checkpoint
-                if not f.stem[4:].isdigit() or int(f.stem[4:]) >= state.generation:
+            for g, f in saved_bests(run_dir):  # bests written after the checkpoint
+                if g >= state.generation:
                     f.unlink()
         except OSError as e:
             raise MavError(f"cannot clear {run_dir / BESTS}: {(e.strerror or str(e)).lower()}") from None

@@ -11,9 +11,21 @@ def loc_part(part) -> str:
     return text if text.isprintable() and text.strip() == text and text else repr(part)
 
 
+_ESCAPES = {"\n": "\\n", "\r": "\\r", "\t": "\\t"}
+
+
+def printable(text: str) -> str:
+    """``text`` with its control and other unprintable characters escaped (``\\n``, ``\\x1b``,
+    ``\\u202e``), so that a file name cannot move the cursor, set the window title or break a line."""
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() or c == " " else _ESCAPES.get(c) or c.encode("unicode_escape").decode("ascii")
+                   for c in text)
+
+
 def one_line(err: BaseException) -> str:
-    """The text of an error with its line breaks escaped, so it prints as one line."""
-    return str(err).replace("\r", "\\r").replace("\n", "\\n")
+    """The text of an error as one printable line: line breaks and terminal escapes escaped."""
+    return printable(str(err))
 
 
 def one_line_errors(func):

@@ -13,6 +13,7 @@ from typing import Annotated, Any
 import typer
 from rich.console import Console, Group
 from rich.live import Live
+from rich.markup import escape
 from rich.table import Table
 from rich.text import Text
 
@@ -66,7 +67,7 @@ def _render(st: SweepStatus, name: str, gens: dict[str, int | None]) -> Group:
     table = Table(box=None, show_header=False, padding=(0, 2))
     for run, done in sorted(st.running.items())[:12]:
         g = gens.get(run)
-        table.add_row(run, f"gen {done}/{g}" if g else f"gen {done}")
+        table.add_row(Text(run), f"gen {done}/{g}" if g else f"gen {done}")
     if len(st.running) > 12:
         table.add_row(f"... and {len(st.running) - 12} more", "")
     return Group(head, table)
@@ -195,10 +196,10 @@ def sweep_command(
     opened: dict[str, Any] = {}
 
     def connect(n_todo: int) -> tuple[Any, str]:
-        console.print(f"[bold]mav sweep[/] {study.name}: {len(plan)} runs, {n_todo} to run, into {out_dir}")
+        console.print(f"[bold]mav sweep[/] {study.name}: {len(plan)} runs, {n_todo} to run, into {escape(str(out_dir))}")
         with long_wait(_starting(scheduler, cluster, workers, jobs)):
             opened["client"], opened["cluster"], desc = _client_for(scheduler, cluster, workers, jq, jobs, False, out_dir)
-        console.print(f"cluster: {desc}")
+        console.print(f"cluster: {desc}", markup=False)
         return opened["client"], desc
 
     t0 = time.perf_counter()
@@ -226,10 +227,10 @@ def _print_plan(study: Study, plan) -> None:
         table.add_column(col)
     for p in plan:
         if p.experiment is None:
-            table.add_row(p.name, f"[red]invalid[/]: {p.error}", "-")
+            table.add_row(Text(p.name), f"[red]invalid[/]: {escape(str(p.error))}", "-")
             continue
         state, done, problem = run_state(p.run_dir, p.experiment)
-        table.add_row(p.name, state + (f": {problem}" if problem else ""), f"{done}/{p.experiment.generations}")
+        table.add_row(Text(p.name), Text(state + (f": {problem}" if problem else "")), f"{done}/{p.experiment.generations}")
     out_console.print(table)
 
 
@@ -239,9 +240,9 @@ def _summary(result, out_dir: Path, secs: float, flag: StopFlag) -> None:
     console.print(f"{result.count('finished')}/{n} runs finished, {len(failed)} failed, "
                   f"{result.count('interrupted') + result.count('pending')} not finished ({secs:.1f} s)")
     for r in failed:
-        console.print(f"[red]failed[/] {r.name}: {r.error}", highlight=False, soft_wrap=True)
-    out_console.print(f"study: {out_dir}")
-    out_console.print(f"  report: mav report {out_dir}")
+        console.print(f"[red]failed[/] {escape(r.name)}: {escape(str(r.error))}", highlight=False, soft_wrap=True)
+    out_console.print(f"study: {out_dir}", markup=False)
+    out_console.print(f"  report: mav report {out_dir}", markup=False)
     if result.interrupted:
         console.print(f"[yellow]stopped by {flag.signal_name or 'request'}[/]; run the same command to continue")
         raise typer.Exit(130)
@@ -265,9 +266,9 @@ def report_command(
         raise MavError("--workers must be at least 1")
     studies = [load_study(p) for p in (estimate or [])]
     rep = build_report(study_dir, fmt=fmt.value, dpi=dpi, claims_file=claims)
-    out_console.print(f"report of {rep.runs_used} runs: {rep.out_dir / 'report.md'}")
+    out_console.print(f"report of {rep.runs_used} runs: {rep.out_dir / 'report.md'}", markup=False)
     for f in rep.files:
-        out_console.print(f"  {rep.out_dir / f}")
+        out_console.print(f"  {rep.out_dir / f}", markup=False)
     if rep.runs_missing:
         console.print(f"{len(rep.runs_missing)} runs left out (not finished or failed): see report.md")
     if studies:
@@ -283,7 +284,7 @@ def report_command(
                     f"energy) {e['upper_worker_hours']:.0f} worker-hours, {e['upper_wall_hours']:.1f} h")
             if e["missing_rates"]:
                 line += f"; no measured speed for {', '.join(f'{k}-arch{a}' for k, a in e['missing_rates'])}"
-            out_console.print(line, soft_wrap=True)
+            out_console.print(line, soft_wrap=True, markup=False)
 
 
 def register(app: typer.Typer) -> None:

@@ -49,7 +49,17 @@ from pathlib import Path
 from typing import Any
 
 from mav.evolver.experiment_options import build_experiment
-from mav.evolver.run import BESTS, CHAMPION, CHECKPOINT, CONFIG, HISTORY, evolve, load_run_config
+from mav.evolver.run import (
+    CHAMPION,
+    CHECKPOINT,
+    CONFIG,
+    HISTORY,
+    evolve,
+    load_run_config,
+    lock_owner_alive,
+    lock_record,
+    saved_bests,
+)
 from mav.shared.config import CMAES, GA, SCENARIO_FIELDS, Experiment, OpenAIES
 from mav.shared.errors import MavError
 from mav.shared.files import atomic_write_text, make_dirs, read_user_file, write_error
@@ -323,10 +333,8 @@ def _clear_unresumable(run_dir: Path) -> None:
     """Remove the files of a run that was never checkpointed (only the files a run writes)."""
     for name in (CONFIG, HISTORY, CHAMPION, CHECKPOINT):
         (run_dir / name).unlink(missing_ok=True)
-    bests = run_dir / BESTS
-    if bests.is_dir():
-        for f in bests.glob("gen_*.json"):
-            f.unlink()
+    for _, f in saved_bests(run_dir):  # never a file of the user's in bests/
+        f.unlink()
 
 
 class RunLock:
@@ -355,13 +363,7 @@ class RunLock:
         if doc.get("host") == self.me["host"] and pid > 0:
             if pid == self.me["pid"]:
                 return None  # left by an earlier task of this very process
-            try:
-                os.kill(pid, 0)
-            except ProcessLookupError:
-                return None
-            except PermissionError:
-                return doc
-            return doc
+            return lock_owner_alive(doc, pid)
         return doc if age < self.stale_s else None
 
     def _create(self) -> bool:
@@ -373,7 +375,7 @@ class RunLock:
             raise write_error(self.path, e) from None
         try:
             with os.fdopen(fd, "w") as f:
-                f.write(json.dumps({**self.me, "since": time.time()}))
+                f.write(json.dumps(lock_record()))
         except OSError as e:
             self.path.unlink(missing_ok=True)
             raise write_error(self.path, e) from None
@@ -387,7 +389,8 @@ class RunLock:
                 self.path.unlink(missing_ok=True)
                 continue
             if time.monotonic() > deadline:
-                raise MavError(f"{self.path.parent} is in use by pid {holder.get('pid')} on {holder.get('host')}")
+                hint = f"; if no mav process runs it, delete {self.path}" if holder.get("unsure") else ""
+                raise MavError(f"{self.path.parent} is in use by pid {holder.get('pid')} on {holder.get('host')}{hint}")
             time.sleep(0.5)
         return self
 

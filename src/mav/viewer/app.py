@@ -538,7 +538,7 @@ def _serve(source: Source, stop_event: threading.Event, *, host: str, port: int,
                         replay=replay)
         real_port = server.get_port()
         shown = "127.0.0.1" if _every_interface(host) else host  # a URL a browser here can open
-        url = f"http://{shown}:{real_port}"
+        url = viewer_url(shown, real_port)
         if port != 0 and real_port != port:
             echo(f"port {port} is busy, using {real_port}")
         where = f" (listening on {host})" if shown != host else ""
@@ -556,6 +556,13 @@ def _serve(source: Source, stop_event: threading.Event, *, host: str, port: int,
     finally:
         with contextlib.redirect_stdout(io.StringIO()):
             server.stop()
+
+
+def viewer_url(host: str, port: int) -> str:
+    """The page's address: ``http://host:port``, an IPv6 address in brackets (``http://[::1]:8080``)."""
+    if ":" in host and not host.startswith("["):
+        host = f"[{host.replace('%', '%25')}]"  # a zone index (fe80::1%eth0) is %25 in a URL
+    return f"http://{host}:{port}"
 
 
 def _every_interface(host: str) -> bool:
