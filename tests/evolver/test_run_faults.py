@@ -241,6 +241,15 @@ def _history_line(i: int, text: str):
     return edit
 
 
+def _long_field(i: int):
+    """Line ``i`` of the history with 200,000 more characters in its last field (csv allows 131,072)."""
+    def edit(d: Path) -> None:
+        lines = (d / "history.csv").read_text().splitlines(keepends=True)
+        lines[i] = lines[i].rstrip("\n") + "x" * 200_000 + "\n"
+        (d / "history.csv").write_text("".join(lines))
+    return edit
+
+
 DAMAGE = {
     "checkpoint without population": (_ck_edit(population=_DELETE), "checkpoint.json", "population"),
     "ragged population": (_ck_edit(population=lambda c: [c["population"][0][:-1]] + c["population"][1:]),
@@ -267,6 +276,7 @@ DAMAGE = {
     "history cut short": (lambda d: (d / "history.csv").write_text(
         "".join((d / "history.csv").read_text().splitlines(keepends=True)[:6])), "history.csv", "expects 13"),
     "champion missing from checkpoint": (_ck_edit(champion=None), "checkpoint.json", "champion"),
+    "history field over csv's limit": (_long_field(3), "history.csv", "field limit"),  # audit defect 7
 }
 
 
@@ -623,3 +633,150 @@ def test_sigkill_of_a_staged_run_around_its_stage_switch_resumes_to_the_uninterr
         assert (d / "champion.json").read_bytes() == (tmp_path / "ref" / "champion.json").read_bytes()
         assert sorted(os.listdir(d / "bests")) == sorted(os.listdir(tmp_path / "ref" / "bests"))
     assert tried >= 3
+
+
+# ----------------------------------------------------------------------------- issue 23
+
+
+def test_a_lock_naming_a_live_unrelated_process_is_taken_over_by_its_start_time(stopped_run, tmp_path):
+    """Audit defect 15: the pid is alive, but it started at another time than the lock's writer."""
+    import socket
+
+    from mav.evolver.run import process_start
+
+    d = tmp_path / "run"
+    shutil.copytree(stopped_run, d)
+    sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        start = process_start(sleeper.pid)
+        assert start is not None
+        (d / LOCK).write_text(json.dumps({"host": socket.gethostname(), "pid": sleeper.pid, "start": start + 1}))
+        assert evolve(EXP, d, resume=True).status == "finished"
+        assert not (d / LOCK).exists()
+    finally:
+        sleeper.kill()
+        sleeper.wait()
+
+
+@pytest.mark.parametrize("stored", ["its own start time", "no start time (an older mav's lock)"])
+def test_a_lock_of_a_live_process_is_refused_and_an_unsure_one_names_the_file_to_delete(stopped_run, tmp_path,
+                                                                                        stored):
+    import socket
+
+    from mav.evolver.run import process_start
+
+    d = tmp_path / "run"
+    shutil.copytree(stopped_run, d)
+    sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        doc = {"host": socket.gethostname(), "pid": sleeper.pid}
+        if stored == "its own start time":
+            doc["start"] = process_start(sleeper.pid)
+        (d / LOCK).write_text(json.dumps(doc))
+        r = CliRunner().invoke(_app(), ["evolve", "--resume", str(d), "--quiet"])
+        line = r.output.strip()
+        assert r.exit_code == 2 and "in use by another mav process" in line and len(line.splitlines()) == 1, r.output
+        assert (f"delete {d / LOCK}" in line) == (stored != "its own start time"), line
+    finally:
+        sleeper.kill()
+        sleeper.wait()
+
+
+def test_a_new_lock_stores_the_process_start_time(tmp_path):
+    from mav.evolver.run import process_start
+
+    lock = RunDirLock(tmp_path).acquire()
+    try:
+        doc = json.loads((tmp_path / LOCK).read_text())
+        assert doc["pid"] == os.getpid() and doc["start"] == process_start(os.getpid()) is not None
+    finally:
+        lock.release()
+
+
+def test_a_resume_keeps_the_users_own_files_in_bests(stopped_run, tmp_path):
+    """Audit defect 16: only generation-bests mav wrote (gen_NNNNNN.json) after the checkpoint go."""
+    d = tmp_path / "run"
+    shutil.copytree(stopped_run, d)
+    (d / "bests" / "gen_notes.json").write_text('{"my": "notes"}')
+    (d / "bests" / "gen_000099.json").write_text("{}")  # a generation-best after the checkpoint
+    assert evolve(EXP.model_copy(update={"generations": 14}), d, resume=True).status == "finished"
+    assert (d / "bests" / "gen_notes.json").read_text() == '{"my": "notes"}'
+    assert not (d / "bests" / "gen_000099.json").exists()
+
+
+def test_stage_labels_print_as_written_not_as_markup(tmp_path):
+    """Audit defect 8: "[/red]" crashed every non-quiet run; "[easy] big target" lost its word."""
+    cfg = tmp_path / "label.toml"
+    cfg.write_text('generations = 3\nepochs = 1\nvalidation_epochs = 5\n[[stages]]\ngenerations = 1\n'
+                   'label = "[/red]"\n[[stages]]\ngenerations = 1\nlabel = "[easy] big target"\n')
+    r = CliRunner().invoke(_app(), ["evolve", "--config", str(cfg), "--out", str(tmp_path / "run"), "--threads", "1"])
+    assert r.exit_code == 0, r.output
+    assert "stage 0 ([/red]), 1 of 3" in r.output and "stage 1 ([easy] big target), 2 of 3" in r.output, r.output
+
+
+def test_run_paths_print_as_written_not_as_markup(tmp_path):
+    out = tmp_path / "[bold]x[/bold]"
+    r = CliRunner().invoke(_app(), ["evolve", "--generations", "1", "--validation-epochs", "5", "--quiet",
+                                    "--threads", "1", "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    assert f"champion: {out / 'champion.json'}" in r.output, r.output
+
+
+def test_evolve_out_refuses_a_folder_of_the_users_own_files(tmp_path):
+    """Audit defect 1: files with run-file names in a folder that holds no run are the user's."""
+    d = tmp_path / "notes"
+    d.mkdir()
+    (d / "history.csv").write_text("my,own,data\n")
+    (d / "champion.json").write_text('{"my": "notes"}\n')
+    r = CliRunner().invoke(_app(), ["evolve", "--generations", "2", "--validation-epochs", "5", "--quiet",
+                                    "--out", str(d)])
+    assert r.exit_code == 2 and "is not empty and holds no run" in r.output, r.output
+    assert len(r.output.strip().splitlines()) == 1
+    assert (d / "history.csv").read_text() == "my,own,data\n" and sorted(os.listdir(d)) == ["champion.json",
+                                                                                           "history.csv"]
+    with pytest.raises(MavError, match="not empty"):
+        evolve(EXP, d)
+
+
+def test_evolve_out_may_be_a_folder_a_killed_run_left_before_its_configuration(tmp_path):
+    d = tmp_path / "run"
+    (d / "bests").mkdir(parents=True)
+    (d / "bests" / "README").write_text("mine")  # not a generation-best: the run leaves it alone
+    (d / LOCK).write_text(json.dumps({"host": "elsewhere", "pid": 1}))
+    os.utime(d / LOCK, (0, 0))  # stale
+    assert evolve(EXP.model_copy(update={"generations": 2}), d).status == "finished"
+    assert (d / "bests" / "README").read_text() == "mine"
+
+
+@pytest.mark.parametrize("case", ["a run's champion", "inside the new run", "a user's file", "a special file"])
+def test_evolve_rrd_never_replaces_a_run_file_or_a_file_that_is_not_a_recording(stopped_run, tmp_path, case):
+    """Audit defect 1: ``--rrd`` over a champion replaced it; now the viewer's checks apply."""
+    notes = tmp_path / "notes.txt"
+    notes.write_text("mine")
+    rrd, words = {
+        "a run's champion": (stopped_run / "champion.json", "inside the run directory"),
+        "inside the new run": (tmp_path / "new" / "fit.rrd", "does not exist"),
+        "a user's file": (notes, "not a Rerun recording"),
+        "a special file": (Path("/dev/null"), "not a regular file"),
+    }[case]
+    before = _tree(stopped_run)
+    r = CliRunner().invoke(_app(), ["evolve", "--generations", "2", "--validation-epochs", "5", "--quiet",
+                                    "--out", str(tmp_path / "new"), "--rrd", str(rrd)])
+    assert r.exit_code == 2 and words in r.output and len(r.output.strip().splitlines()) == 1, r.output
+    assert _tree(stopped_run) == before and notes.read_text() == "mine"
+    assert not (tmp_path / "new").exists()
+    r = CliRunner().invoke(_app(), ["evolve", "--resume", str(stopped_run), "--quiet", "--rrd",
+                                    str(stopped_run / "champion.json")])
+    assert r.exit_code == 2 and "inside the run directory" in r.output, r.output
+    assert _tree(stopped_run) == before
+
+
+def test_evolve_rrd_replaces_an_earlier_recording_and_a_users_file_only_with_force(tmp_path):
+    notes = tmp_path / "notes.rrd"
+    notes.write_text("mine")
+    args = ["evolve", "--generations", "1", "--validation-epochs", "5", "--quiet", "--threads", "1"]
+    r = CliRunner().invoke(_app(), [*args, "--out", str(tmp_path / "a"), "--rrd", str(notes), "--force"])
+    assert r.exit_code == 0, r.output
+    assert notes.read_bytes()[:3] == b"RRF"
+    r = CliRunner().invoke(_app(), [*args, "--out", str(tmp_path / "b"), "--rrd", str(notes)])
+    assert r.exit_code == 0, r.output  # an earlier recording: replaced without --force

@@ -29,6 +29,7 @@ from mav.evolver.run import Progress as GenProgress
 from mav.evolver.stop import StopFlag
 from mav.shared.config import MAX_VALIDATION_EPOCHS, SCENARIO_KINDS, check_memory, check_work
 from mav.shared.errors import MavError
+from mav.shared.outputs import FORCE_HELP, check_replace
 from mav.shared.warm import CompileNotice
 
 console = Console(stderr=True, soft_wrap=True)  # log lines never break mid-path
@@ -125,7 +126,8 @@ def evolve_command(
     out: Annotated[Path | None, typer.Option(metavar="DIR", help="Run directory (default runs/<scenario>-arch<N>-seed<S>; -2, -3, ... appended when it is used).", rich_help_panel=OUTPUT)] = None,
     resume: Annotated[Path | None, typer.Option(metavar="DIR", help="Continue the run in this directory.", rich_help_panel=RUN)] = None,
     threads: Annotated[int | None, typer.Option(metavar="N", help="Kernel threads (default: all cores).", rich_help_panel=RUN)] = None,
-    rrd: Annotated[Path | None, typer.Option(metavar="FILE.rrd", help="Also log fitness curves to this Rerun .rrd file.", rich_help_panel=OUTPUT)] = None,
+    rrd: Annotated[Path | None, typer.Option(metavar="FILE.rrd", help="Also log fitness curves to this Rerun .rrd file (not inside a run directory; an existing file is replaced only if it is a Rerun recording, or with --force).", rich_help_panel=OUTPUT)] = None,
+    force: Annotated[bool, typer.Option("--force", help=FORCE_HELP, rich_help_panel=OUTPUT)] = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar or progress lines.", rich_help_panel=OUTPUT)] = False,
 ) -> None:
     """Evolve controllers (docs/model.md §7) and save the champion as a self-describing JSON file."""
@@ -159,6 +161,7 @@ def evolve_command(
         if exp.model_dump(exclude={"generations"}) != build_experiment(base, **overrides).model_dump(exclude={"generations"}):
             raise MavError("--resume changes nothing but --generations (the run's configuration is fixed)")
         run_dir = resume
+        _check_rrd(rrd, run_dir, force)
         done = resume_point(run_dir, exp)  # damaged files, a shrinking --generations, a held lock
         if done >= exp.generations:
             console.print(f"{run_dir} is finished ({done} generations). To extend it: "
@@ -170,8 +173,8 @@ def evolve_command(
         base = read_config_file(config) if config is not None else None
         exp = build_experiment(base, arch=arch, **overrides)
         check_memory(exp)
-        _check_rrd(rrd)
         run_dir = out if out is not None else default_run_dir(exp)
+        _check_rrd(rrd, run_dir, force)
         prepare_run_dir(run_dir)
     flag = StopFlag()
     flag.install()
@@ -277,14 +280,18 @@ def _progress_bar(total: int, quiet: bool, bar_console: Console | None = None) -
     )
 
 
-def _check_rrd(rrd: Path | None) -> None:
-    """``--rrd``: a file in an existing folder, checked before the run directory is made."""
+def _check_rrd(rrd: Path | None, run_dir: Path, force: bool) -> None:
+    """``--rrd``: a file in an existing folder, outside this and every run directory, replacing only
+    a Rerun recording unless ``force`` (``mav.shared.outputs``); checked before the run directory is made."""
     if rrd is None:
         return
     if rrd.is_dir():
         raise MavError(f"--rrd {rrd}: is a directory, not a file")
     if not rrd.parent.is_dir():
         raise MavError(f"--rrd {rrd}: folder {rrd.parent} does not exist")
+    if run_dir.resolve() in rrd.resolve().parents:
+        raise MavError(f"--rrd {rrd}: inside the run directory {run_dir}; write the recording elsewhere")
+    check_replace(rrd, "rrd", "--rrd", force=force, noun="recording")
 
 
 def _report(result, exp, secs: float, flag: StopFlag) -> None:

@@ -330,6 +330,10 @@ def prepare_run_dir(out: Path | str, *, create: bool = False) -> None:
         raise MavError(f"{out} already holds a run: use --resume {out} or choose another --out")
     if out.exists() and not out.is_dir():
         raise MavError(f"cannot write the run directory {out}: it is a file")
+    others = _foreign_files(out)
+    if others:
+        raise MavError(f"{out} is not empty and holds no run ({', '.join(others[:3])}"
+                       f"{', ...' if len(others) > 3 else ''}): a new run needs a new or empty --out")
     if (out / BESTS).exists() and not (out / BESTS).is_dir():
         raise MavError(f"cannot write the run directory {out}: {out / BESTS} is a file")
     base = out
@@ -343,6 +347,22 @@ def prepare_run_dir(out: Path | str, *, create: bool = False) -> None:
     if create:
         make_dirs(out)
         make_dirs(out / BESTS)
+
+
+def _foreign_files(out: Path) -> list[str]:
+    """What in the folder ``out`` a run starting there would replace or mix with: anything but
+    ``bests/`` without generation-bests (the run never touches a user's other files in it), the lock
+    and temporary files of run files (a run killed before it wrote its configuration)."""
+    if not out.is_dir():
+        return []
+    try:
+        names = sorted(p.name for p in out.iterdir())
+        bests_free = not saved_bests(out)
+    except OSError:
+        return []  # the write names the problem
+    own = {LOCK} | ({BESTS} if bests_free else set())
+    tmp = tuple(f".{n}." for n in (CONFIG, HISTORY, CHAMPION, CHECKPOINT))
+    return [n for n in names if n not in own and not (n.startswith(tmp) and n.endswith(".tmp"))]
 
 
 def _read_only(path: Path) -> bool:
@@ -668,8 +688,11 @@ def _read_history(run_dir: Path, rows: int, *, old_header: bool = False, optimiz
         kept = [",".join(HISTORY_COLUMNS) + "\n"] + [f"{ln.rstrip(chr(13) + chr(10))},{optimizer},0\n"
                                                      for ln in kept[1:]]
     out = []
-    for i, fields in enumerate(csv.reader(io.StringIO("".join(kept[1:])))):
-        out.append(_parse_row(fields, i, path, columns))
+    try:
+        for i, fields in enumerate(csv.reader(io.StringIO("".join(kept[1:])))):
+            out.append(_parse_row(fields, i, path, columns))
+    except csv.Error as e:  # a field over csv's limit (128 KiB), a NUL byte
+        raise MavError(f"{path}: damaged ({e})") from None
     if len(out) != rows:
         raise MavError(f"{path}: damaged (rows are not one per line)")
     return "".join(kept), out

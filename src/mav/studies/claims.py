@@ -53,6 +53,7 @@ from pydantic import Discriminator, Field, Tag, ValidationError, field_validator
 from mav.shared.config import Frozen, ScenarioKind
 from mav.shared.errors import MavError, read_user_file
 from mav.shared.scenarios import READINGS
+from mav.studies.markdown import md_text
 
 ALPHA = 0.05
 RESAMPLES = 9999
@@ -647,7 +648,7 @@ def _open_parts(results: Sequence[ClaimResult]) -> list[str]:
             continue
         bad = [f"{p.label}: {_pct(p.lower_mean)} vs {_pct(p.higher_mean)} ({p.verdict})"
                for p in r.parts if p.verdict != "holds"]
-        lines.append(f"- {r.claim.id}, the parts that do not hold: " + "; ".join(bad) + ".")
+        lines.append(f"- {md_text(r.claim.id)}, the parts that do not hold: " + "; ".join(bad) + ".")
     return [*lines, ""] if lines else []
 
 
@@ -672,7 +673,7 @@ def claims_markdown(results: Sequence[ClaimResult], *, alpha: float = ALPHA, hea
         groups.setdefault((r.optimizer, r.variant), []).append(r)
     for (opt, variant), rs in groups.items():
         if len(groups) > 1:
-            lines += [f"{heading}# Optimizer {opt}" + (f", {variant}" if variant else ""), ""]
+            lines += [f"{heading}# Optimizer {md_text(opt)}" + (f", {md_text(variant)}" if variant else ""), ""]
         lines.append(f"{_summary(rs)}.")
         lines.append("")
         tested = [r for r in rs if r.verdict != "untested"]
@@ -682,7 +683,7 @@ def claims_markdown(results: Sequence[ClaimResult], *, alpha: float = ALPHA, hea
             for r in tested:
                 c = r.claim
                 lines.append(
-                    f"| {c.id} | {c.statement.replace('|', '/')} | {_side_md(c.lower, r.lower_mean)} | "
+                    f"| {md_text(c.id)} | {md_text(c.statement)} | {_side_md(c.lower, r.lower_mean)} | "
                     f"{_side_md(c.higher, r.higher_mean)} | {_seeds_text(r)} | "
                     f"{sum(p.verdict == 'holds' for p in r.parts)}/{len(r.parts)} | {_p(r.p_value)} | "
                     f"**{r.verdict}** |")
@@ -691,7 +692,7 @@ def claims_markdown(results: Sequence[ClaimResult], *, alpha: float = ALPHA, hea
         untested = [r.claim.id for r in rs if r.verdict == "untested"]
         if untested:
             lines += ["Untested (no runs of the architectures or speeds they compare): "
-                      + ", ".join(untested) + ".", ""]
+                      + ", ".join(map(md_text, untested)) + ".", ""]
     if not results:
         lines += ["No claim concerns the scenarios of this study.", ""]
     return "\n".join(lines)
@@ -753,9 +754,9 @@ def readings_markdown(results: Sequence[ClaimResult], *, heading: str = "##") ->
              "`claims.csv` every figure.", ""]
     for opt, cols, claims, cell in _pivot(results):
         if len(_reading_columns(results)) > 1:
-            lines += [f"{heading}# Optimizer {opt}", ""]
+            lines += [f"{heading}# Optimizer {md_text(opt)}", ""]
         never = [c for c in claims if all(cell[(c, v)].verdict == "untested" for v, _ in cols if (c, v) in cell)]
-        lines += ["| claim | " + " | ".join(lab.replace("|", "/") for _, lab in cols) + " |",
+        lines += ["| claim | " + " | ".join(md_text(lab) for _, lab in cols) + " |",
                   "|---|" + "---|" * len(cols)]
         for c in claims:
             if c in never:
@@ -768,7 +769,7 @@ def readings_markdown(results: Sequence[ClaimResult], *, heading: str = "##") ->
                     continue
                 verdict = f"**{r.verdict}**" if r.verdict == "holds" else r.verdict
                 row.append(f"{verdict} {_figure(r.claim.lower, r.lower_mean)} / {_figure(r.claim.higher, r.higher_mean)}")
-            lines.append(f"| {c} | " + " | ".join(row) + " |")
+            lines.append(f"| {md_text(c)} | " + " | ".join(row) + " |")
         counts = []
         for v, _ in cols:
             rs = [cell[(c, v)] for c in claims if (c, v) in cell and cell[(c, v)].verdict != "untested"]
@@ -777,7 +778,7 @@ def readings_markdown(results: Sequence[ClaimResult], *, heading: str = "##") ->
         lines += ["| **claims held** | " + " | ".join(counts) + " |", ""]
         if never:
             lines += ["Untested in every reading (no runs of the architectures they compare): "
-                      + ", ".join(never) + ".", ""]
+                      + ", ".join(map(md_text, never)) + ".", ""]
     return "\n".join(lines)
 
 

@@ -37,10 +37,13 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import math
 import os
 import re
 import shutil
+import socket
+import time
 import uuid
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -49,12 +52,22 @@ from typing import Any
 
 import numpy as np
 
-from mav.evolver.run import CHAMPION, CITY_HISTORY_COLUMNS, CONFIG, HISTORY, load_run_config
+from mav.evolver.run import (
+    CHAMPION,
+    CITY_HISTORY_COLUMNS,
+    CONFIG,
+    HISTORY,
+    config_digest,
+    load_run_config,
+    lock_owner_alive,
+    lock_record,
+)
 from mav.shared.config import SCENARIOS, Architecture, Experiment
 from mav.shared.errors import MavError
 from mav.shared.files import atomic_output, atomic_write_text, current_umask, make_dirs, write_error
 from mav.shared.individual import load_individual
 from mav.shared.waits import long_wait
+from mav.studies.markdown import md_link, md_text
 from mav.studies.sweep import MANIFEST, axis_token, load_manifest
 
 FORMATS = ("png", "pdf", "svg")
@@ -105,8 +118,13 @@ class Report:
 
 
 def _read_history(path: Path) -> tuple[dict[str, np.ndarray], list[dict[str, str]]]:
-    with path.open(newline="", encoding="utf-8") as f:
-        rows = list(csv.DictReader(f))
+    try:
+        with path.open(newline="", encoding="utf-8") as f:
+            rows = list(csv.DictReader(f))
+    except csv.Error as e:  # a field over csv's limit (128 KiB), a NUL byte
+        raise MavError(f"{path}: damaged ({e})") from None
+    except UnicodeDecodeError:
+        raise MavError(f"{path}: damaged (not UTF-8 text)") from None
     if not rows:
         raise MavError(f"{path}: empty history")
     if any(None in r or None in r.values() for r in rows):
@@ -144,6 +162,29 @@ def _runs_in(study_dir: Path) -> list[tuple[str, dict[str, Any], str, str | None
     return found
 
 
+_FITNESS_COLUMNS = ("best_fitness", "mean_fitness")
+
+
+def _run_problem(exp: Experiment, champ: Any, hist: dict[str, np.ndarray]) -> str | None:
+    """Why a finished run's files do not make one run (None: they do): a history that is not one
+    row per generation 0 .. generations - 1 (truncated, rows repeated), non-finite fitness in it, or
+    a champion that is not of this run (another run's champion.json: its experiment is not the
+    run's config.json, of any stage)."""
+    gens = hist["generation"]
+    if gens.size != exp.generations or not np.array_equal(gens, np.arange(exp.generations)):
+        return (f"{HISTORY} has {gens.size} rows, not one per generation 0-{exp.generations - 1} "
+                f"(truncated or rows repeated)")
+    bad = [c for c in _FITNESS_COLUMNS if c in hist and not np.isfinite(hist[c]).all()]
+    if bad:
+        return f"{HISTORY} has non-finite {bad[0]} (inf or nan)"
+    if champ.validation is None:
+        return "champion has no validation figures"
+    own = {config_digest(exp.stage_experiment(i)) for i in range(len(exp.stages) + 1)}
+    if config_digest(champ.experiment) not in own or not 0 <= champ.generation < exp.generations:
+        return f"its {CHAMPION} is not of this run (its experiment is not the run's {CONFIG})"
+    return None
+
+
 def load_runs(study_dir: Path | str) -> tuple[list[RunData], list[tuple[str, str]]]:
     """The finished runs of a study directory, and (name, why) of those left out.
 
@@ -171,8 +212,9 @@ def load_runs(study_dir: Path | str) -> tuple[list[RunData], list[tuple[str, str
         except (MavError, OSError, KeyError, ValueError) as e:
             missing.append((name, f"unreadable: {e}"))
             continue
-        if champ.validation is None:
-            missing.append((name, "champion has no validation figures"))
+        problem = _run_problem(exp, champ, hist)
+        if problem is not None:
+            missing.append((name, f"left out: {problem}"))
             continue
         group = _RUN_SUFFIX.sub("", name) if _RUN_SUFFIX.search(name) else _group_of(params)
         data.append(RunData(name, group, params, exp, champ.validation.success_rate,
@@ -232,7 +274,7 @@ def _table_md(rows: list[dict[str, Any]]) -> str:
             "avg success (%) | max success (%) | SE, std/n (% points) |")
     lines = [head, "|---|---:|---|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
-        lines.append(f"| {r['group']} | {r['architecture']} | {r['description']} | {r['seeds']} | "
+        lines.append(f"| {md_text(r['group'])} | {r['architecture']} | {r['description']} | {r['seeds']} | "
                      f"{r['fitness_avg']:.1f} | {r['fitness_max']:.1f} | {100 * r['success_avg']:.1f} | "
                      f"{100 * r['success_max']:.1f} | {100 * r['success_se_paper']:.2f} |")
     lines.append("")
@@ -657,12 +699,13 @@ def _optimiser_md(rows: list[dict[str, Any]]) -> str:
              "episodes to reach 80%.", ""]
     for opt in opts:
         one = next(r for r in rows if r["optimizer"] == opt)
-        lines.append(f"- **{opt}**: {one['hyperparameters']}")
+        lines.append(f"- **{md_text(opt)}**: {md_text(one['hyperparameters'])}")
     lines.append("")
     tasks = list(dict.fromkeys(r["task"] for r in rows))
     for task in tasks:
         trows = [r for r in rows if r["task"] == task]
-        lines += [f"### {task}", "", "| arch | " + " | ".join(opts) + " |", "|---:|" + "---:|" * len(opts)]
+        lines += [f"### {md_text(task)}", "", "| arch | " + " | ".join(map(md_text, opts)) + " |",
+                  "|---:|" + "---:|" * len(opts)]
         for arch in sorted({r["architecture"] for r in trows}):
             cells = []
             for opt in opts:
@@ -727,7 +770,7 @@ def _markdown(study_dir: Path, rows, figures: list[str], runs: list[RunData], mi
     if (study_dir / MANIFEST).exists():
         title = load_manifest(study_dir).get("study", title)
     val = sorted({r.exp.validation_epochs for r in runs})
-    parts = [f"# Study {title}: report\n",
+    parts = [f"# Study {md_text(title)}: report\n",
              f"{len(runs)} finished runs used" + (f", {len(missing)} left out (listed below)" if missing else "") + ".\n",
              "## Table II\n",
              "Per group and architecture, over the finished seeds. **Fitness** is each run's best generation "
@@ -737,7 +780,7 @@ def _markdown(study_dir: Path, rows, figures: list[str], runs: list[RunData], mi
              "error: the sample standard deviation over seeds divided by the number of seeds (Fig. 4); "
              "`table2.csv` also has the usual std/sqrt(n) as `success_se`.\n",
              _table_md(rows), "\n## Figures\n"]
-    parts += [f"![{f}]({f})\n" for f in figures]
+    parts += [f"![{md_text(f)}]({md_link(f)})\n" for f in figures]
     if optimisers_md:
         parts.append("\n## Optimisers\n")
         parts.append(optimisers_md)
@@ -750,15 +793,70 @@ def _markdown(study_dir: Path, rows, figures: list[str], runs: list[RunData], mi
     parts.append("| scenario | arch | runs | gens/run | gens/s | late gens/s | s/run | Magent-steps/s |")
     parts.append("|---|---|---|---|---|---|---|---|")
     for t in throughput_rows(runs):
-        parts.append(f"| {t['scenario']} | {t['architecture']} | {t['runs']} | {t['generations_per_run']:.0f} | "
+        parts.append(f"| {md_text(t['scenario'])} | {t['architecture']} | {t['runs']} | {t['generations_per_run']:.0f} | "
                      f"{t['generations_per_s']:.1f} | {t['late_generations_per_s']:.1f} | {t['wall_s_per_run']:.1f} | "
                      f"{t['agent_steps_per_s'] / 1e6:.2f} |")
     parts.append("")
     if missing:
         parts.append("\n## Runs left out\n")
-        parts += [f"- `{n}`: {why}" for n, why in missing]
+        parts += [f"- {md_text(n)}: {md_text(why)}" for n, why in missing]
         parts.append("")
     return "\n".join(parts)
+
+
+LISTING = ".mav-report.json"
+"""In ``report/``: the files that report wrote, so that the next report replaces only those."""
+_OWNER = ".owner.json"
+"""In a report's temporary folder while it is written: the writing process (``lock_record``)."""
+_OWN_NAMES = re.compile(r"(report\.md|table2\.(md|csv)|throughput\.csv|history_long\.csv|claims\.csv"
+                        r"|readings\.(md|csv)|optimisers\.(md|csv)|fig[^/]*\.(png|pdf|svg)"
+                        r"|(fitness|optimisers)/[^/]+\.(png|pdf|svg))")
+"""Names a report of a mav without ``LISTING`` wrote (0.2 and earlier)."""
+
+
+def _not_written_by_mav(report: Path) -> list[str]:
+    """The files in an existing ``report/`` that no mav report wrote (its listing, else its names)."""
+    try:
+        listed = set(json.loads((report / LISTING).read_text(encoding="utf-8"))["files"])
+        own = lambda rel: rel in listed  # noqa: E731
+    except (OSError, ValueError, KeyError, TypeError):
+        own = _OWN_NAMES.fullmatch
+    others = []
+    for p in sorted(report.rglob("*")):
+        rel = p.relative_to(report).as_posix()
+        if p.is_dir() and not p.is_symlink():  # its files are listed on their own; an empty one is the user's
+            if rel not in ("fitness", "optimisers") and not any(p.iterdir()):
+                others.append(rel + "/")
+        elif rel != LISTING and not own(rel):
+            others.append(rel)
+    return others
+
+
+def _remove_stale_temporaries(study_dir: Path) -> None:
+    """Remove the temporary folders of reports killed while writing (``.report-XXXXXXXX.tmp``, and
+    the ``.old`` report a kill between the two renames left): those whose process is gone. A folder
+    without an owner file (an earlier mav wrote it) counts as stale after an hour."""
+    for d in study_dir.glob(f".{REPORT}-*"):
+        if not (_TEMP_NAME.fullmatch(d.name) and d.is_dir() and not d.is_symlink()):
+            continue
+        try:
+            doc = json.loads((d / _OWNER).read_text(encoding="utf-8"))
+            alive = (doc.get("host") != socket.gethostname() or doc.get("pid") == os.getpid()
+                     or lock_owner_alive(doc, int(doc["pid"])) is not None)
+        except (OSError, ValueError, KeyError, TypeError):
+            alive = time.time() - _mtime(d) < 3600
+        if not alive:
+            shutil.rmtree(d, ignore_errors=True)
+
+
+_TEMP_NAME = re.compile(rf"\.{REPORT}-[0-9a-f]{{8}}\.(tmp|old)")
+
+
+def _mtime(path: Path) -> float:
+    try:
+        return path.stat().st_mtime
+    except OSError:
+        return 0.0
 
 
 def build_report(study_dir: Path | str, *, fmt: str = "png", dpi: int = 200,
@@ -780,6 +878,13 @@ def build_report(study_dir: Path | str, *, fmt: str = "png", dpi: int = 200,
     final = study_dir / REPORT
     if final.is_symlink() or (final.exists() and not (final.is_dir() and (final / "report.md").is_file())):
         raise MavError(f"{final} exists and is not a report folder written by mav report: move it away")
+    if final.exists():
+        others = _not_written_by_mav(final)
+        if others:
+            raise MavError(f"{final} holds files mav report did not write ({', '.join(others[:3])}"
+                           f"{', ...' if len(others) > 3 else ''}): a report replaces only its own files; "
+                           f"move them out of {final}")
+    _remove_stale_temporaries(study_dir)
     tmp = study_dir / f".{REPORT}-{uuid.uuid4().hex[:8]}.tmp"
     try:
         tmp.mkdir()
@@ -787,8 +892,11 @@ def build_report(study_dir: Path | str, *, fmt: str = "png", dpi: int = 200,
         raise write_error(final, e) from None
     try:
         os.chmod(tmp, 0o777 & ~current_umask())
+        atomic_write_text(tmp / _OWNER, json.dumps(lock_record()))  # so a later report can tell it is stale
         with long_wait(f"writing the report of {len(runs)} runs: tables, the claims checked, figures"):
             files = _write_all(tmp, study_dir, runs, missing, fmt, dpi, claims_file)
+        (tmp / _OWNER).unlink()
+        atomic_write_text(tmp / LISTING, json.dumps({"format": "mav-report", "files": sorted(files)}, indent=1) + "\n")
         old = None
         if final.exists():
             old = study_dir / f".{REPORT}-{uuid.uuid4().hex[:8]}.old"

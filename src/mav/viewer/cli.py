@@ -14,6 +14,7 @@ from typing import Annotated
 import typer
 
 from mav.shared.errors import MavError
+from mav.shared.outputs import FORCE_HELP, check_replace
 from mav.viewer.replay import Replay, Source, choose_starts, generation_label, open_source
 from mav.viewer.scene import DEFAULT_SCALE, DEFAULT_SPEED
 
@@ -26,6 +27,7 @@ GenerationOpt = Annotated[int | None, typer.Option(
     help="For a run directory: start with the best individual of this saved generation (default: the champion).")]
 ScaleOpt = Annotated[float, typer.Option(
     "--scale", help="Drawing scale of the 3.5 GU aircraft (it would be invisible in the box at 1).")]
+ForceOpt = Annotated[bool, typer.Option("--force", help=FORCE_HELP)]
 
 
 def _source(file: Path, generation: int | None) -> Source:
@@ -45,29 +47,19 @@ def _replay(src: Source, epochs: int | None, seed: int | None) -> Replay:
     return Replay.build(ind, choose_starts(ind.experiment, epochs=epochs, seed=seed), label=src.default)
 
 
-RUN_FILES = ("config.json", "history.csv", "checkpoint.json", "champion.json")
-"""Files that make a folder a run directory (any one of them)."""
-
-
-def _is_run_dir(folder: Path) -> bool:
-    return folder.is_dir() and any((folder / name).is_file() for name in RUN_FILES)
-
-
-def check_output(out: Path, src: Source, option: str) -> None:
+def check_output(out: Path, src: Source, option: str, kind: str, *, force: bool = False) -> None:
     """Refuse an output that is one of the replayed files, the source itself, or lies inside a run
-    directory (its own files or bests/): an export must never replace what it replays."""
+    directory (its own files or bests/): an export must never replace what it replays; and an
+    existing file that is not an earlier export of ``kind`` unless ``force`` (``mav.shared.outputs``)."""
     target = out.resolve()
     inputs = {src.path.resolve(), *(p.resolve() for p in src.choices.values())}
     if target in inputs:
         raise MavError(f"{option} {out}: that is the file being replayed; write the replay elsewhere")
-    folders = [target.parent] + ([target.parent.parent] if target.parent.name == "bests" else [])
     if src.is_run:
         run = src.path.resolve()
         if target == run or run in target.parents:
             raise MavError(f"{option} {out}: inside the run directory {src.path}; write the replay elsewhere")
-    for folder in folders:
-        if _is_run_dir(folder):
-            raise MavError(f"{option} {out}: inside the run directory {folder}; write the replay elsewhere")
+    check_replace(out, kind, option, force=force, noun="replay")
 
 
 def _check_scale(scale: float) -> None:
@@ -78,7 +70,8 @@ def _check_scale(scale: float) -> None:
 def view_command(
     file: FileArg,
     html: Annotated[Path | None, typer.Option(
-        help="Write one self-contained HTML replay to this file instead of serving.")] = None,
+        help="Write one self-contained HTML replay to this file instead of serving; an existing file "
+             "is replaced only if it is an HTML replay mav wrote (or with --force).")] = None,
     epochs: EpochsOpt = None,
     seed: SeedOpt = None,
     generation: GenerationOpt = None,
@@ -87,6 +80,7 @@ def view_command(
     browser: Annotated[bool, typer.Option("--browser/--no-browser", help="Open the page in a browser.")] = True,
     speed: Annotated[int, typer.Option(help="Playback speed, steps per second.")] = DEFAULT_SPEED,
     scale: ScaleOpt = DEFAULT_SCALE,
+    force: ForceOpt = False,
 ) -> None:
     """Replay an individual in a browser 3D view (or write it as one HTML file)."""
     _check_scale(scale)
@@ -98,7 +92,7 @@ def view_command(
     if html is not None:
         from mav.viewer.html import write_html
 
-        check_output(html, src, "--html")
+        check_output(html, src, "--html", "html", force=force)
         replay = _replay(src, epochs, seed)
         t0 = time.perf_counter()
         path = write_html(replay, html, speed=float(speed), mav_scale=scale)
@@ -113,19 +107,21 @@ def view_command(
 
 def record_command(
     file: FileArg,
-    out: Annotated[Path, typer.Option("--out", "-o", help="The .rrd file to write.")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="The .rrd file to write; an existing file is "
+                                      "replaced only if it is a Rerun recording (or with --force).")],
     epochs: EpochsOpt = None,
     seed: SeedOpt = None,
     generation: GenerationOpt = None,
     spawn: Annotated[bool, typer.Option("--spawn", help="Open the recording in the Rerun viewer.")] = False,
     scale: ScaleOpt = 8.0,
+    force: ForceOpt = False,
 ) -> None:
     """Replay an individual into a Rerun recording (.rrd)."""
     from mav.viewer.rrd import spawn_viewer, write_rrd
 
     _check_scale(scale)
     src = _source(file, generation)
-    check_output(out, src, "--out")
+    check_output(out, src, "--out", "rrd", force=force)
     replay = _replay(src, epochs, seed)
     t0 = time.perf_counter()
     path = write_rrd(replay, out, mav_scale=scale)
