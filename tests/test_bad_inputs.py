@@ -133,3 +133,20 @@ def _clean(args):
     lines = [ln for ln in r.output.strip().splitlines() if ln.strip()]
     usage_box = lines and lines[0].startswith("Usage:")
     assert usage_box or (len(lines) == 1 and lines[0].startswith("error: ")), r.output
+
+
+@pytest.mark.parametrize("name", ["\x1b]0;pwned\x07x.json", "\x1b[2Jclear.json", "new\nline.json", "\u202eevil.json"])
+def test_an_error_line_prints_a_file_name_with_its_control_characters_escaped(tmp_path, name):
+    """Audit defect 13: a file name's terminal escapes set the window title or cleared the screen."""
+    r = runner.invoke(app, ["evaluate", str(tmp_path / name)])
+    _clean(["evaluate", str(tmp_path / name)])
+    line = r.output.strip()
+    assert line.isprintable() and "no such file" in line, repr(line)
+    assert repr(name)[1:-1].replace("\\'", "'") in line, (line, name)
+
+
+def test_one_line_keeps_printable_text_as_it_is():
+    from mav.shared.errors import one_line
+
+    assert one_line(ValueError("runs/café [x] «ok»: 1 error")) == "runs/café [x] «ok»: 1 error"
+    assert one_line(ValueError("a\tb\r\nc\x00d")) == "a\\tb\\r\\nc\\x00d"

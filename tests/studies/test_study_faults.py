@@ -537,3 +537,138 @@ def test_a_garbage_lock_is_held_while_fresh_and_stale_when_old(tmp_path, content
     os.utime(tmp_path / LOCK, (old, old))
     with RunLock(tmp_path, wait_s=0.0, stale_s=60):
         assert json.loads((tmp_path / LOCK).read_text())["pid"] == os.getpid()
+
+
+# ----------------------------------------------------------------------------- issue 23: the report
+
+ARCH1, ARCH5 = "static-arch01-seed000", "static-arch05-seed000"
+
+
+def test_report_never_deletes_a_users_file_in_report(finished_study, tmp_path):
+    """Audit defect 1: the report replaced the whole folder, the user's notes with it. A report/
+    holding a file no report wrote is refused (the swap stays atomic: old report or new, never mixed)."""
+    study = _copy(finished_study, tmp_path / "faults")
+    build_report(study)
+    notes = study / "report" / "my_notes.md"
+    notes.write_text("my notes")
+    before = sorted(p.name for p in (study / "report").iterdir())
+    r = CliRunner().invoke(app, ["report", str(study)])
+    assert r.exit_code == 2 and "my_notes.md" in r.output and "did not write" in _one_error_line(r.output)
+    assert notes.read_text() == "my notes" and sorted(p.name for p in (study / "report").iterdir()) == before
+    notes.unlink()
+    assert build_report(study).runs_used == 2  # its own files only: replaced
+
+
+def test_report_of_an_earlier_mav_without_a_listing_is_replaced_by_its_file_names(finished_study, tmp_path):
+    study = _copy(finished_study, tmp_path / "faults")
+    build_report(study)
+    (study / "report" / report_mod.LISTING).unlink()
+    assert build_report(study).runs_used == 2
+    (study / "report" / report_mod.LISTING).unlink()
+    (study / "report" / "fitness" / "notes.txt").write_text("mine")
+    with pytest.raises(MavError, match="fitness/notes.txt"):
+        build_report(study)
+
+
+def test_report_removes_the_stale_temporary_folders_of_killed_reports_and_keeps_live_ones(finished_study,
+                                                                                          tmp_path):
+    """Audit defect 16: a SIGKILLed report left DIR/.report-XXXXXXXX.tmp/ behind for good."""
+    from mav.evolver.run import process_start
+
+    study = _copy(finished_study, tmp_path / "faults")
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    live = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        host = socket.gethostname()
+        for name, owner in ((".report-0000dead.tmp", {"host": host, "pid": dead.pid, "start": 1}),
+                            (".report-00000001.tmp", {"host": host, "pid": live.pid,
+                                                      "start": process_start(live.pid)})):
+            (study / name).mkdir()
+            (study / name / "table2.md").write_text("half a report")
+            (study / name / ".owner.json").write_text(json.dumps(owner))
+        (study / ".report-0000beef.old").mkdir()  # a kill between the two renames, an hour ago
+        os.utime(study / ".report-0000beef.old", (0, 0))
+        (study / ".report-notmine.tmp").mkdir()  # not a name a report uses
+        build_report(study)
+        left = sorted(p.name for p in study.iterdir() if p.name.startswith(".report-"))
+        assert left == [".report-00000001.tmp", ".report-notmine.tmp"], left
+        assert not (study / "report" / ".owner.json").exists()
+    finally:
+        live.kill()
+        live.wait()
+
+
+def _history_edit(change):
+    def edit(d: Path) -> None:
+        lines = (d / "history.csv").read_text().splitlines(keepends=True)
+        (d / "history.csv").write_text("".join(change(lines)))
+    return edit
+
+
+def _best_fitness(value: str):
+    """The first row's best_fitness set to ``value``."""
+    def change(lines: list[str]) -> list[str]:
+        cols = lines[1].split(",")
+        cols[1] = value
+        return [lines[0], ",".join(cols), *lines[2:]]
+    return _history_edit(change)
+
+
+REPORT_DAMAGE = {
+    "history field over csv's limit": (_history_edit(lambda ls: [*ls[:2], ls[2].rstrip("\n") + "x" * 200_000 + "\n",
+                                                                 *ls[3:]]), "field limit"),
+    "history truncated to one row": (_history_edit(lambda ls: ls[:2]), "1 rows, not one per generation"),
+    "history with a row repeated": (_history_edit(lambda ls: [*ls[:2], ls[1], *ls[2:3]]), "rows repeated"),
+    "history with nan fitness": (_best_fitness("nan"), "non-finite best_fitness"),
+    "history with inf fitness": (_best_fitness("inf"), "non-finite best_fitness"),
+    "another run's champion": (lambda d: shutil.copy(d.parent / ARCH1 / "champion.json", d / "champion.json"),
+                               "not of this run"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(REPORT_DAMAGE))
+def test_report_leaves_out_a_run_whose_files_do_not_make_one_run_with_a_note(finished_study, tmp_path, case):
+    """Audit defects 7 and 16: a csv error was a traceback; a truncated, repeated or non-finite
+    history, or another run's champion (reported under the wrong architecture), went in silently."""
+    edit, words = REPORT_DAMAGE[case]
+    study = _copy(finished_study, tmp_path / "faults")
+    edit(study / ARCH5)
+    rep = build_report(study)
+    assert rep.runs_used == 1 and [n for n, _ in rep.runs_missing] == [ARCH5], rep.runs_missing
+    assert words in rep.runs_missing[0][1], rep.runs_missing
+    md = (study / "report" / "report.md").read_text()
+    assert "## Runs left out" in md and ARCH5 in md.split("## Runs left out")[1]
+    assert "| static | 5 |" not in (study / "report" / "table2.md").read_text()
+
+
+def test_report_markdown_carries_no_raw_html_from_names_and_values(finished_study, tmp_path):
+    """Audit defect 9: grid values, params keys and the study directory's name reached report.md raw."""
+    evil = "<img src=x onerror=alert(1)>"
+    study = _copy(finished_study, tmp_path / "faults")
+    doc = json.loads((study / "study.json").read_text())
+    for i, run in enumerate(doc["runs"]):
+        run["params"]["file"] = f"cities/{evil}{i}.json"
+        run["params"][f"{evil}|key"] = f"<b>{i}</b>"
+    (study / "study.json").write_text(json.dumps(doc))
+    build_report(study)
+    named = tmp_path / evil.replace("/", "_")
+    shutil.copytree(study, named)
+    (named / "study.json").unlink()
+    shutil.rmtree(named / "report")
+    build_report(named)  # the title is the folder's name
+    for d in (study, named):
+        for md in (d / "report").glob("*.md"):
+            text = md.read_text()
+            assert "<img" not in text and "<b>" not in text, (md, [ln for ln in text.splitlines() if "<" in ln])
+    assert "&lt;img src=x onerror=alert(1)&gt;" in (study / "report" / "report.md").read_text()
+    assert "# Study &lt;img src=x onerror=alert(1)&gt;: report" in (named / "report" / "report.md").read_text()
+
+
+def test_markdown_text_escapes_html_and_markup_and_keeps_plain_names():
+    from mav.studies.markdown import md_link, md_text
+
+    assert md_text("static-ts0.5 arch_05") == "static-ts0.5 arch_05"
+    assert md_text("<a href='x'>&</a>") == "&lt;a href='x'&gt;&amp;&lt;/a&gt;"
+    assert md_text("a|b *c* [d](e) `f`\nnew") == "a\\|b \\*c\\* \\[d\\](e) \\`f\\` new"
+    assert md_link("fitness/a b<c>.png") == "fitness/a%20b%3Cc%3E.png"

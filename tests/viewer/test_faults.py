@@ -238,3 +238,99 @@ def test_file_and_directory_names_reach_the_gui_escaped(run_dir, tmp_path):
         finally:
             with contextlib.redirect_stdout(io.StringIO()):
                 server.stop()
+
+
+# --- issue 23: outputs replace only mav's own exports of their kind ---------------------------
+
+def _study_files(tmp_path: Path) -> dict[str, Path]:
+    """A study directory's manifest and study file (no config.json: not a run directory)."""
+    study = tmp_path / "study"
+    study.mkdir()
+    files = {"study.json": study / "study.json", "study.toml": study / "study.toml"}
+    files["study.json"].write_text('{"format": "mav-study"}\n')
+    files["study.toml"].write_text('name = "tiny"\n')
+    return files
+
+
+@pytest.mark.parametrize("command, name", [("html", "study.json"), ("html", "study.toml"),
+                                           ("record", "study.json"), ("record", "study.toml")])
+def test_an_export_over_a_file_mav_did_not_write_is_refused_unless_forced(command, name, static_file, tmp_path):
+    """Audit defect 1: ``--html`` and ``-o`` replaced a study's manifest and study file."""
+    target = _study_files(tmp_path)[name]
+    before = target.read_bytes()
+    args = (["view", str(static_file), "--html", str(target)] if command == "html"
+            else ["record", str(static_file), "-o", str(target)])
+    result = runner.invoke(app, [*args, "--epochs", "1"])
+    assert result.exit_code == 2, result.output
+    line = _one_line(result)
+    assert "exists and is not" in line and "--force" in line, line
+    assert target.read_bytes() == before
+    assert runner.invoke(app, [*args, "--epochs", "1", "--force"]).exit_code == 0
+    assert target.read_bytes() != before
+
+
+@pytest.mark.parametrize("command", ["html", "record"])
+def test_an_earlier_export_of_the_same_kind_is_replaced_and_one_of_the_other_kind_is_not(command, static_file,
+                                                                                           tmp_path):
+    html, rrd = tmp_path / "replay.html", tmp_path / "flight.rrd"
+    assert runner.invoke(app, ["view", str(static_file), "--html", str(html), "--epochs", "1"]).exit_code == 0
+    assert runner.invoke(app, ["record", str(static_file), "-o", str(rrd), "--epochs", "1"]).exit_code == 0
+    same, other = (html, rrd) if command == "html" else (rrd, html)
+    args = ["view", str(static_file), "--html"] if command == "html" else ["record", str(static_file), "-o"]
+    assert runner.invoke(app, [*args, str(same), "--epochs", "1", "--seed", "3"]).exit_code == 0
+    kept = other.read_bytes()
+    result = runner.invoke(app, [*args, str(other), "--epochs", "1"])
+    assert result.exit_code == 2 and "exists and is not" in _one_line(result)
+    assert other.read_bytes() == kept
+
+
+def test_an_export_onto_a_special_file_is_refused_even_with_force(static_file):
+    result = runner.invoke(app, ["record", str(static_file), "-o", "/dev/null", "--epochs", "1", "--force"])
+    assert result.exit_code == 2 and "not a regular file" in _one_line(result)
+
+
+def test_the_force_help_says_how_mav_knows_its_own_exports():
+    for command in ("view", "record", "evolve"):
+        out = runner.invoke(app, [command, "--help"], terminal_width=400, env={"COLUMNS": "400"}).output
+        text = " ".join(out.replace("│", " ").split())
+        assert "--force" in text and "Rerun's file header" in text, (command, text)
+
+
+@pytest.mark.parametrize("host, url", [("::1", "http://[::1]:8080"), ("127.0.0.1", "http://127.0.0.1:8080"),
+                                       ("fe80::1%eth0", "http://[fe80::1%25eth0]:8080"),
+                                       ("localhost", "http://localhost:8080")])
+def test_the_viewer_address_of_an_ipv6_host_is_a_url_a_browser_opens(host, url):
+    """Audit defect 12: ``http://::1:8080`` is not a URL (no port for urlsplit, curl refuses it)."""
+    from urllib.parse import urlsplit
+
+    from mav.viewer.app import viewer_url
+
+    assert viewer_url(host, 8080) == url
+    assert urlsplit(viewer_url(host, 8080)).port == 8080
+
+
+def test_the_viewer_on_ipv6_loopback_prints_and_opens_the_bracketed_address(static_file, monkeypatch):
+    import threading
+    import webbrowser
+
+    from mav.viewer import app as viewer_app
+
+    probe = __import__("socket").socket(__import__("socket").AF_INET6)
+    try:
+        probe.bind(("::1", 0))
+    except OSError:
+        pytest.skip("this machine has no IPv6 loopback (viewer_url's own test still runs)")
+    finally:
+        probe.close()
+    stop, lines, opened = threading.Event(), [], []
+    monkeypatch.setattr(webbrowser, "open", opened.append)
+
+    def echo(line: str) -> None:
+        lines.append(line)
+        if line.startswith("mav viewer:"):
+            stop.set()
+
+    viewer_app._serve(open_source(static_file), stop, host="::1", port=free_port(), open_browser=True,
+                      epochs=1, seed=None, speed=30, mav_scale=20.0, echo=echo)
+    url = next(ln for ln in lines if ln.startswith("mav viewer:")).split()[2]
+    assert url.startswith("http://[::1]:") and opened == [url], lines
