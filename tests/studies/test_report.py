@@ -11,6 +11,7 @@ from distributed import Client
 from typer.testing import CliRunner
 
 from mav.cli import app
+from mav.shared.errors import MavError
 from mav.studies.report import TABLE_COLUMNS, build_report
 from mav.studies.sweep import load_manifest, local_cluster, parse_study, run_study
 
@@ -98,13 +99,24 @@ def test_mav_report_writes_table_and_figures(study_dir):
 
 
 def test_report_is_rebuilt_in_place(study_dir):
+    """The files the last report wrote (its listing) are replaced, a stale figure of it included;
+    a file of the user's in report/ is refused, never deleted (issue 23)."""
+    from mav.studies.report import LISTING
+
     out, _ = study_dir
-    (out / "report").mkdir(exist_ok=True)
-    (out / "report" / "stale.txt").write_text("old")
+    build_report(out)
+    listing = out / "report" / LISTING
+    doc = json.loads(listing.read_text())
+    (out / "report" / "fig4_success_gone.png").write_text("old")  # a group that is no longer there
+    listing.write_text(json.dumps({**doc, "files": [*doc["files"], "fig4_success_gone.png"]}))
     rep = build_report(out)
-    assert not (out / "report" / "stale.txt").exists()
+    assert not (out / "report" / "fig4_success_gone.png").exists()
     assert (out / "report" / "table2.csv").exists() and rep.runs_used == 8
     assert [n for n, _ in rep.runs_missing] == ["broken-pop31-arch05-seed000"]
+    (out / "report" / "stale.txt").write_text("mine")
+    with pytest.raises(MavError, match="stale.txt"):
+        build_report(out)
+    (out / "report" / "stale.txt").unlink()
 
 
 def test_sweeping_a_finished_study_runs_nothing(study_dir):
