@@ -753,17 +753,18 @@ def test_evolve_rrd_never_replaces_a_run_file_or_a_file_that_is_not_a_recording(
     """Audit defect 1: ``--rrd`` over a champion replaced it; now the viewer's checks apply."""
     notes = tmp_path / "notes.txt"
     notes.write_text("mine")
+    os.mkfifo(tmp_path / "pipe.rrd")  # the test's own: a broken check must never replace /dev/null
     rrd, words = {
         "a run's champion": (stopped_run / "champion.json", "inside the run directory"),
         "inside the new run": (tmp_path / "new" / "fit.rrd", "does not exist"),
         "a user's file": (notes, "not a Rerun recording"),
-        "a special file": (Path("/dev/null"), "not a regular file"),
+        "a special file": (tmp_path / "pipe.rrd", "not a regular file"),
     }[case]
     before = _tree(stopped_run)
     r = CliRunner().invoke(_app(), ["evolve", "--generations", "2", "--validation-epochs", "5", "--quiet",
                                     "--out", str(tmp_path / "new"), "--rrd", str(rrd)])
     assert r.exit_code == 2 and words in r.output and len(r.output.strip().splitlines()) == 1, r.output
-    assert _tree(stopped_run) == before and notes.read_text() == "mine"
+    assert _tree(stopped_run) == before and notes.read_text() == "mine" and (tmp_path / "pipe.rrd").is_fifo()
     assert not (tmp_path / "new").exists()
     r = CliRunner().invoke(_app(), ["evolve", "--resume", str(stopped_run), "--quiet", "--rrd",
                                     str(stopped_run / "champion.json")])

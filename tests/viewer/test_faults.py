@@ -284,9 +284,12 @@ def test_an_earlier_export_of_the_same_kind_is_replaced_and_one_of_the_other_kin
     assert other.read_bytes() == kept
 
 
-def test_an_export_onto_a_special_file_is_refused_even_with_force(static_file):
-    result = runner.invoke(app, ["record", str(static_file), "-o", "/dev/null", "--epochs", "1", "--force"])
+def test_an_export_onto_a_special_file_is_refused_even_with_force(static_file, tmp_path):
+    fifo = tmp_path / "pipe.rrd"  # a FIFO of the test's own: a broken check must not replace /dev/null
+    os.mkfifo(fifo)
+    result = runner.invoke(app, ["record", str(static_file), "-o", str(fifo), "--epochs", "1", "--force"])
     assert result.exit_code == 2 and "not a regular file" in _one_line(result)
+    assert fifo.is_fifo()
 
 
 def test_the_force_help_says_how_mav_knows_its_own_exports():
