@@ -29,6 +29,7 @@ from mav.evolver.run import Progress as GenProgress
 from mav.evolver.stop import StopFlag
 from mav.shared.config import MAX_VALIDATION_EPOCHS, SCENARIO_KINDS, check_memory, check_work
 from mav.shared.errors import MavError
+from mav.shared.outputs import FORCE_HELP, check_replace
 from mav.shared.warm import CompileNotice
 
 console = Console(stderr=True, soft_wrap=True)  # log lines never break mid-path
@@ -125,7 +126,8 @@ def evolve_command(
     out: Annotated[Path | None, typer.Option(metavar="DIR", help="Run directory (default runs/<scenario>-arch<N>-seed<S>; -2, -3, ... appended when it is used).", rich_help_panel=OUTPUT)] = None,
     resume: Annotated[Path | None, typer.Option(metavar="DIR", help="Continue the run in this directory.", rich_help_panel=RUN)] = None,
     threads: Annotated[int | None, typer.Option(metavar="N", help="Kernel threads (default: all cores).", rich_help_panel=RUN)] = None,
-    rrd: Annotated[Path | None, typer.Option(metavar="FILE.rrd", help="Also log fitness curves to this Rerun .rrd file.", rich_help_panel=OUTPUT)] = None,
+    rrd: Annotated[Path | None, typer.Option(metavar="FILE.rrd", help="Also log fitness curves to this Rerun .rrd file (not inside a run directory; an existing file is replaced only if it is a Rerun recording, or with --force).", rich_help_panel=OUTPUT)] = None,
+    force: Annotated[bool, typer.Option("--force", help=FORCE_HELP, rich_help_panel=OUTPUT)] = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar or progress lines.", rich_help_panel=OUTPUT)] = False,
 ) -> None:
     """Evolve controllers (docs/model.md §7) and save the champion as a self-describing JSON file."""
@@ -159,13 +161,14 @@ def evolve_command(
         if exp.model_dump(exclude={"generations"}) != build_experiment(base, **overrides).model_dump(exclude={"generations"}):
             raise MavError("--resume changes nothing but --generations (the run's configuration is fixed)")
         run_dir = resume
+        _check_rrd(rrd, run_dir, force)
         done = resume_point(run_dir, exp)  # damaged files, a shrinking --generations, a held lock
         if done >= exp.generations:
             console.print(f"{run_dir} is finished ({done} generations). To extend it: "
-                          f"mav evolve --resume {run_dir} --generations N, with N above {done}")
+                          f"mav evolve --resume {run_dir} --generations N, with N above {done}", markup=False)
             return
         if done == 0:
-            console.print(f"{run_dir} has no checkpoint yet: the run starts again from generation 0")
+            console.print(f"{run_dir} has no checkpoint yet: the run starts again from generation 0", markup=False)
     else:
         base = read_config_file(config) if config is not None else None
         exp = build_experiment(base, arch=arch, **overrides)
@@ -173,8 +176,8 @@ def evolve_command(
         for name in exp.unused_readings:  # allowed, but it may not be what was meant
             console.print(f"warning: {name} does not affect {exp.architecture.input} input (docs/model.md "
                           f"§10.8): this run flies as with its default", markup=False, highlight=False)
-        _check_rrd(rrd)
         run_dir = out if out is not None else default_run_dir(exp)
+        _check_rrd(rrd, run_dir, force)
         prepare_run_dir(run_dir)
     flag = StopFlag()
     flag.install()
@@ -199,7 +202,7 @@ def evolve_command(
                 shown_stage[0] = p.stage
                 name = p.stage_label if p.stage_label.startswith("stage") else f"stage {p.stage} ({p.stage_label})"
                 console.print(f"{name}, {p.stage + 1} of {p.stages}, from generation {p.generation}",
-                              soft_wrap=True, highlight=False)
+                              soft_wrap=True, highlight=False, markup=False)  # a label is the user's text
             champ = "-" if p.champion_success_rate is None else f"{100 * p.champion_success_rate:.1f}%"
             fields = dict(best=f"{p.best_fitness:.1f}", succ=f"{p.best_successes}/{exp.epochs}", champ=champ,
                           rate=rates.text())
@@ -280,14 +283,18 @@ def _progress_bar(total: int, quiet: bool, bar_console: Console | None = None) -
     )
 
 
-def _check_rrd(rrd: Path | None) -> None:
-    """``--rrd``: a file in an existing folder, checked before the run directory is made."""
+def _check_rrd(rrd: Path | None, run_dir: Path, force: bool) -> None:
+    """``--rrd``: a file in an existing folder, outside this and every run directory, replacing only
+    a Rerun recording unless ``force`` (``mav.shared.outputs``); checked before the run directory is made."""
     if rrd is None:
         return
     if rrd.is_dir():
         raise MavError(f"--rrd {rrd}: is a directory, not a file")
     if not rrd.parent.is_dir():
         raise MavError(f"--rrd {rrd}: folder {rrd.parent} does not exist")
+    if run_dir.resolve() in rrd.resolve().parents:
+        raise MavError(f"--rrd {rrd}: inside the run directory {run_dir}; write the recording elsewhere")
+    check_replace(rrd, "rrd", "--rrd", force=force, noun="recording")
 
 
 def _report(result, exp, secs: float, flag: StopFlag) -> None:
@@ -295,7 +302,7 @@ def _report(result, exp, secs: float, flag: StopFlag) -> None:
     if result.status == "interrupted":
         console.print(f"[yellow]stopped by {flag.signal_name or 'request'}[/] after "
                       f"{result.generations_done} generations; checkpoint written.")
-        console.print(f"continue with: mav evolve --resume {result.run_dir}")
+        console.print(f"continue with: mav evolve --resume {result.run_dir}", markup=False)
     else:
         console.print(f"finished {result.generations_done} generations in {secs:.1f} s")
     if champ is not None:
@@ -304,10 +311,9 @@ def _report(result, exp, secs: float, flag: StopFlag) -> None:
                       f"{100 * v.success_rate:.1f}% (95% CI {100 * v.ci95[0]:.1f}-{100 * v.ci95[1]:.1f}%) "
                       f"on {v.epochs} epochs")
     path = result.run_dir / CHAMPION
-    out_console.print(f"champion: {path}")
-    out_console.print(f"  inspect: mav evaluate {path} --epochs 1000")
-    out_console.print(f"  watch:   mav view {path}")
-    out_console.print(f"  record:  mav record {path} -o flight.rrd")
+    for line in (f"champion: {path}", f"  inspect: mav evaluate {path} --epochs 1000",
+                 f"  watch:   mav view {path}", f"  record:  mav record {path} -o flight.rrd"):
+        out_console.print(line, markup=False)  # a path is the user's text, not markup
     if result.status == "interrupted":
         raise typer.Exit(130)
 
