@@ -25,8 +25,8 @@ async def _probe(page) -> list | None:
     """Poll the page until the title is rendered; the last probe's values."""
     last = None
     for _ in range(120):
-        last = await page.value(_PROBE)
-        if last[2]:  # the title has been rendered
+        last = await page.value(_PROBE)  # None while the page has no body yet
+        if last is not None and last[2]:  # the title has been rendered
             return last
         await asyncio.sleep(0.5)
     return last
