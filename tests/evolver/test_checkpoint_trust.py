@@ -3,8 +3,9 @@ the command line rebuilds a CMA-ES state once (audit defect 5).
 
 A value edited in ``checkpoint.json`` (a told fitness, an OpenAI-ES centre gene, Adam's moments, the
 champion's success rate) no longer resumes to a different run: the checkpoint carries the sha256 of
-its contents, and the told fitness and the champion must give what ``history.csv`` recorded for
-their generations, so an edit that also rewrites the digest is refused too.
+its contents; the told fitness and the champion must give what ``history.csv`` recorded for their
+generations, and OpenAI-ES's centre and moments what replaying the told fitness gives, so an edit
+that also rewrites the digest is refused too.
 """
 
 from __future__ import annotations
@@ -64,23 +65,28 @@ def _champion_rate(doc):
     doc["champion"]["validation"]["success_rate"] = 1.0
 
 
-EDITS = {  # the audit's five edits: (run, edit, whether the history alone also tells)
-    "a told fitness 1e9": ("cma-es", _told(1e9), True),
-    "every told fitness NaN": ("cma-es", _all_told_nan, True),
-    "an OpenAI-ES centre gene + 1e-9": ("openai-es", _centre, False),
-    "adam_v 1e308": ("openai-es", _adam_v, False),
-    "the champion's success rate 1": ("cma-es", _champion_rate, True),
+EDITS = {  # the audit's five edits: (run, edit, what names the damage once the digest is rewritten too)
+    "a told fitness 1e9": ("cma-es", _told(1e9), "history.csv"),
+    "every told fitness NaN": ("cma-es", _all_told_nan, "history.csv"),
+    "an OpenAI-ES centre gene + 1e-9": ("openai-es", _centre, "centre is not what its told fitness gives"),
+    "adam_v 1e308": ("openai-es", _adam_v, "adam_v is not what its told fitness gives"),
+    "the champion's success rate 1": ("cma-es", _champion_rate, "history.csv"),
+    "an OpenAI-ES told fitness": ("openai-es", _told(1e9), "history.csv"),
 }
+DIGEST_ONLY = {"agent_steps + 1": ("cma-es", lambda doc: doc.__setitem__("agent_steps", doc["agent_steps"] + 1),
+                                   "sha256")}
+"""A value nothing but the digest can tell (the run's figures for its reader)."""
 
 
-CASES = [(case, False) for case in sorted(EDITS)] + [(case, True) for case in sorted(EDITS) if EDITS[case][2]]
-"""Every edit as made (the digest tells), and those the history tells with the digest rewritten too."""
+CASES = [(case, redigest) for case in sorted(EDITS) for redigest in (False, True)] + [(c, False) for c in DIGEST_ONLY]
+"""Every edit as made and with the digest rewritten too: the history or the replay of the told
+fitness names it; what only the digest can tell, as made."""
 
 
 @pytest.mark.parametrize(("case", "redigest"), CASES, ids=[f"{c}, {'digest rewritten' if r else 'as edited'}"
                                                              for c, r in CASES])
 def test_an_edited_checkpoint_is_refused_in_one_line_and_the_run_is_unchanged(runs, tmp_path, case, redigest):
-    name, edit, _ = EDITS[case]
+    name, edit, words = {**EDITS, **DIGEST_ONLY}[case]
     d = tmp_path / "run"
     shutil.copytree(runs[name], d)
     doc = json.loads((d / "checkpoint.json").read_text())
@@ -94,7 +100,7 @@ def test_an_edited_checkpoint_is_refused_in_one_line_and_the_run_is_unchanged(ru
         evolve(EXP.model_copy(update={"optimizer": opt}), d, resume=True)
     msg = str(e.value)
     assert "\n" not in msg and "checkpoint.json: damaged" in msg, msg
-    assert ("history.csv" in msg) if redigest else True, msg
+    assert words in msg, msg
     assert {p.name: p.read_bytes() for p in d.iterdir() if p.is_file()} == before
 
 

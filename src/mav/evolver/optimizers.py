@@ -217,21 +217,27 @@ class CMAESOptimizer:
 
     def load_state(self, doc: dict, n_genes: int, seed: int) -> _CMAState:
         g = _int_field(doc, "generation")
-        told = doc.get("told_fitness")
-        if not isinstance(told, list) or len(told) != g:
-            raise MavError(f"checkpoint: told_fitness must list the fitness of {g} generations")
         state = self.init(n_genes, seed)
-        for i, row in enumerate(told):
-            try:
-                if not _only_numbers(row):
-                    raise ValueError
-                f = np.asarray(row, dtype=np.float64)
-            except (TypeError, ValueError):
-                raise MavError(f"checkpoint: told_fitness[{i}] is not a list of numbers") from None
-            if f.shape != (self.population,):
-                raise MavError(f"checkpoint: told_fitness[{i}] has {f.size} values, expected {self.population}")
+        for f in _told_rows(doc, g, self.population):
             state = self.tell(state, f)
         return state
+
+
+def _told_rows(doc: dict, g: int, population: int):
+    """The checkpoint's ``told_fitness``, checked: ``g`` rows of ``population`` numbers each, as arrays."""
+    told = doc.get("told_fitness")
+    if not isinstance(told, list) or len(told) != g:
+        raise MavError(f"checkpoint: told_fitness must list the fitness of {g} generations")
+    for i, row in enumerate(told):
+        try:
+            if not _only_numbers(row):
+                raise ValueError
+            f = np.asarray(row, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise MavError(f"checkpoint: told_fitness[{i}] is not a list of numbers") from None
+        if f.shape != (population,):
+            raise MavError(f"checkpoint: told_fitness[{i}] has {f.size} values, expected {population}")
+        yield f
 
 
 @dataclass
@@ -299,23 +305,34 @@ class OpenAIESOptimizer:
         v = self.beta2 * state.v + (1 - self.beta2) * step_dir * step_dir
         a = self.learning_rate * math.sqrt(1 - self.beta2**t) / (1 - self.beta1**t)
         centre = state.centre - a * m / (np.sqrt(v) + self.epsilon)
-        return _ESState(centre, m, v, t, state.seed)
+        return _ESState(centre, m, v, t, state.seed, [*state.told, np.asarray(fitness, dtype=np.float64).tolist()])
 
     def generation(self, state: _ESState) -> int:
         return state.generation
 
     def state_dict(self, state: _ESState) -> dict:
         return {"generation": state.generation, "centre": state.centre.tolist(),
-                "adam_m": state.m.tolist(), "adam_v": state.v.tolist()}
+                "adam_m": state.m.tolist(), "adam_v": state.v.tolist(), "told_fitness": state.told}
 
     def load_state(self, doc: dict, n_genes: int, seed: int) -> _ESState:
+        """The state as written; with ``told_fitness`` (mav 0.3 and later) it must also be the state
+        that replaying every told generation from the seed gives, bit for bit (milliseconds a
+        generation), so an edited centre or Adam moment is refused, not resumed."""
         g = _int_field(doc, "generation")
         c = _float_matrix(doc.get("centre"), "centre", (n_genes,))
         m = _float_matrix(doc.get("adam_m"), "adam_m", (n_genes,))
         v = _float_matrix(doc.get("adam_v"), "adam_v", (n_genes,))
         if (v < 0).any():
             raise MavError("checkpoint: adam_v holds negative numbers")
-        return _ESState(c, m, v, g, seed)
+        if "told_fitness" not in doc:  # written before mav kept them: trusted as it is
+            return _ESState(c, m, v, g, seed)
+        state = self.init(n_genes, seed)
+        for f in _told_rows(doc, g, self.population):
+            state = self.tell(state, f)
+        for name, got, want in (("centre", c, state.centre), ("adam_m", m, state.m), ("adam_v", v, state.v)):
+            if not np.array_equal(got, want):
+                raise MavError(f"checkpoint: {name} is not what its told fitness gives (edited or corrupted)")
+        return state
 
 
 @dataclass
@@ -325,6 +342,8 @@ class _ESState:
     v: np.ndarray
     generation: int
     seed: int
+    told: list = field(default_factory=list)
+    """Every generation's fitness (P,), centre first: what the state must replay to (``load_state``)."""
 
 
 def _centred_ranks(f: np.ndarray) -> np.ndarray:
