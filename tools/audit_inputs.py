@@ -196,15 +196,45 @@ class Case:
     check: Check | None = None          # (ctx, case dir, result, provisional outcome) -> (outcome, note) or None
     expect: str = "refuse"              # what an accepted case is without a check: refuse -> lenient, accept -> correct
     timeout: float = 600
+    extra: bool = False                 # run only with --all
 
 
 CASES: list[Case] = []
+EXTRA = set("""
+envs-vector-env-1e8 envs-champion-policy-batch-float envs-reset-epoch-none envs-reset-unknown-option
+envs-reset-target-seed-string envs-vector-reset-seed-negative envs-step-before-reset envs-arch-string
+envs-vector-num-envs-string envs-vector-kind-team envs-unknown-scenario-field envs-make-vec-3
+envs-champion-policy-batch-0 envs-reset-starts-not-starts envs-render-mode-human envs-vector-num-envs-0
+ind-version-true ind-version-99 ind-genome-null-gene ind-architecture-mismatch ind-foreign-field ind-format-other
+ind-json-array ind-directory ind-dev-null ind-readings-bad-value ind-version-string ind-genome-string-gene
+ind-no-experiment ind-truncated-json
+ck-resealed-told-fitness-all-nan ck-resealed-oes-adam-v-1e308 ck-resealed-generation-1e9
+ck-resealed-history-rows-negative ck-not-json ck-empty-history ck-oes-extra-state-key
+ck-resealed-told-fitness-tiny-change ck-version-99 ck-history-missing-rows
+city-file-proc-self-status city-file-missing city-seed-negative city-view-1gu-blocks-individual
+city-generated-2gu-blocks city-file-dev-null city-file-directory city-layout-overlapping
+opt-cmaes-sigma0-nan opt-cmaes-diagonal-string opt-oes-beta1-1 opt-optimizer-name-case opt-cmaes-foreign-field
+opt-population-huge opt-cmaes-restart-after-negative
+readings-rotation_order-roll_pitch_yaw readings-angle_scale-degrees readings-yaw_axis-World readings-angle_scale-True
+study-architecture-string study-unknown-axis study-duplicate-values study-not-toml study-architectures-empty
+study-name-traversal
+team-reset-seed-string team-step-unknown-agent team-step-before-reset team-size-1 team-step-nan team-arch-25
+task-1d-genome task-generation-negative task-object-array task-empty-batch
+report-study-json-array report-empty-dir out-record-over-history out-evolve-out-dev-null
+stage-label-too-long stage-unknown-field
+out-evolve-rrd-over-config out-evolve-out-existing-run out-sweep-out-nonempty-folder out-view-html-over-champion
+out-record-to-dev-full city-evaluate-individual-layout-dev-zero city-layout-5001-buildings city-file-dev-urandom
+readings-distance_scale-3 opt-cmaes-sigma0-negative opt-unknown-optimizer ind-empty-file ind-genome-one-short
+envs-reset-pos-outside-box envs-arch-25 envs-step-none team-step-wrong-shape task-nan-genes task-fortran-strided-genomes
+report-study-json-garbage report-on-run-dir study-architecture-25 study-axis-not-a-list stage-adds-city conc-lock-garbage
+""".split())
+"""More held-out inputs of the same classes, run with --all (the default set keeps a full run near 30 minutes on 2 busy cores)."""
 
 
 def case(id, area, defect=None, **kw) -> None:
     assert area in AREAS, area
     assert not any(c.id == id for c in CASES), id
-    CASES.append(Case(id, area, defect, **kw))
+    CASES.append(Case(id, area, defect, extra=id in EXTRA, **kw))
 
 
 def fill(s: str, ctx: Ctx) -> str:
@@ -269,7 +299,7 @@ def write(path: Path, text: str) -> Path:
 
 def copy_run(ctx: Ctx, name: str, d: Path, to: str = "runs/t") -> Path:
     dst = d / to
-    shutil.copytree(ctx.fx / name, dst)
+    shutil.copytree(fixture(ctx, name), dst)
     return dst
 
 
@@ -304,7 +334,7 @@ def reference_resume(ctx: Ctx, name: str, gens: int) -> Path:
     if key not in ctx.cache:
         d = ctx.scratch / "refs" / f"{name}-{gens}"
         d.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copytree(ctx.fx / name, d)
+        shutil.copytree(fixture(ctx, name), d)
         r = mav(["evolve", "--resume", str(d), "--generations", str(gens), "--threads", "1", "--quiet"], d.parent)
         if r.rc != 0:
             raise SystemExit(f"audit: the reference resume of {name} failed:\n{r.out}")
@@ -386,30 +416,42 @@ def city_doc() -> dict:
 # ---------------------------------------------------------------------------------------------- fixtures
 
 
-def build_fixtures(ctx: Ctx, log: Callable[[str], None]) -> None:
-    fx = ctx.fx
-    fx.mkdir(parents=True)
-    base = ["--generations", "8", "--validation-epochs", "20", "--validate-every", "2", "--checkpoint-every", "4",
-            "--seed", "3", "--threads", "1", "--quiet"]
-    steps = [
-        ("cma", ["evolve", *base, "--out", "cma"]),
-        ("oes", ["evolve", *base, "--optimizer", "openai-es", "--out", "oes"]),
-        ("a", ["evolve", *FAST, "--out", "a"]),
-    ]
-    write(fx / "tiny.toml", 'name = "tiny"\n[experiment]\ngenerations = 2\nepochs = 1\nvalidation_epochs = 5\n'
-          '[[grid]]\narchitectures = [5]\n')
-    steps.append(("tiny", ["sweep", "tiny.toml", "--out", "tiny", "--workers", "1", "--quiet"]))
-    write(fx / "tiny2.toml", 'name = "tiny2"\n[experiment]\ngenerations = 2\nepochs = 1\nvalidation_epochs = 5\n'
-          '[[grid]]\narchitectures = [1, 5]\n')
-    steps.append(("tiny2", ["sweep", "tiny2.toml", "--out", "tiny2", "--workers", "1", "--quiet"]))
-    for name, argv in steps:
+_BASE = ["--generations", "8", "--validation-epochs", "20", "--validate-every", "2", "--checkpoint-every", "4",
+         "--seed", "3", "--threads", "1", "--quiet"]
+FIXTURES = {  # built on first use, once per scratch folder
+    "cma": ["evolve", *_BASE, "--out", "cma"],
+    "oes": ["evolve", *_BASE, "--optimizer", "openai-es", "--out", "oes"],
+    "a": ["evolve", *FAST, "--out", "a"],
+    "tiny": ["sweep", "tiny.toml", "--out", "tiny", "--workers", "1", "--quiet"],
+    "tiny2": ["sweep", "tiny2.toml", "--out", "tiny2", "--workers", "1", "--quiet"],
+}
+STUDIES = {
+    "tiny.toml": 'name = "tiny"\n[experiment]\ngenerations = 2\nepochs = 1\nvalidation_epochs = 5\n'
+                 '[[grid]]\narchitectures = [5]\n',
+    "tiny2.toml": 'name = "tiny2"\n[experiment]\ngenerations = 2\nepochs = 1\nvalidation_epochs = 5\n'
+                  '[[grid]]\narchitectures = [1, 5]\n',
+}
+LOG: list[Callable[[str], None]] = []
+
+
+def fixture(ctx: Ctx, name: str) -> Path:
+    p = ctx.fx / name
+    if not p.exists():
         t0 = time.monotonic()
-        r = mav(argv, fx)
+        r = mav(FIXTURES[name], ctx.fx)
         if r.rc != 0:
-            raise SystemExit(f"audit: fixture {name} failed (mav {' '.join(argv)}):\n{r.out}")
-        log(f"  fixture {name}: {time.monotonic() - t0:.0f} s")
+            raise SystemExit(f"audit: fixture {name} failed (mav {' '.join(FIXTURES[name])}):\n{r.out}")
+        for log in LOG:
+            log(f"  fixture {name}: {time.monotonic() - t0:.0f} s")
+    return p
+
+
+def build_fixtures(ctx: Ctx) -> None:
+    ctx.fx.mkdir(parents=True)
+    for name, text in STUDIES.items():
+        write(ctx.fx / name, text)
     for p in SI.glob("*.json"):
-        shutil.copyfile(p, fx / p.name)
+        shutil.copyfile(p, ctx.fx / p.name)
 
 
 # ---------------------------------------------------------------------------------------------- the cases
@@ -428,7 +470,7 @@ case("d01-evolve-rrd-over-champion", "viewer", 1, setup=_s_rrd_champion,
 
 
 def _s_study(ctx, d):
-    shutil.copytree(ctx.fx / "tiny", d / "runs/tiny")
+    shutil.copytree(fixture(ctx, "tiny"), d / "runs/tiny")
     shutil.copyfile(ctx.fx / "tiny.toml", d / "runs/tiny/study.toml") if not (d / "runs/tiny/study.toml").exists() \
         else None
     keep(d, "runs/tiny/study.json", "runs/tiny/study.toml")
@@ -453,7 +495,7 @@ case("d01-evolve-out-over-user-files", "outputs", 1, setup=_s_notes, argv=["evol
 
 
 def _s_report_notes(ctx, d):
-    shutil.copytree(ctx.fx / "tiny", d / "runs/tiny")
+    shutil.copytree(fixture(ctx, "tiny"), d / "runs/tiny")
     r = mav(["report", "runs/tiny"], d)
     if r.rc != 0:
         raise SystemExit(f"audit: setup report failed:\n{r.out}")
@@ -994,7 +1036,7 @@ case("d09-report-raw-html-city-file-name", "report", 9, setup=_s_html_cities, ar
 
 def _s_report(fn=None, study="tiny2"):
     def s(ctx, d):
-        shutil.copytree(ctx.fx / study, d / "runs/s")
+        shutil.copytree(fixture(ctx, study), d / "runs/s")
         if fn is not None:
             fn(d / "runs/s")
 
@@ -1015,7 +1057,7 @@ case("d09-report-raw-html-study-json-key", "report", 9, setup=_s_report(_params_
 
 
 def _s_html_title(ctx, d):
-    shutil.copytree(ctx.fx / "tiny2", d / "runs/<img src=x onerror=alert(1)>")
+    shutil.copytree(fixture(ctx, "tiny2"), d / "runs/<img src=x onerror=alert(1)>")
     (d / "runs/<img src=x onerror=alert(1)>/study.json").unlink()
 
 
@@ -1321,15 +1363,24 @@ def _tmp_files(run_dir: Path) -> int:
 def kill_trials(ctx: Ctx, n: int, rng: random.Random, log: Callable[[str], None]) -> list[dict]:
     out = []
     for kind in KINDS:
+        try:
+            out.append(_kill_kind(ctx, kind, n, rng, log))
+        except Exception as e:  # a bug of this tool: reported as a failed kind
+            out.append({"kind": kind, "trials": 0, "identical": 0, "error": f"{type(e).__name__}: {e}"})
+            log(f"  {kind}: {type(e).__name__}: {e}")
+    return out
+
+
+def _kill_kind(ctx: Ctx, kind: str, n: int, rng: random.Random, log: Callable[[str], None]) -> dict:
+    if True:
         folder = ctx.scratch / "kills" / kind.replace(" ", "_").replace("=", "")
         folder.mkdir(parents=True)
         argv = _kind_argv(kind, folder)
         t0 = time.monotonic()
         ref = mav([*argv, "--out", "ref"], folder)
         if ref.rc != 0:
-            out.append({"kind": kind, "trials": 0, "identical": 0, "error": classify(ref)[1]})
             log(f"  {kind}: the reference run failed: {classify(ref)[1]}")
-            continue
+            return {"kind": kind, "trials": 0, "identical": 0, "error": classify(ref)[1]}
         total = _rows(folder / "ref")
         row = {"kind": kind, "trials": 0, "identical": 0, "tmp_at_kill": 0, "tmp_after": 0, "kills_at": [],
                "differences": []}
@@ -1358,8 +1409,7 @@ def kill_trials(ctx: Ctx, n: int, rng: random.Random, log: Callable[[str], None]
                 row["differences"].append(f"trial {i} (killed after {at} rows): {why}")
         log(f"  {kind}: {row['identical']}/{row['trials']} identical, killed after {row['kills_at']} rows, "
             f"{time.monotonic() - t0:.0f} s")
-        out.append(row)
-    return out
+        return row
 
 
 # ---------------------------------------------------------------------------------------------- report
@@ -1384,7 +1434,7 @@ def render(results, kills, seconds) -> str:
         lines.append(f"| {name:<12} | {t['tried']:>5} | " + " | ".join(f"{t[o]:>{len(o)}}" for o in OUTCOMES) + " |")
     odd = [r for r in results if r["outcome"] not in ("clean", "correct")]
     lines += ["", f"not clean or correct: {len(odd)}"]
-    for r in sorted(odd, key=lambda r: (OUTCOMES.index(r["outcome"]) * -1, r["id"])):
+    for r in sorted(odd, key=lambda r: (-OUTCOMES.index(r["outcome"]) if r["outcome"] in OUTCOMES else -9, r["id"])):
         dfx = f"defect {r['defect']:>2}" if r["defect"] else "held-out "
         lines.append(f"  {r['outcome']:<9} {dfx}  {r['id']}: {r['line'][:160]}")
     if kills:
@@ -1408,11 +1458,15 @@ def main() -> int:
     ap.add_argument("--keep", type=Path, help="keep the scratch folder here (default: a temp dir, removed)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the kill moments")
     ap.add_argument("--list", action="store_true", help="list the areas and cases, run nothing")
+    ap.add_argument("--all", action="store_true", help="also the extra held-out cases (about 1.5x as long)")
     a = ap.parse_args()
-    cases = CASES
+    unknown = EXTRA - {c.id for c in CASES}
+    assert not unknown, unknown
+    cases = [c for c in CASES if a.all or not c.extra]
     if a.only:
         want = [w.strip() for w in a.only.split(",") if w.strip()]
-        cases = [c for c in CASES if c.area in want or any(c.id.startswith(w) for w in want)]
+        cases = [c for c in CASES if (c.area in want and (a.all or not c.extra))
+                 or any(c.id.startswith(w) for w in want)]
         if not cases and a.kills == 0:
             ap.error(f"--only {a.only}: no such area or case (areas: {', '.join(AREAS)})")
     if a.list:
@@ -1434,22 +1488,26 @@ def main() -> int:
     results: list[dict] = []
     kills: list[dict] = []
     try:
-        if cases:
-            log(f"audit: scratch {scratch}; building fixtures")
-            build_fixtures(ctx, log)
-        for i, c in enumerate(cases, 1):
-            r = run_case(c, ctx)
-            results.append(r)
-            log(f"[{i}/{len(cases)}] {r['outcome']:<9} {r['seconds']:>6.1f} s  {c.id}: {r['line'][:100]}")
+        LOG.append(log)
+        log(f"audit: scratch {scratch}")
+        build_fixtures(ctx)
         if a.kills:
             log(f"audit: {a.kills} kill trial(s) per kind")
             kills = kill_trials(ctx, a.kills, random.Random(a.seed), log)
+        for i, c in enumerate(cases, 1):
+            try:
+                r = run_case(c, ctx)
+            except Exception as e:  # a bug of this tool or its setup: reported, not counted as an outcome of mav
+                r = {"id": c.id, "area": c.area, "defect": c.defect, "outcome": "setup-failed",
+                     "line": f"{type(e).__name__}: {e}"[:240], "rc": None, "seconds": 0.0, "output": ""}
+            results.append(r)
+            log(f"[{i}/{len(cases)}] {r['outcome']:<9} {r['seconds']:>6.1f} s  {c.id}: {r['line'][:100]}")
     finally:
         if not a.keep:
             shutil.rmtree(scratch, ignore_errors=True)
     seconds = time.monotonic() - t0
     print(render(results, kills, seconds))
-    bad = [r for r in results if r["outcome"] in BAD]
+    bad = [r for r in results if r["outcome"] in BAD or r["outcome"] == "setup-failed"]
     unkilled = [k for k in kills if "error" in k or k["identical"] != k["trials"]]
     if a.json:
         a.json.write_text(json.dumps({"seconds": round(seconds), "totals": dict(totals(results)), "cases": results,
