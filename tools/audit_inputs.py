@@ -1270,16 +1270,26 @@ verdict("correct", "parallel_api_test passes")
 
 K = "import numpy as np\nfrom mav import Task, Experiment\ntask = Task(Experiment(generations=3, epochs=1))\n"
 _api("d04-task-read-only-genomes", "task", K + """
-from mav.shared.kernel import kernel as k
+import sys, numba
+def sigs():
+    out = {}
+    for name, mod in list(sys.modules.items()):
+        if name.startswith("mav."):
+            for k, v in list(vars(mod).items()):
+                if isinstance(v, numba.core.registry.CPUDispatcher):
+                    out[name + "." + k] = len(v.signatures)
+    return out
 x = np.zeros((4, task.n_genes)); a = task.evaluate(x)
+before = sigs()
 x.setflags(write=False); b = task.evaluate(x)
-sigs = len(k.run_batch.signatures) if hasattr(k, "run_batch") else -1
-verdict("correct" if np.array_equal(a, b) and sigs <= 1 else "lenient", f"run_batch signatures {sigs}")
+grown = [k for k, n in sigs().items() if n > before.get(k, 0)]
+verdict("correct" if np.array_equal(a.fitness, b.fitness) and not grown else "lenient",
+        f"kernel specialisations added by a read-only genome: {grown}")
 """, 4, expect="accept", timeout=240)
 _api("task-fortran-strided-genomes", "task", K + """
 x = np.asfortranarray(np.zeros((4, task.n_genes))); a = task.evaluate(x)
 y = np.zeros((8, task.n_genes))[::2]; b = task.evaluate(y)
-verdict("correct" if np.array_equal(a, b) else "harm", "")
+verdict("correct" if np.array_equal(a.fitness, b.fitness) else "harm", "")
 """, expect="accept", timeout=240)
 _api("d14-task-complex-genes", "task", K + "task.evaluate(np.zeros((4, task.n_genes)) + 1j)\n"
      'verdict("lenient", "complex genes accepted, imaginary part dropped")', 14)
@@ -1289,11 +1299,11 @@ _api("task-wrong-gene-count", "task", K + "task.evaluate(np.zeros((4, task.n_gen
 _api("task-1d-genome", "task", K + "task.evaluate(np.zeros(task.n_genes))")
 _api("task-nan-genes", "task", K + "task.evaluate(np.full((2, task.n_genes), np.nan))")
 _api("task-empty-batch", "task", K + "task.evaluate(np.zeros((0, task.n_genes)))")
-_api("task-huge-batch", "task", K + "task.evaluate(np.zeros((10**8, task.n_genes)))")
+_api("task-huge-batch", "task", K + "task.evaluate(np.broadcast_to(np.zeros(task.n_genes), (10**8, task.n_genes)))")
 _api("task-generation-negative", "task", K + "task.evaluate(np.zeros((2, task.n_genes)), generation=-1)")
 _api("task-object-array", "task", K + "task.evaluate(np.array([[object()] * task.n_genes]))")
 _api("task-extreme-genes-finite", "task", K + """
-f = task.evaluate(np.full((2, task.n_genes), 1e308))
+f = task.evaluate(np.full((2, task.n_genes), 1e308)).fitness
 verdict("correct" if np.isfinite(f).all() else "lenient", f"fitness {f}")
 """, expect="accept")
 
