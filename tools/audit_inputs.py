@@ -315,6 +315,12 @@ def history_rows(run_dir: Path) -> list[list[str]]:
     return [[v for i, v in enumerate(r) if i != drop] for r in rows]
 
 
+def history_rows_raw(run_dir: Path) -> list[float]:
+    """The wall_time_s column of history.csv."""
+    rows = list(csv.DictReader(io.StringIO((run_dir / "history.csv").read_text())))
+    return [float(r["wall_time_s"]) for r in rows if r.get("wall_time_s")]
+
+
 def same_run(a: Path, b: Path) -> tuple[bool, str]:
     if history_rows(a) != history_rows(b):
         return False, "history.csv differs"
@@ -1338,12 +1344,12 @@ verdict("correct" if ok else "lenient", f"printed address {{url!r}} " + ("parses
 # ---------------------------------------------------------------------------------------------- kill trials
 
 KINDS = {
-    "cma-es": (["--generations", "40"], None),
-    "openai-es": (["--generations", "40", "--optimizer", "openai-es"], None),
-    "staged": ([], 'generations = 30\nepochs = 1\nvalidation_epochs = 10\nvalidate_every = 5\n[[stages]]\n'
+    "cma-es": (["--generations", "60"], None),
+    "openai-es": (["--generations", "60", "--optimizer", "openai-es"], None),
+    "staged": ([], 'generations = 40\nepochs = 1\nvalidation_epochs = 10\nvalidate_every = 5\n[[stages]]\n'
                    'generations = 15\nscenario = { min_start_distance_gu = 100.0 }\n'),
     "city": (["--generations", "30", "--city"], None),
-    "cma-es restart_after=3": ([], 'generations = 40\nepochs = 1\nvalidation_epochs = 10\nvalidate_every = 5\n'
+    "cma-es restart_after=3": ([], 'generations = 60\nepochs = 1\nvalidation_epochs = 10\nvalidate_every = 5\n'
                                    '[optimizer]\nname = "cma-es"\nrestart_after = 3\n'),
 }
 KILL_BASE = ["--epochs", "1", "--validation-epochs", "10", "--validate-every", "5", "--checkpoint-every", "3",
@@ -1382,44 +1388,53 @@ def kill_trials(ctx: Ctx, n: int, rng: random.Random, log: Callable[[str], None]
 
 
 def _kill_kind(ctx: Ctx, kind: str, n: int, rng: random.Random, log: Callable[[str], None]) -> dict:
-    if True:
-        folder = ctx.scratch / "kills" / kind.replace(" ", "_").replace("=", "")
-        folder.mkdir(parents=True)
-        argv = _kind_argv(kind, folder)
-        t0 = time.monotonic()
-        ref = mav([*argv, "--out", "ref"], folder)
-        if ref.rc != 0:
-            log(f"  {kind}: the reference run failed: {classify(ref)[1]}")
-            return {"kind": kind, "trials": 0, "identical": 0, "error": classify(ref)[1]}
-        total = _rows(folder / "ref")
-        row = {"kind": kind, "trials": 0, "identical": 0, "tmp_at_kill": 0, "tmp_after": 0, "kills_at": [],
-               "differences": []}
-        for i in range(n):
-            k = rng.randint(1, max(1, total - 2)) if kind != "staged" else rng.randint(11, 19)
-            d = folder / f"trial{i}"
+    folder = ctx.scratch / "kills" / kind.replace(" ", "_").replace("=", "")
+    folder.mkdir(parents=True)
+    argv = _kind_argv(kind, folder)
+    t0 = time.monotonic()
+    ref = mav([*argv, "--out", "ref"], folder)
+    if ref.rc != 0:
+        log(f"  {kind}: the reference run failed: {classify(ref)[1]}")
+        return {"kind": kind, "trials": 0, "identical": 0, "error": classify(ref)[1]}
+    total = _rows(folder / "ref")
+    hist = history_rows_raw(folder / "ref")
+    gen_s = (hist[-1] - hist[0]) / max(1, len(hist) - 1) if len(hist) > 1 else 0.05
+    row = {"kind": kind, "trials": 0, "identical": 0, "tmp_at_kill": 0, "tmp_after": 0, "kills_at": [],
+           "differences": [], "generation_s": round(gen_s, 3)}
+    lo, hi = (11, 19) if kind == "staged" else (1, max(1, total - 3))
+    for i in range(n):
+        d = folder / f"trial{i}"
+        for _attempt in range(4):  # a run that ends before the kill is no trial: again, earlier
+            shutil.rmtree(d, ignore_errors=True)
+            k = rng.randint(lo, hi)
             p = subprocess.Popen([sys.executable, "-m", "mav", *argv, "--out", str(d)], cwd=folder, env=_env(),
                                  stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                  preexec_fn=_limit)
             deadline = time.monotonic() + 900
             while p.poll() is None and _rows(d) < k and time.monotonic() < deadline:
-                time.sleep(0.02)
-            time.sleep(rng.random() * 0.3)
-            if p.poll() is None:
+                time.sleep(0.002)
+            time.sleep(rng.random() * gen_s)  # a random moment within the next generation
+            killed = p.poll() is None
+            if killed:
                 os.killpg(p.pid, signal.SIGKILL)
             p.wait()
-            at = _rows(d)
-            row["kills_at"].append(at)
-            row["tmp_at_kill"] += _tmp_files(d)
-            res = mav(["evolve", "--resume", str(d), "--threads", "1", "--quiet"], folder)
-            row["trials"] += 1
-            row["tmp_after"] += _tmp_files(d)
-            same, why = same_run(folder / "ref", d) if res.rc == 0 else (False, classify(res)[1])
-            row["identical"] += same
-            if not same:
-                row["differences"].append(f"trial {i} (killed after {at} rows): {why}")
-        log(f"  {kind}: {row['identical']}/{row['trials']} identical, killed after {row['kills_at']} rows, "
-            f"{time.monotonic() - t0:.0f} s")
-        return row
+            if killed:
+                break
+            hi = max(lo, min(hi, k) - 2)
+        at = _rows(d)
+        row["kills_at"].append(at if killed else f"{at} (ended before the kill)")
+        row["tmp_at_kill"] += _tmp_files(d)
+        res = mav(["evolve", "--resume", str(d), "--threads", "1", "--quiet"], folder)
+        row["trials"] += 1
+        row["tmp_after"] += _tmp_files(d)
+        same, why = same_run(folder / "ref", d) if res.rc == 0 else (False, classify(res)[1])
+        same = same and killed
+        row["identical"] += same
+        if not same:
+            row["differences"].append(f"trial {i} (killed after {at} rows): {why or 'the run ended before the kill'}")
+    log(f"  {kind}: {row['identical']}/{row['trials']} identical, killed after {row['kills_at']} rows, "
+        f"{time.monotonic() - t0:.0f} s")
+    return row
 
 
 # ---------------------------------------------------------------------------------------------- report
