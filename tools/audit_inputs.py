@@ -1,9 +1,15 @@
 """The reliability audit as a command anyone can rerun: held-out inputs, each in its own process, classified.
 
-    python3 tools/audit_inputs.py                          # every case, no kill trials (about 20-40 min on 2 busy cores)
-    python3 tools/audit_inputs.py --only city,envs         # some areas (names: --list)
+    python3 tools/audit_inputs.py                          # the default 119 cases, no kill trials
+    python3 tools/audit_inputs.py --only city,envs         # some areas, or case-id prefixes (--list shows them)
     python3 tools/audit_inputs.py --kills 2 --json a.json  # and 2 SIGKILL + --resume trials of each of 5 kinds
+    python3 tools/audit_inputs.py --all                    # also the 106 extra held-out cases (225 in all)
     python3 tools/audit_inputs.py --keep /tmp/audit        # keep the scratch folder (fixtures, every case's folder)
+
+How long. On 2 cores shared with other jobs (load 3-7), warm numba cache: ``--kills 2`` took 1,400 s
+(23 min): about 4 min of kill trials, then 119 cases, of which the 4 hangs of the audit cost 90-120 s
+each (their timeouts) and the rest 3-45 s each. ``--all`` adds about 12 minutes; every further kill
+trial about 40 s per kind.
 
 What it is. ``/work/shared/audits/reliability.md`` (the audit of mav 0.2.0) tried 411 inputs that the
 project's own fault suites do not contain and found 16 defects. This tool holds every reproduction
