@@ -11,7 +11,7 @@ How long. On 2 cores shared with other jobs (load 3-7), warm numba cache: ``--ki
 each (their timeouts) and the rest 3-45 s each. ``--all`` adds about 12 minutes; every further kill
 trial about 40 s per kind.
 
-What it is. ``/work/shared/audits/reliability.md`` (the audit of mav 0.2.0) tried 411 inputs that the
+What it is. The reliability audit of mav 0.2.0 (issue 23; its report is not in the repository) tried 411 inputs that the
 project's own fault suites do not contain and found 16 defects. This tool holds every reproduction
 command of those 16 defects as a case (tagged with the defect's number and an area of the audit's
 "By area" table), and for every area more held-out inputs of the same classes (other output paths,
