@@ -681,8 +681,10 @@ def _s_relative_layout(ctx, d):
 
 case("d14-layout-path-against-cwd", "city", 14, setup=_s_relative_layout,
      argv=["evolve", "--config", "runs/exp.toml", "--out", "runs/r", "--threads", "1", "--quiet"],
-     check=output_has("no such file", "lenient", "refused: a layout file beside the config is looked up in the "
-                      "working directory", "clean"))
+     check=lambda ctx, d, r, o: ("lenient", "refused: a layout file beside the config is looked up in the "
+                                "working directory") if "no such file" in r.out else
+     ("correct", "the layout beside the config file is found") if o == "accepted"
+     and (d / "runs/r/champion.json").is_file() else None)
 
 # -- readings ----------------------------------------------------------------------------------------
 
@@ -698,7 +700,10 @@ for field_, value, ok in (("roll_coupling", "shared_limit", True), ("rotation_or
 case("d14-discrete-roll-on-continuous-arch", "readings", 14,
      setup=lambda ctx, d: write(d / "runs/r.toml", 'generations = 2\nvalidation_epochs = 5\n[architecture]\n'
                                 'input = "continuous"\n[scenario]\ndiscrete_roll = "levels5"\n'),
-     argv=["evolve", "--config", "runs/r.toml", "--out", "runs/r", "--threads", "1", "--quiet"])
+     argv=["evolve", "--config", "runs/r.toml", "--out", "runs/r", "--threads", "1", "--quiet"],
+     # mav's choice: allowed (studies/readings.toml runs every architecture under each reading), and said
+     check=lambda ctx, d, r, o: ("correct", "accepted with a warning naming the reading")
+     if o == "accepted" and "warning: discrete_roll does not affect" in r.out else None)
 
 # -- optimizer settings ------------------------------------------------------------------------------
 
@@ -738,7 +743,9 @@ def _stage_toml(body):
 case("d08-stage-label-markup", "stages", 8,
      setup=_stage_toml('generations = 3\nepochs = 1\nvalidation_epochs = 5\n[[stages]]\ngenerations = 1\n'
                        'label = "[/red]"\n'),
-     argv=["evolve", "--config", "runs/st.toml", "--out", "runs/label", "--threads", "1"])
+     argv=["evolve", "--config", "runs/st.toml", "--out", "runs/label", "--threads", "1"],
+     check=lambda ctx, d, r, o: ("correct", "the label printed as written")
+     if o == "accepted" and "[/red]" in r.out else None)
 case("d08-stage-label-bracket-word", "stages", 8,
      setup=_stage_toml('generations = 3\nepochs = 1\nvalidation_epochs = 5\n[[stages]]\ngenerations = 1\n'
                        'label = "[easy] big target"\n'),
