@@ -510,7 +510,7 @@ def _s_report_notes(ctx, d):
     shutil.copytree(fixture(ctx, "tiny"), d / "runs/tiny")
     r = mav(["report", "runs/tiny"], d)
     if r.rc != 0:
-        raise SystemExit(f"audit: setup report failed:\n{r.out}")
+        raise RuntimeError(f"setup report failed: {r.out.strip()[-200:]}")
     write(d / "runs/tiny/report/my_notes.md", "my notes\n")
     keep(d, "runs/tiny/report/my_notes.md")
 
@@ -1043,10 +1043,11 @@ def _s_html_cities(ctx, d):
     shutil.copyfile(CITY_FILE, d / "runs/cities/plain.json")
     shutil.copyfile(CITY_FILE, d / "runs/cities/<img src=x onerror=alert(1)>.json")
     write(d / "runs/h.toml", 'name = "h"\n[experiment]\ngenerations = 2\nepochs = 1\nvalidation_epochs = 5\n[[grid]]\n'
-          'architectures = [10]\ncity = { file = ["runs/cities/plain.json", "runs/cities/<img src=x onerror=alert(1)>.json"] }\n')
+          # layout paths are named from the study file's folder (docs/model.md §11.1)
+          'architectures = [10]\ncity = { file = ["cities/plain.json", "cities/<img src=x onerror=alert(1)>.json"] }\n')
     r = mav(["sweep", "runs/h.toml", "--out", "runs/s", "--workers", "1", "--quiet"], d)
     if r.rc != 0:
-        raise SystemExit(f"audit: setup sweep failed:\n{r.out}")
+        raise RuntimeError(f"setup sweep failed: {r.out.strip()[-200:]}")
 
 
 case("d09-report-raw-html-city-file-name", "report", 9, setup=_s_html_cities, argv=["report", "runs/s"],
