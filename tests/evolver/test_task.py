@@ -15,6 +15,7 @@ from mav.evolver.run import evolve
 from mav.shared.config import Architecture, Experiment, Scenario
 from mav.shared.errors import MavError
 from mav.shared.individual import load_individual
+from mav.shared.simulate import simulate
 
 README = (Path(__file__).resolve().parents[2] / "README.md").read_text(encoding="utf-8")
 EXP = Experiment(scenario=Scenario(energy_steps=800), architecture=Architecture.from_number(1), generations=5,
@@ -75,6 +76,19 @@ def test_genes_must_be_real_numbers(gene):
             task.evaluate(genomes)
         assert "\n" not in str(e.value)
     assert task.evaluate([[1, *row]]).fitness.shape == (1,)
+
+
+def test_a_batch_larger_than_memory_is_one_line_before_anything_is_allocated():
+    """A broadcast view of 10**8 genomes holds no memory of its own; copying it asked numpy for
+    14.9 GiB (a MemoryError traceback). The bound comes first, in Task and in simulate alike."""
+    task = Task(EXP)
+    huge = np.broadcast_to(np.zeros(task.n_genes), (10**9, task.n_genes))
+    with pytest.raises(MavError, match=r"a batch of 1,000,000,000 genomes x \d+ epochs needs about") as e:
+        task.evaluate(huge)
+    assert "\n" not in str(e.value)
+    exp = task.experiment
+    with pytest.raises(MavError, match="GiB is available"):
+        simulate(huge, exp.scenario, exp.architecture, task._epochs.get(0))
 
 
 def test_the_readme_example_with_pycma_runs_on_a_tiny_budget(capsys):

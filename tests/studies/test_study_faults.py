@@ -693,6 +693,16 @@ def test_report_leaves_out_a_run_whose_files_do_not_make_one_run_with_a_note(fin
     assert "| static | 5 |" not in (study / "report" / "table2.md").read_text()
 
 
+def test_mav_report_says_each_run_it_left_out_and_why(finished_study, tmp_path):
+    """A run left out is named on the terminal with its reason, not only in report.md (the audit's
+    copied champion: the line said only "1 runs left out (not finished or failed)")."""
+    study = _copy(finished_study, tmp_path / "faults")
+    REPORT_DAMAGE["another run's champion"][0](study / ARCH5)
+    r = CliRunner().invoke(app, ["report", str(study)])
+    assert r.exit_code == 0, r.output
+    assert f"  {ARCH5}: left out: its champion.json is not of this run" in r.output, r.output
+
+
 def test_report_markdown_carries_no_raw_html_from_names_and_values(finished_study, tmp_path):
     """Audit defect 9: grid values, params keys and the study directory's name reached report.md raw."""
     evil = "<img src=x onerror=alert(1)>"

@@ -17,7 +17,7 @@ from mav.shared import kernel as K
 from mav.shared.config import Experiment
 from mav.shared.errors import MavError, real_array
 from mav.shared.evaluate import Evaluation, GenerationStarts, summarise, validation_starts
-from mav.shared.simulate import simulate
+from mav.shared.simulate import check_batch_memory, simulate
 
 
 @dataclass(frozen=True)
@@ -72,6 +72,10 @@ class Task:
         return self.experiment.population
 
     def _genomes(self, genomes, *, one: bool = False) -> np.ndarray:
+        shape = np.shape(genomes)
+        if len(shape) == 2:  # before the copy: a broadcast view of 10**8 rows holds no memory of its own
+            exp = self.experiment
+            check_batch_memory(shape[0], shape[1], exp.epochs, exp.scenario.team_size)
         x = real_array(genomes, "genomes")  # a string, a boolean or a complex gene is an error
         G = self.n_genes
         if one:

@@ -159,6 +159,19 @@ def kernel_array(a, dtype=np.float64) -> np.ndarray:
     return a if a.flags.writeable else a.copy()
 
 
+def check_batch_memory(P: int, G: int, E: int, M: int) -> None:
+    """Refuse, before anything is allocated, a batch of P genomes of G genes on E epochs of M MAVs
+    whose arrays (two copies of the genomes, the per-episode outputs) need more memory than the
+    machine can give: one line, not numpy's MemoryError."""
+    from mav.shared.config import available_memory_bytes
+
+    need = P * (2 * G * 8 + E * (M * 21 + 9) + 16)
+    have = available_memory_bytes()
+    if have is not None and need > have:
+        raise MavError(f"a batch of {P:,} genomes x {E:,} epochs needs about {need / 2**30:.1f} GiB; "
+                       f"{have / 2**30:.1f} GiB is available")
+
+
 def _check_genomes(genomes: np.ndarray, scenario: Scenario, arch: Architecture) -> np.ndarray:
     g = kernel_array(genomes)
     if g.ndim == 1:
@@ -176,6 +189,8 @@ def simulate(genomes: np.ndarray, scenario: Scenario, arch: Architecture, starts
     ``lanes``: let the kernel run single-MAV episodes on its SIMD lanes where it can (``kernel.lanes``;
     the same results bit for bit). False keeps it on the scalar drivers, for tests and benchmarks.
     """
+    if len(np.shape(genomes)) == 2:
+        check_batch_memory(np.shape(genomes)[0], np.shape(genomes)[1], starts.n_epochs, scenario.team_size)
     g = _check_genomes(genomes, scenario, arch)
     p = kernel_params(scenario, arch)
     dirs = _flee_dirs(not arch.pitch)

@@ -19,7 +19,7 @@ from rich.text import Text
 
 from mav.evolver.cli import NOTICE
 from mav.evolver.stop import StopFlag
-from mav.shared.errors import MavError
+from mav.shared.errors import MavError, printable
 from mav.shared.files import make_dirs
 from mav.shared.waits import long_wait
 from mav.studies.sweep import (
@@ -270,7 +270,11 @@ def report_command(
     for f in rep.files:
         out_console.print(f"  {rep.out_dir / f}", markup=False)
     if rep.runs_missing:
-        console.print(f"{len(rep.runs_missing)} runs left out (not finished or failed): see report.md")
+        console.print(f"{len(rep.runs_missing)} runs left out (report.md lists them):", markup=False)
+        for name, why in rep.runs_missing[:10]:
+            console.print(f"  {printable(name)}: {printable(why)}", markup=False, highlight=False)
+        if len(rep.runs_missing) > 10:
+            console.print(f"  ... and {len(rep.runs_missing) - 10} more", markup=False)
     if studies:
         runs, _ = load_runs(study_dir)
         tp = throughput_rows(runs)
