@@ -1106,7 +1106,9 @@ def _copied_champion(s):
 
 case("d16-report-copied-champion", "report", 16, setup=_s_report(_copied_champion), argv=["report", "runs/s"],
      check=lambda ctx, d, r, o: ("harm", "another run's champion.json reported without a word")
-     if o == "accepted" and "champion" not in r.out.lower() else None)
+     if o == "accepted" and "champion" not in r.out.lower() else
+     ("correct", "the run is left out, named with its reason") if o == "accepted"
+     and "champion.json is not of this run" in r.out else None)
 
 
 def _hist(fn):
