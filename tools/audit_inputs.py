@@ -1004,7 +1004,8 @@ def _study(name, body, check=None, defect=None, expect="refuse"):
 _study("d14-kind-axis", 'name = "k"\n[experiment]\ngenerations = 2\n[[grid]]\narchitectures = [5]\n'
        'scenario = { kind = ["static", "evasive"] }\n', defect=14,
        check=lambda ctx, d, r, o: ("lenient", "the evasive run named static-kindevasive-...")
-       if o == "accepted" and "static-kindevasive" in r.out else None)
+       if o == "accepted" and "static-kindevasive" in r.out else
+       ("correct", "each run named by the kind it flies") if o == "accepted" and "evasive-arch05" in r.out else None)
 _study("d14-ga-axis-replaces-optimizer", 'name = "g"\n[experiment]\ngenerations = 2\noptimizer = { name = "cma-es", '
        'sigma0 = 1.0 }\n[[grid]]\narchitectures = [5]\nga = { mutation_probability = [0.1, 0.2] }\n', defect=14,
        check=lambda ctx, d, r, o: ("lenient", "accepted: the grid's ga replaces the experiment's CMA-ES")
@@ -1033,6 +1034,8 @@ def _raw_html(path="runs/s/report/report.md"):
             for f in rep.parent.glob("*.md"):
                 if "<img" in f.read_text(errors="replace"):
                     return "harm", f"raw HTML in {f.name}"
+            if outcome == "accepted":
+                return "correct", "the report's Markdown carries the names escaped"
         return None
 
     return check
@@ -1093,7 +1096,9 @@ def _s_report_long_field(s):
     p.write_text("".join(lines))
 
 
-case("d07-report-history-long-field", "report", 7, setup=_s_report(_s_report_long_field), argv=["report", "runs/s"])
+case("d07-report-history-long-field", "report", 7, setup=_s_report(_s_report_long_field), argv=["report", "runs/s"],
+     check=lambda ctx, d, r, o: ("correct", "the run is left out, named with its reason")
+     if o == "accepted" and "field limit" in r.out else None)
 
 
 def _run_of(s, arch):
