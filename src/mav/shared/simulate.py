@@ -166,6 +166,8 @@ def check_batch_memory(P: int, G: int, E: int, M: int) -> None:
     from mav.shared.config import available_memory_bytes
 
     need = P * (2 * G * 8 + E * (M * 21 + 9) + 16)
+    if need <= 1 << 28:  # a generation's batch: no read of /proc/meminfo in the per-generation loop
+        return
     have = available_memory_bytes()
     if have is not None and need > have:
         raise MavError(f"a batch of {P:,} genomes x {E:,} epochs needs about {need / 2**30:.1f} GiB; "
