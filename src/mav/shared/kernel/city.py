@@ -170,13 +170,33 @@ def reach_top(i, j, city):
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
+def clear_above(oy, dy, tmax, top):
+    """Whether the ray from height oy with vertical component dy passes above ``top`` (``reach_top``
+    of its cell) and above the ground for all 0 <= t <= tmax: then it meets nothing. It is
+    ``cast_from``'s first test, on the grid's tallest reach instead of the ray's own side, with
+    the same arithmetic, so that True implies what ``cast_from`` would return (NO_HIT)."""
+    if dy >= 0.0:
+        return oy > top
+    return -oy / dy > tmax and oy + dy * tmax > top
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
 def sense_ray(ox, oy, oz, i, j, top, dx, dy, dz, tmax, city):
     """``cast_from`` for a range sensor of a MAV in cell (i, j) under ``top`` (``reach_top``, the
-    same for all its rays): a ray that does not descend from above ``top`` meets nothing, known in
-    one comparison (what ``cast_from`` would find, a few steps later)."""
-    if dy >= 0.0 and oy > top:
+    same for all its rays): a ray that stays above ``top`` meets nothing, known without the grid
+    (``clear_above``: what ``cast_from`` would find, a few steps later)."""
+    if clear_above(oy, dy, tmax, top):
         return NO_HIT
     return cast_from(ox, oy, oz, i, j, dx, dy, dz, tmax, city)
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def cast_under(ox, oy, oz, top, dx, dy, dz, tmax, city):
+    """``cast`` from a point whose cell's ``reach_top`` is ``top`` (the move's crash test after the
+    sensors read ``top`` at the same point): ``clear_above`` first, the grid only below it."""
+    if clear_above(oy, dy, tmax, top):
+        return NO_HIT
+    return cast(ox, oy, oz, dx, dy, dz, tmax, city)
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")

@@ -33,7 +33,15 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from mav.shared.kernel.city import NO_HIT, cast, cell_of, ray_input, reach_top, sense_ray
+from mav.shared.kernel.city import (
+    NO_HIT,
+    cast,
+    cast_under,
+    cell_of,
+    ray_input,
+    reach_top,
+    sense_ray,
+)
 from mav.shared.kernel.episode import single_steps, team_steps
 from mav.shared.kernel.fmath import sincos, sqrt, tanh
 from mav.shared.kernel.intrinsics import atomic_fetch_add
@@ -92,7 +100,8 @@ MFLY, MEND, MDEND, MSTEPS = 27, 28, 29, 30  # the MAV in the working rows: flyin
 B_FLY, B_YAW, B_END, B_DEND, B_STEPS, B_MEM = 12, 13, 17, 18, 19, 20
 B_ROWS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, MFLY, YAW, PITCH, ROLL, FIRE, MEND, MDEND, MSTEPS)  # block -> rows
 OPX, OPY, OPZ, MMOVED = 31, 32, 33, 34  # the position before this step's move; the team's MAV moved
-N_STATE = 35
+TOP = 35  # in a city, the tallest reach of the MAV's cell where it sensed (``city.reach_top``; single MAV)
+N_STATE = 36
 XO = N_STATE  # then the network's rows: inputs, memory, hidden units, activations
 
 
@@ -214,7 +223,7 @@ def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
                 _fly(S, ln, p, False, False, radius, max_steps, kin, city)
         if city is not None:  # the whole move against the buildings and the ground (docs/model.md §11)
             for ln in range(nl):
-                if S[_row(FIRE, ln)] <= 0.0 and _crash(S, ln, p.speed_gu_per_step, city):
+                if S[_row(FIRE, ln)] <= 0.0 and _crash(S, ln, p.speed_gu_per_step, S[_row(TOP, ln)], city):
                     S[_row(END, ln)] = float(CRASHED)
         # --- ended lanes: write their results, take the next episode or close the gap ---
         ln = 0
@@ -454,6 +463,7 @@ def _sense_rays_lane(S, ln, b, ro, discrete, city):
     r2 = S[_row(b + R2, ln)]
     i, j = cell_of(px, pz, city)
     top = reach_top(i, j, city)
+    S[_row(TOP, ln)] = top  # for the single MAV's crash test from this point (``_crash``)
     for k in range(rays.shape[0]):
         a = rays[k, 0]
         c = rays[k, 1]
@@ -464,16 +474,17 @@ def _sense_rays_lane(S, ln, b, ro, discrete, city):
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
-def _crash(S, ln, speed, city):
+def _crash(S, ln, speed, top, city):
     """Whether lane ln's move, from rows OPX ... OPZ along its new forward (rows F0 ... F2), met a
-    building or the ground (docs/model.md §11); if so the MAV stops where it met it (rows PX ... PZ)."""
+    building or the ground (docs/model.md §11); if so the MAV stops where it met it (rows PX ... PZ).
+    ``top``: ``city.reach_top`` of the move's start (``city.cast_under``), or inf when not known."""
     ox = S[_row(OPX, ln)]
     oy = S[_row(OPY, ln)]
     oz = S[_row(OPZ, ln)]
     f0 = S[_row(F0, ln)]
     f1 = S[_row(F1, ln)]
     f2 = S[_row(F2, ln)]
-    th = cast(ox, oy, oz, f0, f1, f2, speed, city)
+    th = cast_under(ox, oy, oz, top, f0, f1, f2, speed, city)
     if th == NO_HIT:
         return False
     S[_row(PX, ln)] = ox + th * f0
@@ -657,7 +668,7 @@ def run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter,
                     _team_act(S, ln, p, False, False, radius, max_steps, kin, city)
             if city is not None:  # the whole move against the buildings and the ground (docs/model.md §11)
                 for ln in range(nl):
-                    if S[_row(MMOVED, ln)] != 0.0 and _crash(S, ln, p.speed_gu_per_step, city):
+                    if S[_row(MMOVED, ln)] != 0.0 and _crash(S, ln, p.speed_gu_per_step, np.inf, city):
                         if S[_row(MFLY, ln)] != 0.0:  # the move ended its flight only now
                             S[_row(MFLY, ln)] = 0.0
                             S[_row(NFLY, ln)] = S[_row(NFLY, ln)] - 1.0
