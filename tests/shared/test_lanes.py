@@ -111,7 +111,8 @@ def test_the_lane_driver_itself_runs_the_episodes():
     every episode's outputs but the last few, which ``finish_single_lanes`` completes, with the
     scalar driver's values."""
     from mav.shared.kernel import kernel_params
-    from mav.shared.kernel.lanes import TAIL, finish_single_lanes, run_single_lanes
+    from mav.shared.kernel.lanes import TAIL
+    from mav.shared.kernel.lanes_single import finish_single_lanes, run_single_lanes
     from mav.shared.kernel.step import scratch_width
     from mav.shared.simulate import flee_directions
 

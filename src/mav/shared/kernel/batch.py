@@ -22,13 +22,9 @@ from numba import njit
 
 from mav.shared.kernel.episode import run_single_episode, run_team_episode
 from mav.shared.kernel.intrinsics import atomic_fetch_add
-from mav.shared.kernel.lanes import (
-    finish_single_lanes,
-    finish_team_lanes,
-    kin_code,
-    run_single_lanes,
-    run_team_lanes,
-)
+from mav.shared.kernel.lanes import kin_code
+from mav.shared.kernel.lanes_single import finish_single_lanes, run_single_lanes
+from mav.shared.kernel.lanes_team import finish_team_lanes, run_team_lanes
 from mav.shared.kernel.params import KIND_TEAM
 from mav.shared.kernel.pool import COUNTER_SLOTS, DONE, pool_for
 from mav.shared.kernel.record import episode_rec, no_recording

@@ -234,18 +234,7 @@ def team_steps(g, p, ending, d_end, steps, rec, state, energy, flying, w, target
     max_steps = p.energy_steps
     damage_steps = p.damage_duration_steps
     radius = p.target_radius_gu
-    team_r = p.teammate_radius_gu
     _, _, ao0 = scratch_offsets(p, 0)  # activations' offset within a MAV's block of w
-    H = p.n_hidden
-    mem_kind = p.memory
-    feedforward = p.feedforward
-    n_out = n_rot + 1
-    b_out = n_out * n_in  # where the biases start, for the feedforward case (docs/model.md §4.4)
-    discrete = p.discrete
-    tan_db = p.tan_deadband
-    dist_div = p.distance_divisor
-    angle_div = p.angle_divisor
-    roll_code = p.discrete_roll
     while episode_goes_on(t, max_steps, n_flying, outcome):
         # --- the target's turn (docs/model.md §6.3), before the MAVs: the damage wears off ---
         if damage_wears_off(damaged, t, damaged_at, damage_steps):
@@ -259,40 +248,7 @@ def team_steps(g, p, ending, d_end, steps, rec, state, energy, flying, w, target
         for m in range(M):
             if not flying[m]:
                 continue
-            xo = m * W
-            mo, ho, ao = scratch_offsets(p, xo)
-            x0, x1, x2, x3, d = sense_scalar(state[m, 0], state[m, 1], state[m, 2], state[m, 3], state[m, 4],
-                                             state[m, 5], state[m, 10], state[m, 7], tx, ty, tz,
-                                             discrete, tan_db, radius, dist_div, angle_div, roll_code)
-            w[xo] = x0
-            w[xo + 1] = x1
-            w[xo + 2] = x2
-            w[xo + 3] = x3
-            w[xo + 4] = 1.0 if damaged else 0.0  # the team's two inputs (docs/model.md §3)
-            near = 0.0
-            for q in range(M):
-                if q != m and flying[q]:
-                    ddx = state[m, 0] - state[q, 0]
-                    ddy = state[m, 1] - state[q, 1]
-                    ddz = state[m, 2] - state[q, 2]
-                    if math.sqrt(ddx * ddx + ddy * ddy + ddz * ddz) <= team_r:
-                        near = 1.0
-                        break
-            w[xo + 5] = near
-            if city is not None:  # rays after the team's two inputs (docs/model.md §11)
-                sense_rays(w, xo + 6, state[m, 0], state[m, 1], state[m, 2], state[m, 3], state[m, 4],
-                           state[m, 5], state[m, 6], state[m, 7], state[m, 8], state[m, 9], state[m, 10],
-                           state[m, 11], discrete, city)
-            if feedforward:  # written out: see the note in ``step``
-                for k in range(n_out):
-                    acc = g[b_out + k]
-                    for i in range(n_in):
-                        acc += g[k * n_in + i] * w[xo + i]
-                    w[ao + k] = acc
-            else:
-                network(g, w, xo, mo, ho, ao, n_in, n_rot, H, mem_kind)
-            if recording(rec):
-                record_mav(rec[0], rec[1], m, t, state, energy[m], True, d, w, xo, ao, n_in, n_rot)
+            _team_mav_thinks(g, p, m, state, energy, flying, w, tx, ty, tz, damaged, rec, t, city)
         # --- the end unit, in MAV order; then 3. rotate, 4. move, 5. energy, 6. checks (docs/model.md §2, §5) ---
         for m in range(M):
             if not flying[m]:
@@ -360,3 +316,49 @@ def team_steps(g, p, ending, d_end, steps, rec, state, energy, flying, w, target
             if not flying[m]:
                 rec[1][m, t, :] = 0.0
     return outcome, t, hits
+
+
+@njit(cache=True, forceinline=True)
+def _team_mav_thinks(g, p, m, state, energy, flying, w, tx, ty, tz, damaged, rec, t, city):
+    """``team_steps``'s MAV m senses (its four inputs, the target's damage, a teammate near, the rays
+    in a city: docs/model.md §3, §11) and thinks, into its block of ``w``; recorded if ``rec`` is."""
+    M = p.team_size
+    n_in = p.n_in
+    n_rot = p.n_rot
+    n_out = n_rot + 1
+    b_out = n_out * n_in  # where the biases start, for the feedforward case (docs/model.md §4.4)
+    xo = m * scratch_width(p)
+    mo, ho, ao = scratch_offsets(p, xo)
+    x0, x1, x2, x3, d = sense_scalar(state[m, 0], state[m, 1], state[m, 2], state[m, 3], state[m, 4],
+                                     state[m, 5], state[m, 10], state[m, 7], tx, ty, tz,
+                                     p.discrete, p.tan_deadband, p.target_radius_gu, p.distance_divisor,
+                                     p.angle_divisor, p.discrete_roll)
+    w[xo] = x0
+    w[xo + 1] = x1
+    w[xo + 2] = x2
+    w[xo + 3] = x3
+    w[xo + 4] = 1.0 if damaged else 0.0  # the team's two inputs (docs/model.md §3)
+    near = 0.0
+    for q in range(M):
+        if q != m and flying[q]:
+            ddx = state[m, 0] - state[q, 0]
+            ddy = state[m, 1] - state[q, 1]
+            ddz = state[m, 2] - state[q, 2]
+            if math.sqrt(ddx * ddx + ddy * ddy + ddz * ddz) <= p.teammate_radius_gu:
+                near = 1.0
+                break
+    w[xo + 5] = near
+    if city is not None:  # rays after the team's two inputs (docs/model.md §11)
+        sense_rays(w, xo + 6, state[m, 0], state[m, 1], state[m, 2], state[m, 3], state[m, 4],
+                   state[m, 5], state[m, 6], state[m, 7], state[m, 8], state[m, 9], state[m, 10],
+                   state[m, 11], p.discrete, city)
+    if p.feedforward:  # written out: see the note in ``step``
+        for k in range(n_out):
+            acc = g[b_out + k]
+            for i in range(n_in):
+                acc += g[k * n_in + i] * w[xo + i]
+            w[ao + k] = acc
+    else:
+        network(g, w, xo, mo, ho, ao, n_in, n_rot, p.n_hidden, p.memory)
+    if recording(rec):
+        record_mav(rec[0], rec[1], m, t, state, energy[m], True, d, w, xo, ao, n_in, n_rot)
