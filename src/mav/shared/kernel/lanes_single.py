@@ -97,11 +97,11 @@ def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
     lane_k = np.zeros(LANES, dtype=np.int64)
     radius = p.target_radius_gu
     max_steps = float(p.energy_steps)
-    starts = (genomes, mav_pos0, mav_azimuth0, target_pos0, target_seed, out_d_start, n_rows, G, E)
     nl = 0  # busy lanes: 0 .. nl - 1
     left = True  # episodes may be left in the batch
     while nl < LANES and left:
-        left = _take(S, Wt, seed, lane_k, nl, counter, n_ep, starts)
+        left = _take(S, Wt, seed, lane_k, nl, counter, n_ep, genomes, mav_pos0, mav_azimuth0, target_pos0,
+                     target_seed, out_d_start, n_rows, G, E)
         nl += 1 if left else 0
     while nl > 0:
         nrun = _lanes_to_run(nl)
@@ -116,13 +116,24 @@ def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
                b2)  # (docs/model.md §4.2-§4.3)
         # --- the end unit, or rotate, move, spend energy and check (docs/model.md §2, §5) ---
         _outputs(S, nrun, AO, p.n_rot, YAW)
-        _fly_all(S, nrun, p, radius, max_steps, kin, city)
+        # the branches on the degrees of freedom outside the loops, and the loops here, where the
+        # readings ``kin`` are a constant (``fly_default`` folds before the loops vectorise)
+        if p.roll:
+            for ln in range(nrun):
+                _fly(S, ln, p, True, True, radius, max_steps, kin, city)
+        elif p.pitch:
+            for ln in range(nrun):
+                _fly(S, ln, p, True, False, radius, max_steps, kin, city)
+        else:
+            for ln in range(nrun):
+                _fly(S, ln, p, False, False, radius, max_steps, kin, city)
         if city is not None:  # the whole move against the buildings and the ground (docs/model.md §11)
             for ln in range(nl):
                 if S[_row(FIRE, ln)] <= 0.0 and _crash(S, ln, p.speed_gu_per_step, S[_row(TOP, ln)], city):
                     S[_row(END, ln)] = float(CRASHED)
         # --- ended lanes: write their results, take the next episode or close the gap ---
-        nl, more = _close_ended(S, Wt, seed, lane_k, nl, counter, n_ep, starts, out_ending, out_d_end, out_steps,
+        nl, more = _close_ended(S, Wt, seed, lane_k, nl, counter, n_ep, genomes, mav_pos0, mav_azimuth0, target_pos0,
+                                target_seed, out_d_start, n_rows, G, E, out_ending, out_d_end, out_steps,
                                 out_outcome, out_length, out_hits)
         left = left and more
         if not left and nl <= TAIL:  # the last few episodes: the caller hands them to the scalar driver
@@ -131,12 +142,13 @@ def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
-def _take(S, Wt, seed, lane_k, ln, counter, n_ep, starts):
-    """Lane ln takes the batch's next episode (``_start``); False when none is left."""
+def _take(S, Wt, seed, lane_k, ln, counter, n_ep, genomes, mav_pos0, mav_azimuth0, target_pos0, target_seed,
+          out_d_start, n_rows, G, E):
+    """Lane ln takes the batch's next episode (``_start``); False when none is left. (The arrays go
+    one by one, not in a tuple: a tuple of arrays costs reference counting on every call.)"""
     k = atomic_fetch_add(counter, 0, 1)
     if k >= n_ep:
         return False
-    genomes, mav_pos0, mav_azimuth0, target_pos0, target_seed, out_d_start, n_rows, G, E = starts
     _start(S, Wt, seed, lane_k, ln, k, genomes, mav_pos0, mav_azimuth0, target_pos0, target_seed, out_d_start,
            n_rows, G, E)
     return True
@@ -189,26 +201,10 @@ def _flee_candidate(S, ln, d0, d1, d2, ts, p, city):
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
-def _fly_all(S, nrun, p, radius, max_steps, kin, city):
-    """``_fly`` on lanes 0 .. nrun - 1, the branches on the degrees of freedom outside the loops, as
-    constants (``fly_default`` folds): a call on one side of a branch keeps a loop from vectorising."""
-    if p.roll:
-        for ln in range(nrun):
-            _fly(S, ln, p, True, True, radius, max_steps, kin, city)
-    elif p.pitch:
-        for ln in range(nrun):
-            _fly(S, ln, p, True, False, radius, max_steps, kin, city)
-    else:
-        for ln in range(nrun):
-            _fly(S, ln, p, False, False, radius, max_steps, kin, city)
-
-
-@njit(cache=True, forceinline=True, error_model="numpy")
-def _close_ended(S, Wt, seed, lane_k, nl, counter, n_ep, starts, out_ending, out_d_end, out_steps, out_outcome,
-                 out_length, out_hits):
+def _close_ended(S, Wt, seed, lane_k, nl, counter, n_ep, genomes, mav_pos0, mav_azimuth0, target_pos0, target_seed,
+                 out_d_start, n_rows, G, E, out_ending, out_d_end, out_steps, out_outcome, out_length, out_hits):
     """The lanes whose episode ended this step write their results and take the next episode; once
     none is left, the last busy lane moves into the gap. Returns (nl, whether episodes are left)."""
-    E = starts[8]
     more = True
     ln = 0
     while ln < nl:
@@ -228,13 +224,14 @@ def _close_ended(S, Wt, seed, lane_k, nl, counter, n_ep, starts, out_ending, out
         out_outcome[i, e] = single_outcome(code)
         out_length[i, e] = single_length(n_moves, code)
         out_hits[i, e] = 0
-        if _take(S, Wt, seed, lane_k, ln, counter, n_ep, starts):
+        if _take(S, Wt, seed, lane_k, ln, counter, n_ep, genomes, mav_pos0, mav_azimuth0, target_pos0, target_seed,
+                 out_d_start, n_rows, G, E):
             ln += 1
         else:
             more = False
             nl -= 1
             if ln < nl:  # the last busy lane moves here (its END row too), and is looked at next
-                _move_lane(S, Wt, seed, lane_k, nl, ln, starts[6], starts[7])
+                _move_lane(S, Wt, seed, lane_k, nl, ln, n_rows, G)
     return nl, more
 
 

@@ -120,19 +120,17 @@ def run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter,
     seed = np.zeros(LANES, dtype=np.uint64)  # the team's target does not flee: its seed is unused
     lane_k = np.zeros(LANES, dtype=np.int64)
     max_steps = float(p.energy_steps)
+    radius = p.target_radius_gu
     active = np.zeros(M, dtype=np.bool_)  # this step: MAV m flies in some busy lane
-    starts = (genomes, mav_pos0, mav_azimuth0, target_pos0, out_d_start, n_rows, G, E, M, MB, MW)
     nl = 0
     left = True
     while nl < LANES and left:
-        left = _take_team(S, Wt, lane_k, nl, counter, n_ep, starts)
+        left = _take_team(S, Wt, lane_k, nl, counter, n_ep, genomes, mav_pos0, mav_azimuth0, target_pos0,
+                          out_d_start, n_rows, G, E, M, MB, MW)
         nl += 1 if left else 0
     while nl > 0:
         nrun = _lanes_to_run(nl)
-        for ln in range(nrun):  # the target's turn: the damage wears off (docs/model.md §6.3)
-            dmg = S[_row(DAMAGED, ln)]
-            off = damage_wears_off(dmg != 0.0, S[_row(TT, ln)], S[_row(DAMAGED_AT, ln)], float(p.damage_duration_steps))
-            S[_row(DAMAGED, ln)] = 0.0 if off else dmg
+        _damage_wears_off(S, nrun, float(p.damage_duration_steps))  # the target's turn (docs/model.md §6.3)
         # --- 1. sense and 2. think, every MAV on the state at the start of the step ---
         for m in range(M):
             b = MB + m * MW
@@ -141,14 +139,29 @@ def run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter,
                 _team_sense_think(S, Wt, m, nl, nrun, p, net, MB, MW, kin, city)
         # --- the end unit, in MAV order; then 3. rotate, 4. move, 5. energy, 6. checks ---
         for m in range(M):
-            if active[m]:
-                _team_fly(S, MB + m * MW, nl, nrun, p, max_steps, kin, city)
-        for ln in range(nrun):  # the episode goes on while a MAV flies, energy is left, no success
-            t1 = S[_row(TT, ln)] + 1.0
-            S[_row(TT, ln)] = t1
-            on = episode_goes_on(t1, max_steps, S[_row(NFLY, ln)], S[_row(OUTCOME, ln)])
-            S[_row(END, ln)] = 0.0 if on else 1.0
-        nl, more = _close_ended_team(S, Wt, seed, lane_k, nl, counter, n_ep, starts, out_ending, out_d_end,
+            if not active[m]:
+                continue
+            b = MB + m * MW
+            for q in range(B_MEM):  # MAV m's block into the working rows
+                _copy_row(S, b + q, B_ROWS[q], nrun)
+            # the loops here, where the readings ``kin`` are a constant (as in ``run_single_lanes``)
+            if p.roll:
+                for ln in range(nrun):
+                    _team_act(S, ln, p, True, True, radius, max_steps, kin, city)
+            elif p.pitch:
+                for ln in range(nrun):
+                    _team_act(S, ln, p, True, False, radius, max_steps, kin, city)
+            else:
+                for ln in range(nrun):
+                    _team_act(S, ln, p, False, False, radius, max_steps, kin, city)
+            if city is not None:
+                _team_crash(S, nl, p, city)
+            for q in range(B_MEM):
+                if q < B_YAW or q > B_YAW + 3:  # the block back; the flight leaves the outputs as they are
+                    _copy_row(S, B_ROWS[q], b + q, nrun)
+        _step_done(S, nrun, max_steps)
+        nl, more = _close_ended_team(S, Wt, seed, lane_k, nl, counter, n_ep, genomes, mav_pos0, mav_azimuth0,
+                                     target_pos0, out_d_start, n_rows, G, E, M, MB, MW, out_ending, out_d_end,
                                      out_steps, out_outcome, out_length, out_hits)
         left = left and more
         if not left and nl <= TAIL:  # the last few episodes: the caller hands them to the scalar driver
@@ -157,12 +170,32 @@ def run_team_lanes(genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter,
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
-def _take_team(S, Wt, lane_k, ln, counter, n_ep, starts):
+def _damage_wears_off(S, nrun, damage_steps):
+    """The target's damage wears off ``damage_steps`` after the hit (``rules.damage_wears_off``), lanes 0 .. nrun - 1."""
+    for ln in range(nrun):
+        dmg = S[_row(DAMAGED, ln)]
+        off = damage_wears_off(dmg != 0.0, S[_row(TT, ln)], S[_row(DAMAGED_AT, ln)], damage_steps)
+        S[_row(DAMAGED, ln)] = 0.0 if off else dmg
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def _step_done(S, nrun, max_steps):
+    """The step counted, and whether the episode goes on (a MAV flies, energy is left, no success:
+    ``rules.episode_goes_on``) into row END, lanes 0 .. nrun - 1."""
+    for ln in range(nrun):
+        t1 = S[_row(TT, ln)] + 1.0
+        S[_row(TT, ln)] = t1
+        on = episode_goes_on(t1, max_steps, S[_row(NFLY, ln)], S[_row(OUTCOME, ln)])
+        S[_row(END, ln)] = 0.0 if on else 1.0
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def _take_team(S, Wt, lane_k, ln, counter, n_ep, genomes, mav_pos0, mav_azimuth0, target_pos0, out_d_start, n_rows,
+               G, E, M, MB, MW):
     """Lane ln takes the batch's next team episode (``_start_team``); False when none is left."""
     k = atomic_fetch_add(counter, 0, 1)
     if k >= n_ep:
         return False
-    genomes, mav_pos0, mav_azimuth0, target_pos0, out_d_start, n_rows, G, E, M, MB, MW = starts
     _start_team(S, Wt, lane_k, ln, k, genomes, mav_pos0, mav_azimuth0, target_pos0, out_d_start, n_rows, G, E, M,
                 MB, MW)
     return True
@@ -204,44 +237,27 @@ def _team_sense_think(S, Wt, m, nl, nrun, p, net, MB, MW, kin, city):
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
-def _team_fly(S, b, nl, nrun, p, max_steps, kin, city):
-    """The MAV in block b on lanes 0 .. nrun - 1: its block into the working rows, its end unit or
-    flight (``_team_act``, the degrees of freedom as constants outside the loops), the crash test in
-    a city, and the block back (the outputs as they are)."""
-    radius = p.target_radius_gu
-    for q in range(B_MEM):
-        _copy_row(S, b + q, B_ROWS[q], nrun)
-    if p.roll:
-        for ln in range(nrun):
-            _team_act(S, ln, p, True, True, radius, max_steps, kin, city)
-    elif p.pitch:
-        for ln in range(nrun):
-            _team_act(S, ln, p, True, False, radius, max_steps, kin, city)
-    else:
-        for ln in range(nrun):
-            _team_act(S, ln, p, False, False, radius, max_steps, kin, city)
-    if city is not None:  # the whole move against the buildings and the ground (docs/model.md §11)
-        for ln in range(nl):
-            if S[_row(MMOVED, ln)] != 0.0 and _crash(S, ln, p.speed_gu_per_step, np.inf, city):
-                if S[_row(MFLY, ln)] != 0.0:  # the move ended its flight only now
-                    S[_row(MFLY, ln)] = 0.0
-                    S[_row(NFLY, ln)] = S[_row(NFLY, ln)] - 1.0
-                    S[_row(MSTEPS, ln)] = S[_row(TT, ln)] + 1.0
-                S[_row(MEND, ln)] = float(CRASHED)
-                S[_row(MDEND, ln)] = _dist(S[_row(PX, ln)], S[_row(PY, ln)], S[_row(PZ, ln)], S[_row(TX, ln)],
-                                           S[_row(TY, ln)], S[_row(TZ, ln)])
-    for q in range(B_MEM):
-        if q < B_YAW or q > B_YAW + 3:  # the flight leaves the outputs as they are
-            _copy_row(S, B_ROWS[q], b + q, nrun)
+def _team_crash(S, nl, p, city):
+    """The crash test of the move of the MAV in the working rows, lanes 0 .. nl - 1 (docs/model.md
+    §11): a MAV whose move met a building or the ground stops there, CRASHED."""
+    for ln in range(nl):
+        if S[_row(MMOVED, ln)] != 0.0 and _crash(S, ln, p.speed_gu_per_step, np.inf, city):
+            if S[_row(MFLY, ln)] != 0.0:  # the move ended its flight only now
+                S[_row(MFLY, ln)] = 0.0
+                S[_row(NFLY, ln)] = S[_row(NFLY, ln)] - 1.0
+                S[_row(MSTEPS, ln)] = S[_row(TT, ln)] + 1.0
+            S[_row(MEND, ln)] = float(CRASHED)
+            S[_row(MDEND, ln)] = _dist(S[_row(PX, ln)], S[_row(PY, ln)], S[_row(PZ, ln)], S[_row(TX, ln)],
+                                       S[_row(TY, ln)], S[_row(TZ, ln)])
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
-def _close_ended_team(S, Wt, seed, lane_k, nl, counter, n_ep, starts, out_ending, out_d_end, out_steps,
-                      out_outcome, out_length, out_hits):
+def _close_ended_team(S, Wt, seed, lane_k, nl, counter, n_ep, genomes, mav_pos0, mav_azimuth0, target_pos0,
+                      out_d_start, n_rows, G, E, M, MB, MW, out_ending, out_d_end, out_steps, out_outcome, out_length,
+                      out_hits):
     """The lanes whose team episode ended this step write their results (a MAV still flying: its
     distance now, docs/model.md §6.3) and take the next episode, as ``run_single_lanes``'s
     ``_close_ended``. Returns (nl, whether episodes are left)."""
-    n_rows, G, E, M, MB, MW = starts[5], starts[6], starts[7], starts[8], starts[9], starts[10]
     more = True
     ln = 0
     while ln < nl:
@@ -266,7 +282,8 @@ def _close_ended_team(S, Wt, seed, lane_k, nl, counter, n_ep, starts, out_ending
         out_outcome[i, e] = int(S[_row(OUTCOME, ln)])
         out_length[i, e] = int(t)
         out_hits[i, e] = int(S[_row(HITS, ln)])
-        if _take_team(S, Wt, lane_k, ln, counter, n_ep, starts):
+        if _take_team(S, Wt, lane_k, ln, counter, n_ep, genomes, mav_pos0, mav_azimuth0, target_pos0, out_d_start,
+                      n_rows, G, E, M, MB, MW):
             ln += 1
         else:
             more = False
