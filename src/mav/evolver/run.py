@@ -45,7 +45,6 @@ import io
 import json
 import math
 import os
-import re
 import socket
 import time
 import warnings
@@ -77,6 +76,16 @@ from mav.shared.individual import (
     save_individual,
     upgrade_v1,
 )
+from mav.shared.rundir import (
+    BESTS,
+    CHAMPION,
+    CHECKPOINT,
+    CONFIG,
+    HISTORY,
+    LOCK,
+    default_name,
+    saved_bests,
+)
 from mav.shared.scenarios import (
     error_loc,
     scenario_v1,
@@ -86,8 +95,6 @@ from mav.shared.scenarios import (
 from mav.shared.simulate import Starts, simulate
 from mav.shared.waits import long_wait
 
-CONFIG, HISTORY, CHAMPION, CHECKPOINT, BESTS = "config.json", "history.csv", "champion.json", "checkpoint.json", "bests"
-LOCK = ".mav-run.lock"  # the same file the sweep's RunLock uses
 OLD_HISTORY_COLUMNS = [
     "generation", "best_fitness", "mean_fitness", "worst_fitness", "best_successes", "mean_successes",
     "best_half_successes", "mean_half_successes", "validation_success_rate", "champion_success_rate",
@@ -396,9 +403,7 @@ def _read_only(path: Path) -> bool:
 
 def default_run_dir(exp: Experiment, root: Path = Path("runs")) -> Path:
     """runs/<scenario>[-city]-arch<N>-seed<S>, with -2, -3, ... if taken."""
-    num = exp.architecture.number
-    city = "-city" if exp.scenario.world.city is not None else ""
-    base = f"{exp.scenario.kind}{city}-arch{num if num is not None else 'custom'}-seed{exp.seed}"
+    base = default_name(exp)
     path = root / base
     i = 2
     while path.exists():
@@ -486,18 +491,6 @@ def _remove_temporaries(run_dir: Path) -> None:
                 f.unlink()
     except OSError:
         pass  # harmless leftovers; a read-only directory fails on its first write anyway
-
-
-_BEST_NAME = re.compile(r"gen_([0-9]{6,})\.json")
-
-
-def saved_bests(run_dir: Path) -> list[tuple[int, Path]]:
-    """(generation, path) of the generation-bests mav wrote in ``run_dir/bests/`` (``gen_NNNNNN.json``):
-    a file of another name there (``gen_notes.json``) is the user's, and a run never deletes it."""
-    bests = Path(run_dir) / BESTS
-    if not bests.is_dir():
-        return []
-    return sorted((int(m.group(1)), f) for f in bests.iterdir() if (m := _BEST_NAME.fullmatch(f.name)))
 
 
 def _clear_run(run_dir: Path) -> None:

@@ -13,9 +13,8 @@ import stat
 from pathlib import Path
 
 from mav.shared.errors import MavError
+from mav.shared.rundir import BESTS, is_run_dir
 
-RUN_FILES = ("config.json", "history.csv", "checkpoint.json", "champion.json")
-"""Files that make a folder a run directory (any one of them)."""
 HTML_MARK = b'<script type="application/json" id="mav-hud-data">'
 """What every HTML replay mav writes holds, near its end."""
 _TAIL = 4 << 20  # the HTML mark is in the page's last few kilobytes: read at most its last 4 MiB
@@ -25,15 +24,10 @@ FORCE_HELP = ("Replace an existing file that is not an earlier export of this ki
               "a run directory.")
 
 
-def is_run_dir(folder: Path) -> bool:
-    """Whether ``folder`` holds a run (any of ``RUN_FILES``)."""
-    return folder.is_dir() and any((folder / name).is_file() for name in RUN_FILES)
-
-
 def run_dir_around(target: Path) -> Path | None:
     """The run directory ``target`` would be written in (its folder, or the run of a ``bests/``)."""
     target = target.resolve()
-    folders = [target.parent] + ([target.parent.parent] if target.parent.name == "bests" else [])
+    folders = [target.parent] + ([target.parent.parent] if target.parent.name == BESTS else [])
     return next((f for f in folders if is_run_dir(f)), None)
 
 

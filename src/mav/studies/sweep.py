@@ -71,13 +71,13 @@ from mav.shared.files import (
     write_error,
 )
 from mav.shared.individual import load_individual
+from mav.shared.rundir import LOCK
 from mav.shared.scenarios.city import City
 from mav.shared.waits import long_wait
 
 MANIFEST = "study.json"
 STUDY_COPY = "study.toml"
 MANIFEST_FORMAT = "mav-study-manifest"
-LOCK = ".mav-run.lock"
 TLS_DIR = ".dask-tls"  # the batch cluster's temporary TLS certificates, shared with the jobs
 # Bounds that stop a typo before anything is allocated: planning costs ~0.04 ms a run, and a study
 # of more runs than this is beyond any cluster mav targets (the paper's biggest grid has 1,080).

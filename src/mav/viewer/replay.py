@@ -31,6 +31,7 @@ from mav.shared.config import Experiment
 from mav.shared.errors import MavError
 from mav.shared.evaluate import evaluation_starts, validation_starts
 from mav.shared.individual import Individual, load_individual
+from mav.shared.rundir import BESTS, CHAMPION, RunDir
 from mav.shared.simulate import BatchResult, Recording, Starts, fitness, simulate
 
 DEFAULT_EPOCHS = 4
@@ -463,7 +464,7 @@ def generation_label(generation: int, stage: int | None = None) -> str:
 def _stages_of(run_dir: Path) -> dict[int, int]:
     """Generation -> stage, from the run's history (empty: no stages, or no readable history)."""
     try:
-        with (run_dir / "history.csv").open(newline="", encoding="utf-8") as f:
+        with RunDir(run_dir).history_path.open(newline="", encoding="utf-8") as f:
             out = {int(r["generation"]): int(r["stage"]) for r in csv.DictReader(f) if r.get("stage")}
     except (OSError, ValueError, KeyError, UnicodeDecodeError, csv.Error):
         return {}
@@ -477,21 +478,15 @@ def open_source(path: Path | str) -> Source:
         raise MavError(f"{path}: no such file or directory")
     if path.is_file():
         return Source(path=path, choices={path.stem: path}, default=path.stem)
-    choices: dict[str, Path] = {}
-    champion = path / "champion.json"
-    bests = sorted((path / "bests").glob("gen_*.json")) if (path / "bests").is_dir() else []
+    run = RunDir(path)
+    champion, bests = run.champion_path, run.bests()
     stages = _stages_of(path) if bests else {}
-    for b in bests:
-        try:
-            gen = int(b.stem.removeprefix("gen_"))
-        except ValueError:
-            continue
-        choices[generation_label(gen, stages.get(gen))] = b
+    choices = {generation_label(gen, stages.get(gen)): b for gen, b in bests.items()}
     if champion.is_file():
         choices = {"champion": champion, **choices}
         default = "champion"
     elif choices:
         default = list(choices)[-1]
     else:
-        raise MavError(f"{path}: not a run directory (no champion.json and no bests/gen_*.json)")
+        raise MavError(f"{path}: not a run directory (no {CHAMPION} and no {BESTS}/gen_*.json)")
     return Source(path=path, choices=choices, default=default)
