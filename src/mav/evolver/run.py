@@ -45,7 +45,6 @@ import io
 import json
 import math
 import os
-import socket
 import time
 import warnings
 from collections.abc import Callable
@@ -64,7 +63,6 @@ from mav.shared.evaluate import GenerationStarts, summarise, validation_starts
 from mav.shared.files import (
     MAX_RUN_FILE_BYTES,
     atomic_write_text,
-    file_mode,
     make_dirs,
     read_regular_text,
     write_error,
@@ -86,6 +84,12 @@ from mav.shared.rundir import (
     default_name,
     saved_bests,
 )
+from mav.shared.rundir.lock import RunLock, in_use_error
+from mav.shared.rundir.lock import (
+    lock_owner_alive as lock_owner_alive,  # re-exported (studies.report)
+)
+from mav.shared.rundir.lock import lock_record as lock_record  # re-exported (studies.report)
+from mav.shared.rundir.lock import process_start as process_start  # re-exported (tests)
 from mav.shared.scenarios import (
     error_loc,
     scenario_v1,
@@ -217,133 +221,8 @@ class _StageTasks:
 
 # ----------------------------------------------------------------------------- the lock
 
-
-def process_start(pid: int) -> int | None:
-    """When process ``pid`` started, in clock ticks since boot (``/proc/PID/stat`` field 22); None
-    where it cannot be read (no such process, no /proc)."""
-    try:
-        stat = Path(f"/proc/{int(pid)}/stat").read_text(encoding="ascii", errors="replace")
-        return int(stat[stat.rindex(")") + 2:].split()[19])  # fields 3.. follow the command's ")"
-    except (OSError, ValueError, IndexError):
-        return None
-
-
-def lock_record() -> dict:
-    """What a lock file holds: this host, this process and its start time (so that a pid reused by
-    an unrelated process after a reboot or on a copied run directory is not taken for the owner)."""
-    return {"host": socket.gethostname(), "pid": os.getpid(), "start": process_start(os.getpid()),
-            "since": time.time()}
-
-
-def lock_owner_alive(doc: dict, pid: int) -> dict | None:
-    """``doc`` (a lock of this host naming the other process ``pid``) if its owner may still run,
-    else None. A live pid whose start time differs from the lock's is another process (None); where
-    that cannot be told (a lock without ``start``, written by mav before it stored one, or no
-    /proc), the holder is marked ``unsure`` so that the message can say which file to delete."""
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return None
-    except PermissionError:
-        pass
-    stored, now = doc.get("start"), process_start(pid)
-    if isinstance(stored, int) and not isinstance(stored, bool) and now is not None:
-        return doc if stored == now else None
-    return {**doc, "unsure": True}
-
-
-def in_use_error(run_dir: Path, holder: dict) -> MavError:
-    """The one line for a run directory held by another process (``holder``, from the lock)."""
-    hint = (f"; if no mav process runs it (a copied run directory, a reboot), delete {Path(run_dir) / LOCK}"
-            if holder.get("unsure") else "")
-    return MavError(f"{run_dir} is in use by another mav process (pid {holder.get('pid')} "
-                    f"on {holder.get('host')}): wait for it to end or stop it{hint}")
-
-
-class RunDirLock:
-    """An O_EXCL lock file with host and pid, so two processes never write one run.
-
-    A lock left by a dead process on this host (a SIGKILL) is taken over; one held by this very
-    process (a sweep worker that already holds the run) is shared, not taken again. On another host
-    a lock not refreshed for ``stale_s`` counts as stale.
-    """
-
-    def __init__(self, run_dir: Path, *, stale_s: float = 120.0) -> None:
-        self.run_dir = Path(run_dir)
-        self.path = self.run_dir / LOCK
-        self.stale_s = stale_s
-        self.me = {"host": socket.gethostname(), "pid": os.getpid()}
-        self.owned = False
-
-    def holder(self) -> dict | None:
-        """The live holder of the lock (None: free, stale, or this process)."""
-        try:
-            text = self.path.read_text(encoding="utf-8")
-            age = time.time() - self.path.stat().st_mtime
-        except FileNotFoundError:
-            return None
-        except (OSError, UnicodeDecodeError):
-            return {"pid": "?", "host": "?"}
-        try:
-            doc = json.loads(text)
-            pid = int(doc["pid"])
-        except (ValueError, KeyError, TypeError):
-            return {"pid": "?", "host": "?"} if age < 5 else None  # being written, or torn by a kill
-        if doc.get("host") == self.me["host"]:
-            if pid == self.me["pid"]:
-                return None
-            return lock_owner_alive(doc, pid)
-        return doc if age < self.stale_s else None
-
-    def acquire(self) -> RunDirLock:
-        for _ in range(5):
-            try:
-                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, file_mode())
-            except FileExistsError:
-                if self._held_by_me():
-                    return self
-                holder = self.holder()
-                if holder is not None:
-                    raise in_use_error(self.run_dir, holder) from None
-                try:
-                    self.path.unlink(missing_ok=True)  # stale: take it over
-                except OSError as e:
-                    raise write_error(self.path, e) from None
-                continue
-            except OSError as e:
-                raise MavError(f"cannot write the run directory {self.run_dir}: "
-                               f"{(e.strerror or str(e)).lower()}") from None
-            try:
-                with os.fdopen(fd, "w") as f:
-                    f.write(json.dumps(lock_record()))
-            except OSError as e:
-                self.path.unlink(missing_ok=True)
-                raise write_error(self.path, e) from None
-            self.owned = True
-            return self
-        raise MavError(f"{self.run_dir}: cannot take the run lock {LOCK}")
-
-    def _held_by_me(self) -> bool:
-        try:
-            doc = json.loads(self.path.read_text(encoding="utf-8"))
-            return doc.get("host") == self.me["host"] and int(doc.get("pid")) == self.me["pid"]
-        except (OSError, ValueError, TypeError):
-            return False
-
-    def beat(self) -> None:
-        if self.owned:
-            try:
-                os.utime(self.path)
-            except OSError:
-                pass
-
-    def release(self) -> None:
-        if self.owned:
-            self.owned = False
-            try:
-                self.path.unlink(missing_ok=True)
-            except OSError:
-                pass
+RunDirLock = RunLock
+"""The run lock under its old name (``mav.shared.rundir.lock.RunLock``: one class for every writer)."""
 
 
 # ----------------------------------------------------------------------------- run directories
@@ -819,7 +698,7 @@ def resume_point(run_dir: Path | str, exp: Experiment) -> int:
     what is done, a run that another process holds, or an unwritable directory with work left.
     """
     run_dir = Path(run_dir)
-    holder = RunDirLock(run_dir).holder() if run_dir.is_dir() else None
+    holder = RunLock(run_dir).holder() if run_dir.is_dir() else None
     if holder is not None:
         raise in_use_error(run_dir, holder)
     key = _resume_key(run_dir, exp)
@@ -871,7 +750,7 @@ def evolve(exp: Experiment, out: Path | str | None = None, *, resume: bool = Fal
         prepare_run_dir(run_dir)  # before anything is written
     make_dirs(run_dir)
     try:
-        lock = RunDirLock(run_dir).acquire()
+        lock = RunLock(run_dir).acquire()
     except MavError:
         if resume and (run_dir / CONFIG).exists() and not os.access(run_dir, os.W_OK):
             ck = _load_resume(run_dir, exp)  # a finished run on a read-only disk needs no writing
@@ -899,7 +778,7 @@ def evolve(exp: Experiment, out: Path | str | None = None, *, resume: bool = Fal
 
 
 def _run(exp: Experiment, run_dir: Path, ck: _Resume | None, opt: Optimizer, state0: Any, tasks: _StageTasks,
-         lock: RunDirLock, on_progress: Callable[[Progress], None] | None,
+         lock: RunLock, on_progress: Callable[[Progress], None] | None,
          should_stop: Callable[[], bool] | None) -> RunResult:
     make_dirs(run_dir / BESTS)
     atomic_write_text(run_dir / CONFIG, exp.model_dump_json(indent=1) + "\n")
@@ -923,7 +802,7 @@ def _run(exp: Experiment, run_dir: Path, ck: _Resume | None, opt: Optimizer, sta
     champion_doc = None if champion is None else json.loads(champion.model_dump_json())
     start_generation = state.generation
     t_start = time.perf_counter()
-    last_ckpt = last_beat = t_start
+    last_ckpt = t_start
     status = "finished"
     hist_path = run_dir / HISTORY
     try:
@@ -995,9 +874,7 @@ def _run(exp: Experiment, run_dir: Path, ck: _Resume | None, opt: Optimizer, sta
                 _write_checkpoint(run_dir, exp, opt, state, champion_doc, len(history), wall, kernel_s, agent_steps,
                                   stage)
                 last_ckpt = now
-            if now - last_beat >= 30.0:
-                lock.beat()
-                last_beat = now
+            lock.beat()
             if on_progress:
                 on_progress(Progress(g, exp.generations, float(fit[best]), int(succ[best]), champ_rate,
                                      steps, k_s, now - t_gen, validated, float(mean_fit), float(worst_fit),

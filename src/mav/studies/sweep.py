@@ -56,8 +56,6 @@ from mav.evolver.run import (
     HISTORY,
     evolve,
     load_run_config,
-    lock_owner_alive,
-    lock_record,
     saved_bests,
 )
 from mav.shared.config import CMAES, GA, SCENARIO_FIELDS, Experiment, OpenAIES
@@ -72,6 +70,7 @@ from mav.shared.files import (
 )
 from mav.shared.individual import load_individual
 from mav.shared.rundir import LOCK
+from mav.shared.rundir.lock import RunLock
 from mav.shared.scenarios.city import City
 from mav.shared.waits import long_wait
 
@@ -378,83 +377,6 @@ def _clear_unresumable(run_dir: Path) -> None:
         f.unlink()
 
 
-class RunLock:
-    """A lock file in a run directory, so two workers never write one run.
-
-    Holds host and pid; the owner refreshes its mtime (``beat``). A lock is stale when its process
-    is gone (same host) or it has not been refreshed for ``stale_s`` (another host).
-    """
-
-    def __init__(self, run_dir: Path, *, wait_s: float = 30.0, stale_s: float = 120.0) -> None:
-        self.path = Path(run_dir) / LOCK
-        self.wait_s, self.stale_s = wait_s, stale_s
-        self.me = {"host": socket.gethostname(), "pid": os.getpid()}
-
-    def _live(self) -> dict | None:
-        try:
-            doc = json.loads(self.path.read_text())
-            age = time.time() - self.path.stat().st_mtime
-            if not isinstance(doc, dict):
-                raise ValueError("not a lock")
-            pid = int(doc.get("pid", -1))
-        except FileNotFoundError:
-            return None
-        except (OSError, ValueError, TypeError, RecursionError):
-            return None if time.time() - _mtime(self.path) >= self.stale_s else {"host": "?", "pid": "?"}
-        if doc.get("host") == self.me["host"] and pid > 0:
-            if pid == self.me["pid"]:
-                return None  # left by an earlier task of this very process
-            return lock_owner_alive(doc, pid)
-        return doc if age < self.stale_s else None
-
-    def _create(self) -> bool:
-        try:
-            fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666)
-        except FileExistsError:
-            return False
-        except OSError as e:
-            raise write_error(self.path, e) from None
-        try:
-            with os.fdopen(fd, "w") as f:
-                f.write(json.dumps(lock_record()))
-        except OSError as e:
-            self.path.unlink(missing_ok=True)
-            raise write_error(self.path, e) from None
-        return True
-
-    def __enter__(self) -> RunLock:
-        deadline = time.monotonic() + self.wait_s
-        while not self._create():
-            holder = self._live()
-            if holder is None:  # stale: remove it, then race for it again
-                self.path.unlink(missing_ok=True)
-                continue
-            if time.monotonic() > deadline:
-                hint = f"; if no mav process runs it, delete {self.path}" if holder.get("unsure") else ""
-                raise MavError(f"{self.path.parent} is in use by pid {holder.get('pid')} on {holder.get('host')}{hint}")
-            time.sleep(0.5)
-        return self
-
-    def beat(self) -> None:
-        try:
-            os.utime(self.path)
-        except OSError:
-            pass
-
-    def __exit__(self, *exc: object) -> None:
-        try:
-            self.path.unlink(missing_ok=True)
-        except OSError:
-            pass
-
-
-def _mtime(path: Path) -> float:
-    try:
-        return path.stat().st_mtime
-    except OSError:
-        return -math.inf
-
-
 class _StopPoll:
     """``should_stop`` for evolve on a worker: polls the study's Dask Event at most once a second.
 
@@ -464,14 +386,11 @@ class _StopPoll:
     def __init__(self, event_name: str | None, lock: RunLock) -> None:
         self.event_name, self.lock = event_name, lock
         self.last = time.monotonic()
-        self.last_beat = self.last
         self.event = None
 
     def __call__(self) -> bool:
         now = time.monotonic()
-        if now - self.last_beat >= 10.0:
-            self.lock.beat()
-            self.last_beat = now
+        self.lock.beat()  # at most every BEAT_S
         if now - self.last < 1.0:
             return False
         return self.poll_now()
@@ -520,7 +439,7 @@ def run_task(spec: dict[str, Any]) -> dict[str, Any]:
         numba.set_num_threads(1)
         exp = Experiment.model_validate(spec["experiment"])
         run_dir = make_dirs(spec["run_dir"])
-        with RunLock(run_dir) as lock:
+        with RunLock(run_dir, wait_s=30.0) as lock:
             state, done, problem = run_state(run_dir, exp)
             out.update(start_state=state, start_generation=done)
             if state == "conflict":
