@@ -39,9 +39,7 @@ at any moment resumes to exactly the history and champion of an uninterrupted ru
 from __future__ import annotations
 
 import bisect
-import csv
 import hashlib
-import io
 import json
 import math
 import os
@@ -61,11 +59,8 @@ from mav.shared.config import Experiment
 from mav.shared.errors import MavError
 from mav.shared.evaluate import GenerationStarts, summarise, validation_starts
 from mav.shared.files import (
-    MAX_RUN_FILE_BYTES,
     atomic_write_text,
     make_dirs,
-    read_regular_text,
-    write_error,
 )
 from mav.shared.individual import (
     Individual,
@@ -82,8 +77,12 @@ from mav.shared.rundir import (
     HISTORY,
     LOCK,
     default_name,
+    read_run_file,
     saved_bests,
 )
+from mav.shared.rundir.history import CITY_HISTORY_COLUMNS as CITY_HISTORY_COLUMNS  # re-exported
+from mav.shared.rundir.history import HISTORY_COLUMNS, HistoryRow, HistoryWriter, read_history
+from mav.shared.rundir.history import columns as history_columns
 from mav.shared.rundir.lock import RunLock, in_use_error
 from mav.shared.rundir.lock import (
     lock_owner_alive as lock_owner_alive,  # re-exported (studies.report)
@@ -99,28 +98,9 @@ from mav.shared.scenarios import (
 from mav.shared.simulate import Starts, simulate
 from mav.shared.waits import long_wait
 
-OLD_HISTORY_COLUMNS = [
-    "generation", "best_fitness", "mean_fitness", "worst_fitness", "best_successes", "mean_successes",
-    "best_half_successes", "mean_half_successes", "validation_success_rate", "champion_success_rate",
-    "agent_steps", "wall_time_s",
-]
-"""The history of checkpoint versions 1-3; a resume of such a run adds the two new columns."""
-HISTORY_COLUMNS = [*OLD_HISTORY_COLUMNS, "optimizer", "stage"]
-"""One row per generation; ``optimizer`` names the optimiser, ``stage`` the stage index (0 without stages)."""
-CITY_HISTORY_COLUMNS = ["best_crashes", "mean_crashes"]
-"""Added after HISTORY_COLUMNS in a run whose world has a city (docs/model.md §11): epochs the
-generation-best crashed in, and the population's mean."""
-INT_COLUMNS = frozenset({"generation", "best_successes", "best_half_successes", "agent_steps", "stage",
-                         "best_crashes"})
-STR_COLUMNS = frozenset({"optimizer"})
 CHECKPOINT_FORMAT = "mav-checkpoint"
 CHECKPOINT_VERSION = 5
 """5: the checkpoint carries the sha256 of its own contents; 4: stages; 3: the optimiser; 1-2: the GA."""
-HistoryRow = dict[str, int | float | str | None]
-"""One generation of the history: ints for counts and the stage, floats, the optimiser's name, None
-where the value is empty."""
-
-
 @dataclass
 class Progress:
     """What the loop reports after each generation (for progress bars and logs)."""
@@ -291,20 +271,6 @@ def default_run_dir(exp: Experiment, root: Path = Path("runs")) -> Path:
     return path
 
 
-def _read_own(path: Path, what: str) -> str:
-    """The text of a file of the run; damage is a one-line MavError naming it."""
-    try:
-        return read_regular_text(path, MAX_RUN_FILE_BYTES)
-    except FileNotFoundError:
-        raise MavError(f"{path}: missing ({what})") from None
-    except IsADirectoryError:
-        raise MavError(f"{path}: is a directory, not {what}") from None
-    except UnicodeDecodeError:
-        raise MavError(f"{path}: damaged (not UTF-8 text)") from None
-    except OSError as e:
-        raise MavError(f"{path}: cannot read ({(e.strerror or str(e)).lower()})") from None
-
-
 def load_run_config(run_dir: Path | str) -> Experiment:
     """The resolved experiment of a run directory."""
     run_dir = Path(run_dir)
@@ -314,7 +280,7 @@ def load_run_config(run_dir: Path | str) -> Experiment:
     path = run_dir / CONFIG
     if not path.exists():
         raise MavError(f"{run_dir} is not a run directory (no {CONFIG})")
-    text = _read_own(path, "the run's configuration")
+    text = read_run_file(path, "the run's configuration")
     try:
         return Experiment.model_validate_json(_upgraded_config_text(text))
     except ValidationError as e:
@@ -444,7 +410,7 @@ def _number(doc: dict, key: str, path: Path, *, integer: bool = False) -> float:
 def _read_checkpoint(run_dir: Path, exp: Experiment, stored: Experiment) -> _Resume:
     """Validate checkpoint, configuration and history together; any problem is one line."""
     path = run_dir / CHECKPOINT
-    text = _read_own(path, "a checkpoint")
+    text = read_run_file(path, "a checkpoint")
     try:
         doc = json.loads(text)
     except json.JSONDecodeError as e:
@@ -469,8 +435,8 @@ def _read_checkpoint(run_dir: Path, exp: Experiment, stored: Experiment) -> _Res
     stage = _checkpoint_stage(doc, version, g, path, exp)
     champion = _checkpoint_champion(doc, version, run_dir, path, exp, stage)
     name = "ga" if version < 3 else exp.optimizer.name
-    history_text, history = _read_history(run_dir, rows, old_header=version < 4, optimizer=name,
-                                          columns=history_columns(exp))
+    history_text, history = read_history(run_dir, rows, old_header=version < 4, optimizer=name,
+                                         cols=history_columns(exp))
     _check_against_history(state, champion, history, path, run_dir / HISTORY)
     # last, so that the checks above name what is wrong where they can
     if version >= 5 and doc.get("sha256") != _checkpoint_digest(doc):
@@ -554,7 +520,7 @@ def _optimizer_state(doc: dict, version: int, g: int, path: Path, exp: Experimen
 
 def _config_doc(run_dir: Path) -> dict:
     """config.json as JSON (already validated by ``load_run_config``)."""
-    return json.loads(_read_own(run_dir / CONFIG, "the run's configuration"))
+    return json.loads(read_run_file(run_dir / CONFIG, "the run's configuration"))
 
 
 def _population(raw: Any, path: Path, exp: Experiment) -> np.ndarray:
@@ -595,68 +561,6 @@ def _checkpoint_champion(doc: dict, version: int, run_dir: Path, path: Path, exp
     if config_digest(champ.experiment) != config_digest(exp.stage_experiment(stage.of(champ.generation))):
         raise MavError(f"{path}: its champion belongs to another configuration")
     return champ
-
-
-def history_columns(exp: Experiment) -> list[str]:
-    """The history's columns for ``exp``: HISTORY_COLUMNS, then the crash counts in a city."""
-    return HISTORY_COLUMNS + (CITY_HISTORY_COLUMNS if exp.scenario.world.city is not None else [])
-
-
-def _read_history(run_dir: Path, rows: int, *, old_header: bool = False, optimizer: str = "ga",
-                  columns: list[str] = HISTORY_COLUMNS) -> tuple[str, list[HistoryRow]]:
-    """The header and first ``rows`` rows of the history (text, parsed); later rows are dropped.
-
-    ``old_header``: the checkpoint predates the optimizer and stage columns, so the history may have
-    the old header; its rows are given those columns (``optimizer``, stage 0).
-    """
-    path = run_dir / HISTORY
-    if not path.exists():
-        raise MavError(f"{path}: missing (the checkpoint expects {rows} rows)")
-    text = _read_own(path, "the run's history")
-    lines = text.splitlines(keepends=True)
-    header = lines[0].rstrip("\r\n") if lines else None
-    old = old_header and header == ",".join(OLD_HISTORY_COLUMNS)
-    if header != ",".join(columns) and not old:
-        raise MavError(f"{path}: damaged (the header is not mav's history columns)")
-    if len(lines) - 1 < rows or (len(lines) - 1 == rows and not lines[-1].endswith("\n")):
-        n = len(lines) - 1 - (0 if lines[-1].endswith("\n") else 1)
-        raise MavError(f"{path}: has {max(n, 0)} complete rows, the checkpoint expects {rows}")
-    kept = lines[: rows + 1]
-    if old:
-        kept = [",".join(HISTORY_COLUMNS) + "\n"] + [f"{ln.rstrip(chr(13) + chr(10))},{optimizer},0\n"
-                                                     for ln in kept[1:]]
-    out = []
-    try:
-        for i, fields in enumerate(csv.reader(io.StringIO("".join(kept[1:])))):
-            out.append(_parse_row(fields, i, path, columns))
-    except csv.Error as e:  # a field over csv's limit (128 KiB), a NUL byte
-        raise MavError(f"{path}: damaged ({e})") from None
-    if len(out) != rows:
-        raise MavError(f"{path}: damaged (rows are not one per line)")
-    return "".join(kept), out
-
-
-def _parse_row(fields: list[str], i: int, path: Path, columns: list[str]) -> HistoryRow:
-    if len(fields) != len(columns):
-        raise MavError(f"{path}: damaged (row {i + 1} has {len(fields)} fields, not {len(columns)})")
-    row: HistoryRow = {}
-    for name, v in zip(columns, fields, strict=True):
-        try:
-            if name in STR_COLUMNS:
-                row[name] = v
-                continue
-            row[name] = None if v == "" else (int(v) if name in INT_COLUMNS else float(v))
-        except ValueError:
-            raise MavError(f"{path}: damaged (row {i + 1}: {name} is {v[:20]!r}, not a number)") from None
-    if row["generation"] != i:
-        raise MavError(f"{path}: damaged (row {i + 1} is generation {row['generation']}, expected {i})")
-    return row
-
-
-def _history_text(rows: list[list]) -> str:
-    buf = io.StringIO()
-    csv.writer(buf, lineterminator="\n").writerows(rows)
-    return buf.getvalue()
 
 
 def _load_resume(run_dir: Path, exp: Experiment) -> _Resume | None:
@@ -711,10 +615,6 @@ def resume_point(run_dir: Path | str, exp: Experiment) -> int:
         reason = "read-only file system" if _read_only(run_dir) else "permission denied"
         raise MavError(f"cannot write the run directory {run_dir}: {reason}")
     return done
-
-
-def _fmt(v: float | None) -> str:
-    return "" if v is None else repr(float(v))
 
 
 # ----------------------------------------------------------------------------- the loop
@@ -783,11 +683,11 @@ def _run(exp: Experiment, run_dir: Path, ck: _Resume | None, opt: Optimizer, sta
     make_dirs(run_dir / BESTS)
     atomic_write_text(run_dir / CONFIG, exp.model_dump_json(indent=1) + "\n")
     columns = history_columns(exp)
-    header = ",".join(columns) + "\n"
+    writer = HistoryWriter(run_dir, columns)
     if ck is None:
         state, champion, history, stage = state0, None, [], StageState()
         wall0, kernel_s, agent_steps = 0.0, 0.0, 0
-        atomic_write_text(run_dir / HISTORY, header)
+        writer.start()
     else:
         state, champion, history, stage = ck.state, ck.champion, list(ck.history), ck.stage
         wall0, kernel_s, agent_steps = ck.wall_s, ck.kernel_s, ck.agent_steps
@@ -798,17 +698,12 @@ def _run(exp: Experiment, run_dir: Path, ck: _Resume | None, opt: Optimizer, sta
                     f.unlink()
         except OSError as e:
             raise MavError(f"cannot clear {run_dir / BESTS}: {(e.strerror or str(e)).lower()}") from None
-        atomic_write_text(run_dir / HISTORY, ck.history_text)  # drops rows written after it
+        writer.start(ck.history_text)  # drops rows written after it
     champion_doc = None if champion is None else json.loads(champion.model_dump_json())
     start_generation = state.generation
     t_start = time.perf_counter()
     last_ckpt = t_start
     status = "finished"
-    hist_path = run_dir / HISTORY
-    try:
-        hist_file = hist_path.open("a", encoding="utf-8", newline="")
-    except OSError as e:
-        raise write_error(hist_path, e) from None
     try:
         while state.generation < exp.generations:
             g = state.generation
@@ -856,14 +751,9 @@ def _run(exp: Experiment, run_dir: Path, ck: _Resume | None, opt: Optimizer, sta
             if len(columns) > len(HISTORY_COLUMNS):  # a city: crashed epochs of the best, and the mean
                 crashes = (result.ending == K.CRASHED).sum(axis=(1, 2))
                 values += [int(crashes[best]), float(crashes.mean())]
-            text = [v if isinstance(v, (int, str)) else _fmt(v) for v in values]
-            text[HISTORY_COLUMNS.index("wall_time_s")] = f"{wall:.3f}"
-            try:
-                hist_file.write(_history_text([text]))
-                hist_file.flush()
-            except OSError as e:
-                raise write_error(hist_path, e) from None
-            history.append(dict(zip(columns, values, strict=True)))
+            row = dict(zip(columns, values, strict=True))
+            writer.append(row)
+            history.append(row)
             state = opt.tell(state, fit)
             flown = stage
             stage = _next_stage(exp, stage, g, val_rate)
@@ -883,10 +773,7 @@ def _run(exp: Experiment, run_dir: Path, ck: _Resume | None, opt: Optimizer, sta
                 status = "interrupted"
                 break
     finally:
-        try:
-            hist_file.close()
-        except OSError:
-            pass
+        writer.close()
     wall = wall0 + time.perf_counter() - t_start
     return RunResult(run_dir, status, state.generation, champion, wall, kernel_s, agent_steps, history,
                      start_generation)

@@ -70,6 +70,7 @@ from mav.shared.files import (
 )
 from mav.shared.individual import load_individual
 from mav.shared.rundir import LOCK
+from mav.shared.rundir.history import rows_written
 from mav.shared.rundir.lock import RunLock
 from mav.shared.scenarios.city import City
 from mav.shared.waits import long_wait
@@ -612,13 +613,6 @@ def _lock_since(run_dir: Path) -> float:
         return -math.inf
 
 
-def _history_rows(run_dir: Path) -> int:
-    try:
-        return max(0, (run_dir / HISTORY).read_bytes().count(b"\n") - 1)
-    except OSError:
-        return 0
-
-
 class _Manifest:
     def __init__(self, study: Study, out: Path, old: dict[str, Any] | None) -> None:
         self.study, self.out = study, out
@@ -816,7 +810,7 @@ class _Sweep:
             p = self.futures[f]
             # processing = sent to a worker (maybe queued there); a fresh lock says it has started
             if f.key in keys and _lock_since(p.run_dir) >= self.t0 - 1.0:
-                running[p.name] = _history_rows(p.run_dir)
+                running[p.name] = rows_written(p.run_dir)
                 self.by_name[p.name].status = "running"
         progress = self.finished_gens + sum(max(0, g - self.start_done[n]) for n, g in running.items())
         return SweepStatus(self.records, running, self.t0, progress, max(0, self.gens_left_start - progress))

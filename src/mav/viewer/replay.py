@@ -19,7 +19,6 @@ drawing, is x = forward, y = up, z = right, so ``world_from_body`` has columns (
 
 from __future__ import annotations
 
-import csv
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -32,6 +31,7 @@ from mav.shared.errors import MavError
 from mav.shared.evaluate import evaluation_starts, validation_starts
 from mav.shared.individual import Individual, load_individual
 from mav.shared.rundir import BESTS, CHAMPION, RunDir
+from mav.shared.rundir.history import stages_of
 from mav.shared.simulate import BatchResult, Recording, Starts, fitness, simulate
 
 DEFAULT_EPOCHS = 4
@@ -461,16 +461,6 @@ def generation_label(generation: int, stage: int | None = None) -> str:
     return f"generation {generation}" + ("" if stage is None else f" (stage {stage})")
 
 
-def _stages_of(run_dir: Path) -> dict[int, int]:
-    """Generation -> stage, from the run's history (empty: no stages, or no readable history)."""
-    try:
-        with RunDir(run_dir).history_path.open(newline="", encoding="utf-8") as f:
-            out = {int(r["generation"]): int(r["stage"]) for r in csv.DictReader(f) if r.get("stage")}
-    except (OSError, ValueError, KeyError, UnicodeDecodeError, csv.Error):
-        return {}
-    return out if len(set(out.values())) > 1 else {}
-
-
 def open_source(path: Path | str) -> Source:
     """An individual file, or a run directory (champion.json and bests/gen_NNNNNN.json)."""
     path = Path(path)
@@ -480,7 +470,7 @@ def open_source(path: Path | str) -> Source:
         return Source(path=path, choices={path.stem: path}, default=path.stem)
     run = RunDir(path)
     champion, bests = run.champion_path, run.bests()
-    stages = _stages_of(path) if bests else {}
+    stages = stages_of(path) if bests else {}
     choices = {generation_label(gen, stages.get(gen)): b for gen, b in bests.items()}
     if champion.is_file():
         choices = {"champion": champion, **choices}

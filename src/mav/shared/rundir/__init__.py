@@ -99,3 +99,20 @@ def default_name(exp: Experiment) -> str:
     num = exp.architecture.number
     city = "-city" if exp.scenario.world.city is not None else ""
     return f"{exp.scenario.kind}{city}-arch{num if num is not None else 'custom'}-seed{exp.seed}"
+
+
+def read_run_file(path: Path, what: str) -> str:
+    """The text of a file of a run (``what`` names it: "a checkpoint"); damage is a one-line MavError naming it."""
+    from mav.shared.errors import MavError
+    from mav.shared.files import MAX_RUN_FILE_BYTES, read_regular_text
+
+    try:
+        return read_regular_text(path, MAX_RUN_FILE_BYTES)
+    except FileNotFoundError:
+        raise MavError(f"{path}: missing ({what})") from None
+    except IsADirectoryError:
+        raise MavError(f"{path}: is a directory, not {what}") from None
+    except UnicodeDecodeError:
+        raise MavError(f"{path}: damaged (not UTF-8 text)") from None
+    except OSError as e:
+        raise MavError(f"{path}: cannot read ({(e.strerror or str(e)).lower()})") from None
