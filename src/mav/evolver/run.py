@@ -38,20 +38,16 @@ at any moment resumes to exactly the history and champion of an uninterrupted ru
 
 from __future__ import annotations
 
-import bisect
-import hashlib
 import json
 import math
 import os
 import time
-import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pydantic import ValidationError
 
 from mav.evolver.optimizers import Optimizer, make_optimizer
 from mav.shared import kernel as K
@@ -59,15 +55,12 @@ from mav.shared.config import Experiment
 from mav.shared.errors import MavError
 from mav.shared.evaluate import GenerationStarts, summarise, validation_starts
 from mav.shared.files import (
-    atomic_write_text,
     make_dirs,
 )
 from mav.shared.individual import (
     Individual,
-    load_individual,
     make_individual,
     save_individual,
-    upgrade_v1,
 )
 from mav.shared.rundir import (
     BESTS,
@@ -77,11 +70,21 @@ from mav.shared.rundir import (
     HISTORY,
     LOCK,
     default_name,
-    read_run_file,
     saved_bests,
 )
+from mav.shared.rundir.checkpoint import (
+    Checkpoint,
+    LoadState,
+    StageState,
+    checkpoint_digest,
+    read_checkpoint,
+    write_checkpoint,
+)
+from mav.shared.rundir.config import config_digest as config_digest  # re-exported
+from mav.shared.rundir.config import load_run_config as load_run_config  # re-exported
+from mav.shared.rundir.config import write_config
 from mav.shared.rundir.history import CITY_HISTORY_COLUMNS as CITY_HISTORY_COLUMNS  # re-exported
-from mav.shared.rundir.history import HISTORY_COLUMNS, HistoryRow, HistoryWriter, read_history
+from mav.shared.rundir.history import HISTORY_COLUMNS, HistoryRow, HistoryWriter
 from mav.shared.rundir.history import columns as history_columns
 from mav.shared.rundir.lock import RunLock, in_use_error
 from mav.shared.rundir.lock import (
@@ -89,18 +92,10 @@ from mav.shared.rundir.lock import (
 )
 from mav.shared.rundir.lock import lock_record as lock_record  # re-exported (studies.report)
 from mav.shared.rundir.lock import process_start as process_start  # re-exported (tests)
-from mav.shared.scenarios import (
-    error_loc,
-    scenario_v1,
-    upgrade_scenario_v1,
-    without_default_readings,
-)
 from mav.shared.simulate import Starts, simulate
 from mav.shared.waits import long_wait
 
-CHECKPOINT_FORMAT = "mav-checkpoint"
-CHECKPOINT_VERSION = 5
-"""5: the checkpoint carries the sha256 of its own contents; 4: stages; 3: the optimiser; 1-2: the GA."""
+
 @dataclass
 class Progress:
     """What the loop reports after each generation (for progress bars and logs)."""
@@ -150,21 +145,6 @@ class RunResult:
         return self.run_dir / CHAMPION
 
 
-@dataclass(frozen=True)
-class StageState:
-    """Where incremental evolution stands (the module docstring): the stage index, the validations in a
-    row at its success rate, its first generation, and the first generation of every stage so far."""
-
-    index: int = 0
-    held: int = 0
-    start: int = 0
-    starts: tuple[int, ...] = (0,)
-
-    def of(self, generation: int) -> int:
-        """The stage that flew ``generation`` (a generation of this run so far)."""
-        return bisect.bisect_right(self.starts, generation) - 1
-
-
 @dataclass
 class _StageTask:
     exp: Experiment
@@ -203,6 +183,8 @@ class _StageTasks:
 
 RunDirLock = RunLock
 """The run lock under its old name (``mav.shared.rundir.lock.RunLock``: one class for every writer)."""
+_checkpoint_digest = checkpoint_digest
+"""The checkpoint's digest under its old name (``mav.shared.rundir.checkpoint.checkpoint_digest``)."""
 
 
 # ----------------------------------------------------------------------------- run directories
@@ -271,59 +253,6 @@ def default_run_dir(exp: Experiment, root: Path = Path("runs")) -> Path:
     return path
 
 
-def load_run_config(run_dir: Path | str) -> Experiment:
-    """The resolved experiment of a run directory."""
-    run_dir = Path(run_dir)
-    if not run_dir.is_dir():
-        what = "no such directory" if not run_dir.exists() else "a file, not a run directory"
-        raise MavError(f"{run_dir}: {what}")
-    path = run_dir / CONFIG
-    if not path.exists():
-        raise MavError(f"{run_dir} is not a run directory (no {CONFIG})")
-    text = read_run_file(path, "the run's configuration")
-    try:
-        return Experiment.model_validate_json(_upgraded_config_text(text))
-    except ValidationError as e:
-        first = e.errors()[0]
-        where = ".".join(str(p) for p in error_loc(first["loc"])) or "document"
-        raise MavError(f"{path}: invalid configuration ({where}: {first['msg']})") from None
-    except ValueError as e:
-        raise MavError(f"{path}: invalid configuration ({str(e).splitlines()[0]})") from None
-
-
-def _upgraded_config_text(text: str) -> str:
-    """config.json's text, its scenario block upgraded when a run begun before per-kind scenarios wrote it."""
-    try:
-        doc = json.loads(text)
-    except (ValueError, RecursionError):
-        return text  # validation names the problem
-    if not (isinstance(doc, dict) and isinstance(doc.get("scenario"), dict)):
-        return text
-    up = upgrade_scenario_v1(doc["scenario"])
-    return text if up == doc["scenario"] else json.dumps({**doc, "scenario": up})
-
-
-def _config_digests(doc: dict) -> set[str]:
-    """The digests a checkpoint may hold for config.json ``doc``: of the file as it is, and with its
-    scenario block in the other format (format 1 stated every kind's fields: a run begun before
-    per-kind scenarios, whose config.json a resume rewrites)."""
-    out = {config_digest(doc)}
-    if isinstance(doc.get("scenario"), dict):
-        block = upgrade_scenario_v1(doc["scenario"])
-        out |= {config_digest({**doc, "scenario": b}) for b in (block, scenario_v1(block))}
-    return out
-
-
-def config_digest(config: Experiment | dict) -> str:
-    """SHA-256 of a configuration as its config.json holds it, without ``generations`` (the one
-    field a resume may change); keys sorted, so only a change of a value changes the digest."""
-    doc = json.loads(config.model_dump_json()) if isinstance(config, Experiment) else dict(config)
-    doc.pop("generations", None)
-    if isinstance(doc.get("scenario"), dict):  # a config.json from before the readings has none
-        doc["scenario"] = without_default_readings(doc["scenario"])
-    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
-
-
 def _remove_temporaries(run_dir: Path) -> None:
     """Temporary files of atomic writes that a killed process left (the lock is held: none is live)."""
     names = (CONFIG, HISTORY, CHAMPION, CHECKPOINT)
@@ -355,229 +284,48 @@ def _clear_run(run_dir: Path) -> None:
 # ----------------------------------------------------------------------------- checkpoint
 
 
-@dataclass
-class _Resume:
-    """A validated checkpoint with the history it fixes."""
+def _state_loader(exp: Experiment) -> LoadState:
+    """How a checkpoint's optimiser block becomes the state of ``exp``'s optimiser (``rundir.checkpoint``)."""
+    opt = make_optimizer(exp.optimizer)
 
-    state: Any  # the optimiser's state; every kind has ``generation``
-    champion: Individual
-    history_text: str  # header and the checkpoint's rows, byte for byte
-    history: list[HistoryRow]
-    wall_s: float
-    kernel_s: float
-    agent_steps: int
-    stage: StageState = field(default_factory=lambda: StageState())
+    def load(block: dict, g: int, path: Path) -> Any:
+        if block.get("name") != opt.name:
+            raise MavError(f"{path}: a checkpoint of optimiser {block.get('name')!r}, but the run's is {opt.name}")
+        try:
+            state = opt.load_state(block["state"], exp.genome_length, exp.seed)
+        except MavError as e:
+            raise MavError(f"{path}: damaged ({str(e).removeprefix('checkpoint: ')})") from None
+        if opt.generation(state) != g:
+            raise MavError(f"{path}: damaged (the optimiser's state is of generation {opt.generation(state)}, "
+                           f"not {g})")
+        return state
+    return load
 
 
 def _write_checkpoint(run_dir: Path, exp: Experiment, opt: Optimizer, state: Any, champion_doc: dict | None,
                       history_rows: int, wall_s: float, kernel_s: float, agent_steps: int,
                       stage: StageState) -> None:
-    doc = {
-        "format": CHECKPOINT_FORMAT,
-        "version": CHECKPOINT_VERSION,
-        "generation": opt.generation(state),
-        "optimizer": {"name": opt.name, "state": opt.state_dict(state)},
-        "history_rows": history_rows,
-        "config_sha256": config_digest(exp),
-        "champion": champion_doc,
-        "wall_s": wall_s,
-        "kernel_s": kernel_s,
-        "agent_steps": agent_steps,
-        "stage": {"index": stage.index, "held": stage.held, "start_generation": stage.start,
-                  "starts": list(stage.starts)},
-        "rng": "every stream is derived from (seed, purpose, generation): nothing else to store",
-    }
-    doc["sha256"] = _checkpoint_digest(doc)
-    atomic_write_text(run_dir / CHECKPOINT, json.dumps(doc))
+    write_checkpoint(run_dir, exp, generation=opt.generation(state),
+                     optimizer={"name": opt.name, "state": opt.state_dict(state)}, champion_doc=champion_doc,
+                     history_rows=history_rows, wall_s=wall_s, kernel_s=kernel_s, agent_steps=agent_steps,
+                     stage=stage)
 
 
-def _checkpoint_digest(doc: dict) -> str:
-    """The sha256 of a checkpoint's contents but its own ``sha256`` (canonical JSON: sorted keys;
-    Python's floats round-trip through JSON exactly, so a read gives the digest it was written with)."""
-    body = {k: v for k, v in doc.items() if k != "sha256"}
-    return hashlib.sha256(json.dumps(body, sort_keys=True, allow_nan=True).encode()).hexdigest()
-
-
-def _number(doc: dict, key: str, path: Path, *, integer: bool = False) -> float:
-    v = doc.get(key)
-    ok = isinstance(v, int) if integer else isinstance(v, (int, float))
-    if isinstance(v, bool) or not ok or not math.isfinite(v) or v < 0:
-        kind = "a non-negative integer" if integer else "a non-negative number"
-        raise MavError(f"{path}: damaged ({key!r} is {json.dumps(v)[:40]}, not {kind})")
-    return v
-
-
-def _read_checkpoint(run_dir: Path, exp: Experiment, stored: Experiment) -> _Resume:
-    """Validate checkpoint, configuration and history together; any problem is one line."""
-    path = run_dir / CHECKPOINT
-    text = read_run_file(path, "a checkpoint")
-    try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise MavError(f"{path}: damaged (not valid JSON: {e.msg})") from None
-    if not isinstance(doc, dict) or doc.get("format") != CHECKPOINT_FORMAT:
-        raise MavError(f"{path}: not a mav checkpoint")
-    version = doc.get("version")
-    if version not in (1, 2, 3, 4, CHECKPOINT_VERSION):
-        raise MavError(f"{path}: checkpoint version {version!r} is not supported")
-    g = int(_number(doc, "generation", path, integer=True))
-    if g < 1 or g > stored.generations:
-        raise MavError(f"{path}: damaged (generation {g} outside 1-{stored.generations}, the run's generations)")
-    rows = int(_number(doc, "history_rows", path, integer=True))
-    if rows != g:
-        raise MavError(f"{path}: damaged ({rows} history rows for generation {g})")
-    wall_s, kernel_s = _number(doc, "wall_s", path), _number(doc, "kernel_s", path)
-    agent_steps = int(_number(doc, "agent_steps", path, integer=True))
-    if version >= 2 and doc.get("config_sha256") not in _config_digests(_config_doc(run_dir)):
-        raise MavError(f"{run_dir / CONFIG} was changed after the checkpoint was written "
-                       f"(only --generations may change when resuming)")
-    state = _optimizer_state(doc, version, g, path, exp)
-    stage = _checkpoint_stage(doc, version, g, path, exp)
-    champion = _checkpoint_champion(doc, version, run_dir, path, exp, stage)
-    name = "ga" if version < 3 else exp.optimizer.name
-    history_text, history = read_history(run_dir, rows, old_header=version < 4, optimizer=name,
-                                         cols=history_columns(exp))
-    _check_against_history(state, champion, history, path, run_dir / HISTORY)
-    # last, so that the checks above name what is wrong where they can
-    if version >= 5 and doc.get("sha256") != _checkpoint_digest(doc):
-        raise MavError(f"{path}: damaged (its contents do not match the sha256 it was written with: edited or "
-                       f"corrupted; `mav evolve --overwrite` starts the run again)")
-    return _Resume(state, champion, history_text, history, float(wall_s), float(kernel_s), agent_steps, stage)
-
-
-def _check_against_history(state: Any, champion: Individual, history: list[HistoryRow], path: Path,
-                           hist_path: Path) -> None:
-    """What a checkpoint says that the history also says must agree: every told fitness (CMA-ES
-    keeps them) gives its generation's best, mean and worst fitness, and the champion its
-    generation's best fitness and validated success rate (the history writes them from the same
-    float64s, in repr: equal bit for bit)."""
-    for g, row in enumerate(getattr(state, "told", None) or ()):
-        f = np.asarray(row, dtype=np.float64)
-        told = (f[K.best_index(f)], f.mean(), f.min())
-        if not np.isfinite(told[1]):  # as the loop reduces a generation with NaN fitness
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)  # an all-NaN generation: NaN
-                told = (told[0], np.nanmean(f), np.nanmin(f))
-        kept = tuple(history[g][k] for k in ("best_fitness", "mean_fitness", "worst_fitness"))
-        if not all(_same(a, b) for a, b in zip(told, kept, strict=True)):
-            raise MavError(f"{path}: damaged (the told fitness of generation {g} does not give the best, mean "
-                           f"and worst fitness of {hist_path})")
-    row = history[champion.generation]
-    if not ((champion.fitness is None or _same(champion.fitness, row["best_fitness"]))
-            and _same(champion.validation.success_rate, row["validation_success_rate"])):
-        raise MavError(f"{path}: damaged (its champion's fitness or validated success rate is not what "
-                       f"{hist_path} records for generation {champion.generation})")
-
-
-def _same(a: Any, b: Any) -> bool:
-    """Equal floats, NaN equal to NaN (a history cell of None is no figure)."""
-    if a is None or b is None:
-        return a is b
-    return float(a) == float(b) or (math.isnan(float(a)) and math.isnan(float(b)))
-
-
-def _checkpoint_stage(doc: dict, version: int, g: int, path: Path, exp: Experiment) -> StageState:
-    """The stage of a checkpoint (versions 1-3 had none: stage 0 from generation 0)."""
-    if version < 4:
-        return StageState()
-    raw = doc.get("stage")
-    if not isinstance(raw, dict):
-        raise MavError(f"{path}: damaged (no stage)")
-    index, held, start, starts = (raw.get(k) for k in ("index", "held", "start_generation", "starts"))
-    ints = [index, held, start, *(starts if isinstance(starts, list) else [None])]
-    if any(not isinstance(v, int) or isinstance(v, bool) or v < 0 for v in ints):
-        raise MavError(f"{path}: damaged (the stage's index, held, start_generation and starts must be "
-                       f"non-negative integers)")
-    if (index > len(exp.stages) or len(starts) != index + 1 or starts[0] != 0 or starts[-1] != start
-            or any(b <= a for a, b in zip(starts, starts[1:], strict=False)) or start > g):
-        raise MavError(f"{path}: damaged (stage {index} starting at generation {start}, starts {starts}, "
-                       f"does not fit a run of {len(exp.stages) + 1} stages at generation {g})")
-    return StageState(index, held, start, tuple(starts))
-
-
-def _optimizer_state(doc: dict, version: int, g: int, path: Path, exp: Experiment) -> Any:
-    """The optimiser's state from a checkpoint (versions 1-2 held the GA's population only)."""
-    opt = make_optimizer(exp.optimizer)
-    if version < 3:
-        if opt.name != "ga":
-            raise MavError(f"{path}: a GA checkpoint, but the run's optimiser is {opt.name}")
-        raw = {"generation": g, "population": _population(doc.get("population"), path, exp).tolist()}
-    else:
-        block = doc.get("optimizer")
-        if not isinstance(block, dict) or not isinstance(block.get("state"), dict):
-            raise MavError(f"{path}: damaged (no optimizer state)")
-        if block.get("name") != opt.name:
-            raise MavError(f"{path}: a checkpoint of optimiser {block.get('name')!r}, but the run's is {opt.name}")
-        raw = block["state"]
-    try:
-        state = opt.load_state(raw, exp.genome_length, exp.seed)
-    except MavError as e:
-        raise MavError(f"{path}: damaged ({str(e).removeprefix('checkpoint: ')})") from None
-    if opt.generation(state) != g:
-        raise MavError(f"{path}: damaged (the optimiser's state is of generation {opt.generation(state)}, not {g})")
-    return state
-
-
-def _config_doc(run_dir: Path) -> dict:
-    """config.json as JSON (already validated by ``load_run_config``)."""
-    return json.loads(read_run_file(run_dir / CONFIG, "the run's configuration"))
-
-
-def _population(raw: Any, path: Path, exp: Experiment) -> np.ndarray:
-    P, G = exp.population, exp.genome_length
-    if raw is None:
-        raise MavError(f"{path}: damaged (no population)")
-    if (not isinstance(raw, list) or len(raw) != P
-            or not all(isinstance(r, list) and len(r) == G for r in raw)):
-        raise MavError(f"{path}: damaged (the population is not {P} genomes of {G} genes)")
-    if not all(type(v) in (int, float) for r in raw for v in r):
-        raise MavError(f"{path}: damaged (the population holds values that are not numbers)")
-    pop = np.asarray(raw, dtype=np.float64)
-    if not np.isfinite(pop).all():
-        raise MavError(f"{path}: damaged (the population holds non-finite genes)")
-    return pop
-
-
-def _checkpoint_champion(doc: dict, version: int, run_dir: Path, path: Path, exp: Experiment,
-                         stage: StageState) -> Individual:
-    if version == 1:  # the champion was the generation-best of champion_generation
-        cg = doc.get("champion_generation")
-        if not isinstance(cg, int) or isinstance(cg, bool) or not 0 <= cg < doc["generation"]:
-            raise MavError(f"{path}: damaged (champion_generation {cg!r})")
-        champ = load_individual(run_dir / BESTS / f"gen_{cg:06d}.json")
-    else:
-        raw = doc.get("champion")
-        if not isinstance(raw, dict):
-            raise MavError(f"{path}: damaged (no champion)")
-        if raw.get("version") == 1:  # a checkpoint written before per-kind scenarios (docs/model.md §9.2)
-            raw = upgrade_v1(raw)
-        try:
-            champ = Individual.model_validate(raw)
-        except ValidationError as e:
-            first = e.errors()[0]
-            raise MavError(f"{path}: damaged champion ({'.'.join(map(str, first['loc']))}: {first['msg']})") from None
-    if champ.validation is None or champ.generation >= doc["generation"]:
-        raise MavError(f"{path}: damaged (its champion is not a validated individual of an earlier generation)")
-    if config_digest(champ.experiment) != config_digest(exp.stage_experiment(stage.of(champ.generation))):
-        raise MavError(f"{path}: its champion belongs to another configuration")
-    return champ
-
-
-def _load_resume(run_dir: Path, exp: Experiment) -> _Resume | None:
+def _load_resume(run_dir: Path, exp: Experiment) -> Checkpoint | None:
     """The run to continue in ``run_dir`` (None: nothing checkpointed yet), checked against ``exp``."""
     stored = load_run_config(run_dir)
     if config_digest(stored) != config_digest(exp):
         raise MavError(f"{run_dir} holds a run of another configuration (only generations may differ)")
     if not (run_dir / CHECKPOINT).exists():
         return None
-    ck = _read_checkpoint(run_dir, exp, stored)
+    ck = read_checkpoint(run_dir, exp, stored, load_state=_state_loader(exp))
     if exp.generations < ck.state.generation:
         raise MavError(f"{run_dir} has done {ck.state.generation} generations: --generations must be "
                        f"at least {ck.state.generation}")
     return ck
 
 
-_CHECKED: dict[tuple, _Resume] = {}
+_CHECKED: dict[tuple, Checkpoint] = {}
 """The last resume that ``resume_point`` checked, for ``evolve`` to take (a CMA-ES state is rebuilt by
 replaying every generation, a minute for architecture 24 at 1,000 generations: once is enough)."""
 
@@ -677,11 +425,11 @@ def evolve(exp: Experiment, out: Path | str | None = None, *, resume: bool = Fal
         lock.release()
 
 
-def _run(exp: Experiment, run_dir: Path, ck: _Resume | None, opt: Optimizer, state0: Any, tasks: _StageTasks,
+def _run(exp: Experiment, run_dir: Path, ck: Checkpoint | None, opt: Optimizer, state0: Any, tasks: _StageTasks,
          lock: RunLock, on_progress: Callable[[Progress], None] | None,
          should_stop: Callable[[], bool] | None) -> RunResult:
     make_dirs(run_dir / BESTS)
-    atomic_write_text(run_dir / CONFIG, exp.model_dump_json(indent=1) + "\n")
+    write_config(run_dir, exp)
     columns = history_columns(exp)
     writer = HistoryWriter(run_dir, columns)
     if ck is None:
