@@ -17,19 +17,15 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Column
 
 from mav.evolver.experiment_options import build_experiment, read_config_file
-from mav.evolver.run import (
-    CHAMPION,
-    default_run_dir,
-    evolve,
-    load_run_config,
-    prepare_run_dir,
-    resume_point,
-)
 from mav.evolver.run import Progress as GenProgress
+from mav.evolver.run import default_run_dir, evolve, resume_point
 from mav.evolver.stop import StopFlag
 from mav.shared.config import MAX_VALIDATION_EPOCHS, SCENARIO_KINDS, check_memory, check_work
 from mav.shared.errors import MavError
 from mav.shared.outputs import FORCE_HELP, check_replace
+from mav.shared.rundir import CHAMPION
+from mav.shared.rundir.config import load_run_config, same_run
+from mav.shared.rundir.state import check_new
 from mav.shared.warm import CompileNotice
 
 console = Console(stderr=True, soft_wrap=True)  # log lines never break mid-path
@@ -158,7 +154,7 @@ def evolve_command(
             raise MavError("--resume continues a run as configured: it takes no --config, --out or --arch")
         base = load_run_config(resume).model_dump(mode="json")
         exp = build_experiment(base, generations=generations)
-        if exp.model_dump(exclude={"generations"}) != build_experiment(base, **overrides).model_dump(exclude={"generations"}):
+        if not same_run(exp, build_experiment(base, **overrides)):
             raise MavError("--resume changes nothing but --generations (the run's configuration is fixed)")
         run_dir = resume
         _check_rrd(rrd, run_dir, force)
@@ -178,7 +174,7 @@ def evolve_command(
                           f"§10.8): this run flies as with its default", markup=False, highlight=False)
         run_dir = out if out is not None else default_run_dir(exp)
         _check_rrd(rrd, run_dir, force)
-        prepare_run_dir(run_dir)
+        check_new(run_dir)
     flag = StopFlag()
     flag.install()
     rr_log = None

@@ -68,7 +68,6 @@ from mav.shared.rundir import (
     CHECKPOINT,
     CONFIG,
     HISTORY,
-    LOCK,
     default_name,
     saved_bests,
 )
@@ -77,7 +76,6 @@ from mav.shared.rundir.checkpoint import (
     LoadState,
     StageState,
     checkpoint_digest,
-    read_checkpoint,
     write_checkpoint,
 )
 from mav.shared.rundir.config import config_digest as config_digest  # re-exported
@@ -92,6 +90,7 @@ from mav.shared.rundir.lock import (
 )
 from mav.shared.rundir.lock import lock_record as lock_record  # re-exported (studies.report)
 from mav.shared.rundir.lock import process_start as process_start  # re-exported (tests)
+from mav.shared.rundir.state import check_new, clear, read_only, remove_temporaries, run_state
 from mav.shared.simulate import Starts, simulate
 from mav.shared.waits import long_wait
 
@@ -190,58 +189,6 @@ _checkpoint_digest = checkpoint_digest
 # ----------------------------------------------------------------------------- run directories
 
 
-def prepare_run_dir(out: Path | str, *, create: bool = False) -> None:
-    """Check that ``out`` can become a new run directory (no run in it, writable); ``create`` makes it.
-
-    Without ``create`` nothing is written, so a command can check its ``--out`` before its work.
-    """
-    out = Path(out)
-    if (out / CONFIG).exists():
-        raise MavError(f"{out} already holds a run: use --resume {out} or choose another --out")
-    if out.exists() and not out.is_dir():
-        raise MavError(f"cannot write the run directory {out}: it is a file")
-    others = _foreign_files(out)
-    if others:
-        raise MavError(f"{out} is not empty and holds no run ({', '.join(others[:3])}"
-                       f"{', ...' if len(others) > 3 else ''}): a new run needs a new or empty --out")
-    if (out / BESTS).exists() and not (out / BESTS).is_dir():
-        raise MavError(f"cannot write the run directory {out}: {out / BESTS} is a file")
-    base = out
-    while not base.exists() and base != base.parent:
-        base = base.parent
-    if not base.is_dir():
-        raise MavError(f"cannot write the run directory {out}: {base} is a file")
-    if not os.access(base, os.W_OK):
-        reason = "read-only file system" if _read_only(base) else "permission denied"
-        raise MavError(f"cannot write the run directory {out}: {reason}")
-    if create:
-        make_dirs(out)
-        make_dirs(out / BESTS)
-
-
-def _foreign_files(out: Path) -> list[str]:
-    """What in the folder ``out`` a run starting there would replace or mix with: anything but
-    ``bests/`` without generation-bests (the run never touches a user's other files in it), the lock
-    and temporary files of run files (a run killed before it wrote its configuration)."""
-    if not out.is_dir():
-        return []
-    try:
-        names = sorted(p.name for p in out.iterdir())
-        bests_free = not saved_bests(out)
-    except OSError:
-        return []  # the write names the problem
-    own = {LOCK} | ({BESTS} if bests_free else set())
-    tmp = tuple(f".{n}." for n in (CONFIG, HISTORY, CHAMPION, CHECKPOINT))
-    return [n for n in names if n not in own and not (n.startswith(tmp) and n.endswith(".tmp"))]
-
-
-def _read_only(path: Path) -> bool:
-    try:
-        return bool(os.statvfs(path).f_flag & os.ST_RDONLY)
-    except OSError:
-        return False
-
-
 def default_run_dir(exp: Experiment, root: Path = Path("runs")) -> Path:
     """runs/<scenario>[-city]-arch<N>-seed<S>, with -2, -3, ... if taken."""
     base = default_name(exp)
@@ -251,34 +198,6 @@ def default_run_dir(exp: Experiment, root: Path = Path("runs")) -> Path:
         path = root / f"{base}-{i}"
         i += 1
     return path
-
-
-def _remove_temporaries(run_dir: Path) -> None:
-    """Temporary files of atomic writes that a killed process left (the lock is held: none is live)."""
-    names = (CONFIG, HISTORY, CHAMPION, CHECKPOINT)
-    try:
-        for f in run_dir.glob(".*.tmp"):
-            if any(f.name.startswith(f".{n}.") for n in names):
-                f.unlink()
-        if (run_dir / BESTS).is_dir():
-            for f in (run_dir / BESTS).glob(".gen_*.json.*.tmp"):
-                f.unlink()
-    except OSError:
-        pass  # harmless leftovers; a read-only directory fails on its first write anyway
-
-
-def _clear_run(run_dir: Path) -> None:
-    """Remove the files a run writes (never anything else in the directory)."""
-    try:
-        for name in (CHECKPOINT, CHAMPION, HISTORY, CONFIG):
-            p = run_dir / name
-            if p.is_dir():
-                raise MavError(f"{p}: is a directory, not a file of the run")
-            p.unlink(missing_ok=True)
-        for _, f in saved_bests(run_dir):
-            f.unlink()
-    except OSError as e:
-        raise MavError(f"cannot clear the run directory {run_dir}: {(e.strerror or str(e)).lower()}") from None
 
 
 # ----------------------------------------------------------------------------- checkpoint
@@ -311,18 +230,10 @@ def _write_checkpoint(run_dir: Path, exp: Experiment, opt: Optimizer, state: Any
                      stage=stage)
 
 
-def _load_resume(run_dir: Path, exp: Experiment) -> Checkpoint | None:
-    """The run to continue in ``run_dir`` (None: nothing checkpointed yet), checked against ``exp``."""
-    stored = load_run_config(run_dir)
-    if config_digest(stored) != config_digest(exp):
-        raise MavError(f"{run_dir} holds a run of another configuration (only generations may differ)")
-    if not (run_dir / CHECKPOINT).exists():
-        return None
-    ck = read_checkpoint(run_dir, exp, stored, load_state=_state_loader(exp))
-    if exp.generations < ck.state.generation:
-        raise MavError(f"{run_dir} has done {ck.state.generation} generations: --generations must be "
-                       f"at least {ck.state.generation}")
-    return ck
+def _checked(run_dir: Path, exp: Experiment) -> Checkpoint | None:
+    """The run to continue in ``run_dir`` (None: nothing checkpointed yet), checked against ``exp``
+    (``rundir.state.run_state`` in full: a conflict is a one-line MavError)."""
+    return run_state(run_dir, exp, load_state=_state_loader(exp)).checkpoint
 
 
 _CHECKED: dict[tuple, Checkpoint] = {}
@@ -354,13 +265,13 @@ def resume_point(run_dir: Path | str, exp: Experiment) -> int:
     if holder is not None:
         raise in_use_error(run_dir, holder)
     key = _resume_key(run_dir, exp)
-    ck = _load_resume(run_dir, exp)
+    ck = _checked(run_dir, exp)
     _CHECKED.clear()
     if ck is not None:
         _CHECKED[key] = ck  # for the ``evolve`` that follows (its own checks of the directory run again)
     done = 0 if ck is None else ck.state.generation
     if done < exp.generations and not os.access(run_dir, os.W_OK):
-        reason = "read-only file system" if _read_only(run_dir) else "permission denied"
+        reason = "read-only file system" if read_only(run_dir) else "permission denied"
         raise MavError(f"cannot write the run directory {run_dir}: {reason}")
     return done
 
@@ -395,31 +306,31 @@ def evolve(exp: Experiment, out: Path | str | None = None, *, resume: bool = Fal
     if run_dir.exists() and not run_dir.is_dir():
         raise MavError(f"{run_dir}: a file, not a run directory")
     if not (resume or overwrite):
-        prepare_run_dir(run_dir)  # before anything is written
+        check_new(run_dir)  # before anything is written
     make_dirs(run_dir)
     try:
         lock = RunLock(run_dir).acquire()
     except MavError:
         if resume and (run_dir / CONFIG).exists() and not os.access(run_dir, os.W_OK):
-            ck = _load_resume(run_dir, exp)  # a finished run on a read-only disk needs no writing
+            ck = _checked(run_dir, exp)  # a finished run on a read-only disk needs no writing
             if ck is not None and ck.state.generation >= exp.generations:
                 return RunResult(run_dir, "finished", ck.state.generation, ck.champion, ck.wall_s,
                                  ck.kernel_s, ck.agent_steps, ck.history, ck.state.generation)
         raise
     try:
-        _remove_temporaries(run_dir)
+        remove_temporaries(run_dir)
         ck = None
         if overwrite:
-            _clear_run(run_dir)
+            clear(run_dir)
         elif resume and (run_dir / CONFIG).exists():
-            ck = _CHECKED.pop(_resume_key(run_dir, exp), None) or _load_resume(run_dir, exp)
+            ck = _CHECKED.pop(_resume_key(run_dir, exp), None) or _checked(run_dir, exp)
             if ck is None:  # a run killed before its first checkpoint: start it again
-                _clear_run(run_dir)
+                clear(run_dir)
             elif ck.state.generation >= exp.generations:
                 return RunResult(run_dir, "finished", ck.state.generation, ck.champion, ck.wall_s,
                                  ck.kernel_s, ck.agent_steps, ck.history, ck.state.generation)
         if ck is None:
-            prepare_run_dir(run_dir, create=True)
+            check_new(run_dir, create=True)
         return _run(exp, run_dir, ck, opt, state0, tasks, lock, on_progress, should_stop)
     finally:
         lock.release()

@@ -49,27 +49,19 @@ from pathlib import Path
 from typing import Any
 
 from mav.evolver.experiment_options import build_experiment, resolve_cities, resolve_city
-from mav.evolver.run import (
-    CHAMPION,
-    CHECKPOINT,
-    CONFIG,
-    HISTORY,
-    evolve,
-    load_run_config,
-    saved_bests,
-)
+from mav.evolver.run import evolve
 from mav.shared.config import CMAES, GA, SCENARIO_FIELDS, Experiment, OpenAIES
 from mav.shared.errors import MavError
 from mav.shared.files import (
     MAX_RUN_FILE_BYTES,
     atomic_write_text,
     make_dirs,
-    read_regular_text,
     read_user_file,
     write_error,
 )
 from mav.shared.individual import load_individual
-from mav.shared.rundir import LOCK
+from mav.shared.rundir import CHAMPION, LOCK
+from mav.shared.rundir import state as rundir_state
 from mav.shared.rundir.history import rows_written
 from mav.shared.rundir.lock import RunLock
 from mav.shared.scenarios.city import City
@@ -338,44 +330,11 @@ def _expand_grid(base: dict[str, Any], g: dict[str, Any], gi: int, out: Path,
 
 
 def run_state(run_dir: Path, exp: Experiment) -> tuple[str, int, str | None]:
-    """What is on disk for a planned run: (state, generations done, problem).
-
-    state: "new" (nothing yet), "finished", "resume" (a checkpoint before the last generation),
-    "restart" (a run was started but never checkpointed: nothing to resume), or "conflict" (the
-    directory holds a run of another configuration; only ``generations`` may differ).
-    """
-    run_dir = Path(run_dir)
-    if not (run_dir / CONFIG).exists():
-        return "new", 0, None
-    try:
-        old = load_run_config(run_dir)
-    except MavError as e:
-        return "conflict", 0, str(e)
-    if old.model_dump(exclude={"generations"}) != exp.model_dump(exclude={"generations"}):
-        return "conflict", 0, (f"{run_dir} holds a run of another configuration: move it away or "
-                               f"rename the study's run")
-    try:
-        ck = json.loads(read_regular_text(run_dir / CHECKPOINT, MAX_RUN_FILE_BYTES))
-        done = int(ck["generation"])
-    except FileNotFoundError:
-        return "restart", 0, None
-    except MavError as e:  # a folder, a FIFO or a device in its place, or far too large
-        why = str(e).removeprefix(f"{run_dir / CHECKPOINT}: ")
-        return "conflict", 0, f"{run_dir / CHECKPOINT}: damaged ({why}); move the run away"
-    except (OSError, ValueError, KeyError, TypeError, RecursionError) as e:
-        # a damaged checkpoint is not "never checkpointed": never clear such a run, say what is wrong
-        return "conflict", 0, f"{run_dir / CHECKPOINT}: damaged ({type(e).__name__}); move the run away"
-    if done >= exp.generations and (run_dir / CHAMPION).exists():
-        return "finished", done, None
-    return "resume", done, None
-
-
-def _clear_unresumable(run_dir: Path) -> None:
-    """Remove the files of a run that was never checkpointed (only the files a run writes)."""
-    for name in (CONFIG, HISTORY, CHAMPION, CHECKPOINT):
-        (run_dir / name).unlink(missing_ok=True)
-    for _, f in saved_bests(run_dir):  # never a file of the user's in bests/
-        f.unlink()
+    """What is on disk for a planned run: (state, generations done, problem), read by
+    ``mav.shared.rundir.state.run_state`` (its docstring says the states); the checkpoint is not
+    checked in full here: the run's ``evolve`` does that."""
+    state = rundir_state.run_state(run_dir, exp)
+    return state.kind, state.done, state.problem
 
 
 class _StopPoll:
@@ -451,7 +410,7 @@ def run_task(spec: dict[str, Any]) -> dict[str, Any]:
                            generations_done=done, evolve_s=0.0)
             elif state != "finished":
                 if state == "restart":
-                    _clear_unresumable(run_dir)
+                    rundir_state.clear(run_dir)
                 t_ev = time.perf_counter()
                 res = evolve(exp, run_dir, resume=state == "resume", should_stop=stop)
                 out.update(status=res.status, generations_done=res.generations_done, run_wall_s=res.wall_s,
