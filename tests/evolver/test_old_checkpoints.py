@@ -14,7 +14,7 @@ from mav.shared.config import GA, Architecture, Experiment, Scenario
 from tests.helpers import history_rows, stop_after
 
 EXP = Experiment(scenario=Scenario(energy_steps=500), architecture=Architecture.from_number(1), generations=6,
-                 validate_every=2, validation_epochs=10, optimizer=GA(population=12))
+                 validate_every=2, validation_epochs=10, optimizer=GA())
 
 
 def _as_version(run_dir: Path, version: int) -> None:

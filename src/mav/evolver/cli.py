@@ -17,7 +17,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Column
 
 from mav.evolver.experiment_options import build_experiment, read_config_file
-from mav.evolver.run import Progress as GenProgress
+from mav.evolver.observers import Progress as GenProgress
 from mav.evolver.run import default_run_dir, evolve, resume_point
 from mav.evolver.stop import StopFlag
 from mav.shared.config import MAX_VALIDATION_EPOCHS, SCENARIO_KINDS, check_memory, check_work
@@ -211,10 +211,9 @@ def evolve_command(
                 console.print(f"gen {p.generation + 1}/{exp.generations}  best {fields['best']} "
                               f"({fields['succ']} hits)  champion {champ}  {fields['rate']}  {left} left",
                               soft_wrap=True, highlight=False)
-            if rr_log is not None:
-                rr_log.log(p)
 
-        result = evolve(exp, run_dir, resume=resume is not None, on_progress=on_progress, should_stop=flag)
+        result = evolve(exp, run_dir, resume=resume is not None, on_progress=on_progress, should_stop=flag,
+                        observers=[rr_log] if rr_log is not None else [])
     if rr_log is not None:
         rr_log.close()
     _report(result, exp, time.perf_counter() - t0, flag)

@@ -8,7 +8,7 @@ Entities, on a ``generation`` sequence timeline:
     validation/best_success_rate                    the validated generation-best's (validated generations)
     __properties/run                                scenario, architecture, seed, generations, config
 
-The file is rebuilt in memory from the rows seen so far and written atomically through
+An observer of the generation loop (``mav.evolver.observers``). The file is rebuilt in memory from the rows seen so far and written atomically through
 ``mav.shared.files`` every few seconds and at the end (a curve of a few thousand points takes
 milliseconds): Rerun's own file sink blocks forever on a full disk, and a killed run keeps the
 curves up to the last write. Every recording has a fresh id.
@@ -23,7 +23,8 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
-from mav.evolver.run import Progress
+from mav.evolver.loop import GenerationRecord
+from mav.evolver.observers import Progress, progress_of
 from mav.shared.config import Experiment
 from mav.shared.files import atomic_write_bytes
 
@@ -56,6 +57,10 @@ class FitnessLog:
         self.rows: dict[str, list[tuple[int, float]]] = {k: [] for k in CURVES}
         self._last_write = time.monotonic()
         self.write()  # an unwritable --rrd is a one-line error now, not after the first generation
+
+    def __call__(self, record: GenerationRecord) -> None:
+        """As an observer of the generation loop (``evolve(..., observers=[log])``)."""
+        self.log(progress_of(record, self.exp))
 
     def log(self, p: Progress) -> None:
         values = {
