@@ -164,19 +164,8 @@ def sweep_command(
     if quiet:
         NOTICE.enabled = False  # no line for a long wait either
     out_dir = out if out is not None else Path("runs") / study.name
-    if scheduler is not None and cluster is not None:
-        raise MavError("--scheduler and --cluster exclude each other")
-    if cluster is None and (queue or walltime or project or pe or resource_spec or job_prologue or print_job_script):
-        raise MavError("--queue, --walltime, --project, --pe, --resource-spec, --job-prologue and "
-                       "--print-job-script need --cluster sge or --cluster slurm")
-    if workers is not None and (scheduler is not None or cluster is not None):
-        raise MavError("--workers is for the local cluster (batch jobs: --jobs and --cores)")
-    if jobs < 1:
-        raise MavError("--jobs must be at least 1")
-    if workers is not None and workers < 1:
-        raise MavError("--workers must be at least 1 (leave it out for one per core)")
-    if numba_cache_dir is not None and numba_cache_dir.exists() and not numba_cache_dir.is_dir():
-        raise MavError(f"--numba-cache-dir {numba_cache_dir}: is a file, not a directory")
+    _check_options(scheduler, cluster, workers, jobs, numba_cache_dir,
+                   batch_only=[queue, walltime, project, pe, resource_spec, job_prologue, print_job_script])
     plan = study.plan(out_dir)
     if dry_run:
         _print_plan(study, plan)
@@ -190,6 +179,30 @@ def sweep_command(
     if cluster is not None and print_job_script:
         _client_for(None, cluster, None, jq, jobs, True, out_dir)
     _check_out_dir(out_dir)
+    _run_sweep(study, plan, out_dir, scheduler, cluster, workers, jq, jobs, quiet)
+
+
+def _check_options(scheduler: str | None, cluster: str | None, workers: int | None, jobs: int,
+                   numba_cache_dir: Path | None, *, batch_only: list[Any]) -> None:
+    """The option combinations mav sweep refuses (``batch_only``: the values of the batch-job options)."""
+    if scheduler is not None and cluster is not None:
+        raise MavError("--scheduler and --cluster exclude each other")
+    if cluster is None and any(batch_only):
+        raise MavError("--queue, --walltime, --project, --pe, --resource-spec, --job-prologue and "
+                       "--print-job-script need --cluster sge or --cluster slurm")
+    if workers is not None and (scheduler is not None or cluster is not None):
+        raise MavError("--workers is for the local cluster (batch jobs: --jobs and --cores)")
+    if jobs < 1:
+        raise MavError("--jobs must be at least 1")
+    if workers is not None and workers < 1:
+        raise MavError("--workers must be at least 1 (leave it out for one per core)")
+    if numba_cache_dir is not None and numba_cache_dir.exists() and not numba_cache_dir.is_dir():
+        raise MavError(f"--numba-cache-dir {numba_cache_dir}: is a file, not a directory")
+
+
+def _run_sweep(study: Study, plan, out_dir: Path, scheduler: str | None, cluster: str | None,
+               workers: int | None, jq: dict[str, Any], jobs: int, quiet: bool) -> None:
+    """Run the study on the cluster the options name (started only if runs are left), with the live display."""
     flag = StopFlag(second_aborts=True)
     flag.install()
     gens = {p.name: (p.experiment.generations if p.experiment else None) for p in plan}

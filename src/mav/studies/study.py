@@ -163,12 +163,32 @@ def _check_ga(base: dict[str, Any], g: dict[str, Any], where: str) -> None:
 
 
 def _check_grid(g: dict[str, Any], where: str) -> None:
+    """A grid table's keys, architectures, seeds, section tables, axes and name; each problem one line."""
     for key in g:
         if key not in _GRID_OWN_KEYS and key not in _GRID_TOP_KEYS:
             raise MavError(f"{where}: unknown field {key!r} (a grid has architectures, seeds, scenario, city, "
                            f"ga, name and the experiment fields {', '.join(sorted(_GRID_TOP_KEYS))})")
+    _check_runs(g, where)
+    for key, fields in (("scenario", SCENARIO_FIELDS), ("ga", GA.model_fields),
+                        ("optimizer", _OPTIMIZER_KEYS), ("city", City.model_fields)):
+        sub = g.get(key, {})
+        if not isinstance(sub, dict):
+            raise MavError(f"{where}: '{key}' must be a table")
+        for k, v in sub.items():
+            if k not in fields:
+                raise MavError(f"{where}: unknown {key} field {k!r}")
+            _check_axis(v, f"{key}.{k}", where)
+    for k in _GRID_TOP_KEYS & set(g):
+        _check_axis(g[k], k, where)
+    name = g.get("name")
+    if name is not None and (not isinstance(name, str) or not NAME_RE.match(name)):
+        raise MavError(f"{where}: 'name' must be a string of letters, digits, '.', '_' or '-'")
+
+
+def _check_runs(g: dict[str, Any], where: str) -> None:
+    """A grid's ``architectures`` (distinct numbers) and ``seeds`` (a count or distinct seeds)."""
     archs = g.get("architectures")
-    if not isinstance(archs, list) or not archs or not all(isinstance(a, int) and not isinstance(a, bool) for a in archs):
+    if not isinstance(archs, list) or not archs or not all(is_int(a) for a in archs):
         raise MavError(f"{where}: 'architectures' must be a non-empty list of architecture numbers")
     if len(set(archs)) != len(archs):
         raise MavError(f"{where}: 'architectures' lists {_first_repeat(archs)} twice")
@@ -179,26 +199,14 @@ def _check_grid(g: dict[str, Any], where: str) -> None:
     if not ok:
         raise MavError(f"{where}: 'seeds' must be a count (1 to {MAX_RUNS:,}) or a list of distinct "
                        f"seeds from 0 to {MAX_SEED}")
-    for key, fields in (("scenario", SCENARIO_FIELDS), ("ga", GA.model_fields),
-                        ("optimizer", _OPTIMIZER_KEYS), ("city", City.model_fields)):
-        sub = g.get(key, {})
-        if not isinstance(sub, dict):
-            raise MavError(f"{where}: '{key}' must be a table")
-        for k, v in sub.items():
-            if k not in fields:
-                raise MavError(f"{where}: unknown {key} field {k!r}")
-            if isinstance(v, list) and not v:
-                raise MavError(f"{where}: {key}.{k} is an empty list")
-            if isinstance(v, list) and _first_repeat(v) is not None:
-                raise MavError(f"{where}: {key}.{k} lists {_first_repeat(v)!r} twice")
-    for k in _GRID_TOP_KEYS & set(g):
-        if isinstance(g[k], list) and not g[k]:
-            raise MavError(f"{where}: {k} is an empty list")
-        if isinstance(g[k], list) and _first_repeat(g[k]) is not None:
-            raise MavError(f"{where}: {k} lists {_first_repeat(g[k])!r} twice")
-    name = g.get("name")
-    if name is not None and (not isinstance(name, str) or not NAME_RE.match(name)):
-        raise MavError(f"{where}: 'name' must be a string of letters, digits, '.', '_' or '-'")
+
+
+def _check_axis(v: Any, name: str, where: str) -> None:
+    """A list value is an axis of the grid: not empty, no value twice."""
+    if isinstance(v, list) and not v:
+        raise MavError(f"{where}: {name} is an empty list")
+    if isinstance(v, list) and _first_repeat(v) is not None:
+        raise MavError(f"{where}: {name} lists {_first_repeat(v)!r} twice")
 
 
 def is_int(v: Any) -> bool:
