@@ -121,3 +121,59 @@ def test_shared_never_imports_the_package_root():
     from every program, so shared code that reads it depends on all of them (and on import order).
     Importing a submodule (``import mav.shared.config``) is fine: that is the shared model itself."""
     assert violations(is_shared, lambda t: t == "mav") == []
+
+
+# ----------------------------------------------------------------------------- the run directory's one owner
+
+
+def _names(tree: ast.AST) -> set[str]:
+    """Every name and attribute a module's code uses (``CHECKPOINT``, ``run.history_path``, ``csv.reader``)."""
+    out: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Name):
+            out.add(node.id)
+        elif isinstance(node, ast.Attribute):
+            out.add(node.attr)
+            if isinstance(node.value, ast.Name):
+                out.add(f"{node.value.id}.{node.attr}")
+    return out
+
+
+def _modules_using(file_names: set[str], readers: set[str]) -> list[str]:
+    """Modules whose code names one of a run file's names and calls one of ``readers``."""
+    found = []
+    for name, path in modules():
+        used = _names(ast.parse(path.read_text(encoding="utf-8")))
+        if used & file_names and used & readers:
+            found.append(name)
+    return found
+
+
+def test_the_package_has_one_lock_class():
+    """Every writer of a run directory takes ``mav.shared.rundir.lock.RunLock`` (one rule, docs/model.md §9)."""
+    locks = [f"{name}.{node.name}" for name, path in modules()
+             for node in ast.walk(ast.parse(path.read_text(encoding="utf-8")))
+             if isinstance(node, ast.ClassDef) and node.name.endswith("Lock")]
+    assert locks == ["mav.shared.rundir.lock.RunLock"]
+
+
+HISTORY_READERS_UNTIL_MERGE = {"mav.studies.report"}
+"""The report keeps its own reader until it is switched to ``rundir.history.read_table`` (another branch
+splits the report); then this set is empty."""
+
+
+def test_the_package_has_one_history_reader():
+    readers = _modules_using({"HISTORY", "history_path"}, {"csv.reader", "csv.DictReader"})
+    assert sorted(set(readers) - HISTORY_READERS_UNTIL_MERGE) == ["mav.shared.rundir.history"]
+
+
+def test_the_package_has_one_checkpoint_reader():
+    readers = _modules_using({"CHECKPOINT", "checkpoint_path"}, {"json.loads", "json.load"})
+    assert readers == ["mav.shared.rundir.checkpoint"]
+
+
+def test_the_run_directory_imports_no_program_and_compat_imports_nothing_of_mav():
+    """``mav.shared.rundir`` is read by the evolver, the studies and the viewer; ``mav.shared.compat``
+    is a leaf that every reader of an old format may call."""
+    assert violations(lambda n: n.startswith("mav.shared.rundir"), lambda t: not is_shared(t) and t.startswith("mav")) == []
+    assert violations(lambda n: n == "mav.shared.compat", lambda t: t == "mav" or t.startswith("mav.")) == []
