@@ -20,7 +20,7 @@ from typing import Any
 
 from mav.evolver.loop import LoopStart, Observer, run_generations
 from mav.evolver.observers import ChampionFiles, Checkpointer, Heartbeat, History, ProgressReport
-from mav.evolver.observers import Progress as Progress  # re-exported (the CLI, mav, the tests)
+from mav.evolver.observers import Progress as Progress  # re-exported
 from mav.evolver.optimizers import Optimizer, make_optimizer
 from mav.evolver.stages import StageTasks
 from mav.shared.config import Experiment
@@ -36,24 +36,22 @@ from mav.shared.rundir import (
     default_name,
     saved_bests,
 )
-from mav.shared.rundir import LOCK as LOCK  # re-exported (the tests)
+from mav.shared.rundir import LOCK as LOCK  # re-exported
 from mav.shared.rundir.checkpoint import Checkpoint, LoadState, checkpoint_digest
 from mav.shared.rundir.config import config_digest, write_config
-from mav.shared.rundir.config import (
-    load_run_config as load_run_config,  # re-exported (studies.report)
-)
+from mav.shared.rundir.config import load_run_config as load_run_config  # re-exported
 from mav.shared.rundir.history import CITY_HISTORY_COLUMNS as CITY_HISTORY_COLUMNS  # re-exported
 from mav.shared.rundir.history import HISTORY_COLUMNS as HISTORY_COLUMNS  # re-exported
 from mav.shared.rundir.history import HistoryRow
 from mav.shared.rundir.lock import RunLock, in_use_error
-from mav.shared.rundir.lock import (
-    lock_owner_alive as lock_owner_alive,  # re-exported (studies.report)
-)
-from mav.shared.rundir.lock import lock_record as lock_record  # re-exported (studies.report)
-from mav.shared.rundir.lock import process_start as process_start  # re-exported (the tests)
+from mav.shared.rundir.lock import lock_owner_alive as lock_owner_alive  # re-exported
+from mav.shared.rundir.lock import lock_record as lock_record  # re-exported
+from mav.shared.rundir.lock import process_start as process_start  # re-exported
 from mav.shared.rundir.state import check_new, clear, read_only, remove_temporaries, run_state
 from mav.shared.simulate import simulate
 
+# Names that studies.report, mav/__init__ and the tests import from here, where they lived before
+# mav.shared.rundir owned the run directory.
 RunDirLock = RunLock
 """The run lock under its old name (``mav.shared.rundir.lock.RunLock``: one class for every writer)."""
 _checkpoint_digest = checkpoint_digest
@@ -93,7 +91,6 @@ def default_run_dir(exp: Experiment, root: Path = Path("runs")) -> Path:
         path = root / f"{base}-{i}"
         i += 1
     return path
-
 
 
 def _state_loader(exp: Experiment) -> LoadState:
@@ -153,7 +150,7 @@ def resume_point(run_dir: Path | str, exp: Experiment) -> int:
     _CHECKED.clear()
     if ck is not None:
         _CHECKED[key] = ck  # for the ``evolve`` that follows (its own checks of the directory run again)
-    done = 0 if ck is None else ck.state.generation
+    done = 0 if ck is None else ck.generation
     if done < exp.generations and not os.access(run_dir, os.W_OK):
         reason = "read-only file system" if read_only(run_dir) else "permission denied"
         raise MavError(f"cannot write the run directory {run_dir}: {reason}")
@@ -196,9 +193,8 @@ def evolve(exp: Experiment, out: Path | str | None = None, *, resume: bool = Fal
     except MavError:
         if resume and (run_dir / CONFIG).exists() and not os.access(run_dir, os.W_OK):
             ck = _checked(run_dir, exp)  # a finished run on a read-only disk needs no writing
-            if ck is not None and ck.state.generation >= exp.generations:
-                return RunResult(run_dir, "finished", ck.state.generation, ck.champion, ck.wall_s,
-                                 ck.kernel_s, ck.agent_steps, ck.history, ck.state.generation)
+            if ck is not None and ck.generation >= exp.generations:
+                return _finished(run_dir, ck)
         raise
     try:
         remove_temporaries(run_dir)
@@ -209,15 +205,19 @@ def evolve(exp: Experiment, out: Path | str | None = None, *, resume: bool = Fal
             ck = _CHECKED.pop(_resume_key(run_dir, exp), None) or _checked(run_dir, exp)
             if ck is None:  # a run killed before its first checkpoint: start it again
                 clear(run_dir)
-            elif ck.state.generation >= exp.generations:
-                return RunResult(run_dir, "finished", ck.state.generation, ck.champion, ck.wall_s,
-                                 ck.kernel_s, ck.agent_steps, ck.history, ck.state.generation)
+            elif ck.generation >= exp.generations:
+                return _finished(run_dir, ck)
         if ck is None:
             check_new(run_dir, create=True)
         return _run(exp, run_dir, ck, opt, state0, tasks, lock, on_progress, should_stop, observers)
     finally:
         lock.release()
 
+
+def _finished(run_dir: Path, ck: Checkpoint) -> RunResult:
+    """A finished run as its checkpoint says it ended."""
+    return RunResult(run_dir, "finished", ck.generation, ck.champion, ck.wall_s, ck.kernel_s, ck.agent_steps,
+                     ck.history, ck.generation)
 
 
 def _run(exp: Experiment, run_dir: Path, ck: Checkpoint | None, opt: Optimizer, state0: Any, tasks: StageTasks,
