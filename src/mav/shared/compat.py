@@ -7,9 +7,10 @@ the checks of the current format then apply to the result. The format history:
 Run directory (``mav.shared.rundir``, docs/model.md §9):
     checkpoint 1   the GA's population; the champion named by ``champion_generation`` (a file of bests/)
     checkpoint 2   the champion embedded; ``config_sha256``, the digest of config.json
-    checkpoint 3   ``optimizer``: {name, state}, any optimiser's state; the history gains the
-                   ``optimizer`` and ``stage`` columns from here on (an older run's history lacks them)
-    checkpoint 4   ``stage``: the stage index, validations held, its first generation and every stage's
+    checkpoint 3   ``optimizer``: {name, state}, any optimiser's state
+    checkpoint 4   ``stage``: the stage index, validations held, its first generation and every stage's;
+                   the history gains the ``optimizer`` and ``stage`` columns (a run checkpointed by
+                   versions 1-3 may have the old header: ``history_without_optimizer_stage``)
     checkpoint 5   ``sha256``: the digest of the checkpoint's own contents (current)
 """
 
