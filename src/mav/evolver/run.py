@@ -1,35 +1,9 @@
-"""The evolution loop and its run directory (docs/model.md §7-§9).
+"""``evolve``: one run of an experiment in its run directory (docs/model.md §7-§9).
 
-Per generation: the generation's epochs are drawn once (common random numbers), one kernel call
-tests the whole population, the optimiser (mav.evolver.optimizers) makes the next; every ``validate_every`` generations
-(and at the last) the generation-best is measured on the validation set and may become the champion.
-
-Run directory (docs/model.md §9), every file written atomically except the history, which is appended one row
-per generation and cut back to the checkpoint on resume:
-    config.json      the resolved experiment
-    history.csv      one row per generation (HISTORY_COLUMNS)
-    champion.json    the best validated individual so far (of the current stage)
-    bests/gen_NNNNNN.json   the generation-best of every validated generation (for the viewer)
-    checkpoint.json  everything the rest of the run depends on: the optimiser's state, generation, the
-                     champion as of that generation, history length, a digest of the configuration
-    .mav-run.lock    held (host, pid, the process's start time) while a process writes the run
-
-Incremental evolution (``experiment.stages``): stage i < len(stages) flies the experiment with
-stage i's scenario override (``Experiment.stage_experiment(i)``), the last stage the experiment's own
-scenario. A generation's epochs are drawn from the same streams as without stages (keyed by seed and
-generation) but for the stage's scenario, and its validations use the stage's validation set. A
-stage moves on after ``generations`` generations of it, or after the validation that makes
-``held`` validations in a row of the stage reach ``success_rate``, whichever comes first; the last
-stage lasts to ``experiment.generations`` (a run that reaches them earlier ends in its stage). The
-optimiser's state carries over unchanged: only the task changes. Besides every
-``validate_every``-th generation and the last, a stage's first generation is validated, and the last
-generation of a stage that ends by its count. The champion is the best validated individual of the
-current stage: ``champion.json`` holds it (its experiment the stage's, so ``mav evaluate`` measures
-the stage's task); a new stage starts a new champion at its first generation; ``bests/`` keeps the
-generation-bests of every stage, each with its stage's experiment. ``history.csv`` says the
-optimiser and the stage index of every generation; the checkpoint stores the stage index, the
-validations held, and the first generation of every stage so far (a checkpoint is also written at
-every switch).
+The run directory is ``mav.shared.rundir``'s (its names, lock, config, history, checkpoint and
+state); the generation loop is ``mav.evolver.loop``, its writers ``mav.evolver.observers``, the
+stages ``mav.evolver.stages``. This module puts them together: it takes the run's lock, reads the
+run's state (new, restart, resume, finished), and runs the loop from a fresh start or a checkpoint.
 
 A resume trusts nothing after the checkpoint: it rewrites ``champion.json`` from the checkpoint's
 champion, drops generation-bests and history rows written after it, and continues; so a run killed
@@ -38,101 +12,50 @@ at any moment resumes to exactly the history and champion of an uninterrupted ru
 
 from __future__ import annotations
 
-import bisect
-import csv
-import hashlib
-import io
-import json
-import math
 import os
-import re
-import socket
-import time
-import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-from pydantic import ValidationError
-
+from mav.evolver.loop import LoopStart, Observer, run_generations
+from mav.evolver.observers import ChampionFiles, Checkpointer, Heartbeat, History, ProgressReport
+from mav.evolver.observers import Progress as Progress  # re-exported
 from mav.evolver.optimizers import Optimizer, make_optimizer
-from mav.shared import kernel as K
+from mav.evolver.stages import StageTasks
 from mav.shared.config import Experiment
 from mav.shared.errors import MavError
-from mav.shared.evaluate import GenerationStarts, summarise, validation_starts
-from mav.shared.files import (
-    MAX_RUN_FILE_BYTES,
-    atomic_write_text,
-    file_mode,
-    make_dirs,
-    read_regular_text,
-    write_error,
+from mav.shared.files import make_dirs
+from mav.shared.individual import Individual, save_individual
+from mav.shared.rundir import (
+    BESTS,
+    CHAMPION,
+    CHECKPOINT,
+    CONFIG,
+    HISTORY,
+    default_name,
+    saved_bests,
 )
-from mav.shared.individual import (
-    Individual,
-    load_individual,
-    make_individual,
-    save_individual,
-    upgrade_v1,
-)
-from mav.shared.scenarios import (
-    error_loc,
-    scenario_v1,
-    upgrade_scenario_v1,
-    without_default_readings,
-)
-from mav.shared.simulate import Starts, simulate
-from mav.shared.waits import long_wait
+from mav.shared.rundir import LOCK as LOCK  # re-exported
+from mav.shared.rundir.checkpoint import Checkpoint, LoadState, checkpoint_digest
+from mav.shared.rundir.config import config_digest, write_config
+from mav.shared.rundir.config import load_run_config as load_run_config  # re-exported
+from mav.shared.rundir.history import CITY_HISTORY_COLUMNS as CITY_HISTORY_COLUMNS  # re-exported
+from mav.shared.rundir.history import HISTORY_COLUMNS as HISTORY_COLUMNS  # re-exported
+from mav.shared.rundir.history import HistoryRow
+from mav.shared.rundir.lock import RunLock, in_use_error
+from mav.shared.rundir.lock import lock_owner_alive as lock_owner_alive  # re-exported
+from mav.shared.rundir.lock import lock_record as lock_record  # re-exported
+from mav.shared.rundir.lock import process_start as process_start  # re-exported
+from mav.shared.rundir.state import check_new, clear, read_only, remove_temporaries, run_state
+from mav.shared.simulate import simulate
 
-CONFIG, HISTORY, CHAMPION, CHECKPOINT, BESTS = "config.json", "history.csv", "champion.json", "checkpoint.json", "bests"
-LOCK = ".mav-run.lock"  # the same file the sweep's RunLock uses
-OLD_HISTORY_COLUMNS = [
-    "generation", "best_fitness", "mean_fitness", "worst_fitness", "best_successes", "mean_successes",
-    "best_half_successes", "mean_half_successes", "validation_success_rate", "champion_success_rate",
-    "agent_steps", "wall_time_s",
-]
-"""The history of checkpoint versions 1-3; a resume of such a run adds the two new columns."""
-HISTORY_COLUMNS = [*OLD_HISTORY_COLUMNS, "optimizer", "stage"]
-"""One row per generation; ``optimizer`` names the optimiser, ``stage`` the stage index (0 without stages)."""
-CITY_HISTORY_COLUMNS = ["best_crashes", "mean_crashes"]
-"""Added after HISTORY_COLUMNS in a run whose world has a city (docs/model.md §11): epochs the
-generation-best crashed in, and the population's mean."""
-INT_COLUMNS = frozenset({"generation", "best_successes", "best_half_successes", "agent_steps", "stage",
-                         "best_crashes"})
-STR_COLUMNS = frozenset({"optimizer"})
-CHECKPOINT_FORMAT = "mav-checkpoint"
-CHECKPOINT_VERSION = 5
-"""5: the checkpoint carries the sha256 of its own contents; 4: stages; 3: the optimiser; 1-2: the GA."""
-HistoryRow = dict[str, int | float | str | None]
-"""One generation of the history: ints for counts and the stage, floats, the optimiser's name, None
-where the value is empty."""
-
-
-@dataclass
-class Progress:
-    """What the loop reports after each generation (for progress bars and logs)."""
-
-    generation: int
-    generations: int
-    best_fitness: float
-    best_successes: int
-    champion_success_rate: float | None
-    agent_steps: int
-    kernel_s: float
-    generation_s: float
-    validated: bool
-    mean_fitness: float = math.nan
-    worst_fitness: float = math.nan
-    validation_success_rate: float | None = None
-    """The generation-best's validation success rate (None: not validated this generation)."""
-    stage: int = 0
-    """The stage this generation flew (0 .. stages - 1)."""
-    stages: int = 1
-    """Stages of the experiment, its own scenario included (1 without stages)."""
-    stage_label: str = ""
-    """The stage's label ("" without stages)."""
+# Names that studies.report, mav/__init__ and the tests import from here, where they lived before
+# mav.shared.rundir owned the run directory.
+RunDirLock = RunLock
+"""The run lock under its old name (``mav.shared.rundir.lock.RunLock``: one class for every writer)."""
+_checkpoint_digest = checkpoint_digest
+"""The checkpoint's digest under its old name (``mav.shared.rundir.checkpoint.checkpoint_digest``)."""
 
 
 @dataclass
@@ -159,246 +82,9 @@ class RunResult:
         return self.run_dir / CHAMPION
 
 
-@dataclass(frozen=True)
-class StageState:
-    """Where incremental evolution stands (the module docstring): the stage index, the validations in a
-    row at its success rate, its first generation, and the first generation of every stage so far."""
-
-    index: int = 0
-    held: int = 0
-    start: int = 0
-    starts: tuple[int, ...] = (0,)
-
-    def of(self, generation: int) -> int:
-        """The stage that flew ``generation`` (a generation of this run so far)."""
-        return bisect.bisect_right(self.starts, generation) - 1
-
-
-@dataclass
-class _StageTask:
-    exp: Experiment
-    epochs_of: GenerationStarts
-    val_starts: Starts
-
-
-class _StageTasks:
-    """Each stage's experiment, generation epochs (kept across generations) and validation set."""
-
-    def __init__(self, exp: Experiment) -> None:
-        self.exp = exp
-        self._tasks: dict[int, _StageTask] = {}
-
-    def check_starts(self) -> None:
-        """Draw every stage's first epochs and validation set (the final scenario's too), so that a
-        stage whose starts cannot be drawn is an error before anything is written, not when the run
-        reaches it; stage 0 is drawn last and stays cached for generation 0."""
-        for index in reversed(range(len(self.exp.stages) + 1)):
-            try:
-                self.get(index).epochs_of.get(0)
-            except MavError as e:
-                if not self.exp.stages:
-                    raise
-                where = f"stages.{index}" if index < len(self.exp.stages) else "scenario (the final stage)"
-                raise MavError(f"{where}: {e}") from None
-
-    def get(self, index: int) -> _StageTask:
-        if index not in self._tasks:
-            e = self.exp.stage_experiment(index)
-            self._tasks = {index: _StageTask(e, GenerationStarts(e), validation_starts(e))}  # one at a time
-        return self._tasks[index]
-
-
-# ----------------------------------------------------------------------------- the lock
-
-
-def process_start(pid: int) -> int | None:
-    """When process ``pid`` started, in clock ticks since boot (``/proc/PID/stat`` field 22); None
-    where it cannot be read (no such process, no /proc)."""
-    try:
-        stat = Path(f"/proc/{int(pid)}/stat").read_text(encoding="ascii", errors="replace")
-        return int(stat[stat.rindex(")") + 2:].split()[19])  # fields 3.. follow the command's ")"
-    except (OSError, ValueError, IndexError):
-        return None
-
-
-def lock_record() -> dict:
-    """What a lock file holds: this host, this process and its start time (so that a pid reused by
-    an unrelated process after a reboot or on a copied run directory is not taken for the owner)."""
-    return {"host": socket.gethostname(), "pid": os.getpid(), "start": process_start(os.getpid()),
-            "since": time.time()}
-
-
-def lock_owner_alive(doc: dict, pid: int) -> dict | None:
-    """``doc`` (a lock of this host naming the other process ``pid``) if its owner may still run,
-    else None. A live pid whose start time differs from the lock's is another process (None); where
-    that cannot be told (a lock without ``start``, written by mav before it stored one, or no
-    /proc), the holder is marked ``unsure`` so that the message can say which file to delete."""
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return None
-    except PermissionError:
-        pass
-    stored, now = doc.get("start"), process_start(pid)
-    if isinstance(stored, int) and not isinstance(stored, bool) and now is not None:
-        return doc if stored == now else None
-    return {**doc, "unsure": True}
-
-
-def in_use_error(run_dir: Path, holder: dict) -> MavError:
-    """The one line for a run directory held by another process (``holder``, from the lock)."""
-    hint = (f"; if no mav process runs it (a copied run directory, a reboot), delete {Path(run_dir) / LOCK}"
-            if holder.get("unsure") else "")
-    return MavError(f"{run_dir} is in use by another mav process (pid {holder.get('pid')} "
-                    f"on {holder.get('host')}): wait for it to end or stop it{hint}")
-
-
-class RunDirLock:
-    """An O_EXCL lock file with host and pid, so two processes never write one run.
-
-    A lock left by a dead process on this host (a SIGKILL) is taken over; one held by this very
-    process (a sweep worker that already holds the run) is shared, not taken again. On another host
-    a lock not refreshed for ``stale_s`` counts as stale.
-    """
-
-    def __init__(self, run_dir: Path, *, stale_s: float = 120.0) -> None:
-        self.run_dir = Path(run_dir)
-        self.path = self.run_dir / LOCK
-        self.stale_s = stale_s
-        self.me = {"host": socket.gethostname(), "pid": os.getpid()}
-        self.owned = False
-
-    def holder(self) -> dict | None:
-        """The live holder of the lock (None: free, stale, or this process)."""
-        try:
-            text = self.path.read_text(encoding="utf-8")
-            age = time.time() - self.path.stat().st_mtime
-        except FileNotFoundError:
-            return None
-        except (OSError, UnicodeDecodeError):
-            return {"pid": "?", "host": "?"}
-        try:
-            doc = json.loads(text)
-            pid = int(doc["pid"])
-        except (ValueError, KeyError, TypeError):
-            return {"pid": "?", "host": "?"} if age < 5 else None  # being written, or torn by a kill
-        if doc.get("host") == self.me["host"]:
-            if pid == self.me["pid"]:
-                return None
-            return lock_owner_alive(doc, pid)
-        return doc if age < self.stale_s else None
-
-    def acquire(self) -> RunDirLock:
-        for _ in range(5):
-            try:
-                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, file_mode())
-            except FileExistsError:
-                if self._held_by_me():
-                    return self
-                holder = self.holder()
-                if holder is not None:
-                    raise in_use_error(self.run_dir, holder) from None
-                try:
-                    self.path.unlink(missing_ok=True)  # stale: take it over
-                except OSError as e:
-                    raise write_error(self.path, e) from None
-                continue
-            except OSError as e:
-                raise MavError(f"cannot write the run directory {self.run_dir}: "
-                               f"{(e.strerror or str(e)).lower()}") from None
-            try:
-                with os.fdopen(fd, "w") as f:
-                    f.write(json.dumps(lock_record()))
-            except OSError as e:
-                self.path.unlink(missing_ok=True)
-                raise write_error(self.path, e) from None
-            self.owned = True
-            return self
-        raise MavError(f"{self.run_dir}: cannot take the run lock {LOCK}")
-
-    def _held_by_me(self) -> bool:
-        try:
-            doc = json.loads(self.path.read_text(encoding="utf-8"))
-            return doc.get("host") == self.me["host"] and int(doc.get("pid")) == self.me["pid"]
-        except (OSError, ValueError, TypeError):
-            return False
-
-    def beat(self) -> None:
-        if self.owned:
-            try:
-                os.utime(self.path)
-            except OSError:
-                pass
-
-    def release(self) -> None:
-        if self.owned:
-            self.owned = False
-            try:
-                self.path.unlink(missing_ok=True)
-            except OSError:
-                pass
-
-
-# ----------------------------------------------------------------------------- run directories
-
-
-def prepare_run_dir(out: Path | str, *, create: bool = False) -> None:
-    """Check that ``out`` can become a new run directory (no run in it, writable); ``create`` makes it.
-
-    Without ``create`` nothing is written, so a command can check its ``--out`` before its work.
-    """
-    out = Path(out)
-    if (out / CONFIG).exists():
-        raise MavError(f"{out} already holds a run: use --resume {out} or choose another --out")
-    if out.exists() and not out.is_dir():
-        raise MavError(f"cannot write the run directory {out}: it is a file")
-    others = _foreign_files(out)
-    if others:
-        raise MavError(f"{out} is not empty and holds no run ({', '.join(others[:3])}"
-                       f"{', ...' if len(others) > 3 else ''}): a new run needs a new or empty --out")
-    if (out / BESTS).exists() and not (out / BESTS).is_dir():
-        raise MavError(f"cannot write the run directory {out}: {out / BESTS} is a file")
-    base = out
-    while not base.exists() and base != base.parent:
-        base = base.parent
-    if not base.is_dir():
-        raise MavError(f"cannot write the run directory {out}: {base} is a file")
-    if not os.access(base, os.W_OK):
-        reason = "read-only file system" if _read_only(base) else "permission denied"
-        raise MavError(f"cannot write the run directory {out}: {reason}")
-    if create:
-        make_dirs(out)
-        make_dirs(out / BESTS)
-
-
-def _foreign_files(out: Path) -> list[str]:
-    """What in the folder ``out`` a run starting there would replace or mix with: anything but
-    ``bests/`` without generation-bests (the run never touches a user's other files in it), the lock
-    and temporary files of run files (a run killed before it wrote its configuration)."""
-    if not out.is_dir():
-        return []
-    try:
-        names = sorted(p.name for p in out.iterdir())
-        bests_free = not saved_bests(out)
-    except OSError:
-        return []  # the write names the problem
-    own = {LOCK} | ({BESTS} if bests_free else set())
-    tmp = tuple(f".{n}." for n in (CONFIG, HISTORY, CHAMPION, CHECKPOINT))
-    return [n for n in names if n not in own and not (n.startswith(tmp) and n.endswith(".tmp"))]
-
-
-def _read_only(path: Path) -> bool:
-    try:
-        return bool(os.statvfs(path).f_flag & os.ST_RDONLY)
-    except OSError:
-        return False
-
-
 def default_run_dir(exp: Experiment, root: Path = Path("runs")) -> Path:
     """runs/<scenario>[-city]-arch<N>-seed<S>, with -2, -3, ... if taken."""
-    num = exp.architecture.number
-    city = "-city" if exp.scenario.world.city is not None else ""
-    base = f"{exp.scenario.kind}{city}-arch{num if num is not None else 'custom'}-seed{exp.seed}"
+    base = default_name(exp)
     path = root / base
     i = 2
     while path.exists():
@@ -407,401 +93,31 @@ def default_run_dir(exp: Experiment, root: Path = Path("runs")) -> Path:
     return path
 
 
-def _read_own(path: Path, what: str) -> str:
-    """The text of a file of the run; damage is a one-line MavError naming it."""
-    try:
-        return read_regular_text(path, MAX_RUN_FILE_BYTES)
-    except FileNotFoundError:
-        raise MavError(f"{path}: missing ({what})") from None
-    except IsADirectoryError:
-        raise MavError(f"{path}: is a directory, not {what}") from None
-    except UnicodeDecodeError:
-        raise MavError(f"{path}: damaged (not UTF-8 text)") from None
-    except OSError as e:
-        raise MavError(f"{path}: cannot read ({(e.strerror or str(e)).lower()})") from None
-
-
-def load_run_config(run_dir: Path | str) -> Experiment:
-    """The resolved experiment of a run directory."""
-    run_dir = Path(run_dir)
-    if not run_dir.is_dir():
-        what = "no such directory" if not run_dir.exists() else "a file, not a run directory"
-        raise MavError(f"{run_dir}: {what}")
-    path = run_dir / CONFIG
-    if not path.exists():
-        raise MavError(f"{run_dir} is not a run directory (no {CONFIG})")
-    text = _read_own(path, "the run's configuration")
-    try:
-        return Experiment.model_validate_json(_upgraded_config_text(text))
-    except ValidationError as e:
-        first = e.errors()[0]
-        where = ".".join(str(p) for p in error_loc(first["loc"])) or "document"
-        raise MavError(f"{path}: invalid configuration ({where}: {first['msg']})") from None
-    except ValueError as e:
-        raise MavError(f"{path}: invalid configuration ({str(e).splitlines()[0]})") from None
-
-
-def _upgraded_config_text(text: str) -> str:
-    """config.json's text, its scenario block upgraded when a run begun before per-kind scenarios wrote it."""
-    try:
-        doc = json.loads(text)
-    except (ValueError, RecursionError):
-        return text  # validation names the problem
-    if not (isinstance(doc, dict) and isinstance(doc.get("scenario"), dict)):
-        return text
-    up = upgrade_scenario_v1(doc["scenario"])
-    return text if up == doc["scenario"] else json.dumps({**doc, "scenario": up})
-
-
-def _config_digests(doc: dict) -> set[str]:
-    """The digests a checkpoint may hold for config.json ``doc``: of the file as it is, and with its
-    scenario block in the other format (format 1 stated every kind's fields: a run begun before
-    per-kind scenarios, whose config.json a resume rewrites)."""
-    out = {config_digest(doc)}
-    if isinstance(doc.get("scenario"), dict):
-        block = upgrade_scenario_v1(doc["scenario"])
-        out |= {config_digest({**doc, "scenario": b}) for b in (block, scenario_v1(block))}
-    return out
-
-
-def config_digest(config: Experiment | dict) -> str:
-    """SHA-256 of a configuration as its config.json holds it, without ``generations`` (the one
-    field a resume may change); keys sorted, so only a change of a value changes the digest."""
-    doc = json.loads(config.model_dump_json()) if isinstance(config, Experiment) else dict(config)
-    doc.pop("generations", None)
-    if isinstance(doc.get("scenario"), dict):  # a config.json from before the readings has none
-        doc["scenario"] = without_default_readings(doc["scenario"])
-    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
-
-
-def _remove_temporaries(run_dir: Path) -> None:
-    """Temporary files of atomic writes that a killed process left (the lock is held: none is live)."""
-    names = (CONFIG, HISTORY, CHAMPION, CHECKPOINT)
-    try:
-        for f in run_dir.glob(".*.tmp"):
-            if any(f.name.startswith(f".{n}.") for n in names):
-                f.unlink()
-        if (run_dir / BESTS).is_dir():
-            for f in (run_dir / BESTS).glob(".gen_*.json.*.tmp"):
-                f.unlink()
-    except OSError:
-        pass  # harmless leftovers; a read-only directory fails on its first write anyway
-
-
-_BEST_NAME = re.compile(r"gen_([0-9]{6,})\.json")
-
-
-def saved_bests(run_dir: Path) -> list[tuple[int, Path]]:
-    """(generation, path) of the generation-bests mav wrote in ``run_dir/bests/`` (``gen_NNNNNN.json``):
-    a file of another name there (``gen_notes.json``) is the user's, and a run never deletes it."""
-    bests = Path(run_dir) / BESTS
-    if not bests.is_dir():
-        return []
-    return sorted((int(m.group(1)), f) for f in bests.iterdir() if (m := _BEST_NAME.fullmatch(f.name)))
-
-
-def _clear_run(run_dir: Path) -> None:
-    """Remove the files a run writes (never anything else in the directory)."""
-    try:
-        for name in (CHECKPOINT, CHAMPION, HISTORY, CONFIG):
-            p = run_dir / name
-            if p.is_dir():
-                raise MavError(f"{p}: is a directory, not a file of the run")
-            p.unlink(missing_ok=True)
-        for _, f in saved_bests(run_dir):
-            f.unlink()
-    except OSError as e:
-        raise MavError(f"cannot clear the run directory {run_dir}: {(e.strerror or str(e)).lower()}") from None
-
-
-# ----------------------------------------------------------------------------- checkpoint
-
-
-@dataclass
-class _Resume:
-    """A validated checkpoint with the history it fixes."""
-
-    state: Any  # the optimiser's state; every kind has ``generation``
-    champion: Individual
-    history_text: str  # header and the checkpoint's rows, byte for byte
-    history: list[HistoryRow]
-    wall_s: float
-    kernel_s: float
-    agent_steps: int
-    stage: StageState = field(default_factory=lambda: StageState())
-
-
-def _write_checkpoint(run_dir: Path, exp: Experiment, opt: Optimizer, state: Any, champion_doc: dict | None,
-                      history_rows: int, wall_s: float, kernel_s: float, agent_steps: int,
-                      stage: StageState) -> None:
-    doc = {
-        "format": CHECKPOINT_FORMAT,
-        "version": CHECKPOINT_VERSION,
-        "generation": opt.generation(state),
-        "optimizer": {"name": opt.name, "state": opt.state_dict(state)},
-        "history_rows": history_rows,
-        "config_sha256": config_digest(exp),
-        "champion": champion_doc,
-        "wall_s": wall_s,
-        "kernel_s": kernel_s,
-        "agent_steps": agent_steps,
-        "stage": {"index": stage.index, "held": stage.held, "start_generation": stage.start,
-                  "starts": list(stage.starts)},
-        "rng": "every stream is derived from (seed, purpose, generation): nothing else to store",
-    }
-    doc["sha256"] = _checkpoint_digest(doc)
-    atomic_write_text(run_dir / CHECKPOINT, json.dumps(doc))
-
-
-def _checkpoint_digest(doc: dict) -> str:
-    """The sha256 of a checkpoint's contents but its own ``sha256`` (canonical JSON: sorted keys;
-    Python's floats round-trip through JSON exactly, so a read gives the digest it was written with)."""
-    body = {k: v for k, v in doc.items() if k != "sha256"}
-    return hashlib.sha256(json.dumps(body, sort_keys=True, allow_nan=True).encode()).hexdigest()
-
-
-def _number(doc: dict, key: str, path: Path, *, integer: bool = False) -> float:
-    v = doc.get(key)
-    ok = isinstance(v, int) if integer else isinstance(v, (int, float))
-    if isinstance(v, bool) or not ok or not math.isfinite(v) or v < 0:
-        kind = "a non-negative integer" if integer else "a non-negative number"
-        raise MavError(f"{path}: damaged ({key!r} is {json.dumps(v)[:40]}, not {kind})")
-    return v
-
-
-def _read_checkpoint(run_dir: Path, exp: Experiment, stored: Experiment) -> _Resume:
-    """Validate checkpoint, configuration and history together; any problem is one line."""
-    path = run_dir / CHECKPOINT
-    text = _read_own(path, "a checkpoint")
-    try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise MavError(f"{path}: damaged (not valid JSON: {e.msg})") from None
-    if not isinstance(doc, dict) or doc.get("format") != CHECKPOINT_FORMAT:
-        raise MavError(f"{path}: not a mav checkpoint")
-    version = doc.get("version")
-    if version not in (1, 2, 3, 4, CHECKPOINT_VERSION):
-        raise MavError(f"{path}: checkpoint version {version!r} is not supported")
-    g = int(_number(doc, "generation", path, integer=True))
-    if g < 1 or g > stored.generations:
-        raise MavError(f"{path}: damaged (generation {g} outside 1-{stored.generations}, the run's generations)")
-    rows = int(_number(doc, "history_rows", path, integer=True))
-    if rows != g:
-        raise MavError(f"{path}: damaged ({rows} history rows for generation {g})")
-    wall_s, kernel_s = _number(doc, "wall_s", path), _number(doc, "kernel_s", path)
-    agent_steps = int(_number(doc, "agent_steps", path, integer=True))
-    if version >= 2 and doc.get("config_sha256") not in _config_digests(_config_doc(run_dir)):
-        raise MavError(f"{run_dir / CONFIG} was changed after the checkpoint was written "
-                       f"(only --generations may change when resuming)")
-    state = _optimizer_state(doc, version, g, path, exp)
-    stage = _checkpoint_stage(doc, version, g, path, exp)
-    champion = _checkpoint_champion(doc, version, run_dir, path, exp, stage)
-    name = "ga" if version < 3 else exp.optimizer.name
-    history_text, history = _read_history(run_dir, rows, old_header=version < 4, optimizer=name,
-                                          columns=history_columns(exp))
-    _check_against_history(state, champion, history, path, run_dir / HISTORY)
-    # last, so that the checks above name what is wrong where they can
-    if version >= 5 and doc.get("sha256") != _checkpoint_digest(doc):
-        raise MavError(f"{path}: damaged (its contents do not match the sha256 it was written with: edited or "
-                       f"corrupted; `mav evolve --overwrite` starts the run again)")
-    return _Resume(state, champion, history_text, history, float(wall_s), float(kernel_s), agent_steps, stage)
-
-
-def _check_against_history(state: Any, champion: Individual, history: list[HistoryRow], path: Path,
-                           hist_path: Path) -> None:
-    """What a checkpoint says that the history also says must agree: every told fitness (CMA-ES
-    keeps them) gives its generation's best, mean and worst fitness, and the champion its
-    generation's best fitness and validated success rate (the history writes them from the same
-    float64s, in repr: equal bit for bit)."""
-    for g, row in enumerate(getattr(state, "told", None) or ()):
-        f = np.asarray(row, dtype=np.float64)
-        told = (f[K.best_index(f)], f.mean(), f.min())
-        if not np.isfinite(told[1]):  # as the loop reduces a generation with NaN fitness
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)  # an all-NaN generation: NaN
-                told = (told[0], np.nanmean(f), np.nanmin(f))
-        kept = tuple(history[g][k] for k in ("best_fitness", "mean_fitness", "worst_fitness"))
-        if not all(_same(a, b) for a, b in zip(told, kept, strict=True)):
-            raise MavError(f"{path}: damaged (the told fitness of generation {g} does not give the best, mean "
-                           f"and worst fitness of {hist_path})")
-    row = history[champion.generation]
-    if not ((champion.fitness is None or _same(champion.fitness, row["best_fitness"]))
-            and _same(champion.validation.success_rate, row["validation_success_rate"])):
-        raise MavError(f"{path}: damaged (its champion's fitness or validated success rate is not what "
-                       f"{hist_path} records for generation {champion.generation})")
-
-
-def _same(a: Any, b: Any) -> bool:
-    """Equal floats, NaN equal to NaN (a history cell of None is no figure)."""
-    if a is None or b is None:
-        return a is b
-    return float(a) == float(b) or (math.isnan(float(a)) and math.isnan(float(b)))
-
-
-def _checkpoint_stage(doc: dict, version: int, g: int, path: Path, exp: Experiment) -> StageState:
-    """The stage of a checkpoint (versions 1-3 had none: stage 0 from generation 0)."""
-    if version < 4:
-        return StageState()
-    raw = doc.get("stage")
-    if not isinstance(raw, dict):
-        raise MavError(f"{path}: damaged (no stage)")
-    index, held, start, starts = (raw.get(k) for k in ("index", "held", "start_generation", "starts"))
-    ints = [index, held, start, *(starts if isinstance(starts, list) else [None])]
-    if any(not isinstance(v, int) or isinstance(v, bool) or v < 0 for v in ints):
-        raise MavError(f"{path}: damaged (the stage's index, held, start_generation and starts must be "
-                       f"non-negative integers)")
-    if (index > len(exp.stages) or len(starts) != index + 1 or starts[0] != 0 or starts[-1] != start
-            or any(b <= a for a, b in zip(starts, starts[1:], strict=False)) or start > g):
-        raise MavError(f"{path}: damaged (stage {index} starting at generation {start}, starts {starts}, "
-                       f"does not fit a run of {len(exp.stages) + 1} stages at generation {g})")
-    return StageState(index, held, start, tuple(starts))
-
-
-def _optimizer_state(doc: dict, version: int, g: int, path: Path, exp: Experiment) -> Any:
-    """The optimiser's state from a checkpoint (versions 1-2 held the GA's population only)."""
+def _state_loader(exp: Experiment) -> LoadState:
+    """How a checkpoint's optimiser block becomes the state of ``exp``'s optimiser (``rundir.checkpoint``)."""
     opt = make_optimizer(exp.optimizer)
-    if version < 3:
-        if opt.name != "ga":
-            raise MavError(f"{path}: a GA checkpoint, but the run's optimiser is {opt.name}")
-        raw = {"generation": g, "population": _population(doc.get("population"), path, exp).tolist()}
-    else:
-        block = doc.get("optimizer")
-        if not isinstance(block, dict) or not isinstance(block.get("state"), dict):
-            raise MavError(f"{path}: damaged (no optimizer state)")
+
+    def load(block: dict, g: int, path: Path) -> Any:
         if block.get("name") != opt.name:
             raise MavError(f"{path}: a checkpoint of optimiser {block.get('name')!r}, but the run's is {opt.name}")
-        raw = block["state"]
-    try:
-        state = opt.load_state(raw, exp.genome_length, exp.seed)
-    except MavError as e:
-        raise MavError(f"{path}: damaged ({str(e).removeprefix('checkpoint: ')})") from None
-    if opt.generation(state) != g:
-        raise MavError(f"{path}: damaged (the optimiser's state is of generation {opt.generation(state)}, not {g})")
-    return state
-
-
-def _config_doc(run_dir: Path) -> dict:
-    """config.json as JSON (already validated by ``load_run_config``)."""
-    return json.loads(_read_own(run_dir / CONFIG, "the run's configuration"))
-
-
-def _population(raw: Any, path: Path, exp: Experiment) -> np.ndarray:
-    P, G = exp.population, exp.genome_length
-    if raw is None:
-        raise MavError(f"{path}: damaged (no population)")
-    if (not isinstance(raw, list) or len(raw) != P
-            or not all(isinstance(r, list) and len(r) == G for r in raw)):
-        raise MavError(f"{path}: damaged (the population is not {P} genomes of {G} genes)")
-    if not all(type(v) in (int, float) for r in raw for v in r):
-        raise MavError(f"{path}: damaged (the population holds values that are not numbers)")
-    pop = np.asarray(raw, dtype=np.float64)
-    if not np.isfinite(pop).all():
-        raise MavError(f"{path}: damaged (the population holds non-finite genes)")
-    return pop
-
-
-def _checkpoint_champion(doc: dict, version: int, run_dir: Path, path: Path, exp: Experiment,
-                         stage: StageState) -> Individual:
-    if version == 1:  # the champion was the generation-best of champion_generation
-        cg = doc.get("champion_generation")
-        if not isinstance(cg, int) or isinstance(cg, bool) or not 0 <= cg < doc["generation"]:
-            raise MavError(f"{path}: damaged (champion_generation {cg!r})")
-        champ = load_individual(run_dir / BESTS / f"gen_{cg:06d}.json")
-    else:
-        raw = doc.get("champion")
-        if not isinstance(raw, dict):
-            raise MavError(f"{path}: damaged (no champion)")
-        if raw.get("version") == 1:  # a checkpoint written before per-kind scenarios (docs/model.md §9.2)
-            raw = upgrade_v1(raw)
         try:
-            champ = Individual.model_validate(raw)
-        except ValidationError as e:
-            first = e.errors()[0]
-            raise MavError(f"{path}: damaged champion ({'.'.join(map(str, first['loc']))}: {first['msg']})") from None
-    if champ.validation is None or champ.generation >= doc["generation"]:
-        raise MavError(f"{path}: damaged (its champion is not a validated individual of an earlier generation)")
-    if config_digest(champ.experiment) != config_digest(exp.stage_experiment(stage.of(champ.generation))):
-        raise MavError(f"{path}: its champion belongs to another configuration")
-    return champ
+            state = opt.load_state(block["state"], exp.genome_length, exp.seed)
+        except MavError as e:
+            raise MavError(f"{path}: damaged ({str(e).removeprefix('checkpoint: ')})") from None
+        if opt.generation(state) != g:
+            raise MavError(f"{path}: damaged (the optimiser's state is of generation {opt.generation(state)}, "
+                           f"not {g})")
+        return state
+    return load
 
 
-def history_columns(exp: Experiment) -> list[str]:
-    """The history's columns for ``exp``: HISTORY_COLUMNS, then the crash counts in a city."""
-    return HISTORY_COLUMNS + (CITY_HISTORY_COLUMNS if exp.scenario.world.city is not None else [])
+def _checked(run_dir: Path, exp: Experiment) -> Checkpoint | None:
+    """The run to continue in ``run_dir`` (None: nothing checkpointed yet), checked against ``exp``
+    (``rundir.state.run_state`` in full: a conflict is a one-line MavError)."""
+    return run_state(run_dir, exp, load_state=_state_loader(exp)).checkpoint
 
 
-def _read_history(run_dir: Path, rows: int, *, old_header: bool = False, optimizer: str = "ga",
-                  columns: list[str] = HISTORY_COLUMNS) -> tuple[str, list[HistoryRow]]:
-    """The header and first ``rows`` rows of the history (text, parsed); later rows are dropped.
-
-    ``old_header``: the checkpoint predates the optimizer and stage columns, so the history may have
-    the old header; its rows are given those columns (``optimizer``, stage 0).
-    """
-    path = run_dir / HISTORY
-    if not path.exists():
-        raise MavError(f"{path}: missing (the checkpoint expects {rows} rows)")
-    text = _read_own(path, "the run's history")
-    lines = text.splitlines(keepends=True)
-    header = lines[0].rstrip("\r\n") if lines else None
-    old = old_header and header == ",".join(OLD_HISTORY_COLUMNS)
-    if header != ",".join(columns) and not old:
-        raise MavError(f"{path}: damaged (the header is not mav's history columns)")
-    if len(lines) - 1 < rows or (len(lines) - 1 == rows and not lines[-1].endswith("\n")):
-        n = len(lines) - 1 - (0 if lines[-1].endswith("\n") else 1)
-        raise MavError(f"{path}: has {max(n, 0)} complete rows, the checkpoint expects {rows}")
-    kept = lines[: rows + 1]
-    if old:
-        kept = [",".join(HISTORY_COLUMNS) + "\n"] + [f"{ln.rstrip(chr(13) + chr(10))},{optimizer},0\n"
-                                                     for ln in kept[1:]]
-    out = []
-    try:
-        for i, fields in enumerate(csv.reader(io.StringIO("".join(kept[1:])))):
-            out.append(_parse_row(fields, i, path, columns))
-    except csv.Error as e:  # a field over csv's limit (128 KiB), a NUL byte
-        raise MavError(f"{path}: damaged ({e})") from None
-    if len(out) != rows:
-        raise MavError(f"{path}: damaged (rows are not one per line)")
-    return "".join(kept), out
-
-
-def _parse_row(fields: list[str], i: int, path: Path, columns: list[str]) -> HistoryRow:
-    if len(fields) != len(columns):
-        raise MavError(f"{path}: damaged (row {i + 1} has {len(fields)} fields, not {len(columns)})")
-    row: HistoryRow = {}
-    for name, v in zip(columns, fields, strict=True):
-        try:
-            if name in STR_COLUMNS:
-                row[name] = v
-                continue
-            row[name] = None if v == "" else (int(v) if name in INT_COLUMNS else float(v))
-        except ValueError:
-            raise MavError(f"{path}: damaged (row {i + 1}: {name} is {v[:20]!r}, not a number)") from None
-    if row["generation"] != i:
-        raise MavError(f"{path}: damaged (row {i + 1} is generation {row['generation']}, expected {i})")
-    return row
-
-
-def _history_text(rows: list[list]) -> str:
-    buf = io.StringIO()
-    csv.writer(buf, lineterminator="\n").writerows(rows)
-    return buf.getvalue()
-
-
-def _load_resume(run_dir: Path, exp: Experiment) -> _Resume | None:
-    """The run to continue in ``run_dir`` (None: nothing checkpointed yet), checked against ``exp``."""
-    stored = load_run_config(run_dir)
-    if config_digest(stored) != config_digest(exp):
-        raise MavError(f"{run_dir} holds a run of another configuration (only generations may differ)")
-    if not (run_dir / CHECKPOINT).exists():
-        return None
-    ck = _read_checkpoint(run_dir, exp, stored)
-    if exp.generations < ck.state.generation:
-        raise MavError(f"{run_dir} has done {ck.state.generation} generations: --generations must be "
-                       f"at least {ck.state.generation}")
-    return ck
-
-
-_CHECKED: dict[tuple, _Resume] = {}
+_CHECKED: dict[tuple, Checkpoint] = {}
 """The last resume that ``resume_point`` checked, for ``evolve`` to take (a CMA-ES state is rebuilt by
 replaying every generation, a minute for architecture 24 at 1,000 generations: once is enough)."""
 
@@ -826,31 +142,24 @@ def resume_point(run_dir: Path | str, exp: Experiment) -> int:
     what is done, a run that another process holds, or an unwritable directory with work left.
     """
     run_dir = Path(run_dir)
-    holder = RunDirLock(run_dir).holder() if run_dir.is_dir() else None
+    holder = RunLock(run_dir).holder() if run_dir.is_dir() else None
     if holder is not None:
         raise in_use_error(run_dir, holder)
     key = _resume_key(run_dir, exp)
-    ck = _load_resume(run_dir, exp)
+    ck = _checked(run_dir, exp)
     _CHECKED.clear()
     if ck is not None:
         _CHECKED[key] = ck  # for the ``evolve`` that follows (its own checks of the directory run again)
-    done = 0 if ck is None else ck.state.generation
+    done = 0 if ck is None else ck.generation
     if done < exp.generations and not os.access(run_dir, os.W_OK):
-        reason = "read-only file system" if _read_only(run_dir) else "permission denied"
+        reason = "read-only file system" if read_only(run_dir) else "permission denied"
         raise MavError(f"cannot write the run directory {run_dir}: {reason}")
     return done
 
 
-def _fmt(v: float | None) -> str:
-    return "" if v is None else repr(float(v))
-
-
-# ----------------------------------------------------------------------------- the loop
-
-
 def evolve(exp: Experiment, out: Path | str | None = None, *, resume: bool = False, overwrite: bool = False,
            on_progress: Callable[[Progress], None] | None = None,
-           should_stop: Callable[[], bool] | None = None) -> RunResult:
+           should_stop: Callable[[], bool] | None = None, observers: Sequence[Observer] = ()) -> RunResult:
     """Run the evolution of ``exp`` in the run directory ``out`` (default ``runs/<scenario>-arch<N>-seed<S>``).
 
     - ``resume=True`` continues the run in ``out`` from its checkpoint (exactly the history an
@@ -861,6 +170,8 @@ def evolve(exp: Experiment, out: Path | str | None = None, *, resume: bool = Fal
     - Otherwise ``out`` must not hold a run yet.
     - ``on_progress(Progress)`` is called after every generation; ``should_stop()`` after every
       generation too: True writes a checkpoint and returns with status "interrupted".
+    - ``observers`` are called with every generation's record (``mav.evolver.loop.GenerationRecord``)
+      after the run's own writers (the Rerun fitness log of ``mav evolve --rrd`` is one).
 
     A process holds the run directory's lock while it runs; user errors are one-line MavErrors.
     """
@@ -870,199 +181,68 @@ def evolve(exp: Experiment, out: Path | str | None = None, *, resume: bool = Fal
     # everything that can fail on the experiment itself, before anything is written
     opt = make_optimizer(exp.optimizer)
     state0 = opt.init(exp.genome_length, exp.seed)
-    tasks = _StageTasks(exp)
+    tasks = StageTasks(exp)
     tasks.check_starts()
     if run_dir.exists() and not run_dir.is_dir():
         raise MavError(f"{run_dir}: a file, not a run directory")
     if not (resume or overwrite):
-        prepare_run_dir(run_dir)  # before anything is written
+        check_new(run_dir)  # before anything is written
     make_dirs(run_dir)
     try:
-        lock = RunDirLock(run_dir).acquire()
+        lock = RunLock(run_dir).acquire()
     except MavError:
         if resume and (run_dir / CONFIG).exists() and not os.access(run_dir, os.W_OK):
-            ck = _load_resume(run_dir, exp)  # a finished run on a read-only disk needs no writing
-            if ck is not None and ck.state.generation >= exp.generations:
-                return RunResult(run_dir, "finished", ck.state.generation, ck.champion, ck.wall_s,
-                                 ck.kernel_s, ck.agent_steps, ck.history, ck.state.generation)
+            ck = _checked(run_dir, exp)  # a finished run on a read-only disk needs no writing
+            if ck is not None and ck.generation >= exp.generations:
+                return _finished(run_dir, ck)
         raise
     try:
-        _remove_temporaries(run_dir)
+        remove_temporaries(run_dir)
         ck = None
         if overwrite:
-            _clear_run(run_dir)
+            clear(run_dir)
         elif resume and (run_dir / CONFIG).exists():
-            ck = _CHECKED.pop(_resume_key(run_dir, exp), None) or _load_resume(run_dir, exp)
+            ck = _CHECKED.pop(_resume_key(run_dir, exp), None) or _checked(run_dir, exp)
             if ck is None:  # a run killed before its first checkpoint: start it again
-                _clear_run(run_dir)
-            elif ck.state.generation >= exp.generations:
-                return RunResult(run_dir, "finished", ck.state.generation, ck.champion, ck.wall_s,
-                                 ck.kernel_s, ck.agent_steps, ck.history, ck.state.generation)
+                clear(run_dir)
+            elif ck.generation >= exp.generations:
+                return _finished(run_dir, ck)
         if ck is None:
-            prepare_run_dir(run_dir, create=True)
-        return _run(exp, run_dir, ck, opt, state0, tasks, lock, on_progress, should_stop)
+            check_new(run_dir, create=True)
+        return _run(exp, run_dir, ck, opt, state0, tasks, lock, on_progress, should_stop, observers)
     finally:
         lock.release()
 
 
-def _run(exp: Experiment, run_dir: Path, ck: _Resume | None, opt: Optimizer, state0: Any, tasks: _StageTasks,
-         lock: RunDirLock, on_progress: Callable[[Progress], None] | None,
-         should_stop: Callable[[], bool] | None) -> RunResult:
+def _finished(run_dir: Path, ck: Checkpoint) -> RunResult:
+    """A finished run as its checkpoint says it ended."""
+    return RunResult(run_dir, "finished", ck.generation, ck.champion, ck.wall_s, ck.kernel_s, ck.agent_steps,
+                     ck.history, ck.generation)
+
+
+def _run(exp: Experiment, run_dir: Path, ck: Checkpoint | None, opt: Optimizer, state0: Any, tasks: StageTasks,
+         lock: RunLock, on_progress: Callable[[Progress], None] | None, should_stop: Callable[[], bool] | None,
+         extra: Sequence[Observer]) -> RunResult:
     make_dirs(run_dir / BESTS)
-    atomic_write_text(run_dir / CONFIG, exp.model_dump_json(indent=1) + "\n")
-    columns = history_columns(exp)
-    header = ",".join(columns) + "\n"
+    write_config(run_dir, exp)
     if ck is None:
-        state, champion, history, stage = state0, None, [], StageState()
-        wall0, kernel_s, agent_steps = 0.0, 0.0, 0
-        atomic_write_text(run_dir / HISTORY, header)
+        start, rows, text = LoopStart(state0), [], None
     else:
-        state, champion, history, stage = ck.state, ck.champion, list(ck.history), ck.stage
-        wall0, kernel_s, agent_steps = ck.wall_s, ck.kernel_s, ck.agent_steps
-        save_individual(champion, run_dir / CHAMPION)  # the champion as of the checkpoint
+        start = LoopStart(ck.state, ck.champion, ck.stage, ck.wall_s, ck.kernel_s, ck.agent_steps)
+        rows, text = list(ck.history), ck.history_text  # drops rows written after the checkpoint
+        save_individual(ck.champion, run_dir / CHAMPION)  # the champion as of the checkpoint
         try:
             for g, f in saved_bests(run_dir):  # bests written after the checkpoint
-                if g >= state.generation:
+                if g >= ck.generation:
                     f.unlink()
         except OSError as e:
             raise MavError(f"cannot clear {run_dir / BESTS}: {(e.strerror or str(e)).lower()}") from None
-        atomic_write_text(run_dir / HISTORY, ck.history_text)  # drops rows written after it
-    champion_doc = None if champion is None else json.loads(champion.model_dump_json())
-    start_generation = state.generation
-    t_start = time.perf_counter()
-    last_ckpt = last_beat = t_start
-    status = "finished"
-    hist_path = run_dir / HISTORY
-    try:
-        hist_file = hist_path.open("a", encoding="utf-8", newline="")
-    except OSError as e:
-        raise write_error(hist_path, e) from None
-    try:
-        while state.generation < exp.generations:
-            g = state.generation
-            t_gen = time.perf_counter()
-            task = tasks.get(stage.index)  # the stage's experiment, epochs and validation set
-            sc, arch = task.exp.scenario, task.exp.architecture
-            starts = task.epochs_of.get(g)
-            t_k = time.perf_counter()
-            pop = opt.ask(state)
-            result, _ = simulate(pop, sc, arch, starts)
-            k_s = time.perf_counter() - t_k
-            fit, succ, half = result.fitness, result.successes, result.half_successes
-            best = result.best
-            steps = result.agent_steps
-            val_rate = None
-            validated = _validated(exp, stage, g)
-            if validated:
-                t_k = time.perf_counter()
-                with long_wait(f"validating generation {g}'s best on {task.val_starts.n_epochs:,} epochs"):
-                    vres, _ = simulate(pop[best], sc, arch, task.val_starts)
-                k_s += time.perf_counter() - t_k
-                steps += vres.agent_steps
-                val = summarise(vres, task.exp)
-                val_rate = val.success_rate
-                ind = make_individual(task.exp, pop[best], generation=g, fitness=float(fit[best]),
-                                      successes=int(succ[best]), validation=val.measurement())
-                save_individual(ind, run_dir / BESTS / f"gen_{g:06d}.json")
-                # the champion is the best validated individual of the current stage (module docstring)
-                if champion is None or champion.generation < stage.start or _better(ind, champion):
-                    champion = ind
-                    champion_doc = json.loads(ind.model_dump_json())
-                    save_individual(ind, run_dir / CHAMPION)
-            kernel_s += k_s
-            agent_steps += steps
-            wall = wall0 + time.perf_counter() - t_start
-            mean_fit, worst_fit = fit.mean(), fit.min()
-            if not np.isfinite(mean_fit):  # only NaN-safe reductions when needed (they cost 10x)
-                mean_fit, worst_fit = np.nanmean(fit), np.nanmin(fit)
-            in_stage = champion is not None and champion.generation >= stage.start
-            champ_rate = champion.validation.success_rate if in_stage else None
-            values: list[int | float | str | None] = [
-                g, float(fit[best]), float(mean_fit), float(worst_fit), int(succ[best]), float(succ.mean()),
-                int(half[best]), float(half.mean()), val_rate, champ_rate, int(steps), float(f"{wall:.3f}"),
-                opt.name, stage.index]
-            if len(columns) > len(HISTORY_COLUMNS):  # a city: crashed epochs of the best, and the mean
-                crashes = (result.ending == K.CRASHED).sum(axis=(1, 2))
-                values += [int(crashes[best]), float(crashes.mean())]
-            text = [v if isinstance(v, (int, str)) else _fmt(v) for v in values]
-            text[HISTORY_COLUMNS.index("wall_time_s")] = f"{wall:.3f}"
-            try:
-                hist_file.write(_history_text([text]))
-                hist_file.flush()
-            except OSError as e:
-                raise write_error(hist_path, e) from None
-            history.append(dict(zip(columns, values, strict=True)))
-            state = opt.tell(state, fit)
-            flown = stage
-            stage = _next_stage(exp, stage, g, val_rate)
-            stop = should_stop() if should_stop else False
-            now = time.perf_counter()
-            if (stop or state.generation % exp.checkpoint_every_generations == 0 or stage.index != flown.index
-                    or now - last_ckpt >= exp.checkpoint_every_seconds or state.generation == exp.generations):
-                _write_checkpoint(run_dir, exp, opt, state, champion_doc, len(history), wall, kernel_s, agent_steps,
-                                  stage)
-                last_ckpt = now
-            if now - last_beat >= 30.0:
-                lock.beat()
-                last_beat = now
-            if on_progress:
-                on_progress(Progress(g, exp.generations, float(fit[best]), int(succ[best]), champ_rate,
-                                     steps, k_s, now - t_gen, validated, float(mean_fit), float(worst_fit),
-                                     val_rate, flown.index, len(exp.stages) + 1, stage_label(exp, flown.index)))
-            if stop and state.generation < exp.generations:
-                status = "interrupted"
-                break
+    history = History(run_dir, exp, rows, text)
+    observers = [history, ChampionFiles(run_dir), Checkpointer(run_dir, exp, opt, start.champion), Heartbeat(lock),
+                 *([ProgressReport(exp, on_progress)] if on_progress else []), *extra]
+    try:  # ``simulate`` read here, at the call: a test may slow it
+        end = run_generations(exp, opt, tasks, start, observers, should_stop=should_stop, simulate=simulate)
     finally:
-        try:
-            hist_file.close()
-        except OSError:
-            pass
-    wall = wall0 + time.perf_counter() - t_start
-    return RunResult(run_dir, status, state.generation, champion, wall, kernel_s, agent_steps, history,
-                     start_generation)
-
-
-# ----------------------------------------------------------------------------- stages
-
-
-def stage_label(exp: Experiment, index: int) -> str:
-    """A stage's name for humans: its ``label``, else "stage N"; "" for an experiment without stages."""
-    if not exp.stages:
-        return ""
-    if index < len(exp.stages) and exp.stages[index].label:
-        return exp.stages[index].label
-    return f"stage {index}" + (" (final)" if index == len(exp.stages) else "")
-
-
-def _validated(exp: Experiment, stage: StageState, g: int) -> bool:
-    """Validation generations (docs/model.md §8): every ``validate_every``, the last, and with stages
-    also a stage's first generation and the last of a stage that ends by its generation count."""
-    if g % exp.validate_every == 0 or g == exp.generations - 1:
-        return True
-    if stage.index > 0 and g == stage.start:
-        return True
-    if stage.index < len(exp.stages):
-        n = exp.stages[stage.index].generations
-        return n is not None and g == stage.start + n - 1
-    return False
-
-
-def _next_stage(exp: Experiment, stage: StageState, g: int, val_rate: float | None) -> StageState:
-    """The stage of generation g + 1, after generation g of ``stage`` (validated: ``val_rate``)."""
-    if stage.index >= len(exp.stages):
-        return stage  # the experiment's own scenario lasts to the end
-    rule = exp.stages[stage.index]
-    held = stage.held
-    if val_rate is not None and rule.success_rate is not None:
-        held = held + 1 if val_rate >= rule.success_rate else 0
-    by_count = rule.generations is not None and g + 1 - stage.start >= rule.generations
-    by_rate = rule.success_rate is not None and held >= rule.held
-    if by_count or by_rate:
-        return StageState(stage.index + 1, 0, g + 1, (*stage.starts, g + 1))
-    return StageState(stage.index, held, stage.start, stage.starts)
-
-
-def _better(a: Individual, b: Individual) -> bool:
-    """Champion order (docs/model.md §8): higher validation success rate, ties: higher validation fitness."""
-    va, vb = a.validation, b.validation
-    return (va.success_rate, va.fitness) > (vb.success_rate, vb.fitness)
+        history.close()
+    return RunResult(run_dir, end.status, end.state.generation, end.champion, end.wall_s, end.kernel_s,
+                     end.agent_steps, history.rows, start.state.generation)
