@@ -4,20 +4,20 @@ from __future__ import annotations
 
 import numpy as np
 
-from mav.evolver import ga as GA
+from mav.evolver.optimizers import ga as GA
 from mav.shared.config import GA as GAConfig
 
 
 def _tell(fitness, seed=0, n_genes=20):
     cfg = GAConfig()
     state = GA.initial(cfg, n_genes, seed)
-    return cfg, state, GA.tell(state, np.asarray(fitness, dtype=float), cfg, seed)
+    return cfg, state, GA.tell(state, np.asarray(fitness, dtype=float), cfg)
 
 
 def test_initial_genes_are_uniform_in_the_init_range():
     cfg = GAConfig()
     s = GA.initial(cfg, 500, 1)
-    assert s.population.shape == (30, 500) and s.generation == 0
+    assert s.population.shape == (30, 500) and s.generation == 0 and s.seed == 1
     assert s.population.min() >= -10 and s.population.max() <= 10
     assert abs(s.population.mean()) < 0.3 and s.population.std() > 5.5
 

@@ -12,9 +12,8 @@ from mav.evolver.optimizers import (
     CMAESOptimizer,
     GAOptimizer,
     OpenAIESOptimizer,
-    population_size,
 )
-from mav.shared.config import Architecture, Experiment
+from mav.shared.config import OPTIMIZERS, Architecture, Experiment
 from mav.shared.errors import MavError
 from mav.shared.evaluate import GenerationStarts, summarise, validation_starts
 from mav.shared.simulate import simulate
@@ -35,15 +34,16 @@ def test_state_through_json_gives_the_same_next_generations(opt):
     G, seed = 7, 3
     a = opt.init(G, seed)
     for _ in range(5):
-        a = opt.tell(a, _fitness_of(opt.ask(a)))
+        pa = opt.ask(a)
+        a = opt.tell(a, pa, _fitness_of(pa))
     doc = json.loads(json.dumps({"optimizer": opt.name, "state": opt.state_dict(a)}))
     b = opt.load_state(doc["state"], G, seed)
     assert opt.generation(b) == opt.generation(a) == 5
     for _ in range(3):
         pa, pb = opt.ask(a), opt.ask(b)
-        assert pa.shape == (population_size(opt), G)
+        assert pa.shape == (opt.population, G)
         np.testing.assert_array_equal(pa, pb)
-        a, b = opt.tell(a, _fitness_of(pa)), opt.tell(b, _fitness_of(pb))
+        a, b = opt.tell(a, pa, _fitness_of(pa)), opt.tell(b, pb, _fitness_of(pb))
 
 
 @pytest.mark.parametrize("opt", ALL, ids=lambda o: o.name)
@@ -52,7 +52,7 @@ def test_same_seed_same_populations_other_seed_other(opt):
     for _ in range(3):
         pa, pb, pc = opt.ask(a), opt.ask(b), opt.ask(c)
         np.testing.assert_array_equal(pa, pb)
-        a, b, c = (opt.tell(s, _fitness_of(p)) for s, p in ((a, pa), (b, pb), (c, pc)))
+        a, b, c = (opt.tell(s, p, _fitness_of(p)) for s, p in ((a, pa), (b, pb), (c, pc)))
     assert not np.array_equal(opt.ask(a), opt.ask(c))
 
 
@@ -80,7 +80,7 @@ def test_strategies_learn_the_static_task_with_roll(opt, gens, threshold):
         if g % 10 == 9:
             v = summarise(simulate(pop[res.best], exp.scenario, exp.architecture, val)[0], exp)
             best = max(best, v.success_rate)
-        s = opt.tell(s, res.fitness)
+        s = opt.tell(s, pop, res.fitness)
     assert best >= threshold
 
 
@@ -103,8 +103,30 @@ def test_damaged_states_are_one_line_errors():
         assert "\n" not in str(e.value) and str(e.value).startswith("checkpoint:")
 
 
-def test_registry_names_match_the_classes():
+def test_registry_names_match_the_classes_and_the_settings():
     assert {k: v().name for k, v in REGISTRY.items()} == {k: k for k in REGISTRY}
+    assert list(REGISTRY) == list(OPTIMIZERS)  # every optimiser has settings and an implementation
+
+
+@pytest.mark.parametrize("opt", ALL, ids=lambda o: o.name)
+def test_ask_is_a_pure_function_of_the_state_and_tell_leaves_it_as_it_was(opt):
+    """Asking twice gives the same genomes; telling makes a new state and the told one still asks
+    what it asked (no optimiser keeps what it gave out in hidden state)."""
+    s = opt.init(5, 4)
+    p = opt.ask(s)
+    np.testing.assert_array_equal(opt.ask(s), p)
+    before = p.copy()
+    n = opt.tell(s, p, _fitness_of(p))
+    assert opt.generation(n) == 1 and opt.generation(s) == 0
+    np.testing.assert_array_equal(opt.ask(s), before)
+
+
+@pytest.mark.parametrize("opt", ALL, ids=lambda o: o.name)
+def test_tell_refuses_a_generation_of_another_shape(opt):
+    s = opt.init(5, 0)
+    p = opt.ask(s)
+    with pytest.raises(ValueError, match="tell expects"):
+        opt.tell(s, p[:-1], _fitness_of(p)[:-1])
 
 
 def _flat(pop: np.ndarray) -> np.ndarray:
@@ -143,3 +165,14 @@ def test_cma_es_without_restart_after_never_restarts_and_improving_searches_do_n
     for k in range(12):  # a fitness that rises every generation
         s = opt.tell(s, np.full(8, float(k)))
     assert s.restarts == 0
+
+
+@pytest.mark.parametrize("opt", ALL, ids=lambda o: o.name)
+def test_tell_without_the_genomes_tells_what_ask_gives(opt):
+    """``tell(state, fitness)`` reads the genomes from ``ask``: the same next generations."""
+    a, b = opt.init(5, 6), opt.init(5, 6)
+    for _ in range(4):
+        pa, pb = opt.ask(a), opt.ask(b)
+        np.testing.assert_array_equal(pa, pb)
+        a, b = opt.tell(a, pa, _fitness_of(pa)), opt.tell(b, _fitness_of(pb))
+    assert json.dumps(opt.state_dict(a)) == json.dumps(opt.state_dict(b))  # NaN != NaN, but its text is one

@@ -27,7 +27,14 @@ from mav.evolver.run import (
 )
 from mav.evolver.run import Progress as GenProgress
 from mav.evolver.stop import StopFlag
-from mav.shared.config import MAX_VALIDATION_EPOCHS, SCENARIO_KINDS, check_memory, check_work
+from mav.shared.config import (
+    MAX_VALIDATION_EPOCHS,
+    OPTIMIZERS,
+    SCENARIO_KINDS,
+    Experiment,
+    check_memory,
+    check_work,
+)
 from mav.shared.errors import MavError
 from mav.shared.outputs import FORCE_HELP, check_replace
 from mav.shared.warm import CompileNotice
@@ -72,12 +79,9 @@ class InputChoice(StrEnum):
 ARCH, SCEN, GA_PANEL, RUN, OUTPUT = "Architecture", "Scenario", "Optimiser", "Run", "Output"
 
 
-class OptimizerChoice(StrEnum):
-    """Optimisers (docs/model.md §7)."""
-
-    cma_es = "cma-es"
-    openai_es = "openai-es"
-    ga = "ga"
+OptimizerChoice = StrEnum("OptimizerChoice", {k.replace("-", "_"): k for k in sorted(
+    OPTIMIZERS, key=lambda name: name != Experiment.model_fields["optimizer"].default.name)})
+"""The optimisers of the registry (docs/model.md §7), the default first, as ``--optimizer`` choices."""
 
 
 def _seconds(text: str | None) -> float | str | None:

@@ -11,17 +11,11 @@ from typing import Any
 import numpy as np
 from pydantic import ValidationError
 
-from mav.shared.config import (
-    CMAES,
-    GA,
-    Architecture,
-    Experiment,
-    OpenAIES,
-)
+from mav.shared.config import OPTIMIZERS, Architecture, Experiment
 from mav.shared.errors import MavError, loc_part, read_user_file
 from mav.shared.scenarios import SCENARIOS, error_loc, foreign_fields, upgrade_scenario_v1
 
-OPTIMIZER_FIELDS: dict[str, list[str]] = {c().name: list(c.model_fields) for c in (GA, CMAES, OpenAIES)}
+OPTIMIZER_FIELDS: dict[str, list[str]] = {name: list(c.model_fields) for name, c in OPTIMIZERS.items()}
 """Optimiser name -> the fields of its settings."""
 
 

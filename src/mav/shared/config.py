@@ -14,7 +14,7 @@ what the machine has.
 from __future__ import annotations
 
 import math
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, ClassVar, Literal, Union
 
 from pydantic import (
     Field,
@@ -123,6 +123,8 @@ class Architecture(Frozen):
 class GA(Frozen):
     """The paper's genetic algorithm and its hyperparameters (docs/model.md §7): ``optimizer = {name = "ga"}``."""
 
+    label: ClassVar[str] = "GA"
+
     name: Literal["ga"] = "ga"
     """The paper's simple genetic algorithm."""
     population: int = Field(30, ge=2, le=MAX_POPULATION)
@@ -158,6 +160,7 @@ class CMAES(Frozen):
     """CMA-ES (Hansen), the reference implementation pycma, through ask/tell (docs/model.md §7)."""
 
     OMITTED_AT_DEFAULT = ("restart_after",)
+    label: ClassVar[str] = "CMA-ES"
 
     name: Literal["cma-es"] = "cma-es"
     """Covariance matrix adaptation evolution strategy."""
@@ -178,6 +181,8 @@ class CMAES(Frozen):
 
 class OpenAIES(Frozen):
     """OpenAI-ES (Salimans et al. 2017) as evorobotpy2 runs it (docs/model.md §7)."""
+
+    label: ClassVar[str] = "OpenAI-ES"
 
     name: Literal["openai-es"] = "openai-es"
     """Evolution-strategy gradient with antithetic pairs, centred ranks, Adam and weight decay."""
@@ -204,9 +209,13 @@ class OpenAIES(Frozen):
         return 2 * self.pairs + 1
 
 
-OptimizerConfig = Annotated[GA | CMAES | OpenAIES, Field(discriminator="name")]
+OPTIMIZERS: dict[str, type[GA | CMAES | OpenAIES]] = {c.model_fields["name"].default: c for c in (GA, CMAES, OpenAIES)}
+"""The optimisers' registry: name -> its settings. Every list of optimisers derives from it: the
+``optimizer`` union below, the implementations (mav.evolver.optimizers), the CLI's choices, the
+settings per name and the report's labels."""
+
+OptimizerConfig = Annotated[Union[tuple(OPTIMIZERS.values())], Field(discriminator="name")]  # noqa: UP007
 """An optimiser and its hyperparameters, chosen by ``name``."""
-OPTIMIZER_NAMES: tuple[str, ...] = ("ga", "cma-es", "openai-es")
 
 
 class Stage(Frozen):

@@ -9,9 +9,10 @@ from __future__ import annotations
 
 import numpy as np
 
-INIT, REPRODUCTION, EPOCHS, VALIDATION, EVALUATION = 0, 1, 2, 3, 4
+INIT, REPRODUCTION, EPOCHS, VALIDATION, EVALUATION, OPTIMIZER_NOISE = 0, 1, 2, 3, 4, 5
 """Purposes: initial genomes; mutations then immigrants of a generation; a generation's epochs;
-the run's validation set; fresh epochs for ``mav evaluate --seed``."""
+the run's validation set; fresh epochs for ``mav evaluate --seed``; the normal draws of CMA-ES and
+OpenAI-ES (mav.evolver.optimizers)."""
 
 
 def stream(seed: int, purpose: int, *index: int) -> np.random.Generator:

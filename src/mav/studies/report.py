@@ -62,7 +62,7 @@ from mav.evolver.run import (
     lock_owner_alive,
     lock_record,
 )
-from mav.shared.config import SCENARIOS, Architecture, Experiment
+from mav.shared.config import OPTIMIZERS, SCENARIOS, Architecture, Experiment
 from mav.shared.errors import MavError
 from mav.shared.files import atomic_output, atomic_write_text, current_umask, make_dirs, write_error
 from mav.shared.individual import load_individual
@@ -594,11 +594,8 @@ def _fitness_fig(group: str, arch: int, runs: list[RunData]) -> None:
 OPTIMISER_COLUMNS = ["task", "architecture", "optimizer", "hyperparameters", "seeds", "population",
                      "epochs", "generations", "episodes", "success_avg", "success_sd", "success_min",
                      "success_max", "seeds_reaching_80", "episodes_to_80_avg"]
-_OPTIMIZER_FIELDS = {"optimizer", "name", "population", "parents", "offspring_per_parent", "immigrants",
-                     "init_range", "mutation_probability", "mutation_range", "elitism", "sigma0", "mean0",
-                     "diagonal", "pairs", "sigma", "learning_rate", "weight_decay", "beta1", "beta2",
-                     "epsilon"}
-_OPTIMIZER_LABELS = {"ga": "GA", "cma-es": "CMA-ES", "openai-es": "OpenAI-ES"}
+_OPTIMIZER_FIELDS = {"optimizer", *(f for c in OPTIMIZERS.values() for f in c.model_fields)}
+_OPTIMIZER_LABELS = {name: c.label for name, c in OPTIMIZERS.items()}
 
 
 def optimizer_label(r: RunData) -> str:

@@ -1,34 +1,38 @@
-"""The paper's simple genetic algorithm (docs/model.md §7), as state plus plain functions.
+"""The paper's simple genetic algorithm (docs/model.md §7): its state, its operators and its optimiser.
 
-``GAState`` holds what evolves (population and generation); ``GA`` (mav.shared.config) holds the
-hyperparameters. ``initial`` makes generation 0, ``tell`` turns a tested generation into the next.
-Every draw is a pure function of (seed, generation) (``reproduction_draws``), so a resumed run
-continues exactly.
+``GAState`` holds what evolves (population, generation and the run's seed); ``GA``
+(mav.shared.config) holds the hyperparameters. ``initial`` makes generation 0, ``tell`` turns a
+tested generation into the next. Every draw is a pure function of (seed, generation)
+(``reproduction_draws``), so a resumed run continues exactly.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
+from typing import ClassVar
 
 import numpy as np
 from numba import njit
 
+from mav.evolver.optimizers.base import OptimizerBase, float_matrix, int_field
 from mav.shared import seeding
 from mav.shared.config import GA
 
 
 @dataclass(frozen=True)
 class GAState:
-    """population (P, G) of ``generation``, not yet tested."""
+    """population (P, G) of ``generation``, not yet tested, and the run's seed."""
 
     population: np.ndarray
     generation: int
+    seed: int
 
 
 def initial(ga: GA, n_genes: int, seed: int) -> GAState:
     """Generation 0: genes uniform in [-init_range, init_range]."""
     rng = seeding.stream(seed, seeding.INIT)
-    return GAState(rng.uniform(-ga.init_range, ga.init_range, size=(ga.population, n_genes)), 0)
+    return GAState(rng.uniform(-ga.init_range, ga.init_range, size=(ga.population, n_genes)), 0, seed)
 
 
 def rank(fitness: np.ndarray) -> np.ndarray:
@@ -79,8 +83,7 @@ def reproduction_draws(ga: GA, n_genes: int, seed: int) -> seeding.BlockUniforms
     return seeding.BlockUniforms(seed, seeding.REPRODUCTION, (2 * n_off + ga.immigrants) * n_genes)
 
 
-def tell(state: GAState, fitness: np.ndarray, ga: GA, seed: int,
-         draws: seeding.BlockUniforms | None = None) -> GAState:
+def tell(state: GAState, fitness: np.ndarray, ga: GA, draws: seeding.BlockUniforms | None = None) -> GAState:
     """The next generation: offspring of the top ``parents``, then immigrants (docs/model.md §7).
 
     Layout of the result: parent 0's offspring first (the first of them the unmutated elite when
@@ -89,8 +92,41 @@ def tell(state: GAState, fitness: np.ndarray, ga: GA, seed: int,
     """
     pop = state.population
     if draws is None:
-        draws = reproduction_draws(ga, pop.shape[1], seed)
+        draws = reproduction_draws(ga, pop.shape[1], state.seed)
     u = draws.row(state.generation)
     new = _reproduce(pop, rank(fitness), u, ga.parents, ga.offspring_per_parent, ga.immigrants,
                      ga.mutation_probability, ga.mutation_range, ga.init_range, ga.elitism)
-    return GAState(new, state.generation + 1)
+    return GAState(new, state.generation + 1, state.seed)
+
+
+@lru_cache(maxsize=4)
+def _draws(ga: GA, n_genes: int, seed: int) -> seeding.BlockUniforms:
+    """The GA's reproduction uniforms, kept across generations (a pure function of its key)."""
+    return reproduction_draws(ga, n_genes, seed)
+
+
+class GAOptimizer(OptimizerBase):
+    """The paper's GA as an optimiser (docs/model.md §7.1)."""
+
+    name: ClassVar[str] = "ga"
+
+    def __init__(self, config: GA | None = None) -> None:
+        self.ga = config if config is not None else GA()
+        self.population = self.ga.population
+
+    def init(self, n_genes: int, seed: int) -> GAState:
+        return initial(self.ga, n_genes, seed)
+
+    def ask(self, state: GAState) -> np.ndarray:
+        return state.population
+
+    def _tell(self, state: GAState, genomes: np.ndarray, fitness: np.ndarray) -> GAState:
+        told = GAState(genomes, state.generation, state.seed)  # the population ask gave
+        return tell(told, fitness, self.ga, _draws(self.ga, genomes.shape[1], state.seed))
+
+    def state_dict(self, state: GAState) -> dict:
+        return {"generation": state.generation, "population": state.population.tolist()}
+
+    def load_state(self, doc: dict, n_genes: int, seed: int) -> GAState:
+        pop = float_matrix(doc.get("population"), "population", (self.ga.population, n_genes))
+        return GAState(pop, int_field(doc, "generation"), seed)
