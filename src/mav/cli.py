@@ -2,30 +2,17 @@
 
 from __future__ import annotations
 
-import sys
 from typing import Annotated
 
 import typer
 
 from mav.evolver import cli as evolver_cli
-from mav.shared.errors import MavError, one_line, one_line_errors
+from mav.shared.errors import one_line_errors
 from mav.shared.version import __version__
 from mav.studies import cli as study_cli
 from mav.viewer import cli as viewer_cli
 
-
-class _App(typer.Typer):
-    """A typer app whose user errors (MavError) print one line and exit 2, without a traceback."""
-
-    def __call__(self, *args, **kwargs):
-        try:
-            return super().__call__(*args, **kwargs)
-        except MavError as e:
-            typer.echo(f"error: {one_line(e)}", err=True)
-            sys.exit(2)
-
-
-app = _App(
+app = typer.Typer(
     name="mav",
     help="Evolutionary robotics for fixed-wing micro aerial vehicles: evolve, evaluate, replay, study.",
     no_args_is_help=True,
@@ -87,7 +74,7 @@ _plain_help_types()
 evolver_cli.register(app)
 viewer_cli.register(app)
 study_cli.register(app)
-for _info in app.registered_commands:  # every command reports user errors as one line
+for _info in app.registered_commands:  # the one handler: every command reports user errors as one line
     _info.callback = one_line_errors(_info.callback)
 
 

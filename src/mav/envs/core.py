@@ -18,8 +18,7 @@ from pydantic import ValidationError
 from mav.shared import kernel as K
 from mav.shared.config import SCENARIO_FIELDS as ALL_SCENARIO_FIELDS
 from mav.shared.config import Architecture, Scenario
-from mav.shared.errors import MavError, real_array
-from mav.shared.individual import validation_line
+from mav.shared.errors import MavError, real_array, validation_line
 from mav.shared.kernel import stepper as S
 from mav.shared.kernel.params import angle_divisor, distance_divisor
 from mav.shared.simulate import Starts, flee_directions, kernel_array, sample_starts

@@ -12,19 +12,11 @@ import numpy as np
 from pydantic import ValidationError
 
 from mav.shared.config import OPTIMIZERS, Architecture, Experiment
-from mav.shared.errors import MavError, loc_part, read_user_file
-from mav.shared.scenarios import SCENARIOS, error_loc, foreign_fields, upgrade_scenario_v1
+from mav.shared.errors import MavError, read_user_file, validation_line
+from mav.shared.scenarios import SCENARIOS, foreign_fields, upgrade_scenario_v1
 
 OPTIMIZER_FIELDS: dict[str, list[str]] = {name: list(c.model_fields) for name, c in OPTIMIZERS.items()}
 """Optimiser name -> the fields of its settings."""
-
-
-def validation_message(err: ValidationError) -> str:
-    """The first problem of a pydantic error, as one line."""
-    e = err.errors()[0]
-    where = ".".join(loc_part(p) for p in error_loc(e["loc"]))
-    msg = " ".join(e["msg"].removeprefix("Value error, ").split())
-    return f"{where}: {msg}" if where else msg
 
 
 def resolve_city(city: Any, folder: Path | None, where: str = "scenario.world.city") -> Any:
@@ -198,5 +190,5 @@ def build_experiment(base: dict[str, Any] | None = None, *, arch: int | None = N
     try:
         exp = Experiment.model_validate(data, strict=True)
     except ValidationError as e:
-        raise MavError(validation_message(e)) from None
+        raise MavError(validation_line(e)) from None
     return exp

@@ -18,11 +18,13 @@ from typing import Annotated, Any, ClassVar, Literal, Union
 
 from pydantic import (
     Field,
+    ValidationError,
     field_serializer,
     field_validator,
     model_validator,
 )
 
+from mav.shared.errors import validation_line
 from mav.shared.scenarios import (  # noqa: F401  (re-exported: the scenarios' home is mav.shared.scenarios)
     SCENARIO_FIELDS,
     SCENARIO_KINDS,
@@ -341,14 +343,10 @@ class Experiment(Frozen):
         for i in range(len(self.stages)):
             try:
                 stage_exp = self.stage_experiment(i)
+            except ValidationError as e:
+                raise ValueError(f"stages.{i}.scenario.{validation_line(e)}") from None
             except ValueError as e:
-                msg = " ".join(str(e).split())
-                if hasattr(e, "errors"):
-                    first = e.errors()[0]
-                    where = ".".join(str(p) for p in first["loc"])
-                    msg = " ".join(first["msg"].removeprefix("Value error, ").split())
-                    msg = f"{where}: {msg}" if where else msg
-                raise ValueError(f"stages.{i}.scenario.{msg}") from None
+                raise ValueError(f"stages.{i}.scenario.{' '.join(str(e).split())}") from None
             if stage_exp.genome_length != self.genome_length:
                 raise ValueError(f"stages.{i} changes the genome length ({stage_exp.genome_length}, "
                                  f"not {self.genome_length})")

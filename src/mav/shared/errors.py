@@ -1,5 +1,9 @@
 """Errors a user can cause: the CLI prints them as one line and exits non-zero."""
 
+from __future__ import annotations
+
+from collections.abc import Callable, Collection
+
 
 class MavError(Exception):
     """A problem with the user's input (file, option, configuration), stated in one line."""
@@ -28,18 +32,46 @@ def one_line(err: BaseException) -> str:
     return printable(str(err))
 
 
+def validation_line(err, *, top: str = "", tags: Collection[str] = (),
+                    name_loc: Callable[[list], str] | None = None) -> str:
+    """The first problem of a pydantic ``ValidationError`` as one line, ``where: message (and N more
+    problems)``: the one converter of pydantic's errors to the line a user reads.
+
+    ``where`` is the field's location without the scenario union's kind tag (``scenario.team.x``
+    reads ``scenario.x``) or any other union tag in ``tags``; ``name_loc`` (a function of the
+    location's parts) may name it in the document's own terms instead. ``top`` names a problem
+    of the whole document (default: the message alone).
+    """
+    from mav.shared.scenarios import error_loc
+
+    e = err.errors()[0]
+    loc = [p for p in error_loc(tuple(e["loc"])) if p not in tags]
+    place = name_loc(loc) if name_loc is not None else ".".join(loc_part(p) for p in loc)
+    place = place or top
+    msg = " ".join(e["msg"].removeprefix("Value error, ").split())
+    n = err.error_count() - 1
+    more = f" (and {n} more problem{'s' if n > 1 else ''})" if n else ""
+    return (f"{place}: {msg}" if place else msg) + more
+
+
+def report(err: MavError) -> int:
+    """The one handler of a user error: ``error: <one line>`` on stderr; returns the exit status, 2."""
+    import sys
+
+    print(f"error: {one_line(err)}", file=sys.stderr)
+    return 2
+
+
 def one_line_errors(func):
     """Wrap a CLI command: a MavError prints ``error: ...`` on stderr and exits 2, no traceback."""
     import functools
-    import sys
 
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
         try:
             return func(*args, **kwargs)
         except MavError as e:
-            print(f"error: {one_line(e)}", file=sys.stderr)
-            raise SystemExit(2) from None
+            raise SystemExit(report(e)) from None
 
     return wrapper
 

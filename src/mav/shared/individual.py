@@ -21,9 +21,9 @@ import numpy as np
 from pydantic import Field, ValidationError, model_validator
 
 from mav.shared.config import Experiment, Frozen
-from mav.shared.errors import MavError, loc_part, read_user_file
+from mav.shared.errors import MavError, read_user_file, validation_line
 from mav.shared.files import MAX_INDIVIDUAL_BYTES, atomic_write_text, json_document  # noqa: F401  (re-exported)
-from mav.shared.scenarios import error_loc, upgrade_scenario_v1
+from mav.shared.scenarios import upgrade_scenario_v1
 from mav.shared.version import __version__
 
 FORMAT = "mav-individual"
@@ -111,15 +111,6 @@ def save_individual(individual: Individual, path: Path | str) -> Path:
     return path
 
 
-def validation_line(err: ValidationError) -> str:
-    """The first problem of a pydantic error as one line (``where: what``), and how many more."""
-    e = err.errors()[0]
-    where = ".".join(loc_part(p) for p in error_loc(e["loc"])) or "document"
-    msg = " ".join(e["msg"].removeprefix("Value error, ").split())
-    more = f" (and {err.error_count() - 1} more problems)" if err.error_count() > 1 else ""
-    return f"{where}: {msg}{more}"
-
-
 def parse_individual(text: str, source: str = "<string>") -> Individual:
     """Parse an individual document; any problem is a MavError with one line naming ``source``."""
     data = json_document(text, source, "a mav individual file", FORMAT)
@@ -132,7 +123,7 @@ def parse_individual(text: str, source: str = "<string>") -> Individual:
     try:  # strict: "1.5" is not a gene, true is not a count; JSON's NaN/Infinity are errors
         return Individual.model_validate_json(text, strict=True)
     except ValidationError as e:
-        raise MavError(f"{source}: {validation_line(e)}") from None
+        raise MavError(f"{source}: {validation_line(e, top='document')}") from None
 
 
 def _check_embedded_city(data: dict, source: str) -> None:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import sys
 
-from mav.shared.errors import MavError
+from mav.shared.errors import MavError, report
 from mav.shared.individual import VERSION, upgrade_file
 
 
@@ -23,8 +23,7 @@ def main(argv: list[str] | None = None) -> int:
         for p in paths:
             print(f"{p}: {f'upgraded to format {VERSION}' if upgrade_file(p) else f'already format {VERSION}'}")
     except MavError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return report(e)
     return 0
 
 

@@ -51,7 +51,7 @@ import numpy as np
 from pydantic import Discriminator, Field, Tag, ValidationError, field_validator, model_validator
 
 from mav.shared.config import Frozen, ScenarioKind
-from mav.shared.errors import MavError, read_user_file
+from mav.shared.errors import MavError, loc_part, read_user_file, validation_line
 from mav.shared.scenarios import READINGS
 from mav.studies.markdown import md_text
 
@@ -199,17 +199,17 @@ class ClaimsFile(Frozen):
 
 
 def _one_line(err: ValidationError, data: Any) -> str:
-    e = err.errors()[0]
-    loc = [p for p in e["loc"] if p not in _TAGS]
-    where = ".".join(str(p) for p in loc)
-    if len(loc) >= 2 and loc[0] == "claims" and isinstance(loc[1], int):
-        try:
-            where = f"claim {data['claims'][loc[1]].get('id', '?')!r}: " + ".".join(str(p) for p in loc[2:])
-        except (KeyError, IndexError, TypeError, AttributeError):
-            pass
-    msg = e["msg"].removeprefix("Value error, ")
-    more = f" (and {err.error_count() - 1} more problems)" if err.error_count() > 1 else ""
-    return (f"{where.rstrip(': ')}: {msg}" if where else msg) + more
+    """The first problem, its place named by the claim's id (``claim 'x': side``) where it has one."""
+    def name_loc(loc: list) -> str:
+        where = ".".join(loc_part(p) for p in loc)
+        if len(loc) >= 2 and loc[0] == "claims" and isinstance(loc[1], int):
+            try:
+                where = f"claim {data['claims'][loc[1]].get('id', '?')!r}: " + ".".join(loc_part(p) for p in loc[2:])
+            except (KeyError, IndexError, TypeError, AttributeError):
+                pass
+        return where.rstrip(": ")
+
+    return validation_line(err, tags=_TAGS, name_loc=name_loc)
 
 
 def parse_claims(text: str, source: str = "<string>") -> list[Claim]:

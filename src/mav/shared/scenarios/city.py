@@ -202,7 +202,7 @@ def _shipped(name: str) -> tuple[Building, ...]:
 
 def parse_layout(text: str, source: str) -> tuple[Building, ...]:
     """The buildings of a layout document (checked for sizes and overlaps; the box is checked with the world)."""
-    from mav.shared.errors import MavError
+    from mav.shared.errors import MavError, validation_line
     from mav.shared.files import json_document
 
     try:
@@ -212,9 +212,7 @@ def parse_layout(text: str, source: str) -> tuple[Building, ...]:
     try:
         lay = _Layout.model_validate_json(text)
     except ValidationError as e:
-        err = e.errors()[0]
-        where = ".".join(str(p) for p in err["loc"])
-        raise ValueError(f"city file {source}: {where}: {err['msg']} (a building is "
+        raise ValueError(f"city file {source}: {validation_line(e)} (a building is "
                          f"[x_min_gu, z_min_gu, size_x_gu, size_z_gu, height_gu])") from None
     b = tuple(tuple(float(v) for v in row) for row in lay.buildings)
     if any(not math.isfinite(v) for row in b for v in row):
