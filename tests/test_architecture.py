@@ -5,7 +5,8 @@ Imports flow one way: ``mav.shared`` <- the evolver, the viewer and the studies 
 - the studies never import the viewer;
 - ``mav.shared`` imports none of the evolver, the viewer and the studies;
 - nothing in ``mav.shared`` imports the package root ``mav`` (``mav/__init__.py`` re-exports from
-  every program, so importing it from the shared model would pull them all in).
+  every program, so importing it from the shared model would pull them all in);
+- ``mav.shared.compat``, the old file formats, imports nothing of mav.
 
 The studies are the sweeps and the reports built from many runs: the package ``mav.studies``.
 """
@@ -121,3 +122,9 @@ def test_shared_never_imports_the_package_root():
     from every program, so shared code that reads it depends on all of them (and on import order).
     Importing a submodule (``import mav.shared.config``) is fine: that is the shared model itself."""
     assert violations(is_shared, lambda t: t == "mav") == []
+
+
+def test_compat_is_a_leaf():
+    """``mav.shared.compat`` reads every old format and imports nothing of mav, so any reader may call
+    it and it cannot drift with the model: what it needs of today's model, it is handed."""
+    assert violations(lambda n: n == "mav.shared.compat", lambda t: t == "mav" or t.startswith("mav.")) == []

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 from pydantic import ValidationError
 
+from mav.shared import compat
 from mav.shared.config import OPTIMIZERS, Architecture, Experiment
 from mav.shared.errors import MavError, read_user_file, validation_line
 from mav.shared.scenarios import SCENARIOS, foreign_fields, upgrade_scenario_v1
@@ -139,11 +140,10 @@ def build_experiment(base: dict[str, Any] | None = None, *, arch: int | None = N
     for key in ("architecture", "scenario", "ga", "optimizer"):
         if key in data and not isinstance(data[key], dict):
             raise MavError(f"{key}: expected a table of fields, not {type(data[key]).__name__}")
-    if "ga" in data:  # the form of mav 0.1: a ga block means the paper's GA
-        if "optimizer" in data:
-            raise MavError('give the GA\'s settings inside optimizer (optimizer = {name = "ga", ...}), '
-                           'not in a separate ga block')
-        data["optimizer"] = {"name": "ga", **data.pop("ga")}
+    try:
+        data = compat.optimizer_from_ga_block(data)  # mav 0.1's ga block: the paper's GA
+    except ValueError as e:
+        raise MavError(str(e)) from None
     try:
         if arch is not None:
             data["architecture"] = Architecture.from_number(arch).model_dump()

@@ -24,6 +24,7 @@ from pydantic import (
     model_validator,
 )
 
+from mav.shared import compat
 from mav.shared.errors import validation_line
 from mav.shared.scenarios import (  # noqa: F401  (re-exported: the scenarios' home is mav.shared.scenarios)
     SCENARIO_FIELDS,
@@ -287,14 +288,7 @@ class Experiment(Frozen):
     @model_validator(mode="before")
     @classmethod
     def _legacy_ga(cls, data: Any) -> Any:
-        if isinstance(data, dict) and "ga" in data:
-            if "optimizer" in data:
-                raise ValueError("give the GA's settings inside optimizer (optimizer = {name = \"ga\", ...}), "
-                                 "not in a separate ga block")
-            data = dict(data)
-            ga = data.pop("ga")
-            data["optimizer"] = {"name": "ga", **ga} if isinstance(ga, dict) else ga
-        return data
+        return compat.optimizer_from_ga_block(data)  # mav 0.1's ga block
 
     @property
     def population(self) -> int:

@@ -20,10 +20,11 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import Field, ValidationError, model_validator
 
+from mav.shared import compat
 from mav.shared.config import Experiment, Frozen
 from mav.shared.errors import MavError, read_user_file, validation_line
 from mav.shared.files import MAX_INDIVIDUAL_BYTES, atomic_write_text, json_document  # noqa: F401  (re-exported)
-from mav.shared.scenarios import upgrade_scenario_v1
+from mav.shared.scenarios import kind_fields
 from mav.shared.version import __version__
 
 FORMAT = "mav-individual"
@@ -146,12 +147,8 @@ def _check_embedded_city(data: dict, source: str) -> None:
 
 
 def upgrade_v1(doc: dict) -> dict:
-    """A format-1 individual document as format 2: the scenario block of its kind only."""
-    doc = {**doc, "version": 2}
-    exp = doc.get("experiment")
-    if isinstance(exp, dict) and isinstance(exp.get("scenario"), dict):
-        doc["experiment"] = {**exp, "scenario": upgrade_scenario_v1(exp["scenario"])}
-    return doc
+    """A format-1 individual document as format 2 (:func:`mav.shared.compat.individual_from_v1`)."""
+    return compat.individual_from_v1(doc, kind_fields())
 
 
 def load_individual(path: Path | str) -> Individual:

@@ -13,6 +13,7 @@ from typing import Annotated, Any, Union
 
 from pydantic import Discriminator, Tag
 
+from mav.shared import compat
 from mav.shared.scenarios import evasive, static, team
 from mav.shared.scenarios.base import READINGS, Scenario, ScenarioSpec, SingleMavScenario, World
 from mav.shared.scenarios.evasive import EvasiveScenario
@@ -39,20 +40,18 @@ ScenarioConfig = Annotated[
 SCENARIO_FIELDS: tuple[str, ...] = tuple(dict.fromkeys(f for s in SCENARIOS.values() for f in s.config.model_fields))
 """Every field of some scenario kind, ``kind`` first."""
 
-# The fields of format 1's single Scenario class that now belong to some kinds only, at their
-# format-1 values for the kinds without them (a format-1 document states every field).
-_V1_FIELDS: dict[str, Any] = {
-    "target_speed_fraction": 0.2, "detection_radius_gu": 35.0, "detection_probability": 0.5, "team_size": 1,
-    "damage_duration_steps": 200, "teammate_radius_gu": 60.0, "half_success_bonus": 50.0,
-}
-
-
 def spec_of(kind: str) -> ScenarioSpec:
     """The registry row of ``kind`` (KeyError naming the choices)."""
     try:
         return SCENARIOS[kind]
     except KeyError:
         raise KeyError(f"unknown scenario {kind!r}: choose {', '.join(SCENARIOS)}") from None
+
+
+@lru_cache(maxsize=1)
+def kind_fields() -> dict[str, tuple[str, ...]]:
+    """kind -> the names of its config's fields (what mav.shared.compat's upgrades are handed)."""
+    return {k: tuple(s.config.model_fields) for k, s in SCENARIOS.items()}
 
 
 @lru_cache(maxsize=1)
@@ -76,27 +75,15 @@ def error_loc(loc: tuple) -> tuple:
 
 
 def upgrade_scenario_v1(doc: Any) -> Any:
-    """A format-1 scenario block (every field of every kind) as its kind's block.
-
-    Fields the kind does not have are dropped when they hold format 1's value (what a format-1
-    writer stated for them); any other value stays, so that validation names it.
-    """
-    if not isinstance(doc, dict):
-        return doc
-    kind = doc.get("kind", "static")
-    if not isinstance(kind, str) or kind not in SCENARIOS:
-        return doc
-    own = SCENARIOS[kind].config.model_fields
-    return {k: v for k, v in doc.items()
-            if k in own or k not in _V1_FIELDS or isinstance(v, bool) or v != _V1_FIELDS[k]}
+    """A format-1 scenario block (every field of every kind) as its kind's block
+    (:func:`mav.shared.compat.scenario_from_v1` with this registry's kinds)."""
+    return compat.scenario_from_v1(doc, kind_fields())
 
 
 def without_default_readings(doc: Any) -> Any:
-    """A scenario block without the reading fields (docs/model.md §10.8) that hold their defaults:
-    the block as a mav before the readings wrote it (a config digest of either is the same)."""
-    if not isinstance(doc, dict):
-        return doc
-    return {k: v for k, v in doc.items() if not (k in READINGS and v == READINGS[k][0])}
+    """A scenario block without the readings at their defaults (docs/model.md §10.8):
+    :func:`mav.shared.compat.scenario_without_default_readings` with this registry's readings."""
+    return compat.scenario_without_default_readings(doc, {k: choices[0] for k, choices in READINGS.items()})
 
 
 def reading_of(scenario: Scenario) -> dict[str, str]:
@@ -104,12 +91,11 @@ def reading_of(scenario: Scenario) -> dict[str, str]:
     return {k: getattr(scenario, k) for k, choices in READINGS.items() if getattr(scenario, k) != choices[0]}
 
 
-def scenario_v1(doc: dict) -> dict:
-    """A scenario block as format 1 stated it: the fields its kind lacks at their format-1 values."""
-    return {**doc, **{k: v for k, v in _V1_FIELDS.items() if k not in doc}}
+scenario_v1 = compat.scenario_as_v1
+"""A scenario block as format 1 stated it (:func:`mav.shared.compat.scenario_as_v1`)."""
 
 
 __all__ = ["READINGS", "SCENARIOS", "SCENARIO_FIELDS", "SCENARIO_KINDS", "EvasiveScenario", "Scenario", "ScenarioConfig",
            "ScenarioSpec", "SingleMavScenario", "StaticScenario", "TeamScenario", "World", "error_loc", "field_owners",
-           "foreign_fields", "reading_of", "scenario_v1", "spec_of", "upgrade_scenario_v1",
+           "foreign_fields", "kind_fields", "reading_of", "scenario_v1", "spec_of", "upgrade_scenario_v1",
            "without_default_readings"]
