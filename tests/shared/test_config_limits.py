@@ -131,3 +131,11 @@ def test_a_field_name_with_a_line_break_is_still_a_one_line_error(tmp_path):
     with pytest.raises(MavError) as e:
         parse_individual(json.dumps(doc))
     assert "\n" not in str(e.value) and "\r" not in str(e.value)
+
+
+@pytest.mark.parametrize("table", [{"population": 50}, {"name": [1]}, {"name": 3}])
+def test_an_optimizer_table_without_a_usable_name_under_options_is_a_one_line_error(table):
+    """Options over a file's optimiser table that names no optimiser: validation's one line, not a KeyError."""
+    with pytest.raises(MavError, match="^optimizer: ") as e:
+        build_experiment({"optimizer": table}, optimizer={"sigma0": 2.0})
+    assert "\n" not in str(e.value)

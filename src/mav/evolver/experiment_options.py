@@ -125,12 +125,38 @@ def build_experiment(base: dict[str, Any] | None = None, *, arch: int | None = N
                      **top: Any) -> Experiment:
     """Merge ``base`` (a config file's fields) with overrides; None overrides are ignored.
 
-    Validation is strict (``generations = true`` or ``"1.5"`` for a number is an error); ``given``
-    maps the scenario fields set by command-line options to their flags, for the error that says an
-    option does not apply to the scenario.
+    The steps, in order: the file's tables in today's form, the architecture, the scenario, the
+    optimiser (``ga``'s settings, then ``optimizer``'s), the top-level fields, the city, then one
+    strict validation (``generations = true`` or ``"1.5"`` for a number is an error). ``given``
+    maps the fields set by command-line options to their flags, for the errors that say an option
+    does not apply to the scenario or the optimiser.
     """
-    data: dict[str, Any] = dict(base or {})
-    if isinstance(data.get("scenario"), dict):  # a format-1 block (an old config.json) states every kind's fields
+    data = file_tables(base or {})
+    _set_architecture(data, arch, _set(arch_factors))
+    _merge_scenario(data, _set(scenario))
+    ga_over = _set(ga)
+    _merge_optimizer(data, ga_over and {"name": "ga", **ga_over}, given or {})
+    _merge_optimizer(data, _set(optimizer), given or {})
+    data.update(_set(top))
+    _merge_city(data, _set(city))
+    check_scenario_fields(data, given)
+    try:
+        return Experiment.model_validate(data, strict=True)
+    except ValidationError as e:
+        raise MavError(validation_line(e)) from None
+
+
+def _set(options: dict[str, Any] | None) -> dict[str, Any]:
+    """The options that were given (None: left out)."""
+    return {k: v for k, v in (options or {}).items() if v is not None}
+
+
+def file_tables(base: dict[str, Any]) -> dict[str, Any]:
+    """A config file's fields in today's form, their tables checked: a format-1 scenario block (an
+    old config.json states every kind's fields), ``optimizer = "name"`` and mav 0.1's ``ga`` block
+    (mav.shared.compat) become what they mean."""
+    data = dict(base)
+    if isinstance(data.get("scenario"), dict):
         data["scenario"] = upgrade_scenario_v1(data["scenario"])
     if isinstance(data.get("optimizer"), str):
         data["optimizer"] = {"name": data["optimizer"]}
@@ -141,54 +167,62 @@ def build_experiment(base: dict[str, Any] | None = None, *, arch: int | None = N
         if key in data and not isinstance(data[key], dict):
             raise MavError(f"{key}: expected a table of fields, not {type(data[key]).__name__}")
     try:
-        data = compat.optimizer_from_ga_block(data)  # mav 0.1's ga block: the paper's GA
+        return compat.optimizer_from_ga_block(data)
     except ValueError as e:
         raise MavError(str(e)) from None
-    try:
-        if arch is not None:
+
+
+def _set_architecture(data: dict[str, Any], arch: int | None, factors: dict[str, Any]) -> None:
+    """``--arch`` (a Table I number) replaces the architecture; its factor options then change it."""
+    if arch is not None:
+        try:
             data["architecture"] = Architecture.from_number(arch).model_dump()
-    except ValueError as e:
-        raise MavError(str(e)) from None
-    factors = {k: v for k, v in (arch_factors or {}).items() if v is not None}
+        except ValueError as e:
+            raise MavError(str(e)) from None
     if factors:
         data["architecture"] = {**data.get("architecture", Architecture.from_number(5).model_dump()), **factors}
-    ga_over = {k: v for k, v in (ga or {}).items() if v is not None}
-    for key, over in (("scenario", scenario), ("optimizer", ga_over and {"name": "ga", **ga_over}),
-                      ("optimizer", optimizer)):
-        over = {k: v for k, v in (over or {}).items() if v is not None}
-        if key == "optimizer" and over:
-            old = dict(data.get("optimizer", {"name": Experiment().optimizer.name}))
-            if "name" in over and over["name"] != old.get("name"):
-                old = {"name": over["name"]}  # another optimiser: its own defaults
-            extra = sorted(set(over) - set(OPTIMIZER_FIELDS.get(old["name"], over)))
-            if extra and old["name"] in OPTIMIZER_FIELDS:
-                flags = ", ".join((given or {}).get(k, k) for k in extra)
-                raise MavError(f"{flags}: not a setting of the {old['name']} optimiser "
-                               f"(its settings: {', '.join(OPTIMIZER_FIELDS[old['name']])})")
-            data["optimizer"] = {**old, **over}
-            continue
-        if over:
-            old = dict(data.get(key, {}))
-            old_kind = old.get("kind", "static")
-            if key == "scenario" and "kind" in over and over["kind"] != old_kind and isinstance(old_kind, str):
-                # values that were only the old kind's defaults give way to the new kind's
-                was = SCENARIOS[old_kind].config.model_fields if old_kind in SCENARIOS else {}
-                old = {k: v for k, v in old.items() if not (k in was and k != "kind" and was[k].default == v)}
-            data[key] = {**old, **over}
-    data.update({k: v for k, v in top.items() if v is not None})
-    city_over = {k: v for k, v in (city or {}).items() if v is not None}
-    if city_over:  # --city options: fields of scenario.world.city (docs/model.md §11)
-        sc = dict(data.get("scenario", {}))
-        world = dict(sc.get("world", {})) if isinstance(sc.get("world"), dict) else {}
-        old_city = world.get("city") if isinstance(world.get("city"), dict) else {}
-        if "file" in city_over:
-            old_city = {k: v for k, v in old_city.items() if k != "buildings"}  # the new file's, not the old
-        world["city"] = resolve_city({**old_city, **{k: v for k, v in city_over.items() if k != "on"}}, None)
-        sc["world"] = world
-        data["scenario"] = sc
-    check_scenario_fields(data, given)
-    try:
-        exp = Experiment.model_validate(data, strict=True)
-    except ValidationError as e:
-        raise MavError(validation_line(e)) from None
-    return exp
+
+
+def _merge_scenario(data: dict[str, Any], over: dict[str, Any]) -> None:
+    """Scenario options over the file's block; another ``kind`` drops the values that were only the
+    old kind's defaults, so that the new kind's apply."""
+    if not over:
+        return
+    old = dict(data.get("scenario", {}))
+    old_kind = old.get("kind", "static")
+    if "kind" in over and over["kind"] != old_kind and isinstance(old_kind, str):
+        was = SCENARIOS[old_kind].config.model_fields if old_kind in SCENARIOS else {}
+        old = {k: v for k, v in old.items() if not (k in was and k != "kind" and was[k].default == v)}
+    data["scenario"] = {**old, **over}
+
+
+def _merge_optimizer(data: dict[str, Any], over: dict[str, Any], given: dict[str, str]) -> None:
+    """Optimiser options over the file's table; another ``name`` starts from that optimiser's own
+    defaults, and an option that is not a setting of the optimiser is an error naming its flag."""
+    if not over:
+        return
+    old = dict(data.get("optimizer", {"name": Experiment().optimizer.name}))
+    if "name" in over and over["name"] != old.get("name"):
+        old = {"name": over["name"]}
+    name = old.get("name")
+    own = OPTIMIZER_FIELDS.get(name) if isinstance(name, str) else None  # None: validation names the problem
+    extra = sorted(set(over) - set(own)) if own is not None else []
+    if extra:
+        flags = ", ".join(given.get(k, k) for k in extra)
+        raise MavError(f"{flags}: not a setting of the {name} optimiser (its settings: {', '.join(own)})")
+    data["optimizer"] = {**old, **over}
+
+
+def _merge_city(data: dict[str, Any], over: dict[str, Any]) -> None:
+    """``--city`` options: fields of scenario.world.city (docs/model.md §11); a new layout ``file``
+    drops the old file's buildings."""
+    if not over:
+        return
+    sc = dict(data.get("scenario", {}))
+    world = dict(sc.get("world", {})) if isinstance(sc.get("world"), dict) else {}
+    old_city = world.get("city") if isinstance(world.get("city"), dict) else {}
+    if "file" in over:
+        old_city = {k: v for k, v in old_city.items() if k != "buildings"}
+    world["city"] = resolve_city({**old_city, **{k: v for k, v in over.items() if k != "on"}}, None)
+    sc["world"] = world
+    data["scenario"] = sc
