@@ -201,7 +201,8 @@ def test_success_curves_are_smoothed_means_with_a_band_over_seeds(study_dir):
     """Fig. 8 (2-seed team data would do; here the static runs' 2 seeds): mean line inside a min-max band."""
     import numpy as np
 
-    from mav.studies.report import _success_curves, load_runs
+    from mav.studies.report import load_runs
+    from mav.studies.report_figures import _success_curves
 
     out, _ = study_dir
     runs = [r for r in load_runs(out)[0] if r.group == "static" and r.arch == 1]
@@ -332,7 +333,8 @@ seeds = 2
 
 def test_report_curves_mark_the_stage_switches(tmp_path):
     """Incremental evolution: the success and fitness curves show where the stages switch."""
-    from mav.studies.report import _fitness_fig, _success_curves, load_runs, stage_starts
+    from mav.studies.report import _fitness_fig, load_runs, stage_starts
+    from mav.studies.report_figures import _success_curves
 
     with local_cluster(1) as cl, Client(cl) as client:
         result = run_study(parse_study(STAGED), tmp_path, client)
