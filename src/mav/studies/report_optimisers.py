@@ -3,8 +3,6 @@ episodes evaluated (mav.studies.report), when a study's runs use more than one o
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 from typing import Any
 
@@ -14,6 +12,7 @@ from mav.shared.config import OPTIMIZERS, Experiment
 from mav.studies.markdown import md_text
 from mav.studies.report_figures import _mark_stages, arch_factors
 from mav.studies.report_runs import _NOT_AXES, RunData, _stats
+from mav.studies.report_tables import rows_csv
 from mav.studies.sweep import axis_token
 
 OPTIMISER_COLUMNS = ["task", "architecture", "optimizer", "hyperparameters", "seeds", "population",
@@ -104,12 +103,7 @@ def optimiser_rows(runs: list[RunData]) -> list[dict[str, Any]]:
 
 
 def _optimiser_csv(rows: list[dict[str, Any]]) -> str:
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, OPTIMISER_COLUMNS, lineterminator="\n")
-    w.writeheader()
-    for r in rows:
-        w.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in r.items()})
-    return buf.getvalue()
+    return rows_csv(OPTIMISER_COLUMNS, rows)
 
 
 def _optimiser_md(rows: list[dict[str, Any]]) -> str:

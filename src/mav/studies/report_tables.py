@@ -55,13 +55,18 @@ def _group_sort(group: str, rs: list[RunData]) -> tuple:
                                          for k, v in p.items() if k not in _NOT_AXES))
 
 
-def _table_csv(rows: list[dict[str, Any]]) -> str:
+def rows_csv(columns: list[str], rows: list[dict[str, Any]]) -> str:
+    """A table's rows as CSV text, floats written in full (``repr``)."""
     buf = io.StringIO()
-    w = csv.DictWriter(buf, TABLE_COLUMNS, lineterminator="\n")
+    w = csv.DictWriter(buf, columns, lineterminator="\n")
     w.writeheader()
     for r in rows:
         w.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in r.items()})
     return buf.getvalue()
+
+
+def _table_csv(rows: list[dict[str, Any]]) -> str:
+    return rows_csv(TABLE_COLUMNS, rows)
 
 
 def _table_md(rows: list[dict[str, Any]]) -> str:
