@@ -179,7 +179,7 @@ def test_team_env_seeds_and_actions_are_checked_as_the_gymnasium_envs_do():
             team.reset(seed=seed)
     obs, _ = team.reset(seed=7)
     again = E.MavTeamEnv(arch=1)
-    again._rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(7)))  # the stream of before
+    again.np_random = np.random.Generator(np.random.PCG64(np.random.SeedSequence(7)))  # the stream of before
     assert all((obs[a] == again.reset()[0][a]).all() for a in obs)
     for bad in (None, [np.zeros(2)] * 4, np.zeros((4, 2))):
         with pytest.raises(EnvOptionError, match="actions must be a dict of agent -> action"):

@@ -274,3 +274,47 @@ class EpisodeBatch:
             info["fitness"] = float(self.fitness[n])
             info["outcome"] = OUTCOME_NAMES[int(self.status[n, S.S_OUTCOME])]
         return info
+
+
+class MavEnvParts:
+    """What every mav env is built from (the single-MAV env, the vector env, the team env): a
+    scenario of one kind, an architecture, their names, and the batch of N episodes
+    (:class:`EpisodeBatch`). Its RNG is Gymnasium's: ``self.np_random``, made lazily and seeded by
+    ``reset(seed=...)`` (``gymnasium.Env`` and ``VectorEnv`` own it; the PettingZoo team env takes
+    ``gymnasium.Env``'s, :class:`GymnasiumRNG`)."""
+
+    render_modes: tuple[str, ...] = ()
+    """The render modes besides None."""
+
+    def _check_render_mode(self, render_mode: str | None) -> None:
+        if render_mode is not None and render_mode not in self.render_modes:
+            choices = " or ".join(["None", *map(repr, self.render_modes)])
+            raise EnvOptionError(f"render_mode {render_mode!r} is not supported (choose {choices})")
+
+    def _build(self, kind: str, arch: int | Architecture | dict, scenario: Scenario | dict | None,
+               fields: dict[str, Any], n: int, *, render_mode: str | None = None
+               ) -> tuple[gymnasium.spaces.Box, gymnasium.spaces.Box]:
+        """Check ``render_mode``; set the scenario, architecture, names and the batch of ``n``
+        episodes; return one MAV's (observation, action) spaces."""
+        self._check_render_mode(render_mode)
+        self.render_mode = render_mode
+        self.scenario = make_scenario(kind, scenario, **fields)
+        self.arch = make_architecture(arch)
+        self.observation_names = observation_names(self.scenario, self.arch)
+        self.action_names = action_names(self.arch)
+        self._batch = EpisodeBatch(self.scenario, self.arch, n)
+        return observation_space(self.scenario, self.arch), action_space(self.arch)
+
+
+class GymnasiumRNG:
+    """``gymnasium.Env``'s RNG for an env whose base has none (PettingZoo's ``ParallelEnv``): its
+    ``np_random`` and ``np_random_seed`` properties, and the seeding of its ``reset``."""
+
+    _np_random: np.random.Generator | None = None
+    _np_random_seed: int | None = None
+    np_random = gymnasium.Env.np_random
+    np_random_seed = gymnasium.Env.np_random_seed
+
+    def _seed(self, seed: int | None) -> None:
+        """What ``gymnasium.Env.reset(seed=...)`` does: a seed (a non-negative int) starts its stream."""
+        gymnasium.Env.reset(self, seed=seed)  # type: ignore[arg-type]

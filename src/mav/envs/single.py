@@ -55,40 +55,27 @@ import gymnasium
 
 from mav.envs.core import (
     EnvOptionError,
-    EpisodeBatch,
-    action_names,
-    action_space,
+    MavEnvParts,
     check_actions,
-    make_architecture,
-    make_scenario,
-    observation_names,
-    observation_space,
     start_from_options,
 )
 from mav.shared.config import Architecture, Scenario
 from mav.shared.kernel.stepper import S_DONE
 
 
-class MavEnv(gymnasium.Env):
+class MavEnv(MavEnvParts, gymnasium.Env):
     """One MAV of the static or evasive scenario as a Gymnasium env (see the module docstring)."""
 
     metadata = {"render_modes": ["rerun"], "render_fps": 30}
+    render_modes = ("rerun",)
     kind = "static"
 
     def __init__(self, arch: int | Architecture | dict = 5, scenario: Scenario | dict | None = None, *,
                  render_mode: str | None = None, **fields: Any) -> None:
-        if render_mode not in (None, "rerun"):
-            raise EnvOptionError(f"render_mode {render_mode!r} is not supported (choose None or 'rerun')")
-        self.render_mode = render_mode
-        self.scenario = make_scenario(self.kind, scenario, **fields)
+        self.observation_space, self.action_space = self._build(self.kind, arch, scenario, fields, 1,
+                                                                render_mode=render_mode)
         if self.scenario.team_size != 1:
             raise EnvOptionError("a single-MAV env has team_size 1; use mav.envs.MavTeamEnv for teams")
-        self.arch = make_architecture(arch)
-        self.observation_space = observation_space(self.scenario, self.arch)
-        self.action_space = action_space(self.arch)
-        self.observation_names = observation_names(self.scenario, self.arch)
-        self.action_names = action_names(self.arch)
-        self._batch = EpisodeBatch(self.scenario, self.arch, 1)
         self._started = False
         self._rerun = None
         if render_mode == "rerun":

@@ -39,49 +39,35 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-import gymnasium
 import numpy as np
 from pettingzoo import ParallelEnv
 
 from mav.envs.core import (
     EnvOptionError,
-    EpisodeBatch,
-    action_names,
-    action_space,
+    GymnasiumRNG,
+    MavEnvParts,
     check_actions,
-    make_architecture,
-    make_scenario,
-    observation_names,
-    observation_space,
     start_from_options,
 )
 from mav.shared.config import Architecture, Scenario
 from mav.shared.kernel.stepper import S_DONE
 
 
-class MavTeamEnv(ParallelEnv):
+class MavTeamEnv(MavEnvParts, GymnasiumRNG, ParallelEnv):
     """The team scenario, one PettingZoo agent per MAV (see the module docstring)."""
 
     metadata = {"render_modes": [], "name": "mav_team_v0", "is_parallelizable": True}
 
     def __init__(self, arch: int | Architecture | dict = 1, scenario: Scenario | dict | None = None, *,
                  render_mode: str | None = None, **fields: Any) -> None:
-        if render_mode is not None:
-            raise EnvOptionError(f"render_mode {render_mode!r} is not supported (choose None)")
-        self.render_mode = None
-        self.scenario = make_scenario("team", scenario, **fields)
-        self.arch = make_architecture(arch)
+        obs_space, act_space = self._build("team", arch, scenario, fields, 1, render_mode=render_mode)
         M = self.scenario.team_size
         self.possible_agents = [f"mav_{m}" for m in range(M)]
         self.agents: list[str] = []
         self._index = {a: m for m, a in enumerate(self.possible_agents)}
-        self.observation_spaces = {a: observation_space(self.scenario, self.arch) for a in self.possible_agents}
-        self.action_spaces = {a: action_space(self.arch) for a in self.possible_agents}
-        self.observation_names = observation_names(self.scenario, self.arch)
-        self.action_names = action_names(self.arch)
-        self._batch = EpisodeBatch(self.scenario, self.arch, 1)
+        self.observation_spaces = {a: obs_space for a in self.possible_agents}
+        self.action_spaces = {a: act_space for a in self.possible_agents}
         self._actions = np.zeros((1, M, self._batch.n_act))
-        self._rng: np.random.Generator | None = None
 
     def observation_space(self, agent):
         return self.observation_spaces[agent]
@@ -90,12 +76,11 @@ class MavTeamEnv(ParallelEnv):
         return self.action_spaces[agent]
 
     def reset(self, seed: int | None = None, options: dict | None = None):
-        if seed is not None or self._rng is None:  # gymnasium's checks: a non-negative int (the same stream)
-            self._rng, _ = gymnasium.utils.seeding.np_random(seed)
+        self._seed(seed)  # Gymnasium's: a non-negative int, the same stream as a Gymnasium env's
         b = self._batch
         start = start_from_options(options, self.scenario, strict=False)
         if start is None:
-            st = b.sample(self._rng, 1)
+            st = b.sample(self.np_random, 1)
             start = (st.mav_pos[0], st.mav_azimuth_rad[0], st.target_pos[0], st.target_seed[0])
         b.begin(0, *start)
         self.agents = list(self.possible_agents)

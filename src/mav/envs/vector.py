@@ -17,29 +17,22 @@ from __future__ import annotations
 
 from typing import Any
 
-import gymnasium
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from mav.envs.core import (
     EnvOptionError,
-    EpisodeBatch,
-    action_names,
-    action_space,
+    MavEnvParts,
     check_actions,
     check_batch,
-    make_architecture,
-    make_scenario,
-    observation_names,
-    observation_space,
 )
 from mav.shared.config import Architecture, Scenario
 from mav.shared.kernel.stepper import S_DONE
 from mav.shared.simulate import Starts
 
 
-class MavVectorEnv(VectorEnv):
+class MavVectorEnv(MavEnvParts, VectorEnv):
     """``num_envs`` MAVs of the static or evasive scenario, one compiled call per step."""
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -48,37 +41,18 @@ class MavVectorEnv(VectorEnv):
                  scenario: Scenario | dict | None = None, *, render_mode: str | None = None, **fields: Any) -> None:
         if kind not in ("static", "evasive"):
             raise EnvOptionError(f"the vector env runs the static or evasive scenario, not {kind!r}")
-        if render_mode is not None:
-            raise EnvOptionError(f"render_mode {render_mode!r} is not supported (choose None)")
+        self._check_render_mode(render_mode)  # before the batch is sized
         num_envs = check_batch(num_envs, "num_envs")
         self.kind = kind
-        self.render_mode = None
-        self.scenario = make_scenario(kind, scenario, **fields)
-        self.arch = make_architecture(arch)
         self.num_envs = int(num_envs)
-        self.single_observation_space = observation_space(self.scenario, self.arch)
-        self.single_action_space = action_space(self.arch)
+        self.single_observation_space, self.single_action_space = self._build(kind, arch, scenario, fields,
+                                                                              self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self.observation_names = observation_names(self.scenario, self.arch)
-        self.action_names = action_names(self.arch)
-        self._batch = EpisodeBatch(self.scenario, self.arch, self.num_envs)
-        self._np_random: np.random.Generator | None = None
         self._started = False
 
-    @property
-    def np_random(self) -> np.random.Generator:
-        if self._np_random is None:
-            self._np_random, _ = gymnasium.utils.seeding.np_random()
-        return self._np_random
-
-    @np_random.setter
-    def np_random(self, value: np.random.Generator) -> None:
-        self._np_random = value
-
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        if seed is not None:
-            self._np_random, _ = gymnasium.utils.seeding.np_random(seed)
+        super().reset(seed=seed)  # VectorEnv's: seeds self.np_random
         b, N = self._batch, self.num_envs
         options = dict(options or {})
         given = options.pop("starts", None)
