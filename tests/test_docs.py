@@ -3,30 +3,19 @@ are well formed and agree with pyproject.toml."""
 
 from __future__ import annotations
 
-import importlib.util
 import re
-import subprocess
 import tomllib
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parent.parent
 MODEL = ROOT / "docs" / "model.md"
-# Where citations live: the package, the tests and the READMEs (the same scope as tools/cite_docs.py).
+# Where citations live: the package, the tests and the READMEs.
 CITING = [*sorted((ROOT / "src").rglob("*.py")), *sorted((ROOT / "tests").rglob("*.py")),
           ROOT / "README.md", ROOT / "studies" / "README.md", ROOT / "saved_individuals" / "README.md"]
 # "docs/model.md §6.2", "docs/model.md §2, §3", "docs/model.md §4.2-§4.3": every number has a "§".
 DOC_CITATION = re.compile(r"docs/model\.md ((?:§\d+(?:\.\d+)?)(?:(?:, | and | or |-)§\d+(?:\.\d+)?)*)")
 SECTION_NUMBER = re.compile(r"§(\d+(?:\.\d+)?)")
 HEADING = re.compile(r"^#{1,6} (\d+(?:\.\d+)*) \S", re.MULTILINE)
-
-
-def _cite_docs():
-    spec = importlib.util.spec_from_file_location("cite_docs", ROOT / "tools" / "cite_docs.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def _sections() -> set[str]:
@@ -64,44 +53,12 @@ def test_every_docs_citation_points_at_a_section_heading():
     assert not dangling, "citations without a section in docs/model.md:\n" + "\n".join(dangling)
 
 
-def test_every_old_style_citation_would_map_to_a_section():
-    """Citations not yet rewritten by tools/cite_docs.py name sections the doc has, so the rewrite is safe."""
-    tool = _cite_docs()
-    known = tool.sections(MODEL.read_text(encoding="utf-8"))
-    missing = []
-    for path in tool.scope_files(ROOT):
-        for m in tool.CITATION.finditer(path.read_text(encoding="utf-8")):
-            missing += [f"{path.relative_to(ROOT)}: {s}" for s in tool.cited(m.group(1)) if s not in known]
-    assert not missing
-
-
-@pytest.mark.parametrize(("old", "new"), [
-    ("(SPEC 6.2)", "(docs/model.md §6.2)"),
-    ("SPEC 4.1: 10", "docs/model.md §4.1: 10"),
-    ("SPEC 2, 3, 5, 6).", "docs/model.md §2, §3, §5, §6)."),
-    ("SPEC 2 and 6.3: x", "docs/model.md §2 and §6.3: x"),
-    ("SPEC 4.2-4.3 over", "docs/model.md §4.2-§4.3 over"),
-    ("of SPEC 1-8.", "of docs/model.md §1-§8."),
-    ("SPEC 5; SPEC 6.3 for teams", "docs/model.md §5; docs/model.md §6.3 for teams"),
-])
-def test_cite_docs_rewrites_each_citation_form(old, new):
-    assert _cite_docs().rewrite(old)[0] == new
-
-
-def test_cite_docs_output_is_what_the_citation_test_reads():
-    """A rewritten citation is found by this file's citation pattern, number for number."""
-    text = _cite_docs().rewrite("(SPEC 2, 3, 6.3) and SPEC 4.2-4.3")[0]
-    nums = [n for m in DOC_CITATION.finditer(text) for n in SECTION_NUMBER.findall(m.group(1))]
-    assert nums == ["2", "3", "6.3", "4.2", "4.3"]
-
-
-def test_cite_docs_dry_run_writes_nothing(tmp_path):
-    before = {p: p.read_bytes() for p in CITING if p.is_file()}
-    proc = subprocess.run(["python3", str(ROOT / "tools" / "cite_docs.py"), "--dry-run"],
-                          capture_output=True, text=True, cwd=tmp_path)
-    assert proc.returncode == 0, proc.stderr
-    assert "citations" in proc.stdout
-    assert {p: p.read_bytes() for p in before} == before
+def test_no_citation_of_the_old_spec_is_left():
+    """Every citation names docs/model.md: none of the retired "SPEC n" form is left."""
+    old = re.compile(r"\bSPEC \d")
+    left = [f"{path.relative_to(ROOT)}:{i}" for path in CITING if path.is_file()
+            for i, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1) if old.search(line)]
+    assert not left, left
 
 
 def _read_cff() -> dict:

@@ -17,7 +17,7 @@ import pytest
 
 from mav.evolver.run import evolve
 from mav.shared.config import GA, Architecture, Experiment, Scenario
-from mav.shared.evaluate import evaluate, generation_starts, validation_starts
+from mav.shared.evaluate import GenerationStarts, evaluate, validation_starts
 from mav.shared.individual import load_individual
 
 EXP = Experiment(architecture=Architecture.from_number(5), generations=60, validate_every=10,
@@ -91,7 +91,7 @@ def test_champion_file_reproduces_its_stored_fitness_and_validation(tmp_path):
     exp = champ.experiment
     from mav.shared.simulate import fitness, simulate
 
-    r, _ = simulate(champ.genome_array, exp.scenario, exp.architecture, generation_starts(exp, champ.generation))
+    r, _ = simulate(champ.genome_array, exp.scenario, exp.architecture, GenerationStarts(exp).get(champ.generation))
     assert r.fitness[0] == champ.fitness
     assert fitness(r, exp.scenario)[0] == pytest.approx(champ.fitness, rel=1e-12)  # the numpy reference
     v = evaluate(champ.genome_array, exp, validation_starts(exp))

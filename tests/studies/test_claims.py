@@ -16,7 +16,7 @@ from mav.studies.claims import (
     RunRecord,
     claims_csv,
     claims_markdown,
-    claims_section,
+    claims_sections,
     default_claims,
     evaluate_claim,
     evaluate_claims,
@@ -204,7 +204,7 @@ def test_claims_of_other_scenarios_are_left_out_and_missing_runs_are_untested() 
 
 def test_csv_has_a_row_per_claim_with_the_figures() -> None:
     runs = _runs("static", {(a, None): 0.5 for a in range(1, 25)})
-    text, md = claims_section(runs)
+    _, text, md = claims_sections(runs)
     rows = list(csv.DictReader(io.StringIO(text)))
     assert list(rows[0]) == CSV_COLUMNS
     assert len(rows) == sum(c.scenario == "static" for c in CLAIMS)

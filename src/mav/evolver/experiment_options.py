@@ -13,7 +13,8 @@ from pydantic import ValidationError
 
 from mav.shared import compat
 from mav.shared.config import OPTIMIZERS, Architecture, Experiment
-from mav.shared.errors import MavError, read_user_file, validation_line
+from mav.shared.errors import MavError, validation_line
+from mav.shared.files import read_user_file
 from mav.shared.scenarios import SCENARIOS, foreign_fields, upgrade_scenario_v1
 
 OPTIMIZER_FIELDS: dict[str, list[str]] = {name: list(c.model_fields) for name, c in OPTIMIZERS.items()}

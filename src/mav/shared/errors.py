@@ -103,10 +103,3 @@ def real_array(values, what: str, error: type[MavError] = MavError):
         return a.astype(np.float64)
     except (TypeError, ValueError, OverflowError):
         raise refuse("numbers beyond float64") from None
-
-
-def read_user_file(path, **limits) -> str:
-    """The text of a file the user named (see :func:`mav.shared.files.read_user_file`)."""
-    from mav.shared.files import read_user_file as _read
-
-    return _read(path, **limits)

@@ -1,6 +1,6 @@
 """Measuring an individual on a set of epochs (docs/model.md §8), with the same kernel evolution uses.
 
-Epoch sets are pure functions of seeds: ``generation_starts`` (the epochs of one generation of a
+Epoch sets are pure functions of seeds: ``GenerationStarts`` (the epochs of each generation of a
 run), ``validation_starts`` (the run's fixed validation set) and ``evaluation_starts`` (a fresh set
 for ``mav evaluate --seed S``).
 
@@ -47,11 +47,6 @@ class GenerationStarts:
             self._index = b
         E = self.exp.epochs
         return self._starts.subset(slice(k * E, (k + 1) * E))
-
-
-def generation_starts(exp: Experiment, generation: int) -> Starts:
-    """The epochs every individual of ``generation`` is tested on (common random numbers, docs/model.md §5)."""
-    return GenerationStarts(exp).get(generation)
 
 
 def validation_starts(exp: Experiment) -> Starts:

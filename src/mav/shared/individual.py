@@ -22,8 +22,8 @@ from pydantic import Field, ValidationError, model_validator
 
 from mav.shared import compat
 from mav.shared.config import Experiment, Frozen
-from mav.shared.errors import MavError, read_user_file, validation_line
-from mav.shared.files import MAX_INDIVIDUAL_BYTES, atomic_write_text, json_document  # noqa: F401  (re-exported)
+from mav.shared.errors import MavError, validation_line
+from mav.shared.files import MAX_INDIVIDUAL_BYTES, atomic_write_text, json_document, read_user_file  # noqa: F401  (re-exported)
 from mav.shared.scenarios import kind_fields
 from mav.shared.version import __version__
 

@@ -81,9 +81,3 @@ def claims_sections(runs: Iterable[Any], *, claims_file: Path | str | None = Non
     results = evaluate_claims(load_claims(claims_file), runs, alpha=alpha, seed=seed)
     return results, claims_csv(results), claims_markdown(results, alpha=alpha)
 
-
-def claims_section(runs: Iterable[Any], *, claims_file: Path | str | None = None,
-                   alpha: float = ALPHA, seed: int = 0) -> tuple[str, str]:
-    """(``claims.csv`` text, Markdown "Claims" section) for a study's runs: RunRecords or
-    `mav report`'s RunData; ``claims_file`` adds to (or replaces by id) the packaged claims."""
-    return claims_sections(runs, claims_file=claims_file, alpha=alpha, seed=seed)[1:]

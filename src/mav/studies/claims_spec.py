@@ -16,7 +16,8 @@ import numpy as np
 from pydantic import Discriminator, Field, Tag, ValidationError, field_validator, model_validator
 
 from mav.shared.config import Frozen, ScenarioKind
-from mav.shared.errors import MavError, loc_part, read_user_file, validation_line
+from mav.shared.errors import MavError, loc_part, validation_line
+from mav.shared.files import read_user_file
 from mav.shared.scenarios import READINGS
 
 ALPHA = 0.05

@@ -28,9 +28,9 @@ import numpy as np
 import viser
 from viser import _messages
 
+from mav.shared.files import atomic_write_text
 from mav.viewer.app import legend_text
 from mav.viewer.camera import HTML_WINDOW, overview_camera
-from mav.viewer.files import write_text_atomic
 from mav.viewer.replay import ENDING_WORDS, Replay, steps_text
 from mav.viewer.scene import DEFAULT_SCALE, DEFAULT_SPEED, ReplayScene
 
@@ -207,5 +207,5 @@ def add_hud(page: str, hud: dict) -> str:
 
 def write_html(replay: Replay, path: Path | str, **kwargs) -> Path:
     """Write ``replay_html`` to ``path`` atomically; returns the path."""
-    return write_text_atomic(path, replay_html(replay, **kwargs))
+    return atomic_write_text(path, replay_html(replay, **kwargs))
 

@@ -39,8 +39,8 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from mav.shared.errors import MavError
+from mav.shared.files import atomic_write_bytes
 from mav.viewer.camera import Window, overview_camera
-from mav.viewer.files import atomic_write_bytes
 from mav.viewer.replay import EpochReplay, Replay, steps_text
 from mav.viewer.scene import (
     BOX_COLOR,

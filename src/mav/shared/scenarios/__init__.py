@@ -40,13 +40,6 @@ ScenarioConfig = Annotated[
 SCENARIO_FIELDS: tuple[str, ...] = tuple(dict.fromkeys(f for s in SCENARIOS.values() for f in s.config.model_fields))
 """Every field of some scenario kind, ``kind`` first."""
 
-def spec_of(kind: str) -> ScenarioSpec:
-    """The registry row of ``kind`` (KeyError naming the choices)."""
-    try:
-        return SCENARIOS[kind]
-    except KeyError:
-        raise KeyError(f"unknown scenario {kind!r}: choose {', '.join(SCENARIOS)}") from None
-
 
 @lru_cache(maxsize=1)
 def kind_fields() -> dict[str, tuple[str, ...]]:
@@ -97,5 +90,5 @@ scenario_v1 = compat.scenario_as_v1
 
 __all__ = ["READINGS", "SCENARIOS", "SCENARIO_FIELDS", "SCENARIO_KINDS", "EvasiveScenario", "Scenario", "ScenarioConfig",
            "ScenarioSpec", "SingleMavScenario", "StaticScenario", "TeamScenario", "World", "error_loc", "field_owners",
-           "foreign_fields", "kind_fields", "reading_of", "scenario_v1", "spec_of", "upgrade_scenario_v1",
+           "foreign_fields", "kind_fields", "reading_of", "scenario_v1", "upgrade_scenario_v1",
            "without_default_readings"]
