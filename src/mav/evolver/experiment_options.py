@@ -132,7 +132,7 @@ def build_experiment(base: dict[str, Any] | None = None, *, arch: int | None = N
     maps the fields set by command-line options to their flags, for the errors that say an option
     does not apply to the scenario or the optimiser.
     """
-    data = file_tables(base or {})
+    data = _file_tables(base or {})
     _set_architecture(data, arch, _set(arch_factors))
     _merge_scenario(data, _set(scenario))
     ga_over = _set(ga)
@@ -152,7 +152,7 @@ def _set(options: dict[str, Any] | None) -> dict[str, Any]:
     return {k: v for k, v in (options or {}).items() if v is not None}
 
 
-def file_tables(base: dict[str, Any]) -> dict[str, Any]:
+def _file_tables(base: dict[str, Any]) -> dict[str, Any]:
     """A config file's fields in today's form, their tables checked: a format-1 scenario block (an
     old config.json states every kind's fields), ``optimizer = "name"`` and mav 0.1's ``ga`` block
     (mav.shared.compat) become what they mean."""
