@@ -46,7 +46,9 @@ from mav.envs.core import (
     EnvOptionError,
     GymnasiumRNG,
     MavEnvParts,
+    action_space,
     check_actions,
+    observation_space,
     start_from_options,
 )
 from mav.shared.config import Architecture, Scenario
@@ -60,13 +62,14 @@ class MavTeamEnv(MavEnvParts, GymnasiumRNG, ParallelEnv):
 
     def __init__(self, arch: int | Architecture | dict = 1, scenario: Scenario | dict | None = None, *,
                  render_mode: str | None = None, **fields: Any) -> None:
-        obs_space, act_space = self._build("team", arch, scenario, fields, 1, render_mode=render_mode)
+        self._build("team", arch, scenario, fields, 1, render_mode=render_mode)
         M = self.scenario.team_size
         self.possible_agents = [f"mav_{m}" for m in range(M)]
         self.agents: list[str] = []
         self._index = {a: m for m, a in enumerate(self.possible_agents)}
-        self.observation_spaces = {a: obs_space for a in self.possible_agents}
-        self.action_spaces = {a: act_space for a in self.possible_agents}
+        # a space of its own for each agent, as PettingZoo's envs have (each samples from its own RNG)
+        self.observation_spaces = {a: observation_space(self.scenario, self.arch) for a in self.possible_agents}
+        self.action_spaces = {a: action_space(self.arch) for a in self.possible_agents}
         self._actions = np.zeros((1, M, self._batch.n_act))
 
     def observation_space(self, agent):
