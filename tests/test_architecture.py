@@ -5,7 +5,8 @@ Imports flow one way: ``mav.shared`` <- the evolver, the viewer and the studies 
 - the studies never import the viewer;
 - ``mav.shared`` imports none of the evolver, the viewer and the studies;
 - nothing in ``mav.shared`` imports the package root ``mav`` (``mav/__init__.py`` re-exports from
-  every program, so importing it from the shared model would pull them all in).
+  every program, so importing it from the shared model would pull them all in);
+- ``mav.shared.compat``, the old file formats, imports nothing of mav.
 
 The studies are the sweeps and the reports built from many runs: the package ``mav.studies``.
 """

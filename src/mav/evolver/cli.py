@@ -20,7 +20,14 @@ from mav.evolver.experiment_options import build_experiment, read_config_file
 from mav.evolver.observers import Progress as GenProgress
 from mav.evolver.run import default_run_dir, evolve, resume_point
 from mav.evolver.stop import StopFlag
-from mav.shared.config import MAX_VALIDATION_EPOCHS, SCENARIO_KINDS, check_memory, check_work
+from mav.shared.config import (
+    MAX_VALIDATION_EPOCHS,
+    OPTIMIZERS,
+    SCENARIO_KINDS,
+    Experiment,
+    check_memory,
+    check_work,
+)
 from mav.shared.errors import MavError
 from mav.shared.outputs import FORCE_HELP, check_replace
 from mav.shared.rundir import CHAMPION
@@ -68,12 +75,9 @@ class InputChoice(StrEnum):
 ARCH, SCEN, GA_PANEL, RUN, OUTPUT = "Architecture", "Scenario", "Optimiser", "Run", "Output"
 
 
-class OptimizerChoice(StrEnum):
-    """Optimisers (docs/model.md §7)."""
-
-    cma_es = "cma-es"
-    openai_es = "openai-es"
-    ga = "ga"
+OptimizerChoice = StrEnum("OptimizerChoice", {k.replace("-", "_"): k for k in sorted(
+    OPTIMIZERS, key=lambda name: name != Experiment.model_fields["optimizer"].default.name)})
+"""The optimisers of the registry (docs/model.md §7), the default first, as ``--optimizer`` choices."""
 
 
 def _seconds(text: str | None) -> float | str | None:

@@ -14,15 +14,18 @@ what the machine has.
 from __future__ import annotations
 
 import math
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, ClassVar, Literal, Union
 
 from pydantic import (
     Field,
+    ValidationError,
     field_serializer,
     field_validator,
     model_validator,
 )
 
+from mav.shared import compat
+from mav.shared.errors import validation_line
 from mav.shared.scenarios import (  # noqa: F401  (re-exported: the scenarios' home is mav.shared.scenarios)
     SCENARIO_FIELDS,
     SCENARIO_KINDS,
@@ -123,6 +126,8 @@ class Architecture(Frozen):
 class GA(Frozen):
     """The paper's genetic algorithm and its hyperparameters (docs/model.md §7): ``optimizer = {name = "ga"}``."""
 
+    label: ClassVar[str] = "GA"
+
     name: Literal["ga"] = "ga"
     """The paper's simple genetic algorithm."""
     population: int = Field(30, ge=2, le=MAX_POPULATION)
@@ -158,6 +163,7 @@ class CMAES(Frozen):
     """CMA-ES (Hansen), the reference implementation pycma, through ask/tell (docs/model.md §7)."""
 
     OMITTED_AT_DEFAULT = ("restart_after",)
+    label: ClassVar[str] = "CMA-ES"
 
     name: Literal["cma-es"] = "cma-es"
     """Covariance matrix adaptation evolution strategy."""
@@ -178,6 +184,8 @@ class CMAES(Frozen):
 
 class OpenAIES(Frozen):
     """OpenAI-ES (Salimans et al. 2017) as evorobotpy2 runs it (docs/model.md §7)."""
+
+    label: ClassVar[str] = "OpenAI-ES"
 
     name: Literal["openai-es"] = "openai-es"
     """Evolution-strategy gradient with antithetic pairs, centred ranks, Adam and weight decay."""
@@ -204,9 +212,13 @@ class OpenAIES(Frozen):
         return 2 * self.pairs + 1
 
 
-OptimizerConfig = Annotated[GA | CMAES | OpenAIES, Field(discriminator="name")]
+OPTIMIZERS: dict[str, type[GA | CMAES | OpenAIES]] = {c.model_fields["name"].default: c for c in (GA, CMAES, OpenAIES)}
+"""The optimisers' registry: name -> its settings. Every list of optimisers derives from it: the
+``optimizer`` union below, the implementations (mav.evolver.optimizers), the CLI's choices, the
+settings per name and the report's labels."""
+
+OptimizerConfig = Annotated[Union[tuple(OPTIMIZERS.values())], Field(discriminator="name")]  # noqa: UP007
 """An optimiser and its hyperparameters, chosen by ``name``."""
-OPTIMIZER_NAMES: tuple[str, ...] = ("ga", "cma-es", "openai-es")
 
 
 class Stage(Frozen):
@@ -276,14 +288,7 @@ class Experiment(Frozen):
     @model_validator(mode="before")
     @classmethod
     def _legacy_ga(cls, data: Any) -> Any:
-        if isinstance(data, dict) and "ga" in data:
-            if "optimizer" in data:
-                raise ValueError("give the GA's settings inside optimizer (optimizer = {name = \"ga\", ...}), "
-                                 "not in a separate ga block")
-            data = dict(data)
-            ga = data.pop("ga")
-            data["optimizer"] = {"name": "ga", **ga} if isinstance(ga, dict) else ga
-        return data
+        return compat.optimizer_from_ga_block(data)  # mav 0.1's ga block
 
     @property
     def population(self) -> int:
@@ -332,14 +337,10 @@ class Experiment(Frozen):
         for i in range(len(self.stages)):
             try:
                 stage_exp = self.stage_experiment(i)
+            except ValidationError as e:
+                raise ValueError(f"stages.{i}.scenario.{validation_line(e)}") from None
             except ValueError as e:
-                msg = " ".join(str(e).split())
-                if hasattr(e, "errors"):
-                    first = e.errors()[0]
-                    where = ".".join(str(p) for p in first["loc"])
-                    msg = " ".join(first["msg"].removeprefix("Value error, ").split())
-                    msg = f"{where}: {msg}" if where else msg
-                raise ValueError(f"stages.{i}.scenario.{msg}") from None
+                raise ValueError(f"stages.{i}.scenario.{' '.join(str(e).split())}") from None
             if stage_exp.genome_length != self.genome_length:
                 raise ValueError(f"stages.{i} changes the genome length ({stage_exp.genome_length}, "
                                  f"not {self.genome_length})")
