@@ -1,7 +1,8 @@
 """The import rules of the package, read from the source with ``ast`` (nothing is imported).
 
-Imports flow one way: ``mav.shared`` <- the evolver, the viewer and the studies <- ``mav.cli``.
-- the viewer never imports the evolver or the studies;
+Imports flow one way: ``mav.shared`` <- the evolver, the viewer, the studies and the envs <- ``mav.cli``.
+- the viewer imports only ``mav.shared`` (no evolver, studies, envs, ``mav.cli`` or package root);
+- the envs import only ``mav.shared``;
 - the studies never import the viewer;
 - ``mav.shared`` imports none of the evolver, the viewer and the studies;
 - nothing in ``mav.shared`` imports the package root ``mav`` (``mav/__init__.py`` re-exports from
@@ -44,6 +45,15 @@ def is_viewer(name: str) -> bool:
 
 def is_shared(name: str) -> bool:
     return name == "mav.shared" or name.startswith("mav.shared.")
+
+
+def is_envs(name: str) -> bool:
+    return name == "mav.envs" or name.startswith("mav.envs.")
+
+
+def is_mav(name: str) -> bool:
+    """Any module of the package, the root ``mav`` included."""
+    return name == "mav" or name.startswith("mav.")
 
 
 def imports(path: Path) -> list[tuple[int, str]]:
@@ -91,14 +101,20 @@ def violations(importer, forbidden) -> list[str]:
 def test_the_scan_sees_every_program():
     """Guard against a scan that finds nothing: each program exists and has imports to check."""
     names = [n for n, _ in modules()]
-    for test in (is_shared, is_evolver, is_viewer, is_studies):
+    for test in (is_shared, is_evolver, is_viewer, is_studies, is_envs):
         assert any(test(n) for n in names), test.__name__
     assert ("mav.shared.config" in {t for _, t in imports(PACKAGE / "shared" / "network.py")})
 
 
-def test_viewer_never_imports_the_evolver_or_the_studies():
-    """The individual file is the only thing that passes from the evolver to the viewer."""
-    assert violations(is_viewer, lambda t: is_evolver(t) or is_studies(t)) == []
+def test_viewer_imports_only_the_shared_model():
+    """The individual file is the only thing that passes from the evolver to the viewer: the viewer
+    imports ``mav.shared`` and itself, never the evolver, the studies, the envs, ``mav.cli`` or ``mav``."""
+    assert violations(is_viewer, lambda t: is_mav(t) and not (is_shared(t) or is_viewer(t))) == []
+
+
+def test_envs_import_only_the_shared_model():
+    """The Gymnasium and PettingZoo environments run on the shared kernel and nothing else."""
+    assert violations(is_envs, lambda t: is_mav(t) and not (is_shared(t) or is_envs(t))) == []
 
 
 def test_evolver_never_imports_the_studies_or_the_viewer():

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import pytest
@@ -13,12 +14,15 @@ from mav.evolver.run import evolve
 from mav.shared.config import Architecture, Experiment
 
 runner = CliRunner()
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
 def champion(tmp_path_factory) -> Path:
-    d = tmp_path_factory.mktemp("run") / "run"
-    evolve(Experiment(architecture=Architecture.from_number(1), generations=30, validation_epochs=40), d)
+    """A copy of a shipped champion (architecture 1, 10 genes): the tests read and edit copies of it,
+    and none needs a run of its own (``test_existing_run_is_not_overwritten`` makes one)."""
+    d = tmp_path_factory.mktemp("champion")
+    shutil.copy(ROOT / "saved_individuals" / "static_arch1.json", d / "champion.json")
     return d / "champion.json"
 
 
@@ -137,8 +141,10 @@ def test_unwritable_out(tmp_path):
     assert blocker.read_text() == "keep me"
 
 
-def test_existing_run_is_not_overwritten(champion):
-    run_dir = champion.parent
+def test_existing_run_is_not_overwritten(tmp_path):
+    run_dir = tmp_path / "run"
+    evolve(Experiment(architecture=Architecture.from_number(1), generations=2, validation_epochs=10), run_dir)
+    champion = run_dir / "champion.json"
     before = champion.read_text()
     _fails(["evolve", "--generations", "2", "--out", str(run_dir)], "already holds a run", "--resume")
     assert champion.read_text() == before

@@ -8,8 +8,6 @@ import shutil
 import subprocess
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()
 
@@ -40,8 +38,8 @@ def tiny_study(src: Path, dst: Path) -> None:
 
 def tiny(cmd: str) -> str:
     """The same command on a tiny budget."""
-    def shrink(m):
-        return f"--generations {max(3, int(m.group(1)) // 50)}"
+    def shrink(m):  # 200 -> 4, 400 -> 8 (a resume extends the first), 1000 -> 8
+        return f"--generations {min(8, max(3, int(m.group(1)) // 50))}"
 
     if " --generations " in cmd:
         cmd = re.sub(r"--generations (\d+)", shrink, cmd)
@@ -77,9 +75,15 @@ def test_main_job_on_a_tiny_budget(tmp_path):
     assert "mav view" in r.stdout
 
 
-def test_every_readme_command_runs(tmp_path):
-    mav = shutil.which("mav")
-    assert mav
+def test_every_readme_command_runs(tmp_path, monkeypatch):
+    """Every ``mav ...`` line of the README, in order, on a tiny budget. In this process, through
+    typer's ``CliRunner`` (a subprocess per command cost 2-4 s of interpreter start, numba import and
+    cache load before any work); ``test_main_job_on_a_tiny_budget`` runs the console script itself."""
+    from typer.testing import CliRunner
+
+    from mav.cli import app
+
+    monkeypatch.chdir(tmp_path)
     (tmp_path / "experiment.toml").write_text(blocks("toml")[0])
     cmds = commands()
     assert len(cmds) >= 8
@@ -88,8 +92,8 @@ def test_every_readme_command_runs(tmp_path):
         if t.startswith("mav sweep"):
             study = shlex.split(t)[2]
             tiny_study(Path(study), tmp_path / study)
-        r = subprocess.run([mav, *shlex.split(t)[1:]], cwd=tmp_path, capture_output=True, text=True, timeout=600)
-        assert r.returncode == 0, f"{t}\n{r.stdout}\n{r.stderr}"
+        r = CliRunner().invoke(app, shlex.split(t)[1:])
+        assert r.exit_code == 0, f"{t}\n{r.output}\n{r.exception!r}"
 
 
 def test_python_api_example(tmp_path, monkeypatch):
@@ -102,18 +106,6 @@ def test_python_api_example(tmp_path, monkeypatch):
     exec(compile(code, "README.md", "exec"), namespace)  # the snippet can be re-run as it stands
     assert (tmp_path / "runs" / "api-demo" / "history.csv").read_text() == first
     assert isinstance(namespace["run"].history[-1]["best_fitness"], float)
-
-
-@pytest.mark.parametrize("path", ["src/mav/viewer", "src/mav/shared"])
-def test_viewer_and_shared_never_import_the_evolver(path):
-    for f in (ROOT / path).rglob("*.py"):
-        text = f.read_text()
-        assert not re.search(r"^\s*(from|import) mav\.evolver", text, flags=re.M), f
-
-
-def test_evolver_never_imports_the_viewer():
-    for f in (ROOT / "src/mav/evolver").rglob("*.py"):
-        assert not re.search(r"^\s*(from|import) mav\.viewer", f.read_text(), flags=re.M), f
 
 
 def test_saved_individuals_are_listed_and_load():

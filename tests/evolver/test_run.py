@@ -119,8 +119,9 @@ def _wait_for_rows(run_dir: Path, rows: int, timeout: float = 60.0) -> None:
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
 def test_a_signalled_run_resumes_to_the_uninterrupted_history(tmp_path, sig):
-    """SIGTERM stops cleanly with a checkpoint (exit 130); SIGKILL resumes from the last one."""
-    args = ["--generations", "300", "--checkpoint-every", "20", "--validation-epochs", "50", "--quiet"]
+    """SIGTERM stops cleanly with a checkpoint (exit 130); SIGKILL resumes from the last one. The
+    signal comes after the checkpoint at generation 40 of 120 (checkpoints every 20)."""
+    args = ["--generations", "120", "--checkpoint-every", "20", "--validation-epochs", "50", "--quiet"]
     full = _cli("evolve", *args, "--out", str(tmp_path / "full"))
     proc = _cli("evolve", *args, "--out", str(tmp_path / "cut"))
     _wait_for_rows(tmp_path / "cut", 40)
@@ -131,7 +132,7 @@ def test_a_signalled_run_resumes_to_the_uninterrupted_history(tmp_path, sig):
         assert "--resume" in err and "Traceback" not in err
     else:
         assert proc.returncode == -signal.SIGKILL
-    assert len(history(tmp_path / "cut")) < 300
+    assert len(history(tmp_path / "cut")) < 120
     resumed = _cli("evolve", "--resume", str(tmp_path / "cut"), "--quiet")
     _, err2 = resumed.communicate(timeout=120)
     assert resumed.returncode == 0, err2

@@ -25,9 +25,15 @@ from mav.evolver.run import LOCK, RunDirLock, evolve
 from mav.shared.config import CMAES, GA, Architecture, Experiment, OpenAIES, Scenario
 from mav.shared.errors import MavError
 
-KILL_ARGS = ["--generations", "120", "--validate-every", "2", "--validation-epochs", "200",
+KILL_ARGS = ["--generations", "40", "--validate-every", "2", "--validation-epochs", "200",
              "--checkpoint-every", "10", "--threads", "1", "--quiet"]
-KILL_TRIALS = 8
+KILL_CUTS = {  # where each kill lands: history rows written at the kill (checkpoints at 10, 20, 30)
+    "before the first checkpoint": (1, 9),
+    "just after a champion write (newer than the checkpoint)": None,
+    "between later checkpoints": (21, 36),
+}
+"""The three cuts of a run (validation is most of a generation here, so a kill mostly lands in it);
+each trial's row is drawn from a seeded generator, then a random delay of up to 10 ms."""
 EXP = Experiment(architecture=Architecture.from_number(5), generations=30, validate_every=5,
                  validation_epochs=30, checkpoint_every_generations=4, optimizer=GA())
 
@@ -77,45 +83,41 @@ def _leftover_temporaries(d: Path) -> list[str]:
 
 
 def test_sigkill_at_random_moments_then_resume_gives_the_uninterrupted_history_and_champion(tmp_path):
-    """Seeded kill times over the whole run (before the first checkpoint, between checkpoints,
-    during validation, which is most of a generation here) and just after a champion write: every
-    resumed run, on 1 or 2 threads, is byte-identical to the reference (wall time aside)."""
+    """Seeded kills in each cut of a run (``KILL_CUTS``: before the first checkpoint, just after a
+    champion write, between later checkpoints; most land during validation): every resumed run, on
+    1 or 2 threads, is byte-identical to the reference (wall time aside)."""
     ref = _cli("evolve", *KILL_ARGS, "--out", str(tmp_path / "ref"))
     _, err = ref.communicate(timeout=120)
     assert ref.returncode == 0, err
-    with (tmp_path / "ref" / "history.csv").open() as f:
-        run_s = float(list(csv.DictReader(f))[-1]["wall_time_s"])  # the run itself, not its start-up
     rng = random.Random(20261213)
-    identical, tried, killed_rows = 0, 0, []
-    for trial in range(KILL_TRIALS):
+    killed_rows = {}
+    for trial, (cut, rows) in enumerate(KILL_CUTS.items()):
         d = tmp_path / f"kill{trial}"
         proc = _cli("evolve", *KILL_ARGS, "--out", str(d))
         t0 = time.monotonic()
-        if trial % 2 == 0:  # at a random moment of the run
-            while _rows(d) < 1 and time.monotonic() - t0 < 60:  # the kernel is loaded: the run is under way
-                time.sleep(0.002)
-            time.sleep(rng.uniform(0.0, 0.9 * run_s))
-        else:  # just after the champion's validation rate changed (a champion newer than the checkpoint)
-            _wait_for_champion_rates(d, rng.choice([2, 3, 4]), t0)
-            time.sleep(rng.uniform(0.0, 0.03))
+        if rows is None:  # just after the champion's validation rate changed
+            _wait_for_champion_rates(d, rng.choice([2, 3]), t0)
+            time.sleep(rng.uniform(0.0, 0.01))
+        else:
+            at = rng.randint(*rows)
+            while _rows(d) < at and proc.poll() is None and time.monotonic() - t0 < 60:
+                time.sleep(0.001)
+            time.sleep(rng.uniform(0.0, 0.01))
         proc.send_signal(signal.SIGKILL)
         proc.communicate(timeout=60)
-        if proc.returncode != -signal.SIGKILL:
-            continue  # it finished before its kill time: not a trial
-        tried += 1
-        killed_rows.append(len(history(d)))
+        assert proc.returncode == -signal.SIGKILL, f"{cut}: the run finished before its kill"
+        killed_rows[cut] = len(history(d))
+        if rows is not None:
+            assert rows[0] <= killed_rows[cut] <= rows[1] + 2, (cut, killed_rows[cut])
         threads = str(1 + trial % min(2, os.cpu_count() or 1))  # the thread count changes nothing
         res = _cli("evolve", "--resume", str(d), "--threads", threads, "--quiet")
         _, err = res.communicate(timeout=120)
         assert res.returncode == 0 and "Traceback" not in err, err
-        same = (history(d) == history(tmp_path / "ref")
-                and (d / "champion.json").read_bytes() == (tmp_path / "ref" / "champion.json").read_bytes()
-                and sorted(os.listdir(d / "bests")) == sorted(os.listdir(tmp_path / "ref" / "bests")))
-        identical += same
+        assert history(d) == history(tmp_path / "ref"), cut
+        assert (d / "champion.json").read_bytes() == (tmp_path / "ref" / "champion.json").read_bytes(), cut
+        assert sorted(os.listdir(d / "bests")) == sorted(os.listdir(tmp_path / "ref" / "bests")), cut
         assert not _leftover_temporaries(d) and not (d / LOCK).exists()
-    print(f"kill-resume trials: {identical} identical of {tried} (killed at history rows {killed_rows})")
-    assert tried >= KILL_TRIALS - 2
-    assert identical == tried
+    print(f"kill-resume trials identical, killed at history rows {killed_rows}")
 
 
 def test_resumed_rows_report_the_champion_of_the_checkpoint_not_a_later_one(tmp_path):
@@ -594,7 +596,7 @@ def test_damaged_strategy_states_are_one_line_errors(tmp_path, optimizer, edit, 
 
 
 STAGED_TOML = """
-generations = 60
+generations = 40
 validate_every = 3
 validation_epochs = 60
 checkpoint_every_generations = 7
@@ -604,7 +606,9 @@ stages = [{ scenario = { target_radius_gu = 150.0 }, generations = 25, label = "
 
 def test_sigkill_of_a_staged_run_around_its_stage_switch_resumes_to_the_uninterrupted_run(tmp_path):
     """Incremental evolution: kills before, around and after the switch at generation 25 (checkpoints
-    every 7 generations, so some kills fall between the switch and the next checkpoint)."""
+    every 7 generations): at row 20 (the resume starts from 14 in stage 0), at 26 (between the switch
+    and the next checkpoint: the resume from 21 crosses the switch) and at 29 (from the checkpoint at
+    28, in stage 1)."""
     cfg = tmp_path / "staged.toml"
     cfg.write_text(STAGED_TOML)
     ref = _cli("evolve", "--config", str(cfg), "--out", str(tmp_path / "ref"), "--threads", "1", "--quiet")
@@ -614,7 +618,7 @@ def test_sigkill_of_a_staged_run_around_its_stage_switch_resumes_to_the_uninterr
     assert stages.index(1) == 25
     rng = random.Random(7)
     tried = 0
-    for trial, rows in enumerate((20, 26, 29, 40)):  # history rows at the kill
+    for trial, rows in enumerate((20, 26, 29)):  # history rows at the kill
         d = tmp_path / f"kill{trial}"
         proc = _cli("evolve", "--config", str(cfg), "--out", str(d), "--threads", "1", "--quiet")
         t0 = time.monotonic()
@@ -632,7 +636,7 @@ def test_sigkill_of_a_staged_run_around_its_stage_switch_resumes_to_the_uninterr
         assert history(d) == history(tmp_path / "ref")
         assert (d / "champion.json").read_bytes() == (tmp_path / "ref" / "champion.json").read_bytes()
         assert sorted(os.listdir(d / "bests")) == sorted(os.listdir(tmp_path / "ref" / "bests"))
-    assert tried >= 3
+    assert tried == 3
 
 
 # ----------------------------------------------------------------------------- issue 23

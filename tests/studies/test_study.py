@@ -311,12 +311,6 @@ def test_sigterm_stops_running_runs_at_a_checkpoint_and_the_rerun_resumes_them(t
     assert all(runs[r["name"]]["start_state"] == "resume" for r in stopped)
 
 
-def test_studies_do_not_import_the_viewer():
-    code = ("import sys, mav.studies.sweep, mav.studies.report; "
-            "sys.exit(any(m.startswith('mav.viewer') for m in sys.modules))")
-    assert subprocess.run([sys.executable, "-c", code]).returncode == 0
-
-
 @pytest.mark.parametrize("name", ["static", "evasive", "team", "static-quick", "evasive-quick", "team-quick",
                                   "throughput"])
 def test_shipped_studies_parse_and_have_the_paper_grids(name, tmp_path):

@@ -2,13 +2,9 @@
 
 from __future__ import annotations
 
-import ast
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-import mav.viewer
 from mav.shared import kernel as K
 from mav.shared.errors import MavError
 from mav.shared.evaluate import evaluate, evaluation_starts, validation_starts
@@ -133,26 +129,6 @@ def test_epoch_choices_are_checked(static_file):
         choose_starts(exp, epochs=10_000, seed=1)
     with pytest.raises(MavError, match="no such file"):
         open_source("/nonexistent/champion.json")
-
-
-def test_viewer_never_imports_the_evolver():
-    """STYLE: imports flow shared <- viewer; the viewer modules import no mav.evolver (nor mav.cli)."""
-    root = Path(mav.viewer.__file__).parent
-    files = sorted(root.rglob("*.py"))
-    assert len(files) >= 5
-    for path in files:
-        tree = ast.parse(path.read_text(), str(path))
-        for node in ast.walk(tree):
-            if isinstance(node, ast.Import):
-                names = [a.name for a in node.names]
-            elif isinstance(node, ast.ImportFrom):
-                names = [node.module or ""]
-            else:
-                continue
-            for name in names:
-                assert not name.startswith(("mav.evolver", "mav.cli")), f"{path.name} imports {name}"
-                if name.startswith("mav."):
-                    assert name.startswith(("mav.shared", "mav.viewer")), f"{path.name} imports {name}"
 
 
 def test_status_values_are_words_a_reader_understands():
