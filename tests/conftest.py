@@ -1,6 +1,7 @@
 """Suite-wide: the time numba spent compiling during the run, in the closing summary (the compile's
-share of a run; ``mav warm`` before the tests moves most of it out); and tests that start a process
-share the test run's compiled kernel (``_share_the_kernel``)."""
+share of a run; ``mav warm`` before the tests moves most of it out); the tests over ``SLOW_S`` not
+marked ``slow``, in the same summary (tests/README.md: a test states its cost); and tests that start
+a process share the test run's compiled kernel (``_share_the_kernel``)."""
 
 from __future__ import annotations
 
@@ -36,9 +37,30 @@ _CLOCK = _CompileClock()
 event.register("numba:compile", _CLOCK)
 
 
+SLOW_S = 10.0
+"""A test over this (setup, call and teardown together) is marked ``slow`` (tests/README.md)."""
+_took: dict[str, float] = {}
+_marked_slow: set[str] = set()
+
+
+def pytest_runtest_setup(item):
+    if item.get_closest_marker("slow") is not None:
+        _marked_slow.add(item.nodeid)
+
+
+def pytest_runtest_logreport(report):
+    _took[report.nodeid] = _took.get(report.nodeid, 0.0) + report.duration
+
+
 def pytest_terminal_summary(terminalreporter):
     terminalreporter.write_line(f"numba compiled {_CLOCK.count} functions for {_CLOCK.total:.1f} s in this process "
                                 "(subprocesses not counted)")
+    unmarked = sorted(((t, n) for n, t in _took.items() if t > SLOW_S and n not in _marked_slow), reverse=True)
+    if unmarked:
+        terminalreporter.write_line(f"{len(unmarked)} tests took over {SLOW_S:.0f} s and are not marked slow "
+                                    "(tests/README.md):")
+        for t, n in unmarked:
+            terminalreporter.write_line(f"  {t:6.1f} s  {n}")
 
 
 # ----------------------------------------------------------------------------- processes

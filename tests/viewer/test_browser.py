@@ -57,6 +57,21 @@ def subject_box_share(start: np.ndarray, end: np.ndarray, mask: tuple[float, flo
     return float((y1 - y0 + 1) * (x1 - x0 + 1) / changed.size)
 
 
+def render_when(client, ok, *, deadline_s: float = 30.0) -> np.ndarray:
+    """The browser's render once ``ok(render)`` holds and the next render agrees with it (the scene's
+    messages have arrived and drawn: polled, not slept), or the last render at the deadline."""
+    end = time.monotonic() + deadline_s
+    prev = None
+    while True:
+        img = client.get_render(H, W, transport_format="png", timeout=30)
+        if prev is not None and ok(prev) and np.any(img != prev, axis=-1).mean() < 0.002:
+            return img
+        if time.monotonic() > end:
+            return img
+        prev = img
+        time.sleep(0.05)
+
+
 def save_screen(img: np.ndarray, path: Path) -> None:
     from PIL import Image
 
@@ -77,26 +92,26 @@ def test_scene_renders_in_chromium_and_follows_the_step_slider(chromium, static_
         chromium(f"http://127.0.0.1:{server.get_port()}")
         assert connected.wait(60), "chromium did not connect to the viewer"
         client = clients[0]
-        time.sleep(1.5)  # let the scene arrive and draw
-        before = client.get_render(H, W, transport_format="png", timeout=30)
+        before = render_when(client, lambda img: drawn_share(img) > 0.01)  # the scene has arrived and drawn
         assert before.shape == (H, W, 4)
         share = drawn_share(before)
         assert share > 0.01, f"only {share:.4f} of the pixels drawn"
+
+        def moved_from(old):
+            return lambda img: np.any(img != old, axis=-1).mean() > 0.01
+
         # follow the aircraft, then move it: the picture must change
         app.camera_dd.value = "follow MAV 1"
         app.step_slider.value = 5
-        time.sleep(0.8)
-        near = client.get_render(H, W, transport_format="png", timeout=30)
+        near = render_when(client, moved_from(before))
         app.step_slider.value = app.epoch.length
-        time.sleep(0.8)
-        after = client.get_render(H, W, transport_format="png", timeout=30)
+        after = render_when(client, moved_from(near))
         assert drawn_share(after) > 0.01
         changed = np.any(near != after, axis=-1).mean()
         assert changed > 0.01, f"only {changed:.4f} of the pixels changed with the step"
         # a negative control: an emptied scene draws nothing
         server.scene.reset()
-        time.sleep(0.8)
-        empty = client.get_render(H, W, transport_format="png", timeout=30)
+        empty = render_when(client, lambda img: drawn_share(img) < share / 5)
         assert drawn_share(empty) < share / 5
     finally:
         with contextlib.redirect_stdout(io.StringIO()):
@@ -272,6 +287,19 @@ def test_city_overview_shows_the_target_whole_and_left_of_the_panel(chromium, ci
         app.step_slider.value = app.epoch.length
         port, clients, connected = _viewer_in_chromium(chromium, server, width, height)
 
+        def target(img, pos, look):
+            """Where the camera's projection puts the target, and the target's pixels (xs, ys)."""
+            (x, y), = project(app.epoch.target_pos_world[-1][None], pos, look, aspect=width / height)
+            mask = _orange(img)
+            mask[:, width - PANEL_PX :] = False  # the panel (its charts have orange series)
+            mask[height - 80 :, :80] = False  # viser's orientation gizmo (a yellow centre)
+            ys, xs = np.nonzero(mask)
+            return np.array([(x + 1) / 2 * width, (1 - y) / 2 * height]), xs, ys
+
+        def drawn_where_projected(img, pos, look) -> bool:
+            want, xs, ys = target(img, pos, look)
+            return len(xs) > 30 and np.linalg.norm(np.array([xs.mean(), ys.mean()]) - want) < 0.04 * width
+
         async def body(dt):
             await _set_viewport(dt, width, height)
             assert await asyncio.to_thread(connected.wait, 60), "chromium did not connect to the viewer"
@@ -283,19 +311,21 @@ def test_city_overview_shows_the_target_whole_and_left_of_the_panel(chromium, ci
             app.camera_dd.value = "overview"  # framed for that window
             await dt.value("JSON.stringify(document.querySelectorAll('.mantine-Notification-closeButton')"
                            ".forEach(b => b.click()))")  # the software-rendering notice
-            await asyncio.sleep(4.0)
-            return await dt.screenshot(), cam.position.copy(), cam.look_at.copy()
+            prev = None
+            for _ in range(80):  # polled: the overview has drawn and two screenshots agree (or 20 s)
+                await asyncio.sleep(0.25)
+                img, pos, look = await dt.screenshot(), cam.position.copy(), cam.look_at.copy()
+                if (prev is not None and drawn_where_projected(img, pos, look)
+                        and np.any(img != prev, axis=-1).mean() < 0.002):
+                    break
+                prev = img
+            return img, pos, look
 
         img, pos, look = run_devtools(port, body)
         save_screen(img, tmp_path / f"city-overview-{width}x{height}.png")
         H_px, W_px = img.shape[:2]
         assert (W_px, H_px) == (width, height)
-        (x, y), = project(app.epoch.target_pos_world[-1][None], pos, look, aspect=width / height)
-        want = np.array([(x + 1) / 2 * width, (1 - y) / 2 * height])
-        mask = _orange(img)
-        mask[:, width - PANEL_PX :] = False  # the panel (its charts have orange series)
-        mask[height - 80 :, :80] = False  # viser's orientation gizmo (a yellow centre)
-        ys, xs = np.nonzero(mask)
+        want, xs, ys = target(img, pos, look)
         assert len(xs) > 30, f"the target is not in the picture ({len(xs)} pixels)"
         got = np.array([xs.mean(), ys.mean()])
         assert np.linalg.norm(got - want) < 0.04 * width, (got, want)
