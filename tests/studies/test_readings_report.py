@@ -158,9 +158,16 @@ def test_the_readings_study_changes_one_field_at_a_time_over_archs_1_to_12():
 
 @pytest.fixture(scope="module")
 def quick_study(tmp_path_factory):
-    """studies/readings-quick.toml swept without Dask (each run evolved, then the sweep records them)."""
+    """studies/readings-quick.toml swept without Dask (each run evolved, then the sweep records them),
+    on a tenth of its generations (4, and 8 for its generations axis): the 66 runs and their 11
+    readings are the study's, and no shipped file holds a swept study."""
+    text = (ROOT / "studies" / "readings-quick.toml").read_text()
+    text, n = re.subn(r"^generations = 40$", "generations = 4", text, flags=re.M)
+    text, m = re.subn(r"^generations = \[80\]$", "generations = [8]", text, flags=re.M)
+    assert (n, m) == (1, 1), "the shipped study's budget changed: shrink it here too"
     out = tmp_path_factory.mktemp("rq") / "readings-quick"
-    study = load_study(ROOT / "studies" / "readings-quick.toml")
+    (out.parent / "readings-quick.toml").write_text(text)
+    study = load_study(out.parent / "readings-quick.toml")
     t0 = time.perf_counter()
     for p in study.plan(out):
         assert p.error is None, p.error
@@ -178,7 +185,7 @@ def test_readings_quick_sweeps_and_reports_a_column_per_reading(quick_study):
     assert "## Readings" in md and "## Claims" in md and md.index("## Readings") < md.index("## Claims")
     header = next(x for x in md.splitlines() if x.startswith("| claim | default |"))
     cols = [c.strip() for c in header.strip("|").split("|")][1:]
-    assert len(cols) == 11 and cols[0] == "default" and "generations=80" in cols and "yaw_axis=world" in cols
+    assert len(cols) == 11 and cols[0] == "default" and "generations=8" in cols and "yaw_axis=world" in cols
     rows = list(csv.reader((out / "report" / "readings.csv").open()))
     assert rows[0][3:] == cols
     verdicts = {v for r in rows[1:] for v in r[3:]}
