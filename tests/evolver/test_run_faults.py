@@ -27,13 +27,14 @@ from mav.shared.errors import MavError
 
 KILL_ARGS = ["--generations", "40", "--validate-every", "2", "--validation-epochs", "200",
              "--checkpoint-every", "10", "--threads", "1", "--quiet"]
-KILL_CUTS = {  # where each kill lands: history rows written at the kill (checkpoints at 10, 20, 30)
-    "before the first checkpoint": (1, 9),
+KILL_CUTS = {  # history rows before the kill's random delay (checkpoints at rows 10, 20, 30)
+    "before the first checkpoint": (1, 6),
     "just after a champion write (newer than the checkpoint)": None,
-    "between later checkpoints": (21, 36),
+    "between later checkpoints": (21, 35),
 }
-"""The three cuts of a run (validation is most of a generation here, so a kill mostly lands in it);
-each trial's row is drawn from a seeded generator, then a random delay of up to 10 ms."""
+"""The three cuts of a run. A trial waits for a row drawn from a seeded generator, then sleeps up to
+two generations' time (the reference's), so the kill lands at a random moment of a validated
+generation: mostly during validation, which is most of a generation here."""
 EXP = Experiment(architecture=Architecture.from_number(5), generations=30, validate_every=5,
                  validation_epochs=30, checkpoint_every_generations=4, optimizer=GA())
 
@@ -89,6 +90,8 @@ def test_sigkill_at_random_moments_then_resume_gives_the_uninterrupted_history_a
     ref = _cli("evolve", *KILL_ARGS, "--out", str(tmp_path / "ref"))
     _, err = ref.communicate(timeout=120)
     assert ref.returncode == 0, err
+    with (tmp_path / "ref" / "history.csv").open() as f:
+        run_s = float(list(csv.DictReader(f))[-1]["wall_time_s"])  # the run itself, not its start-up
     rng = random.Random(20261213)
     killed_rows = {}
     for trial, (cut, rows) in enumerate(KILL_CUTS.items()):
@@ -102,13 +105,17 @@ def test_sigkill_at_random_moments_then_resume_gives_the_uninterrupted_history_a
             at = rng.randint(*rows)
             while _rows(d) < at and proc.poll() is None and time.monotonic() - t0 < 60:
                 time.sleep(0.001)
-            time.sleep(rng.uniform(0.0, 0.01))
+            time.sleep(rng.uniform(0.0, 2 * run_s / 40))
         proc.send_signal(signal.SIGKILL)
         proc.communicate(timeout=60)
         assert proc.returncode == -signal.SIGKILL, f"{cut}: the run finished before its kill"
         killed_rows[cut] = len(history(d))
-        if rows is not None:
-            assert rows[0] <= killed_rows[cut] <= rows[1] + 2, (cut, killed_rows[cut])
+        checkpoint = json.loads((d / "checkpoint.json").read_text())["generation"] \
+            if (d / "checkpoint.json").exists() else None
+        if cut == "before the first checkpoint":
+            assert checkpoint is None, (cut, killed_rows[cut], checkpoint)
+        elif rows is not None:
+            assert checkpoint is not None and checkpoint >= 20, (cut, killed_rows[cut], checkpoint)
         threads = str(1 + trial % min(2, os.cpu_count() or 1))  # the thread count changes nothing
         res = _cli("evolve", "--resume", str(d), "--threads", threads, "--quiet")
         _, err = res.communicate(timeout=120)
@@ -117,7 +124,7 @@ def test_sigkill_at_random_moments_then_resume_gives_the_uninterrupted_history_a
         assert (d / "champion.json").read_bytes() == (tmp_path / "ref" / "champion.json").read_bytes(), cut
         assert sorted(os.listdir(d / "bests")) == sorted(os.listdir(tmp_path / "ref" / "bests")), cut
         assert not _leftover_temporaries(d) and not (d / LOCK).exists()
-    print(f"kill-resume trials identical, killed at history rows {killed_rows}")
+    print(f"kill-resume trials identical, killed at history rows {killed_rows} (a run of {run_s:.2f} s)")
 
 
 def test_resumed_rows_report_the_champion_of_the_checkpoint_not_a_later_one(tmp_path):
