@@ -8,6 +8,8 @@ import shutil
 import subprocess
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()
 
@@ -75,6 +77,7 @@ def test_main_job_on_a_tiny_budget(tmp_path):
     assert "mav view" in r.stdout
 
 
+@pytest.mark.slow
 def test_every_readme_command_runs(tmp_path, monkeypatch):
     """Every ``mav ...`` line of the README, in order, on a tiny budget. In this process, through
     typer's ``CliRunner`` (a subprocess per command cost 2-4 s of interpreter start, numba import and

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import csv
 
+import pytest
+
 from mav.evolver.run import evolve
 from mav.shared.config import Architecture, Experiment, Scenario
 
@@ -33,6 +35,7 @@ def test_evasive_target_at_one_fifth_speed_is_caught(tmp_path):
     assert res.champion.validation.success_rate >= 0.6
 
 
+@pytest.mark.slow
 def test_team_with_architecture_1_reaches_half_successes(tmp_path):
     """Arch 1, 60 generations: every seed 0-3 shows half-successes in its history (at most 2-4 of 4
     epochs); validation success 0.98, 0.72, 0.00 (but 96% half-successes), 0.68."""

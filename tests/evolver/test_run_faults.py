@@ -83,6 +83,7 @@ def _leftover_temporaries(d: Path) -> list[str]:
 # ----------------------------------------------------------------------------- 9.2 kills
 
 
+@pytest.mark.slow
 def test_sigkill_at_random_moments_then_resume_gives_the_uninterrupted_history_and_champion(tmp_path):
     """Seeded kills in each cut of a run (``KILL_CUTS``: before the first checkpoint, just after a
     champion write, between later checkpoints; most land during validation): every resumed run, on
@@ -611,6 +612,7 @@ stages = [{ scenario = { target_radius_gu = 150.0 }, generations = 25, label = "
 """  # architecture 5, mav's default
 
 
+@pytest.mark.slow
 def test_sigkill_of_a_staged_run_around_its_stage_switch_resumes_to_the_uninterrupted_run(tmp_path):
     """Incremental evolution: kills before, around and after the switch at generation 25 (checkpoints
     every 7 generations): at row 20 (the resume starts from 14 in stage 0), at 26 (between the switch

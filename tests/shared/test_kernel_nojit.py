@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from mav.shared.config import Architecture, Scenario
 from mav.shared.individual import load_individual
@@ -79,6 +80,7 @@ def _dump(path: str) -> None:
     np.savez(path, **_results())
 
 
+@pytest.mark.slow
 def test_interpreted_kernel_gives_the_compiled_results(tmp_path):
     out = tmp_path / "nojit.npz"
     env = {**os.environ, "NUMBA_DISABLE_JIT": "1", "PYTHONPATH": os.pathsep.join(

@@ -97,6 +97,7 @@ def _check(kind, n, gseed, energy, reading, city, genomes=3, epochs=8):
     return lanes
 
 
+@pytest.mark.slow
 @settings(max_examples=14, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(kind=st.sampled_from(["static", "evasive", "team"]), n=st.integers(1, 24), gseed=st.integers(0, 10**6),
        energy=st.integers(1, 120), reading=st.sampled_from(READINGS), city=st.booleans())
@@ -106,7 +107,7 @@ def test_every_driver_follows_the_same_rules(kind, n, gseed, energy, reading, ci
     _check(kind, n, gseed, energy, reading, city)
 
 
-@pytest.mark.parametrize("kind", ["static", "evasive", "team"])
+@pytest.mark.parametrize("kind", ["static", "evasive", pytest.param("team", marks=pytest.mark.slow)])
 def test_every_ending_is_met_by_every_driver(kind):
     """Fixed cases that meet every ending code (a hit, a shot fired away, leaving the box, energy
     spent, a crash) and, for the team, a half success and a success."""

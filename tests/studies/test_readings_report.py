@@ -177,6 +177,7 @@ def quick_study(tmp_path_factory):
     return out, time.perf_counter() - t0
 
 
+@pytest.mark.slow
 def test_readings_quick_sweeps_and_reports_a_column_per_reading(quick_study):
     out, _ = quick_study
     rep = build_report(out)

@@ -98,6 +98,7 @@ def test_mav_report_writes_table_and_figures(study_dir):
     assert not list(out.glob(".report-*")), "temporary report folders left behind"
 
 
+@pytest.mark.slow
 def test_report_is_rebuilt_in_place(study_dir):
     """The files the last report wrote (its listing) are replaced, a stale figure of it included;
     a file of the user's in report/ is refused, never deleted (issue 23)."""
@@ -171,6 +172,7 @@ def _png_width(path):
     return struct.unpack(">I", path.read_bytes()[16:20])[0]
 
 
+@pytest.mark.slow
 def test_report_dpi_sets_the_png_resolution_and_defaults_above_110(study_dir):
     out, _ = study_dir
     build_report(out)

@@ -141,6 +141,7 @@ def _finished(out: Path) -> list[str]:
     return [r["name"] for r in doc["runs"] if r["status"] == "finished"]
 
 
+@pytest.mark.slow
 def test_a_killed_sweep_finishes_on_rerun_without_redoing_finished_runs(tmp_path):
     """SIGKILL the sweep (and its workers) once two runs finished and another has a checkpoint.
 
@@ -283,6 +284,7 @@ seeds = 2
 """
 
 
+@pytest.mark.slow
 def test_sigterm_stops_running_runs_at_a_checkpoint_and_the_rerun_resumes_them(tmp_path):
     """SIGTERM to the sweep: the workers' runs checkpoint and return 'interrupted'; exit code 130."""
     study = tmp_path / "stop.toml"

@@ -178,6 +178,7 @@ seeds = 2
 """
 
 
+@pytest.mark.slow
 @needs_mount
 def test_a_sweep_that_fills_the_disk_fails_in_one_line_and_its_manifest_never_says_running(tmp_path):
     """The disk fills in the middle of a sweep: runs fail with the reason, the sweep says so in

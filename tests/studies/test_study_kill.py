@@ -21,6 +21,8 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 from mav.studies.sweep import MANIFEST
 
 STUDY = """
@@ -76,6 +78,7 @@ def _wait_for_exit(pgid: int, timeout: float = 10.0) -> None:
         time.sleep(0.05)
 
 
+@pytest.mark.slow
 def test_sigkilled_sweeps_rerun_to_exactly_the_uninterrupted_results(tmp_path):
     study = tmp_path / "kill.toml"
     study.write_text(STUDY)
