@@ -174,14 +174,9 @@ def test_the_package_has_one_lock_class():
     assert locks == ["mav.shared.rundir.lock.RunLock"]
 
 
-HISTORY_READERS_UNTIL_MERGE = {"mav.studies.report"}
-"""The report keeps its own reader until it is switched to ``rundir.history.read_table`` (another branch
-splits the report); then this set is empty."""
-
-
 def test_the_package_has_one_history_reader():
     readers = _modules_using({"HISTORY", "history_path"}, {"csv.reader", "csv.DictReader"})
-    assert sorted(set(readers) - HISTORY_READERS_UNTIL_MERGE) == ["mav.shared.rundir.history"]
+    assert readers == ["mav.shared.rundir.history"]
 
 
 def test_the_package_has_one_checkpoint_reader():

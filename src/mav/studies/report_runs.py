@@ -6,7 +6,6 @@ its history, one row per generation. The history is read in one function, :func:
 
 from __future__ import annotations
 
-import csv
 import math
 import re
 from dataclasses import dataclass, field
@@ -15,17 +14,12 @@ from typing import Any
 
 import numpy as np
 
-from mav.evolver.run import (
-    CHAMPION,
-    CITY_HISTORY_COLUMNS,
-    CONFIG,
-    HISTORY,
-    config_digest,
-    load_run_config,
-)
 from mav.shared.config import Experiment
 from mav.shared.errors import MavError
 from mav.shared.individual import load_individual
+from mav.shared.rundir import CHAMPION, CONFIG, HISTORY
+from mav.shared.rundir.config import config_digest, load_run_config
+from mav.shared.rundir.history import CITY_HISTORY_COLUMNS, read_table
 from mav.studies.sweep import MANIFEST, axis_token, load_manifest
 
 _NOT_AXES = ("grid", "group", "scenario", "architecture", "seed")
@@ -56,20 +50,11 @@ class RunData:
 
 
 
-def read_history(path: Path) -> tuple[dict[str, np.ndarray], list[dict[str, str]]]:
-    """A run's ``history.csv``: its columns as arrays (generation, the fitness and success columns, a
-    city's crashes), and its rows as written (for the long CSV); a damaged file is a one-line MavError."""
-    try:
-        with path.open(newline="", encoding="utf-8") as f:
-            rows = list(csv.DictReader(f))
-    except csv.Error as e:  # a field over csv's limit (128 KiB), a NUL byte
-        raise MavError(f"{path}: damaged ({e})") from None
-    except UnicodeDecodeError:
-        raise MavError(f"{path}: damaged (not UTF-8 text)") from None
-    if not rows:
-        raise MavError(f"{path}: empty history")
-    if any(None in r or None in r.values() for r in rows):
-        raise MavError(f"{path}: ragged rows")
+def read_history(run_dir: Path) -> tuple[dict[str, np.ndarray], list[dict[str, str]]]:
+    """A run's ``history.csv`` (``rundir.history.read_table``): its columns as arrays (generation, the
+    fitness and success columns, a city's crashes), and its rows as written (for the long CSV); a
+    damaged file is a one-line MavError."""
+    rows = read_table(run_dir)
     out = {"generation": np.array([int(r["generation"]) for r in rows])}
     for c in _HIST_FLOATS + [c for c in CITY_HISTORY_COLUMNS if c in rows[0]]:
         out[c] = np.array([float(r[c]) if r[c] != "" else math.nan for r in rows])
@@ -149,7 +134,7 @@ def load_runs(study_dir: Path | str) -> tuple[list[RunData], list[tuple[str, str
         try:
             exp = load_run_config(run_dir)
             champ = load_individual(run_dir / CHAMPION)
-            hist, rows = read_history(run_dir / HISTORY)
+            hist, rows = read_history(run_dir)
         except (MavError, OSError, KeyError, ValueError) as e:
             missing.append((name, f"unreadable: {e}"))
             continue
