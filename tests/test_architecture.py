@@ -189,3 +189,12 @@ def test_the_run_directory_imports_no_program_and_compat_imports_nothing_of_mav(
     is a leaf that every reader of an old format may call."""
     assert violations(lambda n: n.startswith("mav.shared.rundir"), lambda t: not is_shared(t) and t.startswith("mav")) == []
     assert violations(lambda n: n == "mav.shared.compat", lambda t: t == "mav" or t.startswith("mav.")) == []
+
+
+def test_no_source_file_is_over_600_lines_and_the_evolvers_entry_point_is_under_250():
+    """A file that grows past 600 lines holds more than one job: split it (issue 24; the functions'
+    complexity is held by ``radon cc``, under 26 for every function when this was written)."""
+    long = {name: n for name, path in modules()
+            if (n := len(path.read_text(encoding="utf-8").splitlines())) > 600}
+    assert long == {}
+    assert len((PACKAGE / "evolver" / "run.py").read_text(encoding="utf-8").splitlines()) < 250

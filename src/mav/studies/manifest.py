@@ -80,37 +80,53 @@ def _manifest_problem(doc: dict[str, Any]) -> str | None:
         return "'runs' is not a list"
     seen: set[str] = set()
     for i, r in enumerate(runs):
-        where = f"runs[{i}]"
-        if not isinstance(r, dict):
-            return f"{where} is not a table"
-        name = r.get("name")
-        if not isinstance(name, str) or not NAME_RE.match(name):  # no '/', no '..': stays in DIR
-            return f"{where}: name {name!r} is not a run name (letters, digits, '.', '_', '-')"
-        if name in seen:
-            return f"{where}: the run {name!r} is listed twice"
-        seen.add(name)
-        if r.get("status") not in _STATUSES:
-            return f"{where} ({name}): status {r.get('status')!r} is not one of {', '.join(_STATUSES)}"
-        params = r.get("params")
-        if not isinstance(params, dict):
-            return f"{where} ({name}): 'params' is not a table"
-        arch = params.get("architecture")
-        if arch is not None and not (is_int(arch) and 1 <= arch <= 24):
-            return f"{where} ({name}): architecture {arch!r} is not a number from 1 to 24"
-        seed = params.get("seed")
-        if seed is not None and not (is_int(seed) and seed >= 0):
-            return f"{where} ({name}): seed {seed!r} is not a non-negative integer"
-        for key in ("group", "scenario"):
-            v = params.get(key)
-            if v is not None and not (isinstance(v, str) and NAME_RE.match(v)):
-                return f"{where} ({name}): {key} {v!r} is not a name (letters, digits, '.', '_', '-')"
-        for key in ("attempts", "generations_done"):
-            if key in r and not (is_int(r[key]) and r[key] >= 0):
-                return f"{where} ({name}): {key} {r[key]!r} is not a non-negative integer"
-        if r.get("error") is not None and not isinstance(r["error"], str):
-            return f"{where} ({name}): 'error' is not a string"
+        problem = _run_problem(r, seen)
+        if problem:
+            return f"runs[{i}]{problem}"
     if not isinstance(doc.get("sessions", []), list):
         return "'sessions' is not a list"
+    return None
+
+
+def _run_problem(r: Any, seen: set[str]) -> str | None:
+    """What is wrong with one of a manifest's runs (the text after ``runs[i]``), or None; adds its name
+    to ``seen``."""
+    if not isinstance(r, dict):
+        return " is not a table"
+    name = r.get("name")
+    if not isinstance(name, str) or not NAME_RE.match(name):  # no '/', no '..': stays in DIR
+        return f": name {name!r} is not a run name (letters, digits, '.', '_', '-')"
+    if name in seen:
+        return f": the run {name!r} is listed twice"
+    seen.add(name)
+    if r.get("status") not in _STATUSES:
+        return f" ({name}): status {r.get('status')!r} is not one of {', '.join(_STATUSES)}"
+    params = r.get("params")
+    if not isinstance(params, dict):
+        return f" ({name}): 'params' is not a table"
+    problem = _params_problem(params)
+    if problem is None:
+        for key in ("attempts", "generations_done"):
+            if key in r and not (is_int(r[key]) and r[key] >= 0):
+                problem = f"{key} {r[key]!r} is not a non-negative integer"
+                break
+    if problem is None and r.get("error") is not None and not isinstance(r["error"], str):
+        problem = "'error' is not a string"
+    return None if problem is None else f" ({name}): {problem}"
+
+
+def _params_problem(params: dict[str, Any]) -> str | None:
+    """What is wrong with a manifest run's parameters, or None."""
+    arch = params.get("architecture")
+    if arch is not None and not (is_int(arch) and 1 <= arch <= 24):
+        return f"architecture {arch!r} is not a number from 1 to 24"
+    seed = params.get("seed")
+    if seed is not None and not (is_int(seed) and seed >= 0):
+        return f"seed {seed!r} is not a non-negative integer"
+    for key in ("group", "scenario"):
+        v = params.get(key)
+        if v is not None and not (isinstance(v, str) and NAME_RE.match(v)):
+            return f"{key} {v!r} is not a name (letters, digits, '.', '_', '-')"
     return None
 
 
