@@ -139,7 +139,8 @@ def test_reaching_the_ground_is_a_crash_in_a_city_and_leaving_the_box_without_on
     assert (last[1] == pytest.approx(0.0, abs=1e-9)) if city else last[1] < 0
 
 
-@pytest.mark.parametrize("n", [1, 4, 9, 10, 15])
+# the quick loop: the simplest network (1) and one with memory (15); CI adds 4, 9 and 10
+@pytest.mark.parametrize("n", [1, *(pytest.param(n, marks=pytest.mark.slow) for n in (4, 9, 10)), 15])
 def test_kernel_matches_reference_in_a_city(n):
     arch = Architecture.from_number(n)
     sc = Scenario(world=World(city=City(seed=3, density=0.9, height_max_gu=500.0)), start_margin_gu=30.0)

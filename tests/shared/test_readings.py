@@ -433,7 +433,10 @@ def _reading(field, value):
 
 
 @pytest.mark.parametrize("field, value", ALTERNATIVES)
-@pytest.mark.parametrize("n", [3, 4, 5, 6, 12])
+# the quick loop flies both input kinds with a roll (5 discrete, 6 continuous); CI adds the
+# architectures without roll (3, 4) and a hidden layer (12)
+@pytest.mark.parametrize("n", [pytest.param(3, marks=pytest.mark.slow), pytest.param(4, marks=pytest.mark.slow),
+                               5, 6, pytest.param(12, marks=pytest.mark.slow)])
 def test_kernel_matches_reference_in_every_reading(field, value, n):
     arch = Architecture.from_number(n)
     rng = np.random.default_rng(n)

@@ -107,7 +107,7 @@ def test_team_kernel_matches_the_team_reference(n):
     assert compared > 1000
 
 
-@pytest.mark.parametrize("n", [1, 5])
+@pytest.mark.parametrize("n", [1, pytest.param(5, marks=pytest.mark.slow)])
 def test_team_pursuers_match_the_team_reference(n):
     arch = Architecture.from_number(n)
     sc = Scenario(kind="team", energy_steps=400, damage_duration_steps=30)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
 from distributed import Client
 
 from mav.studies.report import build_report
@@ -20,6 +21,7 @@ def test_the_city_study_crosses_architectures_densities_and_seeds(tmp_path):
     assert all("dens" in p.name for p in plan)
 
 
+@pytest.mark.slow  # a sweep and its report: 5 s
 def test_the_quick_city_study_sweeps_and_reports_success_against_density(tmp_path):
     study = load_study(STUDIES / "city-quick.toml")
     with local_cluster(1) as cl, Client(cl) as client:

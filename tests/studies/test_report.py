@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -71,9 +72,18 @@ def test_tiny_study_runs_every_combination_and_isolates_the_bad_one(study_dir):
     json.loads((out / "study.json").read_text())  # valid JSON, nothing else written
 
 
-def test_mav_report_writes_table_and_figures(study_dir):
-    out, _ = study_dir
+@pytest.fixture(scope="module")
+def png_report(study_dir, tmp_path_factory):
+    """The study copied aside and ``mav report`` on it, once: the tests that read the PNG report share
+    it (the tests of other formats and of rebuilding write into ``study_dir``'s own report)."""
+    out = tmp_path_factory.mktemp("png") / "study"
+    shutil.copytree(study_dir[0], out)
     r = CliRunner().invoke(app, ["report", str(out)])
+    return out, r
+
+
+def test_mav_report_writes_table_and_figures(png_report):
+    out, r = png_report
     assert r.exit_code == 0, r.output
     rep = out / "report"
     with (rep / "table2.csv").open() as f:
@@ -145,9 +155,9 @@ def test_wall_time_estimate_extrapolates_measured_speed(study_dir):
     assert abs(e4["wall_hours"] - max(want / 4, e4["longest_run_hours"])) < 1e-9
 
 
-def test_table2_md_states_its_units(study_dir):
-    out, _ = study_dir
-    build_report(out)
+def test_table2_md_states_its_units(png_report):
+    out, r = png_report
+    assert r.exit_code == 0, r.output
     md = (out / "report" / "table2.md").read_text()
     head = md.splitlines()[0]
     assert "avg success (%)" in head and "SE, std/n (% points)" in head and "avg fitness (points)" in head
@@ -155,7 +165,7 @@ def test_table2_md_states_its_units(study_dir):
     assert "fractions (0-1)" in md
 
 
-@pytest.mark.parametrize("fmt, magic", [("pdf", b"%PDF"), ("svg", b"<?xml")])
+@pytest.mark.parametrize("fmt, magic", [pytest.param("pdf", b"%PDF", marks=pytest.mark.slow), ("svg", b"<?xml")])
 def test_report_figures_in_pdf_and_svg(study_dir, fmt, magic):
     out, _ = study_dir
     r = CliRunner().invoke(app, ["report", str(out), "--format", fmt])
@@ -230,9 +240,9 @@ def test_fitness_figures_say_what_fitness_adds_up(study_dir):
     assert "50 x half-successes" in _fitness_fig("team", 5, team).axes[0].get_ylabel()
 
 
-def test_long_csv_has_one_row_per_run_and_generation_with_the_runs_keys(study_dir):
-    out, _ = study_dir
-    build_report(out)
+def test_long_csv_has_one_row_per_run_and_generation_with_the_runs_keys(png_report):
+    out, r = png_report
+    assert r.exit_code == 0, r.output
     with (out / "report" / "history_long.csv").open() as f:
         rows = list(csv.DictReader(f))
     head = list(rows[0])
@@ -278,6 +288,7 @@ def optimisers_dir(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow  # a sweep of 6 runs and its report: 6 s
 def test_report_compares_optimisers_against_episodes(optimisers_dir):
     """A study of several optimisers gets a table per optimiser and success against episodes."""
     from mav.studies.report import (
@@ -333,6 +344,7 @@ seeds = 2
 """
 
 
+@pytest.mark.slow  # a staged run and a whole report: 4 s
 def test_report_curves_mark_the_stage_switches(tmp_path):
     """Incremental evolution: the success and fitness curves show where the stages switch."""
     from mav.studies.report import _fitness_fig, load_runs, stage_starts

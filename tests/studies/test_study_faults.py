@@ -418,6 +418,7 @@ def test_local_cluster_beside_a_busy_port_8787_gives_no_warning():
     assert "127.0.0.1" in link
 
 
+@pytest.mark.slow  # a real sweep process: 5 s
 def test_a_one_worker_sweep_says_worker_not_workers(finished_study, tmp_path):
     toml = tmp_path / "t.toml"
     toml.write_text(FINISHED.replace("generations = 3", "generations = 2"))
