@@ -10,6 +10,14 @@ from mav.shared.config import Architecture
 from mav.shared.network import layout
 from mav.shared.simulate import Starts
 
+# Every reading but the default's (docs/model.md §10.8) at once, and the inputs' other units. A
+# reading is a constant of the lanes' compiled code: the tests that fly readings on the lanes, the
+# scalar drivers and the envs' stepper fly these same two, so the suite compiles each path for them
+# once (a reading of its own costs a test 5-10 s of compiling on a fresh cache).
+OTHER_READINGS = {"roll_coupling": "shared_limit", "rotation_order": "roll_pitch_yaw", "yaw_axis": "world",
+                  "discrete_roll": "levels5"}
+OTHER_UNITS = {"angle_scale": "degrees", "distance_scale": "gu", **OTHER_READINGS}
+
 
 def pursuit_genome(arch: Architecture, n_inputs: int = 4, gain: float = 5.0, fire: bool = True) -> np.ndarray:
     """A hand-designed controller (no hidden layer, no memory): steer towards the target, level the

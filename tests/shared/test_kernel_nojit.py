@@ -21,7 +21,7 @@ from mav.shared.individual import load_individual
 from mav.shared.network import genome_length
 from mav.shared.seeding import stream
 from mav.shared.simulate import sample_starts, simulate
-from tests.helpers import pursuit_genome
+from tests.helpers import OTHER_READINGS, OTHER_UNITS, pursuit_genome
 
 ROOT = Path(__file__).resolve().parents[2]
 DATA = ROOT / "src" / "mav" / "shared" / "data"
@@ -41,10 +41,8 @@ def _cases():
         if kind != "team" and n == 5:
             g[1] = pursuit_genome(arch)  # hits the target
         out.append((f"{kind}{n}", g, sc, arch, sample_starts(sc, arch, 3, stream(3, n))))
-    readings = {"roll_coupling": "shared_limit", "rotation_order": "roll_pitch_yaw", "yaw_axis": "world",
-                "discrete_roll": "levels5"}  # every other reading (docs/model.md §10.8), in both drivers
-    for kind, n, extra in (("static", 5, readings), ("team", 11, readings),
-                           ("static", 6, {"angle_scale": "degrees", "distance_scale": "gu", **readings})):
+    # every other reading (docs/model.md §10.8), in both drivers
+    for kind, n, extra in (("static", 5, OTHER_READINGS), ("team", 11, OTHER_READINGS), ("static", 6, OTHER_UNITS)):
         sc = Scenario(kind=kind, energy_steps=150, **extra)
         arch = Architecture.from_number(n)
         g = np.random.default_rng(100 + n).uniform(-3, 3, (3, genome_length(arch, sc.n_inputs)))

@@ -17,7 +17,7 @@ from mav.shared.kernel.lanes import LANES
 from mav.shared.network import genome_length, layout
 from mav.shared.seeding import stream
 from mav.shared.simulate import sample_starts, simulate
-from tests.helpers import pursuit_genome
+from tests.helpers import OTHER_READINGS, OTHER_UNITS, pursuit_genome
 
 FIELDS = ("ending", "d_start", "d_end", "steps", "outcome", "length", "hits", "fitness", "successes",
           "half_successes")
@@ -71,11 +71,8 @@ def test_pursuers_hit_the_target_on_lanes(kind):
 
 
 def test_the_readings_on_lanes_equal_the_scalar_driver():
-    readings = {"roll_coupling": "shared_limit", "rotation_order": "roll_pitch_yaw", "yaw_axis": "world",
-                "discrete_roll": "levels5"}
-    for kind, n, extra in (("static", 5, readings), ("evasive", 6, readings), ("team", 11, readings),
-                           ("static", 11, {"angle_scale": "degrees", "distance_scale": "gu"}),
-                           ("static", 17, {"yaw_axis": "world"})):
+    for kind, n, extra in (("static", 5, OTHER_READINGS), ("evasive", 6, OTHER_READINGS), ("team", 11, OTHER_READINGS),
+                           ("static", 11, OTHER_UNITS), ("static", 17, OTHER_READINGS)):
         sc = Scenario(kind=kind, energy_steps=300, **extra)
         arch = Architecture.from_number(n)
         _same(sc, arch, _genomes(arch, sc, 5, 100 + n), sample_starts(sc, arch, 6, stream(5, n)))

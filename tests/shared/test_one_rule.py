@@ -27,12 +27,13 @@ from mav.shared.scenarios.base import World
 from mav.shared.scenarios.city import City
 from mav.shared.seeding import stream
 from mav.shared.simulate import flee_directions, sample_starts, simulate
+from tests.helpers import OTHER_READINGS
 from tests.shared.reference import reference_epoch, reference_team_epoch
 
 FIELDS = ("ending", "d_start", "d_end", "steps", "outcome", "length", "hits", "fitness", "successes",
           "half_successes")
 OUTCOMES = {"fail": K.FAIL, "half_success": K.HALF_SUCCESS, "success": K.SUCCESS}
-READINGS = ({}, {"yaw_axis": "world", "roll_coupling": "shared_limit"})  # the default, and one other
+READINGS = ({}, OTHER_READINGS)  # the default, and every other reading at once
 
 
 def _stepper(g, sc, arch, starts):

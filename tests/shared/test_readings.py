@@ -23,7 +23,7 @@ from mav.shared.kernel.step import fly_outputs, rotate_reading, rotation_at
 from mav.shared.network import genome_length
 from mav.shared.scenarios import READINGS, reading_of, without_default_readings
 from mav.shared.simulate import simulate
-from tests.helpers import constant_genome, pursuit_genome, starts
+from tests.helpers import OTHER_READINGS, OTHER_UNITS, constant_genome, pursuit_genome, starts
 from tests.shared import golden
 from tests.shared.test_reference_match import _compare
 
@@ -467,11 +467,7 @@ def test_kernel_matches_reference_with_every_alternative_at_once():
 # ----------------------------------------------------------------------------- the envs' stepper
 
 
-@pytest.mark.parametrize("n, readings", [
-    (5, {"roll_coupling": "shared_limit", "rotation_order": "roll_pitch_yaw", "yaw_axis": "world",
-         "discrete_roll": "levels5"}),
-    (6, {"rotation_order": "pitch_roll_yaw", "yaw_axis": "world", "angle_scale": "degrees", "distance_scale": "gu"}),
-])
+@pytest.mark.parametrize("n, readings", [(5, OTHER_READINGS), (6, OTHER_UNITS)])
 def test_the_vector_env_flies_a_reading_as_the_kernel_does(n, readings):
     """The per-step entry point (the Gymnasium envs) under other readings equals the batch kernel, bit for bit."""
     import gymnasium
