@@ -103,6 +103,7 @@ def test_uneven_lengths_and_two_threads():
     assert lengths.min() <= 1 and lengths.max() == sc.energy_steps  # the spread the refills must absorb
 
 
+@pytest.mark.slow  # compiles run_single_lanes as an entry point of its own: 11 s on a fresh cache
 def test_the_lane_driver_itself_runs_the_episodes():
     """``run_single_lanes`` called directly (not through ``run_batch``'s choice of driver) fills
     every episode's outputs but the last few, which ``finish_single_lanes`` completes, with the

@@ -520,6 +520,9 @@ def test_a_reading_the_architecture_does_not_read_is_named_and_mav_evolve_warns(
     assert exp.unused_readings == unused
     staged = build_experiment({"stages": [{"scenario": reading, "generations": 1}]}, arch=arch)
     assert staged.unused_readings == unused  # a stage's reading counts too
+    if not unused and reading != {"angle_scale": "radians"}:
+        return  # mav evolve is run where it warns, and once where it must not (a reading of its own
+        # on the lanes would compile for 8 s)
     cfg = tmp_path / "exp.toml"
     cfg.write_text("generations = 1\nepochs = 1\nvalidation_epochs = 2\n[scenario]\n"
                    + "".join(f'{k} = "{v}"\n' for k, v in reading.items()))
