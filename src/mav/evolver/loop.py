@@ -148,7 +148,7 @@ def run_generations(exp: Experiment, opt: Optimizer, tasks: StageTasks, start: L
             mean_fit, worst_fit = np.nanmean(fit), np.nanmin(fit)
         in_stage = champion is not None and champion.generation >= stage.start
         val_rate = None if validated is None else validated.validation.success_rate
-        state = opt.tell(state, fit)
+        state = opt.tell(state, pop, fit)  # what ask gave: asking again would redo its work
         flown, stage = stage, next_stage(exp, stage, g, val_rate)
         stop = should_stop() if should_stop else False
         record = GenerationRecord(
