@@ -146,15 +146,11 @@ def read_table(run_dir: Path | str) -> list[dict[str, str]]:
     """Every row of the history as written, keyed by the file's own header (any mav version's
     columns: a reader takes the columns it knows by name); damage is a one-line MavError."""
     path = Path(run_dir) / HISTORY
+    text = read_run_file(path, "the run's history")  # missing, special, unreadable: one line
     try:
-        with path.open(newline="", encoding="utf-8") as f:
-            rows = list(csv.DictReader(f))
+        rows = list(csv.DictReader(io.StringIO(text)))
     except csv.Error as e:  # a field over csv's limit (128 KiB), a NUL byte
         raise MavError(f"{path}: damaged ({e})") from None
-    except UnicodeDecodeError:
-        raise MavError(f"{path}: damaged (not UTF-8 text)") from None
-    except OSError as e:
-        raise MavError(f"{path}: cannot read ({(e.strerror or str(e)).lower()})") from None
     if not rows:
         raise MavError(f"{path}: empty history")
     if any(None in r or None in r.values() for r in rows):
