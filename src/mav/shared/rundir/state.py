@@ -25,7 +25,16 @@ from typing import NamedTuple
 from mav.shared.config import Experiment
 from mav.shared.errors import MavError
 from mav.shared.files import make_dirs
-from mav.shared.rundir import BESTS, CHAMPION, CHECKPOINT, CONFIG, HISTORY, LOCK, saved_bests
+from mav.shared.rundir import (
+    BESTS,
+    CHAMPION,
+    CHECKPOINT,
+    CONFIG,
+    HISTORY,
+    LOCK,
+    RUN_FILES,
+    saved_bests,
+)
 from mav.shared.rundir.checkpoint import Checkpoint, LoadState, read_checkpoint, stored_generation
 from mav.shared.rundir.config import load_run_config, same_run
 
@@ -119,7 +128,7 @@ def _foreign_files(out: Path) -> list[str]:
     except OSError:
         return []  # the write names the problem
     own = {LOCK} | ({BESTS} if bests_free else set())
-    tmp = tuple(f".{n}." for n in (CONFIG, HISTORY, CHAMPION, CHECKPOINT))
+    tmp = tuple(f".{n}." for n in RUN_FILES)
     return [n for n in names if n not in own and not (n.startswith(tmp) and n.endswith(".tmp"))]
 
 
@@ -133,10 +142,9 @@ def read_only(path: Path) -> bool:
 
 def remove_temporaries(run_dir: Path) -> None:
     """Temporary files of atomic writes that a killed process left (the lock is held: none is live)."""
-    names = (CONFIG, HISTORY, CHAMPION, CHECKPOINT)
     try:
         for f in run_dir.glob(".*.tmp"):
-            if any(f.name.startswith(f".{n}.") for n in names):
+            if any(f.name.startswith(f".{n}.") for n in RUN_FILES):
                 f.unlink()
         if (run_dir / BESTS).is_dir():
             for f in (run_dir / BESTS).glob(".gen_*.json.*.tmp"):
@@ -148,7 +156,8 @@ def remove_temporaries(run_dir: Path) -> None:
 def clear(run_dir: Path) -> None:
     """Remove the files a run writes (never anything else in the directory)."""
     try:
-        for name in (CHECKPOINT, CHAMPION, HISTORY, CONFIG):
+        for name in (CHECKPOINT, CHAMPION, HISTORY, CONFIG):  # RUN_FILES, the checkpoint first and the
+            # configuration last: a clear cut short leaves a run to restart, never one to resume
             p = run_dir / name
             if p.is_dir():
                 raise MavError(f"{p}: is a directory, not a file of the run")
