@@ -43,18 +43,35 @@ _took: dict[str, float] = {}
 _marked_slow: set[str] = set()
 
 
-def pytest_runtest_setup(item):
-    if item.get_closest_marker("slow") is not None:
-        _marked_slow.add(item.nodeid)
+_workers_compiled = [0, 0.0]
+"""Functions and seconds the workers of ``pytest -n`` (pytest-xdist) compiled, summed as they end."""
 
 
 def pytest_runtest_logreport(report):
+    """Every test's report, in the process that prints the summary (a worker's reaches it too)."""
     _took[report.nodeid] = _took.get(report.nodeid, 0.0) + report.duration
+    if "slow" in report.keywords:
+        _marked_slow.add(report.nodeid)
+
+
+def pytest_sessionfinish(session):
+    workeroutput = getattr(session.config, "workeroutput", None)  # in a worker of pytest -n
+    if workeroutput is not None:
+        workeroutput["compiled"] = [_CLOCK.count, _CLOCK.total]
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_testnodedown(node, error):
+    count, seconds = getattr(node, "workeroutput", {}).get("compiled", (0, 0.0))
+    _workers_compiled[0] += count
+    _workers_compiled[1] += seconds
 
 
 def pytest_terminal_summary(terminalreporter):
-    terminalreporter.write_line(f"numba compiled {_CLOCK.count} functions for {_CLOCK.total:.1f} s in this process "
-                                "(subprocesses not counted)")
+    count, seconds = _CLOCK.count + _workers_compiled[0], _CLOCK.total + _workers_compiled[1]
+    where = "in the test processes" if _workers_compiled[0] else "in this process"
+    terminalreporter.write_line(f"numba compiled {count} functions for {seconds:.1f} s {where} "
+                                "(processes the tests start not counted)")
     unmarked = sorted(((t, n) for n, t in _took.items() if t > SLOW_S and n not in _marked_slow), reverse=True)
     if unmarked:
         terminalreporter.write_line(f"{len(unmarked)} tests took over {SLOW_S:.0f} s and are not marked slow "

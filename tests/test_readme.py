@@ -61,7 +61,7 @@ def tiny(cmd: str) -> str:
 def test_the_two_set_up_commands_and_ci():
     setup = [b.strip() for b in blocks("bash")[:2]]
     assert setup[0] == "python3 -m pip install -e . && mav evolve"
-    assert setup[1] == 'python3 -m pip install -e ".[test]" && mav warm && python3 -m pytest -q --durations=30'
+    assert setup[1] == 'python3 -m pip install -e ".[test]" && mav warm && python3 -m pytest -q -n auto --durations=30'
     assert setup[1] in (ROOT / ".ci" / "run").read_text()
 
 

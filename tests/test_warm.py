@@ -67,3 +67,25 @@ def test_mav_warm_compiles_the_paths_it_is_given_and_rejects_unknown_ones(tmp_pa
     r = subprocess.run([mav, "warm", "--paths", "single-lanes,nowhere"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and r.stderr.strip().count("\n") == 0
     assert "unknown path 'nowhere'" in r.stderr and all(p.name in r.stderr for p in PATHS)
+
+
+def test_two_processes_compile_one_mav_s_paths_and_the_team_s_each_path_once():
+    from mav.shared import warm as w
+
+    groups = w.process_groups(list(PATHS), jobs=2)
+    assert sorted(p.name for g in groups for p in g) == sorted(p.name for p in PATHS)
+    assert all(p.kind == "team" or p.name == "env" for p in groups[1]) and all(p.kind != "team" for p in groups[0])
+    assert w.process_groups(list(PATHS), jobs=1) == [list(PATHS)]
+    lines: list[str] = []
+    took = w.warm(["single-record", "team-record"], log=lines.append, jobs=2)
+    assert sorted(took) == ["single-record", "team-record"] and len(lines) == 2
+
+
+def test_a_failing_compile_process_is_one_clear_error():
+    import pytest
+
+    from mav.shared import warm as w
+    from mav.shared.errors import MavError
+
+    with pytest.raises(MavError, match="the process compiling nowhere failed"):
+        w._warm_in_processes([[w._Path("nowhere", "")], [w.PATHS[0]]], log=lambda line: None)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -396,12 +397,14 @@ def bench_command(
 def warm_command(
     paths: Annotated[str | None, typer.Option(metavar="LIST", help="Comma-separated paths to compile (default: all; see the list below).")] = None,
     threads: Annotated[int | None, typer.Option(metavar="N", help="Kernel threads (default: all cores).")] = None,
+    jobs: Annotated[int | None, typer.Option(metavar="N", help="Compile in N processes side by side: 1 or 2 (default: 2 on a machine of 2 cores or more; about 700 MB each).")] = None,
 ) -> None:
     """Compile every path of the kernel ahead, for batch jobs, clusters and CI (docs/model.md §12).
 
     A run compiles the paths it uses the first time it uses them, and numba caches them
     (NUMBA_CACHE_DIR, else __pycache__ beside the sources); `mav warm` pays that wait up front. A
-    path already cached loads in well under a second. Paths: single-lanes, team-lanes,
+    path already cached loads in well under a second. Two processes compile side by side (one
+    MAV's paths and the team's), which halves the wait on a machine of two cores. Paths: single-lanes, team-lanes,
     single-city, team-city, single-record, team-record, single-city-record, team-city-record,
     single, team, env (the default readings; another reading compiles its own lanes path the
     first time it runs).
@@ -416,9 +419,13 @@ def warm_command(
         for n in names:
             if n not in known:
                 raise MavError(f"unknown path {n!r}: choose {', '.join(known)}")
+    if jobs is None:
+        jobs = min(2, len(os.sched_getaffinity(0)))
+    if jobs not in (1, 2):
+        raise MavError(f"--jobs must be 1 or 2 (one MAV's paths and the team's), not {jobs}")
     t = time.perf_counter()
-    took = warm(names, log=lambda s: console.print(s, highlight=False, markup=False))
-    console.print(f"mav warm: {len(took)} paths ready in {time.perf_counter() - t:.1f} s", highlight=False)
+    took = warm(names, log=lambda s: console.print(s, highlight=False, markup=False), jobs=jobs)
+    console.print(f"mav warm: {len(took)} path{'' if len(took) == 1 else 's'} ready in {time.perf_counter() - t:.1f} s", highlight=False)
 
 
 def register(app: typer.Typer) -> None:

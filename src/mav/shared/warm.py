@@ -11,6 +11,9 @@ batch, so that batch jobs, clusters and CI pay the compile up front (docs/model.
 from __future__ import annotations
 
 import os
+import queue
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -139,9 +142,26 @@ def run_path(path: _Path) -> None:
     simulate(g, sc, arch, sample_starts(sc, arch, 2, stream(0, 1)), record=path.record, lanes=path.lanes)
 
 
-def warm(names: list[str] | None = None, log: Callable[[str], None] = print) -> dict[str, float]:
-    """Compile (or load from the cache) every path in ``names`` (default: all); seconds per path."""
+def process_groups(chosen: list[_Path], jobs: int) -> list[list[_Path]]:
+    """``chosen`` in at most ``jobs`` groups, one process each: one MAV's paths in one, the team's
+    in the other. The paths of a kind share their entry points' callees, which a process compiles
+    once; the envs' stepper goes with the team, which leaves the two near equal (about 50 s each,
+    cold, on a 2-core machine)."""
+    if jobs <= 1:
+        return [chosen] if chosen else []
+    groups = [[p for p in chosen if p.kind != "team" and p.name != "env"],
+              [p for p in chosen if p.kind == "team" or p.name == "env"]]
+    return [g for g in groups if g]
+
+
+def warm(names: list[str] | None = None, log: Callable[[str], None] = print, jobs: int = 1) -> dict[str, float]:
+    """Compile (or load from the cache) every path in ``names`` (default: all); seconds per path.
+    ``jobs`` above 1: the groups of ``process_groups`` compile side by side, each in a process of
+    its own (``python -m mav.shared.warm``) that writes to the same numba cache."""
     chosen = [p for p in PATHS if names is None or p.name in names]
+    groups = process_groups(chosen, jobs)
+    if len(groups) > 1:
+        return _warm_in_processes(groups, log)
     took = {}
     for path in chosen:
         t = time.perf_counter()
@@ -149,3 +169,52 @@ def warm(names: list[str] | None = None, log: Callable[[str], None] = print) -> 
         took[path.name] = time.perf_counter() - t
         log(f"{path.name:19s} {took[path.name]:6.1f} s  {path.what}")
     return took
+
+
+def _warm_in_processes(groups: list[list[_Path]], log: Callable[[str], None]) -> dict[str, float]:
+    """One process per group; each says ``name seconds`` per path it has ready, logged here as it comes."""
+    from mav.shared.errors import MavError
+
+    said: queue.Queue = queue.Queue()
+    procs = [subprocess.Popen([sys.executable, "-m", "mav.shared.warm", ",".join(p.name for p in g)],
+                              stdout=subprocess.PIPE, text=True) for g in groups]
+
+    def relay(proc):
+        for line in proc.stdout:
+            said.put(line)
+        said.put(None)
+
+    for proc in procs:
+        threading.Thread(target=relay, args=(proc,), daemon=True).start()
+    by_name = {p.name: p for p in PATHS}
+    took: dict[str, float] = {}
+    open_streams = len(procs)
+    while open_streams:
+        line = said.get()
+        if line is None:
+            open_streams -= 1
+            continue
+        name, seconds = line.split()
+        took[name] = float(seconds)
+        log(f"{name:19s} {took[name]:6.1f} s  {by_name[name].what}")
+    failed = [(g, proc.wait()) for g, proc in zip(groups, procs)]
+    for group, code in failed:
+        if code != 0:
+            raise MavError(f"mav warm: the process compiling {', '.join(p.name for p in group)} "
+                           f"failed (exit {code}; its error is above)")
+    return took
+
+
+def _child(names: str) -> None:
+    """A process of ``_warm_in_processes``: the paths ``names`` (comma-separated), one line each
+    on stdout; a compile's notice on stderr, as in one process."""
+    by_name = {p.name: p for p in PATHS}
+    with compile_notice(lambda line: print(line, file=sys.stderr, flush=True)):
+        for name in names.split(","):
+            t = time.perf_counter()
+            run_path(by_name[name])
+            print(f"{name} {time.perf_counter() - t:.3f}", flush=True)
+
+
+if __name__ == "__main__":
+    _child(sys.argv[1])
