@@ -197,7 +197,7 @@ def _warm_in_processes(groups: list[list[_Path]], log: Callable[[str], None]) ->
         name, seconds = line.split()
         took[name] = float(seconds)
         log(f"{name:19s} {took[name]:6.1f} s  {by_name[name].what}")
-    failed = [(g, proc.wait()) for g, proc in zip(groups, procs)]
+    failed = [(g, proc.wait()) for g, proc in zip(groups, procs, strict=True)]
     for group, code in failed:
         if code != 0:
             raise MavError(f"mav warm: the process compiling {', '.join(p.name for p in group)} "
