@@ -1,0 +1,14 @@
+"""mav transfer: fly mav's controllers in a 6-DoF flight model (JSBSim) behind an autopilot
+(docs/model.md §13).
+
+``fdm`` wraps JSBSim (mav's own airframe ``mav_wing`` or any JSBSim model), ``autopilot`` holds
+airspeed and tracks commanded turn rate and climb, ``mapping`` turns a network's rotation outputs
+into the autopilot's commands, ``epoch`` flies one static-target epoch. Imports only mav.shared,
+numpy and jsbsim.
+"""
+
+from mav.transfer.autopilot import Autopilot, AutopilotCommand
+from mav.transfer.config import AutopilotConfig, FdmConfig, Units
+from mav.transfer.fdm import Flight, TransferError
+
+__all__ = ["Autopilot", "AutopilotCommand", "AutopilotConfig", "FdmConfig", "Flight", "TransferError", "Units"]
