@@ -30,6 +30,11 @@
   Lateral (Table E.2): C_Y_beta -0.07359, C_Y_p 0, C_Y_r 0, C_Y_da 0,
     C_l_beta -0.02854, C_l_p -0.3209, C_l_r 0.03066, C_l_da 0.1682,
     C_n_beta 0.00040, C_n_p -0.01297, C_n_r -0.00434, C_n_da -0.00328.
+  Except: C_n_beta and C_n_r. The Zagi's (0.00040, -0.00434) leave the wing with no weathercock
+    stability, and in JSBSim its sideslip diverged in every banked turn (mav measured 65 degrees of
+    sideslip 10 s into a 5 deg/s turn, the nose yawing left while the wing banked right). A swinglet
+    carries vertical fins; mav takes C_n_beta 0.25 and C_n_r -0.35 from the other column of the same
+    Table E.2 (the Aerosonde), which holds the sideslip under a degree in coordinated turns.
   A flying wing has no rudder: elevons give pitch (fcs/elevator-cmd-norm) and roll
   (fcs/aileron-cmd-norm), each deflecting up to 30 degrees.
 
@@ -322,16 +327,16 @@
 
     <axis name="YAW">
       <function name="aero/moment/yaw">
-        <description>Yaw: C_n_beta beta + C_n_p b/(2V) p + C_n_r b/(2V) r + C_n_da da</description>
+        <description>Yaw (C_n_beta and C_n_r of the Aerosonde, see the header): C_n_beta beta + C_n_p b/(2V) p + C_n_r b/(2V) r + C_n_da da</description>
         <product>
           <property>aero/qbar-psf</property>
           <property>metrics/Sw-sqft</property>
           <property>metrics/bw-ft</property>
           <sum>
-            <product> <value> 0.00040 </value> <property>aero/beta-rad</property> </product>
+            <product> <value> 0.25 </value> <property>aero/beta-rad</property> </product>
             <product> <value> -0.01297 </value> <property>aero/bi2vel</property>
                       <property>velocities/p-aero-rad_sec</property> </product>
-            <product> <value> -0.00434 </value> <property>aero/bi2vel</property>
+            <product> <value> -0.35 </value> <property>aero/bi2vel</property>
                       <property>velocities/r-aero-rad_sec</property> </product>
             <product> <value> -0.00328 </value> <property>fcs/left-aileron-pos-rad</property> </product>
           </sum>
