@@ -118,6 +118,17 @@ def test_envs_import_only_the_shared_model():
     assert violations(is_envs, lambda t: is_mav(t) and not (is_shared(t) or is_envs(t))) == []
 
 
+def is_transfer(name: str) -> bool:
+    return name == "mav.transfer" or name.startswith("mav.transfer.")
+
+
+def test_transfer_imports_only_the_shared_model():
+    """The 6-DoF flight model (docs/model.md §13) flies individuals on the shared model and JSBSim:
+    it imports ``mav.shared`` and itself, nothing of the evolver, the studies, the viewer or the envs."""
+    assert any(is_transfer(n) for n, _ in modules())
+    assert violations(is_transfer, lambda t: is_mav(t) and not (is_shared(t) or is_transfer(t))) == []
+
+
 def test_evolver_never_imports_the_studies_or_the_viewer():
     """The studies drive the evolver's runs; the engine knows nothing of them (nor of the viewer)."""
     assert violations(is_evolver, lambda t: is_studies(t) or is_viewer(t)) == []
@@ -127,7 +138,8 @@ def test_studies_never_import_the_viewer():
     assert violations(is_studies, is_viewer) == []
 
 
-@pytest.mark.parametrize("other", [is_evolver, is_viewer, is_studies], ids=["evolver", "viewer", "studies"])
+@pytest.mark.parametrize("other", [is_evolver, is_viewer, is_studies, is_transfer],
+                         ids=["evolver", "viewer", "studies", "transfer"])
 def test_shared_imports_no_program(other):
     """``mav.shared`` is the model every program uses, and depends on none of them."""
     assert violations(is_shared, other) == []

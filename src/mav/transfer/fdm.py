@@ -116,16 +116,19 @@ class Flight:
 
     @staticmethod
     def _quiet(call):
-        """Run ``call`` with JSBSim's console output (C++ stdout) sent to /dev/null."""
-        saved = os.dup(1)
+        """Run ``call`` with JSBSim's console output (C++ stdout and stderr) sent to /dev/null: its
+        problems reach the user as one TransferError line instead."""
+        saved = [os.dup(1), os.dup(2)]
         null = os.open(os.devnull, os.O_WRONLY)
         try:
             os.dup2(null, 1)
+            os.dup2(null, 2)
             return call()
         finally:
-            os.dup2(saved, 1)
-            os.close(saved)
-            os.close(null)
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            for fd in (*saved, null):
+                os.close(fd)
 
     # --- start and trim ---
 
