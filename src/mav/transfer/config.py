@@ -47,6 +47,18 @@ class FdmConfig(Frozen):
     """Longitude of the world's origin."""
 
 
+class Endings(Frozen):
+    """When a 6-DoF epoch ends besides the kinematic endings (docs/model.md §13.5)."""
+
+    stall_alpha_deg: float = Field(20.0, gt=0, lt=90)
+    """Angle of attack above which the aircraft has stalled (mav_wing's lift is linear to about 20
+    degrees and peaks at 25)."""
+    loss_of_control_bank_deg: float = Field(75.0, gt=0, le=180)
+    """Bank beyond which the aircraft is out of control (the autopilot commands at most its bank limit)."""
+    loss_of_control_pitch_deg: float = Field(60.0, gt=0, le=90)
+    """Pitch attitude (up or down) beyond which the aircraft is out of control."""
+
+
 class AutopilotConfig(Frozen):
     """The autopilot's gains and limits (docs/model.md §13.2). Angles in degrees, rates in degrees
     per second; gains are per radian (or per m/s for airspeed) and give normalised control

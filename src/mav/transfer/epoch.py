@@ -1,0 +1,128 @@
+"""One static-target epoch flown in the 6-DoF flight model (docs/model.md §13.5).
+
+The epoch follows the kinematic one (docs/model.md §2-§5) with the aircraft in JSBSim: each
+controller tick (``Units.dt_s``) the MAV senses the target from its 6-DoF state with mav's own
+sensors (``sense_scalar``, on the flight-path frame: position, velocity direction, bank), runs the
+network (``ReferenceNetwork``), ends if the end unit fires (success within the target radius, else
+fired away), or else hands the rotation outputs to the autopilot through the mapping and flies one
+tick. Endings: the kinematic ones (``success``, ``fired_away``, ``left_box``, ``out_of_energy``)
+and ``ground`` (altitude at or below 0), ``stall`` (angle of attack above ``Endings``' limit) and
+``loss_of_control`` (bank or pitch beyond ``Endings``' limits).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from mav.shared.config import Architecture, Scenario
+from mav.shared.network import ReferenceNetwork, layout
+from mav.shared.simulate import kernel_params
+from mav.transfer.autopilot import Autopilot
+from mav.transfer.config import AutopilotConfig, Endings, FdmConfig, Units
+from mav.transfer.fdm import Flight
+from mav.transfer.mapping import Rotations, command_from_outputs, fly_tick, level_frame
+
+ENDINGS = ("success", "fired_away", "left_box", "out_of_energy", "ground", "stall", "loss_of_control")
+
+
+@dataclass
+class EpochResult:
+    """What one 6-DoF epoch measured. Distances in GU; ``path_gu`` (T+1, 3) and ``bank_deg`` (T+1,)
+    when recorded; ``turn_rate_error_deg_s`` the mean absolute error of the autopilot's turn rate
+    over the ticks (commanded at the tick's start, flown at its end)."""
+
+    ending: str
+    steps: int
+    d_start: float
+    d_end: float
+    time_s: float
+    turn_rate_error_deg_s: float
+    path_gu: np.ndarray | None = None
+    bank_deg: np.ndarray | None = None
+    extra: dict = field(default_factory=dict)
+
+
+def start_forward(azimuth_rad: float) -> np.ndarray:
+    """mav's start heading: f = (sin a, 0, cos a) (mav.shared.kernel.step)."""
+    return np.array([math.sin(azimuth_rad), 0.0, math.cos(azimuth_rad)])
+
+
+def sense(flight: Flight, target_gu, p, frame: Literal["banked", "level"] = "banked") -> tuple[np.ndarray, float]:
+    """The four inputs of docs/model.md §3 from the 6-DoF state, and the distance (GU): on the
+    flight-path frame with the aircraft's bank (``banked``, the default: the roll input reads the
+    bank), or with the bank taken out (``level``, a diagnostic: the roll input reads 0, as it
+    always does in the kinematic model for an architecture without roll)."""
+    from mav.shared.kernel.step import sense_scalar  # compiled once, cached (NUMBA_CACHE_DIR)
+
+    pos = flight.pos_gu
+    f, u, r = flight.path_frame if frame == "banked" else level_frame(flight.path_frame[0])
+    *x, d = sense_scalar(pos[0], pos[1], pos[2], f[0], f[1], f[2], r[1], u[1], target_gu[0], target_gu[1],
+                         target_gu[2], p.discrete, p.tan_deadband, p.target_radius_gu, p.distance_divisor,
+                         p.angle_divisor, p.discrete_roll)
+    return np.array(x), d
+
+
+def _physical_ending(flight: Flight, box: np.ndarray, endings: Endings) -> str | None:
+    pos = flight.pos_gu
+    if flight.altitude_m <= 0.0:
+        return "ground"
+    if np.any(pos < 0) or np.any(pos > box):
+        return "left_box"
+    if flight.alpha_deg > endings.stall_alpha_deg:
+        return "stall"
+    phi, theta, _ = flight.euler_rad
+    if (abs(math.degrees(phi)) > endings.loss_of_control_bank_deg
+            or abs(math.degrees(theta)) > endings.loss_of_control_pitch_deg):
+        return "loss_of_control"
+    return None
+
+
+def fly_epoch(genome, scenario: Scenario, arch: Architecture, mav_pos_gu, azimuth_rad: float, target_gu, *,
+              units: Units | None = None, fdm: FdmConfig | None = None, autopilot: AutopilotConfig | None = None,
+              endings: Endings | None = None, mapping: Literal["autopilot", "rates"] = "autopilot",
+              frame: Literal["banked", "level"] = "level", sense_frame: Literal["banked", "level"] = "banked",
+              record: bool = False) -> EpochResult:
+    """Fly one static-target epoch of ``genome`` from a kinematic start (position GU (3,), heading
+    azimuth, target centre GU (3,)) in the 6-DoF model. ``mapping`` and ``frame``: the command
+    mapping (``mav.transfer.mapping``); ``sense_frame``: the sensors' frame (``sense``)."""
+    if scenario.kind != "static" or scenario.team_size != 1 or scenario.world.city is not None:
+        raise ValueError("fly_epoch flies the static scenario without a city (docs/model.md §6.1)")
+    units, endings = units or Units(), endings or Endings()
+    p = kernel_params(scenario, arch)
+    net = ReferenceNetwork(np.asarray(genome, dtype=np.float64), layout(arch, scenario.n_inputs))
+    flight = Flight(mav_pos_gu, start_forward(azimuth_rad), config=fdm, units=units)
+    ap = Autopilot(autopilot or AutopilotConfig(), flight.trim, flight.config.cruise_mps)
+    rot = Rotations(scenario.max_rotation_deg, arch.pitch, arch.roll, scenario.yaw_roll_coupling)
+    target = np.asarray(target_gu, dtype=np.float64)
+    w = scenario.world
+    box = np.array([w.size_x_gu, w.size_y_gu, w.size_z_gu])
+    path, banks, errors = [flight.pos_gu], [flight.bank_deg], []
+    ending, d_start, steps = "out_of_energy", None, 0
+    for t in range(scenario.energy_steps):
+        x, d = sense(flight, target, p, sense_frame)
+        d_start = d if d_start is None else d_start
+        outputs, fire = net.step(x)
+        if fire:
+            ending = "success" if d <= scenario.target_radius_gu else "fired_away"
+            break
+        cmd = command_from_outputs(flight, outputs, rot, units.dt_s, mapping=mapping, frame=frame)
+        fly_tick(flight, ap, cmd, units.dt_s)
+        steps = t + 1
+        if cmd.rates_rad_s is None:
+            errors.append(abs(cmd.turn_rate_rad_s - ap.last.get("turn_rate", 0.0)))
+        if record:
+            path.append(flight.pos_gu)
+            banks.append(flight.bank_deg)
+        stop = _physical_ending(flight, box, endings)
+        if stop is not None:
+            ending = stop
+            break
+    d_end = float(np.linalg.norm(target - flight.pos_gu))
+    return EpochResult(ending=ending, steps=steps, d_start=float(d_start), d_end=d_end, time_s=flight.time_s,
+                       turn_rate_error_deg_s=math.degrees(float(np.mean(errors))) if errors else 0.0,
+                       path_gu=np.array(path) if record else None,
+                       bank_deg=np.array(banks) if record else None)
