@@ -95,3 +95,10 @@ def test_the_static_arch5_champion_hits_in_6dof_on_most_of_its_kinematic_hits():
     endings = [fly_epoch(g, sc, arch, *h).ending for h in hits]
     assert endings.count("success") >= 7
     assert set(endings) <= {"success", "left_box"}
+
+
+def test_the_same_epoch_twice_gives_the_same_result():
+    args = (arch3_genome(0.3, 0.2), STATIC, ARCH3, (500.0, 200.0, 700.0), 1.0, (300.0, 250.0, 400.0))
+    a, b = fly_epoch(*args, record=True), fly_epoch(*args, record=True)
+    assert (a.ending, a.steps, a.d_end) == (b.ending, b.steps, b.d_end)
+    np.testing.assert_array_equal(a.path_gu, b.path_gu)

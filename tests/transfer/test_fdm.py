@@ -8,6 +8,7 @@ about 300 simulated seconds a wall second on one core); the file takes about 3 s
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -107,3 +108,36 @@ def test_gu_m_scales_positions():
     flight = Flight(START_GU, (1.0, 0.0, 0.0), units=Units(gu_m=0.5))
     np.testing.assert_allclose(flight.pos_m, np.array(START_GU) * 0.5, atol=1e-6)
     np.testing.assert_allclose(flight.pos_gu, START_GU, atol=1e-6)
+
+
+def test_a_right_bank_lowers_the_right_wing_and_reads_positive():
+    flight, ap = trimmed()
+    fly_for(flight, ap, AutopilotCommand(turn_rate_rad_s=math.radians(20.0)), 3.0)
+    assert flight.bank_deg > 15.0
+    f, u, r = flight.path_frame
+    assert r[1] < -0.2  # the right wing points below the horizon
+    np.testing.assert_allclose(r, np.cross(f, u), atol=1e-12)
+    assert math.degrees(math.atan2(-r[1], u[1])) == pytest.approx(flight.bank_deg, abs=1.0)  # mav's Phi
+
+
+def test_the_same_flight_twice_is_the_same_to_the_bit():
+    def fly():
+        flight, ap = trimmed()
+        fly_for(flight, ap, AutopilotCommand(turn_rate_rad_s=0.05, gamma_rad=0.02), 20.0)
+        return flight.pos_m
+
+    np.testing.assert_array_equal(fly(), fly())
+
+
+def test_any_jsbsim_model_flies_through_the_aircraft_field():
+    """The wheel's Cessna 172P, trimmed by JSBSim's own trim at 50 m/s, holds level flight under mav's
+    autopilot for 20 s (gains tuned for mav_wing: within 1 m and 1 m/s)."""
+    import jsbsim
+
+    config = FdmConfig(aircraft=str(Path(jsbsim.get_default_root_dir()) / "aircraft"), model="c172p",
+                       cruise_mps=50.0, trim="jsbsim")
+    flight = Flight((500.0, 300.0, 500.0), (1.0, 0.0, 0.0), config=config)
+    ap = Autopilot(AutopilotConfig(), flight.trim, 50.0)
+    fly_for(flight, ap, AutopilotCommand(), 20.0)
+    assert flight.altitude_m == pytest.approx(300.0, abs=1.0)
+    assert flight.airspeed_mps == pytest.approx(50.0, abs=1.0)

@@ -8,7 +8,10 @@ numpy and jsbsim.
 """
 
 from mav.transfer.autopilot import Autopilot, AutopilotCommand
-from mav.transfer.config import AutopilotConfig, FdmConfig, Units
+from mav.transfer.config import AutopilotConfig, Endings, FdmConfig, Units
+from mav.transfer.epoch import ENDINGS, EpochResult, fly_epoch
 from mav.transfer.fdm import Flight, TransferError
+from mav.transfer.mapping import Rotations, command_from_outputs, fly_tick
 
-__all__ = ["Autopilot", "AutopilotCommand", "AutopilotConfig", "FdmConfig", "Flight", "TransferError", "Units"]
+__all__ = ["ENDINGS", "Autopilot", "AutopilotCommand", "AutopilotConfig", "Endings", "EpochResult", "FdmConfig",
+           "Flight", "Rotations", "TransferError", "Units", "command_from_outputs", "fly_epoch", "fly_tick"]

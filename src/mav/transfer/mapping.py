@@ -9,8 +9,8 @@ the default: the coordinated-turn bank is how the autopilot flies a yaw, not a r
 asked for, and a yaw about a banked up vector also lowers the nose: 36 s of full yaw and no pitch
 sank an architecture with pitch 34 m banked, 3.8 m level) or with the aircraft's bank
 (``frame="banked"``). An architecture without pitch is commanded level flight (gamma* = 0), as
-its kinematic twin flies. The intended next forward vector f' gives the desired heading psi* and flight-path angle gamma*; the autopilot is handed the turn rate
-wrap(psi* - psi) / dt and gamma*.
+its kinematic twin flies. The intended next forward vector f' gives the desired heading psi* and
+flight-path angle gamma*; the autopilot is handed the turn rate wrap(psi* - psi) / dt and gamma*.
 
 L1 ``rates`` (a diagnostic): the angles over dt are body-rate commands (roll -> p, pitch -> q,
 yaw -> r) for the autopilot's rate loops.
