@@ -47,8 +47,11 @@ class EpochResult:
 
 
 def start_forward(azimuth_rad: float) -> np.ndarray:
-    """mav's start heading: f = (sin a, 0, cos a) (mav.shared.kernel.step)."""
-    return np.array([math.sin(azimuth_rad), 0.0, math.cos(azimuth_rad)])
+    """mav's start heading: f = (sin a, 0, cos a) by the kernel's own sincos (docs/model.md §12)."""
+    from mav.shared.kernel import fmath
+
+    s, c = getattr(fmath.sincos, "py_func", fmath.sincos)(float(azimuth_rad))
+    return np.array([s, 0.0, c])
 
 
 def sense(flight: Flight, target_gu, p, frame: Literal["banked", "level"] = "banked") -> tuple[np.ndarray, float]:
