@@ -2,7 +2,7 @@
 straight and level, turns at a commanded rate, holds a commanded climb; the frame is mav's.
 
 Cost: each flight is under 1 s of wall time (JSBSim at 120 Hz with the autopilot in Python runs
-about 300 simulated seconds a wall second on one core); the file takes about 3 s.
+about 500 simulated seconds a wall second on one core); the file takes about 3 s.
 """
 
 from __future__ import annotations

@@ -60,69 +60,62 @@ class Autopilot:
 
     def step(self, flight, cmd: AutopilotCommand, dt: float) -> None:
         """Read the flight's state, set its controls for the next ``dt`` seconds."""
-        throttle = self._throttle(flight, cmd, dt)
+        s = flight.sample()
+        throttle = self._throttle(s, cmd, dt)
         if cmd.rates_rad_s is not None:
-            aileron, elevator, rudder = self._rates(flight, cmd.rates_rad_s)
+            aileron, elevator, rudder = self._rates(s, cmd.rates_rad_s)
         else:
-            aileron = self._lateral(flight, cmd, dt)
-            elevator = self._longitudinal(flight, cmd, dt)
+            rate = self.turn_rate(s)
+            aileron = self._lateral(s, rate, cmd, dt)
+            elevator = self._longitudinal(s, rate, cmd, dt)
             rudder = 0.0
         flight.set_controls(elevator=elevator, aileron=aileron, throttle=throttle, rudder=rudder)
 
-    def _throttle(self, flight, cmd: AutopilotCommand, dt: float) -> float:
+    def _throttle(self, s, cmd: AutopilotCommand, dt: float) -> float:
         c = self.config
         target = self.cruise_mps if cmd.airspeed_mps is None else cmd.airspeed_mps
-        err = target - flight.airspeed_mps
+        err = target - s.speed
         if c.airspeed_ki > 0:
             self.i_speed = _clip(self.i_speed + err * dt, 1.0 / c.airspeed_ki)
         u = self.trim["throttle"] + c.airspeed_kp * err + c.airspeed_ki * self.i_speed
         return min(max(u, 0.0), 1.0)
 
-    def _turn_rate(self, flight) -> float:
-        """Heading rate from the body rates (Euler kinematics)."""
-        phi, theta, _ = flight.euler_rad
-        _, q, r = flight.rates_rad_s
-        return (q * math.sin(phi) + r * math.cos(phi)) / max(math.cos(theta), 1e-3)
+    @staticmethod
+    def turn_rate(s) -> float:
+        """Heading rate from the body rates of a ``Flight.sample()`` (Euler kinematics)."""
+        return (s.q * math.sin(s.phi) + s.r * math.cos(s.phi)) / max(math.cos(s.theta), 1e-3)
 
-    def _lateral(self, flight, cmd: AutopilotCommand, dt: float) -> float:
+    def _lateral(self, s, rate: float, cmd: AutopilotCommand, dt: float) -> float:
         c = self.config
-        speed = max(flight.airspeed_mps, 0.1)
         rate_c = _clip(cmd.turn_rate_rad_s, math.radians(c.turn_rate_limit_deg_s))
-        rate = self._turn_rate(flight)
-        target = math.atan(speed * rate_c / G_MPS2) + c.turn_rate_kp * (rate_c - rate)
+        target = math.atan(max(s.speed, 0.1) * rate_c / G_MPS2) + c.turn_rate_kp * (rate_c - rate)
         target = _clip(target, c.bank_limit_rad)
         slew = math.radians(c.roll_rate_limit_deg_s) * dt
         self.bank_cmd += _clip(target - self.bank_cmd, slew)
-        phi = flight.euler_rad[0]
-        p = flight.rates_rad_s[0]
-        self.last.update(turn_rate_cmd=rate_c, turn_rate=rate, bank_cmd=self.bank_cmd)
-        return _clip(c.bank_kp * (self.bank_cmd - phi) - c.roll_rate_kd * p, 1.0)
+        self.last["turn_rate"] = rate
+        return _clip(c.bank_kp * (self.bank_cmd - s.phi) - c.roll_rate_kd * s.p, 1.0)
 
-    def _longitudinal(self, flight, cmd: AutopilotCommand, dt: float) -> float:
+    def _longitudinal(self, s, rate: float, cmd: AutopilotCommand, dt: float) -> float:
         c = self.config
         pitch_lim = math.radians(c.pitch_limit_deg)
         gamma_c = _clip(cmd.gamma_rad, math.radians(c.gamma_limit_deg))
-        err = gamma_c - flight.gamma_rad
+        err = gamma_c - s.gamma
         if c.gamma_ki > 0:
             self.i_gamma = _clip(self.i_gamma + err * dt, pitch_lim / c.gamma_ki)
-        phi, theta, _ = flight.euler_rad
         # a bank phi needs 1/cos(phi) of the lift: about that much more angle of attack
-        bank_alpha = self.trim["alpha_rad"] * (1.0 / max(math.cos(phi), 0.3) - 1.0)
-        theta_c = self.trim["alpha_rad"] + gamma_c + c.gamma_kp * err + c.gamma_ki * self.i_gamma + bank_alpha
-        theta_c = _clip(theta_c, pitch_lim)
-        q = flight.rates_rad_s[1]
-        q_turn = self._turn_rate(flight) * math.sin(phi) * math.cos(theta)  # the pitch rate a level turn has
-        self.last.update(gamma_cmd=gamma_c, gamma=flight.gamma_rad, theta_cmd=theta_c)
-        u = self.trim["elevator"] - c.pitch_kp * (theta_c - theta) + c.pitch_rate_kd * (q - q_turn)
+        alpha = self.trim["alpha_rad"]
+        bank_alpha = alpha * (1.0 / max(math.cos(s.phi), 0.3) - 1.0)
+        theta_c = _clip(alpha + gamma_c + c.gamma_kp * err + c.gamma_ki * self.i_gamma + bank_alpha, pitch_lim)
+        q_turn = rate * math.sin(s.phi) * math.cos(s.theta)  # the pitch rate a level turn has
+        u = self.trim["elevator"] - c.pitch_kp * (theta_c - s.theta) + c.pitch_rate_kd * (s.q - q_turn)
         return _clip(u, 1.0)
 
-    def _rates(self, flight, rates) -> tuple[float, float, float]:
+    def _rates(self, s, rates) -> tuple[float, float, float]:
         c = self.config
-        p, q, r = flight.rates_rad_s
         pc, qc, rc = rates
-        aileron = _clip(c.rate_kp * (pc - p), 1.0)
-        elevator = _clip(self.trim["elevator"] - c.rate_kp * (qc - q), 1.0)
-        rudder = _clip(c.rate_kp * (rc - r), 1.0)
+        aileron = _clip(c.rate_kp * (pc - s.p), 1.0)
+        elevator = _clip(self.trim["elevator"] - c.rate_kp * (qc - s.q), 1.0)
+        rudder = _clip(c.rate_kp * (rc - s.r), 1.0)
         return aileron, elevator, rudder
 
 

@@ -12,6 +12,7 @@ import math
 import os
 from importlib import resources
 from pathlib import Path
+from typing import NamedTuple
 from xml.etree import ElementTree
 
 import numpy as np
@@ -24,6 +25,19 @@ FT_M = 0.3048
 _A_WGS84 = 6378137.0
 _E2_WGS84 = 6.69437999014e-3
 _TRIM_TOL = (1e-5, 1e-5, 1e-6)  # udot, wdot (ft/s^2), qdot (rad/s^2)
+
+
+class Sample(NamedTuple):
+    """What the autopilot reads at one JSBSim step: airspeed (m/s), bank, pitch (rad), body rates
+    p, q, r (rad/s) and the flight-path angle (rad)."""
+
+    speed: float
+    phi: float
+    theta: float
+    p: float
+    q: float
+    r: float
+    gamma: float
 
 
 class TransferError(MavError):
@@ -71,6 +85,11 @@ def body_axes_ned(phi: float, theta: float, psi: float) -> np.ndarray:
         [sf * st * cp - cf * sp, sf * st * sp + cf * cp, sf * ct],
         [cf * st * cp + sf * sp, cf * st * sp - sf * cp, cf * ct],
     ])
+
+
+def cross(a, b) -> np.ndarray:
+    """a x b of two 3-vectors (numpy's ``cross`` costs ten times as much at this size)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 def ned_to_mav(v) -> np.ndarray:
@@ -285,11 +304,11 @@ class Flight:
         the body's right wing made normal to it, up = right x forward (docs/model.md §13.4). This is
         the frame mav's kinematic model flies (its nose is its velocity)."""
         fwd = self.velocity_mps
-        fwd = fwd / np.linalg.norm(fwd)
+        fwd = fwd / math.sqrt(fwd @ fwd)
         _, up_b, _ = self.body_frame
-        right = np.cross(fwd, up_b)
-        right /= np.linalg.norm(right)
-        return fwd, np.cross(right, fwd), right
+        right = cross(fwd, up_b)
+        right /= math.sqrt(right @ right)
+        return fwd, cross(right, fwd), right
 
     @property
     def heading_rad(self) -> float:
@@ -308,6 +327,14 @@ class Flight:
         """Body rates p (roll), q (pitch), r (yaw), JSBSim's signs (right wing down, nose up, nose right)."""
         f = self.fdm
         return f["velocities/p-rad_sec"], f["velocities/q-rad_sec"], f["velocities/r-rad_sec"]
+
+    def sample(self) -> Sample:
+        """The autopilot's reading of this step (one read of each property, plain floats)."""
+        f = self.fdm
+        vn, ve, vd = f["velocities/v-north-fps"], f["velocities/v-east-fps"], f["velocities/v-down-fps"]
+        return Sample(f["velocities/vt-fps"] * FT_M, f["attitude/phi-rad"], f["attitude/theta-rad"],
+                      f["velocities/p-rad_sec"], f["velocities/q-rad_sec"], f["velocities/r-rad_sec"],
+                      math.atan2(-vd, math.hypot(vn, ve)))
 
     @property
     def alpha_deg(self) -> float:

@@ -25,6 +25,7 @@ from typing import Literal
 import numpy as np
 
 from mav.transfer.autopilot import AutopilotCommand
+from mav.transfer.fdm import cross
 
 
 @dataclass(frozen=True)
@@ -58,10 +59,10 @@ def _rotate(f, u, r, yaw: float, pitch: float, roll: float, rot: Rotations):
 
 def level_frame(fwd: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The frame with forward ``fwd`` (3,) and no bank: right horizontal, up = right x forward."""
-    right = np.cross(fwd, np.array([0.0, 1.0, 0.0]))
-    n = np.linalg.norm(right)
+    right = np.array([-fwd[2], 0.0, fwd[0]])  # fwd x (0, 1, 0)
+    n = math.hypot(fwd[0], fwd[2])
     right = np.array([0.0, 0.0, 1.0]) if n < 1e-9 else right / n
-    return fwd, np.cross(right, fwd), right
+    return fwd, cross(right, fwd), right
 
 
 def wrap_rad(a: float) -> float:
