@@ -88,3 +88,22 @@ def test_a_climb_limit_beyond_the_pitch_limit_is_refused():
 def test_fdm_fields_must_be_finite_and_possible(field, value):
     with pytest.raises(ValidationError):
         FdmConfig(**{field: value})
+
+
+@pytest.mark.parametrize(("pos", "forward"), [((500.0, 100.0, 500.0), (0.0, 0.0, 0.0)),
+                                              ((500.0, 100.0, 500.0), (math.nan, 0.0, 1.0)),
+                                              ((500.0, math.inf, 500.0), (1.0, 0.0, 0.0)),
+                                              ((500.0, 100.0), (1.0, 0.0, 0.0))])
+def test_a_start_that_is_not_a_finite_position_and_direction_is_refused(pos, forward):
+    with pytest.raises(TransferError, match="must be three finite numbers"):
+        Flight(pos, forward)
+
+
+def test_jsbsims_own_trim_failing_is_one_line():
+    from pathlib import Path
+
+    import jsbsim
+
+    config = FdmConfig(aircraft=str(Path(jsbsim.get_default_root_dir()) / "aircraft"), model="c172p",
+                       cruise_mps=150.0, trim="jsbsim")
+    assert "cannot trim at 150 m/s (JSBSim's trim failed)" in one_line_error(config)

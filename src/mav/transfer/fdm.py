@@ -125,10 +125,14 @@ class Flight:
             raise TransferError(f"JSBSim could not load the aircraft {path}")
         self.name = self.config.model
         f = np.asarray(forward, dtype=np.float64)
+        self.pos0_m = np.asarray(pos_gu, dtype=np.float64) * self.units.gu_m
+        if f.shape != (3,) or not np.all(np.isfinite(f)) or not np.any(f):
+            raise TransferError(f"the start's forward vector must be three finite numbers, not all 0: {forward!r}")
+        if self.pos0_m.shape != (3,) or not np.all(np.isfinite(self.pos0_m)):
+            raise TransferError(f"the start position must be three finite numbers (GU): {pos_gu!r}")
         f = f / np.linalg.norm(f)
         self.psi0 = math.atan2(f[2], f[0])
         self.gamma0 = math.asin(max(-1.0, min(1.0, f[1])))
-        self.pos0_m = np.asarray(pos_gu, dtype=np.float64) * self.units.gu_m
         if self.pos0_m[1] <= 0:
             raise TransferError(f"the start altitude {self.pos0_m[1]:g} m is not above the ground")
         self.trim = self._trim()
@@ -224,7 +228,7 @@ class Flight:
         self._set_ic(0.05, 0.0, 0.5)
         self.fdm["propulsion/set-running"] = -1
         try:
-            self.fdm["simulation/do_simple_trim"] = 1
+            self._quiet(lambda: self.fdm.__setitem__("simulation/do_simple_trim", 1))
         except jsbsim.TrimFailureError:
             raise TransferError(f"aircraft {self.name} cannot trim at {self.config.cruise_mps:g} m/s "
                                 "(JSBSim's trim failed)") from None
