@@ -13,9 +13,11 @@ import pytest
 from mav.shared.config import Architecture, Experiment
 from mav.shared.individual import load_individual
 from mav.shared.network import genome_length
-from mav.shared.simulate import sample_starts
+from mav.shared.simulate import kernel_params, sample_starts
 from mav.transfer.config import Endings
-from mav.transfer.epoch import fly_epoch
+from mav.transfer.epoch import fly_epoch, sense, start_forward
+from mav.transfer.fdm import Flight
+from tests.shared.reference import _inputs as reference_inputs
 from tests.shared.reference import reference_epoch
 
 SAVED = Path(__file__).resolve().parents[2] / "saved_individuals"
@@ -102,3 +104,21 @@ def test_the_same_epoch_twice_gives_the_same_result():
     a, b = fly_epoch(*args, record=True), fly_epoch(*args, record=True)
     assert (a.ending, a.steps, a.d_end) == (b.ending, b.steps, b.d_end)
     np.testing.assert_array_equal(a.path_gu, b.path_gu)
+
+
+@pytest.mark.parametrize("number", [4, 5, 12])
+def test_the_6dof_sensors_read_a_start_as_the_kinematic_ones_do(number):
+    """At the start (wings level, on the start heading) every input equals the kinematic model's
+    (docs/model.md §3), for discrete and continuous inputs (the bank's sign: test_fdm.py)."""
+    arch = Architecture.from_number(number)
+    p = kernel_params(STATIC, arch)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        start, target, az = rng.uniform(100, 500, 3), rng.uniform(100, 500, 3), rng.uniform(0, 2 * np.pi)
+        flight = Flight(start, start_forward(az))
+        x, d = sense(flight, target, p)
+        f = start_forward(az)
+        u = np.array([0.0, 1.0, 0.0])
+        want, want_d, _ = reference_inputs(start, f, u, np.cross(f, u), target, STATIC, arch.input == "discrete")
+        np.testing.assert_allclose(x, want, atol=1e-9)
+        assert d == pytest.approx(want_d, abs=1e-9)
