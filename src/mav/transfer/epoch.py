@@ -24,7 +24,13 @@ from mav.shared.simulate import kernel_params
 from mav.transfer.autopilot import Autopilot
 from mav.transfer.config import AutopilotConfig, Endings, FdmConfig, Units
 from mav.transfer.fdm import Flight
-from mav.transfer.mapping import Rotations, command_from_outputs, fly_tick, level_frame
+from mav.transfer.mapping import (
+    Rotations,
+    banked_frame,
+    command_from_outputs,
+    fly_tick,
+    level_frame,
+)
 
 ENDINGS = ("success", "fired_away", "left_box", "out_of_energy", "ground", "stall", "loss_of_control")
 
@@ -54,15 +60,22 @@ def start_forward(azimuth_rad: float) -> np.ndarray:
     return np.array([s, 0.0, c])
 
 
-def sense(flight: Flight, target_gu, p, frame: Literal["banked", "level"] = "banked") -> tuple[np.ndarray, float]:
+def sense(flight: Flight, target_gu, p, frame: Literal["banked", "level", "network"] = "banked",
+          bank_rad: float = 0.0) -> tuple[np.ndarray, float]:
     """The four inputs of docs/model.md §3 from the 6-DoF state, and the distance (GU): on the
     flight-path frame with the aircraft's bank (``banked``, the default: the roll input reads the
     bank), or with the bank taken out (``level``, a diagnostic: the roll input reads 0, as it
-    always does in the kinematic model for an architecture without roll)."""
+    always does in the kinematic model for an architecture without roll), or with the bank the
+    network's rolls have built up (``network``, ``bank_rad``: the kinematic frame's bank)."""
     from mav.shared.kernel.step import sense_scalar  # compiled once, cached (NUMBA_CACHE_DIR)
 
     pos = flight.pos_gu
-    f, u, r = flight.path_frame if frame == "banked" else level_frame(flight.path_frame[0])
+    if frame == "banked":
+        f, u, r = flight.path_frame
+    elif frame == "network":
+        f, u, r = banked_frame(flight.path_frame[0], bank_rad)
+    else:
+        f, u, r = level_frame(flight.path_frame[0])
     *x, d = sense_scalar(pos[0], pos[1], pos[2], f[0], f[1], f[2], r[1], u[1], target_gu[0], target_gu[1],
                          target_gu[2], p.discrete, p.tan_deadband, p.target_radius_gu, p.distance_divisor,
                          p.angle_divisor, p.discrete_roll)
@@ -87,7 +100,8 @@ def _physical_ending(flight: Flight, box: np.ndarray, endings: Endings) -> str |
 def fly_epoch(genome, scenario: Scenario, arch: Architecture, mav_pos_gu, azimuth_rad: float, target_gu, *,
               units: Units | None = None, fdm: FdmConfig | None = None, autopilot: AutopilotConfig | None = None,
               endings: Endings | None = None, mapping: Literal["autopilot", "rates"] = "autopilot",
-              frame: Literal["banked", "level"] = "level", sense_frame: Literal["banked", "level"] = "banked",
+              frame: Literal["banked", "level", "network"] = "level",
+              sense_frame: Literal["banked", "level", "network"] = "banked",
               record: bool = False) -> EpochResult:
     """Fly one static-target epoch of ``genome`` from a kinematic start (position GU (3,), heading
     azimuth, target centre GU (3,)) in the 6-DoF model. ``mapping`` and ``frame``: the command
@@ -104,15 +118,15 @@ def fly_epoch(genome, scenario: Scenario, arch: Architecture, mav_pos_gu, azimut
     w = scenario.world
     box = np.array([w.size_x_gu, w.size_y_gu, w.size_z_gu])
     path, banks, errors = [flight.pos_gu], [flight.bank_deg], []
-    ending, d_start, steps = "out_of_energy", None, 0
+    ending, d_start, steps, state = "out_of_energy", None, 0, {"bank_rad": 0.0}
     for t in range(scenario.energy_steps):
-        x, d = sense(flight, target, p, sense_frame)
+        x, d = sense(flight, target, p, sense_frame, state["bank_rad"])
         d_start = d if d_start is None else d_start
         outputs, fire = net.step(x)
         if fire:
             ending = "success" if d <= scenario.target_radius_gu else "fired_away"
             break
-        cmd = command_from_outputs(flight, outputs, rot, units.dt_s, mapping=mapping, frame=frame)
+        cmd = command_from_outputs(flight, outputs, rot, units.dt_s, mapping=mapping, frame=frame, state=state)
         fly_tick(flight, ap, cmd, units.dt_s)
         steps = t + 1
         if cmd.rates_rad_s is None:

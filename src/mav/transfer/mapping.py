@@ -65,6 +65,13 @@ def level_frame(fwd: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return fwd, cross(right, fwd), right
 
 
+def banked_frame(fwd: np.ndarray, bank_rad: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The frame with forward ``fwd`` (3,) rolled by ``bank_rad`` (right wing down positive, mav's roll)."""
+    f, u, r = level_frame(fwd)
+    s, c = math.sin(bank_rad), math.cos(bank_rad)
+    return f, c * u + s * r, c * r - s * u
+
+
 def wrap_rad(a: float) -> float:
     """An angle in [-pi, pi)."""
     return (a + math.pi) % (2.0 * math.pi) - math.pi
@@ -72,15 +79,25 @@ def wrap_rad(a: float) -> float:
 
 def command_from_outputs(flight, outputs, rot: Rotations, dt_s: float, *,
                          mapping: Literal["autopilot", "rates"] = "autopilot",
-                         frame: Literal["banked", "level"] = "level") -> AutopilotCommand:
+                         frame: Literal["banked", "level", "network"] = "level",
+                         state: dict | None = None) -> AutopilotCommand:
     """The autopilot's command for one tick of ``dt_s`` seconds from the network's rotation
-    outputs (yaw, pitch, roll; each in [-1, 1], missing ones 0)."""
+    outputs (yaw, pitch, roll; each in [-1, 1], missing ones 0). ``frame="network"`` rotates the
+    path frame rolled by the bank the network's own rolls have built up (``state["bank_rad"]``,
+    0 at the start, updated here): the kinematic frame's bank, kept across ticks."""
     yaw_out, pitch_out, roll_out = (list(outputs) + [0.0, 0.0, 0.0])[:3]
     yaw, pitch, roll = rot.angles_rad(yaw_out, pitch_out, roll_out)
     if mapping == "rates":
         return AutopilotCommand(rates_rad_s=(roll / dt_s, pitch / dt_s, yaw / dt_s))
-    f, u, r = flight.path_frame if frame == "banked" else level_frame(flight.path_frame[0])
-    f2, _, _ = _rotate(f, u, r, yaw, pitch, roll, rot)
+    if frame == "banked":
+        f, u, r = flight.path_frame
+    elif frame == "network":
+        f, u, r = banked_frame(flight.path_frame[0], state.get("bank_rad", 0.0))
+    else:
+        f, u, r = level_frame(flight.path_frame[0])
+    f2, u2, r2 = _rotate(f, u, r, yaw, pitch, roll, rot)
+    if frame == "network":
+        state["bank_rad"] = math.atan2(-r2[1], u2[1])
     psi_star = math.atan2(f2[2], f2[0])
     gamma_star = math.asin(max(-1.0, min(1.0, f2[1])))
     if not rot.has_pitch:  # the kinematic MAV without pitch flies level all epoch (docs/model.md §2)
