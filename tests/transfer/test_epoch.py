@@ -1,6 +1,6 @@
 """One static epoch in the 6-DoF flight model (docs/model.md §13.5): the endings, and the shipped
 static champions flown on epochs where they hit kinematically. Cost: the endings under a second;
-each champion test about 7 s on an idle core (marked slow: 10 kinematic epochs in the tests'
+each champion test 7 to 10 s on an idle core (marked slow: 10 kinematic epochs in the tests'
 readable reference and 10 to 20 JSBSim epochs of 20 to 190 simulated seconds)."""
 
 from __future__ import annotations
@@ -91,12 +91,16 @@ def test_the_yaw_only_static_champion_fires_at_the_first_bank_it_reads():
 @pytest.mark.slow
 def test_the_static_arch5_champion_hits_in_6dof_on_most_of_its_kinematic_hits():
     """static_arch5 (yaw, pitch and roll): measured on its first 10 kinematic hits (seed 1), it hits
-    in the 6-DoF model on 8; the 2 misses leave the box, both epochs where the kinematic flight
-    climbed at up to 45-47 degrees, past the autopilot's 20-degree flight-path limit."""
+    in the 6-DoF model on 8; the 2 misses leave the box. It turns as an aircraft does, rolling into
+    a bank and pitching up in it (at the start it yaws away from the target and rolls hard): with
+    the bank its rolls built up kept across ticks, in the mapping and on its roll input (``frame``
+    and ``sense_frame`` "network"), it hits on 9."""
     g, sc, arch, hits = kinematic_hits("static_arch5.json", 10)
     endings = [fly_epoch(g, sc, arch, *h).ending for h in hits]
     assert endings.count("success") >= 7
     assert set(endings) <= {"success", "left_box"}
+    network = [fly_epoch(g, sc, arch, *h, frame="network", sense_frame="network").ending for h in hits]
+    assert network.count("success") >= 9
 
 
 def test_the_same_epoch_twice_gives_the_same_result():

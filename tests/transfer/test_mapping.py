@@ -95,3 +95,17 @@ def test_36_s_of_full_yaw_through_the_autopilot_turns_180_degrees_and_holds_alti
         prev = flight.heading_rad
         assert abs(flight.altitude_m - h0) < 2.0
     assert math.degrees(turned) == pytest.approx(180.0, rel=0.10)
+
+
+def test_the_network_frame_keeps_the_bank_the_network_rolled_into():
+    """``frame="network"``: the network's rolls build up a bank across ticks, as the kinematic frame's
+    (docs/model.md §2); a yaw in that bank turns by cos(bank) and lowers the nose by sin(bank)."""
+    flight, _ = start()
+    state = {"bank_rad": 0.0}
+    rot = Rotations(yaw_roll_coupling=0.0)
+    for _ in range(30):  # 30 ticks of full roll right: 30 degrees of bank
+        command_from_outputs(flight, [0.0, 0.0, 1.0], rot, DT, frame="network", state=state)
+    assert math.degrees(state["bank_rad"]) == pytest.approx(30.0, abs=1e-9)
+    cmd = command_from_outputs(flight, [1.0, 0.0, 0.0], rot, DT, frame="network", state=state)
+    assert math.degrees(cmd.turn_rate_rad_s) * DT == pytest.approx(math.cos(math.radians(30.0)), abs=1e-3)
+    assert math.degrees(cmd.gamma_rad) == pytest.approx(-math.sin(math.radians(30.0)), abs=1e-3)
