@@ -52,6 +52,7 @@ from mav.viewer.scene import (
     MAV_COLORS,
     SCENE_PER_GU,
     SHADOW_COLOR,
+    SIX_DOF_COLOR,
     START_COLOR,
     TARGET_ALERT_COLOR,
     TARGET_COLOR,
@@ -115,8 +116,8 @@ def meanings_html(replay: Replay) -> str:
             + "<br>".join(lines) + "</div>")
 
 
-def legend_text(scenario) -> str:
-    """Markdown: what the colours and markers of the scene mean."""
+def legend_text(scenario, six_dof: bool = False) -> str:
+    """Markdown: what the colours and markers of the scene mean (``six_dof``: the 6-DoF path too)."""
     def sw(rgb, mark="■"):
         return f'<span style="color:{_rgb_css(rgb)}">{mark}</span>'
 
@@ -127,15 +128,31 @@ def legend_text(scenario) -> str:
              + (f", {sw(TARGET_ALERT_COLOR, '●')} once it has {alert}" if alert else ""),
              f"{sw(SHADOW_COLOR, '┆')} height: shadow on the floor, drop lines to it",
              f"{sw(BOX_COLOR, '□')} the world box; grid cells 50 GU"]
+    if six_dof:
+        lines.insert(1, f"{sw(SIX_DOF_COLOR, '━')} the same epoch flown in the 6-DoF flight model")
     return "**Legend**  \n" + "  \n".join(lines)
 
 
 def build_replay(source: Source, label: str | None = None, *, epochs: int | None = None,
-                 seed: int | None = None) -> Replay:
-    """The replay of one of ``source``'s individuals (default: its default one)."""
+                 seed: int | None = None, six_dof: SixDofOption = None) -> Replay:
+    """The replay of one of ``source``'s individuals (default: its default one); with ``six_dof``
+    (the aircraft folder, or "" for mav's own), each epoch flown in the 6-DoF model too."""
     label = source.default if label is None else label
     ind = source.load(label)
-    return Replay.build(ind, choose_starts(ind.experiment, epochs=epochs, seed=seed), label=label)
+    if six_dof is not None:
+        from mav.viewer.six_dof import check_flies
+
+        check_flies(ind.experiment)  # before the replay's compile
+    replay = Replay.build(ind, choose_starts(ind.experiment, epochs=epochs, seed=seed), label=label)
+    if six_dof is None:
+        return replay
+    from mav.viewer.six_dof import fly_replay
+
+    return fly_replay(replay, aircraft=six_dof or None)
+
+
+SixDofOption = str | None
+"""``--six-dof``: None (off), "" (mav's own airframe) or a JSBSim aircraft folder (``--aircraft``)."""
 
 
 class ViewerApp:
@@ -143,10 +160,10 @@ class ViewerApp:
 
     def __init__(self, server: viser.ViserServer, source: Source, *, epochs: int | None = None,
                  seed: int | None = None, speed: int = DEFAULT_SPEED, mav_scale: float = DEFAULT_SCALE,
-                 replay: Replay | None = None) -> None:
+                 replay: Replay | None = None, six_dof: SixDofOption = None) -> None:
         self.server = server
         self.source = source
-        self._epochs_arg, self._seed_arg = epochs, seed
+        self._epochs_arg, self._seed_arg, self._six_dof = epochs, seed, six_dof
         self._lock = threading.RLock()
         self._replays: dict[str, Replay] = {}
         self.playing = False
@@ -171,7 +188,7 @@ class ViewerApp:
     def _replay_for(self, label: str) -> Replay:
         if label not in self._replays:
             self._replays[label] = build_replay(self.source, label, epochs=self._epochs_arg,
-                                                seed=self._seed_arg)
+                                                seed=self._seed_arg, six_dof=self._six_dof)
         return self._replays[label]
 
     @property
@@ -215,7 +232,7 @@ class ViewerApp:
                                       scales={"x": {"time": False},
                                               "y": {"auto": False, "range": (-1.05, 1.05)}},
                                       axes=({"label": "step"}, {}))
-        self.legend = gui.add_markdown(legend_text(self.replay.experiment.scenario))
+        self.legend = gui.add_markdown(legend_text(self.replay.experiment.scenario, bool(self.replay.six_dof)))
 
         self.individual_dd.on_update(lambda _: self._select_individual(self.individual_dd.value))
         self.epoch_dd.on_update(lambda _: self._select_epoch(self._epoch_options().index(self.epoch_dd.value)))
@@ -330,7 +347,7 @@ class ViewerApp:
             self.playing = False
             self._set_play_label()
             ep = self.replay.epochs[e]
-            self.scene.set_epoch(ep)
+            self.scene.set_epoch(ep, self.replay.six_dof[e] if self.replay.six_dof else None)
             if self.camera_dd.value == _OVERVIEW:
                 self._overview()
             self.step_slider.max = max(1, ep.length)
@@ -367,7 +384,7 @@ class ViewerApp:
         with self._lock:
             self.scene.mav_scale = float(self.scale_slider.value)
             t = self.scene.step
-            self.scene.set_epoch(self.scene.epoch)  # redraws the aircraft at the new scale
+            self.scene.set_epoch(self.scene.epoch, self.scene.six_dof)  # redraws the aircraft at the new scale
             self.show_step(t)
 
     def _on_camera(self) -> None:
@@ -513,7 +530,7 @@ def find_port(host: str, port: int, *, tries: int = 100) -> int:
 
 def serve(source: Source, *, host: str = "127.0.0.1", port: int = 8080, open_browser: bool = True,
           epochs: int | None = None, seed: int | None = None, speed: int = DEFAULT_SPEED,
-          mav_scale: float = DEFAULT_SCALE,
+          mav_scale: float = DEFAULT_SCALE, six_dof: SixDofOption = None,
           echo: Callable[[str], None] = print) -> None:
     """Run the viewer until Ctrl-C or SIGTERM; prints the address (the next free port if busy)."""
     logging.getLogger("websockets.server").addFilter(_NoHandshakeNoise())
@@ -521,21 +538,22 @@ def serve(source: Source, *, host: str = "127.0.0.1", port: int = 8080, open_bro
     old = signal.signal(signal.SIGTERM, lambda signum, frame: stop_event.set())
     try:
         _serve(source, stop_event, host=host, port=port, open_browser=open_browser, epochs=epochs,
-               seed=seed, speed=speed, mav_scale=mav_scale, echo=echo)
+               seed=seed, speed=speed, mav_scale=mav_scale, six_dof=six_dof, echo=echo)
     finally:
         signal.signal(signal.SIGTERM, old)
 
 
 def _serve(source: Source, stop_event: threading.Event, *, host: str, port: int, open_browser: bool,
-           epochs: int | None, seed: int | None, speed: int, mav_scale: float,
+           epochs: int | None, seed: int | None, speed: int, mav_scale: float, six_dof: SixDofOption,
            echo: Callable[[str], None]) -> None:
-    replay = build_replay(source, epochs=epochs, seed=seed)  # user errors surface before the server starts
+    # user errors surface before the server starts
+    replay = build_replay(source, epochs=epochs, seed=seed, six_dof=six_dof)
     free = find_port(host, port)
     with contextlib.redirect_stdout(io.StringIO()):  # viser prints its own banner even when not verbose
         server = viser.ViserServer(host=host, port=free, verbose=False)
     try:
         app = ViewerApp(server, source, epochs=epochs, seed=seed, speed=speed, mav_scale=mav_scale,
-                        replay=replay)
+                        replay=replay, six_dof=six_dof)
         real_port = server.get_port()
         shown = "127.0.0.1" if _every_interface(host) else host  # a URL a browser here can open
         url = viewer_url(shown, real_port)

@@ -15,7 +15,7 @@ import typer
 
 from mav.shared.errors import MavError
 from mav.shared.outputs import FORCE_HELP, check_replace
-from mav.viewer.replay import Replay, Source, choose_starts, generation_label, open_source
+from mav.viewer.replay import Replay, Source, generation_label, open_source
 from mav.viewer.scene import DEFAULT_SCALE, DEFAULT_SPEED
 
 FileArg = Annotated[Path, typer.Argument(
@@ -28,6 +28,12 @@ GenerationOpt = Annotated[int | None, typer.Option(
 ScaleOpt = Annotated[float, typer.Option(
     "--scale", help="Drawing scale of the 3.5 GU aircraft (it would be invisible in the box at 1).")]
 ForceOpt = Annotated[bool, typer.Option("--force", help=FORCE_HELP)]
+SixDofOpt = Annotated[bool, typer.Option(
+    "--six-dof", help="Fly each epoch again in the 6-DoF flight model (docs/model.md §13) and draw its path "
+                      "beside the kinematic one (one MAV, static target).")]
+AircraftOpt = Annotated[Path | None, typer.Option(
+    metavar="PATH", help="With --six-dof: a JSBSim aircraft folder (<name>/<name>.xml) instead of mav's own "
+                         "airframe.")]
 
 
 def _source(file: Path, generation: int | None) -> Source:
@@ -42,9 +48,24 @@ def _source(file: Path, generation: int | None) -> Source:
     return Source(path=src.path, choices=src.choices, default=label)
 
 
-def _replay(src: Source, epochs: int | None, seed: int | None) -> Replay:
-    ind = src.load()
-    return Replay.build(ind, choose_starts(ind.experiment, epochs=epochs, seed=seed), label=src.default)
+def _six_dof(six_dof: bool, aircraft: Path | None) -> str | None:
+    """The viewer's ``six_dof`` option from the command line's: None (off), "" (mav's airframe), a folder."""
+    if aircraft is not None and not six_dof:
+        raise MavError("--aircraft is for the 6-DoF flight: add --six-dof")
+    return None if not six_dof else ("" if aircraft is None else str(aircraft))
+
+
+def _replay(src: Source, epochs: int | None, seed: int | None, six_dof: str | None = None) -> Replay:
+    from mav.viewer.app import build_replay
+
+    return build_replay(src, epochs=epochs, seed=seed, six_dof=six_dof)
+
+
+def _say_six_dof(replay: Replay) -> None:
+    if replay.six_dof:
+        from mav.viewer.six_dof import six_dof_summary
+
+        typer.echo(six_dof_summary(replay))
 
 
 def check_output(out: Path, src: Source, option: str, kind: str, *, force: bool = False) -> None:
@@ -81,6 +102,8 @@ def view_command(
     speed: Annotated[int, typer.Option(help="Playback speed, steps per second.")] = DEFAULT_SPEED,
     scale: ScaleOpt = DEFAULT_SCALE,
     force: ForceOpt = False,
+    six_dof: SixDofOpt = False,
+    aircraft: AircraftOpt = None,
 ) -> None:
     """Replay an individual in a browser 3D view (or write it as one HTML file)."""
     _check_scale(scale)
@@ -88,21 +111,23 @@ def view_command(
         raise MavError(f"--speed must be at least 1 (got {speed})")
     if not 0 <= port <= 65535:
         raise MavError(f"--port must be in 0-65535 (got {port})")
+    six = _six_dof(six_dof, aircraft)
     src = _source(file, generation)
     if html is not None:
         from mav.viewer.html import write_html
 
         check_output(html, src, "--html", "html", force=force)
-        replay = _replay(src, epochs, seed)
+        replay = _replay(src, epochs, seed, six)
         t0 = time.perf_counter()
         path = write_html(replay, html, speed=float(speed), mav_scale=scale)
         typer.echo(f"{path}: {path.stat().st_size / 1e6:.2f} MB, {len(replay.epochs)} epochs "
                    f"({replay.summary()}), written in {time.perf_counter() - t0:.1f} s")
+        _say_six_dof(replay)
         return
     from mav.viewer.app import serve
 
     serve(src, host=host, port=port, open_browser=browser, epochs=epochs, seed=seed, speed=speed,
-          mav_scale=scale, echo=typer.echo)
+          mav_scale=scale, six_dof=six, echo=typer.echo)
 
 
 def record_command(
@@ -115,18 +140,22 @@ def record_command(
     spawn: Annotated[bool, typer.Option("--spawn", help="Open the recording in the Rerun viewer.")] = False,
     scale: ScaleOpt = 8.0,
     force: ForceOpt = False,
+    six_dof: SixDofOpt = False,
+    aircraft: AircraftOpt = None,
 ) -> None:
     """Replay an individual into a Rerun recording (.rrd)."""
     from mav.viewer.rrd import spawn_viewer, write_rrd
 
     _check_scale(scale)
+    six = _six_dof(six_dof, aircraft)
     src = _source(file, generation)
     check_output(out, src, "--out", "rrd", force=force)
-    replay = _replay(src, epochs, seed)
+    replay = _replay(src, epochs, seed, six)
     t0 = time.perf_counter()
     path = write_rrd(replay, out, mav_scale=scale)
     typer.echo(f"{path}: {path.stat().st_size / 1e6:.2f} MB, {len(replay.epochs)} epochs "
                f"({replay.summary()}), written in {time.perf_counter() - t0:.2f} s")
+    _say_six_dof(replay)
     if spawn:
         spawn_viewer(path)
 

@@ -127,11 +127,11 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _plain_legend(scenario) -> str:
+def _plain_legend(scenario, six_dof: bool = False) -> str:
     """The legend as plain text (the HUD sets it with textContent)."""
     import re
 
-    text = re.sub(r"<[^>]+>", "", legend_text(scenario)).replace("**Legend**", "").replace("  \n", "\n")
+    text = re.sub(r"<[^>]+>", "", legend_text(scenario, six_dof)).replace("**Legend**", "").replace("  \n", "\n")
     return text.strip()
 
 
@@ -157,14 +157,15 @@ def replay_html(replay: Replay, *, speed: float = DEFAULT_SPEED, mav_scale: floa
         pos, look = cameras[0]
         server.initial_camera.position, server.initial_camera.look_at = tuple(pos), tuple(look)
         scene = ReplayScene(server.scene, exp.scenario, mav_scale=mav_scale)
-        scene.set_epoch(replay.epochs[0])
+        six = replay.six_dof or (None,) * len(replay.epochs)
+        scene.set_epoch(replay.epochs[0], six[0])
         rec = server.get_scene_serializer()
         hud = {"frames": {"t": [], "epoch": [], "step": [], "dist": []}, "epochs": [],
-               "legend": _plain_legend(exp.scenario)}
+               "legend": _plain_legend(exp.scenario, bool(replay.six_dof))}
         clock = 0.0
         for i, ep in enumerate(replay.epochs):
             if i > 0:
-                scene.set_epoch(ep)
+                scene.set_epoch(ep, six[i])
             record_camera(rec, *cameras[i])
             stride = max(1, math.ceil(speed / FPS), math.ceil(ep.length / MAX_FRAMES_PER_EPOCH))
             dt = stride / speed if speed > 0 else 1.0 / FPS

@@ -319,6 +319,9 @@ class Replay:
     result: BatchResult
     epochs: list[EpochReplay]
     label: str = ""
+    six_dof: tuple = ()
+    """Each epoch flown again in the 6-DoF flight model (``viewer.six_dof.SixDofFlight``, one per
+    epoch), when asked (``--six-dof``): the viewers draw its path beside the kinematic one."""
 
     @property
     def experiment(self) -> Experiment:

@@ -47,6 +47,7 @@ from mav.viewer.scene import (
     CITY_COLOR,
     MAV_COLORS,
     SCENE_PER_GU,
+    SIX_DOF_COLOR,
     START_COLOR,
     TARGET_ALERT_COLOR,
     TARGET_COLOR,
@@ -161,8 +162,25 @@ def log_replay(rec: rr.RecordingStream, replay: Replay, *, mav_scale: float = 8.
             rec.send_columns(f"{root}/target_path", indexes=[steps], columns=rr.LineStrips3D.columns(
                 strips=_segments(ep.target_pos_world)))
         endings = ", ".join(f"MAV {m + 1}: {ep.ending_name(m)} at step {ep.ended_at[m]}" for m in range(ep.n_mavs))
+        six = replay.six_dof[ep.index] if replay.six_dof else None
+        if six is not None:
+            _log_six_dof(rec, root, six)
+            endings += f"\n{six.summary}"
         rec.log(f"{root}/summary", rr.TextDocument(
             f"epoch {ep.index + 1}: {ep.outcome_name} after {steps_text(ep.length)}\n{endings}"), static=True)
+
+
+def _log_six_dof(rec: rr.RecordingStream, root: str, six) -> None:
+    """The epoch flown in the 6-DoF model (``viewer.six_dof``): its path growing with the step, in
+    its own colour beside the kinematic path, and the aircraft's bank as a series."""
+    n = len(six.pos_world)
+    rec.log(f"{root}/six_dof_path", rr.LineStrips3D.from_fields(colors=[SIX_DOF_COLOR], radii=[1.0]), static=True)
+    rec.send_columns(f"{root}/six_dof_path", indexes=[rr.TimeColumn(TIMELINE, sequence=np.arange(n))],
+                     columns=rr.LineStrips3D.columns(strips=_segments(six.pos_world)))
+    rec.log(f"{root}/six_dof_bank", rr.SeriesLines(colors=[SIX_DOF_COLOR], names=["6-DoF bank (deg)"]),
+            static=True)
+    rec.send_columns(f"{root}/six_dof_bank", indexes=[rr.TimeColumn(TIMELINE, sequence=np.arange(n))],
+                     columns=rr.Scalars.columns(scalars=six.bank_deg))
 
 
 RERUN_VIEW = Window(width_px=900.0, height_px=900.0, right_px=0.0)

@@ -34,6 +34,8 @@ TARGET_COLOR = (245, 170, 0)
 TARGET_ALERT_COLOR = (220, 20, 20)
 """Target when detected (evasive) or damaged (team)."""
 START_COLOR = (20, 170, 20)
+SIX_DOF_COLOR = (220, 40, 170)
+"""The epoch flown again in the 6-DoF flight model (``--six-dof``, docs/model.md §13)."""
 SHADOW_COLOR = (150, 150, 160)
 """The path's shadow on the floor and the drop lines from the path to it (the altitude cue)."""
 DROP_LINE_COLOR = (190, 190, 200)
@@ -165,6 +167,9 @@ class ReplayScene:
         self._target = None
         self._target_tail = None
         self._starts = None
+        self.six_dof = None
+        self._six_chunks: list = []
+        self._six_tail = None
         self._add_world()
 
     # --- the static world ---
@@ -192,8 +197,10 @@ class ReplayScene:
                                flat_shading=True, opacity=0.85)
 
     # --- one epoch ---
-    def set_epoch(self, epoch: EpochReplay) -> None:
-        """Replace the drawn epoch (target, aircraft, paths, start markers) and show step 0."""
+    def set_epoch(self, epoch: EpochReplay, six_dof=None) -> None:
+        """Replace the drawn epoch (target, aircraft, paths, start markers) and show step 0;
+        ``six_dof`` (``viewer.six_dof.SixDofFlight``): the epoch flown in the 6-DoF model, whose path
+        is drawn beside the kinematic one."""
         sc = self.scene
         if self.epoch is not None:
             for h in self._all_epoch_handles():
@@ -234,6 +241,14 @@ class ReplayScene:
                     f"/epoch/target_trail/c{i:05d}", segments(tp[i * C : (i + 1) * C + 1]),
                     TARGET_ALERT_COLOR, thickness=2.0, thickness_units="screen", visible=False))
         self._target_tail = None
+        self.six_dof, self._six_chunks, self._six_tail = six_dof, [], None
+        if six_dof is not None:
+            sp = to_scene(six_dof.pos_world)
+            for i in range((len(sp) - 1) // C):
+                segs, cols = with_altitude_cues(sp[i * C : (i + 1) * C + 1], SIX_DOF_COLOR)
+                self._six_chunks.append(sc.add_line_segments(
+                    f"/epoch/six_dof_path/c{i:05d}", segs, cols, thickness=2.0, thickness_units="screen",
+                    visible=False))
         if self.label:
             self._label = sc.add_label("/epoch/label", "", position=tuple(p0 + np.array([0, 3 * r, 0])),
                                        font_screen_scale=1.2)
@@ -245,6 +260,9 @@ class ReplayScene:
         for c in self._chunks:
             hs.extend(c)
         hs.extend(h for h in self._tails if h is not None)
+        hs.extend(self._six_chunks)
+        if self._six_tail is not None:
+            hs.append(self._six_tail)
         if self._target_tail is not None:
             hs.append(self._target_tail)
         if self._label is not None:
@@ -282,8 +300,28 @@ class ReplayScene:
             self._target_tail = sc.add_line_segments(
                 "/epoch/target_trail/tail", segments(to_scene(ep.target_pos_world[lo : t + 1])), TARGET_ALERT_COLOR,
                 thickness=2.0, thickness_units="screen")
+        if self.six_dof is not None:
+            self._show_six_dof(prev, t)
         if self._label is not None:
             self._label.text = self.status_line(t)
+
+    def six_dof_rows(self, t: int) -> int:
+        """Rows of the 6-DoF path drawn at step ``t``: those flown by then, and at the kinematic
+        epoch's last step all of them (a 6-DoF flight may outlast the kinematic one)."""
+        n = len(self.six_dof.pos_world)
+        return n if t >= self.epoch.length else min(n, t + 1)
+
+    def _show_six_dof(self, prev: int, t: int) -> None:
+        C = self._chunk
+        rows = self.six_dof_rows(t)
+        for i, h in enumerate(self._six_chunks):
+            h.visible = (i + 1) * C < rows
+        if self._six_tail is not None:
+            self._six_tail.remove()
+        lo = min(len(self._six_chunks) * C, ((rows - 1) // C) * C)
+        segs, cols = with_altitude_cues(to_scene(self.six_dof.pos_world[lo:rows]), SIX_DOF_COLOR)
+        self._six_tail = self.scene.add_line_segments("/epoch/six_dof_path/tail", segs, cols, thickness=2.0,
+                                                      thickness_units="screen")
 
     def _show_chunks(self, chunks: list, prev: int, t: int) -> None:
         """Chunk i is visible iff the aircraft has passed its end, (i + 1) * C <= t."""
@@ -305,4 +343,6 @@ class ReplayScene:
             parts.append(f"MAV {m + 1}: {ep.dist_gu[m, t]:.0f} GU, {ep.status(m, t)}")
         if t == ep.length:
             parts.append(f"epoch: {ep.outcome_name}")
+        if self.six_dof is not None and (t == ep.length or t >= self.six_dof.steps):
+            parts.append(self.six_dof.summary)
         return "\n".join(parts)
