@@ -109,8 +109,10 @@ def test_the_scan_sees_every_program():
 
 def test_viewer_imports_only_the_shared_model():
     """The individual file is the only thing that passes from the evolver to the viewer: the viewer
-    imports ``mav.shared`` and itself, never the evolver, the studies, the envs, ``mav.cli`` or ``mav``."""
-    assert violations(is_viewer, lambda t: is_mav(t) and not (is_shared(t) or is_viewer(t))) == []
+    imports ``mav.shared`` and itself, never the evolver, the studies, the envs, ``mav.cli`` or ``mav``;
+    and the 6-DoF flight model (``mav.transfer``, itself on the shared model only), whose flight of
+    an epoch it draws beside the kinematic one (``viewer.six_dof``)."""
+    assert violations(is_viewer, lambda t: is_mav(t) and not (is_shared(t) or is_viewer(t) or is_transfer(t))) == []
 
 
 def test_envs_import_only_the_shared_model():

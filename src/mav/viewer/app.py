@@ -544,8 +544,8 @@ def serve(source: Source, *, host: str = "127.0.0.1", port: int = 8080, open_bro
 
 
 def _serve(source: Source, stop_event: threading.Event, *, host: str, port: int, open_browser: bool,
-           epochs: int | None, seed: int | None, speed: int, mav_scale: float, six_dof: SixDofOption,
-           echo: Callable[[str], None]) -> None:
+           epochs: int | None, seed: int | None, speed: int, mav_scale: float,
+           echo: Callable[[str], None], six_dof: SixDofOption = None) -> None:
     # user errors surface before the server starts
     replay = build_replay(source, epochs=epochs, seed=seed, six_dof=six_dof)
     free = find_port(host, port)
