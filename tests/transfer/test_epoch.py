@@ -80,12 +80,14 @@ def test_the_yaw_only_static_champion_fires_at_the_first_bank_it_reads():
     5 hit in 6-DoF and 5 fire after one tick). Read with the bank taken out of its sensors, it hits
     on all 10."""
     g, sc, arch, hits = kinematic_hits("static_arch1.json", 10)
-    banked = [fly_epoch(g, sc, arch, *h) for h in hits]
+    banked = [fly_epoch(g, sc, arch, *h, frame="level", sense_frame="banked") for h in hits]
     fired_at_once = [r for r in banked if r.ending == "fired_away" and r.steps <= 2]
     assert len(fired_at_once) >= 4
     assert [r.ending for r in banked].count("success") >= 4
-    level = [fly_epoch(g, sc, arch, *h, sense_frame="level").ending for h in hits]
+    level = [fly_epoch(g, sc, arch, *h, frame="level", sense_frame="level").ending for h in hits]
     assert level.count("success") >= 9
+    network = [fly_epoch(g, sc, arch, *h).ending for h in hits]  # the defaults: its bank is its own, 0
+    assert network == level
 
 
 @pytest.mark.slow
@@ -96,10 +98,10 @@ def test_the_static_arch5_champion_hits_in_6dof_on_most_of_its_kinematic_hits():
     the bank its rolls built up kept across ticks, in the mapping and on its roll input (``frame``
     and ``sense_frame`` "network"), it hits on 9."""
     g, sc, arch, hits = kinematic_hits("static_arch5.json", 10)
-    endings = [fly_epoch(g, sc, arch, *h).ending for h in hits]
+    endings = [fly_epoch(g, sc, arch, *h, frame="level", sense_frame="banked").ending for h in hits]
     assert endings.count("success") >= 7
     assert set(endings) <= {"success", "left_box"}
-    network = [fly_epoch(g, sc, arch, *h, frame="network", sense_frame="network").ending for h in hits]
+    network = [fly_epoch(g, sc, arch, *h).ending for h in hits]  # the defaults
     assert network.count("success") >= 9
 
 

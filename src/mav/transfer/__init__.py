@@ -3,7 +3,7 @@
 
 ``fdm`` wraps JSBSim (mav's own airframe ``mav_wing`` or any JSBSim model), ``autopilot`` holds
 airspeed and tracks commanded turn rate and climb, ``mapping`` turns a network's rotation outputs
-into the autopilot's commands, ``epoch`` flies one static-target epoch. Imports only mav.shared,
+into the autopilot's commands, ``epoch`` flies one static-target epoch, ``team`` one team epoch. Imports only mav.shared,
 numpy and jsbsim.
 """
 
@@ -12,6 +12,8 @@ from mav.transfer.config import AutopilotConfig, Endings, FdmConfig, Units
 from mav.transfer.epoch import ENDINGS, EpochResult, fly_epoch
 from mav.transfer.fdm import Flight, TransferError
 from mav.transfer.mapping import Rotations, command_from_outputs, fly_tick
+from mav.transfer.team import TeamEpochResult, fly_team_epoch, matched_units
 
 __all__ = ["ENDINGS", "Autopilot", "AutopilotCommand", "AutopilotConfig", "Endings", "EpochResult", "FdmConfig",
-           "Flight", "Rotations", "TransferError", "Units", "command_from_outputs", "fly_epoch", "fly_tick"]
+           "Flight", "Rotations", "TeamEpochResult", "TransferError", "Units", "command_from_outputs", "fly_epoch", "fly_team_epoch",
+           "fly_tick", "matched_units"]

@@ -100,8 +100,8 @@ def _physical_ending(flight: Flight, box: np.ndarray, endings: Endings) -> str |
 def fly_epoch(genome, scenario: Scenario, arch: Architecture, mav_pos_gu, azimuth_rad: float, target_gu, *,
               units: Units | None = None, fdm: FdmConfig | None = None, autopilot: AutopilotConfig | None = None,
               endings: Endings | None = None, mapping: Literal["autopilot", "rates"] = "autopilot",
-              frame: Literal["banked", "level", "network"] = "level",
-              sense_frame: Literal["banked", "level", "network"] = "banked",
+              frame: Literal["banked", "level", "network"] = "network",
+              sense_frame: Literal["banked", "level", "network"] = "network",
               record: bool = False) -> EpochResult:
     """Fly one static-target epoch of ``genome`` from a kinematic start (position GU (3,), heading
     azimuth, target centre GU (3,)) in the 6-DoF model. ``mapping`` and ``frame``: the command

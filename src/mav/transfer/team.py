@@ -1,0 +1,176 @@
+"""One team epoch in the 6-DoF flight model (docs/model.md §13.6): the paper's team of four
+(docs/model.md §6.3), each MAV an aircraft in JSBSim behind its own autopilot.
+
+The epoch keeps the kinematic team's order of a step (``kernel.episode.team_steps``): the
+damage wears off; every flying MAV senses (the target's four inputs from its 6-DoF state as in
+``epoch.sense``, the target's damage, a teammate within ``teammate_radius_gu``) and thinks on the
+state at the start of the step; then, in MAV order, a MAV whose end unit fires ends (a hit
+damages the target or, on a damaged one, wins the epoch), the others fly one tick through the
+mapping. The rules are the kernel's own (``kernel.rules``: the fire's ending, the hit's outcome,
+the damage window, energy, whether the epoch goes on), called here in Python. Endings as in
+``epoch``: the kinematic ones and ``ground``, ``stall``, ``loss_of_control``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from mav.shared.config import Architecture, Scenario
+from mav.shared.kernel import rules
+from mav.shared.network import ReferenceNetwork, layout
+from mav.shared.simulate import kernel_params
+from mav.transfer.autopilot import Autopilot
+from mav.transfer.config import AutopilotConfig, Endings, FdmConfig, Units
+from mav.transfer.epoch import _physical_ending, sense, start_forward
+from mav.transfer.fdm import Flight
+from mav.transfer.mapping import Rotations, command_from_outputs, fly_tick
+
+OUTCOMES = ("fail", "half_success", "success")
+"""A team epoch's outcome by the kernel's code (``rules.FAIL``, ``HALF_SUCCESS``, ``SUCCESS``)."""
+
+
+def _rule(f):
+    """A rule of ``kernel.rules`` as plain Python (its ``py_func``; the compiled one where none)."""
+    return getattr(f, "py_func", f)
+
+
+FIRE_ENDING, HIT_OUTCOME = _rule(rules.fire_ending), _rule(rules.hit_outcome)
+WEARS_OFF, GOES_ON, OUT_OF_ENERGY = _rule(rules.damage_wears_off), _rule(rules.episode_goes_on), _rule(rules.out_of_energy)
+KERNEL_ENDINGS = {rules.HIT: "success", rules.FIRED_AWAY: "fired_away"}
+
+
+@dataclass
+class TeamEpochResult:
+    """What one 6-DoF team epoch measured: per MAV (M,) its ending, steps, distance at the start
+    and at its end (GU); the epoch's outcome, length (steps) and hits; the mean absolute turn-rate
+    error of the autopilots (deg/s); ``paths_gu`` (M, T+1, 3) and ``bank_deg`` (M, T+1) when
+    recorded (a MAV that stopped keeps its last position)."""
+
+    endings: list[str]
+    steps: list[int]
+    d_start: list[float]
+    d_end: list[float]
+    outcome: str
+    length: int
+    hits: int
+    time_s: float
+    turn_rate_error_deg_s: float
+    paths_gu: np.ndarray | None = None
+    bank_deg: np.ndarray | None = None
+
+
+class _Mav:
+    """One aircraft of the team with its network, autopilot and mapping state."""
+
+    def __init__(self, genome, scenario, arch, pos_gu, azimuth_rad, *, units, fdm, autopilot):
+        self.flight = Flight(pos_gu, start_forward(azimuth_rad), config=fdm, units=units)
+        self.ap = Autopilot(autopilot or AutopilotConfig(), self.flight.trim, self.flight.config.cruise_mps)
+        self.net = ReferenceNetwork(np.asarray(genome, dtype=np.float64), layout(arch, scenario.n_inputs))
+        self.state = {"bank_rad": 0.0}
+        self.flying = True
+        self.ending = "out_of_energy"
+        self.steps = 0
+        self.d_start = 0.0
+        self.d_end = 0.0
+        self.outputs = None
+        self.fire = False
+
+
+def _near(mavs: list[_Mav], m: int, radius: float) -> float:
+    """1 if a flying teammate of MAV m is within ``radius`` GU at the start of the step (docs/model.md §3)."""
+    p = mavs[m].flight.pos_gu
+    for q, other in enumerate(mavs):
+        if q != m and other.flying and float(np.linalg.norm(p - other.flight.pos_gu)) <= radius:
+            return 1.0
+    return 0.0
+
+
+def fly_team_epoch(genome, scenario: Scenario, arch: Architecture, mav_pos_gu, azimuth_rad, target_gu, *,
+                   units: Units | None = None, fdm: FdmConfig | None = None,
+                   autopilot: AutopilotConfig | None = None, endings: Endings | None = None,
+                   mapping: Literal["autopilot", "rates"] = "autopilot",
+                   frame: Literal["banked", "level", "network"] = "network",
+                   sense_frame: Literal["banked", "level", "network"] = "network",
+                   record: bool = False) -> TeamEpochResult:
+    """Fly one team epoch of ``genome`` (every MAV flies the same network, docs/model.md §6.3) from
+    a kinematic start: positions (M, 3) and azimuths (M,) of the MAVs, the target's centre (3,), GU."""
+    if scenario.kind != "team" or scenario.world.city is not None:
+        raise ValueError("fly_team_epoch flies the team scenario without a city (docs/model.md §6.3)")
+    units, endings = units or Units(), endings or Endings()
+    p = kernel_params(scenario, arch)
+    M = int(scenario.team_size)
+    pos0 = np.asarray(mav_pos_gu, dtype=np.float64).reshape(M, 3)
+    az0 = np.asarray(azimuth_rad, dtype=np.float64).reshape(M)
+    mavs = [_Mav(genome, scenario, arch, pos0[m], float(az0[m]), units=units, fdm=fdm, autopilot=autopilot)
+            for m in range(M)]
+    rot = Rotations(scenario.max_rotation_deg, arch.pitch, arch.roll, scenario.yaw_roll_coupling)
+    target = np.asarray(target_gu, dtype=np.float64)
+    w = scenario.world
+    box = np.array([w.size_x_gu, w.size_y_gu, w.size_z_gu])
+    for mav in mavs:
+        mav.d_start = float(np.linalg.norm(target - mav.flight.pos_gu))
+    paths = [[mav.flight.pos_gu] for mav in mavs]
+    banks = [[mav.flight.bank_deg] for mav in mavs]
+    errors: list[float] = []
+    t, damaged, damaged_at, hits, outcome, n_flying = 0, False, 0, 0, rules.FAIL, M
+    while GOES_ON(t, p.energy_steps, n_flying, outcome):
+        if WEARS_OFF(damaged, t, damaged_at, p.damage_duration_steps):
+            damaged = False
+        for m, mav in enumerate(mavs):  # sense and think on the state at the start of the step
+            if mav.flying:
+                x, _ = sense(mav.flight, target, p, sense_frame, mav.state["bank_rad"])
+                x = np.concatenate([x, [1.0 if damaged else 0.0, _near(mavs, m, p.teammate_radius_gu)]])
+                mav.outputs, mav.fire = mav.net.step(x)
+        for mav in mavs:  # the end unit, in MAV order; then the flight of one tick
+            if not mav.flying:
+                continue
+            if mav.fire:
+                d = float(np.linalg.norm(target - mav.flight.pos_gu))
+                code = FIRE_ENDING(d, p.target_radius_gu)
+                mav.flying, mav.steps, mav.d_end, mav.ending = False, t, d, KERNEL_ENDINGS[code]
+                n_flying -= 1
+                if code == rules.HIT:
+                    hits += 1
+                    outcome = HIT_OUTCOME(True, damaged)
+                    if not damaged:
+                        damaged, damaged_at = True, t
+                continue
+            cmd = command_from_outputs(mav.flight, mav.outputs, rot, units.dt_s, mapping=mapping, frame=frame,
+                                       state=mav.state)
+            fly_tick(mav.flight, mav.ap, cmd, units.dt_s)
+            if cmd.rates_rad_s is None:
+                errors.append(abs(cmd.turn_rate_rad_s - mav.ap.last.get("turn_rate", 0.0)))
+            stop = _physical_ending(mav.flight, box, endings)
+            if stop is None and OUT_OF_ENERGY(t + 1, p.energy_steps):
+                stop = "out_of_energy"
+            if stop is not None:
+                mav.flying, mav.ending, mav.steps = False, stop, t + 1
+                mav.d_end = float(np.linalg.norm(target - mav.flight.pos_gu))
+                n_flying -= 1
+        if record:
+            for m, mav in enumerate(mavs):
+                paths[m].append(mav.flight.pos_gu)
+                banks[m].append(mav.flight.bank_deg)
+        t += 1
+    for mav in mavs:  # still flying when the epoch ended (a win): its current distance counts
+        if mav.flying:
+            mav.steps, mav.ending = t, "still_flying"
+            mav.d_end = float(np.linalg.norm(target - mav.flight.pos_gu))
+    return TeamEpochResult(
+        endings=[m.ending for m in mavs], steps=[m.steps for m in mavs], d_start=[m.d_start for m in mavs],
+        d_end=[m.d_end for m in mavs], outcome=OUTCOMES[outcome], length=t, hits=hits,
+        time_s=max(m.flight.time_s for m in mavs),
+        turn_rate_error_deg_s=math.degrees(float(np.mean(errors))) if errors else 0.0,
+        paths_gu=np.array(paths) if record else None, bank_deg=np.array(banks) if record else None)
+
+
+def matched_units(scenario: Scenario, fdm: FdmConfig | None = None, dt_s: float = 0.2) -> Units:
+    """The units that make the scenario's kinematic speed the airframe's cruise speed at ``dt_s``
+    seconds a step (docs/model.md §13.3): 1 GU = 1 m for the static target's 2 GU a step at 0.2 s
+    and 10 m/s, 2 m for the team's 1 GU a step."""
+    cruise = (fdm or FdmConfig()).cruise_mps
+    return Units(gu_m=cruise * dt_s / scenario.speed_gu_per_step, dt_s=dt_s)
