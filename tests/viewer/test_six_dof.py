@@ -32,11 +32,11 @@ def test_each_epoch_is_flown_again_from_its_own_start(replay):
     assert len(replay.six_dof) == len(replay.epochs) == 2
     exp, st = replay.experiment, replay.starts
     for e, (ep, six) in enumerate(zip(replay.epochs, replay.six_dof, strict=True)):
-        np.testing.assert_allclose(six.pos_world[0], ep.pos_world[0, 0], atol=1e-6)  # the same start
-        assert len(six.pos_world) == len(six.bank_deg) == six.steps + 1
+        np.testing.assert_allclose(six.pos_world[0, 0], ep.pos_world[0, 0], atol=1e-6)  # the same start
+        assert six.pos_world.shape[:2] == six.bank_deg.shape == (1, six.steps[0] + 1)
         again = fly_epoch(replay.individual.genome_array, exp.scenario, exp.architecture, st.mav_pos[e, 0],
                           float(st.mav_azimuth_rad[e, 0]), st.target_pos[e], record=True)
-        np.testing.assert_array_equal(again.path_gu, six.pos_world)  # nothing but fly_epoch's flight
+        np.testing.assert_array_equal(again.path_gu, six.pos_world[0])  # nothing but fly_epoch's flight
     assert six_dof_summary(replay).startswith("6-DoF: ")
 
 
@@ -45,11 +45,11 @@ def test_the_recording_holds_the_6dof_path_and_bank_of_every_epoch(replay, tmp_p
     chunks = list(rr.chunk.RrdReader(path).stream())
     for ep, six in zip(replay.epochs, replay.six_dof, strict=True):
         root = f"/epoch_{ep.index + 1}"
-        rows = [c for c in chunks if c.entity_path == f"{root}/six_dof_path" and not c.is_static]
+        rows = [c for c in chunks if c.entity_path == f"{root}/six_dof_path_1" and not c.is_static]
         steps = sorted(s for c in rows for s in c.to_record_batch().column("step").to_pylist())
-        assert steps == list(range(len(six.pos_world)))  # the path grows with the step
-        bank = [c for c in chunks if c.entity_path == f"{root}/six_dof_bank" and not c.is_static]
-        assert sum(c.to_record_batch().num_rows for c in bank) == len(six.bank_deg)
+        assert steps == list(range(six.length + 1))  # the path grows with the step
+        bank = [c for c in chunks if c.entity_path == f"{root}/six_dof_bank/mav_1" and not c.is_static]
+        assert sum(c.to_record_batch().num_rows for c in bank) == six.length + 1
         summary = [c for c in chunks if c.entity_path == f"{root}/summary"]
         text = str(summary[0].to_record_batch().column("TextDocument:text").to_pylist())
         assert six.summary in text
@@ -61,18 +61,18 @@ def test_the_scene_draws_the_6dof_path_up_to_the_step_and_all_of_it_at_the_end(r
         scene = ReplayScene(server.scene, replay.experiment.scenario, chunk_steps=5, label=True)
         ep, six = replay.epochs[0], replay.six_dof[0]
         scene.set_epoch(ep, six)
-        assert scene.six_dof_rows(0) == 1 and scene._six_tail is not None
+        assert scene.six_dof_rows(0) == 1 and scene._six_tails[0] is not None
         t = min(ep.length - 1, 12)
         scene.set_step(t)
-        assert scene.six_dof_rows(t) == min(len(six.pos_world), t + 1)
-        shown = sum(h.visible for h in scene._six_chunks)
-        assert shown == sum((i + 1) * 5 < scene.six_dof_rows(t) for i in range(len(scene._six_chunks)))
+        assert scene.six_dof_rows(t) == min(six.length + 1, t + 1)
+        chunks = scene._six_chunks[0]
+        assert sum(h.visible for h in chunks) == sum((i + 1) * 5 < scene.six_dof_rows(t) for i in range(len(chunks)))
         scene.set_step(ep.length)
-        assert scene.six_dof_rows(ep.length) == len(six.pos_world)
-        assert all(h.visible for h in scene._six_chunks)
+        assert scene.six_dof_rows(ep.length) == six.length + 1
+        assert all(h.visible for h in chunks)
         assert six.summary in scene.status_line(ep.length)
         scene.set_epoch(ep)  # without: no 6-DoF path left
-        assert scene._six_chunks == [] and scene._six_tail is None
+        assert scene._six_chunks == [] and scene._six_tails == []
     finally:
         server.stop()
 
@@ -100,8 +100,22 @@ def test_bad_6dof_options_are_one_line(static_file, tmp_path, args, message):
     assert "Traceback" not in r.output and not (tmp_path / "a.rrd").exists()
 
 
-def test_a_team_is_refused_with_what_the_6dof_model_flies(team_file, tmp_path):
-    r = runner.invoke(app, ["record", str(team_file), "-o", str(tmp_path / "a.rrd"), "--six-dof"])
+def test_a_city_is_refused_with_what_the_6dof_model_flies(city_file, tmp_path):
+    r = runner.invoke(app, ["record", str(city_file), "-o", str(tmp_path / "a.rrd"), "--six-dof"])
     assert r.exit_code != 0
     lines = [line for line in r.output.splitlines() if line.strip()]
-    assert len(lines) == 1 and "one MAV and the static target" in lines[0], r.output
+    assert len(lines) == 1 and "the static target and the team in the empty box" in lines[0], r.output
+
+
+def test_a_team_flies_four_aircraft_each_drawn_and_recorded(team_file, tmp_path):
+    ind = load_individual(team_file)
+    replay = fly_replay(Replay.build(ind, choose_starts(ind.experiment, epochs=1)))
+    six = replay.six_dof[0]
+    M = ind.experiment.scenario.team_size
+    assert six.pos_world.shape == (M, six.length + 1, 3) and len(six.endings) == M
+    np.testing.assert_allclose(six.pos_world[:, 0], replay.epochs[0].pos_world[:, 0], atol=1e-6)
+    assert six.summary.startswith(f"6-DoF: {six.outcome.replace('_', ' ')} after {six.length} steps (MAV 1: ")
+    chunks = list(rr.chunk.RrdReader(write_rrd(replay, tmp_path / "team.rrd")).stream())
+    entities = {c.entity_path for c in chunks}
+    assert {f"/epoch_1/six_dof_path_{m + 1}" for m in range(M)} <= entities
+    assert {f"/epoch_1/six_dof_bank/mav_{m + 1}" for m in range(M)} <= entities

@@ -171,16 +171,19 @@ def log_replay(rec: rr.RecordingStream, replay: Replay, *, mav_scale: float = 8.
 
 
 def _log_six_dof(rec: rr.RecordingStream, root: str, six) -> None:
-    """The epoch flown in the 6-DoF model (``viewer.six_dof``): its path growing with the step, in
-    its own colour beside the kinematic path, and the aircraft's bank as a series."""
-    n = len(six.pos_world)
-    rec.log(f"{root}/six_dof_path", rr.LineStrips3D.from_fields(colors=[SIX_DOF_COLOR], radii=[1.0]), static=True)
-    rec.send_columns(f"{root}/six_dof_path", indexes=[rr.TimeColumn(TIMELINE, sequence=np.arange(n))],
-                     columns=rr.LineStrips3D.columns(strips=_segments(six.pos_world)))
-    rec.log(f"{root}/six_dof_bank", rr.SeriesLines(colors=[SIX_DOF_COLOR], names=["6-DoF bank (deg)"]),
-            static=True)
-    rec.send_columns(f"{root}/six_dof_bank", indexes=[rr.TimeColumn(TIMELINE, sequence=np.arange(n))],
-                     columns=rr.Scalars.columns(scalars=six.bank_deg))
+    """The epoch flown in the 6-DoF model (``viewer.six_dof``): each MAV's path growing with the
+    step, in its own colour beside the kinematic paths, and each aircraft's bank as a series."""
+    for m in range(six.pos_world.shape[0]):
+        n = six.pos_world.shape[1]
+        steps = rr.TimeColumn(TIMELINE, sequence=np.arange(n))
+        rec.log(f"{root}/six_dof_path_{m + 1}", rr.LineStrips3D.from_fields(colors=[SIX_DOF_COLOR], radii=[1.0]),
+                static=True)
+        rec.send_columns(f"{root}/six_dof_path_{m + 1}", indexes=[steps],
+                         columns=rr.LineStrips3D.columns(strips=_segments(six.pos_world[m])))
+        rec.log(f"{root}/six_dof_bank/mav_{m + 1}", rr.SeriesLines(
+            colors=[SIX_DOF_COLOR], names=[f"MAV {m + 1}: 6-DoF bank (deg)"]), static=True)
+        rec.send_columns(f"{root}/six_dof_bank/mav_{m + 1}", indexes=[steps],
+                         columns=rr.Scalars.columns(scalars=six.bank_deg[m]))
 
 
 RERUN_VIEW = Window(width_px=900.0, height_px=900.0, right_px=0.0)

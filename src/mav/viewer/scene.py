@@ -168,8 +168,8 @@ class ReplayScene:
         self._target_tail = None
         self._starts = None
         self.six_dof = None
-        self._six_chunks: list = []
-        self._six_tail = None
+        self._six_chunks: list[list] = []
+        self._six_tails: list = []
         self._add_world()
 
     # --- the static world ---
@@ -241,14 +241,18 @@ class ReplayScene:
                     f"/epoch/target_trail/c{i:05d}", segments(tp[i * C : (i + 1) * C + 1]),
                     TARGET_ALERT_COLOR, thickness=2.0, thickness_units="screen", visible=False))
         self._target_tail = None
-        self.six_dof, self._six_chunks, self._six_tail = six_dof, [], None
+        self.six_dof, self._six_chunks, self._six_tails = six_dof, [], []
         if six_dof is not None:
-            sp = to_scene(six_dof.pos_world)
-            for i in range((len(sp) - 1) // C):
-                segs, cols = with_altitude_cues(sp[i * C : (i + 1) * C + 1], SIX_DOF_COLOR)
-                self._six_chunks.append(sc.add_line_segments(
-                    f"/epoch/six_dof_path/c{i:05d}", segs, cols, thickness=2.0, thickness_units="screen",
-                    visible=False))
+            for m in range(six_dof.pos_world.shape[0]):
+                sp = to_scene(six_dof.pos_world[m])
+                chunks = []
+                for i in range((len(sp) - 1) // C):
+                    segs, cols = with_altitude_cues(sp[i * C : (i + 1) * C + 1], SIX_DOF_COLOR)
+                    chunks.append(sc.add_line_segments(
+                        f"/epoch/six_dof_path_{m}/c{i:05d}", segs, cols, thickness=2.0, thickness_units="screen",
+                        visible=False))
+                self._six_chunks.append(chunks)
+                self._six_tails.append(None)
         if self.label:
             self._label = sc.add_label("/epoch/label", "", position=tuple(p0 + np.array([0, 3 * r, 0])),
                                        font_screen_scale=1.2)
@@ -260,9 +264,9 @@ class ReplayScene:
         for c in self._chunks:
             hs.extend(c)
         hs.extend(h for h in self._tails if h is not None)
-        hs.extend(self._six_chunks)
-        if self._six_tail is not None:
-            hs.append(self._six_tail)
+        for c in self._six_chunks:
+            hs.extend(c)
+        hs.extend(h for h in self._six_tails if h is not None)
         if self._target_tail is not None:
             hs.append(self._target_tail)
         if self._label is not None:
@@ -306,22 +310,23 @@ class ReplayScene:
             self._label.text = self.status_line(t)
 
     def six_dof_rows(self, t: int) -> int:
-        """Rows of the 6-DoF path drawn at step ``t``: those flown by then, and at the kinematic
+        """Rows of the 6-DoF paths drawn at step ``t``: those flown by then, and at the kinematic
         epoch's last step all of them (a 6-DoF flight may outlast the kinematic one)."""
-        n = len(self.six_dof.pos_world)
+        n = self.six_dof.pos_world.shape[1]
         return n if t >= self.epoch.length else min(n, t + 1)
 
     def _show_six_dof(self, prev: int, t: int) -> None:
         C = self._chunk
         rows = self.six_dof_rows(t)
-        for i, h in enumerate(self._six_chunks):
-            h.visible = (i + 1) * C < rows
-        if self._six_tail is not None:
-            self._six_tail.remove()
-        lo = min(len(self._six_chunks) * C, ((rows - 1) // C) * C)
-        segs, cols = with_altitude_cues(to_scene(self.six_dof.pos_world[lo:rows]), SIX_DOF_COLOR)
-        self._six_tail = self.scene.add_line_segments("/epoch/six_dof_path/tail", segs, cols, thickness=2.0,
-                                                      thickness_units="screen")
+        for m, chunks in enumerate(self._six_chunks):
+            for i, h in enumerate(chunks):
+                h.visible = (i + 1) * C < rows
+            if self._six_tails[m] is not None:
+                self._six_tails[m].remove()
+            lo = min(len(chunks) * C, ((rows - 1) // C) * C)
+            segs, cols = with_altitude_cues(to_scene(self.six_dof.pos_world[m, lo:rows]), SIX_DOF_COLOR)
+            self._six_tails[m] = self.scene.add_line_segments(f"/epoch/six_dof_path_{m}/tail", segs, cols,
+                                                              thickness=2.0, thickness_units="screen")
 
     def _show_chunks(self, chunks: list, prev: int, t: int) -> None:
         """Chunk i is visible iff the aircraft has passed its end, (i + 1) * C <= t."""
@@ -343,6 +348,6 @@ class ReplayScene:
             parts.append(f"MAV {m + 1}: {ep.dist_gu[m, t]:.0f} GU, {ep.status(m, t)}")
         if t == ep.length:
             parts.append(f"epoch: {ep.outcome_name}")
-        if self.six_dof is not None and (t == ep.length or t >= self.six_dof.steps):
+        if self.six_dof is not None and (t == ep.length or t >= self.six_dof.length):
             parts.append(self.six_dof.summary)
         return "\n".join(parts)
