@@ -10,6 +10,7 @@ from mav.evolver import cli as evolver_cli
 from mav.shared.errors import one_line_errors
 from mav.shared.version import __version__
 from mav.studies import cli as study_cli
+from mav.transfer import cli as transfer_cli
 from mav.viewer import cli as viewer_cli
 
 app = typer.Typer(
@@ -74,6 +75,7 @@ _plain_help_types()
 evolver_cli.register(app)
 viewer_cli.register(app)
 study_cli.register(app)
+transfer_cli.register(app)
 for _info in app.registered_commands:  # the one handler: every command reports user errors as one line
     _info.callback = one_line_errors(_info.callback)
 
