@@ -19,6 +19,7 @@ from rich.table import Column
 from mav.shared.config import MAX_VALIDATION_EPOCHS, check_work
 from mav.shared.errors import MavError
 from mav.shared.files import atomic_write_text
+from mav.shared.outputs import run_dir_around
 from mav.shared.rundir import CHAMPION
 
 console = Console(stderr=True, soft_wrap=True)
@@ -75,6 +76,8 @@ def transfer_command(
         raise MavError(f"--csv {csv_path}: is a directory, not a file")
     if csv_path is not None and not csv_path.parent.is_dir():
         raise MavError(f"--csv {csv_path}: folder {csv_path.parent} does not exist")
+    if csv_path is not None and (run := run_dir_around(csv_path)) is not None:
+        raise MavError(f"--csv {csv_path}: inside the run directory {run}; write the table elsewhere")
     path = file / CHAMPION if file.is_dir() else file
     if file.is_dir() and not path.is_file():
         raise MavError(f"{file}: neither an individual file nor a run directory (no {CHAMPION} in it)")

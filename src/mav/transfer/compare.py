@@ -12,13 +12,16 @@ whatever the number of workers, and in whatever order they finish.
 
 from __future__ import annotations
 
+import contextlib
 import inspect
+import io
 import json
 import math
 import os
 import queue
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Callable, Iterable
@@ -115,10 +118,18 @@ def _aircraft_fields(path: Path) -> dict:
     return {"aircraft": str(path.parent.parent), "model": path.stem}
 
 
+def _jsbsim_chatter():
+    """JSBSim's console lines dropped where Python's ``sys.stdout`` is not a file (typer's
+    ``CliRunner``, a notebook): ``Flight`` silences its file descriptors, but there JSBSim writes
+    its start-up banner to ``sys.stdout`` itself, into the command's JSON."""
+    return contextlib.redirect_stdout(io.StringIO())
+
+
 def preflight(plan: Plan, starts: Starts) -> None:
     """Load and trim the airframe once, at the first epoch's start: a bad aircraft file or a speed
     it cannot fly is one line before any epoch is flown or any worker started."""
-    Flight(starts.mav_pos[0, 0], start_forward(starts.mav_azimuth_rad[0, 0]), config=plan.fdm, units=plan.units)
+    with _jsbsim_chatter():
+        Flight(starts.mav_pos[0, 0], start_forward(starts.mav_azimuth_rad[0, 0]), config=plan.fdm, units=plan.units)
 
 
 def epoch_set(ind: Individual, *, epochs: int | None, seed: int | None) -> tuple[Starts, str, int | None]:
@@ -177,9 +188,10 @@ class Flyer:
         """One epoch from its task (``tasks``)."""
         p, exp = self.plan, self.ind.experiment
         t0 = time.process_time()
-        r = fly_epoch(self.ind.genome_array, exp.scenario, exp.architecture, np.array(task["mav_pos_gu"]),
-                      task["azimuth_rad"], np.array(task["target_gu"]), units=p.units, fdm=p.fdm,
-                      mapping=p.mapping, frame=p.frame, sense_frame=p.sense_frame)
+        with _jsbsim_chatter():
+            r = fly_epoch(self.ind.genome_array, exp.scenario, exp.architecture, np.array(task["mav_pos_gu"]),
+                          task["azimuth_rad"], np.array(task["target_gu"]), units=p.units, fdm=p.fdm,
+                          mapping=p.mapping, frame=p.frame, sense_frame=p.sense_frame)
         return EpochRow(index=task["index"], ending=r.ending, steps=r.steps, d_end_gu=r.d_end, time_s=r.time_s,
                         tracking_error_deg_s=r.turn_rate_error_deg_s if r.steps > 0 else None,
                         cpu_s=time.process_time() - t0)
@@ -217,11 +229,11 @@ def _fly_in_workers(plan: Plan, work: list[dict], n: int, on_row) -> Iterable[Ep
     for task in work:
         todo.put(task)
     done: queue.Queue = queue.Queue()
+    logs = [tempfile.TemporaryFile(mode="w+") for _ in range(n)]  # a worker's stderr: read if it dies
     procs = [subprocess.Popen([sys.executable, "-m", "mav.transfer.worker"], stdin=subprocess.PIPE,
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_worker_env())
-             for _ in range(n)]
+                              stdout=subprocess.PIPE, stderr=log, text=True, env=_worker_env()) for log in logs]
 
-    def serve(proc: subprocess.Popen) -> None:
+    def serve(proc: subprocess.Popen, log) -> None:
         try:
             proc.stdin.write(plan.model_dump_json() + "\n")
             while True:
@@ -233,8 +245,10 @@ def _fly_in_workers(plan: Plan, work: list[dict], n: int, on_row) -> Iterable[Ep
                 proc.stdin.flush()
                 line = proc.stdout.readline()
                 if not line:
-                    err = proc.stderr.read().strip().splitlines()
-                    done.put(MavError("a transfer worker stopped: " + (err[-1] if err else f"exit {proc.wait()}")))
+                    proc.wait()
+                    log.seek(0)
+                    err = log.read().strip().splitlines()
+                    done.put(MavError("a transfer worker stopped: " + (err[-1] if err else f"exit {proc.returncode}")))
                     return
                 msg = json.loads(line)
                 if "error" in msg:
@@ -246,7 +260,7 @@ def _fly_in_workers(plan: Plan, work: list[dict], n: int, on_row) -> Iterable[Ep
         except (OSError, ValueError) as e:  # a broken pipe: the worker died; its stderr says why
             done.put(MavError(f"a transfer worker failed: {e}"))
 
-    threads = [threading.Thread(target=serve, args=(p,), daemon=True) for p in procs]
+    threads = [threading.Thread(target=serve, args=pl, daemon=True) for pl in zip(procs, logs, strict=True)]
     for t in threads:
         t.start()
     rows = []
@@ -262,6 +276,8 @@ def _fly_in_workers(plan: Plan, work: list[dict], n: int, on_row) -> Iterable[Ep
             if p.poll() is None:
                 p.kill()
             p.wait()
+        for log in logs:
+            log.close()
     return rows
 
 

@@ -8,6 +8,7 @@ problem the user can cause (then it stops). JSON both ways: no pickle.
 from __future__ import annotations
 
 import json
+import os
 import sys
 
 from mav.shared.errors import MavError, one_line
@@ -16,7 +17,11 @@ from mav.shared.errors import MavError, one_line
 def main() -> int:
     from mav.transfer.compare import Flyer, Plan, row_dict
 
-    out = sys.stdout
+    # the answers get a descriptor of their own; anything else written to stdout (a library's
+    # console lines) goes to stderr and cannot break a JSON line
+    out = os.fdopen(os.dup(1), "w")
+    os.dup2(2, 1)
+    sys.stdout = sys.stderr
     try:
         flyer = Flyer(Plan.model_validate_json(sys.stdin.readline()))
         for line in sys.stdin:
