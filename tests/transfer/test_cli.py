@@ -51,7 +51,8 @@ def test_the_json_reports_both_models_paired(one_job):
         assert list(m["endings"]) == list(endings) and sum(m["endings"].values()) == 6
         assert m["successes"] == m["endings"]["success"]
         assert m["ci95"] == list(wilson_interval(m["successes"], 6))
-        assert set(m["miss"]) == {"fired", "mean_gu", "median_gu", "max_gu", "mean_m", "median_m", "max_m"}
+        assert set(m["miss"]) == {"fired", "mean_gu", "median_gu", "max_gu", "mean_m", "median_m", "max_m",
+                                     "fired_away", "fired_away_median_gu"}
         assert m["miss"]["fired"] == m["endings"]["success"] + m["endings"]["fired_away"]
         if m["successes"]:
             assert m["time_to_hit"]["steps"] > 0 and m["time_to_hit"]["s"] > 0

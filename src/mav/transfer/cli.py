@@ -188,25 +188,25 @@ def _print(d: dict, path: Path, exp) -> None:
         f"epochs: {d['epochs']} ({where})",
         f"6-DoF: {m['model']} at {m['cruise_mps']:g} m/s, 1 GU = {m['gu_m']:g} m, {m['dt_s']:g} s a step, "
         f"{m['mapping']} mapping (frame {m['frame']}, sensors {m['sense_frame']})",
-        f"{'':22}{'kinematic':<30}6-DoF",
-        f"{'success (95% CI)':22}{_pct(k['success_rate'], k['ci95']):<30}{_pct(s['success_rate'], s['ci95'])}",
+        f"{'':24}{'kinematic':<30}6-DoF",
+        f"{'success (95% CI)':24}{_pct(k['success_rate'], k['ci95']):<30}{_pct(s['success_rate'], s['ci95'])}",
     ]
     for name in s["endings"]:
         kv = k["endings"].get(name)
-        lines.append(f"  {name.replace('_', ' '):20}{'-' if kv is None else kv:<30}{s['endings'][name]}")
+        lines.append(f"  {name.replace('_', ' '):22}{'-' if kv is None else kv:<30}{s['endings'][name]}")
 
     def miss(x):
         mm = x["miss"]
-        return "-" if not mm["fired"] else f"{mm['mean_gu']:.2f} GU ({mm['mean_m']:.2f} m), {mm['fired']} fired"
+        return "-" if not mm["fired"] else f"{mm['median_gu']:.1f} GU ({mm['median_m']:.1f} m), {mm['fired']} fired"
 
     def hit_time(x):
         t = x["time_to_hit"]
         return "-" if t["steps"] is None else f"{t['steps']:.1f} steps ({t['s']:.1f} s)"
 
     lines += [
-        f"{'miss when fired':22}{miss(k):<30}{miss(s)}",
-        f"{'time to hit':22}{hit_time(k):<30}{hit_time(s)}",
-        f"{'turn-rate error':22}{'-':<30}{_num(s.get('tracking_error_deg_s'), '.2f', ' deg/s')}",
+        f"{'miss when fired (med.)':24}{miss(k):<30}{miss(s)}",
+        f"{'time to hit':24}{hit_time(k):<30}{hit_time(s)}",
+        f"{'turn-rate error':24}{'-':<30}{_num(s.get('tracking_error_deg_s'), '.2f', ' deg/s')}",
         f"paired: both {p['both']}, kinematic only {p['kinematic_only']}, 6-DoF only {p['six_dof_only']}, "
         f"neither {p['neither']}; difference {100 * p['difference']:+.1f} points, McNemar p {p['mcnemar_p']:.3g}",
     ]

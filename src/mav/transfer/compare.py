@@ -193,7 +193,7 @@ class Flyer:
                           task["azimuth_rad"], np.array(task["target_gu"]), units=p.units, fdm=p.fdm,
                           mapping=p.mapping, frame=p.frame, sense_frame=p.sense_frame)
         return EpochRow(index=task["index"], ending=r.ending, steps=r.steps, d_end_gu=r.d_end, time_s=r.time_s,
-                        tracking_error_deg_s=r.turn_rate_error_deg_s if r.steps > 0 else None,
+                        tracking_error_deg_s=r.turn_rate_error_deg_s if r.steps > 0 and p.mapping == "autopilot" else None,
                         cpu_s=time.process_time() - t0)
 
 
@@ -291,40 +291,37 @@ def mcnemar_p(b: int, c: int) -> float:
     return min(1.0, 2.0 * tail / 2.0**n)
 
 
-def _mean(values) -> float | None:
-    values = list(values)
-    return float(np.mean(values)) if values else None
-
-
-def _median(values) -> float | None:
-    values = list(values)
-    return float(np.median(values)) if values else None
+def _stats(values, scale: float = 1.0) -> tuple[float | None, float | None, float | None]:
+    """Mean, median and largest of ``values`` times ``scale`` (None for none)."""
+    v = np.asarray(list(values), dtype=np.float64) * scale
+    return (float(v.mean()), float(np.median(v)), float(v.max())) if v.size else (None, None, None)
 
 
 def model_summary(rows: list[EpochRow], endings: Iterable[str], gu_m: float, *, tracking: bool = False) -> dict:
     """Success with its Wilson interval, endings, miss distance when the end unit fired (GU and m:
-    mean, median and largest), time to hit (steps and s, mean over hits); with ``tracking``, the
-    autopilot's turn-rate error (deg/s, mean over the epochs that flew at least one tick)."""
+    mean, median and largest; the median of the misses that fired away), time to hit (steps and
+    s, mean over hits); with ``tracking``, the autopilot's turn-rate error (deg/s, mean over the
+    epochs that flew at least one tick)."""
     n = len(rows)
     hits = [r for r in rows if r.ending == "success"]
     fired = [r.d_end_gu for r in rows if r.ending in ("success", "fired_away")]
+    away = [r.d_end_gu for r in rows if r.ending == "fired_away"]
     counts = {k: 0 for k in endings}
     for r in rows:
         counts[r.ending] = counts.get(r.ending, 0) + 1
+    miss = dict(zip(("mean_gu", "median_gu", "max_gu"), _stats(fired), strict=True))
+    miss |= dict(zip(("mean_m", "median_m", "max_m"), _stats(fired, gu_m), strict=True))
     d = {
         "successes": len(hits),
         "success_rate": len(hits) / n if n else 0.0,
         "ci95": list(wilson_interval(len(hits), n)),
         "endings": counts,
-        "miss": {"fired": len(fired), "mean_gu": _mean(fired), "median_gu": _median(fired),
-                 "max_gu": max(fired) if fired else None,
-                 "mean_m": None if not fired else _mean(fired) * gu_m,
-                 "median_m": None if not fired else _median(fired) * gu_m,
-                 "max_m": None if not fired else max(fired) * gu_m},
-        "time_to_hit": {"steps": _mean(r.steps for r in hits), "s": _mean(r.time_s for r in hits)},
+        "miss": {"fired": len(fired), **miss, "fired_away": len(away), "fired_away_median_gu": _stats(away)[1]},
+        "time_to_hit": {"steps": _stats(r.steps for r in hits)[0], "s": _stats(r.time_s for r in hits)[0]},
     }
     if tracking:
-        d["tracking_error_deg_s"] = _mean(r.tracking_error_deg_s for r in rows if r.tracking_error_deg_s is not None)
+        d["tracking_error_deg_s"] = _stats(r.tracking_error_deg_s for r in rows
+                                           if r.tracking_error_deg_s is not None)[0]
     return d
 
 
