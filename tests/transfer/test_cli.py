@@ -152,3 +152,12 @@ def test_a_wrong_genome_length_and_a_run_directory_without_a_champion_are_one_li
 def test_a_csv_path_that_cannot_be_written_is_refused_before_any_flight(tmp_path):
     _one_line_error([str(ARCH5), "--csv", str(tmp_path / "no" / "x.csv")], contains="does not exist")
     _one_line_error([str(ARCH5), "--csv", str(tmp_path)], contains="is a directory")
+
+
+def test_without_a_terminal_it_prints_plain_progress_lines_and_a_table():
+    r = runner.invoke(app, ["transfer", str(ARCH5), "--epochs", "2", "--seed", "1", "--jobs", "1"])
+    assert r.exit_code == 0, r.output
+    assert "epoch 2/2  hits: kinematic" in r.stderr
+    for line in ("epochs: 2 (seed 1)", "success (95% CI)", "loss of control", "miss when fired",
+                 "time to hit", "turn-rate error", "McNemar p"):
+        assert line in r.stdout, r.stdout

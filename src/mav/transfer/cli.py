@@ -21,6 +21,7 @@ from mav.shared.errors import MavError
 from mav.shared.files import atomic_write_text
 from mav.shared.outputs import run_dir_around
 from mav.shared.rundir import CHAMPION
+from mav.transfer.compare import DEFAULT_FRAME, DEFAULT_SENSE_FRAME
 
 console = Console(stderr=True, soft_wrap=True)
 out_console = Console(soft_wrap=True)
@@ -57,8 +58,8 @@ def transfer_command(
     gu_m: Annotated[float | None, typer.Option("--gu-m", metavar="X", help="Metres per GU (1).", rich_help_panel=SIX)] = None,
     dt_s: Annotated[float | None, typer.Option("--dt-s", metavar="Y", help="Seconds per kinematic step (0.2: 2 GU a step is 10 m/s).", rich_help_panel=SIX)] = None,
     mapping: Annotated[MappingChoice, typer.Option(help="autopilot: turn rate and climb to the autopilot; rates: body rates (a diagnostic).", rich_help_panel=SIX)] = MappingChoice.autopilot,
-    frame: Annotated[FrameChoice | None, typer.Option(help="The frame the rotation outputs turn (docs/model.md §13.4; default level).", rich_help_panel=SIX)] = None,
-    sense_frame: Annotated[FrameChoice | None, typer.Option(help="The frame the sensors read (docs/model.md §13.5; default banked).", rich_help_panel=SIX)] = None,
+    frame: Annotated[FrameChoice | None, typer.Option(help=f"The frame the rotation outputs turn (docs/model.md §13.4; default {DEFAULT_FRAME}).", rich_help_panel=SIX)] = None,
+    sense_frame: Annotated[FrameChoice | None, typer.Option(help=f"The frame the sensors read (docs/model.md §13.5; default {DEFAULT_SENSE_FRAME}).", rich_help_panel=SIX)] = None,
     jobs: Annotated[int | None, typer.Option(metavar="N", help="6-DoF worker processes (default: the cores); the results do not depend on it.")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar or progress lines.")] = False,
 ) -> None:
