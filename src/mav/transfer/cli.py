@@ -103,7 +103,11 @@ def transfer_command(
     t0 = time.perf_counter()
     ev, kin = C.kinematic_rows(ind, starts, plan.units.dt_s)
     t_kin = time.perf_counter() - t0
-    six = _fly(plan, C.tasks(starts), kin, n_jobs, quiet)
+    try:
+        six = _fly(plan, C.tasks(starts), kin, n_jobs, quiet)
+    except KeyboardInterrupt:  # the workers are stopped (compare.fly_all); nothing was written
+        console.print("mav transfer: stopped", highlight=False)
+        raise typer.Exit(130) from None
     t_six = time.perf_counter() - t0 - t_kin
     d = _summary(C, plan, path, ind, ev, kin, six, epoch_set, used_seed)
     cpu = sum(r.cpu_s for r in six)

@@ -99,7 +99,7 @@ def make_plan(ind: Individual, file: Path | str, *, gu_m: float | None = None, d
                        f"{units.dt_s:g} s), is not a flight speed: {validation_line(e)}") from None
     if units.dt_s < fdm.fdm_dt_s:
         raise MavError(f"--dt-s {units.dt_s:g} is shorter than one JSBSim step ({fdm.fdm_dt_s:.4g} s)")
-    plan = Plan(file=str(file), units=units, fdm=fdm, mapping=mapping,
+    plan = Plan(file=str(Path(file).resolve()), units=units, fdm=fdm, mapping=mapping,
                 **{k: v for k, v in (("frame", frame), ("sense_frame", sense_frame)) if v is not None})
     return plan
 
@@ -108,14 +108,14 @@ def _aircraft_fields(path: Path) -> dict:
     """``FdmConfig.aircraft`` and ``model`` of a JSBSim model given as ``<folder>/<name>/<name>.xml``
     or as its folder ``<folder>/<name>``."""
     if path.is_dir():
-        return {"aircraft": str(path.parent), "model": path.name}
+        return {"aircraft": str(path.resolve().parent), "model": path.name}
     if not path.exists():
         raise TransferError(f"--aircraft {path}: no such file or folder (a JSBSim model is "
                             "<folder>/<name>/<name>.xml)")
     if path.suffix != ".xml" or path.parent.name != path.stem:
         raise TransferError(f"--aircraft {path}: a JSBSim model is <folder>/<name>/<name>.xml "
                             "(the file, or its folder <folder>/<name>)")
-    return {"aircraft": str(path.parent.parent), "model": path.stem}
+    return {"aircraft": str(path.resolve().parent.parent), "model": path.stem}
 
 
 def _jsbsim_chatter():
