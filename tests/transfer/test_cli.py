@@ -1,8 +1,9 @@
 """`mav transfer` (docs/model.md §13.6): a shipped static champion flown in both models on the same
-epochs, the JSON and the CSV, the same results whatever --jobs, McNemar's exact test, and bad input
-as one line. Cost: the champion run (6 epochs, in this process) about 4 s on a busy core, once per
-module; the two-worker run about 8 s (marked slow: two interpreters start); the bad inputs under
-a second each."""
+epochs, the JSON and the CSV, the same results whatever --jobs, a run directory's validation set,
+--aircraft, McNemar's exact test, and bad input as one line. Cost: the champion run (6 epochs, in
+this process) about 4 s on a busy core, once per module; the two-worker run about 8 s (marked
+slow: two interpreters start); the others 1 to 3 s (2 or 3 epochs) or well under a second (bad
+input)"""
 
 from __future__ import annotations
 
@@ -161,3 +162,39 @@ def test_without_a_terminal_it_prints_plain_progress_lines_and_a_table():
     for line in ("epochs: 2 (seed 1)", "success (95% CI)", "loss of control", "miss when fired",
                  "time to hit", "turn-rate error", "McNemar p"):
         assert line in r.stdout, r.stdout
+
+
+def small_validation_set(tmp_path: Path, epochs: int = 3) -> Path:
+    """A run directory whose champion is static_arch5 with a validation set of ``epochs``."""
+    doc = json.loads(ARCH5.read_text())
+    doc["experiment"]["validation_epochs"] = epochs
+    doc.pop("validation", None)
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "champion.json").write_text(json.dumps(doc))
+    return run
+
+
+def test_a_run_directory_is_flown_on_its_validation_set_as_mav_evaluate_measures_it(tmp_path):
+    run = small_validation_set(tmp_path)
+    d = transfer(str(run), "--json", "--quiet", "--jobs", "1")
+    assert (d["epoch_set"], d["seed"], d["epochs"]) == ("validation", None, 3)
+    assert d["file"] == str(run / "champion.json")
+    ev = evaluate_individual(load_individual(run / "champion.json"))
+    assert (d["kinematic"]["successes"], d["kinematic"]["endings"]) == (ev.successes, ev.endings)
+
+
+def test_aircraft_flies_the_jsbsim_model_it_names(tmp_path):
+    """A copy of mav_wing under another name, given by its folder or its file, flies as mav_wing."""
+    from importlib import resources
+
+    src = Path(str(resources.files("mav.transfer") / "data" / "aircraft" / "mav_wing" / "mav_wing.xml"))
+    (tmp_path / "ac" / "copy").mkdir(parents=True)
+    (tmp_path / "ac" / "copy" / "copy.xml").write_text(src.read_text())
+    run = small_validation_set(tmp_path, epochs=2)
+    base = transfer(str(run), "--json", "--quiet", "--jobs", "1")
+    for where in (tmp_path / "ac" / "copy", tmp_path / "ac" / "copy" / "copy.xml"):
+        d = transfer(str(run), "--json", "--quiet", "--jobs", "1", "--aircraft", str(where))
+        assert d["six_dof_model"]["model"] == "copy"
+        assert d["six_dof_model"]["aircraft"] == str((tmp_path / "ac").resolve())
+        assert d["six_dof"] == base["six_dof"] and d["paired"] == base["paired"]
