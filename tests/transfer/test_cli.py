@@ -198,3 +198,19 @@ def test_aircraft_flies_the_jsbsim_model_it_names(tmp_path):
         assert d["six_dof_model"]["model"] == "copy"
         assert d["six_dof_model"]["aircraft"] == str((tmp_path / "ac").resolve())
         assert d["six_dof"] == base["six_dof"] and d["paired"] == base["paired"]
+
+
+def test_a_worker_answers_a_plan_it_cannot_fly_with_one_error_line(tmp_path):
+    """The worker protocol (``python -m mav.transfer.worker``): a plan on stdin whose file is not an
+    individual gets one JSON line ``{"error": ...}`` and exit status 2, nothing else on stdout."""
+    import subprocess
+    import sys
+
+    from mav.transfer.compare import _worker_env
+
+    plan = json.dumps({"file": str(tmp_path / "missing.json")})
+    r = subprocess.run([sys.executable, "-m", "mav.transfer.worker"], input=plan + "\n", capture_output=True,
+                       text=True, timeout=120, env=_worker_env())
+    assert r.returncode == 2
+    (line,) = r.stdout.splitlines()
+    assert "missing.json" in json.loads(line)["error"]

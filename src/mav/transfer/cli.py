@@ -16,7 +16,7 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Column
 
-from mav.shared.config import MAX_VALIDATION_EPOCHS, check_work
+from mav.shared.config import MAX_VALIDATION_EPOCHS, check_memory, check_work
 from mav.shared.errors import MavError
 from mav.shared.files import atomic_write_text
 from mav.shared.outputs import run_dir_around
@@ -89,6 +89,7 @@ def transfer_command(
             check_work(ind.experiment.scenario, epochs, "--epochs")
         except ValueError as e:
             raise MavError(str(e)) from None
+        check_memory(ind.experiment, evaluation_epochs=epochs)
     plan = C.make_plan(ind, path, gu_m=gu_m, dt_s=dt_s, aircraft=aircraft, mapping=mapping.value,
                        frame=None if frame is None else frame.value,
                        sense_frame=None if sense_frame is None else sense_frame.value)
@@ -213,7 +214,8 @@ def _print(d: dict, path: Path, exp) -> None:
         f"{'time to hit':24}{hit_time(k):<30}{hit_time(s)}",
         f"{'turn-rate error':24}{'-':<30}{_num(s.get('tracking_error_deg_s'), '.2f', ' deg/s')}",
         f"paired: both {p['both']}, kinematic only {p['kinematic_only']}, 6-DoF only {p['six_dof_only']}, "
-        f"neither {p['neither']}; difference {100 * p['difference']:+.1f} points, McNemar p {p['mcnemar_p']:.3g}",
+        f"neither {p['neither']}; difference {100 * p['difference']:+.1f} points, McNemar p {p['mcnemar_p']:.3g}; "
+        f"transfer ratio {_num(p['transfer_ratio'], '.2f')}",
     ]
     t = d["timing"]
     lines.append(f"6-DoF: {d['epochs']} epochs in {t['six_dof_s']:.1f} s on {t['jobs']} job"
