@@ -101,20 +101,13 @@ def transfer_command(
         console.print(f"mav transfer: {path}, {exp.scenario.describe()}, {exp.architecture.describe()}, "
                       f"{starts.n_epochs} epochs, {n_jobs} job{'s' if n_jobs > 1 else ''}", markup=False,
                       highlight=False)
-    t0 = time.perf_counter()
-    ev, kin = C.kinematic_rows(ind, starts, plan.units.dt_s)
-    t_kin = time.perf_counter() - t0
     try:
-        six = _fly(plan, C.tasks(starts), kin, n_jobs, quiet)
+        report, kin, six = _run(C, ind, plan, starts, n_jobs, quiet)
     except KeyboardInterrupt:  # the workers are stopped (compare.fly_all); nothing was written
         console.print("mav transfer: stopped", highlight=False)
         raise typer.Exit(130) from None
-    t_six = time.perf_counter() - t0 - t_kin
-    d = _summary(C, plan, path, ind, ev, kin, six, epoch_set, used_seed)
-    cpu = sum(r.cpu_s for r in six)
-    d["timing"] = {"jobs": n_jobs, "kinematic_s": t_kin, "six_dof_s": t_six,
-                   "six_dof_epochs_per_s": len(six) / t_six if t_six > 0 else None,
-                   "six_dof_epochs_per_cpu_s": len(six) / cpu if cpu > 0 else None}
+    d = {"file": str(path), "scenario": exp.scenario.kind, "architecture": exp.architecture.number,
+         "epoch_set": epoch_set, "seed": used_seed, "epochs": starts.n_epochs, **report}
     if csv_path is not None:
         atomic_write_text(csv_path, C.csv_text(kin, six))
     if json_out:
@@ -123,10 +116,9 @@ def transfer_command(
     _print(d, path, exp)
 
 
-def _fly(plan, work, kin, n_jobs: int, quiet: bool):
-    from mav.transfer import compare as C
-
-    total = len(work)
+def _run(C, ind, plan, starts, n_jobs: int, quiet: bool):
+    """``compare.transfer`` with a progress bar (a plain line every few seconds without a terminal)."""
+    total = starts.n_epochs
     plain = not quiet and not console.is_terminal
     state = {"done": 0, "six": 0, "kin": 0, "last": time.perf_counter(), "t0": time.perf_counter()}
     with Progress(TextColumn("epoch {task.completed}/{task.total}"), BarColumn(bar_width=16),
@@ -136,10 +128,10 @@ def _fly(plan, work, kin, n_jobs: int, quiet: bool):
                   console=console, disable=quiet or plain, refresh_per_second=4) as bar:
         task = bar.add_task("transfer", total=total, kin="-", six="-", rate="-")
 
-        def on_row(r) -> None:
+        def on_row(six, kin) -> None:
             state["done"] += 1
-            state["six"] += r.ending == "success"
-            state["kin"] += kin[r.index].ending == "success"
+            state["six"] += six.ending == "success"
+            state["kin"] += kin.ending == "success"
             now = time.perf_counter()
             rate = state["done"] / max(now - state["t0"], 1e-9)
             fields = dict(kin=f"{state['kin']}/{state['done']}", six=f"{state['six']}/{state['done']}",
@@ -152,30 +144,7 @@ def _fly(plan, work, kin, n_jobs: int, quiet: bool):
                               f"{fields['six']}  {fields['rate']}  {left // 60}:{left % 60:02d} left",
                               highlight=False, markup=False)
 
-        return C.fly_all(plan, work, jobs=n_jobs, on_row=on_row)
-
-
-def _summary(C, plan, path, ind, ev, kin, six, epoch_set, used_seed) -> dict:
-    from mav.transfer.epoch import ENDINGS
-
-    exp = ind.experiment
-    gu_m = plan.units.gu_m
-    kd = C.model_summary(kin, C.KINEMATIC_ENDINGS, gu_m)
-    assert kd["successes"] == ev.successes  # the same kernel call mav evaluate makes
-    return {
-        "file": str(path),
-        "scenario": exp.scenario.kind,
-        "architecture": exp.architecture.number,
-        "epoch_set": epoch_set,
-        "seed": used_seed,
-        "epochs": len(kin),
-        "six_dof_model": {"aircraft": plan.fdm.aircraft, "model": plan.fdm.model, "cruise_mps": plan.fdm.cruise_mps,
-                          "gu_m": gu_m, "dt_s": plan.units.dt_s, "mapping": plan.mapping, "frame": plan.frame,
-                          "sense_frame": plan.sense_frame},
-        "kinematic": kd,
-        "six_dof": C.model_summary(six, ENDINGS, gu_m, tracking=True),
-        "paired": C.paired_summary(kin, six),
-    }
+        return C.transfer(ind, plan, starts, jobs=n_jobs, on_row=on_row)
 
 
 def _pct(rate: float, ci) -> str:

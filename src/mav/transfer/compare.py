@@ -34,7 +34,7 @@ from pydantic import ValidationError
 
 from mav.shared import kernel as K
 from mav.shared.errors import MavError, validation_line
-from mav.shared.evaluate import evaluation_starts, summarise, validation_starts
+from mav.shared.evaluate import evaluation_starts, validation_starts
 from mav.shared.individual import Individual, load_individual
 from mav.shared.scenarios.base import Frozen
 from mav.shared.simulate import Starts, simulate
@@ -157,16 +157,14 @@ class EpochRow:
     """Process time the epoch took (6-DoF only): for the speed figure, not a result."""
 
 
-def kinematic_rows(ind: Individual, starts: Starts, dt_s: float):
-    """The kinematic model on ``starts`` (one kernel call): the Evaluation ``mav evaluate`` prints
-    and one EpochRow per epoch (E,)."""
+def kinematic_rows(ind: Individual, starts: Starts, dt_s: float) -> list[EpochRow]:
+    """The kinematic model on ``starts``: one EpochRow per epoch (E,), from the kernel call
+    ``mav evaluate`` makes (``simulate``), so its successes and endings are ``mav evaluate``'s."""
     exp = ind.experiment
     result, _ = simulate(ind.genome_array, exp.scenario, exp.architecture, starts)
-    ev = summarise(result, exp)
-    rows = [EpochRow(index=e, ending=K.ENDING_NAMES[int(result.ending[0, e, 0])], steps=int(result.steps[0, e, 0]),
+    return [EpochRow(index=e, ending=K.ENDING_NAMES[int(result.ending[0, e, 0])], steps=int(result.steps[0, e, 0]),
                      d_end_gu=float(result.d_end[0, e, 0]), time_s=int(result.steps[0, e, 0]) * dt_s)
             for e in range(starts.n_epochs)]
-    return ev, rows
 
 
 def tasks(starts: Starts) -> list[dict]:
@@ -345,6 +343,33 @@ KINEMATIC_ENDINGS = tuple(n for n in K.ENDING_NAMES if n not in ("still_flying",
 """The kinematic endings of one MAV without a city (``mav evaluate``'s)."""
 
 
+def transfer(ind: Individual, plan: Plan, starts: Starts, *, jobs: int,
+             on_row: Callable[[EpochRow, EpochRow], None] = lambda six, kin: None
+             ) -> tuple[dict, list[EpochRow], list[EpochRow]]:
+    """Fly ``ind`` on ``starts`` in both models: the report (``mav transfer --json`` but the file
+    and epoch-set fields: the models' summaries, the pairing, the timings), the kinematic and the
+    6-DoF rows (E,). ``on_row(six, kin)`` after each 6-DoF epoch, as it finishes."""
+    t0 = time.perf_counter()
+    kin = kinematic_rows(ind, starts, plan.units.dt_s)
+    t_kin = time.perf_counter() - t0
+    six = fly_all(plan, tasks(starts), jobs=jobs, on_row=lambda r: on_row(r, kin[r.index]))
+    t_six = time.perf_counter() - t0 - t_kin
+    cpu = sum(r.cpu_s for r in six)
+    gu_m = plan.units.gu_m
+    report = {
+        "six_dof_model": {"aircraft": plan.fdm.aircraft, "model": plan.fdm.model, "cruise_mps": plan.fdm.cruise_mps,
+                          "gu_m": gu_m, "dt_s": plan.units.dt_s, "mapping": plan.mapping, "frame": plan.frame,
+                          "sense_frame": plan.sense_frame},
+        "kinematic": model_summary(kin, KINEMATIC_ENDINGS, gu_m),
+        "six_dof": model_summary(six, ENDINGS, gu_m, tracking=True),
+        "paired": paired_summary(kin, six),
+        "timing": {"jobs": jobs, "kinematic_s": t_kin, "six_dof_s": t_six,
+                   "six_dof_epochs_per_s": len(six) / t_six if t_six > 0 else None,
+                   "six_dof_epochs_per_cpu_s": len(six) / cpu if cpu > 0 else None},
+    }
+    return report, kin, six
+
+
 CSV_COLUMNS = ("epoch", "kinematic_ending", "kinematic_steps", "kinematic_d_end_gu", "six_dof_ending",
                "six_dof_steps", "six_dof_d_end_gu", "six_dof_time_s", "tracking_error_deg_s")
 
@@ -371,4 +396,4 @@ def row_dict(row: EpochRow) -> dict:
 
 __all__ = ["CSV_COLUMNS", "ENDINGS", "EpochRow", "Flyer", "Plan", "check_flyable", "csv_text", "default_jobs",
            "epoch_set", "fly_all", "kinematic_rows", "KINEMATIC_ENDINGS", "make_plan", "mcnemar_p", "model_summary",
-           "paired_summary", "preflight", "tasks"]
+           "paired_summary", "preflight", "tasks", "transfer"]
