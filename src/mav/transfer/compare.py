@@ -19,6 +19,7 @@ import json
 import math
 import os
 import queue
+import signal
 import subprocess
 import sys
 import tempfile
@@ -246,7 +247,7 @@ def _fly_in_workers(plan: Plan, work: list[dict], n: int, on_row) -> Iterable[Ep
                     proc.wait()
                     log.seek(0)
                     err = log.read().strip().splitlines()
-                    done.put(MavError("a transfer worker stopped: " + (err[-1] if err else f"exit {proc.returncode}")))
+                    done.put(MavError("a transfer worker stopped: " + (err[-1] if err else _exit_text(proc.returncode))))
                     return
                 msg = json.loads(line)
                 if "error" in msg:
@@ -277,6 +278,16 @@ def _fly_in_workers(plan: Plan, work: list[dict], n: int, on_row) -> Iterable[Ep
         for log in logs:
             log.close()
     return rows
+
+
+def _exit_text(code: int) -> str:
+    """A process's exit status in words: ``exit 1``, ``killed by SIGKILL``."""
+    if code >= 0:
+        return f"exit {code}"
+    try:
+        return f"killed by {signal.Signals(-code).name}"
+    except ValueError:
+        return f"killed by signal {-code}"
 
 
 def mcnemar_p(b: int, c: int) -> float:
