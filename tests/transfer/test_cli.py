@@ -101,6 +101,8 @@ def test_mcnemars_exact_test():
     assert mcnemar_p(0, 5) == mcnemar_p(5, 0) == 2 / 32
     assert mcnemar_p(1, 9) == pytest.approx(2 * (1 + 10) / 1024)
     assert mcnemar_p(10, 30) == pytest.approx(0.002221, rel=1e-3)  # two-sided binomial, n 40, k 10
+    assert mcnemar_p(600, 700) == pytest.approx(0.006016, rel=1e-3)  # past float's 2**1024 (normal approx. 0.00604)
+    assert mcnemar_p(20_000, 20_000) == 1.0
 
 
 def _one_line_error(args, *, contains: str) -> None:

@@ -34,7 +34,7 @@ import numpy as np
 from pydantic import ValidationError
 
 from mav.shared import kernel as K
-from mav.shared.errors import MavError, validation_line
+from mav.shared.errors import MavError, one_line, validation_line
 from mav.shared.evaluate import evaluation_starts, validation_starts
 from mav.shared.individual import Individual, load_individual
 from mav.shared.scenarios.base import Frozen
@@ -256,8 +256,8 @@ def _fly_in_workers(plan: Plan, work: list[dict], n: int, on_row) -> Iterable[Ep
                 done.put(EpochRow(**msg))
             proc.stdin.close()
             proc.wait()
-        except (OSError, ValueError) as e:  # a broken pipe: the worker died; its stderr says why
-            done.put(MavError(f"a transfer worker failed: {e}"))
+        except Exception as e:  # a broken pipe (the worker died), a line that is not a row: never a hang
+            done.put(MavError(f"a transfer worker failed: {one_line(e)}"))
 
     threads = [threading.Thread(target=serve, args=pl, daemon=True) for pl in zip(procs, logs, strict=True)]
     for t in threads:
@@ -292,12 +292,15 @@ def _exit_text(code: int) -> str:
 
 def mcnemar_p(b: int, c: int) -> float:
     """McNemar's exact test: the two-sided binomial p of ``b`` and ``c`` discordant pairs under
-    p = 1/2 (1 when there are none)."""
+    p = 1/2 (1 when there are none), in exact integers (no overflow at any number of epochs)."""
     n = b + c
     if n == 0:
         return 1.0
-    tail = sum(math.comb(n, k) for k in range(min(b, c) + 1))
-    return min(1.0, 2.0 * tail / 2.0**n)
+    term = tail = 1  # C(n, 0)
+    for k in range(1, min(b, c) + 1):
+        term = term * (n - k + 1) // k  # C(n, k), exactly
+        tail += term
+    return min(1.0, 2 * tail / (1 << n))
 
 
 def _stats(values, scale: float = 1.0) -> tuple[float | None, float | None, float | None]:
