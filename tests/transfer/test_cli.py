@@ -1,4 +1,4 @@
-"""`mav transfer` (docs/model.md §13.6): a shipped static champion flown in both models on the same
+"""`mav transfer` (docs/model.md §13.7): a shipped static champion flown in both models on the same
 epochs, the JSON and the CSV, the same results whatever --jobs, a run directory's validation set,
 --aircraft, McNemar's exact test, and bad input as one line. Cost: the champion run (6 epochs, in
 this process) about 4 s on a busy core, once per module; the two-worker run about 8 s (marked

@@ -1,5 +1,5 @@
 """`mav transfer`: an individual flown in the kinematic model and in the 6-DoF flight model, epoch by
-epoch, side by side (docs/model.md §13.6). A thin typer command over ``mav.transfer.compare``."""
+epoch, side by side (docs/model.md §13.7). A thin typer command over ``mav.transfer.compare``."""
 
 from __future__ import annotations
 

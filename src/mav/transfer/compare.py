@@ -1,4 +1,4 @@
-"""Kinematic beside 6-DoF: one individual's epochs flown in both models, paired (docs/model.md §13.6).
+"""Kinematic beside 6-DoF: one individual's epochs flown in both models, paired (docs/model.md §13.7).
 
 The data flow: the epoch set (the run's validation set, or fresh epochs from a seed, exactly as
 ``mav evaluate``) -> one kernel call for the kinematic model (``simulate``) -> each epoch flown in
