@@ -186,6 +186,7 @@ def test_a_run_directory_is_flown_on_its_validation_set_as_mav_evaluate_measures
     assert (d["kinematic"]["successes"], d["kinematic"]["endings"]) == (ev.successes, ev.endings)
 
 
+@pytest.mark.slow  # 10-17 s: the c172p trimmed by JSBSim (test_fdm.py flies it through the aircraft field in the loop)
 def test_aircraft_flies_the_jsbsim_model_it_names(tmp_path):
     """A copy of mav_wing under another name, given by its folder or its file, flies as mav_wing."""
     from importlib import resources
