@@ -27,7 +27,6 @@ from mav.shared.config import (
     SCENARIO_KINDS,
     Experiment,
     check_memory,
-    check_work,
 )
 from mav.shared.errors import MavError
 from mav.shared.outputs import FORCE_HELP, check_replace
@@ -326,24 +325,14 @@ def evaluate_command(
     threads: Annotated[int | None, typer.Option(metavar="N", help="Kernel threads (default: all cores).")] = None,
 ) -> None:
     """Success rate with its 95% Wilson interval, mean fitness and how the epochs ended."""
-    from mav.shared.evaluate import evaluate_individual
-    from mav.shared.individual import load_individual
+    from mav.shared.evaluate import evaluate_individual, load_measured
 
     set_threads(threads)
     if epochs is not None and not 1 <= epochs <= MAX_VALIDATION_EPOCHS:
         raise MavError(f"--epochs must be between 1 and {MAX_VALIDATION_EPOCHS:,}")
     if seed is not None and seed < 0:
         raise MavError("--seed must be 0 or more")
-    path = file / CHAMPION if file.is_dir() else file
-    if file.is_dir() and not path.is_file():
-        raise MavError(f"{file}: neither an individual file nor a run directory (no {CHAMPION} in it)")
-    ind = load_individual(path)
-    if epochs is not None:
-        try:
-            check_work(ind.experiment.scenario, epochs, "--epochs")
-        except ValueError as e:
-            raise MavError(str(e)) from None
-        check_memory(ind.experiment, evaluation_epochs=epochs)
+    path, ind = load_measured(file, epochs)
     ev = evaluate_individual(ind, epochs=epochs, seed=seed)
     d = ev.to_dict()
     d["file"] = str(path)

@@ -17,7 +17,8 @@ import numpy as np
 
 from mav.shared import kernel as K
 from mav.shared import seeding
-from mav.shared.config import Experiment
+from mav.shared.config import Experiment, check_memory, check_work
+from mav.shared.errors import MavError
 from mav.shared.individual import Individual, Measurement
 from mav.shared.simulate import BatchResult, Starts, alpha, sample_starts, simulate
 from mav.shared.stats import wilson_interval
@@ -162,3 +163,24 @@ def evaluate_individual(ind: Individual, *, epochs: int | None = None, seed: int
     s = seed if seed is not None else 0
     with long_wait(f"evaluating on {n:,} fresh epochs (seed {s})"):
         return evaluate(ind.genome_array, exp, evaluation_starts(exp, epochs=n, seed=s), seed=s)
+
+
+def load_measured(file, epochs: int | None):
+    """(path, individual) of ``file``, an individual file or a run directory's champion, for a
+    command that measures it on its validation set or on ``epochs`` fresh epochs (``mav
+    evaluate``, ``mav transfer``): ``epochs`` checked against the work and memory bounds; one-line
+    MavErrors."""
+    from mav.shared.individual import load_individual
+    from mav.shared.rundir import CHAMPION
+
+    path = file / CHAMPION if file.is_dir() else file
+    if file.is_dir() and not path.is_file():
+        raise MavError(f"{file}: neither an individual file nor a run directory (no {CHAMPION} in it)")
+    ind = load_individual(path)
+    if epochs is not None:
+        try:
+            check_work(ind.experiment.scenario, epochs, "--epochs")
+        except ValueError as e:
+            raise MavError(str(e)) from None
+        check_memory(ind.experiment, evaluation_epochs=epochs)
+    return path, ind

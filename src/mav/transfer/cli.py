@@ -16,11 +16,10 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Column
 
-from mav.shared.config import MAX_VALIDATION_EPOCHS, check_memory, check_work
+from mav.shared.config import MAX_VALIDATION_EPOCHS
 from mav.shared.errors import MavError
 from mav.shared.files import atomic_write_text
 from mav.shared.outputs import run_dir_around
-from mav.shared.rundir import CHAMPION
 from mav.transfer.compare import DEFAULT_FRAME, DEFAULT_SENSE_FRAME
 
 console = Console(stderr=True, soft_wrap=True)
@@ -64,7 +63,7 @@ def transfer_command(
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar or progress lines.")] = False,
 ) -> None:
     """Fly an individual in the kinematic and the 6-DoF flight model on the same epochs and compare."""
-    from mav.shared.individual import load_individual
+    from mav.shared.evaluate import load_measured
     from mav.transfer import compare as C
 
     if epochs is not None and not 1 <= epochs <= MAX_VALIDATION_EPOCHS:
@@ -79,17 +78,8 @@ def transfer_command(
         raise MavError(f"--csv {csv_path}: folder {csv_path.parent} does not exist")
     if csv_path is not None and (run := run_dir_around(csv_path)) is not None:
         raise MavError(f"--csv {csv_path}: inside the run directory {run}; write the table elsewhere")
-    path = file / CHAMPION if file.is_dir() else file
-    if file.is_dir() and not path.is_file():
-        raise MavError(f"{file}: neither an individual file nor a run directory (no {CHAMPION} in it)")
-    ind = load_individual(path)
+    path, ind = load_measured(file, epochs)
     C.check_flyable(ind, path)
-    if epochs is not None:
-        try:
-            check_work(ind.experiment.scenario, epochs, "--epochs")
-        except ValueError as e:
-            raise MavError(str(e)) from None
-        check_memory(ind.experiment, evaluation_epochs=epochs)
     plan = C.make_plan(ind, path, gu_m=gu_m, dt_s=dt_s, aircraft=aircraft, mapping=mapping.value,
                        frame=None if frame is None else frame.value,
                        sense_frame=None if sense_frame is None else sense_frame.value)
