@@ -5,8 +5,8 @@
 Draws EPOCHS (default 200) start conditions with ``sample_starts`` and ``numpy.random.default_rng(1)``,
 flies them with the kernel's scalar driver and with ``mav.transfer.fly_team_epoch`` (the defaults,
 ``matched_units``), prints one JSON line per epoch on stderr as it goes and the summary (successes
-with Wilson 95% intervals, the discordant pairs, McNemar's exact p, wall time) on stdout. ``mav
-transfer`` flies the static target only so far; this is the team's until it flies teams too.
+with Wilson 95% intervals, the discordant pairs, McNemar's exact p, wall time) on stdout: the
+figures of docs/model.md §13.6 (``mav transfer FILE`` flies ``mav evaluate``'s epochs instead).
 """
 
 from __future__ import annotations

@@ -114,11 +114,29 @@ def _one_line_error(args, *, contains: str) -> None:
 
 
 @pytest.mark.parametrize(("name", "says"), [("evasive_third_arch5.json", "evasive scenario"),
-                                            ("team_arch1.json", "team scenario"),
                                             ("city_arch5.json", "in a city")])
-def test_a_scenario_other_than_the_static_one_is_refused_naming_what_is_flown(name, says):
-    _one_line_error([str(SAVED / name)], contains="flies the static scenario without a city only")
+def test_a_scenario_the_6dof_model_does_not_fly_is_refused_naming_what_is_flown(name, says):
+    _one_line_error([str(SAVED / name)], contains="flies the static and the team scenarios without a city only")
     _one_line_error([str(SAVED / name)], contains=says)
+
+
+def test_the_team_is_flown_four_aircraft_at_2_m_a_gu_its_outcomes_paired(tmp_path):
+    """team_arch1.json on 2 fresh epochs: the epochs' outcomes (success, half success, fail) in both
+    models, the kinematic ones mav evaluate's, each MAV's endings beside them; the team's 1 GU a
+    step at mav_wing's 10 m/s (2 m a GU) by default; the CSV's endings are the outcomes."""
+    team = SAVED / "team_arch1.json"
+    out = tmp_path / "team.csv"
+    d = transfer(str(team), "--epochs", "2", "--seed", "1", "--json", "--quiet", "--jobs", "1", "--csv", str(out))
+    assert d["scenario"] == "team" and d["six_dof_model"]["gu_m"] == 2.0 and d["six_dof_model"]["cruise_mps"] == 10.0
+    ev = evaluate_individual(load_individual(team), epochs=2, seed=1)
+    assert d["kinematic"]["successes"] == ev.successes
+    for side in ("kinematic", "six_dof"):
+        assert set(d[side]["endings"]) == {"fail", "half_success", "success"}
+        assert sum(d[side]["endings"].values()) == 2 and sum(d[side]["mav_endings"].values()) == 8
+    assert d["kinematic"]["mav_endings"].get("success", 0) >= 2 * d["kinematic"]["successes"]
+    with open(out, newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [r["six_dof_ending"] in ("fail", "half_success", "success") for r in rows] == [True, True]
 
 
 @pytest.mark.parametrize(("option", "says"), [

@@ -54,7 +54,7 @@ def transfer_command(
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
     csv_path: Annotated[Path | None, typer.Option("--csv", metavar="PATH", help="Write one row per epoch to this CSV file (both models).")] = None,
     aircraft: Annotated[Path | None, typer.Option(metavar="PATH", help="A JSBSim model to fly instead of mav_wing: <folder>/<name>/<name>.xml or its folder.", rich_help_panel=SIX)] = None,
-    gu_m: Annotated[float | None, typer.Option("--gu-m", metavar="X", help="Metres per GU (1).", rich_help_panel=SIX)] = None,
+    gu_m: Annotated[float | None, typer.Option("--gu-m", metavar="X", help="Metres per GU (default: the kinematic speed at 10 m/s: 1 for the static target, 2 for the team).", rich_help_panel=SIX)] = None,
     dt_s: Annotated[float | None, typer.Option("--dt-s", metavar="Y", help="Seconds per kinematic step (0.2: 2 GU a step is 10 m/s).", rich_help_panel=SIX)] = None,
     mapping: Annotated[MappingChoice, typer.Option(help="autopilot: turn rate and climb to the autopilot; rates: body rates (a diagnostic).", rich_help_panel=SIX)] = MappingChoice.autopilot,
     frame: Annotated[FrameChoice | None, typer.Option(help=f"The frame the rotation outputs turn (docs/model.md §13.4; default {DEFAULT_FRAME}).", rich_help_panel=SIX)] = None,
@@ -159,10 +159,18 @@ def _print(d: dict, path: Path, exp) -> None:
     for name in s["endings"]:
         kv = k["endings"].get(name)
         lines.append(f"  {name.replace('_', ' '):22}{'-' if kv is None else kv:<30}{s['endings'][name]}")
+    team = "mav_endings" in s
+    if team:  # the epochs' outcomes above; the MAVs' endings here
+        lines.append("MAV endings")
+        for name in dict.fromkeys([*k["mav_endings"], *s["mav_endings"]]):
+            lines.append(f"  {name.replace('_', ' '):22}{k['mav_endings'].get(name, 0):<30}"
+                         f"{s['mav_endings'].get(name, 0)}")
 
     def miss(x):
         mm = x["miss"]
-        return "-" if not mm["fired"] else f"{mm['median_gu']:.1f} GU ({mm['median_m']:.1f} m), {mm['fired']} fired"
+        if team or not mm["fired"]:  # a team epoch's distance is its closest MAV's, not one shot's
+            return "-"
+        return f"{mm['median_gu']:.1f} GU ({mm['median_m']:.1f} m), {mm['fired']} fired"
 
     def hit_time(x):
         t = x["time_to_hit"]

@@ -43,6 +43,7 @@ from mav.shared.stats import wilson_interval
 from mav.transfer.config import FdmConfig, Units
 from mav.transfer.epoch import ENDINGS, fly_epoch, start_forward
 from mav.transfer.fdm import Flight, TransferError
+from mav.transfer.team import OUTCOMES, fly_team_epoch
 
 Frame = Literal["banked", "level", "network"]
 _FLY_DEFAULTS = inspect.signature(fly_epoch).parameters
@@ -70,11 +71,12 @@ class Plan(Frozen):
 
 
 def check_flyable(ind: Individual, path: Path | str) -> None:
-    """A MavError unless ``fly_epoch`` flies this individual's scenario (docs/model.md §13.5)."""
+    """A MavError unless the 6-DoF model flies this individual's scenario: the static target
+    (``fly_epoch``, docs/model.md §13.5) or the team (``fly_team_epoch``, §13.6), without a city."""
     sc = ind.experiment.scenario
-    if sc.kind != "static" or sc.team_size != 1 or sc.world.city is not None:
-        raise MavError(f"{path}: mav transfer flies the static scenario without a city only "
-                       f"(docs/model.md §13.5), not the {sc.describe()}")
+    if sc.kind not in ("static", "team") or sc.world.city is not None:
+        raise MavError(f"{path}: mav transfer flies the static and the team scenarios without a city only "
+                       f"(docs/model.md §13.5-§13.6), not the {sc.describe()}")
 
 
 def make_plan(ind: Individual, file: Path | str, *, gu_m: float | None = None, dt_s: float | None = None,
@@ -86,6 +88,9 @@ def make_plan(ind: Individual, file: Path | str, *, gu_m: float | None = None, d
     for name, v in (("--gu-m", gu_m), ("--dt-s", dt_s)):
         if v is not None and not math.isfinite(v):
             raise MavError(f"{name} must be a finite number, not {v}")
+    if gu_m is None and (dt_s is None or dt_s > 0):  # the kinematic speed at cruise (matched_units): 1 m, the team 2 m
+        gu_m = FdmConfig().cruise_mps * (Units().dt_s if dt_s is None else dt_s) \
+            / ind.experiment.scenario.speed_gu_per_step
     try:
         units = Units(**{k: v for k, v in (("gu_m", gu_m), ("dt_s", dt_s)) if v is not None})
     except ValidationError as e:
@@ -156,6 +161,9 @@ class EpochRow:
     tracking_error_deg_s: float | None = None
     cpu_s: float = 0.0
     """Process time the epoch took (6-DoF only): for the speed figure, not a result."""
+    mav_endings: tuple[str, ...] | None = None
+    """A team epoch: each MAV's ending (``ending`` is then the epoch's outcome, ``steps`` its
+    length and ``d_end_gu`` the closest MAV's distance at its end)."""
 
 
 def kinematic_rows(ind: Individual, starts: Starts, dt_s: float) -> list[EpochRow]:
@@ -163,16 +171,27 @@ def kinematic_rows(ind: Individual, starts: Starts, dt_s: float) -> list[EpochRo
     ``mav evaluate`` makes (``simulate``), so its successes and endings are ``mav evaluate``'s."""
     exp = ind.experiment
     result, _ = simulate(ind.genome_array, exp.scenario, exp.architecture, starts)
+    if exp.scenario.kind == "team":
+        return [EpochRow(index=e, ending=OUTCOMES[int(result.outcome[0, e])], steps=int(result.length[0, e]),
+                         d_end_gu=float(result.d_end[0, e].min()), time_s=int(result.length[0, e]) * dt_s,
+                         mav_endings=tuple(K.ENDING_NAMES[int(k)] for k in result.ending[0, e]))
+                for e in range(starts.n_epochs)]
     return [EpochRow(index=e, ending=K.ENDING_NAMES[int(result.ending[0, e, 0])], steps=int(result.steps[0, e, 0]),
                      d_end_gu=float(result.d_end[0, e, 0]), time_s=int(result.steps[0, e, 0]) * dt_s)
             for e in range(starts.n_epochs)]
 
 
 def tasks(starts: Starts) -> list[dict]:
-    """Each epoch's start as a worker's task (JSON-ready; floats round-trip exactly)."""
-    return [{"index": e, "mav_pos_gu": [float(v) for v in starts.mav_pos[e, 0]],
-             "azimuth_rad": float(starts.mav_azimuth_rad[e, 0]),
-             "target_gu": [float(v) for v in starts.target_pos[e]]} for e in range(starts.n_epochs)]
+    """Each epoch's start as a worker's task (JSON-ready; floats round-trip exactly): one MAV's
+    position and azimuth, or (a team) every MAV's."""
+    team = starts.mav_pos.shape[1] > 1
+    out = []
+    for e in range(starts.n_epochs):
+        pos = [[float(v) for v in p] for p in starts.mav_pos[e]]
+        az = [float(a) for a in starts.mav_azimuth_rad[e]]
+        out.append({"index": e, "mav_pos_gu": pos if team else pos[0], "azimuth_rad": az if team else az[0],
+                    "target_gu": [float(v) for v in starts.target_pos[e]]})
+    return out
 
 
 class Flyer:
@@ -187,6 +206,8 @@ class Flyer:
         """One epoch from its task (``tasks``)."""
         p, exp = self.plan, self.ind.experiment
         t0 = time.process_time()
+        if exp.scenario.kind == "team":
+            return self._fly_team(task, t0)
         with _jsbsim_chatter():
             r = fly_epoch(self.ind.genome_array, exp.scenario, exp.architecture, np.array(task["mav_pos_gu"]),
                           task["azimuth_rad"], np.array(task["target_gu"]), units=p.units, fdm=p.fdm,
@@ -194,6 +215,17 @@ class Flyer:
         return EpochRow(index=task["index"], ending=r.ending, steps=r.steps, d_end_gu=r.d_end, time_s=r.time_s,
                         tracking_error_deg_s=r.turn_rate_error_deg_s if r.steps > 0 and p.mapping == "autopilot" else None,
                         cpu_s=time.process_time() - t0)
+
+    def _fly_team(self, task: dict, t0: float) -> EpochRow:
+        p, exp = self.plan, self.ind.experiment
+        with _jsbsim_chatter():
+            r = fly_team_epoch(self.ind.genome_array, exp.scenario, exp.architecture, np.array(task["mav_pos_gu"]),
+                               np.array(task["azimuth_rad"]), np.array(task["target_gu"]), units=p.units, fdm=p.fdm,
+                               mapping=p.mapping, frame=p.frame, sense_frame=p.sense_frame)
+        return EpochRow(index=task["index"], ending=r.outcome, steps=r.length, d_end_gu=float(min(r.d_end)),
+                        time_s=r.time_s, cpu_s=time.process_time() - t0, mav_endings=tuple(r.endings),
+                        tracking_error_deg_s=r.turn_rate_error_deg_s if r.length > 0 and p.mapping == "autopilot"
+                        else None)
 
 
 def default_jobs() -> int:
@@ -331,6 +363,12 @@ def model_summary(rows: list[EpochRow], endings: Iterable[str], gu_m: float, *, 
         "miss": {"fired": len(fired), **miss, "fired_away": len(away), "fired_away_median_gu": _stats(away)[1]},
         "time_to_hit": {"steps": _stats(r.steps for r in hits)[0], "s": _stats(r.time_s for r in hits)[0]},
     }
+    if rows and rows[0].mav_endings is not None:  # a team: the epochs' outcomes above, the MAVs' endings here
+        mav_counts: dict[str, int] = {}
+        for r in rows:
+            for name in r.mav_endings:
+                mav_counts[name] = mav_counts.get(name, 0) + 1
+        d["mav_endings"] = mav_counts
     if tracking:
         d["tracking_error_deg_s"] = _stats(r.tracking_error_deg_s for r in rows
                                            if r.tracking_error_deg_s is not None)[0]
@@ -370,12 +408,14 @@ def transfer(ind: Individual, plan: Plan, starts: Starts, *, jobs: int,
     t_six = time.perf_counter() - t0 - t_kin
     cpu = sum(r.cpu_s for r in six)
     gu_m = plan.units.gu_m
+    team = ind.experiment.scenario.kind == "team"
+    endings_kin, endings_six = (OUTCOMES, OUTCOMES) if team else (KINEMATIC_ENDINGS, ENDINGS)
     report = {
         "six_dof_model": {"aircraft": plan.fdm.aircraft, "model": plan.fdm.model, "cruise_mps": plan.fdm.cruise_mps,
                           "gu_m": gu_m, "dt_s": plan.units.dt_s, "mapping": plan.mapping, "frame": plan.frame,
                           "sense_frame": plan.sense_frame},
-        "kinematic": model_summary(kin, KINEMATIC_ENDINGS, gu_m),
-        "six_dof": model_summary(six, ENDINGS, gu_m, tracking=True),
+        "kinematic": model_summary(kin, endings_kin, gu_m),
+        "six_dof": model_summary(six, endings_six, gu_m, tracking=True),
         "paired": paired_summary(kin, six),
         "timing": {"jobs": jobs, "kinematic_s": t_kin, "six_dof_s": t_six,
                    "six_dof_epochs_per_s": len(six) / t_six if t_six > 0 else None,
