@@ -89,6 +89,65 @@ def _near(mavs: list[_Mav], m: int, radius: float) -> float:
     return 0.0
 
 
+class _TeamEpoch:
+    """The state of one team epoch between steps: the MAVs, the target's damage (since
+    ``damaged_at``), the hits, the outcome so far and the MAVs still flying."""
+
+    def __init__(self, mavs: list[_Mav], target: np.ndarray, p, box: np.ndarray, endings: Endings) -> None:
+        self.mavs, self.target, self.p, self.box, self.endings = mavs, target, p, box, endings
+        self.damaged, self.damaged_at, self.hits, self.outcome, self.n_flying = False, 0, 0, rules.FAIL, len(mavs)
+        self.errors: list[float] = []
+        self.paths = [[mav.flight.pos_gu] for mav in mavs]
+        self.banks = [[mav.flight.bank_deg] for mav in mavs]
+
+    def record_row(self) -> None:
+        for m, mav in enumerate(self.mavs):
+            self.paths[m].append(mav.flight.pos_gu)
+            self.banks[m].append(mav.flight.bank_deg)
+
+    def finish(self, t: int) -> None:
+        """MAVs still flying when the epoch ended (a win): their current distance counts."""
+        for mav in self.mavs:
+            if mav.flying:
+                mav.steps, mav.ending, mav.d_end = t, "still_flying", self.distance(mav)
+
+    def distance(self, mav: _Mav) -> float:
+        return float(np.linalg.norm(self.target - mav.flight.pos_gu))
+
+    def think(self, sense_frame: str) -> None:
+        """Every flying MAV senses and thinks on the state at the start of the step (docs/model.md §3)."""
+        for m, mav in enumerate(self.mavs):
+            if mav.flying:
+                x, _ = sense(mav.flight, self.target, self.p, sense_frame, mav.state["bank_rad"])
+                near = _near(self.mavs, m, self.p.teammate_radius_gu)
+                mav.outputs, mav.fire = mav.net.step(np.concatenate([x, [1.0 if self.damaged else 0.0, near]]))
+
+    def fire(self, mav: _Mav, t: int) -> None:
+        """The end unit fired: a hit damages the target, or on a damaged one wins (kernel.rules)."""
+        d = self.distance(mav)
+        code = FIRE_ENDING(d, self.p.target_radius_gu)
+        mav.flying, mav.steps, mav.d_end, mav.ending = False, t, d, KERNEL_ENDINGS[code]
+        self.n_flying -= 1
+        if code == rules.HIT:
+            self.hits += 1
+            self.outcome = HIT_OUTCOME(True, self.damaged)
+            if not self.damaged:
+                self.damaged, self.damaged_at = True, t
+
+    def fly(self, mav: _Mav, t: int, rot: Rotations, dt_s: float, mapping: str, frame: str) -> None:
+        """One tick through the mapping and the autopilot; then the 6-DoF endings and energy."""
+        cmd = command_from_outputs(mav.flight, mav.outputs, rot, dt_s, mapping=mapping, frame=frame, state=mav.state)
+        fly_tick(mav.flight, mav.ap, cmd, dt_s)
+        if cmd.rates_rad_s is None:
+            self.errors.append(abs(cmd.turn_rate_rad_s - mav.ap.last.get("turn_rate", 0.0)))
+        stop = _physical_ending(mav.flight, self.box, self.endings)
+        if stop is None and OUT_OF_ENERGY(t + 1, self.p.energy_steps):
+            stop = "out_of_energy"
+        if stop is not None:
+            mav.flying, mav.ending, mav.steps, mav.d_end = False, stop, t + 1, self.distance(mav)
+            self.n_flying -= 1
+
+
 def fly_team_epoch(genome, scenario: Scenario, arch: Architecture, mav_pos_gu, azimuth_rad, target_gu, *,
                    units: Units | None = None, fdm: FdmConfig | None = None,
                    autopilot: AutopilotConfig | None = None, endings: Endings | None = None,
@@ -100,7 +159,7 @@ def fly_team_epoch(genome, scenario: Scenario, arch: Architecture, mav_pos_gu, a
     a kinematic start: positions (M, 3) and azimuths (M,) of the MAVs, the target's centre (3,), GU."""
     if scenario.kind != "team" or scenario.world.city is not None:
         raise ValueError("fly_team_epoch flies the team scenario without a city (docs/model.md §6.3)")
-    units, endings = units or Units(), endings or Endings()
+    units = units or Units()
     p = kernel_params(scenario, arch)
     M = int(scenario.team_size)
     pos0 = np.asarray(mav_pos_gu, dtype=np.float64).reshape(M, 3)
@@ -108,64 +167,29 @@ def fly_team_epoch(genome, scenario: Scenario, arch: Architecture, mav_pos_gu, a
     mavs = [_Mav(genome, scenario, arch, pos0[m], float(az0[m]), units=units, fdm=fdm, autopilot=autopilot)
             for m in range(M)]
     rot = Rotations(scenario.max_rotation_deg, arch.pitch, arch.roll, scenario.yaw_roll_coupling)
-    target = np.asarray(target_gu, dtype=np.float64)
     w = scenario.world
-    box = np.array([w.size_x_gu, w.size_y_gu, w.size_z_gu])
+    ep = _TeamEpoch(mavs, np.asarray(target_gu, dtype=np.float64), p,
+                    np.array([w.size_x_gu, w.size_y_gu, w.size_z_gu]), endings or Endings())
     for mav in mavs:
-        mav.d_start = float(np.linalg.norm(target - mav.flight.pos_gu))
-    paths = [[mav.flight.pos_gu] for mav in mavs]
-    banks = [[mav.flight.bank_deg] for mav in mavs]
-    errors: list[float] = []
-    t, damaged, damaged_at, hits, outcome, n_flying = 0, False, 0, 0, rules.FAIL, M
-    while GOES_ON(t, p.energy_steps, n_flying, outcome):
-        if WEARS_OFF(damaged, t, damaged_at, p.damage_duration_steps):
-            damaged = False
-        for m, mav in enumerate(mavs):  # sense and think on the state at the start of the step
-            if mav.flying:
-                x, _ = sense(mav.flight, target, p, sense_frame, mav.state["bank_rad"])
-                x = np.concatenate([x, [1.0 if damaged else 0.0, _near(mavs, m, p.teammate_radius_gu)]])
-                mav.outputs, mav.fire = mav.net.step(x)
+        mav.d_start = ep.distance(mav)
+    t = 0
+    while GOES_ON(t, p.energy_steps, ep.n_flying, ep.outcome):
+        if WEARS_OFF(ep.damaged, t, ep.damaged_at, p.damage_duration_steps):
+            ep.damaged = False
+        ep.think(sense_frame)
         for mav in mavs:  # the end unit, in MAV order; then the flight of one tick
-            if not mav.flying:
-                continue
-            if mav.fire:
-                d = float(np.linalg.norm(target - mav.flight.pos_gu))
-                code = FIRE_ENDING(d, p.target_radius_gu)
-                mav.flying, mav.steps, mav.d_end, mav.ending = False, t, d, KERNEL_ENDINGS[code]
-                n_flying -= 1
-                if code == rules.HIT:
-                    hits += 1
-                    outcome = HIT_OUTCOME(True, damaged)
-                    if not damaged:
-                        damaged, damaged_at = True, t
-                continue
-            cmd = command_from_outputs(mav.flight, mav.outputs, rot, units.dt_s, mapping=mapping, frame=frame,
-                                       state=mav.state)
-            fly_tick(mav.flight, mav.ap, cmd, units.dt_s)
-            if cmd.rates_rad_s is None:
-                errors.append(abs(cmd.turn_rate_rad_s - mav.ap.last.get("turn_rate", 0.0)))
-            stop = _physical_ending(mav.flight, box, endings)
-            if stop is None and OUT_OF_ENERGY(t + 1, p.energy_steps):
-                stop = "out_of_energy"
-            if stop is not None:
-                mav.flying, mav.ending, mav.steps = False, stop, t + 1
-                mav.d_end = float(np.linalg.norm(target - mav.flight.pos_gu))
-                n_flying -= 1
+            if mav.flying:
+                ep.fire(mav, t) if mav.fire else ep.fly(mav, t, rot, units.dt_s, mapping, frame)
         if record:
-            for m, mav in enumerate(mavs):
-                paths[m].append(mav.flight.pos_gu)
-                banks[m].append(mav.flight.bank_deg)
+            ep.record_row()
         t += 1
-    for mav in mavs:  # still flying when the epoch ended (a win): its current distance counts
-        if mav.flying:
-            mav.steps, mav.ending = t, "still_flying"
-            mav.d_end = float(np.linalg.norm(target - mav.flight.pos_gu))
+    ep.finish(t)
     return TeamEpochResult(
         endings=[m.ending for m in mavs], steps=[m.steps for m in mavs], d_start=[m.d_start for m in mavs],
-        d_end=[m.d_end for m in mavs], outcome=OUTCOMES[outcome], length=t, hits=hits,
+        d_end=[m.d_end for m in mavs], outcome=OUTCOMES[ep.outcome], length=t, hits=ep.hits,
         time_s=max(m.flight.time_s for m in mavs),
-        turn_rate_error_deg_s=math.degrees(float(np.mean(errors))) if errors else 0.0,
-        paths_gu=np.array(paths) if record else None, bank_deg=np.array(banks) if record else None)
+        turn_rate_error_deg_s=math.degrees(float(np.mean(ep.errors))) if ep.errors else 0.0,
+        paths_gu=np.array(ep.paths) if record else None, bank_deg=np.array(ep.banks) if record else None)
 
 
 def matched_units(scenario: Scenario, fdm: FdmConfig | None = None, dt_s: float = 0.2) -> Units:
