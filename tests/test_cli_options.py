@@ -337,6 +337,9 @@ def test_bench_checks_its_options_and_says_up_front_how_long_it_takes():
     from mav.evolver.bench import run_bench
 
     lines: list[str] = []
-    run_bench(generations=5, scenarios=["static"], log=lines.append)
+    report = run_bench(generations=5, scenarios=["static"], log=lines.append)
     assert "about" in lines[0] and "2 cases" in lines[0], lines[0]
     assert sum("agent-steps/s" in ln for ln in lines) >= 2, lines
+    six = report["six_dof"]  # mav transfer's flight, on one core (docs/model.md §13)
+    assert six["epochs"] == 4 and six["epochs_per_cpu_s"] > 0 and six["simulated_s_per_cpu_s"] > 10
+    assert any(ln.startswith("6-DoF (JSBSim)") for ln in lines), lines

@@ -112,6 +112,7 @@ def run_bench(*, generations: int = 200, scenarios: list[str] | None = None,
                 report["cases"][case] = entry
         report["cost_per_agent_step_vs_static"] = _relative_costs(report, say)
         report["vector_env"] = vector_env_throughput(log=say)
+        report["six_dof"] = six_dof_throughput(epochs=max(4, generations // 20), log=say)
         numba.set_num_threads(all_threads)
         report["outside_kernel"] = _outside_kernel(generations, report, say)
     finally:
@@ -148,6 +149,30 @@ def vector_env_throughput(*, num_envs: int = 1024, steps: int = 300, rounds: int
             best = max(best, num_envs * steps / (time.perf_counter() - t))
         out["agent_steps_per_s"][label] = best
         say(f"vector env N={num_envs} {label:12s} 1 thr {best / 1e6:6.2f} M agent-steps/s")
+    return out
+
+
+def six_dof_throughput(*, epochs: int = 10, log: Callable[[str], None] | None = None) -> dict:
+    """6-DoF epochs per CPU-second on one core (``mav transfer``'s flight: JSBSim, mav_wing, the
+    autopilot, docs/model.md §13): the shipped static champion on ``epochs`` fresh epochs (seed 1),
+    in this process; with the simulated seconds flown per CPU-second."""
+    from mav.shared.evaluate import evaluation_starts
+    from mav.transfer import fly_epoch  # not part of evolution: imported when measured
+
+    say = log or (lambda _s: None)
+    ind = packaged_individual("static")
+    exp = ind.experiment
+    st = evaluation_starts(exp, epochs=epochs, seed=1)
+    t, flown = time.process_time(), 0.0
+    for e in range(epochs):
+        r = fly_epoch(ind.genome_array, exp.scenario, exp.architecture, st.mav_pos[e, 0],
+                      float(st.mav_azimuth_rad[e, 0]), st.target_pos[e])
+        flown += r.time_s
+    cpu = time.process_time() - t
+    out = {"individual": "static", "architecture": exp.architecture.number, "epochs": epochs,
+           "epochs_per_cpu_s": epochs / cpu, "simulated_s_per_cpu_s": flown / cpu}
+    say(f"6-DoF (JSBSim)   1 core {out['epochs_per_cpu_s']:6.2f} epochs/s ({out['simulated_s_per_cpu_s']:.0f} "
+        "simulated s per CPU-second)")
     return out
 
 
