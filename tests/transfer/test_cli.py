@@ -113,11 +113,20 @@ def _one_line_error(args, *, contains: str) -> None:
     assert contains in lines[0], lines[0]
 
 
-@pytest.mark.parametrize(("name", "says"), [("evasive_third_arch5.json", "evasive scenario"),
-                                            ("city_arch5.json", "in a city")])
-def test_a_scenario_the_6dof_model_does_not_fly_is_refused_naming_what_is_flown(name, says):
-    _one_line_error([str(SAVED / name)], contains="flies the static and the team scenarios without a city only")
-    _one_line_error([str(SAVED / name)], contains=says)
+def test_a_city_is_refused_naming_what_is_flown():
+    _one_line_error([str(SAVED / "city_arch5.json")], contains="flies the static, evasive and team scenarios without a city only")
+    _one_line_error([str(SAVED / "city_arch5.json")], contains="in a city")
+
+
+def test_the_evasive_target_flees_in_6dof_as_in_the_kernel():
+    """evasive_third_arch5.json on 3 fresh epochs: the kinematic side mav evaluate's; in 6-DoF the
+    target flees by the kernel's own rule from the epoch's own stream (measured on 8 epochs of seed
+    1: 8 hits in each model, the 6-DoF ones 1 to 12 steps later)."""
+    ev_file = SAVED / "evasive_third_arch5.json"
+    d = transfer(str(ev_file), "--epochs", "3", "--seed", "1", "--json", "--quiet", "--jobs", "1")
+    ev = evaluate_individual(load_individual(ev_file), epochs=3, seed=1)
+    assert d["scenario"] == "evasive" and d["kinematic"]["successes"] == ev.successes == 3
+    assert d["six_dof"]["successes"] == 3
 
 
 def test_the_team_is_flown_four_aircraft_at_2_m_a_gu_its_outcomes_paired(tmp_path):

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mav.shared.config import Architecture, Experiment
+from mav.shared.config import Architecture, Experiment, Scenario
 from mav.shared.individual import load_individual
 from mav.shared.network import genome_length
 from mav.shared.simulate import kernel_params, sample_starts
@@ -128,3 +128,24 @@ def test_the_6dof_sensors_read_a_start_as_the_kinematic_ones_do(number):
         want, want_d, _ = reference_inputs(start, f, u, np.cross(f, u), target, STATIC, arch.input == "discrete")
         np.testing.assert_allclose(x, want, atol=1e-9)
         assert d == pytest.approx(want_d, abs=1e-9)
+
+
+def test_an_evasive_target_that_never_detects_the_mav_stays_where_the_static_one_is():
+    """A MAV that flies away from the target and never comes within its detection radius: the
+    evasive epoch is the static one, tick for tick; one that starts within the radius, at
+    detection probability 1, is fled from at the target's speed from the second step on."""
+    ev = Scenario(kind="evasive")
+    st = STATIC.model_copy(update={"energy_steps": ev.energy_steps})
+    start, target = (500.0, 300.0, 300.0), (500.0, 300.0, 200.0)  # heading +Z, away from the target
+    a = fly_epoch(arch3_genome(0.0, 0.0), ev, ARCH3, start, 0.0, target, target_seed=7, record=True)
+    b = fly_epoch(arch3_genome(0.0, 0.0), st, ARCH3, start, 0.0, target, record=True)
+    assert (a.ending, a.steps) == (b.ending, b.steps) and a.ending == "left_box"
+    np.testing.assert_array_equal(a.path_gu, b.path_gu)
+    near = ev.model_copy(update={"detection_probability": 1.0, "energy_steps": 3})
+    start = (500.0, 300.0, 230.0)  # 30 GU from the target, inside its 35 GU radius
+    r = fly_epoch(arch3_genome(0.0, 0.0), near, ARCH3, start, 0.0, target, target_seed=7)
+    still = fly_epoch(arch3_genome(0.0, 0.0), st.model_copy(update={"energy_steps": 3}), ARCH3, start, 0.0, target)
+    # detected at step 0, fled at steps 1 and 2 straight away from the MAV (one of the 26 candidates)
+    assert r.d_end - still.d_end == pytest.approx(2 * near.target_speed_gu_per_step, abs=0.05)
+    with pytest.raises(ValueError, match="target_seed"):
+        fly_epoch(arch3_genome(0.0, 0.0), ev, ARCH3, start, 0.0, target)

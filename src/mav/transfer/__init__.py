@@ -3,7 +3,7 @@
 
 ``fdm`` wraps JSBSim (mav's own airframe ``mav_wing`` or any JSBSim model), ``autopilot`` holds
 airspeed and tracks commanded turn rate and climb, ``mapping`` turns a network's rotation outputs
-into the autopilot's commands, ``epoch`` flies one static-target epoch, ``team`` one team epoch. Imports only mav.shared,
+into the autopilot's commands, ``epoch`` flies one epoch of one MAV (static or evasive target), ``team`` one team epoch. Imports only mav.shared,
 numpy and jsbsim.
 """
 

@@ -71,11 +71,11 @@ class Plan(Frozen):
 
 
 def check_flyable(ind: Individual, path: Path | str) -> None:
-    """A MavError unless the 6-DoF model flies this individual's scenario: the static target
-    (``fly_epoch``, docs/model.md §13.5) or the team (``fly_team_epoch``, §13.6), without a city."""
+    """A MavError unless the 6-DoF model flies this individual's scenario: the static or the evasive
+    target (``fly_epoch``, docs/model.md §13.5) or the team (``fly_team_epoch``, §13.6), without a city."""
     sc = ind.experiment.scenario
-    if sc.kind not in ("static", "team") or sc.world.city is not None:
-        raise MavError(f"{path}: mav transfer flies the static and the team scenarios without a city only "
+    if sc.world.city is not None:
+        raise MavError(f"{path}: mav transfer flies the static, evasive and team scenarios without a city only "
                        f"(docs/model.md §13.5-§13.6), not the {sc.describe()}")
 
 
@@ -190,7 +190,8 @@ def tasks(starts: Starts) -> list[dict]:
         pos = [[float(v) for v in p] for p in starts.mav_pos[e]]
         az = [float(a) for a in starts.mav_azimuth_rad[e]]
         out.append({"index": e, "mav_pos_gu": pos if team else pos[0], "azimuth_rad": az if team else az[0],
-                    "target_gu": [float(v) for v in starts.target_pos[e]]})
+                    "target_gu": [float(v) for v in starts.target_pos[e]],
+                    "target_seed": int(starts.target_seed[e])})
     return out
 
 
@@ -211,7 +212,8 @@ class Flyer:
         with _jsbsim_chatter():
             r = fly_epoch(self.ind.genome_array, exp.scenario, exp.architecture, np.array(task["mav_pos_gu"]),
                           task["azimuth_rad"], np.array(task["target_gu"]), units=p.units, fdm=p.fdm,
-                          mapping=p.mapping, frame=p.frame, sense_frame=p.sense_frame)
+                          mapping=p.mapping, frame=p.frame, sense_frame=p.sense_frame,
+                          target_seed=task["target_seed"] if exp.scenario.kind == "evasive" else None)
         return EpochRow(index=task["index"], ending=r.ending, steps=r.steps, d_end_gu=r.d_end, time_s=r.time_s,
                         tracking_error_deg_s=r.turn_rate_error_deg_s if r.steps > 0 and p.mapping == "autopilot" else None,
                         cpu_s=time.process_time() - t0)

@@ -1,4 +1,4 @@
-"""One static-target epoch flown in the 6-DoF flight model (docs/model.md §13.5).
+"""One epoch of one MAV (static or evasive target) flown in the 6-DoF flight model (docs/model.md §13.5).
 
 The epoch follows the kinematic one (docs/model.md §2-§5) with the aircraft in JSBSim: each
 controller tick (``Units.dt_s``) the MAV senses the target from its 6-DoF state with mav's own
@@ -97,17 +97,46 @@ def _physical_ending(flight: Flight, box: np.ndarray, endings: Endings) -> str |
     return None
 
 
+class _Fleeing:
+    """The evasive target's turn before the MAV's, each step (docs/model.md §6.2), by the kernel's
+    own functions (``step.flee``, ``rules.detects``, ``step.epoch_uniform``): once it has detected
+    the MAV it flees to the candidate farthest from it; then it detects the MAV within its radius
+    with its probability, from the epoch's own stream (``target_seed``)."""
+
+    def __init__(self, scenario: Scenario, arch: Architecture, p, target_seed) -> None:
+        from mav.shared.simulate import flee_directions
+
+        self.p, self.seed, self.detected = p, np.uint64(target_seed), False
+        self.dirs = flee_directions(not arch.pitch)
+
+    def turn(self, target: np.ndarray, pos_gu: np.ndarray, t: int) -> np.ndarray:
+        from mav.shared.kernel import rules, step
+
+        if self.detected:
+            target = target.copy()
+            getattr(step.flee, "py_func", step.flee)(target, pos_gu.reshape(1, 3), 0, self.dirs, self.p, None)
+        d = float(np.linalg.norm(pos_gu - target))
+        detects = getattr(rules.detects, "py_func", rules.detects)
+        self.detected = detects(d, self.p.detection_radius_gu, self.detected, step.epoch_uniform(self.seed, t),
+                                self.p.detection_probability)
+        return target
+
+
 def fly_epoch(genome, scenario: Scenario, arch: Architecture, mav_pos_gu, azimuth_rad: float, target_gu, *,
               units: Units | None = None, fdm: FdmConfig | None = None, autopilot: AutopilotConfig | None = None,
               endings: Endings | None = None, mapping: Literal["autopilot", "rates"] = "autopilot",
               frame: Literal["banked", "level", "network"] = "network",
               sense_frame: Literal["banked", "level", "network"] = "network",
-              record: bool = False) -> EpochResult:
-    """Fly one static-target epoch of ``genome`` from a kinematic start (position GU (3,), heading
-    azimuth, target centre GU (3,)) in the 6-DoF model. ``mapping`` and ``frame``: the command
-    mapping (``mav.transfer.mapping``); ``sense_frame``: the sensors' frame (``sense``)."""
-    if scenario.kind != "static" or scenario.team_size != 1 or scenario.world.city is not None:
-        raise ValueError("fly_epoch flies the static scenario without a city (docs/model.md §6.1)")
+              record: bool = False, target_seed: int | None = None) -> EpochResult:
+    """Fly one epoch of ``genome`` against the static target or the evasive one (docs/model.md
+    §6.1, §6.2; ``target_seed``: the epoch's own target stream, ``Starts.target_seed``) from a
+    kinematic start (position GU (3,), heading azimuth, target centre GU (3,)) in the 6-DoF model.
+    ``mapping`` and ``frame``: the command mapping (``mav.transfer.mapping``); ``sense_frame``: the
+    sensors' frame (``sense``)."""
+    if scenario.kind not in ("static", "evasive") or scenario.team_size != 1 or scenario.world.city is not None:
+        raise ValueError("fly_epoch flies the static and the evasive target without a city (docs/model.md §6.1-§6.2)")
+    if scenario.kind == "evasive" and target_seed is None:
+        raise ValueError("an evasive epoch needs its target_seed (Starts.target_seed)")
     units, endings = units or Units(), endings or Endings()
     p = kernel_params(scenario, arch)
     net = ReferenceNetwork(np.asarray(genome, dtype=np.float64), layout(arch, scenario.n_inputs))
@@ -119,7 +148,11 @@ def fly_epoch(genome, scenario: Scenario, arch: Architecture, mav_pos_gu, azimut
     box = np.array([w.size_x_gu, w.size_y_gu, w.size_z_gu])
     path, banks, errors = [flight.pos_gu], [flight.bank_deg], []
     ending, d_start, steps, state = "out_of_energy", None, 0, {"bank_rad": 0.0}
+    # the evasive target has not detected the MAV at the start: its first turn leaves it in place
+    fleeing = _Fleeing(scenario, arch, p, target_seed) if scenario.kind == "evasive" else None
     for t in range(scenario.energy_steps):
+        if fleeing is not None:
+            target = fleeing.turn(target, flight.pos_gu, t)
         x, d = sense(flight, target, p, sense_frame, state["bank_rad"])
         d_start = d if d_start is None else d_start
         outputs, fire = net.step(x)
