@@ -409,7 +409,7 @@ def warm_command(
             if n not in known:
                 raise MavError(f"unknown path {n!r}: choose {', '.join(known)}")
     if jobs is None:
-        jobs = min(2, len(os.sched_getaffinity(0)))
+        jobs = min(2, os.cpu_count() or 1)
     if jobs not in (1, 2):
         raise MavError(f"--jobs must be 1 or 2 (one MAV's paths and the team's), not {jobs}")
     t = time.perf_counter()

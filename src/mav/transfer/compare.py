@@ -43,7 +43,7 @@ from mav.shared.stats import wilson_interval
 from mav.transfer.config import FdmConfig, Units
 from mav.transfer.epoch import ENDINGS, fly_epoch, start_forward
 from mav.transfer.fdm import Flight, TransferError
-from mav.transfer.team import OUTCOMES, fly_team_epoch
+from mav.transfer.team import OUTCOMES, fly_team_epoch, matched_units
 
 Frame = Literal["banked", "level", "network"]
 _FLY_DEFAULTS = inspect.signature(fly_epoch).parameters
@@ -88,10 +88,9 @@ def make_plan(ind: Individual, file: Path | str, *, gu_m: float | None = None, d
     for name, v in (("--gu-m", gu_m), ("--dt-s", dt_s)):
         if v is not None and not math.isfinite(v):
             raise MavError(f"{name} must be a finite number, not {v}")
-    if gu_m is None and (dt_s is None or dt_s > 0):  # the kinematic speed at cruise (matched_units): 1 m, the team 2 m
-        gu_m = FdmConfig().cruise_mps * (Units().dt_s if dt_s is None else dt_s) \
-            / ind.experiment.scenario.speed_gu_per_step
     try:
+        if gu_m is None and (dt_s is None or dt_s > 0):  # the kinematic speed at cruise: 1 m a GU, the team 2 m
+            gu_m = matched_units(ind.experiment.scenario, dt_s=Units().dt_s if dt_s is None else dt_s).gu_m
         units = Units(**{k: v for k, v in (("gu_m", gu_m), ("dt_s", dt_s)) if v is not None})
     except ValidationError as e:
         raise MavError(validation_line(e, name_loc=lambda loc: "--" + "-".join(loc).replace("_", "-"))) from None
@@ -232,7 +231,7 @@ class Flyer:
 
 def default_jobs() -> int:
     """Worker processes by default: the cores this process may run on."""
-    return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
 
 
 def fly_all(plan: Plan, work: list[dict], *, jobs: int, on_row: Callable[[EpochRow], None] = lambda r: None

@@ -13,7 +13,7 @@ and ``ground`` (altitude at or below 0), ``stall`` (angle of attack above ``Endi
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -35,6 +35,31 @@ from mav.transfer.mapping import (
 ENDINGS = ("success", "fired_away", "left_box", "out_of_energy", "ground", "stall", "loss_of_control")
 
 
+def kernel_python(f):
+    """A function of the kernel (``kernel.rules``, ``kernel.step``, ``kernel.fmath``) as plain Python:
+    its ``py_func`` (the compiled one where there is none, under NUMBA_DISABLE_JIT), so the 6-DoF
+    drivers follow the kernel's own rules without compiling them for Python's types."""
+    return getattr(f, "py_func", f)
+
+
+def fire_ending(d: float, radius: float) -> str:
+    """The end unit fired at distance d: ``success`` or ``fired_away`` by the kernel's rule
+    (``rules.fire_ending``, docs/model.md §5)."""
+    from mav.shared.kernel import rules
+
+    return {rules.HIT: "success", rules.FIRED_AWAY: "fired_away"}[kernel_python(rules.fire_ending)(d, radius)]
+
+
+def fly_outputs_tick(flight, ap, outputs, rot, dt_s: float, mapping: str, frame: str, state: dict,
+                     errors: list[float]) -> None:
+    """One controller tick: the network's rotation outputs through the mapping to the autopilot,
+    which flies them; under the autopilot mapping the tick's turn-rate error is appended to ``errors``."""
+    cmd = command_from_outputs(flight, outputs, rot, dt_s, mapping=mapping, frame=frame, state=state)
+    fly_tick(flight, ap, cmd, dt_s)
+    if cmd.rates_rad_s is None:
+        errors.append(abs(cmd.turn_rate_rad_s - ap.last.get("turn_rate", 0.0)))
+
+
 @dataclass
 class EpochResult:
     """What one 6-DoF epoch measured. Distances in GU; ``path_gu`` (T+1, 3) and ``bank_deg`` (T+1,)
@@ -49,14 +74,13 @@ class EpochResult:
     turn_rate_error_deg_s: float
     path_gu: np.ndarray | None = None
     bank_deg: np.ndarray | None = None
-    extra: dict = field(default_factory=dict)
 
 
 def start_forward(azimuth_rad: float) -> np.ndarray:
     """mav's start heading: f = (sin a, 0, cos a) by the kernel's own sincos (docs/model.md §12)."""
     from mav.shared.kernel import fmath
 
-    s, c = getattr(fmath.sincos, "py_func", fmath.sincos)(float(azimuth_rad))
+    s, c = kernel_python(fmath.sincos)(float(azimuth_rad))
     return np.array([s, 0.0, c])
 
 
@@ -114,10 +138,9 @@ class _Fleeing:
 
         if self.detected:
             target = target.copy()
-            getattr(step.flee, "py_func", step.flee)(target, pos_gu.reshape(1, 3), 0, self.dirs, self.p, None)
+            kernel_python(step.flee)(target, pos_gu.reshape(1, 3), 0, self.dirs, self.p, None)
         d = float(np.linalg.norm(pos_gu - target))
-        detects = getattr(rules.detects, "py_func", rules.detects)
-        self.detected = detects(d, self.p.detection_radius_gu, self.detected, step.epoch_uniform(self.seed, t),
+        self.detected = kernel_python(rules.detects)(d, self.p.detection_radius_gu, self.detected, step.epoch_uniform(self.seed, t),
                                 self.p.detection_probability)
         return target
 
@@ -157,13 +180,10 @@ def fly_epoch(genome, scenario: Scenario, arch: Architecture, mav_pos_gu, azimut
         d_start = d if d_start is None else d_start
         outputs, fire = net.step(x)
         if fire:
-            ending = "success" if d <= scenario.target_radius_gu else "fired_away"
+            ending = fire_ending(d, scenario.target_radius_gu)
             break
-        cmd = command_from_outputs(flight, outputs, rot, units.dt_s, mapping=mapping, frame=frame, state=state)
-        fly_tick(flight, ap, cmd, units.dt_s)
+        fly_outputs_tick(flight, ap, outputs, rot, units.dt_s, mapping, frame, state, errors)
         steps = t + 1
-        if cmd.rates_rad_s is None:
-            errors.append(abs(cmd.turn_rate_rad_s - ap.last.get("turn_rate", 0.0)))
         if record:
             path.append(flight.pos_gu)
             banks.append(flight.bank_deg)

@@ -25,22 +25,23 @@ from mav.shared.network import ReferenceNetwork, layout
 from mav.shared.simulate import kernel_params
 from mav.transfer.autopilot import Autopilot
 from mav.transfer.config import AutopilotConfig, Endings, FdmConfig, Units
-from mav.transfer.epoch import _physical_ending, sense, start_forward
+from mav.transfer.epoch import (
+    _physical_ending,
+    fire_ending,
+    fly_outputs_tick,
+    kernel_python,
+    sense,
+    start_forward,
+)
 from mav.transfer.fdm import Flight
-from mav.transfer.mapping import Rotations, command_from_outputs, fly_tick
+from mav.transfer.mapping import Rotations
 
 OUTCOMES = ("fail", "half_success", "success")
 """A team epoch's outcome by the kernel's code (``rules.FAIL``, ``HALF_SUCCESS``, ``SUCCESS``)."""
 
 
-def _rule(f):
-    """A rule of ``kernel.rules`` as plain Python (its ``py_func``; the compiled one where none)."""
-    return getattr(f, "py_func", f)
-
-
-FIRE_ENDING, HIT_OUTCOME = _rule(rules.fire_ending), _rule(rules.hit_outcome)
-WEARS_OFF, GOES_ON, OUT_OF_ENERGY = _rule(rules.damage_wears_off), _rule(rules.episode_goes_on), _rule(rules.out_of_energy)
-KERNEL_ENDINGS = {rules.HIT: "success", rules.FIRED_AWAY: "fired_away"}
+HIT_OUTCOME, WEARS_OFF = kernel_python(rules.hit_outcome), kernel_python(rules.damage_wears_off)
+GOES_ON, OUT_OF_ENERGY = kernel_python(rules.episode_goes_on), kernel_python(rules.out_of_energy)
 
 
 @dataclass
@@ -125,10 +126,9 @@ class _TeamEpoch:
     def fire(self, mav: _Mav, t: int) -> None:
         """The end unit fired: a hit damages the target, or on a damaged one wins (kernel.rules)."""
         d = self.distance(mav)
-        code = FIRE_ENDING(d, self.p.target_radius_gu)
-        mav.flying, mav.steps, mav.d_end, mav.ending = False, t, d, KERNEL_ENDINGS[code]
+        mav.flying, mav.steps, mav.d_end, mav.ending = False, t, d, fire_ending(d, self.p.target_radius_gu)
         self.n_flying -= 1
-        if code == rules.HIT:
+        if mav.ending == "success":
             self.hits += 1
             self.outcome = HIT_OUTCOME(True, self.damaged)
             if not self.damaged:
@@ -136,10 +136,7 @@ class _TeamEpoch:
 
     def fly(self, mav: _Mav, t: int, rot: Rotations, dt_s: float, mapping: str, frame: str) -> None:
         """One tick through the mapping and the autopilot; then the 6-DoF endings and energy."""
-        cmd = command_from_outputs(mav.flight, mav.outputs, rot, dt_s, mapping=mapping, frame=frame, state=mav.state)
-        fly_tick(mav.flight, mav.ap, cmd, dt_s)
-        if cmd.rates_rad_s is None:
-            self.errors.append(abs(cmd.turn_rate_rad_s - mav.ap.last.get("turn_rate", 0.0)))
+        fly_outputs_tick(mav.flight, mav.ap, mav.outputs, rot, dt_s, mapping, frame, mav.state, self.errors)
         stop = _physical_ending(mav.flight, self.box, self.endings)
         if stop is None and OUT_OF_ENERGY(t + 1, self.p.energy_steps):
             stop = "out_of_energy"

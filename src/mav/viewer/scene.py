@@ -316,11 +316,13 @@ class ReplayScene:
         return n if t >= self.epoch.length else min(n, t + 1)
 
     def _show_six_dof(self, prev: int, t: int) -> None:
+        """The 6-DoF paths' chunks by ``_show_chunks`` (only those whose visibility changes), at the
+        last row drawn; the tail from the last whole chunk to it, drawn again."""
         C = self._chunk
         rows = self.six_dof_rows(t)
+        last_prev = -1 if prev < 0 else self.six_dof_rows(prev) - 1
         for m, chunks in enumerate(self._six_chunks):
-            for i, h in enumerate(chunks):
-                h.visible = (i + 1) * C < rows
+            self._show_chunks(chunks, last_prev, rows - 1)
             if self._six_tails[m] is not None:
                 self._six_tails[m].remove()
             lo = min(len(chunks) * C, ((rows - 1) // C) * C)
