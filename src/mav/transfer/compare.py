@@ -230,7 +230,7 @@ class Flyer:
 
 
 def default_jobs() -> int:
-    """Worker processes by default: the cores this process may run on."""
+    """Worker processes by default: the machine's cores (os.cpu_count, as the sweep counts them)."""
     return os.cpu_count() or 1
 
 
