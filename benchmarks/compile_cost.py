@@ -6,7 +6,8 @@
 
 A path is what one kind of run compiles: the main job (static target on the lanes), the evasive
 target and the team on the lanes, the scalar drivers (``simulate(lanes=False)``), a replay
-(recording), the city, a non-default reading, and the envs' stepper. Each runs in a child process
+(recording), the city, a non-default reading, the perturbations (docs/model.md §14), and the envs'
+stepper. Each runs in a child process
 with an empty ``NUMBA_CACHE_DIR``; the figures are the wall time of the path's first call (its
 compile, and a batch of a few episodes), numba's own compile time from its event API
 (``numba.core.event``, the ``numba:compile`` events of top-level calls), and the child's peak
@@ -25,7 +26,7 @@ import tempfile
 import time
 
 PATHS = ("static", "evasive", "team", "static-scalar", "team-scalar", "record", "record-team", "city",
-         "team-city", "reading", "env")
+         "team-city", "reading", "perturbed", "env")
 
 
 def _run_path(name: str) -> None:
@@ -44,7 +45,7 @@ def _run_path(name: str) -> None:
         env.step(np.zeros(env.action_space.shape))
         return
     kind = {"static-scalar": "static", "team-scalar": "team", "record": "static", "record-team": "team",
-            "reading": "static", "team-city": "team"}.get(name, name)
+            "reading": "static", "team-city": "team", "perturbed": "static"}.get(name, name)
     ind = packaged_individual(kind)
     exp = ind.experiment
     sc, arch = exp.scenario, exp.architecture
@@ -57,6 +58,11 @@ def _run_path(name: str) -> None:
         ind = None
     if name == "reading":
         sc = sc.model_copy(update={"yaw_axis": "world"})
+    if name == "perturbed":  # every perturbation on (docs/model.md §14)
+        sc = type(sc).model_validate({**sc.model_dump(), "perturb_sensor_noise_deg": 2.0, "perturb_sensor_noise_gu": 2.0,
+                                      "perturb_rotation_lag_steps": 3.0, "perturb_turn_rate_spread": 0.2,
+                                      "perturb_speed_spread": 0.1, "perturb_wind_gu_per_step": 0.2,
+                                      "perturb_gust_gu_per_step": 0.1})
     starts = sample_starts(sc, arch, 4, seeding.stream(1, 0))
     if ind is None:
         from mav.shared.network import genome_length
@@ -97,7 +103,7 @@ def child(names: list[str]) -> None:
                     stack[-1][1] += span
                 else:
                     numba_s += span
-        top = dict(sorted(own.items(), key=lambda kv: -kv[1])[:8])
+        top = dict(sorted(own.items(), key=lambda kv: -kv[1])[:int(os.environ.get("MAV_COMPILE_TOP", 8))])
         out["paths"][name] = {"wall_s": wall, "numba_compile_s": numba_s, "own_s": top}
     out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(json.dumps(out))

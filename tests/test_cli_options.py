@@ -337,8 +337,12 @@ def test_bench_checks_its_options_and_says_up_front_how_long_it_takes():
     from mav.evolver.bench import run_bench
 
     lines: list[str] = []
-    report = run_bench(generations=5, scenarios=["static"], log=lines.append)
-    assert "about" in lines[0] and "2 cases" in lines[0], lines[0]
+    report = run_bench(generations=5, scenarios=["static", "perturbed"], log=lines.append)
+    assert "about" in lines[0] and "4 cases" in lines[0], lines[0]
+    # every perturbation on (docs/model.md §14): its time per agent-step beside the static target's
+    assert report["cases"]["perturbed/evolved"]["scenario"] == "static"
+    assert report["cost_per_agent_step_vs_static"]["perturbed/evolved"] > 0
+    assert any(ln.startswith("perturbed/evolved: ") and "static's time per agent-step" in ln for ln in lines)
     assert sum("agent-steps/s" in ln for ln in lines) >= 2, lines
     six = report["six_dof"]  # mav transfer's flight, on one core (docs/model.md §13)
     assert six["epochs"] == 4 and six["epochs_per_cpu_s"] > 0 and six["simulated_s_per_cpu_s"] > 10

@@ -74,7 +74,8 @@ def test_two_processes_compile_one_mav_s_paths_and_the_team_s_each_path_once():
 
     groups = w.process_groups(list(PATHS), jobs=2)
     assert sorted(p.name for g in groups for p in g) == sorted(p.name for p in PATHS)
-    assert all(p.kind == "team" or p.name == "env" for p in groups[1]) and all(p.kind != "team" for p in groups[0])
+    assert all(p.kind == "team" or p.name in ("env", "single-perturbed") for p in groups[1])
+    assert all(p.kind != "team" and not p.perturbed for p in groups[0])
     assert w.process_groups(list(PATHS), jobs=1) == [list(PATHS)]
     lines: list[str] = []
     took = w.warm(["single-record", "team-record"], log=lines.append, jobs=2)

@@ -10,7 +10,7 @@ import pytest
 
 from mav.shared.errors import MavError
 from mav.shared.individual import VERSION, load_individual, parse_individual, upgrade_file
-from mav.shared.scenarios import READINGS, SCENARIOS, scenario_v1
+from mav.shared.scenarios import SCENARIOS, scenario_v1
 from mav.shared.upgrade import main as upgrade_main
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -30,9 +30,10 @@ def test_shipped_individuals_are_format_2_with_their_kinds_fields_only():
         doc = json.loads(path.read_text())
         assert doc["version"] == 2, path.name
         sc = doc["experiment"]["scenario"]
-        fields = list(SCENARIOS[sc["kind"]].config.model_fields)
-        # written before the readings (docs/model.md §10.8), which a file may leave out
-        assert list(sc) == [f for f in fields if f not in READINGS], path.name
+        config = SCENARIOS[sc["kind"]].config
+        # written before the readings (docs/model.md §10.8) and the perturbations (§14), which a file
+        # may leave out
+        assert list(sc) == [f for f in config.model_fields if f not in config.OMITTED_AT_DEFAULT], path.name
 
 
 @pytest.mark.parametrize("packaged", PACKAGED, ids=lambda p: p.name)

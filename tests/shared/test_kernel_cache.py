@@ -12,7 +12,7 @@ def test_every_cached_kernel_function_carries_the_package_stamp():
     """An entry point compiles step.py's code into itself: its cache must know step.py's content."""
     from mav.shared.kernel import batch
 
-    for f in (batch.lanes_entry(True, 0), batch.lanes_entry(False, 3), batch.worker_single, batch.worker_team,
+    for f in (batch.lanes_entry(True, 0, 0), batch.lanes_entry(False, 3, 0), batch.worker_single, batch.worker_team,
               K.run_single_episode, K.run_team_episode, K.score, K.sense, K.rotate):
         locator = f._cache._impl.locator
         assert isinstance(locator, cache.PackageCacheLocator), f

@@ -74,7 +74,7 @@ def _dump(path: str) -> None:
 
     from mav.shared.kernel.batch import lanes_entry
 
-    assert config.DISABLE_JIT and not hasattr(lanes_entry(True, 0), "py_func"), "the kernel is still compiled"
+    assert config.DISABLE_JIT and not hasattr(lanes_entry(True, 0, 0), "py_func"), "the kernel is still compiled"
     np.savez(path, **_results())
 
 

@@ -125,10 +125,10 @@ def test_the_lane_driver_itself_runs_the_episodes():
     p = kernel_params(sc, arch)
     dirs = flee_directions(not arch.pitch)
     S, seed, lane_k, nl = run_single_lanes(g, p, dirs, starts.mav_pos, starts.mav_azimuth_rad, starts.target_pos,
-                                           starts.target_seed, np.zeros(1, np.int64), *out, 0, None)
+                                           starts.target_seed, np.zeros(1, np.int64), *out, 0, None, None)
     assert 0 < nl <= TAIL and (out[4] == -1).sum() == nl  # the last episodes left to the scalar driver
     scratch = (np.zeros((1, 12)), np.zeros(scratch_width(p)), np.zeros(3))
-    finish_single_lanes(S, seed, lane_k, nl, g, p, dirs, E, out[0], out[2], out[3], out[4], out[5], out[6], *scratch, None)
+    finish_single_lanes(S, seed, lane_k, nl, g, p, dirs, E, out[0], out[2], out[3], out[4], out[5], out[6], *scratch, None, None)
     for name, arr in zip(("ending", "d_start", "d_end", "steps", "outcome", "length", "hits"), out, strict=True):
         assert np.array_equal(arr, getattr(ref, name)), name
 

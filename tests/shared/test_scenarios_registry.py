@@ -14,7 +14,6 @@ from mav.shared import kernel as K
 from mav.shared.config import Architecture, Experiment, Scenario
 from mav.shared.errors import MavError
 from mav.shared.scenarios import (
-    READINGS,
     SCENARIO_FIELDS,
     SCENARIO_KINDS,
     SCENARIOS,
@@ -86,11 +85,15 @@ def test_a_config_file_of_format_1_loads_its_foreign_fields_at_their_old_values_
 def test_an_experiment_holds_and_writes_the_fields_of_its_kind_only(kind):
     exp = Experiment(scenario={"kind": kind})
     doc = json.loads(exp.model_dump_json())["scenario"]
-    # every field, but the readings at their defaults (docs/model.md §10.8), which files leave out
-    assert list(doc) == [f for f in SCENARIOS[kind].config.model_fields if f not in READINGS]
+    # every field, but the readings and the perturbations at their defaults (docs/model.md §10.8, §14),
+    # which files leave out
+    config = SCENARIOS[kind].config
+    assert list(doc) == [f for f in config.model_fields if f not in config.OMITTED_AT_DEFAULT]
     assert Experiment.model_validate_json(exp.model_dump_json()) == exp
     assert set(doc) <= set(SCENARIO_FIELDS)
-    assert set(field_owners()) == set(SCENARIO_FIELDS) - set(StaticScenario.model_fields)
+    every = set.intersection(*(set(s.config.model_fields) for s in SCENARIOS.values()))
+    assert set(field_owners()) == set(SCENARIO_FIELDS) - every
+    assert field_owners()["perturb_wind_gu_per_step"] == ("static", "evasive")
 
 
 def test_an_error_in_a_scenario_field_names_it_without_the_union_tag():

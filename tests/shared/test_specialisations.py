@@ -24,7 +24,7 @@ def _read_only(a: np.ndarray) -> np.ndarray:
 
 def _signatures(scenario: Scenario, arch: Architecture) -> dict:
     p = K.kernel_params(scenario, arch)
-    entries = (batch.lanes_entry(scenario.team_size == 1, lanes.kin_code(p)), batch.worker_single,
+    entries = (batch.lanes_entry(scenario.team_size == 1, lanes.kin_code(p), int(p.perturbed)), batch.worker_single,
                batch.worker_team, S.begin, S.step_envs)
     return {f.py_func.__name__: list(f.signatures) for f in entries}
 
@@ -67,6 +67,6 @@ def test_the_empty_box_and_a_city_are_the_lanes_worker_s_only_two_specialisation
         sc, arch = ind.experiment.scenario, ind.experiment.architecture
         g = _read_only(np.asarray(ind.genome, dtype=np.float64)[None, :])
         simulate(g, sc, arch, sample_starts(sc, arch, 2, np.random.default_rng(2)))
-    worker = batch.lanes_entry(True, lanes.kin_code(K.kernel_params(sc, arch)))
+    worker = batch.lanes_entry(True, lanes.kin_code(K.kernel_params(sc, arch)), 0)
     assert len({sig[:-1] for sig in worker.signatures}) == 1, worker.signatures
     assert len(worker.signatures) == 2, worker.signatures

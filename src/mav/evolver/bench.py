@@ -22,14 +22,18 @@ from mav.shared import seeding
 from mav.shared.config import GA, SCENARIO_KINDS, SCENARIOS, Experiment
 from mav.shared.errors import MavError
 from mav.shared.individual import Individual, parse_individual
+from mav.shared.scenarios.base import TRANSFER_PERTURBATIONS
 from mav.shared.simulate import sample_starts, simulate
 
 # Evolved controllers shipped for benchmarking (evolved by mav itself; see saved_individuals/README.md).
 EVOLVED = {kind: spec.champion_file for kind, spec in SCENARIOS.items() if spec.champion_file}
 CITY_CASE = "city"
 """The static target in the default city with its five rays (docs/model.md §11): a case beside the kinds."""
-CASE_FILES = {**EVOLVED, CITY_CASE: "evolved_city_arch5.json"}
-"""What ``mav bench --scenarios`` can measure, each with its packaged controller: the kinds and the city."""
+PERTURBED_CASE = "perturbed"
+"""The static target with every perturbation on (``TRANSFER_PERTURBATIONS``, docs/model.md §14)."""
+CASE_FILES = {**EVOLVED, CITY_CASE: "evolved_city_arch5.json", PERTURBED_CASE: EVOLVED["static"]}
+"""What ``mav bench --scenarios`` can measure, each with its packaged controller: the kinds, the city
+and the perturbed static target."""
 BENCH_CASES: tuple[str, ...] = tuple(CASE_FILES)
 
 
@@ -39,7 +43,12 @@ def packaged_individual(kind: str) -> Individual:
     if name is None:
         raise MavError(f"no evolved controller is packaged for the {kind} scenario (its ScenarioSpec.champion_file)")
     text = resources.files("mav.shared").joinpath("data", name).read_text()
-    return parse_individual(text, f"mav/shared/data/{name}")
+    ind = parse_individual(text, f"mav/shared/data/{name}")
+    if kind == PERTURBED_CASE:
+        exp = ind.experiment
+        sc = type(exp.scenario).model_validate({**exp.scenario.model_dump(), **TRANSFER_PERTURBATIONS})
+        ind = ind.model_copy(update={"experiment": exp.model_copy(update={"scenario": sc})})
+    return ind
 
 
 def _throughput(exp: Experiment, genomes_for: Callable[[int], np.ndarray], generations: int,
@@ -177,7 +186,7 @@ def six_dof_throughput(*, epochs: int = 10, log: Callable[[str], None] | None = 
 
 
 def estimated_seconds(generations: int, n_scenarios: int) -> float:
-    """Wall time of ``run_bench`` on a 2-core machine: about 3 minutes for the default (measured)."""
+    """Wall time of ``run_bench`` on a 2-core machine: about 5 minutes for the default (measured)."""
     return 60.0 * n_scenarios * generations / 200 + 10.0
 
 
@@ -186,14 +195,15 @@ def _duration(secs: float) -> str:
 
 
 def _relative_costs(report: dict, say: Callable[[str], None]) -> dict:
-    """Time per agent-step of the evasive, team and city cases relative to the static case (1 thread)."""
+    """Time per agent-step of the evasive, team, city and perturbed cases relative to the static case
+    (1 thread)."""
     out = {}
     cases = report["cases"]
     for label in ("random", "evolved"):
         base = cases.get(f"static/{label}")
         if base is None:
             continue
-        for kind in (*SCENARIO_KINDS[1:], CITY_CASE):
+        for kind in (*SCENARIO_KINDS[1:], CITY_CASE, PERTURBED_CASE):
             other = cases.get(f"{kind}/{label}")
             if other is not None:
                 ratio = base["agent_steps_per_s"]["1"] / other["agent_steps_per_s"]["1"]

@@ -33,6 +33,7 @@ from mav.shared.outputs import FORCE_HELP, check_replace
 from mav.shared.rundir import CHAMPION
 from mav.shared.rundir.config import load_run_config, same_run
 from mav.shared.rundir.state import check_new
+from mav.shared.scenarios.base import TRANSFER_PERTURBATIONS
 from mav.shared.warm import CompileNotice
 
 console = Console(stderr=True, soft_wrap=True)  # log lines never break mid-path
@@ -107,6 +108,7 @@ def evolve_command(
     city_file: Annotated[str | None, typer.Option(metavar="FILE|NAME", help="A city layout file (JSON boxes), or business_quarter, the shipped one (docs/model.md §11).", rich_help_panel=SCEN)] = None,
     city_seed: Annotated[int | None, typer.Option(metavar="S", help="Seed of the generated city (0).", rich_help_panel=SCEN)] = None,
     city_density: Annotated[float | None, typer.Option(metavar="P", help="Chance that a lot of the generated city holds a building (0.6).", rich_help_panel=SCEN)] = None,
+    perturbed: Annotated[bool, typer.Option("--perturbed", help="Static and evasive: every perturbation on (sensor noise, rotation lag, per-epoch turn rate and speed, wind) at the transfer study's sizes (docs/model.md §14); the perturb_* fields in --config set each.", rich_help_panel=SCEN)] = False,
     optimizer: Annotated[OptimizerChoice | None, typer.Option(help="The optimiser: CMA-ES (default), OpenAI-ES, or the paper's GA; settings in --config's \\[optimizer].", rich_help_panel=GA_PANEL)] = None,
     population: Annotated[int | None, typer.Option(metavar="N", help="GA or CMA-ES population (default 30).", rich_help_panel=GA_PANEL)] = None,
     parents: Annotated[int | None, typer.Option(metavar="N", help="GA only: parents (default 5).", rich_help_panel=GA_PANEL)] = None,
@@ -136,7 +138,8 @@ def evolve_command(
         NOTICE.enabled = False
     overrides = dict(
         arch_factors={"pitch": pitch, "roll": roll, "hidden": hidden, "memory": memory, "input": _value(input)},
-        scenario={"kind": _value(scenario), "target_speed_fraction": target_speed},
+        scenario={"kind": _value(scenario), "target_speed_fraction": target_speed,
+                  **(TRANSFER_PERTURBATIONS if perturbed else {})},
         optimizer={"name": _value(optimizer), "population": population, "parents": parents,
                    "offspring_per_parent": offspring, "immigrants": immigrants,
                    "mutation_probability": mutation_probability, "mutation_range": mutation_range,
@@ -147,6 +150,7 @@ def evolve_command(
         checkpoint_every_seconds=_seconds(checkpoint_seconds),
         given={k: flag for k, flag, v in (
             ("target_speed_fraction", "--target-speed", target_speed), ("population", "--population", population),
+            (next(iter(TRANSFER_PERTURBATIONS)), "--perturbed", True if perturbed else None),
             ("parents", "--parents", parents), ("offspring_per_parent", "--offspring", offspring),
             ("immigrants", "--immigrants", immigrants),
             ("mutation_probability", "--mutation-probability", mutation_probability),
@@ -361,12 +365,12 @@ def evaluate_command(
 
 def bench_command(
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
-    generations: Annotated[int, typer.Option(metavar="N", help="Generations per measurement (200: about 3 minutes in all).")] = 200,
-    scenarios: Annotated[str, typer.Option(metavar="LIST", help="Comma-separated scenarios to measure: static, evasive, team, city (the static target in the default city).")] = "static,evasive,team,city",
+    generations: Annotated[int, typer.Option(metavar="N", help="Generations per measurement (200: about 5 minutes in all).")] = 200,
+    scenarios: Annotated[str, typer.Option(metavar="LIST", help="Comma-separated scenarios to measure: static, evasive, team, city (the static target in the default city), perturbed (the static target with every perturbation on, docs/model.md §14).")] = "static,evasive,team,city,perturbed",
 ) -> None:
     """Kernel agent-steps per second (random and evolved controllers, 1 thread and all cores).
 
-    Prints a line per measurement as it goes; the default takes about 3 minutes on 2 cores.
+    Prints a line per measurement as it goes; the default takes about 5 minutes on 2 cores.
     """
     from mav.evolver.bench import run_bench
 

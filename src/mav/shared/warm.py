@@ -100,6 +100,7 @@ class _Path:
     lanes: bool = True
     record: bool = False
     city: bool = False
+    perturbed: bool = False
 
 
 PATHS = (
@@ -114,10 +115,12 @@ PATHS = (
     _Path("single", "one MAV on the scalar driver without recording (simulate(lanes=False): tests)", lanes=False),
     _Path("team", "the team on the scalar driver without recording (tests)", kind="team", lanes=False),
     _Path("env", "the per-step entry point of the Gymnasium and PettingZoo envs (mav.envs)"),
+    _Path("single-perturbed", "one MAV with the perturbations (docs/model.md §14), on the lanes", perturbed=True),
 )
 """Every path a run may compile: each an entry point of ``kernel.batch`` (or the envs' stepper)
 with one combination of argument types, under the default readings; a run under another reading
-(docs/model.md §10.8) compiles its own lanes entry point the first time (``batch.lanes_entry``)."""
+(docs/model.md §10.8) compiles its own lanes entry point the first time (``batch.lanes_entry``), and
+so does a replay of a perturbed run (its scalar driver)."""
 
 
 def run_path(path: _Path) -> None:
@@ -136,7 +139,10 @@ def run_path(path: _Path) -> None:
         env.reset(seed=0)
         env.step(np.zeros(env.action_space.shape))
         return
-    sc = Scenario(kind=path.kind, energy_steps=20, **({"world": World(city=City())} if path.city else {}))
+    from mav.shared.scenarios.base import TRANSFER_PERTURBATIONS
+
+    sc = Scenario(kind=path.kind, energy_steps=20, **({"world": World(city=City())} if path.city else {}),
+                  **(TRANSFER_PERTURBATIONS if path.perturbed else {}))
     arch = Architecture.from_number(1 if path.kind == "team" else 5)
     g = stream(0, 0).uniform(-1.0, 1.0, (2, genome_length(arch, sc.n_inputs)))
     simulate(g, sc, arch, sample_starts(sc, arch, 2, stream(0, 1)), record=path.record, lanes=path.lanes)
@@ -145,12 +151,13 @@ def run_path(path: _Path) -> None:
 def process_groups(chosen: list[_Path], jobs: int) -> list[list[_Path]]:
     """``chosen`` in at most ``jobs`` groups, one process each: one MAV's paths in one, the team's
     in the other. The paths of a kind share their entry points' callees, which a process compiles
-    once; the envs' stepper goes with the team, which leaves the two near equal (about 50 s each,
-    cold, on a 2-core machine)."""
+    once; the envs' stepper and the perturbed lanes (docs/model.md §14) go with the team, which leaves
+    the two near equal (cold, on a 2-core machine)."""
     if jobs <= 1:
         return [chosen] if chosen else []
-    groups = [[p for p in chosen if p.kind != "team" and p.name != "env"],
-              [p for p in chosen if p.kind == "team" or p.name == "env"]]
+    with_team = {"env", "single-perturbed"}
+    groups = [[p for p in chosen if p.kind != "team" and p.name not in with_team],
+              [p for p in chosen if p.kind == "team" or p.name in with_team]]
     return [g for g in groups if g]
 
 

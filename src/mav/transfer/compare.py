@@ -37,7 +37,7 @@ from mav.shared import kernel as K
 from mav.shared.errors import MavError, one_line, validation_line
 from mav.shared.evaluate import evaluation_starts, validation_starts
 from mav.shared.individual import Individual, load_individual
-from mav.shared.scenarios.base import Frozen
+from mav.shared.scenarios.base import Frozen, Scenario, SingleMavScenario
 from mav.shared.simulate import Starts, simulate
 from mav.shared.stats import wilson_interval
 from mav.transfer.config import FdmConfig, Units
@@ -165,11 +165,18 @@ class EpochRow:
     length and ``d_end_gu`` the closest MAV's distance at its end)."""
 
 
+def nominal(scenario: Scenario) -> Scenario:
+    """The scenario without its perturbations (docs/model.md §14): the model both sides of a transfer
+    fly, whatever the individual was evolved under (§13.7)."""
+    return scenario.nominal() if isinstance(scenario, SingleMavScenario) else scenario
+
+
 def kinematic_rows(ind: Individual, starts: Starts, dt_s: float) -> list[EpochRow]:
     """The kinematic model on ``starts``: one EpochRow per epoch (E,), from the kernel call
-    ``mav evaluate`` makes (``simulate``), so its successes and endings are ``mav evaluate``'s."""
+    ``mav evaluate`` makes (``simulate``), so its successes and endings are ``mav evaluate``'s; the
+    paper's model, without the perturbations an individual may have been evolved under (``nominal``)."""
     exp = ind.experiment
-    result, _ = simulate(ind.genome_array, exp.scenario, exp.architecture, starts)
+    result, _ = simulate(ind.genome_array, nominal(exp.scenario), exp.architecture, starts)
     if exp.scenario.kind == "team":
         return [EpochRow(index=e, ending=OUTCOMES[int(result.outcome[0, e])], steps=int(result.length[0, e]),
                          d_end_gu=float(result.d_end[0, e].min()), time_s=int(result.length[0, e]) * dt_s,
@@ -209,7 +216,7 @@ class Flyer:
         if exp.scenario.kind == "team":
             return self._fly_team(task, t0)
         with _jsbsim_chatter():
-            r = fly_epoch(self.ind.genome_array, exp.scenario, exp.architecture, np.array(task["mav_pos_gu"]),
+            r = fly_epoch(self.ind.genome_array, nominal(exp.scenario), exp.architecture, np.array(task["mav_pos_gu"]),
                           task["azimuth_rad"], np.array(task["target_gu"]), units=p.units, fdm=p.fdm,
                           mapping=p.mapping, frame=p.frame, sense_frame=p.sense_frame,
                           target_seed=task["target_seed"] if exp.scenario.kind == "evasive" else None)

@@ -66,10 +66,12 @@ def run_batch(genomes, p, flee_dirs, n_workers, mav_pos0, mav_azimuth0, target_p
     else:  # the team's target does not flee: no flee directions, no target stream
         args = (genomes, p, mav_pos0, mav_azimuth0, target_pos0, counter, *outs)
     if lanes and rec is None:
-        worker, args = lanes_entry(single, kin_code(p)), (*args, city)
+        worker, args = lanes_entry(single, kin_code(p), int(p.perturbed)), (*args, city)
     else:  # recording or not, one specialisation of the scalar drivers (``record.recording``)
         rec = no_recording(p.team_size) if rec is None else rec
         worker, args = (worker_single if single else worker_team), (*args, rec, city)
+        if single:  # the perturbations (docs/model.md §14): None compiles none of their code
+            args = (*args, p if p.perturbed else None)
     if pool is None:
         worker(*args)
     else:
@@ -108,13 +110,16 @@ def _scratch(p):
 
 
 @cache
-def lanes_entry(single: bool, kin: int):
+def lanes_entry(single: bool, kin: int, pert: int):
     """The lanes' worker for single-MAV (``single``) or team episodes under the readings ``kin``
     (``lanes.kin_code``): a function of its own per combination, ``kin`` a constant in it (numba
     freezes a closure's values), so the readings' branches fold away in the lanes' loops and each
     reading a run uses is compiled, and cached, the first time it is used (numba keys a closure's
     cache entry by its values). One worker runs episodes from the shared ``counter`` on its lanes
-    until none is left; the scalar driver finishes its last few (``lanes.TAIL``)."""
+    until none is left; the scalar driver finishes its last few (``lanes.TAIL``). ``pert`` (1: the
+    perturbed step of docs/model.md §14, single MAV only) reaches the lanes as None or as ``p``: two
+    types, so that the default worker compiles none of the perturbations' code (``lanes_single``)."""
+    perturbed = bool(pert)
     if single:
         @njit(cache=True, nogil=True)
         def worker_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, target_seed, counter,
@@ -122,11 +127,13 @@ def lanes_entry(single: bool, kin: int):
                                 city):
             E = mav_pos0.shape[0]
             state, w, target, _, _ = _scratch(p)
+            pk = p if perturbed else None  # (a constant's branch: numba keeps one side)
             S, seed, lane_k, nl = run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
                                                    target_seed, counter, out_ending, out_d_start, out_d_end,
-                                                   out_steps, out_outcome, out_length, out_hits, kin, city)
+                                                   out_steps, out_outcome, out_length, out_hits, kin, pk,
+                                                   city)
             finish_single_lanes(S, seed, lane_k, nl, genomes, p, flee_dirs, E, out_ending, out_d_end, out_steps,
-                                out_outcome, out_length, out_hits, state, w, target, city)
+                                out_outcome, out_length, out_hits, state, w, target, city, pk)
             atomic_fetch_add(counter, DONE, 1)  # the last act: kernel.pool
 
         return worker_single_lanes
@@ -148,10 +155,11 @@ def lanes_entry(single: bool, kin: int):
 
 @njit(cache=True, nogil=True)
 def worker_single(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, target_seed, counter,
-                  out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits, rec, city):
+                  out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits, rec, city, pert):
     """One worker of ``run_batch``'s single-MAV episodes on the scalar driver, recorded or not
-    (``rec`` of ``record.no_recording``: the same compiled code), in a city or not: episodes from
-    the shared ``counter`` until none is left."""
+    (``rec`` of ``record.no_recording``: the same compiled code), in a city or not, perturbed or
+    not (``pert`` None or ``p``, docs/model.md §14): episodes from the shared ``counter`` until none is
+    left."""
     E = mav_pos0.shape[0]
     n_ep = genomes.shape[0] * E
     state, w, target, _, _ = _scratch(p)
@@ -164,7 +172,7 @@ def worker_single(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, ta
         out_outcome[i, e], out_length[i, e], out_hits[i, e] = run_single_episode(
             genomes[i], p, flee_dirs, mav_pos0[e], mav_azimuth0[e], target_pos0[e], target_seed[e],
             out_ending[i, e], out_d_start[i, e], out_d_end[i, e], out_steps[i, e], episode_rec(rec, k), state, w,
-            target, city)
+            target, city, pert)
     atomic_fetch_add(counter, DONE, 1)
 
 

@@ -16,8 +16,9 @@ import numpy as np
 from numba import njit
 
 from mav.shared.kernel.city import NO_HIT, cast, sense_rays
-from mav.shared.kernel.fmath import sincos
+from mav.shared.kernel.fmath import sincos, tanh
 from mav.shared.kernel.params import KIND_EVASIVE
+from mav.shared.kernel.perturb import drift, epoch_factors, gust, lag, sense_noisy
 from mav.shared.kernel.record import record_mav, record_single, record_target, recording
 from mav.shared.kernel.rules import (
     FAIL,
@@ -38,6 +39,7 @@ from mav.shared.kernel.step import (
     epoch_uniform,
     flee,
     fly,
+    fly_outputs,
     network,
     outside_box,
     scratch_offsets,
@@ -50,13 +52,14 @@ __all__ = ["run_single_episode", "run_team_episode", "single_steps", "team_steps
 
 @njit(cache=True)
 def run_single_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, target_seed,
-                       ending, d_start, d_end, steps, rec, state, w, target, city):
+                       ending, d_start, d_end, steps, rec, state, w, target, city, pert):
     """One MAV's episode (static and evasive scenarios), its state in locals; returns
     (outcome, length, hits).
 
     Arguments as ``run_team_episode``'s with M = 1; ``state`` (1, 12) and ``target`` (3,) serve the
-    target's flee only. ``rec`` and ``city`` are None or tuples (see ``run_team_episode``): each
-    combination is a specialisation of its own, compiled when first used.
+    target's flee only. ``rec`` and ``city`` are None or tuples (see ``run_team_episode``), ``pert`` None
+    or ``p`` (the perturbations, docs/model.md §14): each combination is a specialisation of its own,
+    compiled when first used.
     """
     tx = target_pos0[0]
     ty = target_pos0[1]
@@ -77,17 +80,20 @@ def run_single_episode(g, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, tar
     d_start[0] = math.sqrt((px - tx) ** 2 + (py - ty) ** 2 + (pz - tz) ** 2)
     # the step and flags as typed values, not literals: a literal would compile a copy of the steps of
     # their own beside the one the lanes call (``kernel.lanes``)
-    return single_steps(g, p, flee_dirs, target_seed, ending, d_end, steps, rec, state, w, target, city, np.int64(0),
-                        px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2, tx, ty, tz, np.bool_(False))
+    return single_steps(g, p, flee_dirs, target_seed, ending, d_end, steps, rec, state, w, target, city, pert,
+                        np.int64(0), px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2, tx, ty, tz, np.bool_(False),
+                        0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 @njit(cache=True)
-def single_steps(g, p, flee_dirs, target_seed, ending, d_end, steps, rec, state, w, target, city, t,
-                 px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2, tx, ty, tz, detected):
+def single_steps(g, p, flee_dirs, target_seed, ending, d_end, steps, rec, state, w, target, city, pert, t,
+                 px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2, tx, ty, tz, detected, ly, lp, lr, gx, gy, gz):
     """A single-MAV episode from the start of step t to its end: the MAV at (px, py, pz) with the
     frame (f, u, r), the target at (tx, ty, tz) and whether it has ``detected`` the MAV, the
     network's memory in ``w`` (at ``scratch_offsets``). ``run_single_episode`` calls it at step 0;
-    the lanes (``kernel.lanes``) hand it their last episodes. Returns (outcome, length, hits)."""
+    the lanes (``kernel.lanes``) hand it their last episodes. Returns (outcome, length, hits).
+    ``pert``: None, or ``p`` itself for the perturbed step (docs/model.md §14), the rotation lag's
+    state (ly, lp, lr) and the gusts' (gx, gy, gz): None compiles no perturbation code (``lanes_single``)."""
     kind = p.kind
     n_in = p.n_in
     n_rot = p.n_rot
@@ -105,6 +111,8 @@ def single_steps(g, p, flee_dirs, target_seed, ending, d_end, steps, rec, state,
     angle_div = p.angle_divisor
     roll_code = p.discrete_roll
     speed = p.speed_gu_per_step
+    # docs/model.md §14: the epoch's factors, the lag's and the gusts' state
+    kt, vs, swx, swz = epoch_factors(target_seed, pert) if pert is not None else (1.0, speed, 0.0, 0.0)
     end = FLYING
     n_moves = t
     while t < max_steps:
@@ -122,8 +130,12 @@ def single_steps(g, p, flee_dirs, target_seed, ending, d_end, steps, rec, state,
                 tz = target[2]
             detected = detects(math.sqrt((px - tx) ** 2 + (py - ty) ** 2 + (pz - tz) ** 2), p.detection_radius_gu,
                                detected, epoch_uniform(target_seed, t), p.detection_probability)
-        x0, x1, x2, x3, d = sense_scalar(px, py, pz, f0, f1, f2, r1, u1, tx, ty, tz, discrete, tan_db, radius,
-                                         dist_div, angle_div, roll_code)
+        if pert is not None:
+            x0, x1, x2, x3, d = sense_noisy(target_seed, t, px, py, pz, f0, f1, f2, r1, u1, tx, ty, tz, discrete,
+                                            tan_db, radius, dist_div, angle_div, roll_code, p.noise_tan, p.noise_gu)
+        else:
+            x0, x1, x2, x3, d = sense_scalar(px, py, pz, f0, f1, f2, r1, u1, tx, ty, tz, discrete, tan_db, radius,
+                                             dist_div, angle_div, roll_code)
         w[0] = x0
         w[1] = x1
         w[2] = x2
@@ -148,8 +160,19 @@ def single_steps(g, p, flee_dirs, target_seed, ending, d_end, steps, rec, state,
         ox = px
         oy = py
         oz = pz
-        px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2 = fly(w, ao, p, px, py, pz, f0, f1, f2, u0, u1, u2,
-                                                             r0, r1, r2)
+        if pert is not None:  # the lag, the epoch's factors and the wind (docs/model.md §14.2-§14.4)
+            ly = lag(ly, tanh(w[ao]), p.lag_alpha)
+            lp = lag(lp, tanh(w[ao + 1]), p.lag_alpha) if p.pitch else 0.0
+            lr = lag(lr, tanh(w[ao + 2]), p.lag_alpha) if p.roll else 0.0
+            _, _, _, f0, f1, f2, u0, u1, u2, r0, r1, r2 = fly_outputs(ly * kt, lp * kt, lr * kt, p, px, py, pz, f0,
+                                                                      f1, f2, u0, u1, u2, r0, r1, r2)
+            gx, gy, gz = gust(target_seed, t, gx, gy, gz, p)
+            px = drift(ox, f0, vs, swx + gx)
+            py = drift(oy, f1, vs, gy)
+            pz = drift(oz, f2, vs, swz + gz)
+        else:
+            px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2 = fly(w, ao, p, px, py, pz, f0, f1, f2, u0, u1, u2,
+                                                                 r0, r1, r2)
         t += 1
         n_moves = t
         crashed = False

@@ -43,6 +43,7 @@ from mav.shared.kernel.city import (
     sense_ray,
 )
 from mav.shared.kernel.fmath import sqrt, tanh
+from mav.shared.kernel.perturb import sense_noisy
 from mav.shared.kernel.step import (
     MEM_ELMAN,
     MEM_JORDAN,
@@ -78,7 +79,10 @@ B_FLY, B_YAW, B_END, B_DEND, B_STEPS, B_MEM = 12, 13, 17, 18, 19, 20
 B_ROWS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, MFLY, YAW, PITCH, ROLL, FIRE, MEND, MDEND, MSTEPS)  # block -> rows
 OPX, OPY, OPZ, MMOVED = 31, 32, 33, 34  # the position before this step's move; the team's MAV moved
 TOP = 35  # in a city, the tallest reach of the MAV's cell where it sensed (``city.reach_top``; single MAV)
-N_STATE = 36
+# The perturbations (docs/model.md §14; single MAV): the lag's state, the epoch's rotation factor and
+# speed, its steady wind, the gusts' state
+LY, LP, LR, KT, VS, SWX, SWZ, GX, GY, GZ = range(36, 46)
+N_STATE = 46
 XO = N_STATE  # then the network's rows: inputs, memory, hidden units, activations
 
 
@@ -235,6 +239,21 @@ def _sense(S, ln, b, discrete, tan_db, radius, dist_div, angle_div, roll_code):
         S[_row(b + PX, ln)], S[_row(b + PY, ln)], S[_row(b + PZ, ln)], S[_row(b + F0, ln)], S[_row(b + F1, ln)],
         S[_row(b + F2, ln)], S[_row(b + R1, ln)], S[_row(b + U1, ln)], S[_row(TX, ln)], S[_row(TY, ln)],
         S[_row(TZ, ln)], discrete, tan_db, radius, dist_div, angle_div, roll_code)
+    S[_row(XO, ln)] = x0
+    S[_row(XO + 1, ln)] = x1
+    S[_row(XO + 2, ln)] = x2
+    S[_row(XO + 3, ln)] = x3
+    S[_row(DD, ln)] = d
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def _sense_noisy(S, ln, seed, discrete, tan_db, radius, p, roll_code):
+    """``perturb.sense_noisy`` for lane ln (the single MAV, at its step TT) into the rows at XO and DD."""
+    x0, x1, x2, x3, d = sense_noisy(
+        seed, np.int64(S[_row(TT, ln)]), S[_row(PX, ln)], S[_row(PY, ln)], S[_row(PZ, ln)], S[_row(F0, ln)],
+        S[_row(F1, ln)], S[_row(F2, ln)], S[_row(R1, ln)], S[_row(U1, ln)], S[_row(TX, ln)], S[_row(TY, ln)],
+        S[_row(TZ, ln)], discrete, tan_db, radius, p.distance_divisor, p.angle_divisor, roll_code, p.noise_tan,
+        p.noise_gu)
     S[_row(XO, ln)] = x0
     S[_row(XO + 1, ln)] = x1
     S[_row(XO + 2, ln)] = x2

@@ -27,16 +27,27 @@ from mav.shared.kernel.lanes import (
     F1,
     F2,
     FIRE,
+    GX,
+    GY,
+    GZ,
+    KT,
     LANES,
+    LP,
+    LR,
+    LY,
     OPX,
     OPY,
     OPZ,
+    PITCH,
     PX,
     PY,
     PZ,
     R0,
     R1,
     R2,
+    ROLL,
+    SWX,
+    SWZ,
     TAIL,
     TOP,
     TT,
@@ -46,6 +57,7 @@ from mav.shared.kernel.lanes import (
     U0,
     U1,
     U2,
+    VS,
     XO,
     YAW,
     _any_set,
@@ -59,10 +71,13 @@ from mav.shared.kernel.lanes import (
     _outputs,
     _row,
     _sense_all,
+    _sense_noisy,
     _sense_rays_lane,
     _think,
+    kin_roll,
 )
 from mav.shared.kernel.params import KIND_EVASIVE
+from mav.shared.kernel.perturb import drift, epoch_factors, gust, lag
 from mav.shared.kernel.record import no_episode_recording
 from mav.shared.kernel.rules import (
     CRASHED,
@@ -78,12 +93,15 @@ from mav.shared.kernel.step import epoch_uniform, flee_candidate, outside_box, s
 
 @njit(cache=True, error_model="numpy")
 def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0, target_seed, counter,
-                     out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits, kin, city):
+                     out_ending, out_d_start, out_d_end, out_steps, out_outcome, out_length, out_hits, kin, pert,
+                     city):
     """Run single-MAV episodes from the shared ``counter`` until none is left (one worker).
 
     Arguments as ``batch.run_batch``'s (outputs (P, E, 1) and (P, E)); each episode writes only its
     own output slots. Returns (S, seed, lane_k, nl): the lanes' state and the nl episodes left
-    for ``finish_single_lanes`` (``TAIL``; nl is 0 when none is).
+    for ``finish_single_lanes`` (``TAIL``; nl is 0 when none is). ``pert``: None, or ``p`` itself for the
+    perturbed step (docs/model.md §14): two types, so that numba compiles the perturbations only into
+    the specialisation that has them (a branch on an int it would type and compile, then fold).
     """
     P, G = genomes.shape
     E = mav_pos0.shape[0]
@@ -101,14 +119,17 @@ def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
     left = True  # episodes may be left in the batch
     while nl < LANES and left:
         left = _take(S, Wt, seed, lane_k, nl, counter, n_ep, genomes, mav_pos0, mav_azimuth0, target_pos0,
-                     target_seed, out_d_start, n_rows, G, E)
+                     target_seed, out_d_start, n_rows, G, E, pert)
         nl += 1 if left else 0
     while nl > 0:
         nrun = _lanes_to_run(nl)
         if p.kind == KIND_EVASIVE:  # the target's turn (docs/model.md §6.2)
             _target_turn(S, seed, nl, nrun, flee_dirs, p, city)
-        _sense_all(S, nrun, 0, p.discrete, p.tan_deadband, radius, p.distance_divisor, p.angle_divisor,
-                   kin)  # (docs/model.md §3)
+        if pert is not None:  # the sensor noise (docs/model.md §14.1)
+            _sense_noisy_all(S, seed, nrun, p, radius, kin)
+        else:
+            _sense_all(S, nrun, 0, p.discrete, p.tan_deadband, radius, p.distance_divisor, p.angle_divisor,
+                       kin)  # (docs/model.md §3)
         if city is not None:  # the range sensors after the four inputs (docs/model.md §11)
             for ln in range(nl):
                 _sense_rays_lane(S, ln, 0, XO + 4, p.discrete, city)
@@ -120,13 +141,13 @@ def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
         # readings ``kin`` are a constant (``fly_default`` folds before the loops vectorise)
         if p.roll:
             for ln in range(nrun):
-                _fly(S, ln, p, True, True, radius, max_steps, kin, city)
+                _fly(S, seed, ln, p, True, True, radius, max_steps, kin, pert, city)
         elif p.pitch:
             for ln in range(nrun):
-                _fly(S, ln, p, True, False, radius, max_steps, kin, city)
+                _fly(S, seed, ln, p, True, False, radius, max_steps, kin, pert, city)
         else:
             for ln in range(nrun):
-                _fly(S, ln, p, False, False, radius, max_steps, kin, city)
+                _fly(S, seed, ln, p, False, False, radius, max_steps, kin, pert, city)
         if city is not None:  # the whole move against the buildings and the ground (docs/model.md §11)
             for ln in range(nl):
                 if S[_row(FIRE, ln)] <= 0.0 and _crash(S, ln, p.speed_gu_per_step, S[_row(TOP, ln)], city):
@@ -134,7 +155,7 @@ def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
         # --- ended lanes: write their results, take the next episode or close the gap ---
         nl, more = _close_ended(S, Wt, seed, lane_k, nl, counter, n_ep, genomes, mav_pos0, mav_azimuth0, target_pos0,
                                 target_seed, out_d_start, n_rows, G, E, out_ending, out_d_end, out_steps,
-                                out_outcome, out_length, out_hits)
+                                out_outcome, out_length, out_hits, pert)
         left = left and more
         if not left and nl <= TAIL:  # the last few episodes: the caller hands them to the scalar driver
             break
@@ -143,14 +164,14 @@ def run_single_lanes(genomes, p, flee_dirs, mav_pos0, mav_azimuth0, target_pos0,
 
 @njit(cache=True, forceinline=True, error_model="numpy")
 def _take(S, Wt, seed, lane_k, ln, counter, n_ep, genomes, mav_pos0, mav_azimuth0, target_pos0, target_seed,
-          out_d_start, n_rows, G, E):
+          out_d_start, n_rows, G, E, pert):
     """Lane ln takes the batch's next episode (``_start``); False when none is left. (The arrays go
     one by one, not in a tuple: a tuple of arrays costs reference counting on every call.)"""
     k = atomic_fetch_add(counter, 0, 1)
     if k >= n_ep:
         return False
     _start(S, Wt, seed, lane_k, ln, k, genomes, mav_pos0, mav_azimuth0, target_pos0, target_seed, out_d_start,
-           n_rows, G, E)
+           n_rows, G, E, pert)
     return True
 
 
@@ -202,7 +223,7 @@ def _flee_candidate(S, ln, d0, d1, d2, ts, p, city):
 
 @njit(cache=True, forceinline=True, error_model="numpy")
 def _close_ended(S, Wt, seed, lane_k, nl, counter, n_ep, genomes, mav_pos0, mav_azimuth0, target_pos0, target_seed,
-                 out_d_start, n_rows, G, E, out_ending, out_d_end, out_steps, out_outcome, out_length, out_hits):
+                 out_d_start, n_rows, G, E, out_ending, out_d_end, out_steps, out_outcome, out_length, out_hits, pert):
     """The lanes whose episode ended this step write their results and take the next episode; once
     none is left, the last busy lane moves into the gap. Returns (nl, whether episodes are left)."""
     more = True
@@ -225,7 +246,7 @@ def _close_ended(S, Wt, seed, lane_k, nl, counter, n_ep, genomes, mav_pos0, mav_
         out_length[i, e] = single_length(n_moves, code)
         out_hits[i, e] = 0
         if _take(S, Wt, seed, lane_k, ln, counter, n_ep, genomes, mav_pos0, mav_azimuth0, target_pos0, target_seed,
-                 out_d_start, n_rows, G, E):
+                 out_d_start, n_rows, G, E, pert):
             ln += 1
         else:
             more = False
@@ -236,7 +257,38 @@ def _close_ended(S, Wt, seed, lane_k, nl, counter, n_ep, genomes, mav_pos0, mav_
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
-def _fly(S, ln, p, has_pitch, has_roll, radius, max_steps, kin, city):
+def _sense_noisy_all(S, seed, nrun, p, radius, kin):
+    """``lanes._sense_noisy`` on lanes 0 .. nrun - 1, the encoding's branch outside the loop."""
+    roll_code = kin_roll(kin)
+    if p.discrete:
+        for ln in range(nrun):
+            _sense_noisy(S, ln, seed[ln], True, p.tan_deadband, radius, p, roll_code)
+    else:
+        for ln in range(nrun):
+            _sense_noisy(S, ln, seed[ln], False, p.tan_deadband, radius, p, roll_code)
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def _lag_outputs(S, ln, p, has_pitch, has_roll):
+    """The perturbed step's rotation outputs (docs/model.md §14.2, §14.3): rows YAW ... ROLL become the
+    lagged outputs (state in LY ... LR) times the epoch's rotation factor KT."""
+    a = p.lag_alpha
+    k = S[_row(KT, ln)]
+    ly = lag(S[_row(LY, ln)], S[_row(YAW, ln)], a)
+    S[_row(LY, ln)] = ly
+    S[_row(YAW, ln)] = ly * k
+    if has_pitch:
+        lp = lag(S[_row(LP, ln)], S[_row(PITCH, ln)], a)
+        S[_row(LP, ln)] = lp
+        S[_row(PITCH, ln)] = lp * k
+    if has_roll:
+        lr = lag(S[_row(LR, ln)], S[_row(ROLL, ln)], a)
+        S[_row(LR, ln)] = lr
+        S[_row(ROLL, ln)] = lr * k
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def _fly(S, seed, ln, p, has_pitch, has_roll, radius, max_steps, kin, pert, city):
     """Lane ln's end unit, or its rotation, move, energy and checks (``run_single_episode``'s order)
     from the outputs in rows YAW ... FIRE: the ending code into END; a lane that fired keeps its
     position. (Every row it reads or writes is a constant one: the vectoriser needs no run-time
@@ -244,7 +296,18 @@ def _fly(S, ln, p, has_pitch, has_roll, radius, max_steps, kin, city):
     ox = S[_row(PX, ln)]
     oy = S[_row(PY, ln)]
     oz = S[_row(PZ, ln)]
+    if pert is not None:  # (None or not: numba prunes the branch before typing it)
+        _lag_outputs(S, ln, p, has_pitch, has_roll)
     px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2 = _fly_kin(S, ln, p, ox, oy, oz, has_pitch, has_roll, kin)
+    if pert is not None:  # the epoch's speed and the wind (docs/model.md §14.3, §14.4)
+        gx, gy, gz = gust(seed[ln], np.int64(S[_row(TT, ln)]), S[_row(GX, ln)], S[_row(GY, ln)], S[_row(GZ, ln)], p)
+        S[_row(GX, ln)] = gx
+        S[_row(GY, ln)] = gy
+        S[_row(GZ, ln)] = gz
+        vs = S[_row(VS, ln)]
+        px = drift(ox, f0, vs, S[_row(SWX, ln)] + gx)
+        py = drift(oy, f1, vs, gy)
+        pz = drift(oz, f2, vs, S[_row(SWZ, ln)] + gz)
     fired = S[_row(FIRE, ln)] > 0.0
     t1 = S[_row(TT, ln)] + 1.0
     end = fire_ending(S[_row(DD, ln)], radius) if fired else move_ending(False, outside_box(px, py, pz, p),
@@ -271,7 +334,7 @@ def _fly(S, ln, p, has_pitch, has_roll, radius, max_steps, kin, city):
 
 @njit(cache=True, forceinline=True, error_model="numpy")
 def _start(S, Wt, seed, lane_k, ln, k, genomes, mav_pos0, mav_azimuth0, target_pos0, target_seed, out_d_start,
-           n_rows, G, E):
+           n_rows, G, E, pert):
     """Lane ln takes episode k: (individual k // E, epoch k % E), as ``run_single_episode`` starts it."""
     i = k // E
     e = k % E
@@ -299,12 +362,18 @@ def _start(S, Wt, seed, lane_k, ln, k, genomes, mav_pos0, mav_azimuth0, target_p
     S[_row(TX, ln)] = tx
     S[_row(TY, ln)] = ty
     S[_row(TZ, ln)] = tz
+    if pert is not None:  # the epoch's own factors and steady wind (docs/model.md §14.3, §14.4)
+        kt, vs, swx, swz = epoch_factors(seed[ln], pert)
+        S[_row(KT, ln)] = kt
+        S[_row(VS, ln)] = vs
+        S[_row(SWX, ln)] = swx
+        S[_row(SWZ, ln)] = swz
     out_d_start[i, e, 0] = _dist(px, py, pz, tx, ty, tz)
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
 def finish_single_lanes(S, seed, lane_k, nl, genomes, p, flee_dirs, E, out_ending, out_d_end, out_steps, out_outcome,
-                        out_length, out_hits, state, w, target, city):
+                        out_length, out_hits, state, w, target, city, pert):
     """The scalar driver (``episode.single_steps``) finishes the episodes of lanes 0 .. nl - 1 that
     ``run_single_lanes`` left (``TAIL``), each from the start of its next step: ``run_batch`` calls
     it with ``run_single_episode``'s scratch, so that the scalar steps are compiled code only once."""
@@ -319,10 +388,11 @@ def finish_single_lanes(S, seed, lane_k, nl, genomes, p, flee_dirs, E, out_endin
             w[mo + q] = S[_row(MO + q, ln)]
         outcome, length, hits = single_steps(
             genomes[i], p, flee_dirs, seed[ln], out_ending[i, e], out_d_end[i, e], out_steps[i, e], norec,
-            state, w, target, city, int(S[_row(TT, ln)]), S[_row(PX, ln)],
+            state, w, target, city, pert, int(S[_row(TT, ln)]), S[_row(PX, ln)],
             S[_row(PY, ln)], S[_row(PZ, ln)], S[_row(F0, ln)], S[_row(F1, ln)], S[_row(F2, ln)],
             S[_row(U0, ln)], S[_row(U1, ln)], S[_row(U2, ln)], S[_row(R0, ln)], S[_row(R1, ln)],
-            S[_row(R2, ln)], S[_row(TX, ln)], S[_row(TY, ln)], S[_row(TZ, ln)], S[_row(DET, ln)] != 0.0)
+            S[_row(R2, ln)], S[_row(TX, ln)], S[_row(TY, ln)], S[_row(TZ, ln)], S[_row(DET, ln)] != 0.0,
+            S[_row(LY, ln)], S[_row(LP, ln)], S[_row(LR, ln)], S[_row(GX, ln)], S[_row(GY, ln)], S[_row(GZ, ln)])
         out_outcome[i, e] = outcome
         out_length[i, e] = length
         out_hits[i, e] = hits

@@ -93,6 +93,16 @@ class Params(NamedTuple):
     # fitness (equations 1 and 2)
     success_bonus: float
     half_success_bonus: float
+    # the perturbations (docs/model.md §14; all 0 and ``perturbed`` False for the paper's model)
+    perturbed: bool  # any of them on: the drivers take the perturbed step
+    noise_tan: float  # tan of each sensed angle's noise's standard deviation (the angle plus atan(noise_tan z))
+    noise_gu: float  # of the sensed distance's, GU
+    lag_alpha: float  # the rotation lag's step response per step: 1 - exp(-1 / tau), 1 without a lag
+    turn_spread: float  # per-epoch factors uniform in [1 - s, 1 + s]
+    speed_spread: float
+    wind_gu: float  # the largest steady wind, GU per step
+    gust_a: float  # the gusts' decay per step, exp(-1 / tau_g)
+    gust_b: float  # the gusts' innovation per step, sigma * sqrt(1 - a ** 2)
 
 
 @lru_cache(maxsize=64)
@@ -139,4 +149,24 @@ def kernel_params(scenario: Scenario, arch: Architecture) -> Params:
         teammate_radius_gu=float(getattr(scenario, "teammate_radius_gu", 0)),
         success_bonus=float(scenario.success_bonus),
         half_success_bonus=float(getattr(scenario, "half_success_bonus", 0)),
+        **_perturbation_params(scenario),
+    )
+
+
+def _perturbation_params(scenario: Scenario) -> dict:
+    """The perturbations' ``Params`` (docs/model.md §14): what the kernel reads, precomputed."""
+    tau = float(getattr(scenario, "perturb_rotation_lag_steps", 0.0))
+    tau_g = float(getattr(scenario, "perturb_gust_time_steps", 1.0))
+    gust = float(getattr(scenario, "perturb_gust_gu_per_step", 0.0))
+    a = math.exp(-1.0 / tau_g)
+    return dict(
+        perturbed=bool(getattr(scenario, "perturbed", False)),
+        noise_tan=math.tan(math.radians(float(getattr(scenario, "perturb_sensor_noise_deg", 0.0)))),
+        noise_gu=float(getattr(scenario, "perturb_sensor_noise_gu", 0.0)),
+        lag_alpha=1.0 if tau == 0.0 else -math.expm1(-1.0 / tau),
+        turn_spread=float(getattr(scenario, "perturb_turn_rate_spread", 0.0)),
+        speed_spread=float(getattr(scenario, "perturb_speed_spread", 0.0)),
+        wind_gu=float(getattr(scenario, "perturb_wind_gu_per_step", 0.0)),
+        gust_a=a,
+        gust_b=gust * math.sqrt(-math.expm1(-2.0 / tau_g)),
     )

@@ -92,6 +92,15 @@ def sense_scalar(px, py, pz, f0, f1, f2, r1, u1, tx, ty, tz, discrete, tan_db, r
     radians / ``angle_div`` (pi by default) and the distance d / ``dist_div`` (the box diagonal by
     default); ``roll_code`` is the discrete roll reading (docs/model.md §10.8).
     """
+    ps, pc, ts, tc, rs, rc, d = sense_pairs(px, py, pz, f0, f1, f2, r1, u1, tx, ty, tz)
+    x0, x1, x2, x3 = encode(ps, pc, ts, tc, rs, rc, d, discrete, tan_db, radius, dist_div, angle_div, roll_code)
+    return x0, x1, x2, x3, d
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def sense_pairs(px, py, pz, f0, f1, f2, r1, u1, tx, ty, tz):
+    """The three sensed angles as (sine, cosine) pairs of any common scale, and the distance:
+    (ps, pc, ts, tc, rs, rc, d) (docs/model.md §3)."""
     dx = tx - px
     dy = ty - py
     dz = tz - pz
@@ -111,16 +120,19 @@ def sense_scalar(px, py, pz, f0, f1, f2, r1, u1, tx, ty, tz, discrete, tan_db, r
     ts = dy * fh - th * f1
     tc = th * fh + dy * f1
     # Phi: bank angle, positive = right wing down
-    rs = -r1
-    rc = u1
+    return ps, pc, ts, tc, -r1, u1, d
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def encode(ps, pc, ts, tc, rs, rc, d, discrete, tan_db, radius, dist_div, angle_div, roll_code):
+    """The four inputs (x0, x1, x2, x3) from ``sense_pairs``'s angles and a distance d (docs/model.md §3)."""
     if discrete:
         if roll_code == ROLL_LEVELS5:
             return (_sign_deadband(ps, pc, tan_db), _sign_deadband(ts, tc, tan_db), _roll_levels5(rs, rc, tan_db),
-                    1.0 if d <= radius else 0.0, d)
+                    1.0 if d <= radius else 0.0)
         return (_sign_deadband(ps, pc, tan_db), _sign_deadband(ts, tc, tan_db), _sign_deadband(rs, rc, tan_db),
-                1.0 if d <= radius else 0.0, d)
-    return (atan2(ps, pc) / angle_div, atan2(ts, tc) / angle_div, atan2(rs, rc) / angle_div,
-            d / dist_div, d)
+                1.0 if d <= radius else 0.0)
+    return atan2(ps, pc) / angle_div, atan2(ts, tc) / angle_div, atan2(rs, rc) / angle_div, d / dist_div
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")

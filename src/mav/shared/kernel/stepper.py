@@ -31,6 +31,7 @@ from numba import njit
 
 from mav.shared.kernel.fmath import sincos, tanh
 from mav.shared.kernel.params import KIND_EVASIVE, KIND_TEAM
+from mav.shared.kernel.perturb import drift, epoch_factors, gust, lag, sense_noisy
 from mav.shared.kernel.rules import (
     FAIL,
     FLYING,
@@ -62,10 +63,13 @@ S_N = 8
 # Slots of ``mav`` (N, M, F_N) after the 12 of position, forward, up, right.
 F_POS = 0
 F_ENERGY, F_D_START, F_D_END, F_D_SENSED, F_REWARD, F_FLYING, F_ENDED, F_ENDING, F_STEPS = range(12, 21)
-F_N = 21
-# Slots of ``ep`` (N, E_N): the target's position (0-2), the episode's fitness.
-E_TARGET, E_FITNESS = 0, 3
-E_N = 4
+F_LAG = 21  # the perturbations' rotation lag (docs/model.md §14.2), yaw, pitch, roll: 21-23
+F_N = 24
+# Slots of ``ep`` (N, E_N): the target's position (0-2), the episode's fitness, then the
+# perturbations' (docs/model.md §14.3, §14.4): the epoch's rotation factor and speed, its steady
+# wind (x, z), the gusts (x, y, z).
+E_TARGET, E_FITNESS, E_KT, E_VS, E_SWX, E_SWZ, E_GUST = 0, 3, 4, 5, 6, 7, 8
+E_N = 11
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
@@ -78,7 +82,7 @@ def _dist(px, py, pz, tx, ty, tz):
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
-def _sense(p, n, mav, ep, status, obs):
+def _sense(p, n, mav, ep, status, seed, obs):
     """Sensor inputs (docs/model.md §3) of every MAV that flies or ended on this call into obs[n]."""
     M = p.team_size
     team_r = p.teammate_radius_gu
@@ -88,10 +92,17 @@ def _sense(p, n, mav, ep, status, obs):
     for m in range(M):
         if mav[n, m, F_FLYING] == 0.0 and mav[n, m, F_ENDED] == 0.0:
             continue
-        x0, x1, x2, x3, d = sense_scalar(mav[n, m, 0], mav[n, m, 1], mav[n, m, 2], mav[n, m, 3], mav[n, m, 4],
-                                         mav[n, m, 5], mav[n, m, 10], mav[n, m, 7], tx, ty, tz,
-                                         p.discrete, p.tan_deadband, p.target_radius_gu, p.distance_divisor,
-                                         p.angle_divisor, p.discrete_roll)
+        if p.perturbed:  # the sensor noise (docs/model.md §14.1), single MAV
+            x0, x1, x2, x3, d = sense_noisy(seed[n], status[n, S_T], mav[n, m, 0], mav[n, m, 1], mav[n, m, 2],
+                                            mav[n, m, 3], mav[n, m, 4], mav[n, m, 5], mav[n, m, 10], mav[n, m, 7],
+                                            tx, ty, tz, p.discrete, p.tan_deadband, p.target_radius_gu,
+                                            p.distance_divisor, p.angle_divisor, p.discrete_roll, p.noise_tan,
+                                            p.noise_gu)
+        else:
+            x0, x1, x2, x3, d = sense_scalar(mav[n, m, 0], mav[n, m, 1], mav[n, m, 2], mav[n, m, 3], mav[n, m, 4],
+                                             mav[n, m, 5], mav[n, m, 10], mav[n, m, 7], tx, ty, tz,
+                                             p.discrete, p.tan_deadband, p.target_radius_gu, p.distance_divisor,
+                                             p.angle_divisor, p.discrete_roll)
         mav[n, m, F_D_SENSED] = d
         obs[n, m, 0] = x0
         obs[n, m, 1] = x1
@@ -163,8 +174,10 @@ def begin(p, flee_dirs, n, mav_pos0, mav_azimuth0, target_pos0, target_seed, mav
         mav[n, m, F_D_END] = mav[n, m, F_D_START]
         for i in range(obs.shape[2]):
             obs[n, m, i] = 0.0
+    if p.perturbed:  # the epoch's own factors and steady wind (docs/model.md §14.3, §14.4)
+        ep[n, E_KT], ep[n, E_VS], ep[n, E_SWX], ep[n, E_SWZ] = epoch_factors(target_seed, p)
     _target_turn(p, flee_dirs, n, mav, ep, status, seed)
-    _sense(p, n, mav, ep, status, obs)
+    _sense(p, n, mav, ep, status, seed, obs)
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
@@ -174,6 +187,32 @@ def _end_part(mav, n, m, status, ending):
     mav[n, m, F_ENDED] = 1.0
     mav[n, m, F_ENDING] = ending
     status[n, S_N_FLYING] -= 1
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def _lagged(p, mav, n, m, kt, yaw_out, pitch_out, roll_out):
+    """The rotation outputs flown (docs/model.md §14.2, §14.3): lagged (state in mav[n, m, F_LAG:]),
+    times the epoch's factor ``kt``."""
+    a = p.lag_alpha
+    ly = lag(mav[n, m, F_LAG], yaw_out, a)
+    lp = lag(mav[n, m, F_LAG + 1], pitch_out, a) if p.pitch else 0.0
+    lr = lag(mav[n, m, F_LAG + 2], roll_out, a) if p.roll else 0.0
+    mav[n, m, F_LAG] = ly
+    mav[n, m, F_LAG + 1] = lp
+    mav[n, m, F_LAG + 2] = lr
+    return ly * kt, lp * kt, lr * kt
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def _drifted(p, ep, n, seed, t, ox, oy, oz, f0, f1, f2):
+    """The position after step t's move from (ox, oy, oz) along f at the epoch's speed in the wind
+    (docs/model.md §14.3, §14.4); the gusts' state in ep[n, E_GUST:]."""
+    gx, gy, gz = gust(seed, t, ep[n, E_GUST], ep[n, E_GUST + 1], ep[n, E_GUST + 2], p)
+    ep[n, E_GUST] = gx
+    ep[n, E_GUST + 1] = gy
+    ep[n, E_GUST + 2] = gz
+    vs = ep[n, E_VS]
+    return drift(ox, f0, vs, ep[n, E_SWX] + gx), drift(oy, f1, vs, gy), drift(oz, f2, vs, ep[n, E_SWZ] + gz)
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
@@ -219,9 +258,13 @@ def advance(p, flee_dirs, n, actions, mav, ep, status, seed, obs):
         yaw_out = actions[n, m, 0]
         pitch_out = actions[n, m, 1] if p.pitch else 0.0
         roll_out = actions[n, m, 2] if p.roll else 0.0
+        if p.perturbed:  # the lag and the epoch's rotation factor (docs/model.md §14.2, §14.3)
+            yaw_out, pitch_out, roll_out = _lagged(p, mav, n, m, ep[n, E_KT], yaw_out, pitch_out, roll_out)
         px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2 = fly_outputs(
             yaw_out, pitch_out, roll_out, p, mav[n, m, 0], mav[n, m, 1], mav[n, m, 2], mav[n, m, 3], mav[n, m, 4],
             mav[n, m, 5], mav[n, m, 6], mav[n, m, 7], mav[n, m, 8], mav[n, m, 9], mav[n, m, 10], mav[n, m, 11])
+        if p.perturbed:  # the epoch's speed and the wind (docs/model.md §14.3, §14.4)
+            px, py, pz = _drifted(p, ep, n, seed[n], t, mav[n, m, 0], mav[n, m, 1], mav[n, m, 2], f0, f1, f2)
         mav[n, m, 0] = px
         mav[n, m, 1] = py
         mav[n, m, 2] = pz
@@ -257,7 +300,7 @@ def advance(p, flee_dirs, n, actions, mav, ep, status, seed, obs):
     for m in range(M):
         if mav[n, m, F_ENDED] != 0.0 and counts_alpha(mav[n, m, F_ENDING]):
             mav[n, m, F_REWARD] += (mav[n, m, F_D_START] - mav[n, m, F_D_END]) / M
-    _sense(p, n, mav, ep, status, obs)
+    _sense(p, n, mav, ep, status, seed, obs)
     return done
 
 

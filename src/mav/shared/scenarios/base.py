@@ -253,8 +253,69 @@ class Scenario(Frozen):
         return 0.0
 
 
+PERTURBATIONS = ("perturb_sensor_noise_deg", "perturb_sensor_noise_gu", "perturb_rotation_lag_steps",
+                 "perturb_turn_rate_spread", "perturb_speed_spread", "perturb_wind_gu_per_step",
+                 "perturb_gust_gu_per_step")
+"""The perturbation fields (docs/model.md §14) that turn the perturbed model on, each off at 0."""
+TRANSFER_PERTURBATIONS: dict[str, float] = {
+    "perturb_sensor_noise_deg": 2.0, "perturb_sensor_noise_gu": 2.0, "perturb_rotation_lag_steps": 3.0,
+    "perturb_turn_rate_spread": 0.2, "perturb_speed_spread": 0.1, "perturb_wind_gu_per_step": 0.2,
+    "perturb_gust_gu_per_step": 0.1,
+}
+"""Every perturbation on, at the sizes ``studies/transfer.toml`` evolves with and ``mav bench``'s
+perturbed case measures (docs/model.md §14.5)."""
+
+
 class SingleMavScenario(Scenario):
-    """A scenario flown by one MAV."""
+    """A scenario flown by one MAV.
+
+    The ``perturb_*`` fields (docs/model.md §14) make the flight less ideal than the paper's model,
+    to evolve controllers that do not rely on it (noise envelopes, domain randomisation): every one
+    is off at 0, and the model is then the paper's to the bit.
+    """
+
+    OMITTED_AT_DEFAULT = (*Scenario.OMITTED_AT_DEFAULT, *PERTURBATIONS, "perturb_gust_time_steps")
+    perturb_sensor_noise_deg: float = Field(0.0, ge=0, le=45)
+    """Spread sigma of the noise on each sensed angle (azimuth, elevation, bank), degrees, drawn every
+    step: the angle plus atan(tan(sigma) z), z of unit variance (§14.1)."""
+    perturb_sensor_noise_gu: float = Field(0.0, ge=0, le=MAX_SIZE_GU)
+    """Standard deviation of the noise on the sensed distance, GU, drawn every step (§14.1)."""
+    perturb_rotation_lag_steps: float = Field(0.0, ge=0, le=1000)
+    """Time constant of a first-order lag between the network's rotation outputs and the rotation
+    flown, in steps (the autopilot's response); 0: none (§14.2)."""
+    perturb_turn_rate_spread: float = Field(0.0, ge=0, le=0.9)
+    """Each epoch's rotation limit is ``max_rotation_deg`` times a factor uniform in [1 - s, 1 + s] (§14.3)."""
+    perturb_speed_spread: float = Field(0.0, ge=0, le=0.9)
+    """Each epoch's speed is ``speed_gu_per_step`` times a factor uniform in [1 - s, 1 + s] (§14.3)."""
+    perturb_wind_gu_per_step: float = Field(0.0, ge=0, le=MAX_SIZE_GU)
+    """Largest steady wind: each epoch's is horizontal, its speed uniform in [0, this], its direction
+    uniform; it drifts the MAV, not the target (§14.4)."""
+    perturb_gust_gu_per_step: float = Field(0.0, ge=0, le=MAX_SIZE_GU)
+    """Standard deviation of the gusts on each axis, GU per step, on top of the steady wind (§14.4)."""
+    perturb_gust_time_steps: float = Field(20.0, gt=0, le=1e6)
+    """Correlation time of the gusts, steps (§14.4)."""
+
+    @model_validator(mode="after")
+    def _perturbations_in_the_open(self) -> SingleMavScenario:
+        if self.perturbed and self.world.city is not None:
+            raise ValueError("the perturbations (docs/model.md §14) are not flown in a city at this version: "
+                             "set the perturb_* fields to 0 or remove the city")
+        return self
+
+    def describe(self) -> str:
+        """``Scenario.describe``, and "perturbed" when a perturbation is on (docs/model.md §14)."""
+        return super().describe() + (", perturbed (docs/model.md §14)" if self.perturbed else "")
+
+    @property
+    def perturbed(self) -> bool:
+        """Whether any perturbation is on (docs/model.md §14)."""
+        return any(getattr(self, name) != 0.0 for name in PERTURBATIONS)
+
+    def nominal(self) -> SingleMavScenario:
+        """This scenario with every perturbation off: the paper's model (``mav transfer``'s
+        kinematic side)."""
+        off = {name: 0.0 for name in PERTURBATIONS}
+        return self.model_copy(update=off) if self.perturbed else self
 
     @property
     def team_size(self) -> int:
