@@ -272,7 +272,8 @@ def report_command(
     dpi: Annotated[int, typer.Option(help="Resolution of png figures (dots per inch; 50-1200).")] = 200,
     claims: Annotated[Path | None, typer.Option(metavar="FILE.toml", help="Claims to check besides the paper's (same format as the packaged claims.toml; an id replaces the packaged claim).")] = None,
 ) -> None:
-    """Table II, Figs. 4, 5/6 and 8, the paper's claims checked, fitness curves and a long CSV into DIR/report/."""
+    """Table II, Figs. 4, 5/6 and 8, the paper's claims checked, fitness curves and a long CSV into DIR/report/
+    (and, for a study with a transfer table, each champion flown in 6-DoF)."""
     from mav.studies.report import build_report, estimate_wall_time, load_runs, throughput_rows
 
     if workers < 1:

@@ -28,6 +28,9 @@ Writes ``DIR/report/`` atomically (built in a temporary folder beside it, then r
 - ``claims.csv``: the paper's claims checked on the runs (``mav.studies.claims``), per optimiser
   and reading; with reading axes (docs/model.md §10.8) also ``readings.md`` and ``readings.csv``,
   one column per reading: which reading upholds which claims.
+- ``transfer.md``, ``transfer.csv``, ``transfer_runs.csv`` and ``fig_transfer_<task>.png``: for a
+  study with a ``[transfer]`` table, each champion flown in the 6-DoF flight model beside the
+  kinematic one (``mav.studies.report_transfer``, docs/model.md §13.7).
 - ``report.md``: all of the above, with the notes and the runs that did not finish.
 
 Figures are PNG (``dpi``), PDF or SVG (``fmt``).
@@ -92,7 +95,9 @@ from mav.studies.report_tables import (  # noqa: F401  (re-exported)
     throughput_rows,
     worst_case_agent_steps_per_generation,
 )
-from mav.studies.sweep import MANIFEST, load_manifest
+from mav.studies.report_transfer import write_transfer
+from mav.studies.study import TransferSettings, study_transfer
+from mav.studies.sweep import MANIFEST, STUDY_COPY, load_manifest
 
 FORMATS = ("png", "pdf", "svg")
 DPI_RANGE = (50, 1200)
@@ -113,7 +118,7 @@ class Report:
 
 
 def _markdown(study_dir: Path, rows, figures: list[str], runs: list[RunData], missing,
-              claims_md: str = "", optimisers_md: str = "") -> str:
+              claims_md: str = "", optimisers_md: str = "", transfer_md: str = "") -> str:
     title = study_dir.name
     if (study_dir / MANIFEST).exists():
         title = load_manifest(study_dir).get("study", title)
@@ -132,6 +137,8 @@ def _markdown(study_dir: Path, rows, figures: list[str], runs: list[RunData], mi
     if optimisers_md:
         parts.append("\n## Optimisers\n")
         parts.append(optimisers_md)
+    if transfer_md:
+        parts.append("\n" + transfer_md)
     if claims_md:
         parts.append("\n" + claims_md.strip() + "\n")
     parts.append("\n## Throughput\n")
@@ -223,6 +230,7 @@ def build_report(study_dir: Path | str, *, fmt: str = "png", dpi: int = 200,
     if not runs:
         why = f" ({missing[0][0]}: {missing[0][1]})" if missing else ""
         raise MavError(f"{study_dir}: no finished runs to report on{why}")
+    transfer = study_transfer(study_dir / STUDY_COPY)
     final = study_dir / REPORT
     if final.is_symlink() or (final.exists() and not (final.is_dir() and (final / "report.md").is_file())):
         raise MavError(f"{final} exists and is not a report folder written by mav report: move it away")
@@ -241,8 +249,9 @@ def build_report(study_dir: Path | str, *, fmt: str = "png", dpi: int = 200,
     try:
         os.chmod(tmp, 0o777 & ~current_umask())
         atomic_write_text(tmp / _OWNER, json.dumps(lock_record()))  # so a later report can tell it is stale
-        with long_wait(f"writing the report of {len(runs)} runs: tables, the claims checked, figures"):
-            files = _write_all(tmp, study_dir, runs, missing, fmt, dpi, claims_file)
+        flights = ", the champions flown in 6-DoF" if transfer is not None else ""
+        with long_wait(f"writing the report of {len(runs)} runs: tables, the claims checked, figures{flights}"):
+            files = _write_all(tmp, study_dir, runs, missing, fmt, dpi, claims_file, transfer)
         (tmp / _OWNER).unlink()
         atomic_write_text(tmp / LISTING, json.dumps({"format": "mav-report", "files": sorted(files)}, indent=1) + "\n")
         old = None
@@ -267,7 +276,7 @@ def build_report(study_dir: Path | str, *, fmt: str = "png", dpi: int = 200,
 
 
 def _write_all(tmp: Path, study_dir: Path, runs: list[RunData], missing, fmt: str, dpi: int,
-               claims_file: Path | str | None = None) -> list[str]:
+               claims_file: Path | str | None = None, transfer: TransferSettings | None = None) -> list[str]:
     """Write every file of the report into ``tmp``; returns their names, relative to it."""
     figures: list[str] = []
 
@@ -284,11 +293,12 @@ def _write_all(tmp: Path, study_dir: Path, runs: list[RunData], missing, fmt: st
     for (group, arch), rs in sorted(by_group_arch.items()):
         save(_fitness_fig(group, arch, rs), f"fitness/{group}-arch{arch:02d}.{fmt}")
     extra, optimisers_md = _write_optimisers(tmp, runs, save, fmt)
+    transfer_files, transfer_md = write_transfer(tmp, study_dir, runs, transfer, fmt, dpi)
     claims_files, claims_md = _write_claims(tmp, runs, claims_file)
     atomic_write_text(tmp / "report.md", _markdown(study_dir, rows, figures, runs, missing, claims_md,
-                                                   optimisers_md))
-    return ["table2.csv", "table2.md", "throughput.csv", LONG_CSV, "claims.csv", *extra, *claims_files,
-            *figures, "report.md"]
+                                                   optimisers_md, transfer_md))
+    return ["table2.csv", "table2.md", "throughput.csv", LONG_CSV, "claims.csv", *extra, *transfer_files,
+            *claims_files, *figures, "report.md"]
 
 
 def _write_tables(tmp: Path, runs: list[RunData]) -> list[dict[str, Any]]:

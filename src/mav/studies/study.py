@@ -17,6 +17,9 @@ Study file format::
     seeds = 3                         # 3 means seeds 0, 1, 2; or a list [0, 4, 7]
     scenario = { target_speed_fraction = [0.2, 0.25, 0.5] }   # a list is an axis of the grid
     # ga = { ... }, generations = ..., epochs = ..., name = "prefix": also allowed; lists are axes
+    [transfer]                        # optional: `mav report` flies each champion in 6-DoF too
+    epochs = 200                      # fresh epochs from seed (docs/model.md §13.7)
+    seed = 1
 """
 
 from __future__ import annotations
@@ -29,9 +32,19 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from pydantic import Field, ValidationError
+
 from mav.evolver.experiment_options import build_experiment, resolve_cities, resolve_city
-from mav.shared.config import CMAES, GA, SCENARIO_FIELDS, Experiment, OpenAIES
-from mav.shared.errors import MavError
+from mav.shared.config import (
+    CMAES,
+    GA,
+    MAX_VALIDATION_EPOCHS,
+    SCENARIO_FIELDS,
+    Experiment,
+    Frozen,
+    OpenAIES,
+)
+from mav.shared.errors import MavError, validation_line
 from mav.shared.files import (
     read_user_file,
 )
@@ -43,7 +56,7 @@ MAX_RUNS = 20_000
 MAX_SEED = 2**32 - 1
 
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
-_STUDY_KEYS = {"name", "description", "experiment", "grid"}
+_STUDY_KEYS = {"name", "description", "experiment", "grid", "transfer"}
 _OPTIMIZER_KEYS = {k for c in (GA, CMAES, OpenAIES) for k in c.model_fields}
 _GRID_OWN_KEYS = {"name", "architectures", "seeds", "scenario", "ga", "optimizer", "city"}
 # Experiment fields a grid may set directly (scalars or lists = axes); the rest are grid keys.
@@ -56,6 +69,38 @@ _AXIS_SHORT = {"name": "", "target_speed_fraction": "ts", "generations": "gens",
                # the readings (docs/model.md §10.8): static-yaw_world-arch05-seed000
                "roll_coupling": "coupling_", "rotation_order": "order_", "yaw_axis": "yaw_",
                "discrete_roll": "droll_", "angle_scale": "angles_", "distance_scale": "dist_"}
+
+
+MAX_TRANSFER_JOBS = 256
+"""As ``mav transfer --jobs``."""
+
+
+class TransferSettings(Frozen):
+    """A study's ``[transfer]`` table: how ``mav report`` flies each run's champion in the 6-DoF
+    flight model beside the kinematic one, as ``mav transfer RUN --epochs N --seed S`` (docs/model.md §13.7)."""
+
+    epochs: int = Field(200, ge=1, le=MAX_VALIDATION_EPOCHS, strict=True)
+    """Fresh epochs flown in both models (``mav transfer --epochs``)."""
+    seed: int = Field(1, ge=0, le=MAX_SEED, strict=True)
+    """Seed of those epochs (``mav transfer --seed``)."""
+    jobs: int | None = Field(None, ge=1, le=MAX_TRANSFER_JOBS, strict=True)
+    """6-DoF worker processes (default: the cores); the results do not depend on it."""
+
+
+def parse_transfer(table: Any, where: str) -> TransferSettings | None:
+    """A ``[transfer]`` table (None: the study has none); a problem is one MavError line naming ``where``."""
+    if table is None:
+        return None
+    fields = ", ".join(TransferSettings.model_fields)
+    if not isinstance(table, dict):
+        raise MavError(f"{where}: [transfer] must be a table ({fields})")
+    unknown = sorted(set(table) - set(TransferSettings.model_fields))
+    if unknown:
+        raise MavError(f"{where}: [transfer] unknown field {unknown[0]!r} (it has {fields})")
+    try:
+        return TransferSettings(**table)
+    except ValidationError as e:
+        raise MavError(f"{where}: [transfer] {validation_line(e)}") from None
 
 
 @dataclass(frozen=True)
@@ -80,6 +125,8 @@ class Study:
     source_text: str = ""
     folder: Path | None = None
     """The study file's folder: its layout files are named relative to it (None: the working directory)."""
+    transfer: TransferSettings | None = None
+    """The ``[transfer]`` table: ``mav report`` flies the champions in 6-DoF too (None: it does not)."""
 
     def plan(self, out_dir: Path | str) -> list[RunPlan]:
         """Every run of the study, in grid order (axes, then architecture, then seed)."""
@@ -138,12 +185,25 @@ def parse_study(text: str, source: str = "<study>", folder: Path | None = None) 
         if total > MAX_RUNS:
             raise MavError(f"{source}: the study has more than {MAX_RUNS:,} runs (grid {i + 1} brings it to "
                            f"{total:,}): split it into several studies")
-    return Study(name, description, base, grids, text, folder)
+    return Study(name, description, base, grids, text, folder, parse_transfer(data.get("transfer"), source))
 
 
 def load_study(path: Path | str) -> Study:
     """Read a study file (TOML)."""
     return parse_study(read_user_file(path), str(path), Path(path).parent)
+
+
+def study_transfer(path: Path | str) -> TransferSettings | None:
+    """The ``[transfer]`` table of a study file (a study directory's copy ``study.toml``): None when
+    the file or the table is absent. Only that table is read: the copy's layout files are not."""
+    path = Path(path)
+    if not path.is_file():
+        return None
+    try:
+        data = tomllib.loads(read_user_file(path))
+    except tomllib.TOMLDecodeError as e:
+        raise MavError(f"{path}: cannot parse TOML ({e})") from None
+    return parse_transfer(data.get("transfer"), str(path))
 
 
 def _check_ga(base: dict[str, Any], g: dict[str, Any], where: str) -> None:

@@ -10,6 +10,8 @@ generation and cut back to the checkpoint on resume):
     bests/gen_NNNNNN.json   the generation-best of every validated generation (for the viewer)
     checkpoint.json         what the rest of the run depends on (``rundir.checkpoint``)
     .mav-run.lock           held while a process writes the run (``rundir.lock``)
+    transfer.json           written by ``mav report`` for a study with ``[transfer]``: the champion
+                            flown in 6-DoF, a cache keyed by the champion and the settings
 
 This module names them, once; ``state`` says what state a run is in. It imports nothing of the
 evolver, so the viewer and the studies read a run through it.
@@ -31,6 +33,8 @@ CHAMPION = "champion.json"
 CHECKPOINT = "checkpoint.json"
 BESTS = "bests"
 LOCK = ".mav-run.lock"
+TRANSFER = "transfer.json"
+"""``mav report``'s 6-DoF flight of the champion (``mav.studies.report_transfer``); not a run file."""
 RUN_FILES = (CONFIG, HISTORY, CHECKPOINT, CHAMPION)
 """The files a run writes beside ``bests/``: any one of them makes a folder a run directory."""
 
