@@ -232,7 +232,7 @@ def test_the_quick_study_has_two_settings_of_two_architectures_and_two_seeds():
     assert study.transfer == TransferSettings(epochs=8, seed=1)
     plan = study.plan(Path("out"))
     assert len(plan) == 8 and all(p.experiment is not None for p in plan)
-    assert {p.experiment.scenario.max_rotation_deg for p in plan} == {1.0, 2.0}
+    assert {p.experiment.scenario.perturbed for p in plan} == {False, True}
 
 
 def _run(params: dict, scenario: Scenario, group: str = "static") -> SimpleNamespace:
@@ -250,6 +250,7 @@ def test_a_runs_setting_is_its_axes_and_readings_and_its_task_the_grid():
     evasive = Scenario(kind="evasive", target_speed_fraction=0.5)
     assert setting_of(_run({"target_speed_fraction": 0.5}, evasive)) == "target_speed_fraction=0.5"
     assert task_of(_run({}, static, group="perturbed")) == "perturbed"
+    assert setting_of(_run({}, Scenario(kind="static", perturb_wind_gu_per_step=0.2))) == "perturbed"
 
 
 @pytest.mark.slow  # a sweep of 8 runs and 64 epochs flown in 6-DoF: about a minute on 2 busy cores
@@ -264,8 +265,9 @@ def test_the_quick_study_sweeps_and_reports_its_transfer(tmp_path):
     r = CliRunner().invoke(app, ["report", str(tmp_path)])
     assert r.exit_code == 0, r.output
     rows = _csv(tmp_path / "report" / "transfer.csv")
-    assert [(x["setting"], x["architecture"], x["seeds"], x["epochs"]) for x in rows] == [
-        ("default", "3", "2", "8"), ("default", "5", "2", "8"),
-        ("max_rotation_deg=2.0", "3", "2", "8"), ("max_rotation_deg=2.0", "5", "2", "8")]
-    assert (tmp_path / "report" / "fig_transfer_static.png").read_bytes()[:4] == b"\x89PNG"
+    assert [(x["task"], x["setting"], x["architecture"], x["seeds"], x["epochs"]) for x in rows] == [
+        ("perturbed", "perturbed", "3", "2", "8"), ("perturbed", "perturbed", "5", "2", "8"),
+        ("static", "default", "3", "2", "8"), ("static", "default", "5", "2", "8")]
+    for task in ("static", "perturbed"):
+        assert (tmp_path / "report" / f"fig_transfer_{task}.png").read_bytes()[:4] == b"\x89PNG"
     assert len(list(tmp_path.glob(f"*/{TRANSFER}"))) == 8

@@ -75,6 +75,10 @@ def test_lanes_scalar_and_threads_fly_the_same_perturbed_episodes(name):
         np.testing.assert_array_equal(a, b)
     nominal, _ = simulate(g, exp.scenario, exp.architecture, starts)
     assert not np.array_equal(nominal.steps, lanes.steps)
+    rec, recording = simulate(g[:1], sc, exp.architecture, starts.subset(list(range(6))), record=True)  # a replay
+    assert recording is not None
+    for a, b in zip(_results(rec)[:-1], _results(lanes)[:-1], strict=True):  # per epoch: all but the fitness
+        np.testing.assert_array_equal(a, b[:1, :6])
 
 
 @pytest.mark.parametrize("number", [3, 6, 9, 18, 23])
@@ -219,3 +223,24 @@ def test_sensor_noise_spreads_the_inputs():
 def test_bad_perturbations_are_one_line(bad, words):
     with pytest.raises(ValidationError, match=words):
         Scenario.model_validate(bad)
+
+
+def test_mav_evolve_perturbed_flies_and_writes_the_perturbations(tmp_path):
+    """``mav evolve --perturbed`` evolves with every perturbation on at TRANSFER_PERTURBATIONS, the
+    run's config and champion say so; a team refuses it in one line."""
+    import json
+
+    from typer.testing import CliRunner
+
+    from mav.cli import app
+    from mav.shared.scenarios.base import TRANSFER_PERTURBATIONS
+
+    runner = CliRunner()
+    r = runner.invoke(app, ["evolve", "--perturbed", "--arch", "3", "--generations", "2", "--epochs", "2",
+                            "--validation-epochs", "4", "--validate-every", "1", "--out", str(tmp_path / "r"),
+                            "--quiet"])
+    assert r.exit_code == 0, r.output
+    sc = json.loads((tmp_path / "r" / "champion.json").read_text())["experiment"]["scenario"]
+    assert {k: sc[k] for k in TRANSFER_PERTURBATIONS} == TRANSFER_PERTURBATIONS
+    r = runner.invoke(app, ["evolve", "--perturbed", "--scenario", "team", "--out", str(tmp_path / "t")])
+    assert r.exit_code != 0 and "--perturbed applies only to the static or evasive scenario" in r.output

@@ -140,12 +140,15 @@ def task_of(r: RunData) -> str:
 
 def setting_of(r: RunData) -> str:
     """The run's setting: its grid axes but architecture and seed, and its readings that are not
-    the defaults (docs/model.md §10.8), as ``k=v`` words; ``default`` when none."""
+    the defaults (docs/model.md §10.8), as ``k=v`` words, then ``perturbed`` when it was evolved
+    with perturbations (docs/model.md §14); ``default`` when none."""
     tokens = {k: v for k, v in r.params.items() if k not in _NOT_AXES}
     reading = reading_label(r.params, r.exp.scenario)
     if reading != DEFAULT_READING:
         tokens |= {k: v for k, v in (t.split("=", 1) for t in reading.split(" ")) if k not in tokens}
-    return " ".join(f"{k}={v}" for k, v in tokens.items()) or DEFAULT_READING
+    words = [f"{k}={v}" for k, v in tokens.items()] + (["perturbed"] if getattr(r.exp.scenario, "perturbed", False)
+                                                       else [])
+    return " ".join(words) or DEFAULT_READING
 
 
 def _cell_key(r: RunData) -> tuple[str, str, int]:

@@ -140,9 +140,13 @@ def build_replay(source: Source, label: str | None = None, *, epochs: int | None
     label = source.default if label is None else label
     ind = source.load(label)
     if six_dof is not None:
+        from mav.transfer.compare import nominal
         from mav.viewer.six_dof import check_flies
 
         check_flies(ind.experiment)  # before the replay's compile
+        # both paths in the paper's model, as mav transfer compares them (docs/model.md §14.5)
+        exp = ind.experiment
+        ind = ind.model_copy(update={"experiment": exp.model_copy(update={"scenario": nominal(exp.scenario)})})
     replay = Replay.build(ind, choose_starts(ind.experiment, epochs=epochs, seed=seed), label=label)
     if six_dof is None:
         return replay
