@@ -258,9 +258,9 @@ PERTURBATIONS = ("perturb_sensor_noise_deg", "perturb_sensor_noise_gu", "perturb
                  "perturb_gust_gu_per_step")
 """The perturbation fields (docs/model.md §14) that turn the perturbed model on, each off at 0."""
 TRANSFER_PERTURBATIONS: dict[str, float] = {
-    "perturb_sensor_noise_deg": 2.0, "perturb_sensor_noise_gu": 2.0, "perturb_rotation_lag_steps": 3.0,
-    "perturb_turn_rate_spread": 0.2, "perturb_speed_spread": 0.1, "perturb_wind_gu_per_step": 0.2,
-    "perturb_gust_gu_per_step": 0.1,
+    "perturb_sensor_noise_deg": 3.0, "perturb_sensor_noise_gu": 3.0, "perturb_rotation_lag_steps": 5.0,
+    "perturb_turn_rate_spread": 0.4, "perturb_speed_spread": 0.2, "perturb_wind_gu_per_step": 0.3,
+    "perturb_gust_gu_per_step": 0.15,
 }
 """Every perturbation on, at the sizes ``studies/transfer.toml`` evolves with and ``mav bench``'s
 perturbed case measures (docs/model.md §14.5)."""
