@@ -33,7 +33,7 @@ def test_shipped_individuals_are_format_2_with_their_kinds_fields_only():
         config = SCENARIOS[sc["kind"]].config
         # written before the readings (docs/model.md §10.8) and the perturbations (§14), which a file
         # may leave out
-        assert list(sc) == [f for f in config.model_fields if f not in config.OMITTED_AT_DEFAULT], path.name
+        assert list(sc) == [f for f in config.model_fields if f not in config.OMITTED_AT_DEFAULT or f in sc], path.name
 
 
 @pytest.mark.parametrize("packaged", PACKAGED, ids=lambda p: p.name)
