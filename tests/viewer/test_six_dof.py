@@ -119,3 +119,17 @@ def test_a_team_flies_four_aircraft_each_drawn_and_recorded(team_file, tmp_path)
     entities = {c.entity_path for c in chunks}
     assert {f"/epoch_1/six_dof_path_{m + 1}" for m in range(M)} <= entities
     assert {f"/epoch_1/six_dof_bank/mav_{m + 1}" for m in range(M)} <= entities
+
+
+def test_a_perturbed_champion_is_replayed_in_the_papers_model_beside_the_6dof_flight():
+    """``--six-dof`` on a champion evolved with perturbations (docs/model.md §14.5): both paths in the
+    paper's model, as mav transfer compares them; without it, its own perturbed scenario."""
+    from pathlib import Path
+
+    from mav.viewer.app import build_replay
+    from mav.viewer.replay import open_source
+
+    src = open_source(Path(__file__).resolve().parents[2] / "saved_individuals" / "transfer_arch5.json")
+    assert build_replay(src, epochs=1, seed=1).experiment.scenario.perturbed
+    both = build_replay(src, epochs=1, seed=1, six_dof="")
+    assert not both.experiment.scenario.perturbed and len(both.six_dof) == 1
