@@ -18,7 +18,7 @@ from numba import njit
 from mav.shared.kernel.city import NO_HIT, cast, sense_rays
 from mav.shared.kernel.fmath import sincos, tanh
 from mav.shared.kernel.params import KIND_EVASIVE
-from mav.shared.kernel.perturb import drift, epoch_factors, gust, lag, sense_noisy
+from mav.shared.kernel.perturb import epoch_factors, lag_outputs, move, sense_noisy
 from mav.shared.kernel.record import record_mav, record_single, record_target, recording
 from mav.shared.kernel.rules import (
     FAIL,
@@ -161,15 +161,11 @@ def single_steps(g, p, flee_dirs, target_seed, ending, d_end, steps, rec, state,
         oy = py
         oz = pz
         if pert is not None:  # the lag, the epoch's factors and the wind (docs/model.md §14.2-§14.4)
-            ly = lag(ly, tanh(w[ao]), p.lag_alpha)
-            lp = lag(lp, tanh(w[ao + 1]), p.lag_alpha) if p.pitch else 0.0
-            lr = lag(lr, tanh(w[ao + 2]), p.lag_alpha) if p.roll else 0.0
+            ly, lp, lr = lag_outputs(ly, lp, lr, tanh(w[ao]), tanh(w[ao + 1]) if p.pitch else 0.0,
+                                     tanh(w[ao + 2]) if p.roll else 0.0, p.lag_alpha, p.pitch, p.roll)
             _, _, _, f0, f1, f2, u0, u1, u2, r0, r1, r2 = fly_outputs(ly * kt, lp * kt, lr * kt, p, px, py, pz, f0,
                                                                       f1, f2, u0, u1, u2, r0, r1, r2)
-            gx, gy, gz = gust(target_seed, t, gx, gy, gz, p)
-            px = drift(ox, f0, vs, swx + gx)
-            py = drift(oy, f1, vs, gy)
-            pz = drift(oz, f2, vs, swz + gz)
+            px, py, pz, gx, gy, gz = move(target_seed, t, ox, oy, oz, f0, f1, f2, vs, swx, swz, gx, gy, gz, p)
         else:
             px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2 = fly(w, ao, p, px, py, pz, f0, f1, f2, u0, u1, u2,
                                                                  r0, r1, r2)

@@ -77,7 +77,7 @@ from mav.shared.kernel.lanes import (
     kin_roll,
 )
 from mav.shared.kernel.params import KIND_EVASIVE
-from mav.shared.kernel.perturb import drift, epoch_factors, gust, lag
+from mav.shared.kernel.perturb import epoch_factors, lag_outputs, move
 from mav.shared.kernel.record import no_episode_recording
 from mav.shared.kernel.rules import (
     CRASHED,
@@ -272,19 +272,15 @@ def _sense_noisy_all(S, seed, nrun, p, radius, kin):
 def _lag_outputs(S, ln, p, has_pitch, has_roll):
     """The perturbed step's rotation outputs (docs/model.md §14.2, §14.3): rows YAW ... ROLL become the
     lagged outputs (state in LY ... LR) times the epoch's rotation factor KT."""
-    a = p.lag_alpha
     k = S[_row(KT, ln)]
-    ly = lag(S[_row(LY, ln)], S[_row(YAW, ln)], a)
+    ly, lp, lr = lag_outputs(S[_row(LY, ln)], S[_row(LP, ln)], S[_row(LR, ln)], S[_row(YAW, ln)],
+                             S[_row(PITCH, ln)], S[_row(ROLL, ln)], p.lag_alpha, has_pitch, has_roll)
     S[_row(LY, ln)] = ly
+    S[_row(LP, ln)] = lp
+    S[_row(LR, ln)] = lr
     S[_row(YAW, ln)] = ly * k
-    if has_pitch:
-        lp = lag(S[_row(LP, ln)], S[_row(PITCH, ln)], a)
-        S[_row(LP, ln)] = lp
-        S[_row(PITCH, ln)] = lp * k
-    if has_roll:
-        lr = lag(S[_row(LR, ln)], S[_row(ROLL, ln)], a)
-        S[_row(LR, ln)] = lr
-        S[_row(ROLL, ln)] = lr * k
+    S[_row(PITCH, ln)] = lp * k
+    S[_row(ROLL, ln)] = lr * k
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
@@ -300,14 +296,12 @@ def _fly(S, seed, ln, p, has_pitch, has_roll, radius, max_steps, kin, pert, city
         _lag_outputs(S, ln, p, has_pitch, has_roll)
     px, py, pz, f0, f1, f2, u0, u1, u2, r0, r1, r2 = _fly_kin(S, ln, p, ox, oy, oz, has_pitch, has_roll, kin)
     if pert is not None:  # the epoch's speed and the wind (docs/model.md §14.3, §14.4)
-        gx, gy, gz = gust(seed[ln], np.int64(S[_row(TT, ln)]), S[_row(GX, ln)], S[_row(GY, ln)], S[_row(GZ, ln)], p)
+        px, py, pz, gx, gy, gz = move(seed[ln], np.int64(S[_row(TT, ln)]), ox, oy, oz, f0, f1, f2, S[_row(VS, ln)],
+                                      S[_row(SWX, ln)], S[_row(SWZ, ln)], S[_row(GX, ln)], S[_row(GY, ln)],
+                                      S[_row(GZ, ln)], p)
         S[_row(GX, ln)] = gx
         S[_row(GY, ln)] = gy
         S[_row(GZ, ln)] = gz
-        vs = S[_row(VS, ln)]
-        px = drift(ox, f0, vs, S[_row(SWX, ln)] + gx)
-        py = drift(oy, f1, vs, gy)
-        pz = drift(oz, f2, vs, S[_row(SWZ, ln)] + gz)
     fired = S[_row(FIRE, ln)] > 0.0
     t1 = S[_row(TT, ln)] + 1.0
     end = fire_ending(S[_row(DD, ln)], radius) if fired else move_ending(False, outside_box(px, py, pz, p),

@@ -134,3 +134,20 @@ def gust(seed, t, gx, gy, gz, p):
 def drift(o, f, vs, w):
     """A coordinate after a move of ``vs`` along the new forward f in the wind w (§14.3, §14.4)."""
     return o + vs * f + w
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def lag_outputs(ly, lp, lr, yo, po, ro, alpha, has_pitch, has_roll):
+    """The lag's state (the rotation outputs flown, §14.2) after the outputs (yo, po, ro): pitch and
+    roll only for an architecture that has them (0 otherwise). Every driver calls it."""
+    return (lag(ly, yo, alpha), lag(lp, po, alpha) if has_pitch else 0.0,
+            lag(lr, ro, alpha) if has_roll else 0.0)
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def move(seed, t, ox, oy, oz, f0, f1, f2, vs, swx, swz, gx, gy, gz, p):
+    """Step t's move (§14.3, §14.4): the gusts after (gx, gy, gz), and the position after a move from
+    (ox, oy, oz) of the epoch's speed ``vs`` along the new forward f in the steady wind (swx, 0, swz)
+    and the gusts: (px, py, pz, gx, gy, gz). Every driver calls it."""
+    gx, gy, gz = gust(seed, t, gx, gy, gz, p)
+    return drift(ox, f0, vs, swx + gx), drift(oy, f1, vs, gy), drift(oz, f2, vs, swz + gz), gx, gy, gz

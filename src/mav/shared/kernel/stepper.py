@@ -31,7 +31,7 @@ from numba import njit
 
 from mav.shared.kernel.fmath import sincos, tanh
 from mav.shared.kernel.params import KIND_EVASIVE, KIND_TEAM
-from mav.shared.kernel.perturb import drift, epoch_factors, gust, lag, sense_noisy
+from mav.shared.kernel.perturb import epoch_factors, lag_outputs, move, sense_noisy
 from mav.shared.kernel.rules import (
     FAIL,
     FLYING,
@@ -193,10 +193,8 @@ def _end_part(mav, n, m, status, ending):
 def _lagged(p, mav, n, m, kt, yaw_out, pitch_out, roll_out):
     """The rotation outputs flown (docs/model.md §14.2, §14.3): lagged (state in mav[n, m, F_LAG:]),
     times the epoch's factor ``kt``."""
-    a = p.lag_alpha
-    ly = lag(mav[n, m, F_LAG], yaw_out, a)
-    lp = lag(mav[n, m, F_LAG + 1], pitch_out, a) if p.pitch else 0.0
-    lr = lag(mav[n, m, F_LAG + 2], roll_out, a) if p.roll else 0.0
+    ly, lp, lr = lag_outputs(mav[n, m, F_LAG], mav[n, m, F_LAG + 1], mav[n, m, F_LAG + 2], yaw_out, pitch_out,
+                             roll_out, p.lag_alpha, p.pitch, p.roll)
     mav[n, m, F_LAG] = ly
     mav[n, m, F_LAG + 1] = lp
     mav[n, m, F_LAG + 2] = lr
@@ -207,12 +205,12 @@ def _lagged(p, mav, n, m, kt, yaw_out, pitch_out, roll_out):
 def _drifted(p, ep, n, seed, t, ox, oy, oz, f0, f1, f2):
     """The position after step t's move from (ox, oy, oz) along f at the epoch's speed in the wind
     (docs/model.md §14.3, §14.4); the gusts' state in ep[n, E_GUST:]."""
-    gx, gy, gz = gust(seed, t, ep[n, E_GUST], ep[n, E_GUST + 1], ep[n, E_GUST + 2], p)
+    px, py, pz, gx, gy, gz = move(seed, t, ox, oy, oz, f0, f1, f2, ep[n, E_VS], ep[n, E_SWX], ep[n, E_SWZ],
+                                  ep[n, E_GUST], ep[n, E_GUST + 1], ep[n, E_GUST + 2], p)
     ep[n, E_GUST] = gx
     ep[n, E_GUST + 1] = gy
     ep[n, E_GUST + 2] = gz
-    vs = ep[n, E_VS]
-    return drift(ox, f0, vs, ep[n, E_SWX] + gx), drift(oy, f1, vs, gy), drift(oz, f2, vs, ep[n, E_SWZ] + gz)
+    return px, py, pz
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
